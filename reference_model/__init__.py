@@ -1,0 +1,74 @@
+"""Reference simulator of individual magnetic Quincke rollers in a clockwise rotating field.
+
+The model is the seed paper's Eqs. 1–2 (Cenev, Havu & Timonen), integrated either with the
+paper's rotate–project update (``scheme="paper"``) or with a converged fourth-order scheme on its
+continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units.
+
+>>> from reference_model import CampaignDesign, simulate
+>>> initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=100).sample(seed=0)
+>>> result = simulate(initial)
+>>> result.label_names[:3]  # doctest: +SKIP
+"""
+
+__version__ = "0.1.0"
+
+from ._dataset import (
+    INITIAL_CONDITION_COLUMNS,
+    SCHEMA_VERSION,
+    atomic_directory,
+    label_counts,
+    read_initial_conditions,
+    rollers_frame,
+    trajectories_frame,
+    write_dataset,
+)
+from ._field import rotating_field
+from ._initial import CampaignDesign, InitialConditions
+from ._labels import classify, mean_turning_angle
+from ._parameters import (
+    CALIBRATED_MOBILITY,
+    DEFAULT_DT_S,
+    LABEL_NAMES,
+    SCHEMES,
+    Label,
+    RollerParameters,
+    Scheme,
+    SimulationSettings,
+)
+from ._simulate import (
+    TRAJECTORY_COLUMNS,
+    SimulationResult,
+    Trajectories,
+    default_threads,
+    simulate,
+)
+
+__all__ = [
+    "CALIBRATED_MOBILITY",
+    "INITIAL_CONDITION_COLUMNS",
+    "DEFAULT_DT_S",
+    "LABEL_NAMES",
+    "SCHEMA_VERSION",
+    "SCHEMES",
+    "TRAJECTORY_COLUMNS",
+    "CampaignDesign",
+    "InitialConditions",
+    "Label",
+    "RollerParameters",
+    "Scheme",
+    "SimulationResult",
+    "SimulationSettings",
+    "Trajectories",
+    "__version__",
+    "atomic_directory",
+    "classify",
+    "default_threads",
+    "label_counts",
+    "mean_turning_angle",
+    "read_initial_conditions",
+    "rollers_frame",
+    "rotating_field",
+    "simulate",
+    "trajectories_frame",
+    "write_dataset",
+]

@@ -1,0 +1,271 @@
+"""The dataset directory of DESIGN §4: written atomically, in the file units of DESIGN §3."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import os
+import shutil
+import tempfile
+import uuid
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ._initial import CampaignDesign, InitialConditions
+from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
+from ._simulate import SimulationResult, Trajectories
+
+SCHEMA_VERSION = 1
+
+#: Columns an initial-conditions file must have (DESIGN §4); ``roller_id``, ``field_mT`` optional.
+INITIAL_CONDITION_COLUMNS = ("frequency_hz", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s", "psi_deg")
+
+
+@contextmanager
+def atomic_directory(out: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
+    """Build a directory in a temporary sibling and move it to ``out`` only on success.
+
+    Parameters
+    ----------
+    out : path
+        Final directory.
+    force : bool
+        Replace an existing ``out``; otherwise an existing ``out`` raises ``FileExistsError``.
+
+    Yields
+    ------
+    Path
+        The staging directory to write into. On an exception it is removed and ``out`` is left
+        as it was.
+    """
+    out = Path(out)
+    if out.exists() and not force:
+        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    if out.exists():
+        old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
+        out.rename(old)
+        staging.rename(out)
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink()
+    else:
+        staging.rename(out)
+
+
+def rollers_frame(result: SimulationResult) -> pd.DataFrame:
+    """One row per roller with the columns of ``rollers.parquet`` (DESIGN §4)."""
+    ic = result.initial
+    m = ic.m0_Am2
+    norm = np.linalg.norm(m, axis=1)
+    safe = np.where(norm > 0, norm, 1.0)
+    return pd.DataFrame(
+        {
+            "roller_id": ic.roller_id.astype(np.int64),
+            "frequency_hz": ic.frequency_hz,
+            "field_mT": ic.field_mT,
+            "m0_x_Am2": m[:, 0],
+            "m0_y_Am2": m[:, 1],
+            "m0_z_Am2": m[:, 2],
+            "m0_norm_Am2": norm,
+            "m0_elevation_deg": np.degrees(np.arcsin(np.clip(m[:, 2] / safe, -1.0, 1.0))),
+            "m0_azimuth_deg": np.degrees(np.arctan2(m[:, 1], m[:, 0])),
+            "v0_um_s": ic.v0_um_s,
+            "psi_deg": ic.psi_deg,
+            "mean_turning_deg": result.mean_turning_deg,
+            "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
+            "mean_speed_um_s": result.mean_speed_m_s * 1e6,
+        }
+    )
+
+
+def trajectories_frame(traj: Trajectories) -> pd.DataFrame:
+    """Long-format table of ``trajectories.parquet`` (DESIGN §4), in file units."""
+    k, s = traj.data.shape[:2]
+    d = traj.data.reshape(k * s, -1)
+    scale = {
+        "x_um": (0, 1e6), "y_um": (1, 1e6), "vx_um_s": (2, 1e6), "vy_um_s": (3, 1e6),
+        "mx_Am2": (4, 1.0), "my_Am2": (5, 1.0), "mz_Am2": (6, 1.0), "Bx_mT": (7, 1e3),
+        "By_mT": (8, 1e3), "dBx_mT_s": (9, 1e3), "dBy_mT_s": (10, 1e3),
+    }  # fmt: skip
+    columns: dict[str, Any] = {
+        "roller_id": np.repeat(traj.roller_id.astype(np.int64), s),
+        "t_s": np.tile(traj.t_s, k),
+    }
+    columns.update({name: d[:, j] * f for name, (j, f) in scale.items()})
+    return pd.DataFrame(columns)
+
+
+def label_counts(result: SimulationResult) -> pd.DataFrame:
+    """Counts of each label per (field, frequency), with the anomalous fraction in percent."""
+    df = pd.DataFrame(
+        {
+            "field_mT": result.initial.field_mT,
+            "frequency_hz": result.initial.frequency_hz,
+            "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
+        }
+    )
+    table = (
+        df.groupby(["field_mT", "frequency_hz", "label"], observed=False)
+        .size()
+        .unstack("label")
+        .reindex(columns=list(LABEL_NAMES), fill_value=0)
+    )
+    table = table[table.sum(axis=1) > 0]
+    table["total"] = table[list(LABEL_NAMES)].sum(axis=1)
+    table["anomalous_pct"] = 100.0 * table["anomalous"] / table["total"]
+    return table.reset_index()
+
+
+def read_initial_conditions(
+    path: str | os.PathLike[str], params: RollerParameters | None = None
+) -> InitialConditions:
+    """Read rollers to simulate from a CSV or Parquet file (DESIGN §4).
+
+    Required columns are :data:`INITIAL_CONDITION_COLUMNS`; ``roller_id`` (default 0 … N-1) and
+    ``field_mT`` (default ``params.field_T``) are optional. Extra columns are ignored, so a
+    ``rollers.parquet`` can be re-simulated as it is.
+
+    Raises
+    ------
+    ValueError
+        For an unreadable file, a missing column or a non-finite or out-of-range value.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"initial-conditions file {path} does not exist")
+    try:
+        if path.suffix.lower() in (".parquet", ".pq"):
+            df = pd.read_parquet(path)
+        else:
+            df = pd.read_csv(path)
+    except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
+        raise ValueError(f"cannot read {path}: {exc}") from exc
+    missing = [c for c in INITIAL_CONDITION_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path} lacks column(s) {', '.join(missing)}")
+    if len(df) == 0:
+        raise ValueError(f"{path} has no rows")
+    numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
+    values = {}
+    for c in numeric:
+        col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
+        bad = ~np.isfinite(col)
+        if bad.any():
+            raise ValueError(f"{path}: column {c} has {bad.sum()} missing or non-numeric value(s)")
+        values[c] = col
+    roller_id = None
+    if "roller_id" in df.columns:
+        ids = pd.to_numeric(df["roller_id"], errors="coerce")
+        if ids.isna().any() or not np.all(ids == np.round(ids)):
+            raise ValueError(f"{path}: roller_id must be whole numbers")
+        roller_id = ids.to_numpy(np.int64)
+    try:
+        return InitialConditions.from_arrays(
+            frequency_hz=values["frequency_hz"],
+            m0_Am2=np.column_stack([values[f"m0_{a}_Am2"] for a in "xyz"]),
+            v0_um_s=values["v0_um_s"],
+            psi_deg=values["psi_deg"],
+            field_mT=values.get("field_mT"),
+            roller_id=roller_id,
+            params=params,
+        )
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+
+
+def write_dataset(
+    out: str | os.PathLike[str],
+    result: SimulationResult,
+    params: RollerParameters,
+    settings: SimulationSettings,
+    *,
+    seed: int | None = None,
+    design: CampaignDesign | None = None,
+    trajectory_interval_s: float | None = None,
+    wall_time_s: float | None = None,
+    extra_manifest: Mapping[str, Any] | None = None,
+    extra_files: Callable[[Path], None] | None = None,
+    force: bool = False,
+) -> Path:
+    """Write the dataset directory of DESIGN §4 atomically.
+
+    Parameters
+    ----------
+    out : path
+        Directory to create.
+    result, params, settings :
+        What was simulated and how.
+    seed, design :
+        The random campaign the initial conditions came from, if any (recorded in the manifest).
+    trajectory_interval_s : float, optional
+        Interval of the kept trajectories [s] (manifest only).
+    wall_time_s : float, optional
+        Simulation wall time [s] (manifest only).
+    extra_manifest : mapping, optional
+        More manifest entries (JSON-serializable).
+    extra_files : callable, optional
+        Called with the staging directory to add files (e.g. figures) before the move.
+    force : bool
+        Replace an existing directory.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    from . import __version__
+
+    rollers = rollers_frame(result)
+    counts = label_counts(result)
+    manifest: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "package": "mqr-discover",
+        "version": __version__,
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "parameters": dataclasses.asdict(params),
+        "parameter_units": {
+            "radius_m": "m", "field_T": "T", "mu_r": "1/(N m s)", "mu_perp": "1/(N m s)",
+            "mu_t": "1/(N m s)",
+        },  # fmt: skip
+        "scheme": settings.scheme,
+        "dt_s": settings.dt,
+        "sample_interval_s": settings.sample_interval_s,
+        "duration_s": settings.duration_s,
+        "label_threshold_deg": settings.label_threshold_deg,
+        "seed": seed,
+        "frequencies_hz": sorted({float(f) for f in result.initial.frequency_hz}),
+        "fields_mT": sorted({float(b) for b in result.initial.field_mT}),
+        "n_per_frequency": design.n_per_frequency if design is not None else None,
+        "design": dataclasses.asdict(design) if design is not None else None,
+        "n_rollers": len(rollers),
+        "counts": {name: int((result.label == code).sum()) for code, name in enumerate(LABEL_NAMES)},
+        "counts_per_frequency": counts.to_dict(orient="records"),
+        "trajectory_interval_s": trajectory_interval_s,
+        "n_trajectories": 0 if result.trajectories is None else len(result.trajectories.roller_id),
+        "wall_time_s": wall_time_s,
+    }
+    manifest.update(extra_manifest or {})
+    with atomic_directory(out, force=force) as staging:
+        rollers.to_parquet(staging / "rollers.parquet", index=False)
+        if result.trajectories is not None:
+            trajectories_frame(result.trajectories).to_parquet(
+                staging / "trajectories.parquet", index=False
+            )
+        if extra_files is not None:
+            extra_files(staging)
+        (staging / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    return Path(out)

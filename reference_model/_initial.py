@@ -1,0 +1,212 @@
+"""Initial conditions of a batch of rollers, and the paper's random campaign."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._parameters import RollerParameters
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True, eq=False)
+class InitialConditions:
+    """Initial state of N independent rollers, in the units of the file contract (DESIGN §4).
+
+    These values are canonical: files store them as they are and the simulation converts them to
+    SI, so a batch written to ``rollers.parquet`` and read back simulates bit for bit the same.
+
+    Attributes
+    ----------
+    roller_id : ndarray of int64, shape (N,)
+        Identifiers, kept through simulation and files.
+    frequency_hz : ndarray, shape (N,)
+        Rotation frequency f of the clockwise field [Hz]; 0 is a static field along +x.
+    field_mT : ndarray, shape (N,)
+        Field magnitude B0 [mT].
+    m0_Am2 : ndarray, shape (N, 3)
+        Initial permanent magnetic moment [A m²].
+    v0_um_s : ndarray, shape (N,)
+        Initial speed of the electric (Quincke) velocity |v_e| [µm/s], conserved.
+    psi_deg : ndarray, shape (N,)
+        Initial direction of v_e, counter-clockwise from +x [deg].
+    """
+
+    roller_id: IntArray
+    frequency_hz: FloatArray
+    field_mT: FloatArray
+    m0_Am2: FloatArray
+    v0_um_s: FloatArray
+    psi_deg: FloatArray
+
+    def __post_init__(self) -> None:
+        n = len(self.roller_id)
+        for name in ("frequency_hz", "field_mT", "v0_um_s", "psi_deg"):
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"{name} must have shape ({n},), got {getattr(self, name).shape}")
+        if self.m0_Am2.shape != (n, 3):
+            raise ValueError(f"m0_Am2 must have shape ({n}, 3), got {self.m0_Am2.shape}")
+        for name in ("frequency_hz", "field_mT", "m0_Am2", "v0_um_s", "psi_deg"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"{name} has non-finite values")
+        if np.any(self.frequency_hz < 0):
+            raise ValueError("frequency_hz must be >= 0 (the field turns clockwise)")
+        if np.any(self.field_mT < 0):
+            raise ValueError("field_mT must be >= 0")
+        if np.any(self.v0_um_s <= 0):
+            raise ValueError("v0_um_s must be > 0 (it sets the direction of the polarization)")
+        if len(np.unique(self.roller_id)) != n:
+            raise ValueError("roller_id values must be unique")
+
+    @classmethod
+    def from_arrays(
+        cls,
+        *,
+        frequency_hz: ArrayLike,
+        m0_Am2: ArrayLike,
+        v0_um_s: ArrayLike,
+        psi_deg: ArrayLike,
+        field_mT: ArrayLike | None = None,
+        roller_id: ArrayLike | None = None,
+        params: RollerParameters | None = None,
+    ) -> InitialConditions:
+        """Build validated initial conditions, broadcasting scalars.
+
+        ``field_mT`` defaults to ``params.field_T``; ``roller_id`` to 0, 1, …, N-1.
+        """
+        m0 = np.atleast_2d(np.asarray(m0_Am2, dtype=np.float64))
+        n = m0.shape[0]
+
+        def column(values: ArrayLike) -> FloatArray:
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(values, np.float64), (n,)))
+
+        field = (params or RollerParameters()).field_T * 1e3 if field_mT is None else field_mT
+        ids = np.arange(n, dtype=np.int64) if roller_id is None else roller_id
+        return cls(
+            roller_id=np.asarray(ids, dtype=np.int64).reshape(n),
+            frequency_hz=column(frequency_hz),
+            field_mT=column(field),
+            m0_Am2=np.ascontiguousarray(m0),
+            v0_um_s=column(v0_um_s),
+            psi_deg=column(psi_deg),
+        )
+
+    def __len__(self) -> int:
+        return len(self.roller_id)
+
+    def take(self, index: ArrayLike) -> InitialConditions:
+        """The rollers at positions ``index`` (an integer or boolean array)."""
+        return InitialConditions(
+            roller_id=self.roller_id[index],
+            frequency_hz=self.frequency_hz[index],
+            field_mT=self.field_mT[index],
+            m0_Am2=self.m0_Am2[index],
+            v0_um_s=self.v0_um_s[index],
+            psi_deg=self.psi_deg[index],
+        )
+
+    @staticmethod
+    def concatenate(parts: Sequence[InitialConditions]) -> InitialConditions:
+        """Join batches in order."""
+        return InitialConditions(
+            roller_id=np.concatenate([p.roller_id for p in parts]),
+            frequency_hz=np.concatenate([p.frequency_hz for p in parts]),
+            field_mT=np.concatenate([p.field_mT for p in parts]),
+            m0_Am2=np.concatenate([p.m0_Am2 for p in parts]),
+            v0_um_s=np.concatenate([p.v0_um_s for p in parts]),
+            psi_deg=np.concatenate([p.psi_deg for p in parts]),
+        )
+
+
+@dataclass(frozen=True)
+class CampaignDesign:
+    """Distribution of the random initial conditions of a campaign (paper, Section IV).
+
+    Attributes
+    ----------
+    frequencies_hz : tuple of float
+        Field frequencies [Hz]; ``n_per_frequency`` rollers each.
+    n_per_frequency : int
+        Rollers per frequency and per field magnitude.
+    fields_mT : tuple of float
+        Field magnitudes B0 [T]; every frequency is run at each (one value in the paper).
+    speed_range_um_s : tuple of float
+        v0 is uniform in this range [m/s] (paper: 20–200 µm/s).
+    moment_range_Am2 : tuple of float
+        ‖m0‖ is uniform (or log-uniform) in this range [A m²] (paper: 3e-13–3e-11).
+    log_uniform_moment : bool
+        Draw ‖m0‖ log-uniformly instead of uniformly.
+
+    The moment direction is uniform on the sphere and ψ uniform in [0°, 360°).
+    """
+
+    frequencies_hz: tuple[float, ...] = (0.2, 0.26, 0.46, 0.6, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
+    n_per_frequency: int = 10_000
+    fields_mT: tuple[float, ...] = (11.2,)
+    speed_range_um_s: tuple[float, float] = (20.0, 200.0)
+    moment_range_Am2: tuple[float, float] = (3e-13, 3e-11)
+    log_uniform_moment: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.frequencies_hz or any(f < 0 for f in self.frequencies_hz):
+            raise ValueError("frequencies_hz must be a non-empty list of values >= 0")
+        if not self.fields_mT or any(b < 0 for b in self.fields_mT):
+            raise ValueError("fields_mT must be a non-empty list of values >= 0")
+        if self.n_per_frequency < 1:
+            raise ValueError("n_per_frequency must be >= 1")
+        lo, hi = self.speed_range_um_s
+        if not 0 < lo <= hi:
+            raise ValueError("speed_range_um_s must satisfy 0 < low <= high")
+        lo, hi = self.moment_range_Am2
+        if not 0 < lo <= hi:
+            raise ValueError("moment_range_Am2 must satisfy 0 < low <= high")
+
+    @property
+    def n_rollers(self) -> int:
+        """Total number of rollers."""
+        return len(self.frequencies_hz) * len(self.fields_mT) * self.n_per_frequency
+
+    def sample(self, seed: int | np.random.SeedSequence = 0) -> InitialConditions:
+        """Draw the campaign's initial conditions.
+
+        Each (field, frequency) block has its own child of ``SeedSequence(seed)``, so a block's
+        rollers depend only on the seed and the block's position, never on how the simulation is
+        later chunked or threaded. Roller ids run 0 … N-1 in block order.
+        """
+        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        blocks = [(b, f) for b in self.fields_mT for f in self.frequencies_hz]
+        children = root.spawn(len(blocks))
+        n = self.n_per_frequency
+        parts = []
+        for k, ((field, freq), child) in enumerate(zip(blocks, children, strict=True)):
+            rng = np.random.default_rng(child)
+            v0 = rng.uniform(*self.speed_range_um_s, size=n)
+            psi = rng.uniform(0.0, 360.0, size=n)
+            if self.log_uniform_moment:
+                lo, hi = np.log(self.moment_range_Am2)
+                norm = np.exp(rng.uniform(lo, hi, size=n))
+            else:
+                norm = rng.uniform(*self.moment_range_Am2, size=n)
+            # Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
+            cos_theta = rng.uniform(-1.0, 1.0, size=n)
+            azimuth = rng.uniform(0.0, 2.0 * np.pi, size=n)
+            sin_theta = np.sqrt(1.0 - cos_theta**2)
+            m0 = norm[:, None] * np.column_stack(
+                (sin_theta * np.cos(azimuth), sin_theta * np.sin(azimuth), cos_theta)
+            )
+            parts.append(
+                InitialConditions.from_arrays(
+                    frequency_hz=freq,
+                    field_mT=field,
+                    m0_Am2=m0,
+                    v0_um_s=v0,
+                    psi_deg=psi,
+                    roller_id=np.arange(k * n, (k + 1) * n, dtype=np.int64),
+                )
+            )
+        return InitialConditions.concatenate(parts)

@@ -1,0 +1,275 @@
+"""Numba kernels of the two integration schemes (SI units, one chunk of rollers per call).
+
+State of a roller: the moment m (3,), the unit direction u (2,) of the electric velocity
+v_e = v0 u, and the phase of the clockwise field B(t) = B0 (cos ωt, -sin ωt), which the RK4
+kernels carry as (cos ωt, sin ωt) and advance by an exact rotation per half step, so that rollers
+of any frequency can share a chunk and the roller loop stays free of calls (and so vectorizes).
+
+Continuous ODE (DESIGN §2):
+    v = v0 u + g m_z (B_x, B_y),  Ω = (-c v_y, c v_x, μ_⊥ (m_x B_y - m_y B_x)),
+    dm/dt = Ω × m,  du/dt = Ω_z (-u_y, u_x).
+
+The mean turning angle is accumulated without a call per sample: the sum of wrapped angle
+increments equals angle(v_N) - angle(v_0) + 2π W, where the winding count W changes by ±1 when
+the short arc between consecutive samples crosses the branch cut of atan2 (the negative x axis).
+All kernels use the same floating-point operations per roller, without fast-math contraction,
+so a roller's result does not depend on the chunk it is in or on SIMD lanes.
+
+Trajectory rows hold, per sample: x, y, v_x, v_y, m_x, m_y, m_z, B_x, B_y, dB_x/dt, dB_y/dt.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_JIT = {"nogil": True, "cache": True, "error_model": "numpy"}
+# Helpers are inlined at Numba-IR level: LLVM would leave the large RK4 step as a call, which
+# stops the roller loop from vectorizing.
+_INLINE = {**_JIT, "inline": "always"}
+
+N_TRAJECTORY_COLUMNS = 11
+
+
+@nb.njit(**_INLINE)
+def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):  # type: ignore[no-untyped-def]
+    vx = v0 * ux + g * mz * bx
+    vy = v0 * uy + g * mz * by
+    wx = -c * vy
+    wy = c * vx
+    wz = mu_perp * (mx * by - my * bx)
+    return (wy * mz - wz * my, wz * mx - wx * mz, wx * my - wy * mx, -wz * uy, wz * ux, vx, vy)
+
+
+@nb.njit(**_INLINE)
+def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnorm):  # type: ignore[no-untyped-def]
+    """One RK4 step of size h from phase (cw, sw); returns the new state, phase and Δr."""
+    cm = cw * ch - sw * sh  # field phase at t + h/2
+    sm = sw * ch + cw * sh
+    ce = cm * ch - sm * sh  # and at t + h
+    se = sm * ch + cm * sh
+    hh = 0.5 * h
+    k1 = _rhs(mx, my, mz, ux, uy, v0, b0 * cw, -b0 * sw, c, g, mu_perp)
+    k2 = _rhs(
+        mx + hh * k1[0], my + hh * k1[1], mz + hh * k1[2], ux + hh * k1[3], uy + hh * k1[4],
+        v0, b0 * cm, -b0 * sm, c, g, mu_perp,
+    )  # fmt: skip
+    k3 = _rhs(
+        mx + hh * k2[0], my + hh * k2[1], mz + hh * k2[2], ux + hh * k2[3], uy + hh * k2[4],
+        v0, b0 * cm, -b0 * sm, c, g, mu_perp,
+    )  # fmt: skip
+    k4 = _rhs(
+        mx + h * k3[0], my + h * k3[1], mz + h * k3[2], ux + h * k3[3], uy + h * k3[4],
+        v0, b0 * ce, -b0 * se, c, g, mu_perp,
+    )  # fmt: skip
+    s = h / 6.0
+    nx = mx + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    ny = my + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    nz = mz + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    qx = ux + s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    qy = uy + s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    dx = s * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+    dy = s * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6])
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    fm = mnorm / norm if norm > 0.0 else 1.0  # keeps ‖m‖; m = 0 stays 0
+    fu = 1.0 / math.sqrt(qx * qx + qy * qy)
+    return nx * fm, ny * fm, nz * fm, qx * fu, qy * fu, ce, se, dx, dy
+
+
+@nb.njit(**_INLINE)
+def _winding(pvx, pvy, vx, vy):  # type: ignore[no-untyped-def]
+    """±1 when the short arc from the previous to this velocity crosses the negative x axis."""
+    cross = pvx * vy - pvy * vx
+    plus = (pvy >= 0.0) & (vy < 0.0) & (cross > 0.0)
+    minus = (pvy < 0.0) & (vy >= 0.0) & (cross < 0.0)
+    return (1.0 if plus else 0.0) - (1.0 if minus else 0.0)
+
+
+@nb.njit(**_JIT)
+def _finish_labels(theta0, vx, vy, wind, n_samples, speed_sum, theta_out, speed_out, i):  # type: ignore[no-untyped-def]
+    total = math.atan2(vy, vx) - theta0 + 2.0 * math.pi * wind
+    theta_out[i] = math.degrees(total / (n_samples - 1))
+    speed_out[i] = speed_sum / n_samples
+
+
+@nb.njit(**_JIT)
+def rk4_labels(m0, u0, v0, field, ch, sh, h, steps_per_sample, n_samples, c, g, mu_perp,
+               theta_out, speed_out):  # type: ignore[no-untyped-def]  # fmt: skip
+    """Label statistics of a chunk with RK4; the roller loop is call-free and vectorizes.
+
+    Parameters
+    ----------
+    m0 : (n, 3) initial moments [A m²];  u0 : (n, 2) unit direction of v_e;
+    v0, field : (n,) speed [m/s] and B0 [T];
+    ch, sh : (n,) cos and sin of ω h / 2, the field's rotation per half step;
+    h : time step [s];  steps_per_sample, n_samples : label sampling;
+    c [1/m], g [m/(s A m² T)], mu_perp [1/(N m s)] : model coefficients;
+    theta_out, speed_out : (n,) outputs, mean turning angle [deg] and mean speed [m/s].
+    """
+    n = v0.shape[0]
+    nu = np.uint64(n)  # unsigned index: no wraparound branch, so the loops vectorize
+    mx = m0[:, 0].copy()
+    my = m0[:, 1].copy()
+    mz = m0[:, 2].copy()
+    ux = u0[:, 0].copy()
+    uy = u0[:, 1].copy()
+    mnorm = np.sqrt(mx * mx + my * my + mz * mz)
+    cw = np.ones(n)
+    sw = np.zeros(n)
+    gb = g * field
+    pvx = v0 * ux + gb * mz
+    pvy = v0 * uy
+    theta0 = np.arctan2(pvy, pvx)
+    speed = np.sqrt(pvx * pvx + pvy * pvy)
+    wind = np.zeros(n)
+    for _ in range(n_samples - 1):
+        for _ in range(steps_per_sample):
+            for i in range(nu):
+                r = _rk4_step(mx[i], my[i], mz[i], ux[i], uy[i], v0[i], field[i], cw[i], sw[i],
+                              ch[i], sh[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+                mx[i] = r[0]
+                my[i] = r[1]
+                mz[i] = r[2]
+                ux[i] = r[3]
+                uy[i] = r[4]
+                cw[i] = r[5]
+                sw[i] = r[6]
+        for i in range(nu):
+            vx = v0[i] * ux[i] + gb[i] * mz[i] * cw[i]
+            vy = v0[i] * uy[i] - gb[i] * mz[i] * sw[i]
+            wind[i] += _winding(pvx[i], pvy[i], vx, vy)
+            speed[i] += math.sqrt(vx * vx + vy * vy)
+            pvx[i] = vx
+            pvy[i] = vy
+    for i in range(n):
+        _finish_labels(theta0[i], pvx[i], pvy[i], wind[i], n_samples, speed[i], theta_out,
+                       speed_out, i)  # fmt: skip
+
+
+@nb.njit(**_INLINE)
+def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: ignore[no-untyped-def]
+    row = traj[i, k]
+    row[0] = x
+    row[1] = y
+    row[2] = vx
+    row[3] = vy
+    row[4] = mx
+    row[5] = my
+    row[6] = mz
+    row[7] = b0 * cw
+    row[8] = -b0 * sw
+    row[9] = -b0 * omega * sw
+    row[10] = -b0 * omega * cw
+
+
+@nb.njit(**_JIT)
+def rk4_record(m0, u0, v0, field, omega, ch, sh, h, steps_per_sample, n_samples, record_every,
+               c, g, mu_perp, theta_out, speed_out, traj):  # type: ignore[no-untyped-def]  # fmt: skip
+    """As :func:`rk4_labels`, one roller at a time, also writing trajectories.
+
+    ``omega`` : (n,) angular frequency ω [rad/s], for dB/dt; ``record_every`` : steps per row;
+
+    ``traj`` : (n, n_steps // record_every + 1, 11) output rows (module docstring), SI units;
+    positions start at 0 and are integrated with the RK4 weights of the velocity.
+    """
+    n = v0.shape[0]
+    n_steps = (n_samples - 1) * steps_per_sample
+    for i in range(n):
+        mx, my, mz = m0[i, 0], m0[i, 1], m0[i, 2]
+        ux, uy = u0[i, 0], u0[i, 1]
+        mnorm = math.sqrt(mx * mx + my * my + mz * mz)
+        cw, sw = 1.0, 0.0
+        gb = g * field[i]
+        x, y = 0.0, 0.0
+        pvx = v0[i] * ux + gb * mz
+        pvy = v0[i] * uy
+        theta0 = math.atan2(pvy, pvx)
+        speed = math.sqrt(pvx * pvx + pvy * pvy)
+        wind = 0.0
+        _record(traj, i, 0, x, y, pvx, pvy, mx, my, mz, field[i], cw, sw, omega[i])
+        for step in range(1, n_steps + 1):
+            mx, my, mz, ux, uy, cw, sw, dx, dy = _rk4_step(
+                mx, my, mz, ux, uy, v0[i], field[i], cw, sw, ch[i], sh[i], h, c, g, mu_perp, mnorm
+            )
+            x += dx
+            y += dy
+            vx = v0[i] * ux + gb * mz * cw
+            vy = v0[i] * uy - gb * mz * sw
+            if step % steps_per_sample == 0:
+                wind += _winding(pvx, pvy, vx, vy)
+                speed += math.sqrt(vx * vx + vy * vy)
+                pvx, pvy = vx, vy
+            if step % record_every == 0:
+                _record(traj, i, step // record_every, x, y, vx, vy, mx, my, mz, field[i], cw,
+                        sw, omega[i])  # fmt: skip
+        _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)
+
+
+@nb.njit(**_INLINE)
+def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
+    """Rodrigues rotation of (x, y, z) about the unit axis k by the angle a."""
+    dot = kx * x + ky * y + kz * z
+    one_c = 1.0 - cos_a
+    return (
+        x * cos_a + (ky * z - kz * y) * sin_a + kx * dot * one_c,
+        y * cos_a + (kz * x - kx * z) * sin_a + ky * dot * one_c,
+        z * cos_a + (kx * y - ky * x) * sin_a + kz * dot * one_c,
+    )
+
+
+@nb.njit(**_JIT)
+def paper_run(m0, u0, v0, field, omega, dt, steps_per_sample, n_samples, record_every, c, g,
+              mu_perp, theta_out, speed_out, traj, record):  # type: ignore[no-untyped-def]  # fmt: skip
+    """The paper's rotate–project scheme (Appendix B), one roller at a time.
+
+    Each step: evaluate Ω and v from the state at t; r += v dt; rotate m and the polarization
+    direction about Ω/|Ω| by |Ω| dt; project the polarization in-plane and renormalize it.
+    ``traj`` is written only when ``record`` is true (shape as in :func:`rk4_record`).
+    """
+    n = v0.shape[0]
+    n_steps = (n_samples - 1) * steps_per_sample
+    for i in range(n):
+        mx, my, mz = m0[i, 0], m0[i, 1], m0[i, 2]
+        ux, uy = u0[i, 0], u0[i, 1]
+        b0 = field[i]
+        gb = g * b0
+        x, y = 0.0, 0.0
+        theta0 = 0.0
+        speed = 0.0
+        wind = 0.0
+        pvx, pvy = 0.0, 0.0
+        for step in range(n_steps + 1):
+            phase = omega[i] * (step * dt)
+            cw = math.cos(phase)
+            sw = math.sin(phase)
+            vx = v0[i] * ux + gb * mz * cw
+            vy = v0[i] * uy - gb * mz * sw
+            if step % steps_per_sample == 0:
+                if step == 0:
+                    theta0 = math.atan2(vy, vx)
+                else:
+                    wind += _winding(pvx, pvy, vx, vy)
+                speed += math.sqrt(vx * vx + vy * vy)
+                pvx, pvy = vx, vy
+            if record and step % record_every == 0:
+                _record(traj, i, step // record_every, x, y, vx, vy, mx, my, mz, b0, cw, sw,
+                        omega[i])  # fmt: skip
+            if step == n_steps:
+                break
+            wx = -c * vy
+            wy = c * vx
+            wz = mu_perp * (mx * (-b0 * sw) - my * (b0 * cw))
+            x += vx * dt
+            y += vy * dt
+            w = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if w > 0.0:
+                kx, ky, kz = wx / w, wy / w, wz / w
+                cos_a = math.cos(w * dt)
+                sin_a = math.sin(w * dt)
+                mx, my, mz = _rotate(mx, my, mz, kx, ky, kz, cos_a, sin_a)
+                px, py, _ = _rotate(ux, uy, 0.0, kx, ky, kz, cos_a, sin_a)
+                pn = math.sqrt(px * px + py * py)
+                ux, uy = px / pn, py / pn
+        _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)

@@ -1,0 +1,167 @@
+"""Physical parameters and numerical settings of the reference model (SI units)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+Scheme = Literal["rk4", "paper"]
+"""Integration scheme: ``"rk4"`` (default, continuous ODE) or ``"paper"`` (rotate–project)."""
+
+SCHEMES: tuple[Scheme, ...] = ("rk4", "paper")
+
+#: Default time step of each scheme [s], chosen by the convergence study in
+#: ``bench/convergence.py`` (README, "Choice of integrator").
+DEFAULT_DT_S: dict[str, float] = {"rk4": 5e-3, "paper": 1e-4}
+
+#: Calibrated common value of the three mobilities [1/(N m s)]; see :class:`RollerParameters`.
+CALIBRATED_MOBILITY = 5e13
+
+
+class Label(enum.IntEnum):
+    """Motion class of a trajectory; the integer is the code stored in arrays."""
+
+    REGULAR = 0
+    """Clockwise turning, with the field (mean turning angle < -threshold)."""
+    ANOMALOUS = 1
+    """Counter-clockwise turning, against the field (mean turning angle > +threshold)."""
+    STRAIGHT = 2
+    """|mean turning angle| <= threshold."""
+
+    @property
+    def text(self) -> str:
+        """Lower-case name used in files (``regular`` | ``anomalous`` | ``straight``)."""
+        return self.name.lower()
+
+
+LABEL_NAMES: tuple[str, ...] = tuple(label.text for label in Label)
+
+
+@dataclass(frozen=True)
+class RollerParameters:
+    """Particle and medium parameters of the MQR model (paper Eqs. 1–2, Appendix B).
+
+    Attributes
+    ----------
+    radius_m : float
+        Particle radius a [m]. The paper's Eq. 2 calls ``a`` the diameter, its Appendix B the
+        radius; we use the radius of the 21.6 µm particles.
+    field_T : float
+        Default magnitude B0 of the rotating field [T]; a roller may override it
+        (:class:`~reference_model.InitialConditions.field_T`).
+    mu_r : float
+        Rolling mobility μ_r (in-plane rotation) [1/(N m s)].
+    mu_perp : float
+        Sliding mobility μ_⊥ (rotation about z) [1/(N m s)].
+    mu_t : float
+        Tangential mobility μ̃_t [1/(N m s)].
+
+    Notes
+    -----
+    The paper's Table S1 is not available. With the bulk Stokes value 1/(8πηa³) ≈ 2.3e16 every
+    roller locks to the field (no anomalous roller at all), so the three mobilities default to a
+    common calibrated value of 5e13, which gives ≈ 2.8 % anomalous rollers over the paper's
+    campaign (paper: 3.2 %). ``bench/calibration.py`` reproduces that calibration.
+    """
+
+    radius_m: float = 10.8e-6
+    field_T: float = 11.2e-3
+    mu_r: float = CALIBRATED_MOBILITY
+    mu_perp: float = CALIBRATED_MOBILITY
+    mu_t: float = CALIBRATED_MOBILITY
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "mu_r", "mu_perp", "mu_t"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not (math.isfinite(self.field_T) and self.field_T >= 0):
+            raise ValueError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
+
+    @property
+    def c(self) -> float:
+        """Coupling c = μ_r / (a μ̃_t) of velocity to in-plane rotation [1/m]."""
+        return self.mu_r / (self.radius_m * self.mu_t)
+
+    @property
+    def g(self) -> float:
+        """Magnetic drift coefficient g = a μ̃_t [m/(s A m² T)]: v = v_e + g m_z (B_x, B_y)."""
+        return self.radius_m * self.mu_t
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Numerical settings of one simulation.
+
+    Attributes
+    ----------
+    scheme : {"rk4", "paper"}
+        ``"rk4"``: classical fourth-order Runge–Kutta on the continuous ODE, renormalising ‖m‖
+        and the unit direction of v_e after every step (default, converged at 5 ms).
+        ``"paper"``: the publication's rotate–project update (first order; needs ≈ 0.1 ms).
+    dt_s : float or None
+        Time step [s]; ``None`` takes the scheme's default (:data:`DEFAULT_DT_S`).
+    duration_s : float
+        Simulated time T [s].
+    sample_interval_s : float
+        Interval Δt_s of the velocity samples that define the label [s]; a multiple of dt.
+    label_threshold_deg : float
+        A trajectory is straight if |mean turning angle| <= this [deg].
+    """
+
+    scheme: Scheme = "rk4"
+    dt_s: float | None = None
+    duration_s: float = 10.0
+    sample_interval_s: float = 0.01
+    label_threshold_deg: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+        if self.dt_s is not None and not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise ValueError(f"dt_s must be positive, got {self.dt_s!r}")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+        if not (self.label_threshold_deg >= 0):
+            raise ValueError("label_threshold_deg must be >= 0")
+        steps_per_sample(self.sample_interval_s, self.dt)
+        n_intervals(self.duration_s, self.sample_interval_s)
+
+    @property
+    def dt(self) -> float:
+        """Time step in use [s]."""
+        return DEFAULT_DT_S[self.scheme] if self.dt_s is None else self.dt_s
+
+    @property
+    def steps_per_sample(self) -> int:
+        """Integration steps per label sample interval."""
+        return steps_per_sample(self.sample_interval_s, self.dt)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of label samples, t = 0, Δt_s, …, T."""
+        return n_intervals(self.duration_s, self.sample_interval_s) + 1
+
+
+def _whole_ratio(numerator: float, denominator: float, what: str) -> int:
+    ratio = numerator / denominator
+    k = round(ratio)
+    if k < 1 or abs(ratio - k) > 1e-6 * max(1.0, ratio):
+        raise ValueError(f"{what} must be a whole multiple; got ratio {ratio:.6g}")
+    return int(k)
+
+
+def steps_per_sample(interval_s: float, dt_s: float) -> int:
+    """Number of steps of size ``dt_s`` in ``interval_s``; raises if not a whole number."""
+    if not (math.isfinite(interval_s) and interval_s > 0):
+        raise ValueError(f"sample interval must be positive, got {interval_s!r}")
+    return _whole_ratio(interval_s, dt_s, f"the sample interval {interval_s:g} s of dt {dt_s:g} s")
+
+
+def n_intervals(duration_s: float, interval_s: float) -> int:
+    """Number of sample intervals in ``duration_s``; raises if not a whole number."""
+    return _whole_ratio(
+        duration_s, interval_s, f"the duration {duration_s:g} s of the sample interval"
+    )

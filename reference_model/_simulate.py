@@ -1,0 +1,266 @@
+"""Batch simulation: chunking, threads, labels and the result objects."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _kernels
+from ._initial import FloatArray, InitialConditions, IntArray
+from ._labels import classify
+from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings, steps_per_sample
+
+#: Rollers per kernel call: a chunk's working set (≈ 20 arrays) stays in the L2 cache.
+DEFAULT_CHUNK_SIZE = 2048
+
+TRAJECTORY_COLUMNS: tuple[str, ...] = (
+    "x_m", "y_m", "vx_m_s", "vy_m_s", "mx_Am2", "my_Am2", "mz_Am2",
+    "Bx_T", "By_T", "dBx_T_s", "dBy_T_s",
+)  # fmt: skip
+"""Meaning and SI unit of the last axis of :attr:`Trajectories.data`."""
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectories:
+    """Time series of a subset of rollers (SI units).
+
+    Attributes
+    ----------
+    roller_id : ndarray of int64, shape (K,)
+    t_s : ndarray, shape (S,)
+        Sample times [s], from 0 to T.
+    data : ndarray, shape (K, S, 11)
+        Per sample the columns of :data:`TRAJECTORY_COLUMNS`: position from the start [m],
+        velocity [m/s], moment [A m²], field [T] and its time derivative [T/s].
+    """
+
+    roller_id: IntArray
+    t_s: FloatArray
+    data: FloatArray
+
+    def column(self, name: str) -> FloatArray:
+        """One column of :data:`TRAJECTORY_COLUMNS`, shape (K, S)."""
+        return self.data[:, :, TRAJECTORY_COLUMNS.index(name)]
+
+    @property
+    def position_m(self) -> FloatArray:
+        """Position relative to the start, shape (K, S, 2) [m]."""
+        return self.data[:, :, 0:2]
+
+    @property
+    def velocity_m_s(self) -> FloatArray:
+        """Velocity, shape (K, S, 2) [m/s]."""
+        return self.data[:, :, 2:4]
+
+    @property
+    def moment_Am2(self) -> FloatArray:
+        """Magnetic moment, shape (K, S, 3) [A m²]."""
+        return self.data[:, :, 4:7]
+
+    @property
+    def field_T(self) -> FloatArray:
+        """Field, shape (K, S, 2) [T]."""
+        return self.data[:, :, 7:9]
+
+    @property
+    def field_rate_T_s(self) -> FloatArray:
+        """dB/dt, shape (K, S, 2) [T/s]."""
+        return self.data[:, :, 9:11]
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Per-roller outcome of :func:`simulate`, in the order of the initial conditions.
+
+    Attributes
+    ----------
+    initial : InitialConditions
+    mean_turning_deg : ndarray, shape (N,)
+        Mean signed turning angle θ̄ between consecutive label samples [deg]; > 0 is CCW.
+    label : ndarray of int8, shape (N,)
+        :class:`~reference_model.Label` codes.
+    mean_speed_m_s : ndarray, shape (N,)
+        Mean speed over the label samples [m/s].
+    trajectories : Trajectories or None
+        Time series of the rollers asked for with ``keep``.
+    """
+
+    initial: InitialConditions
+    mean_turning_deg: FloatArray
+    label: NDArray[np.int8]
+    mean_speed_m_s: FloatArray
+    trajectories: Trajectories | None
+
+    @property
+    def label_names(self) -> NDArray[np.str_]:
+        """Labels as strings (``regular`` | ``anomalous`` | ``straight``), shape (N,)."""
+        return np.asarray(LABEL_NAMES, dtype=object)[self.label]  # type: ignore[no-any-return]
+
+
+def default_threads() -> int:
+    """Cores available to this process."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def simulate(
+    initial: InitialConditions,
+    params: RollerParameters | None = None,
+    settings: SimulationSettings | None = None,
+    *,
+    keep: ArrayLike | None = None,
+    trajectory_interval_s: float | None = None,
+    n_threads: int | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    progress: Callable[[int], object] | None = None,
+) -> SimulationResult:
+    """Simulate independent rollers in a clockwise rotating field and label their motion.
+
+    Parameters
+    ----------
+    initial : InitialConditions
+        N rollers; each has its own frequency and field magnitude.
+    params : RollerParameters, optional
+        Model parameters (defaults of DESIGN §2).
+    settings : SimulationSettings, optional
+        Scheme, dt, duration and label sampling.
+    keep : array_like of int, optional
+        Roller ids whose trajectories are returned.
+    trajectory_interval_s : float, optional
+        Interval of the kept trajectories [s], a multiple of dt; defaults to the label interval.
+    n_threads : int, optional
+        Worker threads (default: all cores). Results do not depend on it.
+    chunk_size : int
+        Rollers per kernel call. Results do not depend on it.
+    progress : callable, optional
+        Called with the number of rollers finished after each chunk.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    params = params or RollerParameters()
+    settings = settings or SimulationSettings()
+    if chunk_size < 1:
+        raise ValueError("chunk_size must be >= 1")
+    n_threads = default_threads() if n_threads is None else n_threads
+    if n_threads < 1:
+        raise ValueError("n_threads must be >= 1")
+    n = len(initial)
+    h = settings.dt
+    sps = settings.steps_per_sample
+    n_samples = settings.n_samples
+    record_every = steps_per_sample(trajectory_interval_s or settings.sample_interval_s, h)
+    if ((n_samples - 1) * sps) % record_every:
+        raise ValueError("the duration must be a whole multiple of the trajectory interval")
+
+    # Per-roller inputs computed once over the whole batch, so that no value depends on chunking.
+    psi = np.radians(initial.psi_deg)
+    u0 = np.column_stack((np.cos(psi), np.sin(psi)))
+    v0 = initial.v0_um_s * 1e-6
+    field = initial.field_mT * 1e-3
+    omega = 2.0 * np.pi * initial.frequency_hz
+    ch = np.cos(0.5 * omega * h)
+    sh = np.sin(0.5 * omega * h)
+    m0 = np.ascontiguousarray(initial.m0_Am2)
+    theta = np.empty(n)
+    speed = np.empty(n)
+    coeffs = (params.c, params.g, params.mu_perp)
+    no_traj = np.empty((0, 0, _kernels.N_TRAJECTORY_COLUMNS))
+
+    def run(sl: slice) -> int:
+        if settings.scheme == "rk4":
+            _kernels.rk4_labels(
+                m0[sl], u0[sl], v0[sl], field[sl], ch[sl], sh[sl], h, sps,
+                n_samples, *coeffs, theta[sl], speed[sl],
+            )  # fmt: skip
+        else:
+            _kernels.paper_run(
+                m0[sl], u0[sl], v0[sl], field[sl], omega[sl], h, sps,
+                n_samples, record_every, *coeffs, theta[sl], speed[sl], no_traj, False,
+            )  # fmt: skip
+        return sl.stop - sl.start
+
+    slices = [slice(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
+    if n_threads == 1 or len(slices) == 1:
+        for sl in slices:
+            done = run(sl)
+            if progress is not None:
+                progress(done)
+    else:
+        with ThreadPoolExecutor(max_workers=n_threads) as pool:
+            for future in as_completed([pool.submit(run, sl) for sl in slices]):
+                done = future.result()
+                if progress is not None:
+                    progress(done)
+
+    trajectories = None
+    if keep is not None:
+        idx = _positions(initial.roller_id, np.asarray(keep, np.int64).reshape(-1))
+        trajectories = _record(
+            initial.roller_id[idx], m0[idx], u0[idx], v0[idx], field[idx], omega[idx], ch[idx],
+            sh[idx], params, settings, record_every,
+        )  # fmt: skip
+    return SimulationResult(
+        initial=initial,
+        mean_turning_deg=theta,
+        label=classify(theta, settings.label_threshold_deg),
+        mean_speed_m_s=speed,
+        trajectories=trajectories,
+    )
+
+
+def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
+    """Positions of the ``wanted`` ids in ``roller_id``; raises on unknown ids."""
+    order = np.argsort(roller_id, kind="stable")
+    found = np.searchsorted(roller_id, wanted, sorter=order)
+    found = np.minimum(found, len(order) - 1)
+    idx = order[found] if len(order) else found
+    bad = (len(order) == 0) | (roller_id[idx] != wanted) if len(wanted) else np.zeros(0, bool)
+    if np.any(bad):
+        raise ValueError(f"keep names unknown roller ids, e.g. {wanted[bad][:5].tolist()}")
+    return idx.astype(np.int64)
+
+
+def _record(
+    roller_id: IntArray,
+    m0: FloatArray,
+    u0: FloatArray,
+    v0: FloatArray,
+    field: FloatArray,
+    omega: FloatArray,
+    ch: FloatArray,
+    sh: FloatArray,
+    params: RollerParameters,
+    settings: SimulationSettings,
+    record_every: int,
+) -> Trajectories:
+    """Re-run the kept rollers with a recording kernel (same arithmetic as the fast one)."""
+    h = settings.dt
+    sps = settings.steps_per_sample
+    n_samples = settings.n_samples
+    n_rows = (n_samples - 1) * sps // record_every + 1
+    k = len(roller_id)
+    traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
+    theta = np.empty(k)
+    speed = np.empty(k)
+    coeffs = (params.c, params.g, params.mu_perp)
+    if settings.scheme == "rk4":
+        _kernels.rk4_record(
+            m0, u0, v0, field, omega, ch, sh, h, sps, n_samples, record_every,
+            *coeffs, theta, speed, traj,
+        )  # fmt: skip
+    else:
+        _kernels.paper_run(
+            m0, u0, v0, field, omega, h, sps, n_samples, record_every, *coeffs,
+            theta, speed, traj, True,
+        )  # fmt: skip
+    t_s = np.arange(n_rows) * (record_every * h)
+    return Trajectories(roller_id=roller_id.copy(), t_s=t_s, data=traj)
