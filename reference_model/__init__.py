@@ -41,6 +41,7 @@ from ._simulate import (
     Trajectories,
     default_threads,
     simulate,
+    simulate_trajectories,
 )
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "rollers_frame",
     "rotating_field",
     "simulate",
+    "simulate_trajectories",
     "trajectories_frame",
     "write_dataset",
 ]

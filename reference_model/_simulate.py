@@ -157,19 +157,8 @@ def simulate(
     h = settings.dt
     sps = settings.steps_per_sample
     n_samples = settings.n_samples
-    record_every = steps_per_sample(trajectory_interval_s or settings.sample_interval_s, h)
-    if ((n_samples - 1) * sps) % record_every:
-        raise ValueError("the duration must be a whole multiple of the trajectory interval")
 
-    # Per-roller inputs computed once over the whole batch, so that no value depends on chunking.
-    psi = np.radians(initial.psi_deg)
-    u0 = np.column_stack((np.cos(psi), np.sin(psi)))
-    v0 = initial.v0_um_s * 1e-6
-    field = initial.field_mT * 1e-3
-    omega = 2.0 * np.pi * initial.frequency_hz
-    ch = np.cos(0.5 * omega * h)
-    sh = np.sin(0.5 * omega * h)
-    m0 = np.ascontiguousarray(initial.m0_Am2)
+    m0, u0, v0, field, omega, ch, sh = _prepare(initial, h)
     theta = np.empty(n)
     speed = np.empty(n)
     coeffs = (params.c, params.g, params.mu_perp)
@@ -184,7 +173,7 @@ def simulate(
         else:
             _kernels.paper_run(
                 m0[sl], u0[sl], v0[sl], field[sl], omega[sl], h, sps,
-                n_samples, record_every, *coeffs, theta[sl], speed[sl], no_traj, False,
+                n_samples, sps, *coeffs, theta[sl], speed[sl], no_traj, False,
             )  # fmt: skip
         return sl.stop - sl.start
 
@@ -204,10 +193,9 @@ def simulate(
     trajectories = None
     if keep is not None:
         idx = _positions(initial.roller_id, np.asarray(keep, np.int64).reshape(-1))
-        trajectories = _record(
-            initial.roller_id[idx], m0[idx], u0[idx], v0[idx], field[idx], omega[idx], ch[idx],
-            sh[idx], params, settings, record_every,
-        )  # fmt: skip
+        trajectories = simulate_trajectories(
+            initial.take(idx), params, settings, trajectory_interval_s=trajectory_interval_s
+        )
     return SimulationResult(
         initial=initial,
         mean_turning_deg=theta,
@@ -229,38 +217,73 @@ def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
     return idx.astype(np.int64)
 
 
-def _record(
-    roller_id: IntArray,
-    m0: FloatArray,
-    u0: FloatArray,
-    v0: FloatArray,
-    field: FloatArray,
-    omega: FloatArray,
-    ch: FloatArray,
-    sh: FloatArray,
-    params: RollerParameters,
-    settings: SimulationSettings,
-    record_every: int,
+def _prepare(initial: InitialConditions, h: float) -> tuple[FloatArray, ...]:
+    """Kernel inputs in SI: m0, u0 = (cos ψ, sin ψ), v0, B0, ω and cos, sin of ω h / 2.
+
+    Element-wise, so a roller's inputs do not depend on the batch it is in.
+    """
+    psi = np.radians(initial.psi_deg)
+    u0 = np.column_stack((np.cos(psi), np.sin(psi)))
+    omega = 2.0 * np.pi * initial.frequency_hz
+    return (
+        np.ascontiguousarray(initial.m0_Am2),
+        u0,
+        initial.v0_um_s * 1e-6,
+        initial.field_mT * 1e-3,
+        omega,
+        np.cos(0.5 * omega * h),
+        np.sin(0.5 * omega * h),
+    )
+
+
+def simulate_trajectories(
+    initial: InitialConditions,
+    params: RollerParameters | None = None,
+    settings: SimulationSettings | None = None,
+    *,
+    trajectory_interval_s: float | None = None,
 ) -> Trajectories:
-    """Re-run the kept rollers with a recording kernel (same arithmetic as the fast one)."""
+    """Full time series of (a few) rollers, with the same arithmetic as :func:`simulate`.
+
+    Parameters
+    ----------
+    initial : InitialConditions
+        The rollers to record (one at a time: meant for tens to thousands of rollers).
+    params, settings :
+        As in :func:`simulate`.
+    trajectory_interval_s : float, optional
+        Interval of the rows [s], a multiple of dt; defaults to the label interval.
+
+    Returns
+    -------
+    Trajectories
+        Positions start at (0, 0).
+    """
+    params = params or RollerParameters()
+    settings = settings or SimulationSettings()
     h = settings.dt
     sps = settings.steps_per_sample
     n_samples = settings.n_samples
-    n_rows = (n_samples - 1) * sps // record_every + 1
-    k = len(roller_id)
+    record_every = steps_per_sample(trajectory_interval_s or settings.sample_interval_s, h)
+    n_steps = (n_samples - 1) * sps
+    if n_steps % record_every:
+        raise ValueError("the duration must be a whole multiple of the trajectory interval")
+    n_rows = n_steps // record_every + 1
+    k = len(initial)
+    m0, u0, v0, field, omega, ch, sh = _prepare(initial, h)
     traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
     theta = np.empty(k)
     speed = np.empty(k)
     coeffs = (params.c, params.g, params.mu_perp)
     if settings.scheme == "rk4":
         _kernels.rk4_record(
-            m0, u0, v0, field, omega, ch, sh, h, sps, n_samples, record_every,
-            *coeffs, theta, speed, traj,
+            m0, u0, v0, field, omega, ch, sh, h, sps, n_samples, record_every, *coeffs, theta,
+            speed, traj,
         )  # fmt: skip
     else:
         _kernels.paper_run(
-            m0, u0, v0, field, omega, h, sps, n_samples, record_every, *coeffs,
-            theta, speed, traj, True,
+            m0, u0, v0, field, omega, h, sps, n_samples, record_every, *coeffs, theta, speed,
+            traj, True,
         )  # fmt: skip
     t_s = np.arange(n_rows) * (record_every * h)
-    return Trajectories(roller_id=roller_id.copy(), t_s=t_s, data=traj)
+    return Trajectories(roller_id=initial.roller_id.copy(), t_s=t_s, data=traj)

@@ -1,0 +1,214 @@
+"""``mqr-discover generate``: run a campaign (or given rollers) and write the dataset directory."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from reference_model import (
+    CampaignDesign,
+    InitialConditions,
+    Label,
+    RollerParameters,
+    SimulationResult,
+    SimulationSettings,
+    label_counts,
+    read_initial_conditions,
+    simulate,
+    simulate_trajectories,
+    write_dataset,
+)
+
+from ._presets import Preset
+
+
+@dataclass(frozen=True)
+class GenerateSummary:
+    """What ``generate`` wrote.
+
+    Attributes
+    ----------
+    path : Path
+        The dataset directory.
+    counts : DataFrame
+        Label counts per (field, frequency) with the anomalous percentage.
+    n_rollers : int
+    wall_time_s : float
+        Simulation wall time [s].
+    figure : Path or None
+        The example-trajectory figure, if trajectories were kept.
+    """
+
+    path: Path
+    counts: pd.DataFrame
+    n_rollers: int
+    wall_time_s: float
+    figure: Path | None
+
+
+def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
+    """Roller ids to keep: per (field, frequency) block up to ⌈K/2⌉ anomalous, the rest regular.
+
+    Anomalous rollers are rare, so a random choice would seldom show one; within a label the
+    lowest ids are taken, which keeps the choice reproducible. Straight rollers fill up last.
+    """
+    if per_block <= 0:
+        return np.zeros(0, dtype=np.int64)
+    ic = result.initial
+    chosen = []
+    blocks = pd.DataFrame({"b": ic.field_mT, "f": ic.frequency_hz}).groupby(["b", "f"]).indices
+    for idx in blocks.values():
+        idx = idx[np.argsort(ic.roller_id[idx], kind="stable")]
+        labels = result.label[idx]
+        anomalous = idx[labels == Label.ANOMALOUS][: math.ceil(per_block / 2)]
+        rest = np.concatenate([idx[labels == Label.REGULAR], idx[labels == Label.STRAIGHT]])
+        chosen.append(np.concatenate([anomalous, rest[: per_block - len(anomalous)]]))
+    return np.sort(ic.roller_id[np.concatenate(chosen)])
+
+
+def generate(
+    out: str | os.PathLike[str],
+    preset: Preset,
+    *,
+    params: RollerParameters | None = None,
+    initial_conditions: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    n_threads: int | None = None,
+    force: bool = False,
+    progress: bool = False,
+) -> GenerateSummary:
+    """Simulate a campaign and write its dataset directory (DESIGN §4) atomically.
+
+    Parameters
+    ----------
+    out : path
+        Dataset directory to create.
+    preset : Preset
+        Design, settings and trajectories to keep (see :data:`~mqr_discover.PRESETS`).
+    params : RollerParameters, optional
+        Model parameters; defaults to the calibrated ones.
+    initial_conditions : path, optional
+        CSV or Parquet of rollers to simulate instead of the preset's random design.
+    seed : int
+        Seed of the random design (ignored with ``initial_conditions``).
+    n_threads : int, optional
+        Worker threads (default: all cores); results do not depend on it.
+    force : bool
+        Replace an existing ``out``.
+    progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    GenerateSummary
+    """
+    out = Path(out)
+    if out.exists() and not force:
+        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    params = params or RollerParameters()
+    design: CampaignDesign | None = preset.design
+    if initial_conditions is not None:
+        initial = read_initial_conditions(initial_conditions, params)
+        design = None
+    else:
+        initial = preset.design.sample(seed)
+    settings: SimulationSettings = preset.settings
+    start = time.perf_counter()
+    result = _run(initial, params, settings, n_threads, progress)
+    keep = select_examples(result, preset.keep_per_frequency)
+    if len(keep):
+        trajectories = simulate_trajectories(
+            initial.take(np.flatnonzero(np.isin(initial.roller_id, keep))),
+            params,
+            settings,
+            trajectory_interval_s=preset.trajectory_interval_s,
+        )
+        result = dataclasses.replace(result, trajectories=trajectories)
+    wall = time.perf_counter() - start
+    figure_name = "trajectories.png" if len(keep) else None
+
+    def add_figure(staging: Path) -> None:
+        if figure_name is None:
+            return
+        from ._figures import plot_example_trajectories
+        from reference_model import rollers_frame, trajectories_frame
+
+        assert result.trajectories is not None
+        plot_example_trajectories(
+            trajectories_frame(result.trajectories), rollers_frame(result), staging / figure_name
+        )
+
+    write_dataset(
+        out,
+        result,
+        params,
+        settings,
+        seed=None if design is None else seed,
+        design=design,
+        trajectory_interval_s=(preset.trajectory_interval_s or settings.sample_interval_s)
+        if len(keep)
+        else None,
+        wall_time_s=round(wall, 3),
+        extra_manifest={
+            "preset": preset.name,
+            "keep_per_frequency": preset.keep_per_frequency,
+            "initial_conditions": None if initial_conditions is None else str(initial_conditions),
+        },
+        extra_files=add_figure,
+        force=force,
+    )
+    return GenerateSummary(
+        path=out,
+        counts=label_counts(result),
+        n_rollers=len(initial),
+        wall_time_s=wall,
+        figure=None if figure_name is None else out / figure_name,
+    )
+
+
+def _run(
+    initial: InitialConditions,
+    params: RollerParameters,
+    settings: SimulationSettings,
+    n_threads: int | None,
+    progress: bool,
+) -> SimulationResult:
+    if not progress:
+        return simulate(initial, params, settings, n_threads=n_threads)
+    from tqdm.auto import tqdm
+
+    with tqdm(total=len(initial), unit="roller", unit_scale=True, desc="simulating") as bar:
+        return simulate(initial, params, settings, n_threads=n_threads, progress=bar.update)
+
+
+def format_counts(counts: pd.DataFrame) -> str:
+    """The per-frequency label table printed at the end of ``generate``."""
+    table = counts.copy()
+    total = table[["regular", "anomalous", "straight", "total"]].sum()
+    show_field = table["field_mT"].nunique() > 1
+    lines = []
+    head = f"{'B0 [mT]':>8} " if show_field else ""
+    head += f"{'f [Hz]':>7} {'regular':>9} {'anomalous':>10} {'straight':>9} {'total':>8} {'anom %':>7}"
+    lines.append(head)
+    for row in table.itertuples(index=False):
+        line = f"{row.field_mT:8.2f} " if show_field else ""
+        line += (
+            f"{row.frequency_hz:7.2f} {row.regular:9d} {row.anomalous:10d} {row.straight:9d} "
+            f"{row.total:8d} {row.anomalous_pct:7.2f}"
+        )
+        lines.append(line)
+    pct = 100.0 * total["anomalous"] / total["total"]
+    line = f"{'':8} " if show_field else ""
+    line += (
+        f"{'all':>7} {total['regular']:9d} {total['anomalous']:10d} {total['straight']:9d} "
+        f"{total['total']:8d} {pct:7.2f}"
+    )
+    lines.append(line)
+    return "\n".join(lines)

@@ -1,0 +1,116 @@
+"""Named campaigns of ``mqr-discover generate`` (DESIGN §7)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from reference_model import CampaignDesign, SimulationSettings
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A campaign: random design, numerical settings and what to keep.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+        One line for ``--help``.
+    design : CampaignDesign
+        Frequencies, field magnitudes, rollers per frequency, initial-condition ranges.
+    settings : SimulationSettings
+        Scheme, dt [s], duration [s], label sampling.
+    keep_per_frequency : int
+        Trajectories kept per (field, frequency) block.
+    trajectory_interval_s : float or None
+        Interval of the kept trajectories [s]; ``None`` is the label interval.
+    """
+
+    name: str
+    description: str
+    design: CampaignDesign
+    settings: SimulationSettings
+    keep_per_frequency: int = 4
+    trajectory_interval_s: float | None = None
+
+    def with_overrides(
+        self,
+        *,
+        frequencies_hz: tuple[float, ...] | None = None,
+        fields_mT: tuple[float, ...] | None = None,
+        n_per_frequency: int | None = None,
+        log_uniform_moment: bool | None = None,
+        scheme: str | None = None,
+        dt_s: float | None = None,
+        duration_s: float | None = None,
+        keep_per_frequency: int | None = None,
+        trajectory_interval_s: float | None = None,
+    ) -> Preset:
+        """A copy with the given fields replaced (``None`` keeps the preset's value).
+
+        Changing the scheme without a dt takes that scheme's default dt.
+        """
+        design_changes = {
+            k: v
+            for k, v in {
+                "frequencies_hz": frequencies_hz,
+                "fields_mT": fields_mT,
+                "n_per_frequency": n_per_frequency,
+                "log_uniform_moment": log_uniform_moment,
+            }.items()
+            if v is not None
+        }
+        settings_changes: dict[str, object] = {}
+        if scheme is not None and scheme != self.settings.scheme:
+            settings_changes.update(scheme=scheme, dt_s=None)
+        if dt_s is not None:
+            settings_changes["dt_s"] = dt_s
+        if duration_s is not None:
+            settings_changes["duration_s"] = duration_s
+        return dataclasses.replace(
+            self,
+            design=dataclasses.replace(self.design, **design_changes),
+            settings=dataclasses.replace(self.settings, **settings_changes),  # type: ignore[arg-type]
+            keep_per_frequency=(
+                self.keep_per_frequency if keep_per_frequency is None else keep_per_frequency
+            ),
+            trajectory_interval_s=(
+                self.trajectory_interval_s
+                if trajectory_interval_s is None
+                else trajectory_interval_s
+            ),
+        )
+
+
+def _sindy_preset() -> Preset:
+    """Training design that ``fit-sindy`` expects (see README, "Equation discovery")."""
+    return Preset(
+        name="sindy",
+        description="SINDy training design: trajectories of few rollers over several f and B0",
+        design=CampaignDesign(
+            frequencies_hz=(0.46, 0.86, 1.5, 2.0, 2.75),
+            fields_mT=(6.0, 11.2, 16.0),
+            n_per_frequency=8,
+        ),
+        settings=SimulationSettings(duration_s=2.0),
+        keep_per_frequency=8,
+        trajectory_interval_s=0.005,
+    )
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(
+        name="paper",
+        description="the paper's campaign: 10 frequencies x 10,000 rollers, 10 s",
+        design=CampaignDesign(),
+        settings=SimulationSettings(),
+    ),
+    "quick": Preset(
+        name="quick",
+        description="a small campaign for demos and tests: 3 frequencies x 400 rollers, 10 s",
+        design=CampaignDesign(frequencies_hz=(0.46, 1.5, 2.0), n_per_frequency=400),
+        settings=SimulationSettings(),
+    ),
+    "sindy": _sindy_preset(),
+}
