@@ -89,6 +89,8 @@ def plot_example_trajectories(
             xy=(0, 1.25), xycoords="axes fraction", fontsize=9, weight="bold",
         )  # fmt: skip
     fig.suptitle("Simulated MQR trajectories in a CW rotating field (dot: start)", fontsize=10)
-    fig.tight_layout()
+    # A fixed layout: tight_layout would draw the 40-odd panels once more just to measure them.
+    top = 1.0 - 0.75 / fig.get_figheight()
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.01, top=top, wspace=0.08, hspace=0.3)
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
+import threading
 import os
 import time
 from dataclasses import dataclass
@@ -120,6 +122,9 @@ def generate(
     else:
         initial = preset.design.sample(seed)
     settings: SimulationSettings = preset.settings
+    if preset.keep_per_frequency > 0:
+        # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
+        threading.Thread(target=importlib.import_module, args=("matplotlib.pyplot",)).start()
     start = time.perf_counter()
     result = _run(initial, params, settings, n_threads, progress)
     keep = select_examples(result, preset.keep_per_frequency)

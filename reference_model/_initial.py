@@ -184,17 +184,20 @@ class CampaignDesign:
         n = self.n_per_frequency
         parts = []
         for k, ((field, freq), child) in enumerate(zip(blocks, children, strict=True)):
-            rng = np.random.default_rng(child)
-            v0 = rng.uniform(*self.speed_range_um_s, size=n)
-            psi = rng.uniform(0.0, 360.0, size=n)
+            # One row of uniforms per roller, so the first rollers of a block do not change
+            # when n_per_frequency grows.
+            u = np.random.default_rng(child).random((n, 5))
+            lo, hi = self.speed_range_um_s
+            v0 = lo + (hi - lo) * u[:, 0]
+            psi = 360.0 * u[:, 1]
+            lo, hi = self.moment_range_Am2
             if self.log_uniform_moment:
-                lo, hi = np.log(self.moment_range_Am2)
-                norm = np.exp(rng.uniform(lo, hi, size=n))
+                norm = np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * u[:, 2])
             else:
-                norm = rng.uniform(*self.moment_range_Am2, size=n)
+                norm = lo + (hi - lo) * u[:, 2]
             # Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
-            cos_theta = rng.uniform(-1.0, 1.0, size=n)
-            azimuth = rng.uniform(0.0, 2.0 * np.pi, size=n)
+            cos_theta = 2.0 * u[:, 3] - 1.0
+            azimuth = 2.0 * np.pi * u[:, 4]
             sin_theta = np.sqrt(1.0 - cos_theta**2)
             m0 = norm[:, None] * np.column_stack(
                 (sin_theta * np.cos(azimuth), sin_theta * np.sin(azimuth), cos_theta)

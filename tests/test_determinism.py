@@ -1,0 +1,53 @@
+"""Same seed, same dataset: whatever the chunking, threads or recording."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reference_model import (
+    CampaignDesign,
+    SimulationSettings,
+    rollers_frame,
+    simulate,
+    simulate_trajectories,
+)
+
+
+@pytest.mark.parametrize("scheme", ["rk4", "paper"])
+def test_results_do_not_depend_on_chunks_or_threads(scheme, small_campaign):
+    settings = SimulationSettings(scheme=scheme, duration_s=2.0, dt_s=5e-3 if scheme == "rk4" else 1e-3)  # type: ignore[arg-type]
+    a = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=7, n_threads=1))
+    b = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=1000, n_threads=2))
+    c = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=33, n_threads=3))
+    assert a.equals(b) and a.equals(c)
+
+
+def test_recording_kernel_reproduces_the_fast_kernel_bit_for_bit(small_campaign):
+    settings = SimulationSettings(duration_s=3.0)
+    fast = simulate(small_campaign, settings=settings)
+    kept = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[::7])
+    assert np.array_equal(fast.mean_turning_deg, kept.mean_turning_deg)
+    tr = simulate_trajectories(small_campaign.take(np.arange(5)), settings=settings)
+    again = simulate_trajectories(small_campaign.take(np.arange(5)), settings=settings)
+    assert np.array_equal(tr.data, again.data)
+
+
+def test_same_seed_same_initial_conditions_and_different_seed_differs():
+    design = CampaignDesign(frequencies_hz=(1.0, 2.0), n_per_frequency=50)
+    a, b, c = design.sample(5), design.sample(5), design.sample(6)
+    assert np.array_equal(a.m0_Am2, b.m0_Am2) and np.array_equal(a.v0_um_s, b.v0_um_s)
+    assert not np.array_equal(a.m0_Am2, c.m0_Am2)
+    # a block's first rollers stay when the block grows or frequencies are appended
+    bigger = CampaignDesign(frequencies_hz=(1.0, 2.0, 3.0), n_per_frequency=80).sample(5)
+    assert np.array_equal(a.m0_Am2[:50], bigger.m0_Am2[:50])
+    assert np.array_equal(a.psi_deg[50:], bigger.psi_deg[80:130])
+
+
+def test_campaign_distributions_follow_the_paper(rng):
+    ic = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=20000).sample(1)
+    norm = np.linalg.norm(ic.m0_Am2, axis=1)
+    assert 3e-13 <= norm.min() and norm.max() <= 3e-11
+    assert 20 <= ic.v0_um_s.min() and ic.v0_um_s.max() <= 200
+    unit_z = ic.m0_Am2[:, 2] / norm  # uniform on the sphere: m_z/|m| uniform in [-1, 1]
+    assert abs(unit_z.mean()) < 0.02 and abs((unit_z**2).mean() - 1 / 3) < 0.01
