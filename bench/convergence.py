@@ -24,7 +24,9 @@ def floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",")]
 
 
-def fractions(initial: InitialConditions, scheme: str, dt: float) -> tuple[pd.Series, np.ndarray, float]:
+def fractions(
+    initial: InitialConditions, scheme: str, dt: float
+) -> tuple[pd.Series, np.ndarray, float]:
     settings = SimulationSettings(scheme=scheme, dt_s=dt)  # type: ignore[arg-type]
     start = time.perf_counter()
     result = simulate(initial, settings=settings)
@@ -51,7 +53,7 @@ def study(initial: InitialConditions, runs: list[tuple[str, float]]) -> pd.DataF
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--rk4-dts", type=floats, default=[0.02, 0.01, 0.005, 0.002, 0.001, 0.0005])
+    parser.add_argument("--rk4-dts", type=floats, default=[0.01, 0.005, 0.002, 0.001, 0.0005])
     parser.add_argument("--paper-dts", type=floats, default=[5e-4, 1e-4])
     parser.add_argument("--paper-n", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)

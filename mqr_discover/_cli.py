@@ -56,9 +56,19 @@ def cli() -> None:
     help="; ".join(f"{p.name}: {p.description}" for p in PRESETS.values()),
 )
 @click.option("--frequencies", type=FloatList(), help="Field frequencies [Hz], e.g. 0.2,0.46,1.5.")
-@click.option("--field-mT", "field_mT", type=FloatList(), help="Field magnitudes B0 [mT], e.g. 6,11.2,16.")
-@click.option("--n-per-frequency", type=click.IntRange(min=1), help="Rollers per frequency (and B0).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random design.")
+@click.option(
+    "--field-mT", "field_mT", type=FloatList(), help="Field magnitudes B0 [mT], e.g. 6,11.2,16."
+)
+@click.option(
+    "--n-per-frequency", type=click.IntRange(min=1), help="Rollers per frequency (and B0)."
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the random design.",
+)
 @click.option(
     "--scheme",
     type=click.Choice(SCHEMES),
@@ -69,7 +79,11 @@ def cli() -> None:
     type=click.FloatRange(min=0, min_open=True),
     help=f"Time step [s] (default {DEFAULT_DT_S['rk4']:g} for rk4, {DEFAULT_DT_S['paper']:g} for paper).",
 )
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), help="Simulated time T [s] (preset: 10).")
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    help="Simulated time T [s] (preset: 10).",
+)
 @click.option(
     "--mobility",
     type=click.FloatRange(min=0, min_open=True),
@@ -95,10 +109,13 @@ def cli() -> None:
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
 @click.option("--force", is_flag=True, help="Replace an existing output directory.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Dataset directory to write.")
+@click.option(
+    "--out", type=click.Path(path_type=Path), required=True, help="Dataset directory to write."
+)
 def generate(**opts: Any) -> None:
     """Simulate a campaign of rollers and write a dataset directory (DESIGN §4)."""
-    from ._generate import format_counts, generate as run
+    from ._generate import format_counts
+    from ._generate import generate as run
 
     try:
         preset = PRESETS[opts["preset"]].with_overrides(
@@ -113,7 +130,9 @@ def generate(**opts: Any) -> None:
             trajectory_interval_s=opts["trajectory_interval"],
         )
         mu = opts["mobility"]
-        params = RollerParameters() if mu is None else RollerParameters(mu_r=mu, mu_perp=mu, mu_t=mu)
+        params = (
+            RollerParameters() if mu is None else RollerParameters(mu_r=mu, mu_perp=mu, mu_t=mu)
+        )
         summary = run(
             opts["out"],
             preset,
@@ -152,7 +171,9 @@ def generate(**opts: Any) -> None:
     type=FloatList(),
     help="Also fit at these noise fractions, e.g. 0,0.01,0.02,0.05,0.1: table and PNG.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the noise.")
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the noise."
+)
 @click.option("--force", is_flag=True, help="Replace an existing output directory.")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory.")
 def fit_sindy(**opts: Any) -> None:
@@ -175,13 +196,21 @@ def fit_sindy(**opts: Any) -> None:
 
 @cli.command("predict-anomaly")
 @click.option("--data", type=click.Path(path_type=Path), help="Dataset directory to train on.")
-@click.option("--model", type=click.Path(path_type=Path), help="Trained model.skops to predict with.")
+@click.option(
+    "--model", type=click.Path(path_type=Path), help="Trained model.skops to predict with."
+)
 @click.option(
     "--initial-conditions",
     type=click.Path(path_type=Path),
     help="CSV/Parquet of rollers to predict (columns as for generate --initial-conditions).",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of split and forest.")
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of split and forest.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing output.")
 @click.option(
     "--out",

@@ -40,12 +40,13 @@ def plot_example_trajectories(
     """
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use("Agg")  # files only, whatever the user's default backend
     import matplotlib.pyplot as plt
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
     info = rollers.set_index("roller_id").loc[trajectories["roller_id"].unique()]
-    blocks = sorted({(float(b), float(f)) for b, f in zip(info["field_mT"], info["frequency_hz"])})
+    pairs = zip(info["field_mT"], info["frequency_hz"], strict=True)
+    blocks = sorted({(float(b), float(f)) for b, f in pairs})
     labels = ("regular", "anomalous")
     n_rows, n_cols = len(blocks), len(labels) * max_per_label
     fig, axes = plt.subplots(

@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
-import threading
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,9 +122,10 @@ def generate(
     else:
         initial = preset.design.sample(seed)
     settings: SimulationSettings = preset.settings
+    # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
+    warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
     if preset.keep_per_frequency > 0:
-        # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
-        threading.Thread(target=importlib.import_module, args=("matplotlib.pyplot",)).start()
+        warm_up.start()
     start = time.perf_counter()
     result = _run(initial, params, settings, n_threads, progress)
     keep = select_examples(result, preset.keep_per_frequency)
@@ -142,8 +143,10 @@ def generate(
     def add_figure(staging: Path) -> None:
         if figure_name is None:
             return
-        from ._figures import plot_example_trajectories
+        warm_up.join()
         from reference_model import rollers_frame, trajectories_frame
+
+        from ._figures import plot_example_trajectories
 
         assert result.trajectories is not None
         plot_example_trajectories(
@@ -178,6 +181,13 @@ def generate(
     )
 
 
+def _import_matplotlib() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    importlib.import_module("matplotlib.pyplot")
+
+
 def _run(
     initial: InitialConditions,
     params: RollerParameters,
@@ -200,7 +210,9 @@ def format_counts(counts: pd.DataFrame) -> str:
     show_field = table["field_mT"].nunique() > 1
     lines = []
     head = f"{'B0 [mT]':>8} " if show_field else ""
-    head += f"{'f [Hz]':>7} {'regular':>9} {'anomalous':>10} {'straight':>9} {'total':>8} {'anom %':>7}"
+    head += (
+        f"{'f [Hz]':>7} {'regular':>9} {'anomalous':>10} {'straight':>9} {'total':>8} {'anom %':>7}"
+    )
     lines.append(head)
     for row in table.itertuples(index=False):
         line = f"{row.field_mT:8.2f} " if show_field else ""

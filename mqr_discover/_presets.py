@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from reference_model import CampaignDesign, SimulationSettings
 
@@ -51,7 +52,7 @@ class Preset:
 
         Changing the scheme without a dt takes that scheme's default dt.
         """
-        design_changes = {
+        design_changes: dict[str, Any] = {
             k: v
             for k, v in {
                 "frequencies_hz": frequencies_hz,
@@ -61,7 +62,7 @@ class Preset:
             }.items()
             if v is not None
         }
-        settings_changes: dict[str, object] = {}
+        settings_changes: dict[str, Any] = {}
         if scheme is not None and scheme != self.settings.scheme:
             settings_changes.update(scheme=scheme, dt_s=None)
         if dt_s is not None:
@@ -71,7 +72,7 @@ class Preset:
         return dataclasses.replace(
             self,
             design=dataclasses.replace(self.design, **design_changes),
-            settings=dataclasses.replace(self.settings, **settings_changes),  # type: ignore[arg-type]
+            settings=dataclasses.replace(self.settings, **settings_changes),
             keep_per_frequency=(
                 self.keep_per_frequency if keep_per_frequency is None else keep_per_frequency
             ),

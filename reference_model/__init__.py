@@ -46,8 +46,8 @@ from ._simulate import (
 
 __all__ = [
     "CALIBRATED_MOBILITY",
-    "INITIAL_CONDITION_COLUMNS",
     "DEFAULT_DT_S",
+    "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
     "SCHEMA_VERSION",
     "SCHEMES",

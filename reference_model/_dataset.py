@@ -23,8 +23,23 @@ from ._simulate import SimulationResult, Trajectories
 
 SCHEMA_VERSION = 1
 
+PARAMETER_UNITS = {
+    "radius_m": "m",
+    "field_T": "T",
+    "mu_r": "1/(N m s)",
+    "mu_perp": "1/(N m s)",
+    "mu_t": "1/(N m s)",
+}
+
 #: Columns an initial-conditions file must have (DESIGN §4); ``roller_id``, ``field_mT`` optional.
-INITIAL_CONDITION_COLUMNS = ("frequency_hz", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s", "psi_deg")
+INITIAL_CONDITION_COLUMNS = (
+    "frequency_hz",
+    "m0_x_Am2",
+    "m0_y_Am2",
+    "m0_z_Am2",
+    "v0_um_s",
+    "psi_deg",
+)
 
 
 @contextmanager
@@ -152,7 +167,7 @@ def read_initial_conditions(
             df = pd.read_parquet(path)
         else:
             df = pd.read_csv(path)
-    except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
+    except Exception as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
     missing = [c for c in INITIAL_CONDITION_COLUMNS if c not in df.columns]
     if missing:
@@ -237,10 +252,7 @@ def write_dataset(
         "version": __version__,
         "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "parameters": dataclasses.asdict(params),
-        "parameter_units": {
-            "radius_m": "m", "field_T": "T", "mu_r": "1/(N m s)", "mu_perp": "1/(N m s)",
-            "mu_t": "1/(N m s)",
-        },  # fmt: skip
+        "parameter_units": PARAMETER_UNITS,
         "scheme": settings.scheme,
         "dt_s": settings.dt,
         "sample_interval_s": settings.sample_interval_s,
@@ -252,7 +264,9 @@ def write_dataset(
         "n_per_frequency": design.n_per_frequency if design is not None else None,
         "design": dataclasses.asdict(design) if design is not None else None,
         "n_rollers": len(rollers),
-        "counts": {name: int((result.label == code).sum()) for code, name in enumerate(LABEL_NAMES)},
+        "counts": {
+            name: int((result.label == code).sum()) for code, name in enumerate(LABEL_NAMES)
+        },
         "counts_per_frequency": counts.to_dict(orient="records"),
         "trajectory_interval_s": trajectory_interval_s,
         "n_trajectories": 0 if result.trajectories is None else len(result.trajectories.roller_id),

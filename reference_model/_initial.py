@@ -99,8 +99,10 @@ class InitialConditions:
     def __len__(self) -> int:
         return len(self.roller_id)
 
-    def take(self, index: ArrayLike) -> InitialConditions:
-        """The rollers at positions ``index`` (an integer or boolean array)."""
+    def take(self, index: ArrayLike | slice) -> InitialConditions:
+        """The rollers at positions ``index`` (a slice, an integer or a boolean array)."""
+        if not isinstance(index, slice):
+            index = np.asarray(index)
         return InitialConditions(
             roller_id=self.roller_id[index],
             frequency_hz=self.frequency_hz[index],

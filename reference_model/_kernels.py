@@ -25,15 +25,15 @@ import math
 import numba as nb
 import numpy as np
 
-_JIT = {"nogil": True, "cache": True, "error_model": "numpy"}
+_jit = nb.njit(nogil=True, cache=True, error_model="numpy")
 # Helpers are inlined at Numba-IR level: LLVM would leave the large RK4 step as a call, which
 # stops the roller loop from vectorizing.
-_INLINE = {**_JIT, "inline": "always"}
+_inline = nb.njit(nogil=True, cache=True, error_model="numpy", inline="always")
 
 N_TRAJECTORY_COLUMNS = 11
 
 
-@nb.njit(**_INLINE)
+@_inline
 def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):  # type: ignore[no-untyped-def]
     vx = v0 * ux + g * mz * bx
     vy = v0 * uy + g * mz * by
@@ -43,7 +43,7 @@ def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):  # type: ignore[no-unty
     return (wy * mz - wz * my, wz * mx - wx * mz, wx * my - wy * mx, -wz * uy, wz * ux, vx, vy)
 
 
-@nb.njit(**_INLINE)
+@_inline
 def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnorm):  # type: ignore[no-untyped-def]
     """One RK4 step of size h from phase (cw, sw); returns the new state, phase and Δr."""
     cm = cw * ch - sw * sh  # field phase at t + h/2
@@ -78,7 +78,7 @@ def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnor
     return nx * fm, ny * fm, nz * fm, qx * fu, qy * fu, ce, se, dx, dy
 
 
-@nb.njit(**_INLINE)
+@_inline
 def _winding(pvx, pvy, vx, vy):  # type: ignore[no-untyped-def]
     """±1 when the short arc from the previous to this velocity crosses the negative x axis."""
     cross = pvx * vy - pvy * vx
@@ -87,14 +87,14 @@ def _winding(pvx, pvy, vx, vy):  # type: ignore[no-untyped-def]
     return (1.0 if plus else 0.0) - (1.0 if minus else 0.0)
 
 
-@nb.njit(**_JIT)
+@_jit
 def _finish_labels(theta0, vx, vy, wind, n_samples, speed_sum, theta_out, speed_out, i):  # type: ignore[no-untyped-def]
     total = math.atan2(vy, vx) - theta0 + 2.0 * math.pi * wind
     theta_out[i] = math.degrees(total / (n_samples - 1))
     speed_out[i] = speed_sum / n_samples
 
 
-@nb.njit(**_JIT)
+@_jit
 def rk4_labels(m0, u0, v0, field, ch, sh, h, steps_per_sample, n_samples, c, g, mu_perp,
                theta_out, speed_out):  # type: ignore[no-untyped-def]  # fmt: skip
     """Label statistics of a chunk with RK4; the roller loop is call-free and vectorizes.
@@ -148,7 +148,7 @@ def rk4_labels(m0, u0, v0, field, ch, sh, h, steps_per_sample, n_samples, c, g, 
                        speed_out, i)  # fmt: skip
 
 
-@nb.njit(**_INLINE)
+@_inline
 def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: ignore[no-untyped-def]
     row = traj[i, k]
     row[0] = x
@@ -164,7 +164,7 @@ def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: i
     row[10] = -b0 * omega * cw
 
 
-@nb.njit(**_JIT)
+@_jit
 def rk4_record(m0, u0, v0, field, omega, ch, sh, h, steps_per_sample, n_samples, record_every,
                c, g, mu_perp, theta_out, speed_out, traj):  # type: ignore[no-untyped-def]  # fmt: skip
     """As :func:`rk4_labels`, one roller at a time, also writing trajectories.
@@ -207,7 +207,7 @@ def rk4_record(m0, u0, v0, field, omega, ch, sh, h, steps_per_sample, n_samples,
         _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)
 
 
-@nb.njit(**_INLINE)
+@_inline
 def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
     """Rodrigues rotation of (x, y, z) about the unit axis k by the angle a."""
     dot = kx * x + ky * y + kz * z
@@ -219,7 +219,7 @@ def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
     )
 
 
-@nb.njit(**_JIT)
+@_jit
 def paper_run(m0, u0, v0, field, omega, dt, steps_per_sample, n_samples, record_every, c, g,
               mu_perp, theta_out, speed_out, traj, record):  # type: ignore[no-untyped-def]  # fmt: skip
     """The paper's rotate–project scheme (Appendix B), one roller at a time.

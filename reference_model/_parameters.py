@@ -149,7 +149,7 @@ def _whole_ratio(numerator: float, denominator: float, what: str) -> int:
     ratio = numerator / denominator
     k = round(ratio)
     if k < 1 or abs(ratio - k) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"{what} must be a whole multiple; got ratio {ratio:.6g}")
+        raise ValueError(f"{what} (ratio {ratio:.6g})")
     return int(k)
 
 
@@ -157,11 +157,15 @@ def steps_per_sample(interval_s: float, dt_s: float) -> int:
     """Number of steps of size ``dt_s`` in ``interval_s``; raises if not a whole number."""
     if not (math.isfinite(interval_s) and interval_s > 0):
         raise ValueError(f"sample interval must be positive, got {interval_s!r}")
-    return _whole_ratio(interval_s, dt_s, f"the sample interval {interval_s:g} s of dt {dt_s:g} s")
+    return _whole_ratio(
+        interval_s, dt_s, f"the interval {interval_s:g} s must be a whole multiple of dt {dt_s:g} s"
+    )
 
 
 def n_intervals(duration_s: float, interval_s: float) -> int:
     """Number of sample intervals in ``duration_s``; raises if not a whole number."""
     return _whole_ratio(
-        duration_s, interval_s, f"the duration {duration_s:g} s of the sample interval"
+        duration_s,
+        interval_s,
+        f"the duration {duration_s:g} s must be a whole multiple of the interval {interval_s:g} s",
     )

@@ -285,5 +285,5 @@ def simulate_trajectories(
             m0, u0, v0, field, omega, h, sps, n_samples, record_every, *coeffs, theta, speed,
             traj, True,
         )  # fmt: skip
-    t_s = np.arange(n_rows) * (record_every * h)
+    t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
     return Trajectories(roller_id=initial.roller_id.copy(), t_s=t_s, data=traj)

@@ -76,7 +76,10 @@ def test_initial_conditions_from_csv_keep_ids(tmp_path):
         "m0_y_Am2": [0.0, 2e-12], "m0_z_Am2": [5e-12, 1e-11], "v0_um_s": [120.0, 40.0],
         "psi_deg": [10.0, 200.0], "field_mT": [11.2, 6.0],
     }).to_csv(csv, index=False)  # fmt: skip
-    assert run("generate", "--initial-conditions", str(csv), "--quiet", "--out", str(tmp_path / "o")) == 0
+    assert (
+        run("generate", "--initial-conditions", str(csv), "--quiet", "--out", str(tmp_path / "o"))
+        == 0
+    )
     rollers = pd.read_parquet(tmp_path / "o" / "rollers.parquet")
     assert rollers["roller_id"].tolist() == [17, 4]
     assert rollers["field_mT"].tolist() == [11.2, 6.0]

@@ -16,7 +16,9 @@ from reference_model import (
 
 @pytest.mark.parametrize("scheme", ["rk4", "paper"])
 def test_results_do_not_depend_on_chunks_or_threads(scheme, small_campaign):
-    settings = SimulationSettings(scheme=scheme, duration_s=2.0, dt_s=5e-3 if scheme == "rk4" else 1e-3)  # type: ignore[arg-type]
+    settings = SimulationSettings(
+        scheme=scheme, duration_s=2.0, dt_s=5e-3 if scheme == "rk4" else 1e-3
+    )  # type: ignore[arg-type]
     a = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=7, n_threads=1))
     b = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=1000, n_threads=2))
     c = rollers_frame(simulate(small_campaign, settings=settings, chunk_size=33, n_threads=3))
@@ -47,7 +49,7 @@ def test_same_seed_same_initial_conditions_and_different_seed_differs():
 def test_campaign_distributions_follow_the_paper(rng):
     ic = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=20000).sample(1)
     norm = np.linalg.norm(ic.m0_Am2, axis=1)
-    assert 3e-13 <= norm.min() and norm.max() <= 3e-11
-    assert 20 <= ic.v0_um_s.min() and ic.v0_um_s.max() <= 200
+    assert norm.min() >= 3e-13 and norm.max() <= 3e-11
+    assert ic.v0_um_s.min() >= 20 and ic.v0_um_s.max() <= 200
     unit_z = ic.m0_Am2[:, 2] / norm  # uniform on the sphere: m_z/|m| uniform in [-1, 1]
     assert abs(unit_z.mean()) < 0.02 and abs((unit_z**2).mean() - 1 / 3) < 0.01

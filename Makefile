@@ -1,0 +1,46 @@
+# Fresh machine: `make demo` (set up, then run the main job) and `make test` (set up, then test).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+OUT    ?= demo
+
+.PHONY: setup demo test test-all lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(BIN)/mqr-discover generate --preset paper --out $(OUT)/paper --force
+	$(BIN)/mqr-discover predict-anomaly --data $(OUT)/paper --out $(OUT)/anomaly --force
+	$(BIN)/mqr-discover generate --preset sindy --out $(OUT)/sindy-data --force --quiet
+	$(BIN)/mqr-discover fit-sindy --data $(OUT)/sindy-data --out $(OUT)/sindy --force
+	@echo
+	@echo "Outputs:"
+	@echo "  $(OUT)/paper/       rollers.parquet, trajectories.parquet, trajectories.png, manifest.json"
+	@echo "  $(OUT)/anomaly/     fig4.png (+ one PNG per panel), paper_comparison.md, metrics.json, model.skops"
+	@echo "  $(OUT)/sindy/       equations.txt, sindy.json, rollout figure"
+
+test: setup
+	$(BIN)/python -m pytest -n 2
+
+test-all: setup
+	$(BIN)/python -m pytest -n 2 -m ""
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+bench: setup
+	$(BIN)/python bench/throughput.py
+	$(BIN)/python bench/calibration.py
+	$(BIN)/python bench/convergence.py
+
+clean:
+	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache
