@@ -35,6 +35,7 @@ from ._parameters import (
     Scheme,
     SimulationSettings,
 )
+from ._robustness import label_flip_rate
 from ._simulate import (
     TRAJECTORY_COLUMNS,
     SimulationResult,
@@ -65,6 +66,7 @@ __all__ = [
     "classify",
     "default_threads",
     "label_counts",
+    "label_flip_rate",
     "mean_turning_angle",
     "read_initial_conditions",
     "rollers_frame",

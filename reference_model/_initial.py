@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -110,6 +111,21 @@ class InitialConditions:
             m0_Am2=self.m0_Am2[index],
             v0_um_s=self.v0_um_s[index],
             psi_deg=self.psi_deg[index],
+        )
+
+    def perturbed(self, relative: float, seed: int | np.random.SeedSequence) -> InitialConditions:
+        """A copy with each initial value changed by a relative amount of order ``relative``.
+
+        m0 components and v0 are multiplied by (1 + relative ε), ψ moves by relative ε × 360°,
+        with ε standard normal; frequency and field are kept. For label-robustness checks.
+        """
+        rng = np.random.default_rng(seed)
+        n = len(self)
+        return dataclasses.replace(
+            self,
+            m0_Am2=self.m0_Am2 * (1.0 + relative * rng.standard_normal((n, 3))),
+            v0_um_s=self.v0_um_s * (1.0 + relative * rng.standard_normal(n)),
+            psi_deg=self.psi_deg + 360.0 * relative * rng.standard_normal(n),
         )
 
     @staticmethod

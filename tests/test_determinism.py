@@ -8,6 +8,7 @@ import pytest
 from reference_model import (
     CampaignDesign,
     SimulationSettings,
+    label_flip_rate,
     rollers_frame,
     simulate,
     simulate_trajectories,
@@ -53,3 +54,12 @@ def test_campaign_distributions_follow_the_paper(rng):
     assert ic.v0_um_s.min() >= 20 and ic.v0_um_s.max() <= 200
     unit_z = ic.m0_Am2[:, 2] / norm  # uniform on the sphere: m_z/|m| uniform in [-1, 1]
     assert abs(unit_z.mean()) < 0.02 and abs((unit_z**2).mean() - 1 / 3) < 0.01
+
+
+def test_label_flip_rate_is_zero_without_perturbation_and_bounded_with_one(small_campaign):
+    settings = SimulationSettings(duration_s=2.0)
+    labels, flips = label_flip_rate(small_campaign, settings=settings, relative=0.0, repeats=2)
+    assert np.array_equal(labels, simulate(small_campaign, settings=settings).label)
+    assert np.all(flips == 0.0)
+    _, flips = label_flip_rate(small_campaign, settings=settings, relative=1e-9, repeats=2)
+    assert flips.mean() < 0.05 and set(np.unique(flips)) <= {0.0, 0.5, 1.0}
