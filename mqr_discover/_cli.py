@@ -6,6 +6,7 @@ that ``generate`` starts fast.
 
 from __future__ import annotations
 
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
@@ -142,6 +143,7 @@ def generate(**opts: Any) -> None:
             n_threads=opts["threads"],
             force=opts["force"],
             progress=not opts["quiet"],
+            command=shlex.join(["mqr-discover", *sys.argv[1:]]),
         )
     except (ValueError, FileExistsError) as exc:
         _fail(str(exc))

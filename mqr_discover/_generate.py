@@ -85,6 +85,7 @@ def generate(
     n_threads: int | None = None,
     force: bool = False,
     progress: bool = False,
+    command: str | None = None,
 ) -> GenerateSummary:
     """Simulate a campaign and write its dataset directory (DESIGN §4) atomically.
 
@@ -106,6 +107,8 @@ def generate(
         Replace an existing ``out``.
     progress : bool
         Show a progress bar on stderr.
+    command : str, optional
+        The command line that asked for this run, recorded in the manifest.
 
     Returns
     -------
@@ -165,6 +168,7 @@ def generate(
         else None,
         wall_time_s=round(wall, 3),
         extra_manifest={
+            "command": command,
             "preset": preset.name,
             "keep_per_frequency": preset.keep_per_frequency,
             "initial_conditions": None if initial_conditions is None else str(initial_conditions),
