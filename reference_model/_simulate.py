@@ -207,14 +207,11 @@ def simulate(
 
 def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
     """Positions of the ``wanted`` ids in ``roller_id``; raises on unknown ids."""
-    order = np.argsort(roller_id, kind="stable")
-    found = np.searchsorted(roller_id, wanted, sorter=order)
-    found = np.minimum(found, len(order) - 1)
-    idx = order[found] if len(order) else found
-    bad = (len(order) == 0) | (roller_id[idx] != wanted) if len(wanted) else np.zeros(0, bool)
-    if np.any(bad):
-        raise ValueError(f"keep names unknown roller ids, e.g. {wanted[bad][:5].tolist()}")
-    return idx.astype(np.int64)
+    where = {rid: i for i, rid in enumerate(roller_id.tolist())}
+    missing = [rid for rid in wanted.tolist() if rid not in where]
+    if missing:
+        raise ValueError(f"keep names unknown roller ids, e.g. {missing[:5]}")
+    return np.array([where[rid] for rid in wanted.tolist()], dtype=np.int64)
 
 
 def _prepare(initial: InitialConditions, h: float) -> tuple[FloatArray, ...]:

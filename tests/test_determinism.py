@@ -63,3 +63,13 @@ def test_label_flip_rate_is_zero_without_perturbation_and_bounded_with_one(small
     assert np.all(flips == 0.0)
     _, flips = label_flip_rate(small_campaign, settings=settings, relative=1e-9, repeats=2)
     assert flips.mean() < 0.05 and set(np.unique(flips)) <= {0.0, 0.5, 1.0}
+
+
+def test_keep_returns_the_named_rollers_in_order_and_rejects_unknown_ids(small_campaign):
+    settings = SimulationSettings(duration_s=1.0)
+    ids = small_campaign.roller_id[[9, 2]]
+    result = simulate(small_campaign, settings=settings, keep=ids)
+    assert result.trajectories is not None
+    assert result.trajectories.roller_id.tolist() == ids.tolist()
+    with pytest.raises(ValueError, match="unknown roller ids"):
+        simulate(small_campaign, settings=settings, keep=[10**9])
