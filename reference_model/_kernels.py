@@ -1,9 +1,11 @@
 """Numba kernels of the two integration schemes (SI units, one chunk of rollers per call).
 
 State of a roller: the moment m (3,), the unit direction u (2,) of the electric velocity
-v_e = v0 u, and the phase of the clockwise field B(t) = B0 (cos ωt, -sin ωt), which the RK4
-kernels carry as (cos ωt, sin ωt) and advance by an exact rotation per half step, so that rollers
-of any frequency can share a chunk and the roller loop stays free of calls (and so vectorizes).
+v_e = v0 u, and the phase of the clockwise field B(t) = B0 (cos ωt, -sin ωt), which the kernels
+carry as (cos ωt, sin ωt) and advance by an exact rotation per (half) step, so that rollers of
+any frequency can share a chunk and the roller loop stays free of calls (and so vectorizes).
+Rotate–project needs cos and sin of |Ω| dt, which stays small: Taylor polynomials, exact to
+rounding there, keep that loop call-free too.
 
 Continuous ODE (DESIGN §2):
     v = v0 u + g m_z (B_x, B_y),  Ω = (-c v_y, c v_x, μ_⊥ (m_x B_y - m_y B_x)),
@@ -94,16 +96,25 @@ def _finish_labels(theta0, vx, vy, wind, n_samples, speed_sum, theta_out, speed_
     speed_out[i] = speed_sum / n_samples
 
 
+@_inline
+def _step(paper, mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, mnorm):  # type: ignore[no-untyped-def]
+    if paper:
+        return _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp)
+    return _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, mnorm)
+
+
 @_jit
-def rk4_labels(m0, u0, v0, field, ch, sh, h, steps_per_sample, n_samples, c, g, mu_perp,
-               theta_out, speed_out):  # type: ignore[no-untyped-def]  # fmt: skip
-    """Label statistics of a chunk with RK4; the roller loop is call-free and vectorizes.
+def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, g, mu_perp,
+           theta_out, speed_out):  # type: ignore[no-untyped-def]  # fmt: skip
+    """Label statistics of a chunk; the roller loop is call-free and vectorizes.
 
     Parameters
     ----------
+    paper : bool
+        Rotate–project (True) or RK4 (False).
     m0 : (n, 3) initial moments [A m²];  u0 : (n, 2) unit direction of v_e;
     v0, field : (n,) speed [m/s] and B0 [T];
-    ch, sh : (n,) cos and sin of ω h / 2, the field's rotation per half step;
+    ca, sa : (n,) cos and sin of the field's rotation per half step (RK4) or step (paper);
     h : time step [s];  steps_per_sample, n_samples : label sampling;
     c [1/m], g [m/(s A m² T)], mu_perp [1/(N m s)] : model coefficients;
     theta_out, speed_out : (n,) outputs, mean turning angle [deg] and mean speed [m/s].
@@ -127,8 +138,8 @@ def rk4_labels(m0, u0, v0, field, ch, sh, h, steps_per_sample, n_samples, c, g, 
     for _ in range(n_samples - 1):
         for _ in range(steps_per_sample):
             for i in range(nu):
-                r = _rk4_step(mx[i], my[i], mz[i], ux[i], uy[i], v0[i], field[i], cw[i], sw[i],
-                              ch[i], sh[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+                r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], v0[i], field[i], cw[i],
+                          sw[i], ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
                 mx[i] = r[0]
                 my[i] = r[1]
                 mz[i] = r[2]
@@ -165,14 +176,14 @@ def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: i
 
 
 @_jit
-def rk4_record(m0, u0, v0, field, omega, ch, sh, h, steps_per_sample, n_samples, record_every,
-               c, g, mu_perp, theta_out, speed_out, traj):  # type: ignore[no-untyped-def]  # fmt: skip
-    """As :func:`rk4_labels`, one roller at a time, also writing trajectories.
+def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_samples, record_every,
+           c, g, mu_perp, theta_out, speed_out, traj):  # type: ignore[no-untyped-def]  # fmt: skip
+    """As :func:`labels`, one roller at a time, also writing trajectories.
 
     ``omega`` : (n,) angular frequency ω [rad/s], for dB/dt; ``record_every`` : steps per row;
 
     ``traj`` : (n, n_steps // record_every + 1, 11) output rows (module docstring), SI units;
-    positions start at 0 and are integrated with the RK4 weights of the velocity.
+    positions start at 0 (integrated with the RK4 weights of the velocity, or by r += v dt).
     """
     n = v0.shape[0]
     n_steps = (n_samples - 1) * steps_per_sample
@@ -190,9 +201,10 @@ def rk4_record(m0, u0, v0, field, omega, ch, sh, h, steps_per_sample, n_samples,
         wind = 0.0
         _record(traj, i, 0, x, y, pvx, pvy, mx, my, mz, field[i], cw, sw, omega[i])
         for step in range(1, n_steps + 1):
-            mx, my, mz, ux, uy, cw, sw, dx, dy = _rk4_step(
-                mx, my, mz, ux, uy, v0[i], field[i], cw, sw, ch[i], sh[i], h, c, g, mu_perp, mnorm
-            )
+            mx, my, mz, ux, uy, cw, sw, dx, dy = _step(
+                paper, mx, my, mz, ux, uy, v0[i], field[i], cw, sw, ca[i], sa[i], h, c, g,
+                mu_perp, mnorm,
+            )  # fmt: skip
             x += dx
             y += dy
             vx = v0[i] * ux + gb * mz * cw
@@ -219,57 +231,43 @@ def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
     )
 
 
-@_jit
-def paper_run(m0, u0, v0, field, omega, dt, steps_per_sample, n_samples, record_every, c, g,
-              mu_perp, theta_out, speed_out, traj, record):  # type: ignore[no-untyped-def]  # fmt: skip
-    """The paper's rotate–project scheme (Appendix B), one roller at a time.
+@_inline
+def _sincos_small(a):  # type: ignore[no-untyped-def]
+    """cos a and sin a by Taylor polynomials: exact to rounding for |a| <= 0.5 (no libm call)."""
+    a2 = a * a
+    cos_a = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (
+        1.0 - a2 / 90.0 * (1.0 - a2 / 132.0 * (1.0 - a2 / 182.0 * (1.0 - a2 / 240.0)))))))
+    sin_a = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0 * (
+        1.0 - a2 / 110.0 * (1.0 - a2 / 156.0 * (1.0 - a2 / 210.0 * (1.0 - a2 / 272.0))))))))
+    return cos_a, sin_a  # fmt: skip
 
-    Each step: evaluate Ω and v from the state at t; r += v dt; rotate m and the polarization
-    direction about Ω/|Ω| by |Ω| dt; project the polarization in-plane and renormalize it.
-    ``traj`` is written only when ``record`` is true (shape as in :func:`rk4_record`).
+
+@_inline
+def _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, cs, ss, dt, c, g, mu_perp):  # type: ignore[no-untyped-def]
+    """The paper's rotate–project update (Appendix B) from phase (cw, sw); returns as _rk4_step.
+
+    Ω and v from the state at t; r += v dt; m and the polarization direction rotate about
+    Ω/|Ω| by |Ω| dt; the polarization is projected in-plane and renormalized.
     """
-    n = v0.shape[0]
-    n_steps = (n_samples - 1) * steps_per_sample
-    for i in range(n):
-        mx, my, mz = m0[i, 0], m0[i, 1], m0[i, 2]
-        ux, uy = u0[i, 0], u0[i, 1]
-        b0 = field[i]
-        gb = g * b0
-        x, y = 0.0, 0.0
-        theta0 = 0.0
-        speed = 0.0
-        wind = 0.0
-        pvx, pvy = 0.0, 0.0
-        for step in range(n_steps + 1):
-            phase = omega[i] * (step * dt)
-            cw = math.cos(phase)
-            sw = math.sin(phase)
-            vx = v0[i] * ux + gb * mz * cw
-            vy = v0[i] * uy - gb * mz * sw
-            if step % steps_per_sample == 0:
-                if step == 0:
-                    theta0 = math.atan2(vy, vx)
-                else:
-                    wind += _winding(pvx, pvy, vx, vy)
-                speed += math.sqrt(vx * vx + vy * vy)
-                pvx, pvy = vx, vy
-            if record and step % record_every == 0:
-                _record(traj, i, step // record_every, x, y, vx, vy, mx, my, mz, b0, cw, sw,
-                        omega[i])  # fmt: skip
-            if step == n_steps:
-                break
-            wx = -c * vy
-            wy = c * vx
-            wz = mu_perp * (mx * (-b0 * sw) - my * (b0 * cw))
-            x += vx * dt
-            y += vy * dt
-            w = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if w > 0.0:
-                kx, ky, kz = wx / w, wy / w, wz / w
-                cos_a = math.cos(w * dt)
-                sin_a = math.sin(w * dt)
-                mx, my, mz = _rotate(mx, my, mz, kx, ky, kz, cos_a, sin_a)
-                px, py, _ = _rotate(ux, uy, 0.0, kx, ky, kz, cos_a, sin_a)
-                pn = math.sqrt(px * px + py * py)
-                ux, uy = px / pn, py / pn
-        _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)
+    bx = b0 * cw
+    by = -b0 * sw
+    vx = v0 * ux + g * mz * bx
+    vy = v0 * uy + g * mz * by
+    wx = -c * vy
+    wy = c * vx
+    wz = mu_perp * (mx * by - my * bx)
+    w = math.sqrt(wx * wx + wy * wy + wz * wz)
+    inv = 1.0 / w if w > 0.0 else 0.0  # Ω = 0: k = 0 and a = 0, the identity
+    kx, ky, kz = wx * inv, wy * inv, wz * inv
+    cos_a, sin_a = _sincos_small(w * dt)
+    nx, ny, nz = _rotate(mx, my, mz, kx, ky, kz, cos_a, sin_a)
+    px, py, _ = _rotate(ux, uy, 0.0, kx, ky, kz, cos_a, sin_a)
+    fu = 1.0 / math.sqrt(px * px + py * py)
+    return nx, ny, nz, px * fu, py * fu, cw * cs - sw * ss, sw * cs + cw * ss, vx * dt, vy * dt
+
+
+def max_rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-def]
+    """Upper bound of |Ω| dt over a batch [rad] (NumPy; the paper scheme needs it <= 0.5)."""
+    mnorm = np.sqrt((m0 * m0).sum(axis=1))
+    speed = v0 + g * mnorm * field
+    return float(np.max(c * speed + mu * mnorm * field, initial=0.0) * dt)

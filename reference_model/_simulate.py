@@ -158,23 +158,17 @@ def simulate(
     sps = settings.steps_per_sample
     n_samples = settings.n_samples
 
-    m0, u0, v0, field, omega, ch, sh = _prepare(initial, h)
+    paper = settings.scheme == "paper"
+    m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
     theta = np.empty(n)
     speed = np.empty(n)
     coeffs = (params.c, params.g, params.mu_perp)
-    no_traj = np.empty((0, 0, _kernels.N_TRAJECTORY_COLUMNS))
 
     def run(sl: slice) -> int:
-        if settings.scheme == "rk4":
-            _kernels.rk4_labels(
-                m0[sl], u0[sl], v0[sl], field[sl], ch[sl], sh[sl], h, sps,
-                n_samples, *coeffs, theta[sl], speed[sl],
-            )  # fmt: skip
-        else:
-            _kernels.paper_run(
-                m0[sl], u0[sl], v0[sl], field[sl], omega[sl], h, sps,
-                n_samples, sps, *coeffs, theta[sl], speed[sl], no_traj, False,
-            )  # fmt: skip
+        _kernels.labels(
+            paper, m0[sl], u0[sl], v0[sl], field[sl], ca[sl], sa[sl], h, sps, n_samples,
+            *coeffs, theta[sl], speed[sl],
+        )  # fmt: skip
         return sl.stop - sl.start
 
     slices = [slice(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
@@ -214,23 +208,32 @@ def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
     return np.array([where[rid] for rid in wanted.tolist()], dtype=np.int64)
 
 
-def _prepare(initial: InitialConditions, h: float) -> tuple[FloatArray, ...]:
-    """Kernel inputs in SI: m0, u0 = (cos ψ, sin ψ), v0, B0, ω and cos, sin of ω h / 2.
+def _prepare(
+    initial: InitialConditions, params: RollerParameters, settings: SimulationSettings
+) -> tuple[FloatArray, ...]:
+    """Kernel inputs in SI: m0, u0 = (cos ψ, sin ψ), v0, B0, ω and the cos and sin of the
+    field's rotation per kernel sub-step (ω dt / 2 for RK4, ω dt for rotate–project).
 
     Element-wise, so a roller's inputs do not depend on the batch it is in.
     """
     psi = np.radians(initial.psi_deg)
     u0 = np.column_stack((np.cos(psi), np.sin(psi)))
     omega = 2.0 * np.pi * initial.frequency_hz
-    return (
-        np.ascontiguousarray(initial.m0_Am2),
-        u0,
-        initial.v0_um_s * 1e-6,
-        initial.field_mT * 1e-3,
-        omega,
-        np.cos(0.5 * omega * h),
-        np.sin(0.5 * omega * h),
-    )
+    m0 = np.ascontiguousarray(initial.m0_Am2)
+    v0 = initial.v0_um_s * 1e-6
+    field = initial.field_mT * 1e-3
+    dt = settings.dt
+    if settings.scheme == "paper":
+        rotation = _kernels.max_rotation_per_step(
+            v0, field, m0, params.c, params.g, params.mu_perp, dt
+        )
+        if rotation > 1.0:
+            raise ValueError(
+                f"dt {dt:g} s is too large for the paper scheme: the rollers may turn by up to "
+                f"{rotation:.2g} rad per step (it must stay below 1)"
+            )
+    phase = omega * (dt if settings.scheme == "paper" else 0.5 * dt)
+    return m0, u0, v0, field, omega, np.cos(phase), np.sin(phase)
 
 
 def simulate_trajectories(
@@ -267,20 +270,13 @@ def simulate_trajectories(
         raise ValueError("the duration must be a whole multiple of the trajectory interval")
     n_rows = n_steps // record_every + 1
     k = len(initial)
-    m0, u0, v0, field, omega, ch, sh = _prepare(initial, h)
+    m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
     traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
     theta = np.empty(k)
     speed = np.empty(k)
-    coeffs = (params.c, params.g, params.mu_perp)
-    if settings.scheme == "rk4":
-        _kernels.rk4_record(
-            m0, u0, v0, field, omega, ch, sh, h, sps, n_samples, record_every, *coeffs, theta,
-            speed, traj,
-        )  # fmt: skip
-    else:
-        _kernels.paper_run(
-            m0, u0, v0, field, omega, h, sps, n_samples, record_every, *coeffs, theta, speed,
-            traj, True,
-        )  # fmt: skip
+    _kernels.record(
+        settings.scheme == "paper", m0, u0, v0, field, omega, ca, sa, h, sps, n_samples,
+        record_every, params.c, params.g, params.mu_perp, theta, speed, traj,
+    )  # fmt: skip
     t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
     return Trajectories(roller_id=initial.roller_id.copy(), t_s=t_s, data=traj)

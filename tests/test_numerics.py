@@ -128,3 +128,9 @@ def test_schemes_agree_on_label_statistics():
     # DESIGN §2: rotate–project at 0.1 ms is ≈ 2-4 % high relative; flips of sensitive rollers
     assert abs(n_paper - n_rk4) <= max(5, 0.08 * n_rk4)
     assert (rk4.label != paper.label).mean() < 0.02
+
+
+def test_paper_scheme_rejects_a_step_that_turns_a_roller_too_far(small_campaign):
+    settings = SimulationSettings(scheme="paper", dt_s=0.05, sample_interval_s=0.05)
+    with pytest.raises(ValueError, match="too large for the paper scheme"):
+        simulate(small_campaign, settings=settings)
