@@ -159,7 +159,7 @@ def simulate(
     n_samples = settings.n_samples
 
     paper = settings.scheme == "paper"
-    m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
+    m0, u0, v0, field, _, ca, sa = _prepare(initial, params, settings)
     theta = np.empty(n)
     speed = np.empty(n)
     coeffs = (params.c, params.g, params.mu_perp)

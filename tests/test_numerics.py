@@ -117,7 +117,6 @@ def test_strong_moment_circles_clockwise_with_radius_v_over_omega():
     assert radius.std() < 0.05 * radius.mean()  # a circle, not a drifting helix
 
 
-@pytest.mark.slow
 def test_schemes_agree_on_label_statistics():
     """paper at 0.1 ms and rk4 at 5 ms: the same anomalous fraction within the known spread."""
     ic = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=2000).sample(seed=11)
