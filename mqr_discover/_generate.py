@@ -8,6 +8,8 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,16 +18,17 @@ import pandas as pd
 
 from reference_model import (
     CampaignDesign,
+    DatasetWriter,
     InitialConditions,
     Label,
     RollerParameters,
     SimulationResult,
     SimulationSettings,
-    label_counts,
+    atomic_directory,
     read_initial_conditions,
+    rollers_frame,
     simulate,
     simulate_trajectories,
-    write_dataset,
 )
 
 from ._presets import Preset
@@ -75,6 +78,10 @@ def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
     return np.sort(ic.roller_id[np.concatenate(chosen)])
 
 
+#: Rollers simulated and written per batch: bounds memory whatever the campaign size.
+BATCH_ROLLERS = 250_000
+
+
 def generate(
     out: str | os.PathLike[str],
     preset: Preset,
@@ -88,6 +95,9 @@ def generate(
     command: str | None = None,
 ) -> GenerateSummary:
     """Simulate a campaign and write its dataset directory (DESIGN §4) atomically.
+
+    The campaign is simulated and written in batches of whole (field, frequency) blocks
+    (:data:`BATCH_ROLLERS`), so memory does not grow with the number of rollers.
 
     Parameters
     ----------
@@ -118,71 +128,98 @@ def generate(
     if out.exists() and not force:
         raise FileExistsError(f"{out} already exists (use --force to replace it)")
     params = params or RollerParameters()
-    design: CampaignDesign | None = preset.design
-    if initial_conditions is not None:
-        initial = read_initial_conditions(initial_conditions, params)
-        design = None
-    else:
-        initial = preset.design.sample(seed)
     settings: SimulationSettings = preset.settings
+    design: CampaignDesign | None = None
+    if initial_conditions is not None:
+        given = read_initial_conditions(initial_conditions, params)
+        n_total = len(given)
+        batches: Iterator[InitialConditions] = (
+            given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, n_total, BATCH_ROLLERS)
+        )
+    else:
+        design = preset.design
+        n_total = design.n_rollers
+        batches = _campaign_batches(design, seed)
     # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
     if preset.keep_per_frequency > 0:
         warm_up.start()
-    start = time.perf_counter()
-    result = _run(initial, params, settings, n_threads, progress)
-    keep = select_examples(result, preset.keep_per_frequency)
-    if len(keep):
-        trajectories = simulate_trajectories(
-            initial.take(np.flatnonzero(np.isin(initial.roller_id, keep))),
+    kept: list[pd.DataFrame] = []
+    wall = 0.0
+    with atomic_directory(out, force=force) as staging:
+        writer = DatasetWriter(staging)
+        with _progress_bar(progress, n_total) as bar:
+            for initial in batches:
+                start = time.perf_counter()
+                result = simulate(initial, params, settings, n_threads=n_threads, progress=bar)
+                keep = select_examples(result, preset.keep_per_frequency)
+                if len(keep):
+                    trajectories = simulate_trajectories(
+                        initial.take(np.isin(initial.roller_id, keep)),
+                        params,
+                        settings,
+                        trajectory_interval_s=preset.trajectory_interval_s,
+                    )
+                    result = dataclasses.replace(result, trajectories=trajectories)
+                    frame = rollers_frame(result)
+                    kept.append(frame[frame["roller_id"].isin(keep)])
+                wall += time.perf_counter() - start
+                writer.add(result)
+        writer.close()
+        figure = None
+        if writer.n_trajectories:
+            warm_up.join()
+            from ._figures import plot_example_trajectories
+
+            figure = staging / "trajectories.png"
+            plot_example_trajectories(
+                pd.read_parquet(staging / "trajectories.parquet"), pd.concat(kept), figure
+            )
+        writer.manifest(
             params,
             settings,
-            trajectory_interval_s=preset.trajectory_interval_s,
+            seed=None if design is None else seed,
+            design=design,
+            trajectory_interval_s=preset.trajectory_interval_s or settings.sample_interval_s,
+            wall_time_s=round(wall, 3),
+            extra={
+                "command": command,
+                "preset": preset.name,
+                "keep_per_frequency": preset.keep_per_frequency,
+                "initial_conditions": None
+                if initial_conditions is None
+                else str(initial_conditions),
+            },
         )
-        result = dataclasses.replace(result, trajectories=trajectories)
-    wall = time.perf_counter() - start
-    figure_name = "trajectories.png" if len(keep) else None
-
-    def add_figure(staging: Path) -> None:
-        if figure_name is None:
-            return
-        warm_up.join()
-        from reference_model import rollers_frame, trajectories_frame
-
-        from ._figures import plot_example_trajectories
-
-        assert result.trajectories is not None
-        plot_example_trajectories(
-            trajectories_frame(result.trajectories), rollers_frame(result), staging / figure_name
-        )
-
-    write_dataset(
-        out,
-        result,
-        params,
-        settings,
-        seed=None if design is None else seed,
-        design=design,
-        trajectory_interval_s=(preset.trajectory_interval_s or settings.sample_interval_s)
-        if len(keep)
-        else None,
-        wall_time_s=round(wall, 3),
-        extra_manifest={
-            "command": command,
-            "preset": preset.name,
-            "keep_per_frequency": preset.keep_per_frequency,
-            "initial_conditions": None if initial_conditions is None else str(initial_conditions),
-        },
-        extra_files=add_figure,
-        force=force,
-    )
+        counts = writer.counts
     return GenerateSummary(
         path=out,
-        counts=label_counts(result),
-        n_rollers=len(initial),
+        counts=counts,
+        n_rollers=n_total,
         wall_time_s=wall,
-        figure=None if figure_name is None else out / figure_name,
+        figure=None if figure is None else out / figure.name,
     )
+
+
+def _campaign_batches(design: CampaignDesign, seed: int) -> Iterator[InitialConditions]:
+    """Whole (field, frequency) blocks grouped into batches of about BATCH_ROLLERS rollers."""
+    per_batch = max(1, BATCH_ROLLERS // design.n_per_frequency)
+    n_blocks = len(design.blocks)
+    for first in range(0, n_blocks, per_batch):
+        yield InitialConditions.concatenate(
+            [design.sample_block(seed, k) for k in range(first, min(first + per_batch, n_blocks))]
+        )
+
+
+@contextmanager
+def _progress_bar(show: bool, total: int) -> Iterator[Callable[[int], object] | None]:
+    if not show:
+        yield None
+        return
+    from tqdm.auto import tqdm
+
+    with tqdm(total=total, unit="roller", unit_scale=True, desc="simulating") as bar:
+        yield bar.update
 
 
 def _import_matplotlib() -> None:
@@ -190,21 +227,6 @@ def _import_matplotlib() -> None:
 
     matplotlib.use("Agg")
     importlib.import_module("matplotlib.pyplot")
-
-
-def _run(
-    initial: InitialConditions,
-    params: RollerParameters,
-    settings: SimulationSettings,
-    n_threads: int | None,
-    progress: bool,
-) -> SimulationResult:
-    if not progress:
-        return simulate(initial, params, settings, n_threads=n_threads)
-    from tqdm.auto import tqdm
-
-    with tqdm(total=len(initial), unit="roller", unit_scale=True, desc="simulating") as bar:
-        return simulate(initial, params, settings, n_threads=n_threads, progress=bar.update)
 
 
 def format_counts(counts: pd.DataFrame) -> str:

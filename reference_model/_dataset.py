@@ -9,13 +9,15 @@ import os
 import shutil
 import tempfile
 import uuid
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from ._initial import CampaignDesign, InitialConditions
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
@@ -138,9 +140,21 @@ def label_counts(result: SimulationResult) -> pd.DataFrame:
         .size()
         .unstack("label")
         .reindex(columns=list(LABEL_NAMES), fill_value=0)
+        .reset_index()
     )
-    table = table[table.sum(axis=1) > 0]
-    table["total"] = table[list(LABEL_NAMES)].sum(axis=1)
+    return merge_label_counts([table])
+
+
+def merge_label_counts(tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Sum per-batch :func:`label_counts` tables; recompute totals and the anomalous percentage."""
+    table = (
+        pd.concat(tables)
+        .groupby(["field_mT", "frequency_hz"])[list(LABEL_NAMES)]
+        .sum()
+        .astype(np.int64)
+    )
+    table["total"] = table.sum(axis=1)
+    table = table[table["total"] > 0]
     table["anomalous_pct"] = 100.0 * table["anomalous"] / table["total"]
     return table.reset_index()
 
@@ -202,6 +216,105 @@ def read_initial_conditions(
         raise ValueError(f"{path}: {exc}") from exc
 
 
+class DatasetWriter:
+    """Append simulation batches to a dataset directory being built (DESIGN §4).
+
+    Rows go to ``rollers.parquet`` and ``trajectories.parquet`` one row group per batch, so
+    memory stays bounded by the batch, whatever the campaign size. Use inside
+    :func:`atomic_directory`, then :meth:`close` and write the manifest with
+    :meth:`manifest`.
+
+    Parameters
+    ----------
+    directory : path
+        The (staging) directory to write into.
+    """
+
+    def __init__(self, directory: str | os.PathLike[str]) -> None:
+        self.directory = Path(directory)
+        self._rollers: pq.ParquetWriter | None = None
+        self._trajectories: pq.ParquetWriter | None = None
+        self._counts: list[pd.DataFrame] = []
+        self.n_rollers = 0
+        self.n_trajectories = 0
+
+    def add(self, result: SimulationResult) -> None:
+        """Write one batch: its rollers and, if any, its kept trajectories."""
+        self._rollers = _append(self._rollers, self.directory / "rollers.parquet",
+                                rollers_frame(result))  # fmt: skip
+        if result.trajectories is not None and len(result.trajectories.roller_id):
+            self._trajectories = _append(
+                self._trajectories,
+                self.directory / "trajectories.parquet",
+                trajectories_frame(result.trajectories),
+            )
+            self.n_trajectories += len(result.trajectories.roller_id)
+        self._counts.append(label_counts(result))
+        self.n_rollers += len(result.initial)
+
+    @property
+    def counts(self) -> pd.DataFrame:
+        """Label counts per (field, frequency) over everything added so far."""
+        return merge_label_counts(self._counts)
+
+    def close(self) -> None:
+        """Finish the Parquet files."""
+        for writer in (self._rollers, self._trajectories):
+            if writer is not None:
+                writer.close()
+
+    def manifest(
+        self,
+        params: RollerParameters,
+        settings: SimulationSettings,
+        *,
+        seed: int | None = None,
+        design: CampaignDesign | None = None,
+        trajectory_interval_s: float | None = None,
+        wall_time_s: float | None = None,
+        extra: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """Write ``manifest.json`` for what was added, and return it."""
+        from . import __version__
+
+        counts = self.counts
+        manifest: dict[str, Any] = {
+            "schema_version": SCHEMA_VERSION,
+            "package": "mqr-discover",
+            "version": __version__,
+            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "parameters": dataclasses.asdict(params),
+            "parameter_units": PARAMETER_UNITS,
+            "scheme": settings.scheme,
+            "dt_s": settings.dt,
+            "sample_interval_s": settings.sample_interval_s,
+            "duration_s": settings.duration_s,
+            "label_threshold_deg": settings.label_threshold_deg,
+            "seed": seed,
+            "frequencies_hz": sorted({float(f) for f in counts["frequency_hz"]}),
+            "fields_mT": sorted({float(b) for b in counts["field_mT"]}),
+            "n_per_frequency": design.n_per_frequency if design is not None else None,
+            "design": dataclasses.asdict(design) if design is not None else None,
+            "n_rollers": self.n_rollers,
+            "counts": {name: int(counts[name].sum()) for name in LABEL_NAMES},
+            "counts_per_frequency": counts.to_dict(orient="records"),
+            "trajectory_interval_s": trajectory_interval_s if self.n_trajectories else None,
+            "n_trajectories": self.n_trajectories,
+            "wall_time_s": wall_time_s,
+        }
+        manifest.update(extra or {})
+        (self.directory / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        return manifest
+
+
+def _append(writer: pq.ParquetWriter | None, path: Path, frame: pd.DataFrame) -> pq.ParquetWriter:
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    if writer is None:
+        writer = pq.ParquetWriter(path, table.schema)
+    writer.write_table(table)
+    return writer
+
+
 def write_dataset(
     out: str | os.PathLike[str],
     result: SimulationResult,
@@ -213,10 +326,9 @@ def write_dataset(
     trajectory_interval_s: float | None = None,
     wall_time_s: float | None = None,
     extra_manifest: Mapping[str, Any] | None = None,
-    extra_files: Callable[[Path], None] | None = None,
     force: bool = False,
 ) -> Path:
-    """Write the dataset directory of DESIGN §4 atomically.
+    """Write one simulation result as the dataset directory of DESIGN §4, atomically.
 
     Parameters
     ----------
@@ -232,54 +344,25 @@ def write_dataset(
         Simulation wall time [s] (manifest only).
     extra_manifest : mapping, optional
         More manifest entries (JSON-serializable).
-    extra_files : callable, optional
-        Called with the staging directory to add files (e.g. figures) before the move.
     force : bool
         Replace an existing directory.
 
     Returns
     -------
     Path
-        ``out``.
+        ``out``. For campaigns too large to hold at once, use :class:`DatasetWriter`.
     """
-    from . import __version__
-
-    rollers = rollers_frame(result)
-    counts = label_counts(result)
-    manifest: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION,
-        "package": "mqr-discover",
-        "version": __version__,
-        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "parameters": dataclasses.asdict(params),
-        "parameter_units": PARAMETER_UNITS,
-        "scheme": settings.scheme,
-        "dt_s": settings.dt,
-        "sample_interval_s": settings.sample_interval_s,
-        "duration_s": settings.duration_s,
-        "label_threshold_deg": settings.label_threshold_deg,
-        "seed": seed,
-        "frequencies_hz": sorted({float(f) for f in result.initial.frequency_hz}),
-        "fields_mT": sorted({float(b) for b in result.initial.field_mT}),
-        "n_per_frequency": design.n_per_frequency if design is not None else None,
-        "design": dataclasses.asdict(design) if design is not None else None,
-        "n_rollers": len(rollers),
-        "counts": {
-            name: int((result.label == code).sum()) for code, name in enumerate(LABEL_NAMES)
-        },
-        "counts_per_frequency": counts.to_dict(orient="records"),
-        "trajectory_interval_s": trajectory_interval_s,
-        "n_trajectories": 0 if result.trajectories is None else len(result.trajectories.roller_id),
-        "wall_time_s": wall_time_s,
-    }
-    manifest.update(extra_manifest or {})
     with atomic_directory(out, force=force) as staging:
-        rollers.to_parquet(staging / "rollers.parquet", index=False)
-        if result.trajectories is not None:
-            trajectories_frame(result.trajectories).to_parquet(
-                staging / "trajectories.parquet", index=False
-            )
-        if extra_files is not None:
-            extra_files(staging)
-        (staging / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        writer = DatasetWriter(staging)
+        writer.add(result)
+        writer.close()
+        writer.manifest(
+            params,
+            settings,
+            seed=seed,
+            design=design,
+            trajectory_interval_s=trajectory_interval_s,
+            wall_time_s=wall_time_s,
+            extra=extra_manifest,
+        )
     return Path(out)

@@ -189,45 +189,51 @@ class CampaignDesign:
         """Total number of rollers."""
         return len(self.frequencies_hz) * len(self.fields_mT) * self.n_per_frequency
 
-    def sample(self, seed: int | np.random.SeedSequence = 0) -> InitialConditions:
-        """Draw the campaign's initial conditions.
+    @property
+    def blocks(self) -> list[tuple[float, float]]:
+        """The (field [mT], frequency [Hz]) blocks, in roller-id order."""
+        return [(b, f) for b in self.fields_mT for f in self.frequencies_hz]
 
-        Each (field, frequency) block has its own child of ``SeedSequence(seed)``, so a block's
-        rollers depend only on the seed and the block's position, never on how the simulation is
-        later chunked or threaded. Roller ids run 0 … N-1 in block order.
+    def sample_block(self, seed: int, k: int) -> InitialConditions:
+        """Draw block ``k`` of :attr:`blocks` (roller ids k n … (k+1) n - 1).
+
+        The block draws from the k-th child of ``SeedSequence(seed)``, one row of uniforms per
+        roller: its rollers depend only on the seed and k, and its first rollers do not change
+        when ``n_per_frequency`` grows.
         """
-        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        blocks = [(b, f) for b in self.fields_mT for f in self.frequencies_hz]
-        children = root.spawn(len(blocks))
+        field, freq = self.blocks[k]
         n = self.n_per_frequency
-        parts = []
-        for k, ((field, freq), child) in enumerate(zip(blocks, children, strict=True)):
-            # One row of uniforms per roller, so the first rollers of a block do not change
-            # when n_per_frequency grows.
-            u = np.random.default_rng(child).random((n, 5))
-            lo, hi = self.speed_range_um_s
-            v0 = lo + (hi - lo) * u[:, 0]
-            psi = 360.0 * u[:, 1]
-            lo, hi = self.moment_range_Am2
-            if self.log_uniform_moment:
-                norm = np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * u[:, 2])
-            else:
-                norm = lo + (hi - lo) * u[:, 2]
-            # Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
-            cos_theta = 2.0 * u[:, 3] - 1.0
-            azimuth = 2.0 * np.pi * u[:, 4]
-            sin_theta = np.sqrt(1.0 - cos_theta**2)
-            m0 = norm[:, None] * np.column_stack(
-                (sin_theta * np.cos(azimuth), sin_theta * np.sin(azimuth), cos_theta)
-            )
-            parts.append(
-                InitialConditions.from_arrays(
-                    frequency_hz=freq,
-                    field_mT=field,
-                    m0_Am2=m0,
-                    v0_um_s=v0,
-                    psi_deg=psi,
-                    roller_id=np.arange(k * n, (k + 1) * n, dtype=np.int64),
-                )
-            )
-        return InitialConditions.concatenate(parts)
+        u = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))).random((n, 5))
+        lo, hi = self.speed_range_um_s
+        v0 = lo + (hi - lo) * u[:, 0]
+        psi = 360.0 * u[:, 1]
+        lo, hi = self.moment_range_Am2
+        if self.log_uniform_moment:
+            norm = np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * u[:, 2])
+        else:
+            norm = lo + (hi - lo) * u[:, 2]
+        # Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
+        cos_theta = 2.0 * u[:, 3] - 1.0
+        azimuth = 2.0 * np.pi * u[:, 4]
+        sin_theta = np.sqrt(1.0 - cos_theta**2)
+        m0 = norm[:, None] * np.column_stack(
+            (sin_theta * np.cos(azimuth), sin_theta * np.sin(azimuth), cos_theta)
+        )
+        return InitialConditions.from_arrays(
+            frequency_hz=freq,
+            field_mT=field,
+            m0_Am2=m0,
+            v0_um_s=v0,
+            psi_deg=psi,
+            roller_id=np.arange(k * n, (k + 1) * n, dtype=np.int64),
+        )
+
+    def sample(self, seed: int = 0) -> InitialConditions:
+        """Draw the whole campaign (all :attr:`blocks`, see :meth:`sample_block`).
+
+        Roller ids run 0 … N-1 in block order; nothing depends on how the simulation is later
+        chunked or threaded.
+        """
+        return InitialConditions.concatenate(
+            [self.sample_block(seed, k) for k in range(len(self.blocks))]
+        )

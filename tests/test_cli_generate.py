@@ -152,3 +152,16 @@ def test_help_states_units(capsys):
     assert run("generate", "--help") == 0
     text = capsys.readouterr().out
     assert "[Hz]" in text and "[s]" in text and "[mT]" in text
+
+
+def test_batches_do_not_change_the_dataset(tmp_path, monkeypatch):
+    import mqr_discover._generate as gen
+
+    whole, batched = tmp_path / "whole", tmp_path / "batched"
+    assert run("generate", *TINY, "--keep-trajectories", "2", "--out", str(whole)) == 0
+    monkeypatch.setattr(gen, "BATCH_ROLLERS", 40)  # one frequency block per batch
+    assert run("generate", *TINY, "--keep-trajectories", "2", "--out", str(batched)) == 0
+    for name in ("rollers.parquet", "trajectories.parquet"):
+        assert pd.read_parquet(whole / name).equals(pd.read_parquet(batched / name))
+    counts = [json.loads((d / "manifest.json").read_text())["counts"] for d in (whole, batched)]
+    assert counts[0] == counts[1]
