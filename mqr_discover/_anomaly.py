@@ -199,9 +199,10 @@ def train_anomaly_model(
         "features": names,
     }
     straight_test = test_pos[~binary[test_pos]]
+    label_threshold = float(dataset.manifest.get("label_threshold_deg", 0.01))
     metrics["straight"] = {
         "handling": "excluded from the binary task (neither regular nor anomalous: "
-        f"|mean turning angle| <= {dataset.manifest.get('label_threshold_deg', 0.01)} deg); "
+        f"|mean turning angle| <= {label_threshold:g} deg); "
         "counted here; p_anomalous of a roller is the probability of anomalous given that it "
         "is not straight",
         "n_total": int((~binary).sum()),
@@ -256,8 +257,12 @@ def train_anomaly_model(
             from ._anomaly_paper import write_comparison
 
             p_test = estimator.predict_proba(X_all.iloc[test_pos])[:, 1]
-            held_out = rollers.iloc[test_pos].assign(p_anomalous=p_test)
-            panels = plot_fig4(rollers, held_out, pd_result, staging / FIG4_FILE)
+            held_out = rollers.iloc[test_pos].assign(
+                p_anomalous=p_test, predicted_anomalous=p_test >= estimator.threshold_
+            )
+            panels = plot_fig4(
+                rollers, held_out, pd_result, staging / FIG4_FILE, threshold_deg=label_threshold
+            )
             files["panels"] = [out_dir / p.name for p in panels]
             metrics["paper_comparison"] = write_comparison(
                 rollers, held_out, pd_result, metrics, staging / COMPARISON_FILE

@@ -62,9 +62,9 @@ class AnomalySettings:
     n_jobs: int = -1
     permutation_repeats: int = 5
     permutation_scoring: str = "average_precision"
-    pd_rows: int = 2000
+    pd_rows: int = 4000
     pd_grid: int = 25
-    pd_grid_2d: int = 13
+    pd_grid_2d: int = 11
     min_per_class: int = 10
 
     def __post_init__(self) -> None:

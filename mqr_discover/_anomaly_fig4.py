@@ -38,7 +38,8 @@ def _binned_rates(
     with np.errstate(invalid="ignore", divide="ignore"):
         rate = anomalous / binary
         err = np.sqrt(rate * (1 - rate) / binary)
-    out = {"count": anomalous, "rate": rate, "err": err, "n": binary}
+    out = {"count": anomalous, "rate": rate, "err": err, "n": binary,
+           "n_all": np.bincount(idx, minlength=nb).astype(np.float64)}  # fmt: skip
     if "p_anomalous" in rollers:
         keep = labels != STRAIGHT
         psum = np.bincount(idx[keep], weights=rollers["p_anomalous"].to_numpy()[keep], minlength=nb)
@@ -96,13 +97,16 @@ def _count_axes(ax: Any, name: str, rollers: pd.DataFrame) -> None:
         f = np.unique(_column(rollers, name))
         width = 0.6 * np.min(np.diff(f)) if len(f) > 1 else 0.2
         ax.bar(f, sim["count"], width=width, color=SIM_COLOUR, alpha=0.8)
-        for fi, c, r in zip(f, sim["count"], sim["rate"], strict=True):
-            ax.annotate(f"{100 * r:.1f}%", (fi, c), ha="center", va="bottom", fontsize=6)
+        for fi, c, n_all in zip(f, sim["count"], sim["n_all"], strict=True):
+            ax.annotate(f"{100 * c / n_all:.2g}%", (fi, c), ha="center", va="bottom", fontsize=6,
+                        rotation=90, xytext=(0, 2), textcoords="offset points")  # fmt: skip
+        ax.set_ylim(top=1.15 * max(float(sim["count"].max()), 1.0))
     else:
         ax.stairs(sim["count"], edges, fill=True, color=SIM_COLOUR, alpha=0.8)
     ax.set_xlabel(FEATURE_LABELS[name])
     ax.set_ylabel("anomalous rollers [count]")
-    ax.set_title(f"simulation: {int(sim['count'].sum())} anomalous", fontsize=9)
+    title = f"simulation: {int(sim['count'].sum())} anomalous of {len(rollers)}"
+    ax.set_title(title + (" (% of all rollers)" if name == "frequency_hz" else ""), fontsize=9)
 
 
 def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.DataFrame,
@@ -140,7 +144,13 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
     right.axvspan(-threshold_deg, threshold_deg, color="0.85", label="straight (set aside)")
     right.plot(centres, 100 * p_mean, "x-", color=HELD_COLOUR, ms=5,
                label="classifier: mean p on held-out")  # fmt: skip
-    right.set_xscale("symlog", linthresh=threshold_deg)
+    if "predicted_anomalous" in held_out:
+        flagged = held_out["predicted_anomalous"].to_numpy(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f_mean = np.bincount(idx, weights=flagged, minlength=nb) / n
+        right.plot(centres, 100 * f_mean, "s--", color=PD_COLOUR, ms=3,
+                   label="classifier: flagged anomalous at threshold")  # fmt: skip
+    right.set_xscale("symlog", linthresh=threshold_deg, linscale=0.5)
     right.set_xlabel("mean turning angle θ̄ [deg] (<0 regular, >0 anomalous)")
     right.set_ylabel("predicted P(anomalous) [%]")
     right.set_ylim(0, 100)

@@ -1,0 +1,53 @@
+"""Wall time of ``predict-anomaly`` training and evaluation on the paper campaign (100,000 rollers).
+
+Usage::
+
+    .venv/bin/python bench/anomaly_train_time.py [--data DIR] [--repeats N]
+
+Without ``--data`` the paper campaign (``generate --preset paper``, seed 0) is simulated into a
+temporary directory first. Prints the training + evaluation time (the issue's budget: 60 s on 2
+cores), the time with Fig. 4 and the paper comparison, and the held-out metrics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from mqr_discover import PRESETS, generate, train_anomaly_model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--data", type=Path, help="dataset directory (default: simulate the paper preset)"
+    )
+    parser.add_argument("--repeats", type=int, default=1)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.data
+        if data is None:
+            data = Path(tmp) / "paper"
+            generate(data, PRESETS["paper"], seed=0, progress=False)
+        for k in range(args.repeats):
+            t0 = time.perf_counter()
+            report = train_anomaly_model(data, Path(tmp) / f"out{k}", seed=0)
+            total = time.perf_counter() - t0
+            m = report.metrics
+            pi = m["permutation_importance"]
+            print(
+                f"cores {os.cpu_count()}  rollers {m['dataset']['n_rollers']}  "
+                f"train+evaluate {report.wall_time_s:.1f} s  with figures+comparison {total:.1f} s\n"
+                f"  ROC AUC {m['roc_auc']:.4f}  AP {m['average_precision']:.4f}  "
+                f"balanced accuracy {m['balanced_accuracy']:.4f}  threshold {m['threshold']['value']:.4f}\n"
+                f"  PD peak {m['partial_dependence']['frequency_hz']['argmax']:g} Hz  "
+                "importance share: "
+                + ", ".join(f"{n} {v['relative_to_largest']:.3f}" for n, v in pi.items())
+            )
+
+
+if __name__ == "__main__":
+    main()
