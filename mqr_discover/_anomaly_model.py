@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from joblib import Parallel, delayed, effective_n_jobs
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import RandomForestClassifier
@@ -154,12 +155,15 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         """Class probabilities, prior-corrected; columns follow ``classes_``."""
         check_is_fitted(self)
         X32: NDArray[np.float32] = validate_data(self, X, dtype=np.float32, reset=False)
-        p = np.zeros(X32.shape[0])  # trees split in float32
-        for tree, ratio in zip(self.forest_.estimators_, self.tree_weight_ratio_, strict=True):
-            # Correct each tree's leaf fractions before averaging: the correction is convex,
-            # so correcting the forest's average would bias rates low (by 5x at 3 %).
-            p += _unweight(tree.predict_proba(X32, check_input=False)[:, 1], ratio)
-        p /= len(self.forest_.estimators_)
+        # Correct each tree's leaf fractions before averaging: the correction is convex, so
+        # correcting the forest's average would bias rates low (by 5x at 3 %). Trees release
+        # the GIL while predicting, so chunks of them run in threads.
+        trees = list(zip(self.forest_.estimators_, self.tree_weight_ratio_, strict=True))
+        n_chunks = min(effective_n_jobs(self.n_jobs), len(trees))
+        parts = Parallel(n_jobs=n_chunks, prefer="threads")(
+            delayed(_sum_unweighted)(trees[k::n_chunks], X32) for k in range(n_chunks)
+        )
+        p = np.sum(parts, axis=0) / len(trees)
         return np.column_stack((1.0 - p, p))
 
     def predict(self, X: ArrayLike) -> NDArray[Any]:
@@ -176,3 +180,13 @@ def _unweight(q: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:
     """
     den = q + (1.0 - q) * ratio
     return np.divide(q, den, out=np.zeros_like(q, dtype=np.float64), where=den > 0)
+
+
+def _sum_unweighted(
+    trees: list[tuple[Any, float]], X32: NDArray[np.float32]
+) -> NDArray[np.float64]:
+    """Sum over ``(tree, ratio)`` of each tree's prior-corrected positive probability."""
+    total = np.zeros(X32.shape[0])
+    for tree, ratio in trees:
+        total += _unweight(tree.predict_proba(X32, check_input=False)[:, 1], ratio)
+    return total

@@ -207,6 +207,18 @@ def _fmt(x: Any, spec: str = ".2f") -> str:
     return format(x, spec)
 
 
+def _flat_verdict(p_value: float, importance_share: float) -> str:
+    """'agrees' when neither the simulation (χ² at 1 %) nor the classifier (<= 10 % of the
+    largest importance) shows a dependence."""
+    sim_flat = not p_value < 0.01
+    clf_flat = importance_share <= 0.1
+    if sim_flat and clf_flat:
+        return "agrees: flat"
+    if clf_flat:
+        return f"weak marginal dependence in the simulation (χ² p = {p_value:.3f}); the classifier ignores it"
+    return "differs: the classifier uses it"
+
+
 def render(c: dict[str, Any], metrics: dict[str, Any], n_held_out: int) -> str:
     """The Markdown table."""
     o, pk, af, el, sp, di, ra, mo = (c[k] for k in (
@@ -250,13 +262,13 @@ def render(c: dict[str, Any], metrics: dict[str, Any], n_held_out: int) -> str:
          f"{_fmt(di['sim_max_over_min'])}",
          f"PD range {_fmt(100 * di['clf_pd_relative_range'], '.0f')} % of its mean; permutation "
          f"importance {_fmt(100 * di['clf_importance_share'], '.1f')} % of the largest",
-         "agrees" if di["clf_importance_share"] <= 0.1 else "differs"),
+         _flat_verdict(di["sim_p_value"], di["clf_importance_share"])),
         ("(DESIGN §2) flat in the moment's azimuth", "Fig. 4(d) colour map, no statement",
          f"χ² p = {_fmt(di['sim_azimuth_p_value'], '.3f')}; max/min bin rate "
          f"{_fmt(di['sim_azimuth_max_over_min'])}",
          f"PD range {_fmt(100 * di['clf_azimuth_pd_relative_range'], '.0f')} % of its mean; "
          f"importance {_fmt(100 * di['clf_azimuth_importance_share'], '.1f')} % of the largest",
-         "flat"),
+         _flat_verdict(di["sim_azimuth_p_value"], di["clf_azimuth_importance_share"])),
         ("(not in the paper) azimuth relative to ψ", "–",
          f"moment within 45° of the velocity axis: {_fmt(ra['sim_fold_along_vs_across'])}× the "
          "rate of a moment across it",
