@@ -188,7 +188,9 @@ def train_anomaly_model(
     X_train, y_train = X_all.iloc[tr], y_all[tr]
     X_test, y_test = X_all.iloc[te], y_all[te]
 
+    timing = {"load_s": time.perf_counter() - t0}
     estimator = settings.estimator(seed).fit(X_train, y_train)
+    timing["fit_s"] = time.perf_counter() - t0 - sum(timing.values())
     metrics: dict[str, Any] = {
         "task": f"{POSITIVE} (1) vs {NEGATIVE} (0); {STRAIGHT} rollers excluded and counted below",
         **binary_metrics(estimator, X_test, y_test),
@@ -218,16 +220,20 @@ def train_anomaly_model(
         if len(straight_test)
         else None,
     }
+    timing["metrics_s"] = time.perf_counter() - t0 - sum(timing.values())
     metrics["permutation_importance_scoring"] = settings.permutation_scoring
     metrics["permutation_importance"] = held_out_importance(
         estimator, X_test, y_test, settings, seed
     )
+    timing["permutation_importance_s"] = time.perf_counter() - t0 - sum(timing.values())
     pd_result = partial_dependences(
         estimator, X_test.iloc[pd_reference_rows(y_test, settings.pd_rows, seed)],
         pd_grids(X_train, settings), settings,
     )  # fmt: skip
     metrics["partial_dependence"] = pd_summary(pd_result)
     wall = time.perf_counter() - t0
+    timing["partial_dependence_s"] = wall - sum(timing.values())
+    metrics["timing_s"] = timing
     metrics["wall_time_s"] = wall
     metrics["seed"] = seed
     metrics["settings"] = settings.as_dict()
@@ -285,6 +291,8 @@ def _outside_domain(
     notes = []
     domain = bundle["training_domain"]
     for name in X.columns:
+        if name.endswith("_deg"):
+            continue  # angles cover their whole range by construction
         lo, hi = domain[name]
         tol = 1e-9 * max(abs(lo), abs(hi), 1.0)
         n = int(((X[name] < lo - tol) | (X[name] > hi + tol)).sum())

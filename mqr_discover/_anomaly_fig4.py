@@ -163,7 +163,7 @@ def _panel_orientation(axes: tuple[Any, Any], rollers: pd.DataFrame,
     """(d): colour maps over azimuth x elevation, simulated rate and partial dependence."""
     left, right = axes
     az_e = np.linspace(-180, 180, 13)
-    el_e = np.linspace(-90, 90, 10)
+    el_e = np.degrees(np.arcsin(np.linspace(-1, 1, 10)))  # equal-area cells: equal counts
     labels = rollers["label"].astype(str).to_numpy()
     az, el = rollers["m0_azimuth_deg"].to_numpy(), rollers["m0_elevation_deg"].to_numpy()
     keep = labels != STRAIGHT
@@ -176,11 +176,16 @@ def _panel_orientation(axes: tuple[Any, Any], rollers: pd.DataFrame,
     m1 = left.pcolormesh(az_e, el_e, rate.T, vmin=0, vmax=vmax, cmap="magma")
     m2 = right.pcolormesh(g_az, g_el, 100 * np.asarray(p).T, vmin=0, vmax=vmax, cmap="magma",
                           shading="nearest")  # fmt: skip
-    for ax, title in ((left, "simulated rate"), (right, "classifier: partial dependence")):
+    for ax, title in (
+        (left, "simulated rate (equal-area cells)"),
+        (right, "classifier: partial dependence"),
+    ):
         ax.set_xlabel(FEATURE_LABELS["m0_azimuth_deg"])
         ax.set_ylabel(FEATURE_LABELS["m0_elevation_deg"])
         ax.set_xticks([-180, -90, 0, 90, 180])
         ax.set_yticks([-90, -45, 0, 45, 90])
+        ax.set_xlim(-180, 180)
+        ax.set_ylim(-90, 90)
         ax.set_title(title, fontsize=9)
     fig.colorbar(m1, ax=left, label="anomalous [%]")
     fig.colorbar(m2, ax=right, label="P(anomalous) [%]")
