@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from typing import Any
-from zipfile import BadZipFile
 
 import skops.io as sio
 
@@ -76,7 +75,7 @@ def load_model(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ValueError(f"model file {path} does not exist")
     try:
         untrusted = sio.get_untrusted_types(file=path)
-    except (BadZipFile, KeyError, ValueError, TypeError, OSError) as exc:
+    except Exception as exc:  # BadZipFile, KeyError, JSON errors, ...: not a model file
         raise ValueError(f"{path} is not a skops model file ({exc})") from exc
     foreign = sorted(set(untrusted) - set(TRUSTED_TYPES))
     if foreign:
