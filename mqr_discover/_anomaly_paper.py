@@ -295,7 +295,7 @@ def render(c: dict[str, Any], metrics: dict[str, Any], n_held_out: int) -> str:
         "",
         "| statement | paper | simulation | classifier | verdict |",
         "|---|---|---|---|---|",
-        *(f"| {' | '.join(r)} |" for r in rows),
+        *(f"| {' | '.join(_cell(c) for c in r)} |" for r in rows),
         "",
         "Per frequency, anomalous % of all rollers (simulation) and partial dependence % "
         "(classifier):",
@@ -324,3 +324,8 @@ def write_comparison(
     with open(path, "w", encoding="utf-8") as handle:
         handle.write(render(numbers, metrics, int(_binary(held_out).sum())))
     return numbers
+
+
+def _cell(text: str) -> str:
+    """A Markdown table cell: pipes inside it (|m0|, |elevation|) are escaped."""
+    return text.replace("|", r"\|")

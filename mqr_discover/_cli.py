@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import shlex
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -252,8 +253,21 @@ def predict_anomaly(**opts: Any) -> None:
         _fail(str(exc))
 
 
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    click.echo(f"mqr-discover: warning: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: click's own usage errors are also reported on one line, with exit code 2."""
+    """Entry point: click's own usage errors are also reported on one line, with exit code 2;
+    warnings (e.g. rollers outside a model's training range) are one line each."""
+    warnings.showwarning = _show_warning
     try:
         cli.main(args=argv, prog_name="mqr-discover", standalone_mode=False)
     except click.exceptions.Exit as exc:
