@@ -1,0 +1,416 @@
+"""The SINDy estimator for MQR trajectories: differentiation, library, sparse fit, selection.
+
+pysindy 2.1 supplies the differentiation (``FiniteDifference``, ``SmoothedFiniteDifference``)
+and the sparse regression (``STLSQ``); the library is a pysindy feature library
+(:class:`~mqr_discover._sindy_library.MonomialLibrary`). The regression runs on per-trajectory
+sufficient statistics (Gram matrices), which gives exactly the least-squares problems of the
+stacked data at a fraction of the cost and makes cross-validation by trajectory cheap.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+import pysindy as ps
+import scipy.linalg
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from reference_model import rotating_field
+
+from ._sindy_diagnostics import dependent_input_monomials, drop_input_factors, gram_diagnostics
+from ._sindy_library import INPUTS, STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+Differentiation = Literal["auto", "finite_difference", "savgol"]
+
+
+@dataclass(frozen=True)
+class SindySettings:
+    """Settings of :class:`MQRSindy` (all dimensionless unless stated).
+
+    Attributes
+    ----------
+    state_degree, input_degree : int
+        The library is every monomial of ``vx vy mx my mz`` of degree <= ``state_degree`` times
+        every monomial of ``Bx By dBx dBy`` of degree <= ``input_degree``, minus the input
+        monomials that are exact linear combinations of earlier ones on the data.
+    differentiation : {"auto", "finite_difference", "savgol"}
+        ``finite_difference``: central differences of order ``fd_order`` on the raw samples.
+        ``savgol``: pysindy's ``SmoothedFiniteDifference`` (Savitzky–Golay smoothing of the
+        states, used for the library too). ``auto``: ``savgol`` when the noise estimated from the
+        data exceeds ``auto_noise_level``, else ``finite_difference``.
+    fd_order : int
+        Order of accuracy of the finite differences.
+    savgol_window, savgol_polyorder : int
+        Savitzky–Golay window [samples] and polynomial order.
+    auto_noise_level : float
+        Noise level (fraction of a variable's standard deviation, estimated from 4th differences)
+        above which ``auto`` smooths.
+    thresholds : tuple of float
+        STLSQ thresholds tried, on coefficients of the scaled problem (library columns and
+        derivatives scaled to unit RMS): a term whose typical contribution is below this fraction
+        of the typical rate of its equation is cut.
+    cv_folds : int
+        Folds of the cross-validation by trajectory that selects the threshold.
+    selection : {"1se", "min"}
+        Per equation, ``min`` takes the threshold of least held-out derivative error, ``1se`` the
+        largest threshold whose error is within one standard error of that minimum.
+    stlsq_max_iter : int
+        STLSQ iterations.
+    collinearity_tol : float
+        Relative residual under which an input monomial counts as dependent.
+    """
+
+    state_degree: int = 2
+    input_degree: int = 2
+    differentiation: Differentiation = "auto"
+    fd_order: int = 4
+    savgol_window: int = 9
+    savgol_polyorder: int = 3
+    auto_noise_level: float = 1e-3
+    thresholds: tuple[float, ...] = (0.01, 0.02, 0.035, 0.06, 0.1, 0.17, 0.3, 0.5)
+    cv_folds: int = 5
+    selection: Literal["1se", "min"] = "1se"
+    stlsq_max_iter: int = 20
+    collinearity_tol: float = 1e-8
+
+    def __post_init__(self) -> None:
+        if self.state_degree < 1 or self.input_degree < 1:
+            raise ValueError("state_degree and input_degree must be >= 1")
+        if self.differentiation not in ("auto", "finite_difference", "savgol"):
+            raise ValueError(f"unknown differentiation {self.differentiation!r}")
+        if self.savgol_window % 2 == 0 or self.savgol_window <= self.savgol_polyorder:
+            raise ValueError("savgol_window must be odd and larger than savgol_polyorder")
+        if not self.thresholds or any(not t > 0 for t in self.thresholds):
+            raise ValueError("thresholds must be a non-empty list of positive numbers")
+        if self.cv_folds < 2:
+            raise ValueError("cv_folds must be >= 2")
+        if self.selection not in ("1se", "min"):
+            raise ValueError(f"unknown selection {self.selection!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready copy."""
+        return asdict(self)
+
+
+def estimate_noise(x: Sequence[FloatArray]) -> FloatArray:
+    """Noise of each column as a fraction of its standard deviation, from 4th differences.
+
+    For white noise of variance σ², the 4th difference has variance 70 σ²; a smooth signal
+    sampled finely contributes (ω Δt)^4 of its amplitude. The median absolute deviation keeps the
+    estimate robust to fast transients.
+
+    Parameters
+    ----------
+    x : sequence of ndarray, each (n_samples, n_vars)
+
+    Returns
+    -------
+    ndarray, shape (n_vars,)
+    """
+    d4 = np.concatenate([np.diff(xi, n=4, axis=0) for xi in x if len(xi) > 4])
+    sigma = 1.4826 * np.median(np.abs(d4), axis=0) / np.sqrt(70.0)
+    std = np.concatenate(x).std(axis=0)
+    return sigma / np.where(std > 0, std, 1.0)  # type: ignore[no-any-return]
+
+
+class MQRSindy:
+    """Sparse identification of the MQR velocity and moment equations from trajectories.
+
+    Parameters
+    ----------
+    settings : SindySettings
+    random_state : int or numpy.random.SeedSequence
+        Seeds the assignment of trajectories to cross-validation folds.
+
+    Attributes
+    ----------
+    exponents_ : ndarray of int, shape (n_features, 9)
+        The library after removing exactly dependent input factors.
+    feature_names_ : list of str
+    coef_ : ndarray, shape (5, n_features)
+        Recovered coefficients in scaled units, rows ``vx vy mx my mz``.
+    threshold_ : ndarray, shape (5,)
+        Selected STLSQ threshold per equation.
+    cv_mse_, cv_se_ : ndarray, shape (n_thresholds, 5)
+        Held-out mean squared error of the scaled derivatives (1 = the variance of the rate) and
+        its standard error over folds.
+    path_n_terms_ : ndarray of int, shape (n_thresholds, 5)
+        Terms per equation of the full-data fit at each threshold.
+    differentiation_ : str
+        The method used (``auto`` resolved).
+    noise_estimate_ : ndarray, shape (5,)
+        Estimated noise of each state variable (fraction of its standard deviation).
+    dependent_inputs_ : list of dict
+        Input monomials dropped as exact combinations of others (with the relation).
+    diagnostics_ : dict
+        :func:`~mqr_discover._sindy_diagnostics.gram_diagnostics` of the library in use, plus
+        ``condition_number_naive`` of the full tensor library and ``dependent_inputs``.
+    state_scale_ : ndarray, shape (5,)
+        Standard deviation of each state variable in the training data.
+    n_samples_ : int
+        Rows used in the regression.
+    """
+
+    def __init__(
+        self,
+        settings: SindySettings | None = None,
+        random_state: int | np.random.SeedSequence = 0,
+    ) -> None:
+        self.settings = settings
+        self.random_state = random_state
+
+    # -- fitting --------------------------------------------------------------------------
+
+    def fit(self, z: Sequence[FloatArray], t: Sequence[FloatArray]) -> MQRSindy:
+        """Fit on trajectories.
+
+        Parameters
+        ----------
+        z : sequence of ndarray, each (n_samples_k, 9)
+            Per trajectory the columns ``vx vy mx my mz Bx By dBx dBy`` in scaled units
+            (µm/s, pAm2, mT, mT/s); the states may be noisy, the inputs are taken as exact.
+        t : sequence of ndarray, each (n_samples_k,)
+            Sample times [s], increasing.
+
+        Returns
+        -------
+        self
+        """
+        st = self.settings or SindySettings()
+        z, t = self._validate(z, t, st)
+        n_state = len(STATE)
+        states = [zi[:, :n_state] for zi in z]
+        self.noise_estimate_ = estimate_noise(states)
+        self.state_scale_ = np.concatenate(states).std(axis=0)
+        method = st.differentiation
+        if method == "auto":
+            noisy = float(self.noise_estimate_.max()) > st.auto_noise_level
+            method = "savgol" if noisy else "finite_difference"
+        self.differentiation_ = method
+
+        # Derivatives (and smoothed states) with pysindy, ends trimmed.
+        if method == "savgol":
+            diff: ps.BaseDifferentiation = ps.SmoothedFiniteDifference(
+                smoother_kws={"window_length": st.savgol_window, "polyorder": st.savgol_polyorder}
+            )
+            trim = st.savgol_window // 2 + 1
+        else:
+            diff = ps.FiniteDifference(order=st.fd_order)
+            trim = st.fd_order // 2 + 1
+        rows_x, rows_y = [], []
+        for zi, ti in zip(z, t, strict=True):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                dx = np.asarray(diff(zi[:, :n_state], t=ti))
+            xs = np.asarray(getattr(diff, "smoothed_x_", zi[:, :n_state]))
+            sl = slice(trim, len(ti) - trim)
+            rows_x.append(np.hstack([xs[sl], zi[sl, n_state:]]))
+            rows_y.append(dx[sl])
+
+        # Library: full tensor library, minus the exactly dependent input factors.
+        full = tensor_exponents(st.state_degree, st.input_degree)
+        self.dependent_inputs_ = dependent_input_monomials(
+            full, np.concatenate(rows_x)[:, n_state:], tol=st.collinearity_tol
+        )
+        exps = drop_input_factors(full, self.dependent_inputs_)
+        keep_cols = _row_positions(full, exps)
+        library = MonomialLibrary(full).fit(rows_x[0])
+        full_names = library.get_feature_names()
+
+        # Per-trajectory sufficient statistics of the scaled problem.
+        thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
+        n_rows = sum(len(y) for y in rows_y)
+        col_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
+        col_scale[col_scale == 0] = 1.0
+        y_scale = np.sqrt(sum(np.sum(np.square(y), axis=0) for y in rows_y) / n_rows)
+        y_scale[y_scale == 0] = 1.0
+        grams, cross, sq, counts = [], [], [], []
+        for th, y in zip(thetas, rows_y, strict=True):
+            a = th / col_scale
+            b = y / y_scale
+            grams.append(a.T @ a)
+            cross.append(a[:, keep_cols].T @ b)
+            sq.append(np.sum(b**2, axis=0))
+            counts.append(len(b))
+        g_full = np.stack(grams)
+        n_total = int(sum(counts))
+        naive = gram_diagnostics(g_full.sum(0) / n_total, full_names)
+        gram = g_full[:, keep_cols][:, :, keep_cols]
+        bvec = np.stack(cross)
+        cvec = np.stack(sq)
+        nvec = np.asarray(counts)
+        self.exponents_ = exps
+        self.feature_names_ = [full_names[i] for i in keep_cols]
+        self.diagnostics_ = gram_diagnostics(gram.sum(0) / n_total, self.feature_names_)
+        self.diagnostics_["condition_number_naive"] = naive["condition_number"]
+        self.diagnostics_["n_features_naive"] = naive["n_features"]
+        self.diagnostics_["n_null_directions_naive"] = naive["n_null_directions"]
+        self.diagnostics_["dependent_inputs"] = [
+            {k: v for k, v in d.items() if k != "exponents"} for d in self.dependent_inputs_
+        ]
+        self.n_samples_ = n_total
+
+        # Threshold path, cross-validated by trajectory.
+        lams = np.asarray(st.thresholds, dtype=np.float64)
+        k = len(nvec)
+        n_folds = min(st.cv_folds, k)
+        rng = np.random.default_rng(self.random_state)
+        folds = np.array_split(rng.permutation(k), n_folds)
+        cv = np.zeros((n_folds, len(lams), n_state))
+        for f, val in enumerate(folds):
+            train = np.setdiff1d(np.arange(k), val)
+            path = self._path(gram[train].sum(0), bvec[train].sum(0), lams, st)
+            gv, bv, cvv, nv = gram[val].sum(0), bvec[val].sum(0), cvec[val].sum(0), nvec[val].sum()
+            for li in range(len(lams)):
+                xi = path[li]  # (5, F)
+                cv[f, li] = (
+                    np.einsum("ef,fg,eg->e", xi, gv, xi) - 2 * np.einsum("ef,fe->e", xi, bv) + cvv
+                ) / nv
+        path = self._path(gram.sum(0), bvec.sum(0), lams, st)
+        self.cv_mse_ = cv.mean(0)
+        self.cv_se_ = cv.std(0, ddof=1) / np.sqrt(n_folds)
+        self.path_n_terms_ = np.count_nonzero(path, axis=2)
+        chosen = np.empty(n_state, dtype=np.int64)
+        for e in range(n_state):
+            best = int(np.argmin(self.cv_mse_[:, e]))
+            if st.selection == "min":
+                chosen[e] = best
+            else:
+                ok = self.cv_mse_[:, e] <= self.cv_mse_[best, e] + self.cv_se_[best, e]
+                chosen[e] = int(np.flatnonzero(ok).max())
+        self.threshold_ = lams[chosen]
+        scaled = np.stack([path[chosen[e], e] for e in range(n_state)])
+        self.coef_ = scaled * y_scale[:, None] / col_scale[keep_cols][None, :]
+        return self
+
+    @staticmethod
+    def _path(gram: FloatArray, b: FloatArray, lams: FloatArray, st: SindySettings) -> FloatArray:
+        """STLSQ fits along the increasing thresholds, shape (n_thresholds, 5, n_features).
+
+        ``gram = AᵀA`` and ``b = AᵀY``: with ``R`` the Cholesky factor of ``gram`` the problem
+        ``min ‖Rξ − R⁻ᵀb‖`` has the least-squares solutions of ``min ‖Aξ − Y‖`` on every support.
+        Each threshold starts from the terms that survived the previous one (a warm path), so
+        only the first fit sees the whole library.
+        """
+        n_feat, n_eq = b.shape
+        jitter = 1e-12 * np.trace(gram) / n_feat
+        r = scipy.linalg.cholesky(gram + jitter * np.eye(n_feat))
+        q = scipy.linalg.solve_triangular(r, b, trans="T")
+        out = np.zeros((len(lams), n_eq, n_feat))
+        for e in range(n_eq):
+            active = np.arange(n_feat)
+            for li, lam in enumerate(lams):
+                if len(active) == 0:
+                    break
+                # The initial guess only skips pysindy's redundant first lstsq: STLSQ's first
+                # iteration regresses on every column it is given anyway.
+                opt = ps.STLSQ(
+                    threshold=float(lam), alpha=0.0, max_iter=st.stlsq_max_iter,
+                    initial_guess=np.zeros((1, len(active))),
+                )  # fmt: skip
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    opt.fit(r[:, active], q[:, e])
+                out[li, e, active] = opt.coef_[0]
+                active = active[opt.coef_[0] != 0]
+        return out
+
+    @staticmethod
+    def _validate(
+        z: Sequence[FloatArray], t: Sequence[FloatArray], st: SindySettings
+    ) -> tuple[list[FloatArray], list[FloatArray]]:
+        if len(z) != len(t):
+            raise ValueError("z and t must hold the same number of trajectories")
+        if len(z) < 2:
+            raise ValueError("SINDy needs at least 2 trajectories")
+        need = max(st.savgol_window, st.fd_order + 1) + 2 * (st.savgol_window // 2 + 1) + 1
+        zz, tt = [], []
+        for zi, ti in zip(z, t, strict=True):
+            zi = np.asarray(zi, dtype=np.float64)
+            ti = np.asarray(ti, dtype=np.float64)
+            if zi.ndim != 2 or zi.shape[1] != len(STATE) + len(INPUTS):
+                raise ValueError(f"each trajectory must have shape (n, 9), got {zi.shape}")
+            if len(ti) != len(zi):
+                raise ValueError("each t must have one time per sample")
+            if len(ti) < need:
+                raise ValueError(f"each trajectory needs at least {need} samples, got {len(ti)}")
+            if not (np.all(np.isfinite(zi)) and np.all(np.isfinite(ti))):
+                raise ValueError("trajectories contain non-finite values")
+            dt = np.diff(ti)
+            if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * dt.mean():
+                raise ValueError("sample times must be increasing and evenly spaced")
+            zz.append(zi)
+            tt.append(ti)
+        return zz, tt
+
+    # -- using the model ------------------------------------------------------------------
+
+    def predict(self, z: FloatArray) -> FloatArray:
+        """Time derivatives of the state, shape (n_samples, 5), from samples (n_samples, 9)."""
+        return evaluate_monomials(self.exponents_, np.atleast_2d(z)) @ self.coef_.T
+
+    def simulate(
+        self,
+        x0: FloatArray,
+        t: FloatArray,
+        *,
+        frequency_hz: float,
+        field_mT: float,
+        rtol: float = 1e-9,
+        blow_up: float = 1e3,
+    ) -> FloatArray:
+        """Integrate the recovered equations in a rotating field (DESIGN §2).
+
+        Parameters
+        ----------
+        x0 : ndarray, shape (5,)
+            Initial ``vx vy mx my mz`` [µm/s, pAm2].
+        t : ndarray, shape (n,)
+            Output times [s], starting at the initial time.
+        frequency_hz, field_mT : float
+            The field B(t) = B0 (cos ωt, −sin ωt) and its rate.
+        rtol : float
+            Relative tolerance of the DOP853 integrator.
+        blow_up : float
+            Stop (and fill with NaN) once a variable exceeds this many training standard
+            deviations.
+
+        Returns
+        -------
+        ndarray, shape (n, 5)
+        """
+        active = np.flatnonzero(np.any(self.coef_ != 0, axis=0))
+        exps = self.exponents_[active]
+        coef = self.coef_[:, active]
+        limit = blow_up * self.state_scale_
+
+        def rhs(time: float, x: FloatArray) -> FloatArray:
+            b, db = rotating_field(time, frequency_hz, field_mT)
+            zrow = np.concatenate([x, b, db])[None, :]
+            return coef @ evaluate_monomials(exps, zrow)[0]
+
+        def escaped(time: float, x: FloatArray) -> float:
+            return float(np.min(limit - np.abs(x)))
+
+        escaped.terminal = True  # type: ignore[attr-defined]
+        sol = solve_ivp(
+            rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=rtol,
+            atol=1e-9 * self.state_scale_, events=escaped,
+        )  # fmt: skip
+        out = np.full((len(t), len(x0)), np.nan)
+        out[: sol.y.shape[1]] = sol.y.T
+        return out
+
+
+def _row_positions(full: IntArray, subset: IntArray) -> IntArray:
+    """Positions of the rows of ``subset`` in ``full``."""
+    index = {tuple(r): i for i, r in enumerate(full.tolist())}
+    return np.array([index[tuple(r)] for r in subset.tolist()], dtype=np.int64)

@@ -1,0 +1,119 @@
+"""Rollouts of a recovered model against the reference simulator on held-out rollers."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference_model import (
+    CampaignDesign,
+    InitialConditions,
+    RollerParameters,
+    SimulationSettings,
+    simulate_trajectories,
+)
+
+from ._sindy_metrics import trajectory_rel_error
+from ._sindy_model import MQRSindy
+
+FloatArray = NDArray[np.float64]
+
+#: SI -> scaled units (µm/s, pAm2) of the state columns 2..6 of ``Trajectories.data``.
+_STATE_SCALE = np.array([1e6, 1e6, 1e12, 1e12, 1e12])
+
+
+@dataclass(frozen=True, eq=False)
+class HeldOut:
+    """Reference trajectories of held-out rollers, in scaled units.
+
+    Attributes
+    ----------
+    initial : InitialConditions
+    t_s : ndarray, shape (S,)
+    states : ndarray, shape (K, S, 5)
+        ``vx vy mx my mz`` [µm/s, pAm2] from the reference simulator.
+    """
+
+    initial: InitialConditions
+    t_s: FloatArray
+    states: FloatArray
+
+
+def held_out_rollers(
+    manifest: dict[str, Any],
+    rollers: Any,
+    params: RollerParameters,
+    seed: int,
+    *,
+    duration_s: float = 1.0,
+) -> HeldOut:
+    """Fresh rollers, one per (field, frequency) block of the dataset, simulated for ``duration_s``.
+
+    The initial conditions follow the dataset's design (its speed and moment ranges when the
+    manifest has them), drawn with ``seed`` (pick one other than the dataset's): new rollers
+    the fit never saw. The simulator runs
+    with the dataset's scheme and time step.
+    """
+    design = manifest.get("design") or {}
+    kwargs: dict[str, Any] = {}
+    if "speed_range_um_s" in design:
+        kwargs["speed_range_um_s"] = tuple(design["speed_range_um_s"])
+    if "moment_range_Am2" in design:
+        kwargs["moment_range_Am2"] = tuple(design["moment_range_Am2"])
+    initial = CampaignDesign(
+        frequencies_hz=tuple(sorted(set(rollers["frequency_hz"].astype(float)))),
+        fields_mT=tuple(sorted(set(rollers["field_mT"].astype(float)))),
+        n_per_frequency=1,
+        **kwargs,
+    ).sample(seed)
+    interval = manifest.get("trajectory_interval_s") or manifest.get("sample_interval_s", 0.01)
+    settings = SimulationSettings(
+        scheme=manifest.get("scheme", "rk4"),
+        dt_s=manifest.get("dt_s"),
+        duration_s=duration_s,
+        sample_interval_s=manifest.get("sample_interval_s", 0.01),
+    )
+    traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=interval)
+    states = traj.data[:, :, 2:7] * _STATE_SCALE
+    return HeldOut(initial=initial, t_s=traj.t_s, states=states)
+
+
+def rollout_errors(
+    model: MQRSindy, held_out: HeldOut, coef: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Integrate the model from each held-out initial state and compare with the simulator.
+
+    Parameters
+    ----------
+    model : MQRSindy
+        A fitted model.
+    held_out : HeldOut
+    coef : ndarray, shape (5, n_features), optional
+        Coefficients to use instead of ``model.coef_`` (e.g. the truth, for the error floor).
+
+    Returns
+    -------
+    errors : ndarray, shape (K,)
+        :func:`~mqr_discover._sindy_metrics.trajectory_rel_error` per roller, each state variable
+        scaled by its training standard deviation; ``inf`` where the model blew up.
+    predictions : ndarray, shape (K, S, 5)
+    """
+    if coef is not None:
+        model = copy.copy(model)
+        model.coef_ = coef
+    ic = held_out.initial
+    preds = np.empty_like(held_out.states)
+    errors = np.empty(len(ic))
+    for k in range(len(ic)):
+        preds[k] = model.simulate(
+            held_out.states[k, 0],
+            held_out.t_s,
+            frequency_hz=float(ic.frequency_hz[k]),
+            field_mT=float(ic.field_mT[k]),
+        )
+        errors[k] = trajectory_rel_error(preds[k], held_out.states[k], model.state_scale_)
+    return errors, preds
