@@ -86,7 +86,7 @@ def test_truth_has_the_18_terms_of_design_section_5_with_the_default_parameters(
             "mx mz By^2": mu * g,
             "my mz Bx By": -mu * g,
             "mz dBx": g,
-        }  # fmt: skip
+        }
     )
     assert truth["vy"] == pytest.approx(
         {
@@ -95,7 +95,7 @@ def test_truth_has_the_18_terms_of_design_section_5_with_the_default_parameters(
             "mx mz Bx By": -mu * g,
             "my mz Bx^2": mu * g,
             "mz dBy": g,
-        }  # fmt: skip
+        }
     )
 
 

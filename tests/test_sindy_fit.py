@@ -1,0 +1,175 @@
+"""SINDy recovery on small noise-free data, and ``fit-sindy`` in-process."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mqr_discover import PRESETS, generate
+from mqr_discover._cli import main
+from mqr_discover._sindy import add_noise
+from mqr_discover._sindy_library import STATE
+from mqr_discover._sindy_model import MQRSindy, SindySettings
+from mqr_discover._sindy_truth import true_equations
+from reference_model import (
+    CampaignDesign,
+    RollerParameters,
+    SimulationSettings,
+    simulate_trajectories,
+)
+
+TO_SCALED = np.array([1e6, 1e6, 1e12, 1e12, 1e12, 1e3, 1e3, 1e3, 1e3])
+
+
+def run(*args: str) -> int:
+    try:
+        main(list(args))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
+
+
+@pytest.fixture(scope="session")
+def small_trajectories() -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """36 noise-free rollers (3 frequencies x 3 field magnitudes x 4), 0.5 s every 5 ms, scaled.
+
+    Two field magnitudes instead of three leave the library nearly singular (condition number
+    1e8 instead of 2e4), and 1 % noise then defeats every equation.
+    """
+    design = CampaignDesign(
+        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 11.2, 16.0), n_per_frequency=4
+    )
+    traj = simulate_trajectories(
+        design.sample(11),
+        RollerParameters(),
+        SimulationSettings(duration_s=0.5),
+        trajectory_interval_s=0.005,
+    )
+    z = [traj.data[k, :, 2:] * TO_SCALED for k in range(len(traj.roller_id))]
+    return z, [traj.t_s] * len(z)
+
+
+def _truth_rows(model: MQRSindy) -> np.ndarray:
+    truth = true_equations(RollerParameters())
+    out = np.zeros_like(model.coef_)
+    for i, eq in enumerate(STATE):
+        for term, value in truth[eq].items():
+            out[i, model.feature_names_.index(term)] = value
+    return out
+
+
+def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
+    z, t = small_trajectories
+    model = MQRSindy(random_state=0).fit(z, t)
+    truth = _truth_rows(model)
+    assert model.differentiation_ == "finite_difference"
+    assert [d["term"] for d in model.dependent_inputs_] == ["By dBy"]
+    for i, eq in enumerate(STATE):
+        assert np.array_equal(model.coef_[i] != 0, truth[i] != 0), eq
+        err = np.linalg.norm(model.coef_[i] - truth[i]) / np.linalg.norm(truth[i])
+        assert err < 1e-3, (eq, err)
+    # The recovered model integrates like the truth.
+    x = model.simulate(
+        z[0][0, :5], t[0], frequency_hz=0.86, field_mT=6.0
+    )  # roller 0: 0.86 Hz, 6 mT
+    rel = np.linalg.norm((x - z[0][:, :5]) / model.state_scale_) / np.linalg.norm(
+        z[0][:, :5] / model.state_scale_
+    )
+    assert rel < 1e-3
+
+
+def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(small_trajectories):
+    z, t = small_trajectories
+    noisy = add_noise(z, 0.01, np.random.default_rng(0))
+    assert np.array_equal(noisy[0][:, 5:], z[0][:, 5:])  # the field stays exact
+    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3)
+    model = MQRSindy(quick, random_state=0).fit(noisy, t)
+    assert model.differentiation_ == "savgol"
+    np.testing.assert_allclose(model.noise_estimate_, 0.01, rtol=0.3)
+    truth = _truth_rows(model)
+    for i in (2, 3, 4):  # mx my mz
+        assert np.array_equal(model.coef_[i] != 0, truth[i] != 0), STATE[i]
+        assert np.linalg.norm(model.coef_[i] - truth[i]) / np.linalg.norm(truth[i]) < 0.02
+
+
+def test_bad_trajectories_are_rejected(small_trajectories):
+    z, t = small_trajectories
+    with pytest.raises(ValueError, match="at least 2 trajectories"):
+        MQRSindy().fit(z[:1], t[:1])
+    with pytest.raises(ValueError, match="samples"):
+        MQRSindy().fit([zi[:10] for zi in z], [ti[:10] for ti in t])
+    with pytest.raises(ValueError, match="evenly spaced"):
+        MQRSindy().fit(z, [ti**2 for ti in t])
+
+
+@pytest.fixture(scope="module")
+def tiny_sindy_dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sindy") / "data"
+    preset = PRESETS["sindy"].with_overrides(
+        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 16.0), n_per_frequency=2,
+        keep_per_frequency=2, duration_s=1.0,
+    )  # fmt: skip
+    generate(out, preset, seed=3)
+    return out
+
+
+def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, capsys):
+    out = tmp_path / "fit"
+    code = run("fit-sindy", "--data", str(tiny_sindy_dataset), "--noise-sweep", "0",
+               "--out", str(out))  # fmt: skip
+    assert code == 0
+    assert "support F1" in capsys.readouterr().out
+    for name in (
+        "sindy.json",
+        "equations.txt",
+        "rollout.png",
+        "noise_sweep.csv",
+        "noise_sweep.png",
+    ):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "sindy.json").read_text())
+    names = report["feature_names"]
+    assert "mx my By" in names and "my^2 Bx" in names and "mz dBx" in names
+    assert set(report["coefficients"]) == set(report["truth"]) == set(STATE)
+    assert all(len(report["coefficients"][eq]) == len(names) for eq in STATE)
+    assert report["truth"]["mx"][names.index("vx mz")] == pytest.approx(1 / 10.8)
+    m = report["metrics"]
+    for key in ("support_precision", "support_recall", "support_f1", "coef_rel_error",
+                "rollout_rel_error", "per_equation"):  # fmt: skip
+        assert key in m
+    assert m["support_f1"] == 1.0 and m["coef_rel_error"] < 1e-3 and m["rollout_rel_error"] < 1e-2
+    assert report["diagnostics"]["condition_number_naive"] is None  # B.dB = 0: singular
+    assert report["diagnostics"]["condition_number"] > 1.0  # 12 short rollers: nearly singular
+    assert isinstance(report["diagnostics"]["collinear_groups"], list)
+    assert report["diagnostics"]["dependent_inputs"][0]["term"] == "By dBy"
+    assert report["settings"]["noise"] == 0.0
+    sweep = pd.read_csv(out / "noise_sweep.csv")
+    assert list(sweep["noise"]) == [0.0] and sweep["support_f1"][0] == 1.0
+    text = (out / "equations.txt").read_text()
+    assert "dmz/dt" in text and "vx mx" in text
+
+
+def test_fit_sindy_rejects_bad_input_without_leaving_output(tiny_sindy_dataset, tmp_path, capsys):
+    out = tmp_path / "fit"
+    assert run("fit-sindy", "--data", str(tmp_path / "nope"), "--out", str(out)) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert (
+        run("fit-sindy", "--data", str(tiny_sindy_dataset), "--noise", "-0.1", "--out", str(out))
+        == 2
+    )
+    no_traj = tmp_path / "no_traj"
+    no_traj.mkdir()
+    for name in ("manifest.json", "rollers.parquet"):
+        (no_traj / name).write_bytes((tiny_sindy_dataset / name).read_bytes())
+    assert run("fit-sindy", "--data", str(no_traj), "--out", str(out)) == 2
+    assert "trajectories" in capsys.readouterr().err
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".fit")] == []
+    out.mkdir()
+    assert run("fit-sindy", "--data", str(tiny_sindy_dataset), "--out", str(out)) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert list(out.iterdir()) == []
