@@ -357,7 +357,7 @@ def fit_sindy(
     with atomic_directory(out, force=force) as staging:
         write_json(staging / "sindy.json", payload)
         (staging / "equations.txt").write_text(
-            format_equations(fit.names, fit.coef, fit.truth, thresholds=model.threshold_)
+            format_equations(fit.names, fit.coef, fit.truth, thresholds=model.threshold_.tolist())
         )
         plot_rollout(
             staging / "rollout.png",

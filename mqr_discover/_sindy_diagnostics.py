@@ -69,7 +69,7 @@ def dependent_input_monomials(
             coef, *_ = np.linalg.lstsq(basis, col, rcond=None)
             residual = np.linalg.norm(col - basis @ coef) / norm
         else:
-            coef, residual = np.zeros(0), 1.0
+            coef, residual = np.zeros(0), np.float64(1.0)
         if residual < tol:
             parts = [
                 f"{c:+.6g} {monomial_name(unique[i], INPUTS)}"
@@ -85,12 +85,12 @@ def dependent_input_monomials(
             )
         else:
             kept.append(j)
-    return dependent
+    return dependent  # type: ignore[return-value]
 
 
 def drop_input_factors(exponents: IntArray, dependent: Sequence[dict[str, object]]) -> IntArray:
     """The library without the terms whose input factor is one of ``dependent``."""
-    bad = {tuple(d["exponents"]) for d in dependent}  # type: ignore[arg-type]
+    bad: set[tuple[int, ...]] = {tuple(d["exponents"]) for d in dependent}  # type: ignore[arg-type,call-overload]
     n_state = len(STATE)
     keep = [tuple(int(v) for v in e[n_state:]) not in bad for e in exponents]
     return np.asarray(exponents)[np.array(keep, dtype=bool)]
@@ -143,7 +143,7 @@ def gram_diagnostics(
         groups.append(
             {
                 "sigma_rel": float(rel),
-                "terms": {feature_names[i]: round(float(v[i]), 3) for i in members},
+                "terms": {feature_names[int(i)]: round(float(v[i]), 3) for i in members},
             }
         )
     return {
