@@ -9,8 +9,9 @@ from __future__ import annotations
 import shlex
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 import click
 
@@ -19,6 +20,8 @@ from reference_model import DEFAULT_DT_S, SCHEMES, RollerParameters
 from ._presets import PRESETS
 
 EXIT_BAD_INPUT = 2
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 class FloatList(click.ParamType):
@@ -36,6 +39,21 @@ class FloatList(click.ParamType):
         if not items:
             self.fail("the list is empty", param, ctx)
         return items
+
+
+def seed_option(help: str) -> Callable[[F], F]:
+    """``--seed``: a non-negative integer, default 0."""
+    return click.option(
+        "--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help
+    )
+
+
+def out_option(help: str, *, required: bool = False) -> Callable[[F], F]:
+    """``--out``: the output path."""
+    return click.option("--out", type=click.Path(path_type=Path), required=required, help=help)
+
+
+force_option = click.option("--force", is_flag=True, help="Replace an existing output.")
 
 
 def _fail(message: str) -> NoReturn:
@@ -64,13 +82,7 @@ def cli() -> None:
 @click.option(
     "--n-per-frequency", type=click.IntRange(min=1), help="Rollers per frequency (and B0)."
 )
-@click.option(
-    "--seed",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Seed of the random design.",
-)
+@seed_option("Seed of the random design.")
 @click.option(
     "--scheme",
     type=click.Choice(SCHEMES),
@@ -109,11 +121,9 @@ def cli() -> None:
     help="Interval of kept trajectories [s] (default: the 0.01 s label interval).",
 )
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
-@click.option("--force", is_flag=True, help="Replace an existing output directory.")
+@force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option(
-    "--out", type=click.Path(path_type=Path), required=True, help="Dataset directory to write."
-)
+@out_option("Dataset directory to write.", required=True)
 def generate(**opts: Any) -> None:
     """Simulate a campaign of rollers and write a dataset directory (DESIGN §4)."""
     from ._generate import format_counts
@@ -174,11 +184,9 @@ def generate(**opts: Any) -> None:
     type=FloatList(),
     help="Also fit at these noise fractions, e.g. 0,0.01,0.02,0.05,0.1: table and PNG.",
 )
-@click.option(
-    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the noise."
-)
-@click.option("--force", is_flag=True, help="Replace an existing output directory.")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory.")
+@seed_option("Seed of the noise.")
+@force_option
+@out_option("Output directory.", required=True)
 def fit_sindy(**opts: Any) -> None:
     """Recover the velocity and moment equations with SINDy and score them against the truth."""
     from ._sindy import fit_sindy as run
@@ -207,19 +215,9 @@ def fit_sindy(**opts: Any) -> None:
     type=click.Path(path_type=Path),
     help="CSV/Parquet of rollers to predict (columns as for generate --initial-conditions).",
 )
-@click.option(
-    "--seed",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Seed of split and forest.",
-)
-@click.option("--force", is_flag=True, help="Replace an existing output.")
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path),
-    help="Training: output directory (required). Prediction: CSV file (default: stdout).",
-)
+@seed_option("Seed of split and forest.")
+@force_option
+@out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
 def predict_anomaly(**opts: Any) -> None:
     """Train a random forest for anomalous motion (--data, --out), or predict with one
     (--model, --initial-conditions [--out FILE.csv])."""
