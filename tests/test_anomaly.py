@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import skops.io as sio
+from helpers import run_cli as run
 from sklearn.inspection import partial_dependence
 from sklearn.metrics import roc_auc_score
 
@@ -16,18 +17,9 @@ from mqr_discover import AnomalyReport, predict_anomaly, train_anomaly_model
 from mqr_discover._anomaly_eval import AnomalySettings, held_out_importance
 from mqr_discover._anomaly_io import TRUSTED_TYPES, load_model
 from mqr_discover._anomaly_model import AnomalyClassifier
-from mqr_discover._cli import main
 from mqr_discover._data import ROLLER_COLUMNS
 
 FAST = AnomalySettings(n_estimators=40, pd_rows=300, pd_grid=9, pd_grid_2d=5, permutation_repeats=3)
-
-
-def run(*args: str) -> int:
-    try:
-        main(list(args))
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
 
 
 def planted_rollers(n: int, seed: int) -> pd.DataFrame:

@@ -8,19 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import run_cli as run
 
-from mqr_discover._cli import main
 from mqr_discover._data import ROLLER_COLUMNS, TRAJECTORY_COLUMNS
 
 TINY = ["--preset", "quick", "--n-per-frequency", "30", "--duration", "2", "--quiet"]
-
-
-def run(*args: str) -> int:
-    try:
-        main(list(args))
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
 
 
 @pytest.fixture(scope="module")
