@@ -18,6 +18,7 @@ import numpy as np
 import pysindy as ps
 import scipy.linalg
 from numpy.typing import NDArray
+from pysindy.utils import AxesArray
 from scipy.integrate import solve_ivp
 
 from reference_model import rotating_field
@@ -29,6 +30,8 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 Differentiation = Literal["auto", "finite_difference", "savgol"]
+Optimizer = Literal["stlsq", "sr3", "ensemble"]
+Formulation = Literal["strong", "weak"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,32 @@ class SindySettings:
         STLSQ iterations.
     collinearity_tol : float
         Relative residual under which an input monomial counts as dependent.
+    optimizer : {"stlsq", "sr3", "ensemble"}
+        Sparse regression along the threshold path (docs/sindy.md, "Optimizers, measured").
+        ``stlsq``: pysindy ``STLSQ``, warm path. ``sr3``: pysindy ``SR3`` with the L0 penalty of
+        the same threshold (``reg_weight_lam = threshold² / (2 nu)``), refitted on its support.
+        ``ensemble``: the ``stlsq`` fit, then ``ensemble_models`` STLSQ paths on bootstrap
+        resamples of the *trajectories* at each equation's selected threshold; the coefficients
+        are the medians (bragging), a term is kept when its inclusion probability is at least
+        ``ensemble_inclusion``.
+    formulation : {"strong", "weak"}
+        ``strong``: regress the differentiated states on the library at the samples. ``weak``:
+        pysindy's ``WeakPDELibrary`` over the same monomials: per trajectory ``weak_subdomains``
+        random windows of half-width ``weak_half_width_s`` with test functions
+        ``(1 - s²)^weak_p``; the rate is integrated by parts onto the test function (no
+        differentiation, no smoothing: ``differentiation`` is ignored).
+    sr3_nu : float
+        Relaxation ``nu`` of SR3 (on the problem normalised to a unit-diagonal Gram matrix).
+    ensemble_models : int
+        Bootstrap resamples of the trajectories.
+    ensemble_inclusion : float
+        Inclusion probability a term needs to be kept, in (0, 1].
+    weak_subdomains : int
+        Test-function windows per trajectory (``K`` of ``WeakPDELibrary``).
+    weak_half_width_s : float
+        Half-width of a window [s] (``H_xt``).
+    weak_p : int
+        Exponent of the test function.
     """
 
     state_degree: int = 2
@@ -80,6 +109,14 @@ class SindySettings:
     selection: Literal["1se", "min"] = "1se"
     stlsq_max_iter: int = 20
     collinearity_tol: float = 1e-8
+    optimizer: Optimizer = "stlsq"
+    formulation: Formulation = "strong"
+    sr3_nu: float = 1.0
+    ensemble_models: int = 30
+    ensemble_inclusion: float = 0.5
+    weak_subdomains: int = 100
+    weak_half_width_s: float = 0.05
+    weak_p: int = 4
 
     def __post_init__(self) -> None:
         if self.state_degree < 1 or self.input_degree < 1:
@@ -94,6 +131,20 @@ class SindySettings:
             raise ValueError("cv_folds must be >= 2")
         if self.selection not in ("1se", "min"):
             raise ValueError(f"unknown selection {self.selection!r}")
+        if self.optimizer not in ("stlsq", "sr3", "ensemble"):
+            raise ValueError(f"unknown optimizer {self.optimizer!r}")
+        if self.formulation not in ("strong", "weak"):
+            raise ValueError(f"unknown formulation {self.formulation!r}")
+        if not self.sr3_nu > 0:
+            raise ValueError("sr3_nu must be > 0")
+        if self.ensemble_models < 2:
+            raise ValueError("ensemble_models must be >= 2")
+        if not 0 < self.ensemble_inclusion <= 1:
+            raise ValueError("ensemble_inclusion must be in (0, 1]")
+        if self.weak_subdomains < 1 or self.weak_p < 1:
+            raise ValueError("weak_subdomains and weak_p must be >= 1")
+        if not self.weak_half_width_s > 0:
+            raise ValueError("weak_half_width_s must be > 0")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready copy."""
@@ -156,7 +207,9 @@ class MQRSindy:
     state_scale_ : ndarray, shape (5,)
         Standard deviation of each state variable in the training data.
     n_samples_ : int
-        Rows used in the regression.
+        Rows used in the regression (test-function windows for the weak formulation).
+    inclusion_probability_ : ndarray, shape (5, n_features), or None
+        With ``optimizer="ensemble"``: the fraction of bootstrap models that keep each term.
     """
 
     def __init__(
@@ -190,43 +243,25 @@ class MQRSindy:
         states = [zi[:, :n_state] for zi in z]
         self.noise_estimate_ = estimate_noise(states)
         self.state_scale_ = np.concatenate(states).std(axis=0)
-        method = st.differentiation
-        if method == "auto":
-            noisy = float(self.noise_estimate_.max()) > st.auto_noise_level
-            method = "savgol" if noisy else "finite_difference"
-        self.differentiation_ = method
 
-        # Derivatives (and smoothed states) with pysindy, ends trimmed.
-        if method == "savgol":
-            diff: ps.BaseDifferentiation = ps.SmoothedFiniteDifference(
-                smoother_kws={"window_length": st.savgol_window, "polyorder": st.savgol_polyorder}
-            )
-            trim = st.savgol_window // 2 + 1
-        else:
-            diff = ps.FiniteDifference(order=st.fd_order)
-            trim = st.fd_order // 2 + 1
-        rows_x, rows_y = [], []
-        for zi, ti in zip(z, t, strict=True):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                dx = np.asarray(diff(zi[:, :n_state], t=ti))
-            xs = np.asarray(getattr(diff, "smoothed_x_", zi[:, :n_state]))
-            sl = slice(trim, len(ti) - trim)
-            rows_x.append(np.hstack([xs[sl], zi[sl, n_state:]]))
-            rows_y.append(dx[sl])
-
-        # Library: full tensor library, minus the exactly dependent input factors.
+        # Library: full tensor library, minus the exactly dependent input factors (found on the
+        # raw inputs, which are exact).
         full = tensor_exponents(st.state_degree, st.input_degree)
         self.dependent_inputs_ = dependent_input_monomials(
-            full, np.concatenate(rows_x)[:, n_state:], tol=st.collinearity_tol
+            full, np.concatenate([zi[:, n_state:] for zi in z]), tol=st.collinearity_tol
         )
         exps = drop_input_factors(full, self.dependent_inputs_)
         keep_cols = _row_positions(full, exps)
-        library = MonomialLibrary(full).fit(rows_x[0])
+        library = MonomialLibrary(full).fit(z[0])
         full_names = library.get_feature_names()
+        if st.formulation == "weak":
+            self.differentiation_ = "weak"
+            thetas, rows_y = _weak_rows(full, z, t, st, self.random_state)
+        else:
+            rows_x, rows_y = self._strong_rows(z, t, st)
+            thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
 
         # Per-trajectory sufficient statistics of the scaled problem.
-        thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
         n_rows = sum(len(y) for y in rows_y)
         col_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
         col_scale[col_scale == 0] = 1.0
@@ -288,8 +323,54 @@ class MQRSindy:
                 chosen[e] = int(np.flatnonzero(ok).max())
         self.threshold_ = lams[chosen]
         scaled = np.stack([path[chosen[e], e] for e in range(n_state)])
+        self.inclusion_probability_ = None
+        if st.optimizer == "ensemble":
+            # Bootstrap over trajectories (the unit of independent data), STLSQ path on each.
+            boot = np.empty((st.ensemble_models, n_state, scaled.shape[1]))
+            stop = int(chosen.max()) + 1
+            for m in range(st.ensemble_models):
+                pick = np.bincount(rng.integers(0, k, size=k), minlength=k).astype(np.float64)
+                bpath = self._path(
+                    np.einsum("k,kfg->fg", pick, gram), np.einsum("k,kfe->fe", pick, bvec),
+                    lams[:stop], st,
+                )  # fmt: skip
+                boot[m] = np.stack([bpath[chosen[e], e] for e in range(n_state)])
+            self.inclusion_probability_ = np.mean(boot != 0, axis=0)
+            scaled = np.where(
+                self.inclusion_probability_ >= st.ensemble_inclusion, np.median(boot, axis=0), 0.0
+            )
         self.coef_ = scaled * y_scale[:, None] / col_scale[keep_cols][None, :]
         return self
+
+    def _strong_rows(
+        self, z: list[FloatArray], t: list[FloatArray], st: SindySettings
+    ) -> tuple[list[FloatArray], list[FloatArray]]:
+        """Per trajectory the library inputs (smoothed states, inputs) and the derivatives."""
+        n_state = len(STATE)
+        method = st.differentiation
+        if method == "auto":
+            noisy = float(self.noise_estimate_.max()) > st.auto_noise_level
+            method = "savgol" if noisy else "finite_difference"
+        self.differentiation_ = method
+        # Derivatives (and smoothed states) with pysindy, ends trimmed.
+        if method == "savgol":
+            diff: ps.BaseDifferentiation = ps.SmoothedFiniteDifference(
+                smoother_kws={"window_length": st.savgol_window, "polyorder": st.savgol_polyorder}
+            )
+            trim = st.savgol_window // 2 + 1
+        else:
+            diff = ps.FiniteDifference(order=st.fd_order)
+            trim = st.fd_order // 2 + 1
+        rows_x, rows_y = [], []
+        for zi, ti in zip(z, t, strict=True):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                dx = np.asarray(diff(zi[:, :n_state], t=ti))
+            xs = np.asarray(getattr(diff, "smoothed_x_", zi[:, :n_state]))
+            sl = slice(trim, len(ti) - trim)
+            rows_x.append(np.hstack([xs[sl], zi[sl, n_state:]]))
+            rows_y.append(dx[sl])
+        return rows_x, rows_y
 
     @staticmethod
     def _path(gram: FloatArray, b: FloatArray, lams: FloatArray, st: SindySettings) -> FloatArray:
@@ -305,6 +386,22 @@ class MQRSindy:
         r = scipy.linalg.cholesky(gram + jitter * np.eye(n_feat))
         q = scipy.linalg.solve_triangular(r, b, trans="T")
         out = np.zeros((len(lams), n_eq, n_feat))
+        if st.optimizer == "sr3":
+            # Normalised so that rᵀr has a unit diagonal (the scaled columns have unit RMS):
+            # nu then weighs the relaxation against a data term of order one.
+            norm = np.sqrt(np.mean(np.diag(gram)))
+            for e in range(n_eq):
+                for li, lam in enumerate(lams):
+                    opt = ps.SR3(
+                        reg_weight_lam=ps.SR3.calculate_l0_weight(float(lam), st.sr3_nu),
+                        regularizer="L0", relax_coeff_nu=st.sr3_nu, max_iter=200, tol=1e-8,
+                        unbias=True,
+                    )  # fmt: skip
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        opt.fit(r / norm, q[:, e] / norm)
+                    out[li, e] = opt.coef_[0]
+            return out
         for e in range(n_eq):
             active = np.arange(n_feat)
             for li, lam in enumerate(lams):
@@ -408,6 +505,54 @@ class MQRSindy:
         out = np.full((len(t), len(x0)), np.nan)
         out[: sol.y.shape[1]] = sol.y.T
         return out
+
+
+def _weak_rows(
+    exponents: IntArray,
+    z: list[FloatArray],
+    t: list[FloatArray],
+    st: SindySettings,
+    random_state: int | np.random.SeedSequence,
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Weak-form rows of each trajectory with pysindy's ``WeakPDELibrary``.
+
+    Returns, per trajectory, the integrals of every monomial against the test functions
+    (``weak_subdomains`` rows) and the rates integrated by parts, ``-∫ φ' x dt``. One library
+    (one set of windows, drawn from numpy's global generator, seeded here and restored) serves
+    every trajectory with the same time grid.
+    """
+    n_state = len(STATE)
+    seq = random_state if isinstance(random_state, np.random.SeedSequence) else None
+    seq = seq or np.random.SeedSequence(int(random_state))  # type: ignore[arg-type]
+    # A child of the seed that does not touch the caller's SeedSequence (no spawn()).
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0x3EA6))
+    seed_int = int(child.generate_state(1)[0] % 2**31)
+    libs: dict[tuple[int, float], Any] = {}
+    # pysindy draws the windows from numpy's global generator.
+    saved = np.random.get_state()  # noqa: NPY002
+    thetas, rates = [], []
+    try:
+        np.random.seed(seed_int)  # noqa: NPY002
+        for zi, ti in zip(z, t, strict=True):
+            key = (len(ti), round(float(ti[1] - ti[0]), 12))
+            x = AxesArray(zi, {"ax_sample": 0, "ax_coord": 1})
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # AxesWarning inside WeakPDELibrary.fit
+                if key not in libs:
+                    grid = ti - ti[0]
+                    if not 2 * st.weak_half_width_s < grid[-1]:
+                        raise ValueError("weak_half_width_s is too large for the trajectories")
+                    libs[key] = ps.WeakPDELibrary(
+                        function_library=MonomialLibrary(exponents),
+                        spatiotemporal_grid=grid, K=st.weak_subdomains,
+                        H_xt=st.weak_half_width_s, p=st.weak_p,
+                    ).fit([x])  # fmt: skip
+                lib = libs[key]
+                thetas.append(np.asarray(lib.transform([x])[0]))
+                rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :n_state])))
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
+    return thetas, rates
 
 
 def _row_positions(full: IntArray, subset: IntArray) -> IntArray:
