@@ -1,0 +1,115 @@
+"""Optimizers and formulations of ``fit-sindy``, measured on ``--preset sindy`` data.
+
+Same data, noise, seeds, library (the collinearity-free monomial library), cross-validated 1-SE
+threshold selection, scores and held-out rollouts as ``mqr-discover fit-sindy``; only
+``SindySettings.optimizer`` / ``formulation`` change. The truth is used only for scoring.
+
+    .venv/bin/python bench/sindy_optimizers.py                 # generates the data in a temp dir
+    .venv/bin/python bench/sindy_optimizers.py --data data/sindy --noise 0,0.1 --methods stlsq,weak
+
+Prints one row per (method, noise): support F1, precision, recall, coefficient error, rollout
+error over 1 s on the held-out rollers (mean / max) and wall time (fit + rollouts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from mqr_discover import PRESETS, generate
+from mqr_discover._data import load_dataset
+from mqr_discover._sindy import _fit_and_score, load_scaled_trajectories
+from mqr_discover._sindy_model import SindySettings
+from mqr_discover._sindy_rollout import held_out_rollers
+from mqr_discover._sindy_truth import true_equations
+
+METHODS: dict[str, SindySettings] = {
+    # The default: STLSQ on derivatives (finite differences, Savitzky-Golay under noise).
+    "stlsq": SindySettings(),
+    # STLSQ, then 30 bootstrap resamples of the trajectories at the selected thresholds:
+    # median coefficients, kept if the inclusion probability is >= 0.5.
+    "ensemble": SindySettings(optimizer="ensemble"),
+    # pysindy SR3, L0 penalty equivalent to the same thresholds, refitted on its support.
+    "sr3": SindySettings(optimizer="sr3"),
+    # Weak form (pysindy WeakPDELibrary over the same monomials), STLSQ.
+    "weak": SindySettings(formulation="weak"),
+    # Weak form and the trajectory bootstrap.
+    "weak+ensemble": SindySettings(formulation="weak", optimizer="ensemble"),
+}
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """The table as Markdown (3 significant digits, F1 and friends 3 decimals)."""
+
+    def cell(col: str, v: object) -> str:
+        if isinstance(v, float):
+            return f"{v:.3f}" if col in ("f1", "precision", "recall") else f"{v:.2g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
+    for _, row in table.iterrows():
+        lines.append("| " + " | ".join(cell(c, row[c]) for c in table.columns) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, help="dataset (default: generate --preset sindy)")
+    ap.add_argument("--noise", default="0,0.01,0.05,0.1", help="noise fractions")
+    ap.add_argument("--methods", default=",".join(METHODS), help="subset of " + ",".join(METHODS))
+    ap.add_argument("--seed", type=int, default=0, help="seed as in fit-sindy --seed")
+    ap.add_argument("--csv", type=Path, help="also write the table here")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.data
+        if data is None:
+            data = Path(tmp) / "sindy"
+            generate(data, PRESETS["sindy"], seed=0)
+        ds = load_dataset(data, need_trajectories=True)
+        z, t, ids = load_scaled_trajectories(ds)
+        truth = true_equations(ds.params)
+        # Seeds exactly as fit_sindy derives them.
+        noise_seed, cv_seed, held_seed = np.random.SeedSequence(args.seed).spawn(3)
+        rollers = ds.rollers[ds.rollers["roller_id"].isin(ids)]
+        held_int = int(np.random.default_rng(held_seed).integers(2**31, 2**32))
+        held = held_out_rollers(ds.manifest, rollers, ds.params, held_int)
+        rows = []
+        for noise in [float(v) for v in args.noise.split(",")]:
+            for name in args.methods.split(","):
+                start = time.perf_counter()
+                fit = _fit_and_score(z, t, truth, held, METHODS[name], noise, (noise_seed, cv_seed))
+                wall = time.perf_counter() - start
+                m = fit.metrics
+                rows.append(
+                    {
+                        "method": name,
+                        "noise": noise,
+                        "f1": m["support_f1"],
+                        "precision": m["support_precision"],
+                        "recall": m["support_recall"],
+                        "coef_err": m["coef_rel_error"],
+                        "rollout_mean": m["rollout_rel_error"],
+                        "rollout_max": m["rollout_rel_error_max"],
+                        "n_terms": m["n_recovered_terms"],
+                        "wall_s": wall,
+                    }
+                )
+                print(pd.DataFrame(rows[-1:]).to_string(index=False, header=len(rows) == 1,
+                                                        float_format=lambda v: f"{v:.3g}"),
+                      flush=True)  # fmt: skip
+    table = pd.DataFrame(rows)
+    print()
+    print(markdown(table))
+    if args.csv:
+        table.to_csv(args.csv, index=False)
+
+
+if __name__ == "__main__":
+    main()
