@@ -184,11 +184,20 @@ def generate(**opts: Any) -> None:
     type=FloatList(),
     help="Also fit at these noise fractions, e.g. 0,0.01,0.02,0.05,0.1: table and PNG.",
 )
+@click.option(
+    "--formulation",
+    type=click.Choice(["weak", "strong"]),
+    default="weak",
+    show_default=True,
+    help="weak: integrals against test functions, no derivatives; strong: differentiated "
+    "states (finite differences, Savitzky-Golay under noise). See docs/sindy.md.",
+)
 @seed_option("Seed of the noise.")
 @force_option
 @out_option("Output directory.", required=True)
 def fit_sindy(**opts: Any) -> None:
     """Recover the velocity and moment equations with SINDy and score them against the truth."""
+    from ._sindy import SindySettings
     from ._sindy import fit_sindy as run
 
     try:
@@ -199,6 +208,7 @@ def fit_sindy(**opts: Any) -> None:
             noise_sweep=opts["noise_sweep"],
             seed=opts["seed"],
             force=opts["force"],
+            settings=SindySettings(formulation=opts["formulation"]),
         )
     except (ValueError, FileExistsError) as exc:
         _fail(str(exc))

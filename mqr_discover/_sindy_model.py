@@ -77,12 +77,13 @@ class SindySettings:
         resamples of the *trajectories* at each equation's selected threshold; the coefficients
         are the medians (bragging), a term is kept when its inclusion probability is at least
         ``ensemble_inclusion``.
-    formulation : {"strong", "weak"}
-        ``strong``: regress the differentiated states on the library at the samples. ``weak``:
+    formulation : {"weak", "strong"}
+        ``weak`` (default, measured better under noise: docs/sindy.md). ``strong``: regress the differentiated states on the library at the samples. ``weak``:
         pysindy's ``WeakPDELibrary`` over the same monomials: per trajectory ``weak_subdomains``
         random windows of half-width ``weak_half_width_s`` with test functions
         ``(1 - s²)^weak_p``; the rate is integrated by parts onto the test function (no
-        differentiation, no smoothing: ``differentiation`` is ignored).
+        differentiation, no smoothing: ``differentiation`` and the ``savgol_*``/``fd_order``
+        settings are ignored).
     sr3_nu : float
         Relaxation ``nu`` of SR3 (on the problem normalised to a unit-diagonal Gram matrix).
     ensemble_models : int
@@ -110,7 +111,7 @@ class SindySettings:
     stlsq_max_iter: int = 20
     collinearity_tol: float = 1e-8
     optimizer: Optimizer = "stlsq"
-    formulation: Formulation = "strong"
+    formulation: Formulation = "weak"
     sr3_nu: float = 1.0
     ensemble_models: int = 30
     ensemble_inclusion: float = 0.5

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import run_cli as run
 
 from mqr_discover import PRESETS, generate
-from mqr_discover._cli import main
 from mqr_discover._sindy import add_noise
 from mqr_discover._sindy_library import STATE
 from mqr_discover._sindy_model import MQRSindy, SindySettings
@@ -23,14 +23,6 @@ from reference_model import (
 )
 
 TO_SCALED = np.array([1e6, 1e6, 1e12, 1e12, 1e12, 1e3, 1e3, 1e3, 1e3])
-
-
-def run(*args: str) -> int:
-    try:
-        main(list(args))
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
 
 
 @pytest.fixture(scope="session")
@@ -64,7 +56,7 @@ def _truth_rows(model: MQRSindy) -> np.ndarray:
 
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
     z, t = small_trajectories
-    model = MQRSindy(random_state=0).fit(z, t)
+    model = MQRSindy(SindySettings(formulation="strong"), random_state=0).fit(z, t)
     truth = _truth_rows(model)
     assert model.differentiation_ == "finite_difference"
     assert [d["term"] for d in model.dependent_inputs_] == ["By dBy"]
@@ -86,7 +78,7 @@ def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(smal
     z, t = small_trajectories
     noisy = add_noise(z, 0.01, np.random.default_rng(0))
     assert np.array_equal(noisy[0][:, 5:], z[0][:, 5:])  # the field stays exact
-    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3)
+    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3, formulation="strong")
     model = MQRSindy(quick, random_state=0).fit(noisy, t)
     assert model.differentiation_ == "savgol"
     np.testing.assert_allclose(model.noise_estimate_, 0.01, rtol=0.3)
@@ -143,7 +135,11 @@ def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, c
         assert key in m
     assert m["support_f1"] == 1.0 and m["coef_rel_error"] < 1e-3 and m["rollout_rel_error"] < 1e-2
     assert report["diagnostics"]["condition_number_naive"] is None  # B.dB = 0: singular
-    assert report["diagnostics"]["condition_number"] > 1.0  # 12 short rollers: nearly singular
+    # 12 short rollers at two field magnitudes: nearly singular (strong form, 1.5e8), and
+    # numerically singular in the weak form (default) — the fit above is still exact.
+    cond = report["diagnostics"]["condition_number"]
+    assert cond is None or cond > 1e6
+    assert report["settings"]["formulation"] == "weak"
     assert isinstance(report["diagnostics"]["collinear_groups"], list)
     assert report["diagnostics"]["dependent_inputs"][0]["term"] == "By dBy"
     assert report["settings"]["noise"] == 0.0

@@ -70,7 +70,7 @@ def test_weak_form_beats_smoothing_on_the_moment_equations_at_1pc_noise(small_tr
     z, t = small_trajectories
     noisy = add_noise(z, 0.01, np.random.default_rng(2))
     weak = MQRSindy(SindySettings(formulation="weak", **QUICK), random_state=0).fit(noisy, t)
-    strong = MQRSindy(SindySettings(**QUICK), random_state=0).fit(noisy, t)
+    strong = MQRSindy(SindySettings(formulation="strong", **QUICK), random_state=0).fit(noisy, t)
     truth = _truth_rows(weak)
     for i in (2, 3, 4):  # mx my mz
         assert np.array_equal(weak.coef_[i] != 0, truth[i] != 0), STATE[i]
