@@ -30,14 +30,15 @@ from mqr_discover._sindy_rollout import held_out_rollers
 from mqr_discover._sindy_truth import true_equations
 
 METHODS: dict[str, SindySettings] = {
-    # The default: STLSQ on derivatives (finite differences, Savitzky-Golay under noise).
-    "stlsq": SindySettings(),
+    # STLSQ on derivatives (finite differences, Savitzky-Golay under noise): the default
+    # before this comparison.
+    "stlsq": SindySettings(formulation="strong"),
     # STLSQ, then 30 bootstrap resamples of the trajectories at the selected thresholds:
     # median coefficients, kept if the inclusion probability is >= 0.5.
-    "ensemble": SindySettings(optimizer="ensemble"),
+    "ensemble": SindySettings(formulation="strong", optimizer="ensemble"),
     # pysindy SR3, L0 penalty equivalent to the same thresholds, refitted on its support.
-    "sr3": SindySettings(optimizer="sr3"),
-    # Weak form (pysindy WeakPDELibrary over the same monomials), STLSQ.
+    "sr3": SindySettings(formulation="strong", optimizer="sr3"),
+    # Weak form (pysindy WeakPDELibrary over the same monomials), STLSQ: the default now.
     "weak": SindySettings(formulation="weak"),
     # Weak form and the trajectory bootstrap.
     "weak+ensemble": SindySettings(formulation="weak", optimizer="ensemble"),
