@@ -1,7 +1,7 @@
 """Noise sweep of ``fit-sindy`` (the library function behind ``--noise-sweep``), with wall time.
 
 .venv/bin/python bench/sindy_noise_sweep.py                  # generates --preset sindy data
-.venv/bin/python bench/sindy_noise_sweep.py --data data/sindy --formulation weak
+.venv/bin/python bench/sindy_noise_sweep.py --data data/sindy --formulation strong
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def main() -> None:
     ap.add_argument("--levels", default="0,0.01,0.02,0.05,0.1", help="noise fractions")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--optimizer", default="stlsq", choices=["stlsq", "sr3", "ensemble"])
-    ap.add_argument("--formulation", default="strong", choices=["strong", "weak"])
+    ap.add_argument("--formulation", default="weak", choices=["strong", "weak"])
     args = ap.parse_args()
     settings = SindySettings(optimizer=args.optimizer, formulation=args.formulation)
     with tempfile.TemporaryDirectory() as tmp:
