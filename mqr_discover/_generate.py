@@ -61,8 +61,9 @@ class GenerateSummary:
 def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
     """Roller ids to keep: per (field, frequency) block up to ⌈K/2⌉ anomalous, the rest regular.
 
-    Anomalous rollers are rare, so a random choice would seldom show one; within a label the
-    lowest ids are taken, which keeps the choice reproducible. Straight rollers fill up last.
+    Anomalous rollers are rare, so a random choice would seldom show one. The anomalous ones
+    that turn most (largest mean turning angle) are taken, as the clearest examples; regular
+    ones by lowest id; straight ones fill up last. The choice is reproducible.
     """
     if per_block <= 0:
         return np.zeros(0, dtype=np.int64)
@@ -72,7 +73,9 @@ def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
     for idx in blocks.values():
         idx = idx[np.argsort(ic.roller_id[idx], kind="stable")]
         labels = result.label[idx]
-        anomalous = idx[labels == Label.ANOMALOUS][: math.ceil(per_block / 2)]
+        anomalous = idx[labels == Label.ANOMALOUS]
+        strongest = np.argsort(-result.mean_turning_deg[anomalous], kind="stable")
+        anomalous = anomalous[strongest][: math.ceil(per_block / 2)]
         rest = np.concatenate([idx[labels == Label.REGULAR], idx[labels == Label.STRAIGHT]])
         chosen.append(np.concatenate([anomalous, rest[: per_block - len(anomalous)]]))
     return np.sort(ic.roller_id[np.concatenate(chosen)])
@@ -142,14 +145,14 @@ def generate(
         batches = _campaign_batches(design, seed)
     # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
-    if preset.keep_per_frequency > 0:
-        warm_up.start()
     kept: list[pd.DataFrame] = []
     wall = 0.0
     with atomic_directory(out, force=force) as staging:
         writer = DatasetWriter(staging)
         with _progress_bar(progress, n_total) as bar:
             for initial in batches:
+                if preset.keep_per_frequency > 0 and warm_up.ident is None:
+                    warm_up.start()  # after sampling, which needs the GIL
                 start = time.perf_counter()
                 result = simulate(initial, params, settings, n_threads=n_threads, progress=bar)
                 keep = select_examples(result, preset.keep_per_frequency)
