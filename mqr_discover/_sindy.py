@@ -1,8 +1,9 @@
 """``mqr-discover fit-sindy``: recover the MQR equations from trajectories and score them.
 
 The pipeline (DESIGN §5, docs/sindy.md): trajectories in scaled units → optional Gaussian noise on
-the states → :class:`~mqr_discover._sindy_model.MQRSindy` (pysindy differentiation and STLSQ on a
-library without exact collinearities, threshold chosen by cross-validation over trajectories) →
+the states → :class:`~mqr_discover._sindy_model.MQRSindy` (weak form by default, or pysindy
+differentiation; STLSQ on a library without exact collinearities, threshold chosen by
+cross-validation over trajectories) →
 scores against the truth computed from the dataset's parameters → rollouts against the reference
 simulator on held-out rollers.
 """
