@@ -24,7 +24,7 @@ demo: setup
 	@echo "Outputs:"
 	@echo "  $(OUT)/paper/       rollers.parquet, trajectories.parquet, trajectories.png, manifest.json"
 	@echo "  $(OUT)/anomaly/     fig4.png (+ one PNG per panel), paper_comparison.md, metrics.json, model.skops"
-	@echo "  $(OUT)/sindy/       equations.txt, sindy.json, rollout figure"
+	@echo "  $(OUT)/sindy/       equations.txt (recovered beside true), sindy.json, rollout.png"
 
 test: setup
 	$(BIN)/python -m pytest -n 2
