@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from mqr_discover._cli import main
+from mqr_discover._sindy_library import STATE
+from mqr_discover._sindy_model import MQRSindy
+from mqr_discover._sindy_truth import true_equations
+from reference_model import RollerParameters
 
 
 def run_cli(*args: str) -> int:
@@ -12,3 +18,13 @@ def run_cli(*args: str) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     return 0
+
+
+def truth_rows(model: MQRSindy) -> np.ndarray:
+    """The true coefficients of the default parameters, aligned with ``model.coef_``."""
+    truth = true_equations(RollerParameters())
+    out = np.zeros_like(model.coef_)
+    for i, eq in enumerate(STATE):
+        for term, value in truth[eq].items():
+            out[i, model.feature_names_.index(term)] = value
+    return out

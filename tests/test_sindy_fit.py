@@ -9,55 +9,18 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import run_cli as run
+from helpers import truth_rows
 
 from mqr_discover import PRESETS, generate
 from mqr_discover._sindy import add_noise
 from mqr_discover._sindy_library import STATE
 from mqr_discover._sindy_model import MQRSindy, SindySettings
-from mqr_discover._sindy_truth import true_equations
-from reference_model import (
-    CampaignDesign,
-    RollerParameters,
-    SimulationSettings,
-    simulate_trajectories,
-)
-
-TO_SCALED = np.array([1e6, 1e6, 1e12, 1e12, 1e12, 1e3, 1e3, 1e3, 1e3])
-
-
-@pytest.fixture(scope="session")
-def small_trajectories() -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """36 noise-free rollers (3 frequencies x 3 field magnitudes x 4), 0.5 s every 5 ms, scaled.
-
-    Two field magnitudes instead of three leave the library nearly singular (condition number
-    1e8 instead of 2e4), and 1 % noise then defeats every equation.
-    """
-    design = CampaignDesign(
-        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 11.2, 16.0), n_per_frequency=4
-    )
-    traj = simulate_trajectories(
-        design.sample(11),
-        RollerParameters(),
-        SimulationSettings(duration_s=0.5),
-        trajectory_interval_s=0.005,
-    )
-    z = [traj.data[k, :, 2:] * TO_SCALED for k in range(len(traj.roller_id))]
-    return z, [traj.t_s] * len(z)
-
-
-def _truth_rows(model: MQRSindy) -> np.ndarray:
-    truth = true_equations(RollerParameters())
-    out = np.zeros_like(model.coef_)
-    for i, eq in enumerate(STATE):
-        for term, value in truth[eq].items():
-            out[i, model.feature_names_.index(term)] = value
-    return out
 
 
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
     z, t = small_trajectories
     model = MQRSindy(SindySettings(formulation="strong"), random_state=0).fit(z, t)
-    truth = _truth_rows(model)
+    truth = truth_rows(model)
     assert model.differentiation_ == "finite_difference"
     assert [d["term"] for d in model.dependent_inputs_] == ["By dBy"]
     for i, eq in enumerate(STATE):
@@ -82,7 +45,7 @@ def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(smal
     model = MQRSindy(quick, random_state=0).fit(noisy, t)
     assert model.differentiation_ == "savgol"
     np.testing.assert_allclose(model.noise_estimate_, 0.01, rtol=0.3)
-    truth = _truth_rows(model)
+    truth = truth_rows(model)
     for i in (2, 3, 4):  # mx my mz
         assert np.array_equal(model.coef_[i] != 0, truth[i] != 0), STATE[i]
         assert np.linalg.norm(model.coef_[i] - truth[i]) / np.linalg.norm(truth[i]) < 0.02

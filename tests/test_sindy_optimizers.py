@@ -4,50 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import truth_rows
 
 from mqr_discover._sindy import add_noise
 from mqr_discover._sindy_library import STATE
 from mqr_discover._sindy_model import MQRSindy, SindySettings
-from mqr_discover._sindy_truth import true_equations
-from reference_model import (
-    CampaignDesign,
-    RollerParameters,
-    SimulationSettings,
-    simulate_trajectories,
-)
 
-TO_SCALED = np.array([1e6, 1e6, 1e12, 1e12, 1e12, 1e3, 1e3, 1e3, 1e3])
 QUICK = {"thresholds": (0.03, 0.06, 0.1, 0.2, 0.3), "cv_folds": 3}
 
 
-@pytest.fixture(scope="module")
-def small_trajectories() -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """36 noise-free rollers (3 frequencies x 3 field magnitudes x 4), 0.5 s every 5 ms, scaled
-    (as in test_sindy_fit.py)."""
-    design = CampaignDesign(
-        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 11.2, 16.0), n_per_frequency=4
-    )
-    traj = simulate_trajectories(
-        design.sample(11),
-        RollerParameters(),
-        SimulationSettings(duration_s=0.5),
-        trajectory_interval_s=0.005,
-    )
-    z = [traj.data[k, :, 2:] * TO_SCALED for k in range(len(traj.roller_id))]
-    return z, [traj.t_s] * len(z)
-
-
-def _truth_rows(model: MQRSindy) -> np.ndarray:
-    truth = true_equations(RollerParameters())
-    out = np.zeros_like(model.coef_)
-    for i, eq in enumerate(STATE):
-        for term, value in truth[eq].items():
-            out[i, model.feature_names_.index(term)] = value
-    return out
-
-
 def _rel(model: MQRSindy, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> float:
-    truth = _truth_rows(model)[list(rows)]
+    truth = truth_rows(model)[list(rows)]
     return float(np.linalg.norm(model.coef_[list(rows)] - truth) / np.linalg.norm(truth))
 
 
@@ -55,7 +22,7 @@ def test_weak_form_recovers_every_equation_from_noise_free_data(small_trajectori
     z, t = small_trajectories
     model = MQRSindy(SindySettings(formulation="weak"), random_state=0).fit(z, t)
     assert model.differentiation_ == "weak"
-    truth = _truth_rows(model)
+    truth = truth_rows(model)
     assert np.array_equal(model.coef_ != 0, truth != 0)
     assert _rel(model) < 1e-4
     # Same seed, same windows; and the caller's generator state is left alone.
@@ -71,7 +38,7 @@ def test_weak_form_beats_smoothing_on_the_moment_equations_at_1pc_noise(small_tr
     noisy = add_noise(z, 0.01, np.random.default_rng(2))
     weak = MQRSindy(SindySettings(formulation="weak", **QUICK), random_state=0).fit(noisy, t)
     strong = MQRSindy(SindySettings(formulation="strong", **QUICK), random_state=0).fit(noisy, t)
-    truth = _truth_rows(weak)
+    truth = truth_rows(weak)
     for i in (2, 3, 4):  # mx my mz
         assert np.array_equal(weak.coef_[i] != 0, truth[i] != 0), STATE[i]
     assert _rel(weak, (2, 3, 4)) < 0.01
@@ -83,7 +50,7 @@ def test_sr3_and_the_trajectory_bootstrap_recover_noise_free_data(small_trajecto
     z, t = small_trajectories
     st = SindySettings(optimizer=optimizer, ensemble_models=5, **QUICK)
     model = MQRSindy(st, random_state=0).fit(z, t)
-    truth = _truth_rows(model)
+    truth = truth_rows(model)
     assert np.array_equal(model.coef_ != 0, truth != 0)
     assert _rel(model) < 1e-3
     if optimizer == "ensemble":
