@@ -10,6 +10,7 @@ simulator on held-out rollers.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -67,6 +68,9 @@ class SindyReport:
     noise_sweep : DataFrame or None
         One row per noise level (``noise``, ``support_f1``, ``coef_rel_error``, …).
     wall_time_s : float
+    diagnostics : dict
+        The identifiability diagnostics of ``sindy.json`` (condition number, input relations
+        removed from the library, weakest collinear groups).
     """
 
     path: Path
@@ -76,6 +80,7 @@ class SindyReport:
     noise: float
     noise_sweep: pd.DataFrame | None
     wall_time_s: float
+    diagnostics: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def summary(self) -> str:
         """A few lines for the terminal."""
@@ -89,6 +94,21 @@ class SindyReport:
             f"{m['rollout_duration_s']:g} s on {m['rollout_n_rollers']} held-out rollers: "
             f"mean {m['rollout_rel_error']:.2e}, max {m['rollout_rel_error_max']:.2e}",
         ]
+        d = self.diagnostics
+        if d:
+            lines.append(
+                f"library: {d['n_features']} terms, condition number "
+                f"{d['condition_number']:.3g} (columns at unit RMS)"
+            )
+            for dep in d.get("dependent_inputs", []):
+                lines.append(f"  removed, exact on these data: {dep['relation']}")
+            groups = d.get("collinear_groups", [])
+            if groups:
+                weakest = groups[0]
+                terms = ", ".join(list(weakest["terms"])[:4])
+                lines.append(
+                    f"  weakest direction (sigma/sigma_max {weakest['sigma_rel']:.2g}): {terms}, ..."
+                )
         for eq, e in m["per_equation"].items():
             lines.append(
                 f"  d{eq}/dt: {e['n_recovered_terms']} terms ({e['n_true_terms']} true), "
@@ -383,4 +403,5 @@ def fit_sindy(
         noise=float(noise),
         noise_sweep=sweep,
         wall_time_s=time.perf_counter() - start,
+        diagnostics=model.diagnostics_,
     )

@@ -72,14 +72,14 @@ def dependent_input_monomials(
             coef, residual = np.zeros(0), np.float64(1.0)
         if residual < tol:
             parts = [
-                f"{c:+.6g} {monomial_name(unique[i], INPUTS)}"
+                _signed_term(c, monomial_name(unique[i], INPUTS))
                 for c, i in zip(coef, kept, strict=True)
                 if abs(c) * np.linalg.norm(columns[i]) > 1e-6 * norm
             ]
             dependent.append(
                 {
                     "term": monomial_name(unique[j], INPUTS),
-                    "relation": f"{monomial_name(unique[j], INPUTS)} = {' '.join(parts) or '0'}",
+                    "relation": f"{monomial_name(unique[j], INPUTS)} = {_join(parts)}",
                     "exponents": list(unique[j]),
                 }
             )
@@ -153,3 +153,24 @@ def gram_diagnostics(
         "smallest_singular_values": [float(s / s_max) for s in sigma[:5]],
         "collinear_groups": groups,
     }
+
+
+def _signed_term(coefficient: float, name: str) -> str:
+    """``+ 125.44``, ``- Bx^2``, ``+ 2 Bx dBx``: one term of a relation, readably."""
+    sign = "-" if coefficient < 0 else "+"
+    size = abs(coefficient)
+    if name == "1":
+        return f"{sign} {size:.6g}"
+    if abs(size - 1.0) < 1e-9:
+        return f"{sign} {name}"
+    return f"{sign} {size:.6g} {name}"
+
+
+def _join(parts: list[str]) -> str:
+    """Signed terms as a right-hand side: ``125.44 - Bx^2``, ``-Bx dBx``, ``0``."""
+    text = " ".join(parts)
+    if text.startswith("+ "):
+        return text[2:]
+    if text.startswith("- "):
+        return "-" + text[2:]
+    return text or "0"

@@ -77,7 +77,9 @@ def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, c
     code = run("fit-sindy", "--data", str(tiny_sindy_dataset), "--noise-sweep", "0",
                "--out", str(out))  # fmt: skip
     assert code == 0
-    assert "support F1" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "support F1" in printed
+    assert "condition number" in printed and "removed, exact on these data" in printed
     for name in (
         "sindy.json",
         "equations.txt",
