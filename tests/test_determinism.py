@@ -73,3 +73,18 @@ def test_keep_returns_the_named_rollers_in_order_and_rejects_unknown_ids(small_c
     assert result.trajectories.roller_id.tolist() == ids.tolist()
     with pytest.raises(ValueError, match="unknown roller ids"):
         simulate(small_campaign, settings=settings, keep=[10**9])
+
+
+def test_write_dataset_round_trips_through_the_file_contract(small_campaign, tmp_path):
+    from mqr_discover import load_dataset
+    from reference_model import RollerParameters, read_initial_conditions, write_dataset
+
+    settings = SimulationSettings(duration_s=1.0)
+    result = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[:3])
+    out = write_dataset(tmp_path / "d", result, RollerParameters(), settings, seed=7)
+    ds = load_dataset(out, need_trajectories=True)
+    assert ds.manifest["seed"] == 7 and ds.manifest["n_trajectories"] == 3
+    assert ds.rollers.equals(rollers_frame(result).astype({"label": str}))
+    again = read_initial_conditions(out / "rollers.parquet")
+    assert np.array_equal(again.m0_Am2, small_campaign.m0_Am2)
+    assert np.array_equal(again.psi_deg, small_campaign.psi_deg)
