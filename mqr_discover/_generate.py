@@ -26,7 +26,6 @@ from reference_model import (
     SimulationSettings,
     atomic_directory,
     read_initial_conditions,
-    rollers_frame,
     simulate,
     simulate_trajectories,
 )
@@ -164,10 +163,10 @@ def generate(
                         trajectory_interval_s=preset.trajectory_interval_s,
                     )
                     result = dataclasses.replace(result, trajectories=trajectories)
-                    frame = rollers_frame(result)
-                    kept.append(frame[frame["roller_id"].isin(keep)])
                 wall += time.perf_counter() - start
-                writer.add(result)
+                rows = writer.add(result)
+                if len(keep):
+                    kept.append(rows[rows["roller_id"].isin(keep)])
         writer.close()
         figure = None
         if writer.n_trajectories:

@@ -238,10 +238,13 @@ class DatasetWriter:
         self.n_rollers = 0
         self.n_trajectories = 0
 
-    def add(self, result: SimulationResult) -> None:
-        """Write one batch: its rollers and, if any, its kept trajectories."""
-        self._rollers = _append(self._rollers, self.directory / "rollers.parquet",
-                                rollers_frame(result))  # fmt: skip
+    def add(self, result: SimulationResult) -> pd.DataFrame:
+        """Write one batch: its rollers and, if any, its kept trajectories.
+
+        Returns the batch's ``rollers.parquet`` rows (:func:`rollers_frame`).
+        """
+        rollers = rollers_frame(result)
+        self._rollers = _append(self._rollers, self.directory / "rollers.parquet", rollers)
         if result.trajectories is not None and len(result.trajectories.roller_id):
             self._trajectories = _append(
                 self._trajectories,
@@ -251,6 +254,7 @@ class DatasetWriter:
             self.n_trajectories += len(result.trajectories.roller_id)
         self._counts.append(label_counts(result))
         self.n_rollers += len(result.initial)
+        return rollers
 
     @property
     def counts(self) -> pd.DataFrame:

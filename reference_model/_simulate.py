@@ -172,17 +172,11 @@ def simulate(
         return sl.stop - sl.start
 
     slices = [slice(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
-    if n_threads == 1 or len(slices) == 1:
-        for sl in slices:
-            done = run(sl)
+    with ThreadPoolExecutor(max_workers=max(1, min(n_threads, len(slices)))) as pool:
+        for future in as_completed([pool.submit(run, sl) for sl in slices]):
+            done = future.result()
             if progress is not None:
                 progress(done)
-    else:
-        with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            for future in as_completed([pool.submit(run, sl) for sl in slices]):
-                done = future.result()
-                if progress is not None:
-                    progress(done)
 
     trajectories = None
     if keep is not None:
