@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 from mqr_discover import PRESETS, generate
-from mqr_discover._sindy import fit_sindy
-from mqr_discover._sindy_model import SindySettings
+from mqr_discover.sindy._fit import fit_sindy
+from mqr_discover.sindy._model import SindySettings
 
 
 def main() -> None:

@@ -23,11 +23,11 @@ import numpy as np
 import pandas as pd
 
 from mqr_discover import PRESETS, generate
-from mqr_discover._data import load_dataset
-from mqr_discover._sindy import _fit_and_score, load_scaled_trajectories
-from mqr_discover._sindy_model import SindySettings
-from mqr_discover._sindy_rollout import held_out_rollers
-from mqr_discover._sindy_truth import true_equations
+from mqr_discover._dataset import load_dataset
+from mqr_discover.sindy._fit import _fit_and_score, load_scaled_trajectories
+from mqr_discover.sindy._model import SindySettings
+from mqr_discover.sindy._rollout import held_out_rollers
+from mqr_discover.sindy._truth import true_equations
 
 METHODS: dict[str, SindySettings] = {
     # STLSQ on derivatives (finite differences, Savitzky-Golay under noise): the default

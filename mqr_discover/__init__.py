@@ -1,10 +1,11 @@
 """mqr-discover: data-driven model discovery and validation for magnetic Quincke rollers.
 
 - :func:`generate` runs a campaign with the reference simulator (:mod:`reference_model`) and
-  writes the dataset directory of DESIGN §4; :func:`load_dataset` reads one.
-- :func:`fit_sindy` recovers the governing equations with SINDy and scores them (DESIGN §5).
+  writes a dataset directory (docs/file-format.md); :func:`load_dataset` reads one.
+- :func:`fit_sindy` recovers the governing equations with SINDy and scores them
+  (docs/sindy.md).
 - :func:`train_anomaly_model` / :func:`predict_anomaly` learn which rollers go against the
-  field and reproduce the paper's Fig. 4 (DESIGN §6).
+  field and reproduce the paper's Fig. 4 (docs/anomaly.md).
 
 The SINDy and random-forest parts import pysindy and scikit-learn only when first used.
 """
@@ -14,19 +15,22 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ._data import Dataset, load_dataset
-from ._generate import GenerateSummary, format_counts, generate, select_examples
-from ._presets import PRESETS, Preset
+from ._dataset import Dataset, load_dataset
+from .campaign import PRESETS, GenerateSummary, Preset, format_counts, generate, select_examples
 
 __version__ = "0.1.0"
 
 # Public names of the heavy halves, imported on first access.
 _LAZY = {
-    "fit_sindy": "._sindy",
-    "SindyReport": "._sindy",
-    "train_anomaly_model": "._anomaly",
-    "predict_anomaly": "._anomaly",
-    "AnomalyReport": "._anomaly",
+    "fit_sindy": ".sindy",
+    "SindyReport": ".sindy",
+    "SindySettings": ".sindy",
+    "MQRSindy": ".sindy",
+    "train_anomaly_model": ".anomaly",
+    "predict_anomaly": ".anomaly",
+    "AnomalyReport": ".anomaly",
+    "AnomalySettings": ".anomaly",
+    "AnomalyClassifier": ".anomaly",
 }
 
 __all__ = [

@@ -36,6 +36,7 @@ from ._parameters import (
     RollerParameters,
     Scheme,
     SimulationSettings,
+    read_parameters,
 )
 from ._robustness import label_flip_rate
 from ._simulate import (
@@ -73,6 +74,7 @@ __all__ = [
     "mean_turning_angle",
     "merge_label_counts",
     "read_initial_conditions",
+    "read_parameters",
     "rollers_frame",
     "rotating_field",
     "simulate",

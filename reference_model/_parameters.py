@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import enum
+import json
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 Scheme = Literal["rk4", "paper"]
@@ -79,6 +83,10 @@ class RollerParameters:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not (math.isfinite(self.field_T) and self.field_T >= 0):
             raise ValueError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
+
+    def replace(self, **changes: float) -> RollerParameters:
+        """A copy with the given fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
 
     @property
     def c(self) -> float:
@@ -169,3 +177,37 @@ def n_intervals(duration_s: float, interval_s: float) -> int:
         interval_s,
         f"the duration {duration_s:g} s must be a whole multiple of the interval {interval_s:g} s",
     )
+
+
+def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
+    """Model parameters from a JSON file with a ``"parameters"`` object in SI units.
+
+    A dataset's ``manifest.json`` and ``mqr-discover calibrate``'s ``calibration.json`` both
+    have one; so does a hand-written ``{"parameters": {"mu_r": 4e13}}`` (missing fields keep
+    their defaults).
+
+    Raises
+    ------
+    ValueError
+        For a missing or unreadable file, no ``parameters`` object, an unknown field or a value
+        out of range.
+    """
+    path = Path(path)
+    try:
+        payload = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read parameters from {path}: {exc}") from exc
+    values = payload.get("parameters") if isinstance(payload, dict) else None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} has no 'parameters' object")
+    known = {f.name for f in dataclasses.fields(RollerParameters)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"{path}: unknown parameter(s) {', '.join(unknown)}")
+    bad = [k for k, v in values.items() if isinstance(v, bool) or not isinstance(v, int | float)]
+    if bad:
+        raise ValueError(f"{path}: parameter(s) {', '.join(bad)} must be numbers")
+    try:
+        return RollerParameters(**{k: float(v) for k, v in values.items()})
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc

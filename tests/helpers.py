@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mqr_discover._cli import main
-from mqr_discover._sindy_library import STATE
-from mqr_discover._sindy_model import MQRSindy
-from mqr_discover._sindy_truth import true_equations
+from mqr_discover.cli import main
+from mqr_discover.sindy._library import STATE
+from mqr_discover.sindy._model import MQRSindy
+from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters
 
 

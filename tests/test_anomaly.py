@@ -14,10 +14,10 @@ from sklearn.inspection import partial_dependence
 from sklearn.metrics import roc_auc_score
 
 from mqr_discover import AnomalyReport, predict_anomaly, train_anomaly_model
-from mqr_discover._anomaly_eval import AnomalySettings, held_out_importance
-from mqr_discover._anomaly_io import TRUSTED_TYPES, load_model
-from mqr_discover._anomaly_model import AnomalyClassifier
-from mqr_discover._data import ROLLER_COLUMNS
+from mqr_discover._dataset import ROLLER_COLUMNS
+from mqr_discover.anomaly._eval import AnomalySettings, held_out_importance
+from mqr_discover.anomaly._io import TRUSTED_TYPES, load_model
+from mqr_discover.anomaly._model import AnomalyClassifier
 
 FAST = AnomalySettings(n_estimators=40, pd_rows=300, pd_grid=9, pd_grid_2d=5, permutation_repeats=3)
 
@@ -196,7 +196,7 @@ def test_save_load_predict_gives_identical_probabilities(trained, planted_dir, t
     )
     csv = initial_conditions_csv(tmp_path / "ic.csv", rollers)
     table = predict_anomaly(trained.out_dir / "model.skops", csv, out=tmp_path / "p.csv")
-    from mqr_discover._anomaly_features import features_from_rollers
+    from mqr_discover.anomaly._features import features_from_rollers
 
     expected = bundle["estimator"].predict_proba(
         features_from_rollers(rollers, bundle["features"])

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
-from mqr_discover._data import ROLLER_COLUMNS, TRAJECTORY_COLUMNS
+from mqr_discover._dataset import ROLLER_COLUMNS, TRAJECTORY_COLUMNS
 
 TINY = ["--preset", "quick", "--n-per-frequency", "30", "--duration", "2", "--quiet"]
 
@@ -147,7 +147,7 @@ def test_help_states_units(capsys):
 
 
 def test_batches_do_not_change_the_dataset(tmp_path, monkeypatch):
-    import mqr_discover._generate as gen
+    import mqr_discover.campaign._generate as gen
 
     whole, batched = tmp_path / "whole", tmp_path / "batched"
     assert run("generate", *TINY, "--keep-trajectories", "2", "--out", str(whole)) == 0

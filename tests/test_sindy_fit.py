@@ -12,9 +12,9 @@ from helpers import run_cli as run
 from helpers import truth_rows
 
 from mqr_discover import PRESETS, generate
-from mqr_discover._sindy import add_noise
-from mqr_discover._sindy_library import STATE
-from mqr_discover._sindy_model import MQRSindy, SindySettings
+from mqr_discover.sindy._fit import add_noise
+from mqr_discover.sindy._library import STATE
+from mqr_discover.sindy._model import MQRSindy, SindySettings
 
 
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):

@@ -8,22 +8,22 @@ import math
 import numpy as np
 import pytest
 
-from mqr_discover._sindy_diagnostics import dependent_input_monomials, gram_diagnostics
-from mqr_discover._sindy_library import (
+from mqr_discover.sindy._diagnostics import dependent_input_monomials, gram_diagnostics
+from mqr_discover.sindy._library import (
     STATE,
     evaluate_monomials,
     monomial_name,
     parse_monomial,
     tensor_exponents,
 )
-from mqr_discover._sindy_metrics import (
+from mqr_discover.sindy._metrics import (
     coef_rel_error,
     per_equation_errors,
     support_scores,
     trajectory_rel_error,
 )
-from mqr_discover._sindy_report import _clean
-from mqr_discover._sindy_truth import true_equations
+from mqr_discover.sindy._report import _clean
+from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters, rotating_field
 
 TRUTH = np.array([[0.0, 2.0, -1.0, 0.0], [0.5, 0.0, 0.0, 0.0]])  # 3 true terms

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from helpers import truth_rows
 
-from mqr_discover._sindy import add_noise
-from mqr_discover._sindy_library import STATE
-from mqr_discover._sindy_model import MQRSindy, SindySettings
+from mqr_discover.sindy._fit import add_noise
+from mqr_discover.sindy._library import STATE
+from mqr_discover.sindy._model import MQRSindy, SindySettings
 
 QUICK = {"thresholds": (0.03, 0.06, 0.1, 0.2, 0.3), "cv_folds": 3}
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import skops.io as sio
 
-from ._anomaly_model import AnomalyClassifier
+from ._model import AnomalyClassifier
 
 #: What ``model.skops`` is, checked on load.
 MODEL_FORMAT = "mqr-discover anomaly model"
@@ -17,7 +17,7 @@ MODEL_FORMAT_VERSION = 1
 #: The only types outside skops' default trusted set that a model file may contain: exactly
 #: the ones :func:`save_model` writes. Anything else is refused before it is loaded.
 TRUSTED_TYPES = (
-    "mqr_discover._anomaly_model.AnomalyClassifier",
+    f"{AnomalyClassifier.__module__}.{AnomalyClassifier.__qualname__}",
     "sklearn.tree._tree.Tree",
 )
 

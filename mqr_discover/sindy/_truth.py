@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 from reference_model import RollerParameters
 
-from ._sindy_library import STATE, VARIABLES, monomial_name
+from ._library import STATE, VARIABLES, monomial_name
 
 # Scaled units of DESIGN §3: µm, s, pAm2 = 1e-12 A m², mT.
 _M_PER_UM = 1e-6

@@ -18,8 +18,8 @@ from sklearn.metrics import (
 )
 from sklearn.model_selection import train_test_split
 
-from ._anomaly_features import NEGATIVE, POSITIVE, STRAIGHT
-from ._anomaly_model import THRESHOLD_RULE, AnomalyClassifier
+from ._features import NEGATIVE, POSITIVE, STRAIGHT
+from ._model import THRESHOLD_RULE, AnomalyClassifier
 
 
 @dataclass(frozen=True)

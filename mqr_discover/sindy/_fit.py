@@ -25,13 +25,13 @@ from numpy.typing import NDArray
 
 from reference_model import atomic_directory
 
-from ._data import Dataset, load_dataset
-from ._sindy_library import STATE, VARIABLES, parse_monomial
-from ._sindy_metrics import coef_rel_error, per_equation_errors, support_scores
-from ._sindy_model import MQRSindy, SindySettings
-from ._sindy_report import format_equations, plot_noise_sweep, plot_rollout, write_json
-from ._sindy_rollout import HeldOut, held_out_rollers, rollout_errors
-from ._sindy_truth import true_equations
+from .._dataset import Dataset, load_dataset
+from ._library import STATE, VARIABLES, parse_monomial
+from ._metrics import coef_rel_error, per_equation_errors, support_scores
+from ._model import MQRSindy, SindySettings
+from ._report import format_equations, plot_noise_sweep, plot_rollout, write_json
+from ._rollout import HeldOut, held_out_rollers, rollout_errors
+from ._truth import true_equations
 
 __all__ = ["SindyReport", "SindySettings", "fit_sindy", "load_scaled_trajectories"]
 

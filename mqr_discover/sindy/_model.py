@@ -23,8 +23,8 @@ from scipy.integrate import solve_ivp
 
 from reference_model import rotating_field
 
-from ._sindy_diagnostics import dependent_input_monomials, drop_input_factors, gram_diagnostics
-from ._sindy_library import INPUTS, STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
+from ._diagnostics import dependent_input_monomials, drop_input_factors, gram_diagnostics
+from ._library import INPUTS, STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from ._sindy_library import STATE
+from ._library import STATE
 
 FloatArray = NDArray[np.float64]
 

@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from ._anomaly_eval import PartialDependence
-from ._anomaly_features import FEATURE_LABELS, PAM2_PER_AM2, POSITIVE, STRAIGHT
+from ._eval import PartialDependence
+from ._features import FEATURE_LABELS, PAM2_PER_AM2, POSITIVE, STRAIGHT
 
 SIM_COLOUR, PD_COLOUR, HELD_COLOUR = "tab:red", "tab:blue", "tab:green"
 PANELS = "abcdef"

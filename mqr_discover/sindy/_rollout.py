@@ -17,8 +17,8 @@ from reference_model import (
     simulate_trajectories,
 )
 
-from ._sindy_metrics import trajectory_rel_error
-from ._sindy_model import MQRSindy
+from ._metrics import trajectory_rel_error
+from ._model import MQRSindy
 
 FloatArray = NDArray[np.float64]
 

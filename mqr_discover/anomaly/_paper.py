@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import chi2_contingency, spearmanr
 
-from ._anomaly_eval import PartialDependence
-from ._anomaly_features import PAM2_PER_AM2, POSITIVE, STRAIGHT
+from ._eval import PartialDependence
+from ._features import PAM2_PER_AM2, POSITIVE, STRAIGHT
 
 #: The paper's statements (Cenev, Havu & Timonen, Fig. 4 and its discussion).
 PAPER = {

@@ -26,7 +26,8 @@ import pandas as pd
 
 from reference_model import RollerParameters, atomic_directory, read_initial_conditions
 
-from ._anomaly_eval import (
+from .._dataset import load_dataset
+from ._eval import (
     AnomalySettings,
     binary_metrics,
     check_labels,
@@ -37,7 +38,7 @@ from ._anomaly_eval import (
     pd_summary,
     stratified_split,
 )
-from ._anomaly_features import (
+from ._features import (
     NEGATIVE,
     POSITIVE,
     STRAIGHT,
@@ -45,8 +46,7 @@ from ._anomaly_features import (
     features_from_initial,
     features_from_rollers,
 )
-from ._anomaly_io import load_model, save_model
-from ._data import load_dataset
+from ._io import load_model, save_model
 
 __all__ = ["AnomalyReport", "AnomalySettings", "predict_anomaly", "train_anomaly_model"]
 
@@ -259,8 +259,8 @@ def train_anomaly_model(
             training_domain=domain,
         )
         if figures:
-            from ._anomaly_fig4 import plot_fig4
-            from ._anomaly_paper import write_comparison
+            from ._fig4 import plot_fig4
+            from ._paper import write_comparison
 
             p_test = estimator.predict_proba(X_all.iloc[test_pos])[:, 1]
             held_out = rollers.iloc[test_pos].assign(

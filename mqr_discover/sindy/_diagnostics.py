@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ._sindy_library import INPUTS, STATE, monomial_name
+from ._library import INPUTS, STATE, monomial_name
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -1,0 +1,56 @@
+"""``mqr-discover predict-anomaly``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ._common import fail, force_option, out_option, seed_option
+
+
+@click.command("predict-anomaly")
+@click.option("--data", type=click.Path(path_type=Path), help="Dataset directory to train on.")
+@click.option(
+    "--model", type=click.Path(path_type=Path), help="Trained model.skops to predict with."
+)
+@click.option(
+    "--initial-conditions",
+    type=click.Path(path_type=Path),
+    help="CSV/Parquet of rollers to predict (columns as for generate --initial-conditions).",
+)
+@seed_option("Seed of split and forest.")
+@force_option
+@out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
+def predict_anomaly(**opts: Any) -> None:
+    """Train a random forest for anomalous motion (--data, --out), or predict with one
+    (--model, --initial-conditions [--out FILE.csv])."""
+    training = opts["data"] is not None
+    predicting = opts["model"] is not None or opts["initial_conditions"] is not None
+    if training == predicting:
+        fail("give either --data and --out (train) or --model and --initial-conditions (predict)")
+    try:
+        if training:
+            if opts["out"] is None:
+                fail("training needs --out DIR")
+            from ..anomaly import train_anomaly_model
+
+            report = train_anomaly_model(
+                opts["data"], opts["out"], seed=opts["seed"], force=opts["force"]
+            )
+            click.echo(report.summary())
+        else:
+            if opts["model"] is None or opts["initial_conditions"] is None:
+                fail("prediction needs both --model FILE and --initial-conditions FILE")
+            from ..anomaly import predict_anomaly as run
+
+            table = run(
+                opts["model"], opts["initial_conditions"], out=opts["out"], force=opts["force"]
+            )
+            if opts["out"] is None:
+                click.echo(table.to_csv(index=False), nl=False)
+            else:
+                click.echo(f"{len(table)} predictions -> {opts['out']}")
+    except (ValueError, FileExistsError) as exc:
+        fail(str(exc))

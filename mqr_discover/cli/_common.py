@@ -1,0 +1,127 @@
+"""Option types and options shared by the subcommands, and the one-line error exit."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn, TypeVar
+
+import click
+
+from reference_model import RollerParameters, read_parameters
+
+EXIT_BAD_INPUT = 2
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class FloatList(click.ParamType):
+    """Comma-separated numbers, e.g. ``0.2,0.46,1.5``."""
+
+    name = "LIST"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, tuple):
+            return value
+        try:
+            items = tuple(float(v) for v in str(value).split(",") if v.strip())
+        except ValueError:
+            self.fail(f"{value!r} is not a comma-separated list of numbers", param, ctx)
+        if not items:
+            self.fail("the list is empty", param, ctx)
+        return items
+
+
+def seed_option(help: str) -> Callable[[F], F]:
+    """``--seed``: a non-negative integer, default 0."""
+    return click.option(
+        "--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help
+    )
+
+
+def out_option(help: str, *, required: bool = False) -> Callable[[F], F]:
+    """``--out``: the output path."""
+    return click.option("--out", type=click.Path(path_type=Path), required=required, help=help)
+
+
+force_option = click.option(
+    "--force", is_flag=True, help="Replace an existing output that this tool wrote."
+)
+
+_POSITIVE = click.FloatRange(min=0, min_open=True)
+
+
+def physics_options(func: F) -> F:
+    """The physical parameters of the model: a parameter file, then single overrides."""
+    options = [
+        click.option(
+            "--parameters",
+            "parameters_file",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="JSON file with the model parameters: a calibration.json, a dataset's "
+            'manifest.json, or {"parameters": {...}} in SI (radius_m, field_T, mu_r, mu_perp, '
+            "mu_t). Single options below override it.",
+        ),
+        click.option(
+            "--mobility",
+            type=_POSITIVE,
+            help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
+            "calibrated common value 5e13).",
+        ),
+        click.option(
+            "--mobility-roll",
+            type=_POSITIVE,
+            help="Rolling mobility mu_r (in-plane rotation) [1/(N m s)].",
+        ),
+        click.option(
+            "--mobility-slide",
+            type=_POSITIVE,
+            help="Sliding mobility mu_perp (rotation about z) [1/(N m s)].",
+        ),
+        click.option(
+            "--mobility-translate",
+            type=_POSITIVE,
+            help="Tangential mobility mu_t (translation) [1/(N m s)].",
+        ),
+        click.option("--radius-um", type=_POSITIVE, help="Particle radius a [um] (default 10.8)."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def roller_parameters(opts: dict[str, Any], *, field_mT: float | None = None) -> RollerParameters:
+    """The :class:`RollerParameters` that :func:`physics_options` describe.
+
+    Raises
+    ------
+    ValueError
+        For an unreadable parameter file or a value out of range.
+    """
+    base = (
+        RollerParameters()
+        if opts.get("parameters_file") is None
+        else read_parameters(opts["parameters_file"])
+    )
+    changes: dict[str, float] = {}
+    if opts.get("mobility") is not None:
+        changes.update(mu_r=opts["mobility"], mu_perp=opts["mobility"], mu_t=opts["mobility"])
+    for option, name in (
+        ("mobility_roll", "mu_r"),
+        ("mobility_slide", "mu_perp"),
+        ("mobility_translate", "mu_t"),
+    ):
+        if opts.get(option) is not None:
+            changes[name] = opts[option]
+    if opts.get("radius_um") is not None:
+        changes["radius_m"] = opts["radius_um"] * 1e-6
+    if field_mT is not None:
+        changes["field_T"] = field_mT * 1e-3
+    return base.replace(**changes)
+
+
+def fail(message: str) -> NoReturn:
+    """Report bad input on one line of stderr and exit with code 2."""
+    click.echo(f"mqr-discover: error: {message}", err=True)
+    sys.exit(EXIT_BAD_INPUT)
