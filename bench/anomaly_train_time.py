@@ -34,7 +34,8 @@ def main() -> None:
             generate(data, PRESETS["paper"], seed=0, progress=False)
         for k in range(args.repeats):
             t0 = time.perf_counter()
-            report = train_anomaly_model(data, Path(tmp) / f"out{k}", seed=0)
+            report = train_anomaly_model(data, seed=0)
+            report.save(Path(tmp) / f"out{k}")
             total = time.perf_counter() - t0
             m = report.metrics
             pi = m["permutation_importance"]

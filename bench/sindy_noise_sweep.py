@@ -11,9 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mqr_discover import PRESETS, generate
-from mqr_discover.sindy._fit import fit_sindy
-from mqr_discover.sindy._model import SindySettings
+from mqr_discover import PRESETS, SindySettings, fit_sindy, generate
 
 
 def main() -> None:
@@ -33,7 +31,6 @@ def main() -> None:
         start = time.perf_counter()
         report = fit_sindy(
             data,
-            Path(tmp) / "out",
             noise_sweep=[float(v) for v in args.levels.split(",")],
             seed=args.seed,
             settings=settings,

@@ -80,7 +80,7 @@ def main() -> None:
         noise_seed, cv_seed, held_seed = np.random.SeedSequence(args.seed).spawn(3)
         rollers = ds.rollers[ds.rollers["roller_id"].isin(ids)]
         held_int = int(np.random.default_rng(held_seed).integers(2**31, 2**32))
-        held = held_out_rollers(ds.manifest, rollers, ds.params, held_int)
+        held = held_out_rollers(ds, rollers, held_int)
         rows = []
         for noise in [float(v) for v in args.noise.split(",")]:
             for name in args.methods.split(","):

@@ -16,19 +16,30 @@ import importlib
 from typing import Any
 
 from ._dataset import Dataset, load_dataset
-from .campaign import PRESETS, GenerateSummary, Preset, format_counts, generate, select_examples
+from .campaign import (
+    PRESETS,
+    GenerateSummary,
+    Preset,
+    format_counts,
+    generate,
+    select_examples,
+    simulate_campaign,
+)
 
 __version__ = "0.1.0"
 
 # Public names of the heavy halves, imported on first access.
 _LAZY = {
     "fit_sindy": ".sindy",
-    "SindyReport": ".sindy",
+    "load_sindy": ".sindy",
+    "SindyFit": ".sindy",
     "SindySettings": ".sindy",
     "MQRSindy": ".sindy",
     "train_anomaly_model": ".anomaly",
+    "load_anomaly_model": ".anomaly",
     "predict_anomaly": ".anomaly",
-    "AnomalyReport": ".anomaly",
+    "AnomalyFit": ".anomaly",
+    "AnomalyModel": ".anomaly",
     "AnomalySettings": ".anomaly",
     "AnomalyClassifier": ".anomaly",
 }
@@ -43,8 +54,13 @@ __all__ = [
     "generate",
     "load_dataset",
     "select_examples",
+    "simulate_campaign",
     *_LAZY,
 ]
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
 
 
 def __getattr__(name: str) -> Any:

@@ -1,52 +1,112 @@
-"""Reading a dataset directory through the file contract (DESIGN §4)."""
+"""A dataset in memory or on disk: the typed manifest, the roller table and the trajectories."""
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
+import pyarrow.parquet as pq
 
-from reference_model import RollerParameters
-
-ROLLER_COLUMNS = (
-    "roller_id", "frequency_hz", "field_mT", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "m0_norm_Am2",
-    "m0_elevation_deg", "m0_azimuth_deg", "v0_um_s", "psi_deg", "mean_turning_deg", "label",
-    "mean_speed_um_s",
-)  # fmt: skip
-TRAJECTORY_COLUMNS = (
-    "roller_id", "t_s", "x_um", "y_um", "vx_um_s", "vy_um_s", "mx_Am2", "my_Am2", "mz_Am2",
-    "Bx_mT", "By_mT", "dBx_mT_s", "dBy_mT_s",
-)  # fmt: skip
+from reference_model import (
+    LABEL_NAMES,
+    ROLLER_COLUMNS,
+    TRAJECTORY_FILE_COLUMNS,
+    CampaignDesign,
+    Manifest,
+    RollerParameters,
+    SimulationSettings,
+    atomic_directory,
+    classify,
+    count_labels,
+)
 
 
 @dataclass(frozen=True, eq=False)
 class Dataset:
-    """A dataset directory written by ``mqr-discover generate``.
+    """A campaign's results: what ``mqr-discover generate`` writes, in memory.
 
     Attributes
     ----------
-    path : Path
-    manifest : dict
-        The parsed ``manifest.json`` (parameters in SI).
+    manifest : Manifest
+        Parameters (SI), numerical settings, design, counts and provenance.
     rollers : DataFrame
-        ``rollers.parquet``, one row per roller.
+        One row per roller, the columns of :data:`reference_model.ROLLER_COLUMNS` (file units;
+        ``label`` as strings).
     trajectories : DataFrame or None
-        ``trajectories.parquet`` in long format, if the dataset kept any.
+        Long-format time series of the kept rollers (:data:`TRAJECTORY_FILE_COLUMNS`), if any.
+    path : Path or None
+        Directory it was read from or saved to.
     """
 
-    path: Path
-    manifest: dict[str, Any]
+    manifest: Manifest
     rollers: pd.DataFrame
-    trajectories: pd.DataFrame | None
+    trajectories: pd.DataFrame | None = None
+    path: Path | None = None
 
     @property
     def params(self) -> RollerParameters:
         """The model parameters the dataset was simulated with."""
-        return RollerParameters(**self.manifest["parameters"])
+        return self.manifest.params
+
+    @property
+    def settings(self) -> SimulationSettings:
+        """Scheme, dt, duration and label rule of the simulation."""
+        return self.manifest.settings
+
+    @property
+    def design(self) -> CampaignDesign | None:
+        """The random design of the campaign (None for given initial conditions)."""
+        return self.manifest.design
+
+    @property
+    def name(self) -> str:
+        """The directory it came from, or ``"<in memory>"``."""
+        return "<in memory>" if self.path is None else str(self.path)
+
+    def relabel(self, threshold_deg: float, *, command: str | None = None) -> Dataset:
+        """The same rollers labelled at another straightness threshold, without re-simulating.
+
+        The label depends on the simulation only through the stored mean turning angle θ̄, so
+        this gives, roller for roller, the labels of a fresh simulation with that threshold.
+
+        Parameters
+        ----------
+        threshold_deg : float
+            New threshold [deg]: anomalous if θ̄ > threshold, regular if θ̄ < -threshold.
+        command : str, optional
+            Recorded in the manifest's provenance.
+        """
+        settings = dataclasses.replace(self.settings, label_threshold_deg=threshold_deg)
+        codes = classify(self.rollers["mean_turning_deg"].to_numpy(), threshold_deg)
+        rollers = self.rollers.copy()
+        rollers["label"] = pd.Categorical.from_codes(codes, categories=list(LABEL_NAMES)).astype(
+            str
+        )
+        table = count_labels(rollers["field_mT"], rollers["frequency_hz"], codes)
+        manifest = dataclasses.replace(
+            self.manifest,
+            settings=settings,
+            counts={name: int(table[name].sum()) for name in LABEL_NAMES},
+            counts_per_frequency=tuple(table.to_dict(orient="records")),
+            provenance=dataclasses.replace(
+                self.manifest.provenance, derived_from=self.name, command=command
+            ),
+        )
+        return Dataset(manifest=manifest, rollers=rollers, trajectories=self.trajectories)
+
+    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write the dataset directory atomically (``manifest.json`` and the Parquet files)."""
+        with atomic_directory(out, force=force) as staging:
+            rollers = self.rollers.copy()
+            rollers["label"] = pd.Categorical(rollers["label"], categories=list(LABEL_NAMES))
+            rollers.to_parquet(staging / "rollers.parquet", index=False)
+            if self.trajectories is not None and len(self.trajectories):
+                self.trajectories.to_parquet(staging / "trajectories.parquet", index=False)
+            self.manifest.write(staging)
+        return Path(out)
 
 
 def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = False) -> Dataset:
@@ -62,38 +122,37 @@ def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = Fals
     Raises
     ------
     ValueError
-        When a file or column of the contract is missing.
+        When a file or column of the contract is missing, the manifest is malformed, or its
+        schema version is not one this version reads.
     """
     path = Path(path)
     if not path.is_dir():
         raise ValueError(f"dataset directory {path} does not exist")
-    manifest_path = path / "manifest.json"
-    if not manifest_path.is_file():
-        raise ValueError(f"{path} is not a dataset: no manifest.json")
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{manifest_path} is not valid JSON: {exc}") from exc
-    rollers_path = path / "rollers.parquet"
-    if not rollers_path.is_file():
-        raise ValueError(f"{path} is not a dataset: no rollers.parquet")
-    rollers = pd.read_parquet(rollers_path)
-    _require_columns(rollers, ROLLER_COLUMNS, rollers_path)
+    manifest = Manifest.read(path)
+    rollers = _read_table(path / "rollers.parquet", tuple(ROLLER_COLUMNS))
     rollers["label"] = rollers["label"].astype(str)
+    unknown = sorted(set(rollers["label"]) - set(LABEL_NAMES))
+    if unknown:
+        raise ValueError(f"{path}/rollers.parquet has unknown labels: {', '.join(unknown)}")
     trajectories = None
-    traj_path = path / "trajectories.parquet"
-    if traj_path.is_file():
-        trajectories = pd.read_parquet(traj_path)
-        _require_columns(trajectories, TRAJECTORY_COLUMNS, traj_path)
+    if (path / "trajectories.parquet").is_file():
+        trajectories = _read_table(path / "trajectories.parquet", TRAJECTORY_FILE_COLUMNS)
     elif need_trajectories:
         raise ValueError(
             f"{path} has no trajectories.parquet; generate it with --keep-trajectories "
             "(or --preset sindy)"
         )
-    return Dataset(path=path, manifest=manifest, rollers=rollers, trajectories=trajectories)
+    return Dataset(manifest=manifest, rollers=rollers, trajectories=trajectories, path=path)
 
 
-def _require_columns(df: pd.DataFrame, columns: tuple[str, ...], where: Path) -> None:
-    missing = [c for c in columns if c not in df.columns]
+def _read_table(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+    if not path.is_file():
+        raise ValueError(f"{path.parent} is not a dataset: no {path.name}")
+    try:
+        present = pq.read_schema(path).names
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        raise ValueError(f"{path} is not a readable Parquet file: {exc}") from exc
+    missing = [c for c in columns if c not in present]
     if missing:
-        raise ValueError(f"{where} lacks column(s) {', '.join(missing)}")
+        raise ValueError(f"{path} lacks column(s) {', '.join(missing)}")
+    return pd.read_parquet(path)

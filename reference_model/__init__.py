@@ -13,10 +13,10 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 __version__ = "0.1.0"
 
 from ._dataset import (
-    INITIAL_CONDITION_COLUMNS,
-    SCHEMA_VERSION,
     DatasetWriter,
     atomic_directory,
+    count_labels,
+    initial_conditions_from_frame,
     label_counts,
     merge_label_counts,
     read_initial_conditions,
@@ -27,9 +27,11 @@ from ._dataset import (
 from ._field import rotating_field
 from ._initial import CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
+from ._manifest import Manifest, Provenance, environment, new_manifest
 from ._parameters import (
     CALIBRATED_MOBILITY,
     DEFAULT_DT_S,
+    DEFAULT_FIELD_T,
     LABEL_NAMES,
     SCHEMES,
     Label,
@@ -39,10 +41,23 @@ from ._parameters import (
     read_parameters,
 )
 from ._robustness import label_flip_rate
-from ._simulate import (
+from ._schema import (
+    INITIAL_CONDITION_COLUMNS,
+    MT_PER_T,
+    PAM2_PER_AM2,
+    ROLLER_COLUMNS,
+    SCHEMA_VERSION,
+    SUPPORTED_SCHEMA_VERSIONS,
     TRAJECTORY_COLUMNS,
+    TRAJECTORY_FILE_COLUMNS,
+    UM_PER_M,
+    moment_angles,
+    wrap_degrees,
+)
+from ._simulate import (
     SimulationResult,
     Trajectories,
+    check_field,
     default_threads,
     simulate,
     simulate_trajectories,
@@ -51,15 +66,24 @@ from ._simulate import (
 __all__ = [
     "CALIBRATED_MOBILITY",
     "DEFAULT_DT_S",
+    "DEFAULT_FIELD_T",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
+    "MT_PER_T",
+    "PAM2_PER_AM2",
+    "ROLLER_COLUMNS",
     "SCHEMA_VERSION",
     "SCHEMES",
+    "SUPPORTED_SCHEMA_VERSIONS",
     "TRAJECTORY_COLUMNS",
+    "TRAJECTORY_FILE_COLUMNS",
+    "UM_PER_M",
     "CampaignDesign",
     "DatasetWriter",
     "InitialConditions",
     "Label",
+    "Manifest",
+    "Provenance",
     "RollerParameters",
     "Scheme",
     "SimulationResult",
@@ -67,12 +91,18 @@ __all__ = [
     "Trajectories",
     "__version__",
     "atomic_directory",
+    "check_field",
     "classify",
+    "count_labels",
     "default_threads",
+    "environment",
+    "initial_conditions_from_frame",
     "label_counts",
     "label_flip_rate",
     "mean_turning_angle",
     "merge_label_counts",
+    "moment_angles",
+    "new_manifest",
     "read_initial_conditions",
     "read_parameters",
     "rollers_frame",
@@ -80,5 +110,6 @@ __all__ = [
     "simulate",
     "simulate_trajectories",
     "trajectories_frame",
+    "wrap_degrees",
     "write_dataset",
 ]

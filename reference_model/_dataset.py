@@ -1,15 +1,13 @@
-"""The dataset directory of DESIGN §4: written atomically, in the file units of DESIGN §3."""
+"""Writing the dataset directory (``manifest.json``, ``rollers.parquet``, ``trajectories.parquet``)
+atomically, in the file units of :mod:`reference_model._schema`."""
 
 from __future__ import annotations
 
-import dataclasses
-import datetime as _dt
-import json
 import os
 import shutil
 import tempfile
 import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -18,30 +16,13 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numpy.typing import ArrayLike
 
 from ._initial import CampaignDesign, InitialConditions
+from ._manifest import Manifest, Provenance, new_manifest
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
+from ._schema import INITIAL_CONDITION_COLUMNS, TRAJECTORY_QUANTITIES, UM_PER_M, moment_angles
 from ._simulate import SimulationResult, Trajectories
-
-SCHEMA_VERSION = 1
-
-PARAMETER_UNITS = {
-    "radius_m": "m",
-    "field_T": "T",
-    "mu_r": "1/(N m s)",
-    "mu_perp": "1/(N m s)",
-    "mu_t": "1/(N m s)",
-}
-
-#: Columns an initial-conditions file must have (DESIGN §4); ``roller_id``, ``field_mT`` optional.
-INITIAL_CONDITION_COLUMNS = (
-    "frequency_hz",
-    "m0_x_Am2",
-    "m0_y_Am2",
-    "m0_z_Am2",
-    "v0_um_s",
-    "psi_deg",
-)
 
 
 @contextmanager
@@ -84,11 +65,10 @@ def atomic_directory(out: str | os.PathLike[str], *, force: bool = False) -> Ite
 
 
 def rollers_frame(result: SimulationResult) -> pd.DataFrame:
-    """One row per roller with the columns of ``rollers.parquet`` (DESIGN §4)."""
+    """One row per roller with the columns of ``rollers.parquet`` (:data:`ROLLER_COLUMNS`)."""
     ic = result.initial
     m = ic.m0_Am2
-    norm = np.linalg.norm(m, axis=1)
-    safe = np.where(norm > 0, norm, 1.0)
+    norm, elevation, azimuth = moment_angles(m)
     return pd.DataFrame(
         {
             "roller_id": ic.roller_id.astype(np.int64),
@@ -98,41 +78,58 @@ def rollers_frame(result: SimulationResult) -> pd.DataFrame:
             "m0_y_Am2": m[:, 1],
             "m0_z_Am2": m[:, 2],
             "m0_norm_Am2": norm,
-            "m0_elevation_deg": np.degrees(np.arcsin(np.clip(m[:, 2] / safe, -1.0, 1.0))),
-            "m0_azimuth_deg": np.degrees(np.arctan2(m[:, 1], m[:, 0])),
+            "m0_elevation_deg": elevation,
+            "m0_azimuth_deg": azimuth,
             "v0_um_s": ic.v0_um_s,
             "psi_deg": ic.psi_deg,
             "mean_turning_deg": result.mean_turning_deg,
             "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
-            "mean_speed_um_s": result.mean_speed_m_s * 1e6,
+            "mean_speed_um_s": result.mean_speed_m_s * UM_PER_M,
         }
     )
 
 
 def trajectories_frame(traj: Trajectories) -> pd.DataFrame:
-    """Long-format table of ``trajectories.parquet`` (DESIGN §4), in file units."""
+    """Long-format table of ``trajectories.parquet`` (:data:`TRAJECTORY_FILE_COLUMNS`)."""
     k, s = traj.data.shape[:2]
     d = traj.data.reshape(k * s, -1)
-    scale = {
-        "x_um": (0, 1e6), "y_um": (1, 1e6), "vx_um_s": (2, 1e6), "vy_um_s": (3, 1e6),
-        "mx_Am2": (4, 1.0), "my_Am2": (5, 1.0), "mz_Am2": (6, 1.0), "Bx_mT": (7, 1e3),
-        "By_mT": (8, 1e3), "dBx_mT_s": (9, 1e3), "dBy_mT_s": (10, 1e3),
-    }  # fmt: skip
     columns: dict[str, Any] = {
         "roller_id": np.repeat(traj.roller_id.astype(np.int64), s),
         "t_s": np.tile(traj.t_s, k),
     }
-    columns.update({name: d[:, j] * f for name, (j, f) in scale.items()})
+    columns.update({name: d[:, j] * f for j, (name, _, f) in enumerate(TRAJECTORY_QUANTITIES)})
     return pd.DataFrame(columns)
 
 
 def label_counts(result: SimulationResult) -> pd.DataFrame:
     """Counts of each label per (field, frequency), with the anomalous fraction in percent."""
+    return count_labels(result.initial.field_mT, result.initial.frequency_hz, result.label)
+
+
+def count_labels(field_mT: ArrayLike, frequency_hz: ArrayLike, label: ArrayLike) -> pd.DataFrame:
+    """Label counts per (field, frequency) block.
+
+    Parameters
+    ----------
+    field_mT, frequency_hz : array_like, shape (N,)
+        Block of each roller [mT], [Hz].
+    label : array_like, shape (N,)
+        :class:`~reference_model.Label` codes, or the label names.
+
+    Returns
+    -------
+    DataFrame
+        ``field_mT, frequency_hz, regular, anomalous, straight, total, anomalous_pct``.
+    """
+    label = np.asarray(label)
+    categories = list(LABEL_NAMES)
     df = pd.DataFrame(
         {
-            "field_mT": result.initial.field_mT,
-            "frequency_hz": result.initial.frequency_hz,
-            "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
+            "field_mT": np.asarray(field_mT, dtype=np.float64),
+            "frequency_hz": np.asarray(frequency_hz, dtype=np.float64),
+            "label": pd.Categorical(label, categories=categories)
+            if label.dtype.kind in "OUS"
+            else pd.Categorical.from_codes(label, categories=categories),
         }
     )
     table = (
@@ -162,10 +159,10 @@ def merge_label_counts(tables: list[pd.DataFrame]) -> pd.DataFrame:
 def read_initial_conditions(
     path: str | os.PathLike[str], params: RollerParameters | None = None
 ) -> InitialConditions:
-    """Read rollers to simulate from a CSV or Parquet file (DESIGN §4).
+    """Read rollers to simulate from a CSV or Parquet file.
 
     Required columns are :data:`INITIAL_CONDITION_COLUMNS`; ``roller_id`` (default 0 … N-1) and
-    ``field_mT`` (default ``params.field_T``) are optional. Extra columns are ignored, so a
+    ``field_mT`` (default ``params.field_T`` if set, else 11.2 mT) are optional. Extra columns are ignored, so a
     ``rollers.parquet`` can be re-simulated as it is.
 
     Raises
@@ -183,24 +180,47 @@ def read_initial_conditions(
             df = pd.read_csv(path)
     except Exception as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
+    return initial_conditions_from_frame(df, params, where=str(path))
+
+
+def initial_conditions_from_frame(
+    df: pd.DataFrame, params: RollerParameters | None = None, *, where: str = "rollers"
+) -> InitialConditions:
+    """Validated initial conditions from a table with the columns of a file.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Columns :data:`INITIAL_CONDITION_COLUMNS`, optional ``roller_id`` and ``field_mT``;
+        extra columns are ignored (a ``rollers.parquet`` table works as it is).
+    params : RollerParameters, optional
+        Gives the field of rollers without ``field_mT`` (see :meth:`InitialConditions.from_arrays`).
+    where : str
+        Names the source in error messages.
+
+    Raises
+    ------
+    ValueError
+        For a missing column, no rows, or a non-finite or out-of-range value.
+    """
     missing = [c for c in INITIAL_CONDITION_COLUMNS if c not in df.columns]
     if missing:
-        raise ValueError(f"{path} lacks column(s) {', '.join(missing)}")
+        raise ValueError(f"{where} lacks column(s) {', '.join(missing)}")
     if len(df) == 0:
-        raise ValueError(f"{path} has no rows")
+        raise ValueError(f"{where} has no rows")
     numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
     values = {}
     for c in numeric:
         col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
         bad = ~np.isfinite(col)
         if bad.any():
-            raise ValueError(f"{path}: column {c} has {bad.sum()} missing or non-numeric value(s)")
+            raise ValueError(f"{where}: column {c} has {bad.sum()} missing or non-numeric value(s)")
         values[c] = col
     roller_id = None
     if "roller_id" in df.columns:
         ids = pd.to_numeric(df["roller_id"], errors="coerce")
         if ids.isna().any() or not np.all(ids == np.round(ids)):
-            raise ValueError(f"{path}: roller_id must be whole numbers")
+            raise ValueError(f"{where}: roller_id must be whole numbers")
         roller_id = ids.to_numpy(np.int64)
     try:
         return InitialConditions.from_arrays(
@@ -213,11 +233,11 @@ def read_initial_conditions(
             params=params,
         )
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from exc
+        raise ValueError(f"{where}: {exc}") from exc
 
 
 class DatasetWriter:
-    """Append simulation batches to a dataset directory being built (DESIGN §4).
+    """Append simulation batches to a dataset directory being built.
 
     Rows go to ``rollers.parquet`` and ``trajectories.parquet`` one row group per batch, so
     memory stays bounded by the batch, whatever the campaign size. Use inside
@@ -276,38 +296,22 @@ class DatasetWriter:
         design: CampaignDesign | None = None,
         trajectory_interval_s: float | None = None,
         wall_time_s: float | None = None,
-        extra: Mapping[str, Any] | None = None,
-    ) -> dict[str, Any]:
+        provenance: Provenance | None = None,
+    ) -> Manifest:
         """Write ``manifest.json`` for what was added, and return it."""
-        from . import __version__
-
-        counts = self.counts
-        manifest: dict[str, Any] = {
-            "schema_version": SCHEMA_VERSION,
-            "package": "mqr-discover",
-            "version": __version__,
-            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "parameters": dataclasses.asdict(params),
-            "parameter_units": PARAMETER_UNITS,
-            "scheme": settings.scheme,
-            "dt_s": settings.dt,
-            "sample_interval_s": settings.sample_interval_s,
-            "duration_s": settings.duration_s,
-            "label_threshold_deg": settings.label_threshold_deg,
-            "seed": seed,
-            "frequencies_hz": sorted({float(f) for f in counts["frequency_hz"]}),
-            "fields_mT": sorted({float(b) for b in counts["field_mT"]}),
-            "n_per_frequency": design.n_per_frequency if design is not None else None,
-            "design": dataclasses.asdict(design) if design is not None else None,
-            "n_rollers": self.n_rollers,
-            "counts": {name: int(counts[name].sum()) for name in LABEL_NAMES},
-            "counts_per_frequency": counts.to_dict(orient="records"),
-            "trajectory_interval_s": trajectory_interval_s if self.n_trajectories else None,
-            "n_trajectories": self.n_trajectories,
-            "wall_time_s": wall_time_s,
-        }
-        manifest.update(extra or {})
-        (self.directory / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        manifest = new_manifest(
+            params,
+            settings,
+            self.counts.to_dict(orient="records"),
+            n_rollers=self.n_rollers,
+            seed=seed,
+            design=design,
+            trajectory_interval_s=trajectory_interval_s if self.n_trajectories else None,
+            n_trajectories=self.n_trajectories,
+            wall_time_s=wall_time_s,
+            provenance=provenance or Provenance(),
+        )
+        manifest.write(self.directory)
         return manifest
 
 
@@ -329,10 +333,10 @@ def write_dataset(
     design: CampaignDesign | None = None,
     trajectory_interval_s: float | None = None,
     wall_time_s: float | None = None,
-    extra_manifest: Mapping[str, Any] | None = None,
+    provenance: Provenance | None = None,
     force: bool = False,
 ) -> Path:
-    """Write one simulation result as the dataset directory of DESIGN §4, atomically.
+    """Write one simulation result as a dataset directory, atomically.
 
     Parameters
     ----------
@@ -346,8 +350,8 @@ def write_dataset(
         Interval of the kept trajectories [s] (manifest only).
     wall_time_s : float, optional
         Simulation wall time [s] (manifest only).
-    extra_manifest : mapping, optional
-        More manifest entries (JSON-serializable).
+    provenance : Provenance, optional
+        How the dataset was asked for (manifest only).
     force : bool
         Replace an existing directory.
 
@@ -367,6 +371,6 @@ def write_dataset(
             design=design,
             trajectory_interval_s=trajectory_interval_s,
             wall_time_s=wall_time_s,
-            extra=extra_manifest,
+            provenance=provenance,
         )
     return Path(out)

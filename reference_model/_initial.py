@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._parameters import RollerParameters
+from ._parameters import DEFAULT_FIELD_T, RollerParameters
+from ._schema import MT_PER_T
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -17,7 +18,7 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True, eq=False)
 class InitialConditions:
-    """Initial state of N independent rollers, in the units of the file contract (DESIGN §4).
+    """Initial state of N independent rollers, in the units of the file contract (:mod:`reference_model._schema`).
 
     These values are canonical: files store them as they are and the simulation converts them to
     SI, so a batch written to ``rollers.parquet`` and read back simulates bit for bit the same.
@@ -78,7 +79,8 @@ class InitialConditions:
     ) -> InitialConditions:
         """Build validated initial conditions, broadcasting scalars.
 
-        ``field_mT`` defaults to ``params.field_T``; ``roller_id`` to 0, 1, …, N-1.
+        ``field_mT`` defaults to ``params.field_T`` if set, else the paper's 11.2 mT;
+        ``roller_id`` to 0, 1, …, N-1.
         """
         m0 = np.atleast_2d(np.asarray(m0_Am2, dtype=np.float64))
         n = m0.shape[0]
@@ -86,12 +88,14 @@ class InitialConditions:
         def column(values: ArrayLike) -> FloatArray:
             return np.ascontiguousarray(np.broadcast_to(np.asarray(values, np.float64), (n,)))
 
-        field = (params or RollerParameters()).field_T * 1e3 if field_mT is None else field_mT
+        if field_mT is None:
+            given = (params or RollerParameters()).field_T
+            field_mT = (DEFAULT_FIELD_T if given is None else given) * MT_PER_T
         ids = np.arange(n, dtype=np.int64) if roller_id is None else roller_id
         return cls(
             roller_id=np.asarray(ids, dtype=np.int64).reshape(n),
             frequency_hz=column(frequency_hz),
-            field_mT=column(field),
+            field_mT=column(field_mT),
             m0_Am2=np.ascontiguousarray(m0),
             v0_um_s=column(v0_um_s),
             psi_deg=column(psi_deg),

@@ -9,7 +9,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 Scheme = Literal["rk4", "paper"]
 """Integration scheme: ``"rk4"`` (default, continuous ODE) or ``"paper"`` (rotate–project)."""
@@ -19,6 +19,9 @@ SCHEMES: tuple[Scheme, ...] = ("rk4", "paper")
 #: Default time step of each scheme [s], chosen by the convergence study in
 #: ``bench/convergence.py`` (README, "Choice of integrator").
 DEFAULT_DT_S: dict[str, float] = {"rk4": 5e-3, "paper": 1e-4}
+
+#: Field magnitude B0 of the paper [T], used where neither the rollers nor the parameters give one.
+DEFAULT_FIELD_T = 11.2e-3
 
 #: Calibrated common value of the three mobilities [1/(N m s)]; see :class:`RollerParameters`.
 CALIBRATED_MOBILITY = 5e13
@@ -52,9 +55,12 @@ class RollerParameters:
     radius_m : float
         Particle radius a [m]. The paper's Eq. 2 calls ``a`` the diameter, its Appendix B the
         radius; we use the radius of the 21.6 µm particles.
-    field_T : float
-        Default magnitude B0 of the rotating field [T]; a roller may override it
-        (:class:`~reference_model.InitialConditions.field_T`).
+    field_T : float or None
+        Magnitude B0 of the rotating field [T] that every roller must have, or ``None``
+        (default): each roller's own field, ``InitialConditions.field_mT``, which is the one
+        source of truth for the field. When set, :func:`~reference_model.simulate` refuses
+        rollers with another field instead of silently ignoring this value, and initial
+        conditions built without a field get this one.
     mu_r : float
         Rolling mobility μ_r (in-plane rotation) [1/(N m s)].
     mu_perp : float
@@ -71,7 +77,7 @@ class RollerParameters:
     """
 
     radius_m: float = 10.8e-6
-    field_T: float = 11.2e-3
+    field_T: float | None = None
     mu_r: float = CALIBRATED_MOBILITY
     mu_perp: float = CALIBRATED_MOBILITY
     mu_t: float = CALIBRATED_MOBILITY
@@ -81,12 +87,12 @@ class RollerParameters:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if not (math.isfinite(self.field_T) and self.field_T >= 0):
+        if self.field_T is not None and not (math.isfinite(self.field_T) and self.field_T >= 0):
             raise ValueError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
 
-    def replace(self, **changes: float) -> RollerParameters:
+    def replace(self, **changes: float | None) -> RollerParameters:
         """A copy with the given fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
     @property
     def c(self) -> float:
@@ -204,10 +210,15 @@ def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
     unknown = sorted(set(values) - known)
     if unknown:
         raise ValueError(f"{path}: unknown parameter(s) {', '.join(unknown)}")
-    bad = [k for k, v in values.items() if isinstance(v, bool) or not isinstance(v, int | float)]
+    bad = [
+        k
+        for k, v in values.items()
+        if isinstance(v, bool) or not (isinstance(v, int | float) or (k == "field_T" and v is None))
+    ]
     if bad:
         raise ValueError(f"{path}: parameter(s) {', '.join(bad)} must be numbers")
     try:
-        return RollerParameters(**{k: float(v) for k, v in values.items()})
+        cleaned: dict[str, Any] = {k: None if v is None else float(v) for k, v in values.items()}
+        return RollerParameters(**cleaned)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc

@@ -14,15 +14,10 @@ from . import _kernels
 from ._initial import FloatArray, InitialConditions, IntArray
 from ._labels import classify
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings, steps_per_sample
+from ._schema import MT_PER_T, TRAJECTORY_COLUMNS, UM_PER_M
 
 #: Rollers per kernel call: a chunk's working set (≈ 20 arrays) stays in the L2 cache.
 DEFAULT_CHUNK_SIZE = 2048
-
-TRAJECTORY_COLUMNS: tuple[str, ...] = (
-    "x_m", "y_m", "vx_m_s", "vy_m_s", "mx_Am2", "my_Am2", "mz_Am2",
-    "Bx_T", "By_T", "dBx_T_s", "dBy_T_s",
-)  # fmt: skip
-"""Meaning and SI unit of the last axis of :attr:`Trajectories.data`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +143,7 @@ def simulate(
     """
     params = params or RollerParameters()
     settings = settings or SimulationSettings()
+    check_field(initial, params)
     if chunk_size < 1:
         raise ValueError("chunk_size must be >= 1")
     n_threads = default_threads() if n_threads is None else n_threads
@@ -193,6 +189,24 @@ def simulate(
     )
 
 
+def check_field(initial: InitialConditions, params: RollerParameters) -> None:
+    """Refuse rollers whose field differs from ``params.field_T`` when that is set.
+
+    Each roller's field is ``initial.field_mT``; a field in the parameters is a claim about
+    the rollers, checked here rather than silently ignored.
+    """
+    if params.field_T is None or len(initial) == 0:
+        return
+    wanted = params.field_T * MT_PER_T
+    other = initial.field_mT[~np.isclose(initial.field_mT, wanted, rtol=1e-12, atol=0.0)]
+    if len(other):
+        raise ValueError(
+            f"params.field_T is {wanted:g} mT but {len(other)} roller(s) have another field "
+            f"(e.g. {other[0]:g} mT); the field of each roller is InitialConditions.field_mT "
+            "(leave field_T as None to use them)"
+        )
+
+
 def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
     """Positions of the ``wanted`` ids in ``roller_id``; raises on unknown ids."""
     where = {rid: i for i, rid in enumerate(roller_id.tolist())}
@@ -214,8 +228,8 @@ def _prepare(
     u0 = np.column_stack((np.cos(psi), np.sin(psi)))
     omega = 2.0 * np.pi * initial.frequency_hz
     m0 = np.ascontiguousarray(initial.m0_Am2)
-    v0 = initial.v0_um_s * 1e-6
-    field = initial.field_mT * 1e-3
+    v0 = initial.v0_um_s / UM_PER_M
+    field = initial.field_mT / MT_PER_T
     dt = settings.dt
     if settings.scheme == "paper":
         rotation = _kernels.max_rotation_per_step(
@@ -255,6 +269,7 @@ def simulate_trajectories(
     """
     params = params or RollerParameters()
     settings = settings or SimulationSettings()
+    check_field(initial, params)
     h = settings.dt
     sps = settings.steps_per_sample
     n_samples = settings.n_samples

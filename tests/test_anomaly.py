@@ -13,17 +13,31 @@ from helpers import run_cli as run
 from sklearn.inspection import partial_dependence
 from sklearn.metrics import roc_auc_score
 
-from mqr_discover import AnomalyReport, predict_anomaly, train_anomaly_model
-from mqr_discover._dataset import ROLLER_COLUMNS
+from mqr_discover import (
+    AnomalyFit,
+    Dataset,
+    load_anomaly_model,
+    load_dataset,
+    predict_anomaly,
+    train_anomaly_model,
+)
 from mqr_discover.anomaly._eval import AnomalySettings, held_out_importance
 from mqr_discover.anomaly._io import TRUSTED_TYPES, load_model
 from mqr_discover.anomaly._model import AnomalyClassifier
+from reference_model import (
+    ROLLER_COLUMNS,
+    Provenance,
+    RollerParameters,
+    SimulationSettings,
+    count_labels,
+    new_manifest,
+)
 
 FAST = AnomalySettings(n_estimators=40, pd_rows=300, pd_grid=9, pd_grid_2d=5, permutation_repeats=3)
 
 
 def planted_rollers(n: int, seed: int) -> pd.DataFrame:
-    """A synthetic campaign (DESIGN §4 columns) whose labels depend on v0 and |m0| only.
+    """A synthetic campaign (``rollers.parquet`` columns) whose labels depend on v0 and |m0| only.
 
     P(anomalous) = 0.6 where v0 > 150 µm/s and |m0| < 10 pA m², else 0.005; 2 % straight.
     Elevation, azimuth and ψ are pure noise; frequency has no effect either.
@@ -61,23 +75,17 @@ def planted_rollers(n: int, seed: int) -> pd.DataFrame:
 
 
 def write_dataset(path: Path, rollers: pd.DataFrame) -> Path:
-    path.mkdir(parents=True)
-    manifest = {
-        "schema_version": 1,
-        "parameters": {
-            "radius_m": 1.08e-5,
-            "field_T": 0.0112,
-            "mu_r": 5e13,
-            "mu_perp": 5e13,
-            "mu_t": 5e13,
-        },
-        "seed": 0,
-        "label_threshold_deg": 0.01,
-        "note": "synthetic test campaign with a planted dependence",
-    }
-    (path / "manifest.json").write_text(json.dumps(manifest))
-    rollers.to_parquet(path / "rollers.parquet")
-    return path
+    """Save a synthetic roller table as a dataset directory with a complete manifest."""
+    counts = count_labels(rollers["field_mT"], rollers["frequency_hz"], rollers["label"])
+    manifest = new_manifest(
+        RollerParameters(),
+        SimulationSettings(),
+        counts.to_dict(orient="records"),
+        n_rollers=len(rollers),
+        seed=0,
+        provenance=Provenance(command="synthetic test campaign with a planted dependence"),
+    )
+    return Dataset(manifest=manifest, rollers=rollers).save(path)
 
 
 @pytest.fixture(scope="module")
@@ -86,9 +94,15 @@ def planted_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def trained(planted_dir, tmp_path_factory) -> AnomalyReport:
+def trained(planted_dir) -> AnomalyFit:
+    return train_anomaly_model(planted_dir, seed=3, settings=FAST)
+
+
+@pytest.fixture(scope="module")
+def trained_dir(trained, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("trained") / "model"
-    return train_anomaly_model(planted_dir, out, seed=3, settings=FAST)
+    trained.save(out)
+    return out
 
 
 def initial_conditions_csv(path: Path, rollers: pd.DataFrame) -> Path:
@@ -140,7 +154,7 @@ def test_threshold_is_chosen_without_the_test_set():
 # --- training on a planted campaign ------------------------------------------------------------
 
 
-def test_training_finds_the_planted_dependence(trained, planted_dir):
+def test_training_finds_the_planted_dependence(trained, trained_dir, planted_dir):
     m = trained.metrics
     assert m["roc_auc"] > 0.9 and m["average_precision"] > 0.5
     imp = m["permutation_importance"]
@@ -157,23 +171,21 @@ def test_training_finds_the_planted_dependence(trained, planted_dir):
     assert m["straight"]["n_total"] == n_straight > 0
     assert m["n_train"] + m["n_test"] == len(rollers) - n_straight
     assert m["straight"]["n_train_excluded"] + m["straight"]["n_test_excluded"] == n_straight
-    written = json.loads((trained.out_dir / "metrics.json").read_text())
+    written = json.loads((trained_dir / "metrics.json").read_text())
     for key in ("roc_auc", "average_precision", "balanced_accuracy", "n_train", "n_test",
                 "threshold", "permutation_importance"):  # fmt: skip
         assert key in written
     assert "Youden" in written["threshold"]["rule"]
 
 
-def test_same_seed_same_result(planted_dir, tmp_path, trained):
-    again = train_anomaly_model(
-        planted_dir, tmp_path / "again", seed=3, settings=FAST, figures=False
-    )
+def test_same_seed_same_result(planted_dir, trained):
+    again = train_anomaly_model(load_dataset(planted_dir), seed=3, settings=FAST)
     assert again.metrics["roc_auc"] == trained.metrics["roc_auc"]
     assert again.metrics["threshold"] == trained.metrics["threshold"]
 
 
-def test_figures_and_comparison_are_written(trained):
-    out = trained.out_dir
+def test_figures_and_comparison_are_written(trained, trained_dir):
+    out = trained_dir
     assert (out / "fig4.png").stat().st_size > 10_000
     for key in "abcdef":
         assert (out / f"fig4{key}.png").is_file()
@@ -181,21 +193,29 @@ def test_figures_and_comparison_are_written(trained):
     for statement in ("peak frequency", "all frequencies", "elevation", "speed", "velocity direction",
                       "moment-magnitude"):  # fmt: skip
         assert statement in text
-    assert "Fig. 4" in trained.summary() and "ROC AUC" in trained.summary()
+    assert "ROC AUC" in trained.summary()
 
 
 # --- the model file -------------------------------------------------------------------------
 
 
-def test_save_load_predict_gives_identical_probabilities(trained, planted_dir, tmp_path):
+def test_save_load_predict_gives_identical_probabilities(trained_dir, planted_dir, tmp_path):
     rollers = pd.read_parquet(planted_dir / "rollers.parquet").iloc[:500]
-    bundle = load_model(trained.out_dir / "model.skops")
-    assert bundle["training_manifest"]["note"].startswith("synthetic")
-    assert sorted(sio.get_untrusted_types(file=trained.out_dir / "model.skops")) == sorted(
+    bundle = load_model(trained_dir / "model.skops")
+    assert bundle["training_manifest"]["command"].startswith("synthetic")
+    assert sorted(sio.get_untrusted_types(file=trained_dir / "model.skops")) == sorted(
         TRUSTED_TYPES
     )
     csv = initial_conditions_csv(tmp_path / "ic.csv", rollers)
-    table = predict_anomaly(trained.out_dir / "model.skops", csv, out=tmp_path / "p.csv")
+    table = predict_anomaly(trained_dir / "model.skops", csv)
+    # The Python API gives the same numbers from a DataFrame, as the CLI does from a file.
+    model = load_anomaly_model(trained_dir / "model.skops")
+    np.testing.assert_array_equal(model.predict_proba(rollers)[:, 1], table["p_anomalous"])
+    np.testing.assert_array_equal(
+        predict_anomaly(model, rollers)["p_anomalous"], table["p_anomalous"]
+    )
+    assert run("predict-anomaly", "--model", str(trained_dir / "model.skops"),
+               "--initial-conditions", str(csv), "--out", str(tmp_path / "p.csv")) == 0  # fmt: skip
     from mqr_discover.anomaly._features import features_from_rollers
 
     expected = bundle["estimator"].predict_proba(
@@ -222,8 +242,8 @@ class Foreign:
         self.x = 1
 
 
-def test_untrusted_or_damaged_model_files_are_refused(trained, tmp_path):
-    bundle = load_model(trained.out_dir / "model.skops")
+def test_untrusted_or_damaged_model_files_are_refused(trained_dir, tmp_path):
+    bundle = load_model(trained_dir / "model.skops")
     bundle["extra"] = Foreign()
     sio.dump(bundle, tmp_path / "evil.skops")
     with pytest.raises(ValueError, match="does not trust"):
@@ -238,7 +258,7 @@ def test_untrusted_or_damaged_model_files_are_refused(trained, tmp_path):
         load_model(tmp_path / "missing.skops")
 
 
-def test_prediction_warns_outside_the_training_domain(trained, planted_dir, tmp_path):
+def test_prediction_warns_outside_the_training_domain(trained_dir, planted_dir, tmp_path):
     rollers = pd.read_parquet(planted_dir / "rollers.parquet").iloc[:5].copy()
     rollers["v0_um_s"] = 500.0
     rollers["field_mT"] = 6.0
@@ -247,7 +267,7 @@ def test_prediction_warns_outside_the_training_domain(trained, planted_dir, tmp_
         ["frequency_hz", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s", "psi_deg", "field_mT"]
     ].to_csv(csv, index=False)
     with pytest.warns(UserWarning) as record:
-        predict_anomaly(trained.out_dir / "model.skops", csv)
+        predict_anomaly(trained_dir / "model.skops", csv)
     messages = [str(w.message) for w in record]
     assert any("v0_um_s outside the training range" in m for m in messages)
     assert any("ignores B0" in m for m in messages)
@@ -286,8 +306,8 @@ def test_cli_trains_and_predicts(planted_dir, tmp_path, capsys):
                "--out", str(pred)) == 2  # fmt: skip
 
 
-def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained, tmp_path, capsys):
-    model = str(trained.out_dir / "model.skops")
+def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, tmp_path, capsys):
+    model = str(trained_dir / "model.skops")
     rollers = pd.read_parquet(planted_dir / "rollers.parquet").iloc[:10]
     good = initial_conditions_csv(tmp_path / "good.csv", rollers)
     missing = tmp_path / "missing.csv"

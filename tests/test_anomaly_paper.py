@@ -12,7 +12,8 @@ from mqr_discover import PRESETS, generate, train_anomaly_model
 def test_paper_campaign_meets_the_targets(tmp_path):
     data = tmp_path / "paper"
     generate(data, PRESETS["paper"], seed=0)
-    report = train_anomaly_model(data, tmp_path / "anomaly", seed=0)
+    report = train_anomaly_model(data, seed=0)
+    report.save(tmp_path / "anomaly")
     m = report.metrics
     assert m["n_train"] + m["n_test"] + m["straight"]["n_total"] == 100_000
     assert m["roc_auc"] >= 0.98

@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
-from mqr_discover._dataset import ROLLER_COLUMNS, TRAJECTORY_COLUMNS
+from reference_model import ROLLER_COLUMNS
+from reference_model import TRAJECTORY_FILE_COLUMNS as TRAJECTORY_COLUMNS
 
 TINY = ["--preset", "quick", "--n-per-frequency", "30", "--duration", "2", "--quiet"]
 

@@ -83,7 +83,7 @@ def test_write_dataset_round_trips_through_the_file_contract(small_campaign, tmp
     result = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[:3])
     out = write_dataset(tmp_path / "d", result, RollerParameters(), settings, seed=7)
     ds = load_dataset(out, need_trajectories=True)
-    assert ds.manifest["seed"] == 7 and ds.manifest["n_trajectories"] == 3
+    assert ds.manifest.seed == 7 and ds.manifest.n_trajectories == 3
     assert ds.rollers.equals(rollers_frame(result).astype({"label": str}))
     again = read_initial_conditions(out / "rollers.parquet")
     assert np.array_equal(again.m0_Am2, small_campaign.m0_Am2)

@@ -1,4 +1,4 @@
-"""Features of the anomaly classifier, in natural units (DESIGN §3, §6).
+"""Features of the anomaly classifier, in natural units (frequency, pA m², degrees, µm/s).
 
 scikit-learn's tree splitters ignore feature differences below 1e-7, so a moment in A m² (about
 1e-11) would be a constant to them; every feature here is of order 0.1–1000 instead.
@@ -11,10 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from reference_model import InitialConditions
-
-#: 1 pAm2 = 1e-12 A m².
-PAM2_PER_AM2 = 1e12
+from reference_model import PAM2_PER_AM2, InitialConditions, moment_angles, wrap_degrees
 
 
 @dataclass(frozen=True)
@@ -33,7 +30,7 @@ class Feature:
     label: str
 
 
-#: The six features of DESIGN §6, in this order.
+#: The six features of the paper's Fig. 4, in this order.
 FEATURES: tuple[Feature, ...] = (
     Feature("frequency_hz", "field frequency f [Hz]"),
     Feature("m0_norm_pAm2", "moment magnitude |m0| [pA m²]"),
@@ -47,14 +44,14 @@ FIELD_FEATURE = Feature("field_mT", "field magnitude B0 [mT]")
 
 FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE)}
 
-#: Labels of the binary task; ``straight`` rollers are kept out of it (DESIGN §6).
+#: Labels of the binary task; ``straight`` rollers are kept out of it.
 POSITIVE, NEGATIVE, STRAIGHT = "anomalous", "regular", "straight"
 
 
 def feature_names(rollers: pd.DataFrame) -> list[str]:
     """The feature columns for a training campaign.
 
-    The six features of DESIGN §6, plus ``field_mT`` when the campaign has more than one B0 (a
+    The six features of the paper's Fig. 4, plus ``field_mT`` when the campaign has more than one B0 (a
     model trained at one B0 cannot know how B0 acts, and says so at prediction time instead).
     """
     names = [f.name for f in FEATURES]
@@ -64,7 +61,7 @@ def feature_names(rollers: pd.DataFrame) -> list[str]:
 
 
 def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None) -> pd.DataFrame:
-    """Feature table of a ``rollers.parquet`` frame (DESIGN §4 columns).
+    """Feature table of a ``rollers.parquet`` frame (ψ wrapped to [0°, 360°)).
 
     Parameters
     ----------
@@ -86,7 +83,7 @@ def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None)
             "m0_elevation_deg": rollers["m0_elevation_deg"].to_numpy(np.float64),
             "m0_azimuth_deg": rollers["m0_azimuth_deg"].to_numpy(np.float64),
             "v0_um_s": rollers["v0_um_s"].to_numpy(np.float64),
-            "psi_deg": rollers["psi_deg"].to_numpy(np.float64),
+            "psi_deg": wrap_degrees(rollers["psi_deg"].to_numpy(np.float64)),
             "field_mT": rollers["field_mT"].to_numpy(np.float64),
         },
         index=rollers.index,
@@ -95,20 +92,18 @@ def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None)
 
 
 def features_from_initial(initial: InitialConditions, names: list[str]) -> pd.DataFrame:
-    """Feature table of initial conditions read from a file (same conventions as the dataset:
-    elevation asin(m_z/|m|), azimuth atan2(m_y, m_x) in (−180°, 180°])."""
-    m = initial.m0_Am2
-    norm = np.linalg.norm(m, axis=1)
-    safe = np.where(norm > 0, norm, 1.0)
+    """Feature table of initial conditions, with the conventions of ``rollers.parquet``
+    (:func:`reference_model.moment_angles`)."""
+    norm, elevation, azimuth = moment_angles(initial.m0_Am2)
     rollers = pd.DataFrame(
         {
             "frequency_hz": initial.frequency_hz,
             "field_mT": initial.field_mT,
             "m0_norm_Am2": norm,
-            "m0_elevation_deg": np.degrees(np.arcsin(np.clip(m[:, 2] / safe, -1.0, 1.0))),
-            "m0_azimuth_deg": np.degrees(np.arctan2(m[:, 1], m[:, 0])),
+            "m0_elevation_deg": elevation,
+            "m0_azimuth_deg": azimuth,
             "v0_um_s": initial.v0_um_s,
-            "psi_deg": np.mod(initial.psi_deg, 360.0),
+            "psi_deg": initial.psi_deg,
         }
     )
     return features_from_rollers(rollers, names)

@@ -1,9 +1,8 @@
-"""``predict-anomaly``: which rollers go against the field, and why (DESIGN §6, §7).
+"""Training the anomaly classifier: which rollers go against the field.
 
-- :func:`train_anomaly_model` trains a class-weighted random forest on a simulated campaign,
-  evaluates it on a stratified held-out set and writes ``model.skops``, ``metrics.json``, the
-  paper's Fig. 4 (simulation beside classifier) and ``paper_comparison.md``.
-- :func:`predict_anomaly` gives the probability of anomalous motion for given rollers.
+:func:`train_anomaly_model` trains a class-weighted random forest on a simulated campaign and
+evaluates it on a stratified held-out set; :meth:`AnomalyFit.save` writes ``model.skops``,
+``metrics.json``, the paper's Fig. 4 (simulation beside classifier) and ``paper_comparison.md``.
 
 Straight rollers (|mean turning angle| <= the dataset's label threshold) are neither regular
 nor anomalous: they are kept out of the binary task, split like the others, and counted in
@@ -14,21 +13,20 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from reference_model import RollerParameters, atomic_directory, read_initial_conditions
+from reference_model import atomic_directory
 
-from .._dataset import load_dataset
+from .._dataset import Dataset, load_dataset
 from ._eval import (
     AnomalySettings,
+    PartialDependence,
     binary_metrics,
     check_labels,
     held_out_importance,
@@ -43,12 +41,13 @@ from ._features import (
     POSITIVE,
     STRAIGHT,
     feature_names,
-    features_from_initial,
     features_from_rollers,
 )
-from ._io import load_model, save_model
+from ._io import save_model
+from ._model import AnomalyClassifier
+from ._predict import AnomalyModel
 
-__all__ = ["AnomalyReport", "AnomalySettings", "predict_anomaly", "train_anomaly_model"]
+__all__ = ["AnomalyFit", "AnomalySettings", "train_anomaly_model"]
 
 MODEL_FILE = "model.skops"
 METRICS_FILE = "metrics.json"
@@ -56,26 +55,33 @@ FIG4_FILE = "fig4.png"
 COMPARISON_FILE = "paper_comparison.md"
 
 
-@dataclass(frozen=True)
-class AnomalyReport:
-    """What :func:`train_anomaly_model` wrote and measured.
+@dataclass(frozen=True, eq=False)
+class AnomalyFit:
+    """A trained and evaluated anomaly classifier.
 
     Attributes
     ----------
-    out_dir : Path
-        The output directory.
+    model : AnomalyModel
+        The classifier with its features, training range and training manifest;
+        ``model.predict_proba(rollers)`` gives ``p_anomalous`` for any rollers.
     metrics : dict
-        The content of ``metrics.json``.
-    files : dict
-        ``{"model", "metrics", "fig4", "comparison"}`` -> path, and ``"panels"`` -> list of paths.
+        The content of ``metrics.json``: held-out ROC AUC, average precision, balanced
+        accuracy, counts, straight rollers, permutation importance, partial dependence, timing.
+    rollers : DataFrame
+        The training dataset's roller table (for the figures).
+    held_out : DataFrame
+        Held-out rollers (all labels) with ``p_anomalous`` and ``predicted_anomalous``.
+    partial_dependence : PartialDependence
     wall_time_s : float
-        Training and evaluation time [s] (without writing figures).
+        Training and evaluation time [s].
     """
 
-    out_dir: Path
+    model: AnomalyModel
     metrics: dict[str, Any]
-    files: dict[str, Any] = field(default_factory=dict)
-    wall_time_s: float = 0.0
+    rollers: pd.DataFrame
+    held_out: pd.DataFrame
+    partial_dependence: PartialDependence
+    wall_time_s: float
 
     def summary(self) -> str:
         """A few lines for the terminal: metrics, threshold, importances, files."""
@@ -102,11 +108,53 @@ class AnomalyReport:
                 f"partial dependence peaks at {f['argmax']:g} Hz ({f['max_pct']:.1f} % anomalous)"
             )
         lines.append(f"trained and evaluated in {self.wall_time_s:.1f} s")
-        lines.append(f"model       {self.files['model']}")
-        lines.append(f"metrics     {self.files['metrics']}")
-        lines.append(f"Fig. 4      {self.files['fig4']}")
-        lines.append(f"vs paper    {self.files['comparison']}")
         return "\n".join(lines)
+
+    def save(
+        self, out: str | os.PathLike[str], *, force: bool = False, figures: bool = True
+    ) -> dict[str, Path]:
+        """Write ``model.skops``, ``metrics.json`` and, with ``figures``, ``fig4.png`` (with
+        one PNG per panel) and ``paper_comparison.md`` into the directory ``out``, atomically.
+
+        Returns
+        -------
+        dict
+            ``{"model", "metrics", "fig4", "comparison", "fig4a", …}`` -> path.
+        """
+        out = Path(out)
+        metrics = dict(self.metrics)
+        names: list[str] = [MODEL_FILE, METRICS_FILE]
+        with atomic_directory(out, force=force) as staging:
+            save_model(
+                staging / MODEL_FILE,
+                self.model.estimator,
+                training_manifest=self.model.training_manifest.to_dict(),
+                features=self.model.features,
+                training_domain=self.model.training_domain,
+            )
+            if figures:
+                names += self._figures(staging, metrics)
+            (staging / METRICS_FILE).write_text(
+                json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n"
+            )
+        return {Path(n).stem: out / n for n in names}
+
+    def _figures(self, staging: Path, metrics: dict[str, Any]) -> list[str]:
+        from ._fig4 import plot_fig4
+        from ._paper import write_comparison
+
+        threshold = self.model.training_manifest.settings.label_threshold_deg
+        panels = plot_fig4(
+            self.rollers,
+            self.held_out,
+            self.partial_dependence,
+            staging / FIG4_FILE,
+            threshold_deg=threshold,
+        )
+        metrics["paper_comparison"] = write_comparison(
+            self.rollers, self.held_out, self.partial_dependence, metrics, staging / COMPARISON_FILE
+        )
+        return [FIG4_FILE, COMPARISON_FILE, *(p.name for p in panels)]
 
 
 def _finite(obj: Any) -> Any:
@@ -120,77 +168,92 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
-def _jsonable(obj: Any) -> Any:
-    """The manifest as plain JSON types (what skops stores without extra trust)."""
-    return json.loads(json.dumps(obj, default=str))
-
-
 def train_anomaly_model(
-    data_dir: str | os.PathLike[str],
-    out_dir: str | os.PathLike[str],
+    data: Dataset | str | os.PathLike[str],
     *,
     seed: int = 0,
-    force: bool = False,
     settings: AnomalySettings | None = None,
-    figures: bool = True,
-) -> AnomalyReport:
-    """Train and evaluate the anomaly classifier on a dataset directory.
+) -> AnomalyFit:
+    """Train and evaluate the anomaly classifier on a simulated campaign.
 
     Parameters
     ----------
-    data_dir : path
-        Dataset written by ``mqr-discover generate`` (DESIGN §4).
-    out_dir : path
-        Directory to write (atomically): ``model.skops``, ``metrics.json``, ``fig4.png`` and
-        ``fig4{a..f}.png``, ``paper_comparison.md``.
+    data : Dataset or path
+        A dataset (in memory, or the directory ``mqr-discover generate`` wrote).
     seed : int
-        Seed of the split, the forest, the permutations and the PD subsample.
-    force : bool
-        Replace an existing ``out_dir``.
+        Seed of the split, the forest, the permutations and the partial-dependence subsample.
     settings : AnomalySettings, optional
         Forest and evaluation settings (default :class:`AnomalySettings()`).
-    figures : bool
-        Write Fig. 4 and the paper comparison (tests switch them off for speed).
 
     Returns
     -------
-    AnomalyReport
+    AnomalyFit
+        ``save(dir)`` writes ``model.skops``, ``metrics.json``, Fig. 4 and the comparison
+        with the paper.
 
     Raises
     ------
     ValueError
         For a missing or malformed dataset, or too few anomalous rollers to learn from.
-    FileExistsError
-        If ``out_dir`` exists and ``force`` is false.
     """
     settings = settings or AnomalySettings()
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not force:
-        raise FileExistsError(f"{out_dir} already exists (use --force to replace it)")
     t0 = time.perf_counter()
-    dataset = load_dataset(data_dir)
+    dataset = data if isinstance(data, Dataset) else load_dataset(data)
     rollers = dataset.rollers.reset_index(drop=True)
     check_labels(rollers, settings.min_per_class)
     names = feature_names(rollers)
     X_all = features_from_rollers(rollers, names)
     bad = ~np.isfinite(X_all.to_numpy()).all(axis=1)
     if bad.any():
-        raise ValueError(
-            f"{Path(data_dir) / 'rollers.parquet'}: {bad.sum()} roller(s) with non-finite features"
-        )
+        raise ValueError(f"{dataset.name}: {bad.sum()} roller(s) with non-finite features")
     labels = rollers["label"].astype(str).to_numpy()
-
     train_pos, test_pos = stratified_split(rollers, settings.test_fraction, seed)
     binary = labels != STRAIGHT
-    tr = train_pos[binary[train_pos]]
-    te = test_pos[binary[test_pos]]
+    tr, te = train_pos[binary[train_pos]], test_pos[binary[test_pos]]
     y_all = (labels == POSITIVE).astype(int)
-    X_train, y_train = X_all.iloc[tr], y_all[tr]
-    X_test, y_test = X_all.iloc[te], y_all[te]
-
     timing = {"load_s": time.perf_counter() - t0}
-    estimator = settings.estimator(seed).fit(X_train, y_train)
+    estimator = settings.estimator(seed).fit(X_all.iloc[tr], y_all[tr])
     timing["fit_s"] = time.perf_counter() - t0 - sum(timing.values())
+    metrics, pd_result = _evaluate(estimator, X_all, y_all, (tr, te), settings, seed, timing, t0)
+    metrics["straight"] = _straight_summary(
+        estimator, X_all, binary, train_pos, test_pos, dataset.settings.label_threshold_deg
+    )
+    wall = time.perf_counter() - t0
+    metrics.update(
+        wall_time_s=wall, seed=seed, settings=settings.as_dict(), features=names,
+        dataset={
+            "path": dataset.name,
+            "n_rollers": len(rollers),
+            "seed": dataset.manifest.seed,
+            "scheme": dataset.settings.scheme,
+            "created_utc": dataset.manifest.created_utc,
+        },
+    )  # fmt: skip
+    domain = {n: [float(X_all[n].iloc[tr].min()), float(X_all[n].iloc[tr].max())] for n in names}
+    domain.setdefault(
+        "field_mT", [float(rollers["field_mT"].min()), float(rollers["field_mT"].max())]
+    )
+    p_test = estimator.predict_proba(X_all.iloc[test_pos])[:, 1]
+    held_out = rollers.iloc[test_pos].assign(
+        p_anomalous=p_test, predicted_anomalous=p_test >= estimator.threshold_
+    )
+    model = AnomalyModel(estimator, names, domain, dataset.manifest)
+    return AnomalyFit(model, metrics, rollers, held_out, pd_result, wall)
+
+
+def _evaluate(
+    estimator: AnomalyClassifier,
+    X_all: pd.DataFrame,
+    y_all: np.ndarray,
+    split: tuple[np.ndarray, np.ndarray],
+    settings: AnomalySettings,
+    seed: int,
+    timing: dict[str, float],
+    t0: float,
+) -> tuple[dict[str, Any], PartialDependence]:
+    """Held-out metrics, permutation importance and partial dependence."""
+    tr, te = split
+    X_train, X_test, y_train, y_test = X_all.iloc[tr], X_all.iloc[te], y_all[tr], y_all[te]
     metrics: dict[str, Any] = {
         "task": f"{POSITIVE} (1) vs {NEGATIVE} (0); {STRAIGHT} rollers excluded and counted below",
         **binary_metrics(estimator, X_test, y_test),
@@ -198,11 +261,34 @@ def train_anomaly_model(
         "n_test": len(te),
         "n_train_anomalous": int(y_train.sum()),
         "n_test_anomalous": int(y_test.sum()),
-        "features": names,
     }
+    timing["metrics_s"] = time.perf_counter() - t0 - sum(timing.values())
+    metrics["permutation_importance_scoring"] = settings.permutation_scoring
+    metrics["permutation_importance"] = held_out_importance(
+        estimator, X_test, y_test, settings, seed
+    )
+    timing["permutation_importance_s"] = time.perf_counter() - t0 - sum(timing.values())
+    pd_result = partial_dependences(
+        estimator, X_test.iloc[pd_reference_rows(y_test, settings.pd_rows, seed)],
+        pd_grids(X_train, settings), settings,
+    )  # fmt: skip
+    metrics["partial_dependence"] = pd_summary(pd_result)
+    timing["partial_dependence_s"] = time.perf_counter() - t0 - sum(timing.values())
+    metrics["timing_s"] = timing
+    return metrics, pd_result
+
+
+def _straight_summary(
+    estimator: AnomalyClassifier,
+    X_all: pd.DataFrame,
+    binary: np.ndarray,
+    train_pos: np.ndarray,
+    test_pos: np.ndarray,
+    label_threshold: float,
+) -> dict[str, Any]:
+    """How many rollers were set aside as straight, and what the model says of them."""
     straight_test = test_pos[~binary[test_pos]]
-    label_threshold = float(dataset.manifest.get("label_threshold_deg", 0.01))
-    metrics["straight"] = {
+    return {
         "handling": "excluded from the binary task (neither regular nor anomalous: "
         f"|mean turning angle| <= {label_threshold:g} deg); "
         "counted here; p_anomalous of a roller is the probability of anomalous given that it "
@@ -220,165 +306,3 @@ def train_anomaly_model(
         if len(straight_test)
         else None,
     }
-    timing["metrics_s"] = time.perf_counter() - t0 - sum(timing.values())
-    metrics["permutation_importance_scoring"] = settings.permutation_scoring
-    metrics["permutation_importance"] = held_out_importance(
-        estimator, X_test, y_test, settings, seed
-    )
-    timing["permutation_importance_s"] = time.perf_counter() - t0 - sum(timing.values())
-    pd_result = partial_dependences(
-        estimator, X_test.iloc[pd_reference_rows(y_test, settings.pd_rows, seed)],
-        pd_grids(X_train, settings), settings,
-    )  # fmt: skip
-    metrics["partial_dependence"] = pd_summary(pd_result)
-    wall = time.perf_counter() - t0
-    timing["partial_dependence_s"] = wall - sum(timing.values())
-    metrics["timing_s"] = timing
-    metrics["wall_time_s"] = wall
-    metrics["seed"] = seed
-    metrics["settings"] = settings.as_dict()
-    metrics["dataset"] = {
-        "path": str(Path(data_dir).resolve()),
-        "n_rollers": len(rollers),
-        "seed": dataset.manifest.get("seed"),
-        "scheme": dataset.manifest.get("scheme"),
-        "created_utc": dataset.manifest.get("created_utc"),
-    }
-    domain = {n: [float(X_train[n].min()), float(X_train[n].max())] for n in names}
-    domain.setdefault(
-        "field_mT", [float(rollers["field_mT"].min()), float(rollers["field_mT"].max())]
-    )
-
-    files: dict[str, Any] = {}
-    with atomic_directory(out_dir, force=force) as staging:
-        save_model(
-            staging / MODEL_FILE,
-            estimator,
-            training_manifest=_jsonable(dataset.manifest),
-            features=names,
-            training_domain=domain,
-        )
-        if figures:
-            from ._fig4 import plot_fig4
-            from ._paper import write_comparison
-
-            p_test = estimator.predict_proba(X_all.iloc[test_pos])[:, 1]
-            held_out = rollers.iloc[test_pos].assign(
-                p_anomalous=p_test, predicted_anomalous=p_test >= estimator.threshold_
-            )
-            panels = plot_fig4(
-                rollers, held_out, pd_result, staging / FIG4_FILE, threshold_deg=label_threshold
-            )
-            files["panels"] = [out_dir / p.name for p in panels]
-            metrics["paper_comparison"] = write_comparison(
-                rollers, held_out, pd_result, metrics, staging / COMPARISON_FILE
-            )
-            files["fig4"] = out_dir / FIG4_FILE
-            files["comparison"] = out_dir / COMPARISON_FILE
-        (staging / METRICS_FILE).write_text(
-            json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n"
-        )
-    files.update(model=out_dir / MODEL_FILE, metrics=out_dir / METRICS_FILE)
-    files.setdefault("fig4", "(not written)")
-    files.setdefault("comparison", "(not written)")
-    return AnomalyReport(out_dir=out_dir, metrics=metrics, files=files, wall_time_s=wall)
-
-
-def _outside_domain(
-    X: pd.DataFrame, initial_field: np.ndarray, bundle: dict[str, Any]
-) -> list[str]:
-    """Human-readable notes on rollers outside the training campaign's range."""
-    notes = []
-    domain = bundle["training_domain"]
-    for name in X.columns:
-        if name.endswith("_deg"):
-            continue  # angles cover their whole range by construction
-        lo, hi = domain[name]
-        tol = 1e-9 * max(abs(lo), abs(hi), 1.0)
-        n = int(((X[name] < lo - tol) | (X[name] > hi + tol)).sum())
-        if n:
-            notes.append(f"{n} roller(s) with {name} outside the training range [{lo:g}, {hi:g}]")
-    if "field_mT" not in X.columns:
-        lo, hi = domain["field_mT"]
-        n = int((np.abs(initial_field - lo) > 1e-9 * max(abs(lo), 1.0)).sum())
-        if n:
-            notes.append(
-                f"{n} roller(s) with field_mT != {lo:g}, the only field the model was trained "
-                "at: its prediction ignores B0"
-            )
-    return notes
-
-
-def predict_anomaly(
-    model_path: str | os.PathLike[str],
-    initial_conditions_path: str | os.PathLike[str],
-    *,
-    out: str | os.PathLike[str] | None = None,
-    force: bool = False,
-) -> pd.DataFrame:
-    """Probability of anomalous motion for given rollers.
-
-    Parameters
-    ----------
-    model_path : path
-        ``model.skops`` written by :func:`train_anomaly_model` (loaded with skops, trusting only
-        the types that file format contains).
-    initial_conditions_path : path
-        CSV or Parquet with ``frequency_hz, m0_x_Am2, m0_y_Am2, m0_z_Am2, v0_um_s, psi_deg``
-        (optional ``roller_id``, ``field_mT``; the latter defaults to the training field).
-    out : path, optional
-        CSV to write (atomically); nothing is written when None.
-    force : bool
-        Replace an existing ``out``.
-
-    Returns
-    -------
-    DataFrame
-        One row per input roller, in input order: ``roller_id``, ``p_anomalous`` (probability
-        of anomalous motion given that the roller is not straight), ``predicted_label``
-        (``anomalous`` if ``p_anomalous`` reaches the model's threshold, else ``regular``).
-
-    Raises
-    ------
-    ValueError
-        Unknown or damaged model file; missing columns, NaN or out-of-range values in the input.
-    FileExistsError
-        If ``out`` exists and ``force`` is false.
-
-    Warns
-    -----
-    UserWarning
-        For rollers outside the range of the training campaign (the forest extrapolates flat).
-    """
-    if out is not None and Path(out).exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
-    bundle = load_model(model_path)
-    estimator = bundle["estimator"]
-    try:
-        params = RollerParameters(**bundle["training_manifest"]["parameters"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{model_path}: training manifest lacks valid parameters ({exc})") from exc
-    initial = read_initial_conditions(initial_conditions_path, params=params)
-    X = features_from_initial(initial, list(bundle["features"]))
-    for note in _outside_domain(X, initial.field_mT, bundle):
-        warnings.warn(f"{initial_conditions_path}: {note}", UserWarning, stacklevel=2)
-    p = estimator.predict_proba(X)[:, 1]
-    table = pd.DataFrame(
-        {
-            "roller_id": initial.roller_id,
-            "p_anomalous": p,
-            "predicted_label": np.where(p >= estimator.threshold_, POSITIVE, NEGATIVE),
-        }
-    )
-    if out is not None:
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
-        try:
-            with os.fdopen(fd, "w", newline="") as handle:
-                table.to_csv(handle, index=False)
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    return table

@@ -21,15 +21,23 @@ from reference_model import (
     DatasetWriter,
     InitialConditions,
     Label,
+    Provenance,
     RollerParameters,
     SimulationResult,
     SimulationSettings,
     atomic_directory,
+    check_field,
+    label_counts,
+    merge_label_counts,
+    new_manifest,
     read_initial_conditions,
+    rollers_frame,
     simulate,
     simulate_trajectories,
+    trajectories_frame,
 )
 
+from .._dataset import Dataset
 from ._presets import Preset
 
 
@@ -84,19 +92,153 @@ def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
 BATCH_ROLLERS = 250_000
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """What a campaign simulates: its batches of rollers and where they come from."""
+
+    n_rollers: int
+    batches: Iterator[InitialConditions]
+    design: CampaignDesign | None
+    seed: int | None
+
+
+def _plan(
+    preset: Preset,
+    params: RollerParameters,
+    initial_conditions: str | os.PathLike[str] | InitialConditions | None,
+    seed: int,
+) -> _Plan:
+    if initial_conditions is None:
+        design = preset.design
+        return _Plan(design.n_rollers, _campaign_batches(design, seed), design, seed)
+    given = (
+        initial_conditions
+        if isinstance(initial_conditions, InitialConditions)
+        else read_initial_conditions(initial_conditions, params)
+    )
+    check_field(given, params)
+    batches = (given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, len(given), BATCH_ROLLERS))
+    return _Plan(len(given), batches, None, None)
+
+
+def _simulate_batch(
+    initial: InitialConditions,
+    preset: Preset,
+    params: RollerParameters,
+    n_threads: int | None,
+    progress: Callable[[int], object] | None,
+) -> SimulationResult:
+    """Labels of a batch, and the trajectories of its examples (:func:`select_examples`)."""
+    result = simulate(initial, params, preset.settings, n_threads=n_threads, progress=progress)
+    keep = select_examples(result, preset.keep_per_frequency)
+    if len(keep) == 0:
+        return result
+    trajectories = simulate_trajectories(
+        initial.take(np.isin(initial.roller_id, keep)),
+        params,
+        preset.settings,
+        trajectory_interval_s=preset.trajectory_interval_s,
+    )
+    return dataclasses.replace(result, trajectories=trajectories)
+
+
+def _provenance(
+    preset: Preset,
+    initial_conditions: str | os.PathLike[str] | InitialConditions | None,
+    command: str | None,
+) -> Provenance:
+    source = None
+    if isinstance(initial_conditions, InitialConditions):
+        source = "<in memory>"
+    elif initial_conditions is not None:
+        source = str(initial_conditions)
+    return Provenance(
+        command=command,
+        preset=preset.name,
+        keep_per_frequency=preset.keep_per_frequency,
+        initial_conditions=source,
+    )
+
+
+def simulate_campaign(
+    preset: Preset,
+    *,
+    params: RollerParameters | None = None,
+    initial_conditions: str | os.PathLike[str] | InitialConditions | None = None,
+    seed: int = 0,
+    n_threads: int | None = None,
+) -> Dataset:
+    """Simulate a campaign in memory: the same rollers, labels and trajectories as
+    :func:`generate` writes, as a :class:`~mqr_discover.Dataset` (``save`` writes it).
+
+    Parameters are those of :func:`generate`; meant for campaigns that fit in memory.
+    """
+    params = params or RollerParameters()
+    plan = _plan(preset, params, initial_conditions, seed)
+    writer = _MemoryWriter()
+    start = time.perf_counter()
+    for initial in plan.batches:
+        writer.add(_simulate_batch(initial, preset, params, n_threads, None))
+    settings = preset.settings
+    manifest = new_manifest(
+        params,
+        settings,
+        writer.counts.to_dict(orient="records"),
+        n_rollers=plan.n_rollers,
+        seed=plan.seed,
+        design=plan.design,
+        trajectory_interval_s=(preset.trajectory_interval_s or settings.sample_interval_s)
+        if writer.n_trajectories
+        else None,
+        n_trajectories=writer.n_trajectories,
+        wall_time_s=round(time.perf_counter() - start, 3),
+        provenance=_provenance(preset, initial_conditions, None),
+    )
+    return Dataset(manifest=manifest, rollers=writer.rollers(), trajectories=writer.trajectories())
+
+
+class _MemoryWriter:
+    """Collects batches like :class:`~reference_model.DatasetWriter`, in memory."""
+
+    def __init__(self) -> None:
+        self._rollers: list[pd.DataFrame] = []
+        self._trajectories: list[pd.DataFrame] = []
+        self._counts: list[pd.DataFrame] = []
+        self.n_trajectories = 0
+
+    def add(self, result: SimulationResult) -> None:
+        rollers = rollers_frame(result)
+        rollers["label"] = rollers["label"].astype(str)
+        self._rollers.append(rollers)
+        self._counts.append(label_counts(result))
+        if result.trajectories is not None and len(result.trajectories.roller_id):
+            self._trajectories.append(trajectories_frame(result.trajectories))
+            self.n_trajectories += len(result.trajectories.roller_id)
+
+    @property
+    def counts(self) -> pd.DataFrame:
+        return merge_label_counts(self._counts)
+
+    def rollers(self) -> pd.DataFrame:
+        return pd.concat(self._rollers, ignore_index=True)
+
+    def trajectories(self) -> pd.DataFrame | None:
+        return pd.concat(self._trajectories, ignore_index=True) if self._trajectories else None
+
+
 def generate(
     out: str | os.PathLike[str],
     preset: Preset,
     *,
     params: RollerParameters | None = None,
-    initial_conditions: str | os.PathLike[str] | None = None,
+    initial_conditions: str | os.PathLike[str] | InitialConditions | None = None,
     seed: int = 0,
     n_threads: int | None = None,
     force: bool = False,
     progress: bool = False,
     command: str | None = None,
 ) -> GenerateSummary:
-    """Simulate a campaign and write its dataset directory (DESIGN §4) atomically.
+    """Simulate a campaign and write its dataset directory atomically.
 
     The campaign is simulated and written in batches of whole (field, frequency) blocks
     (:data:`BATCH_ROLLERS`), so memory does not grow with the number of rollers.
@@ -109,10 +251,11 @@ def generate(
         Design, settings and trajectories to keep (see :data:`~mqr_discover.PRESETS`).
     params : RollerParameters, optional
         Model parameters; defaults to the calibrated ones.
-    initial_conditions : path, optional
-        CSV or Parquet of rollers to simulate instead of the preset's random design.
+    initial_conditions : path or InitialConditions, optional
+        Rollers to simulate instead of the preset's random design: a CSV or Parquet file
+        (columns of :data:`reference_model.INITIAL_CONDITION_COLUMNS`) or the object itself.
     seed : int
-        Seed of the random design (ignored with ``initial_conditions``).
+        Seed of the random design (not used with ``initial_conditions``).
     n_threads : int, optional
         Worker threads (default: all cores); results do not depend on it.
     force : bool
@@ -131,42 +274,23 @@ def generate(
         raise FileExistsError(f"{out} already exists (use --force to replace it)")
     params = params or RollerParameters()
     settings: SimulationSettings = preset.settings
-    design: CampaignDesign | None = None
-    if initial_conditions is not None:
-        given = read_initial_conditions(initial_conditions, params)
-        n_total = len(given)
-        batches: Iterator[InitialConditions] = (
-            given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, n_total, BATCH_ROLLERS)
-        )
-    else:
-        design = preset.design
-        n_total = design.n_rollers
-        batches = _campaign_batches(design, seed)
+    plan = _plan(preset, params, initial_conditions, seed)
     # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
     kept: list[pd.DataFrame] = []
     wall = 0.0
     with atomic_directory(out, force=force) as staging:
         writer = DatasetWriter(staging)
-        with _progress_bar(progress, n_total) as bar:
-            for initial in batches:
+        with _progress_bar(progress, plan.n_rollers) as bar:
+            for initial in plan.batches:
                 if preset.keep_per_frequency > 0 and warm_up.ident is None:
                     warm_up.start()  # after sampling, which needs the GIL
                 start = time.perf_counter()
-                result = simulate(initial, params, settings, n_threads=n_threads, progress=bar)
-                keep = select_examples(result, preset.keep_per_frequency)
-                if len(keep):
-                    trajectories = simulate_trajectories(
-                        initial.take(np.isin(initial.roller_id, keep)),
-                        params,
-                        settings,
-                        trajectory_interval_s=preset.trajectory_interval_s,
-                    )
-                    result = dataclasses.replace(result, trajectories=trajectories)
+                result = _simulate_batch(initial, preset, params, n_threads, bar)
                 wall += time.perf_counter() - start
                 rows = writer.add(result)
-                if len(keep):
-                    kept.append(rows[rows["roller_id"].isin(keep)])
+                if result.trajectories is not None:
+                    kept.append(rows[rows["roller_id"].isin(result.trajectories.roller_id)])
         writer.close()
         figure = None
         if writer.n_trajectories:
@@ -180,24 +304,17 @@ def generate(
         writer.manifest(
             params,
             settings,
-            seed=None if design is None else seed,
-            design=design,
+            seed=plan.seed,
+            design=plan.design,
             trajectory_interval_s=preset.trajectory_interval_s or settings.sample_interval_s,
             wall_time_s=round(wall, 3),
-            extra={
-                "command": command,
-                "preset": preset.name,
-                "keep_per_frequency": preset.keep_per_frequency,
-                "initial_conditions": None
-                if initial_conditions is None
-                else str(initial_conditions),
-            },
+            provenance=_provenance(preset, initial_conditions, command),
         )
         counts = writer.counts
     return GenerateSummary(
         path=out,
         counts=counts,
-        n_rollers=n_total,
+        n_rollers=plan.n_rollers,
         wall_time_s=wall,
         figure=None if figure is None else out / figure.name,
     )

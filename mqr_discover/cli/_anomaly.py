@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from .._output import check_output, write_csv
 from ._common import fail, force_option, out_option, seed_option
 
 
@@ -36,21 +37,28 @@ def predict_anomaly(**opts: Any) -> None:
                 fail("training needs --out DIR")
             from ..anomaly import train_anomaly_model
 
-            report = train_anomaly_model(
-                opts["data"], opts["out"], seed=opts["seed"], force=opts["force"]
-            )
-            click.echo(report.summary())
+            check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+            fit = train_anomaly_model(opts["data"], seed=opts["seed"])
+            files = fit.save(opts["out"], force=opts["force"])
+            click.echo(fit.summary())
+            for name in ("model", "metrics", "fig4", "paper_comparison"):
+                click.echo(f"{name:<17} {files[name]}")
         else:
             if opts["model"] is None or opts["initial_conditions"] is None:
                 fail("prediction needs both --model FILE and --initial-conditions FILE")
             from ..anomaly import predict_anomaly as run
 
-            table = run(
-                opts["model"], opts["initial_conditions"], out=opts["out"], force=opts["force"]
-            )
+            if opts["out"] is not None:
+                check_output(
+                    opts["out"],
+                    force=opts["force"],
+                    inputs=[opts["model"], opts["initial_conditions"]],
+                )
+            table = run(opts["model"], opts["initial_conditions"])
             if opts["out"] is None:
                 click.echo(table.to_csv(index=False), nl=False)
             else:
+                write_csv(table, opts["out"], force=opts["force"])
                 click.echo(f"{len(table)} predictions -> {opts['out']}")
     except (ValueError, FileExistsError) as exc:
         fail(str(exc))

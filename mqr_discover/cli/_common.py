@@ -9,7 +9,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import RollerParameters, read_parameters
+from reference_model import UM_PER_M, RollerParameters, read_parameters
 
 EXIT_BAD_INPUT = 2
 
@@ -91,7 +91,7 @@ def physics_options(func: F) -> F:
     return func
 
 
-def roller_parameters(opts: dict[str, Any], *, field_mT: float | None = None) -> RollerParameters:
+def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     """The :class:`RollerParameters` that :func:`physics_options` describe.
 
     Raises
@@ -104,7 +104,7 @@ def roller_parameters(opts: dict[str, Any], *, field_mT: float | None = None) ->
         if opts.get("parameters_file") is None
         else read_parameters(opts["parameters_file"])
     )
-    changes: dict[str, float] = {}
+    changes: dict[str, float | None] = {}
     if opts.get("mobility") is not None:
         changes.update(mu_r=opts["mobility"], mu_perp=opts["mobility"], mu_t=opts["mobility"])
     for option, name in (
@@ -115,9 +115,7 @@ def roller_parameters(opts: dict[str, Any], *, field_mT: float | None = None) ->
         if opts.get(option) is not None:
             changes[name] = opts[option]
     if opts.get("radius_um") is not None:
-        changes["radius_m"] = opts["radius_um"] * 1e-6
-    if field_mT is not None:
-        changes["field_T"] = field_mT * 1e-3
+        changes["radius_m"] = opts["radius_um"] / UM_PER_M
     return base.replace(**changes)
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from .._output import check_output
 from ._common import FloatList, fail, force_option, out_option, seed_option
 
 
@@ -46,15 +47,16 @@ def fit_sindy(**opts: Any) -> None:
     from ..sindy import fit_sindy as run
 
     try:
-        report = run(
+        check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+        fit = run(
             opts["data"],
-            opts["out"],
             noise=opts["noise"],
             noise_sweep=opts["noise_sweep"],
             seed=opts["seed"],
-            force=opts["force"],
             settings=SindySettings(formulation=opts["formulation"]),
         )
+        fit.save(opts["out"], force=opts["force"])
     except (ValueError, FileExistsError) as exc:
         fail(str(exc))
-    click.echo(report.summary())
+    click.echo(fit.summary())
+    click.echo(f"-> {opts['out']} (sindy.json, equations.txt, rollout.png)")

@@ -6,7 +6,7 @@ Modules: ``_library`` (monomials without exact collinearities), ``_truth`` (true
 ``_rollout`` (held-out rollouts), ``_report`` (files and figures), ``_fit`` (the pipeline).
 """
 
-from ._fit import SindyReport, add_noise, fit_sindy, load_scaled_trajectories
+from ._fit import SindyFit, add_noise, fit_sindy, load_scaled_trajectories, load_sindy
 from ._library import INPUTS, STATE, VARIABLES, monomial_name, parse_monomial
 from ._model import MQRSindy, SindySettings
 from ._truth import true_equations
@@ -16,11 +16,12 @@ __all__ = [
     "STATE",
     "VARIABLES",
     "MQRSindy",
-    "SindyReport",
+    "SindyFit",
     "SindySettings",
     "add_noise",
     "fit_sindy",
     "load_scaled_trajectories",
+    "load_sindy",
     "monomial_name",
     "parse_monomial",
     "true_equations",

@@ -1,6 +1,6 @@
 """``mqr-discover fit-sindy``: recover the MQR equations from trajectories and score them.
 
-The pipeline (DESIGN §5, docs/sindy.md): trajectories in scaled units → optional Gaussian noise on
+The pipeline (docs/sindy.md): trajectories in scaled units → optional Gaussian noise on
 the states → :class:`~mqr_discover._sindy_model.MQRSindy` (weak form by default, or pysindy
 differentiation; STLSQ on a library without exact collinearities, threshold chosen by
 cross-validation over trajectories) →
@@ -10,7 +10,7 @@ simulator on held-out rollers.
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import math
 import os
 import time
@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import atomic_directory
+from reference_model import PAM2_PER_AM2, atomic_directory
 
 from .._dataset import Dataset, load_dataset
 from ._library import STATE, VARIABLES, parse_monomial
@@ -33,14 +33,15 @@ from ._report import format_equations, plot_noise_sweep, plot_rollout, write_jso
 from ._rollout import HeldOut, held_out_rollers, rollout_errors
 from ._truth import true_equations
 
-__all__ = ["SindyReport", "SindySettings", "fit_sindy", "load_scaled_trajectories"]
+__all__ = ["SindyFit", "SindySettings", "fit_sindy", "load_scaled_trajectories", "load_sindy"]
 
 FloatArray = NDArray[np.float64]
 
-#: Dataset columns (file units) of the variables, and the factor to the scaled units of §3.
+#: Dataset columns (file units) of the variables, and the factor to the scaled units.
 _COLUMNS = (
-    ("vx_um_s", 1.0), ("vy_um_s", 1.0), ("mx_Am2", 1e12), ("my_Am2", 1e12), ("mz_Am2", 1e12),
-    ("Bx_mT", 1.0), ("By_mT", 1.0), ("dBx_mT_s", 1.0), ("dBy_mT_s", 1.0),
+    ("vx_um_s", 1.0), ("vy_um_s", 1.0), ("mx_Am2", PAM2_PER_AM2), ("my_Am2", PAM2_PER_AM2),
+    ("mz_Am2", PAM2_PER_AM2), ("Bx_mT", 1.0), ("By_mT", 1.0), ("dBx_mT_s", 1.0),
+    ("dBy_mT_s", 1.0),
 )  # fmt: skip
 
 UNITS = {
@@ -49,38 +50,63 @@ UNITS = {
 }  # fmt: skip
 
 
-@dataclass(frozen=True)
-class SindyReport:
-    """What ``fit_sindy`` found and wrote.
+@dataclass(frozen=True, eq=False)
+class SindyFit:
+    """A SINDy fit of the five MQR equations, scored against the truth.
 
     Attributes
     ----------
-    path : Path
-        The output directory.
+    model : MQRSindy
+        The fitted estimator: ``predict`` gives the rates, ``simulate`` integrates the
+        recovered equations in a rotating field.
+    feature_names : list of str
+        Monomials of the library, then true terms outside it (coefficient 0).
+    coefficients, truth : ndarray, shape (5, n_names)
+        Recovered and true coefficients in scaled units, rows ``vx vy mx my mz``.
     metrics : dict
-        The ``metrics`` of ``sindy.json``.
-    thresholds : dict
+        Support precision / recall / F1, coefficient errors (all and per equation), rollout
+        errors on held-out rollers.
+    thresholds : dict of str to float
         Selected STLSQ threshold per equation.
     differentiation : str
-        Differentiation used.
+        ``weak`` or the differentiation used.
     noise : float
-        Noise fraction added before fitting.
+        Noise fraction added to the states before fitting.
     noise_sweep : DataFrame or None
         One row per noise level (``noise``, ``support_f1``, ``coef_rel_error``, …).
     wall_time_s : float
     diagnostics : dict
-        The identifiability diagnostics of ``sindy.json`` (condition number, input relations
-        removed from the library, weakest collinear groups).
+        Identifiability diagnostics: condition number, input relations removed from the
+        library, weakest collinear groups.
+    held_out : HeldOut
+        The held-out reference rollouts the model was scored on.
+    predictions : ndarray, shape (K, S, 5)
+        The model's rollouts of them.
+    rollout : ndarray, shape (K,)
+        Relative rollout error per held-out roller.
+    settings : SindySettings
+    seed : int
+    data : str
+        The dataset fitted.
     """
 
-    path: Path
+    model: MQRSindy
+    feature_names: list[str]
+    coefficients: FloatArray
+    truth: FloatArray
     metrics: dict[str, Any]
     thresholds: dict[str, float]
     differentiation: str
     noise: float
     noise_sweep: pd.DataFrame | None
     wall_time_s: float
-    diagnostics: dict[str, Any] = dataclasses.field(default_factory=dict)
+    diagnostics: dict[str, Any]
+    held_out: HeldOut
+    predictions: FloatArray
+    rollout: FloatArray
+    settings: SindySettings
+    seed: int
+    data: str
 
     def summary(self) -> str:
         """A few lines for the terminal."""
@@ -121,12 +147,37 @@ class SindyReport:
                     ["noise", "support_f1", "coef_rel_error", "rollout_rel_error", "n_terms"]
                 ].to_string(index=False, float_format=lambda v: f"{v:.3g}")
             )
-        lines.append(f"{self.wall_time_s:.1f} s -> {self.path}")
+        lines.append(f"fitted and scored in {self.wall_time_s:.1f} s")
         return "\n".join(lines)
+
+    def equations(self) -> str:
+        """``equations.txt``: recovered beside true, term by term."""
+        return format_equations(
+            self.feature_names,
+            self.coefficients,
+            self.truth,
+            thresholds=[self.thresholds[eq] for eq in STATE],
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``sindy.json``."""
+        return _payload(self)
+
+    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write ``sindy.json``, ``equations.txt``, ``rollout.png`` (and the noise sweep)
+        into the directory ``out``, atomically; :func:`load_sindy` reads it back."""
+        with atomic_directory(out, force=force) as staging:
+            write_json(staging / "sindy.json", self.to_dict())
+            (staging / "equations.txt").write_text(self.equations())
+            _plot_median_rollout(self, staging / "rollout.png")
+            if self.noise_sweep is not None:
+                self.noise_sweep.to_csv(staging / "noise_sweep.csv", index=False)
+                plot_noise_sweep(staging / "noise_sweep.png", self.noise_sweep)
+        return Path(out)
 
 
 def load_scaled_trajectories(ds: Dataset) -> tuple[list[FloatArray], list[FloatArray], list[int]]:
-    """The dataset's trajectories as arrays in the scaled units of DESIGN §3.
+    """The dataset's trajectories as arrays in the scaled units (µm, s, pAm2, mT).
 
     Returns
     -------
@@ -185,6 +236,7 @@ def _truth_matrix(
 
 @dataclass(frozen=True)
 class _Fit:
+    noise: float
     model: MQRSindy
     names: list[str]
     coef: FloatArray
@@ -221,7 +273,7 @@ def _fit_and_score(
         "rollout_n_rollers": len(errors),
         "true_terms_outside_library": names[len(model.feature_names_) :],
     }
-    return _Fit(model, names, coef, truth, metrics, preds, errors)
+    return _Fit(noise, model, names, coef, truth, metrics, preds, errors)
 
 
 def _check_inputs(noise: float, noise_sweep: Sequence[float] | None, seed: int) -> None:
@@ -238,62 +290,51 @@ def _check_inputs(noise: float, noise_sweep: Sequence[float] | None, seed: int) 
 
 
 def fit_sindy(
-    data: str | os.PathLike[str],
-    out: str | os.PathLike[str],
+    data: Dataset | str | os.PathLike[str],
     *,
     noise: float = 0.0,
     noise_sweep: Sequence[float] | None = None,
     seed: int = 0,
-    force: bool = False,
     settings: SindySettings | None = None,
-) -> SindyReport:
+) -> SindyFit:
     """Recover the five MQR equations from a dataset's trajectories and score the recovery.
 
     Parameters
     ----------
-    data : path
-        Dataset directory with ``trajectories.parquet`` (``mqr-discover generate --preset sindy``).
-    out : path
-        Output directory (written atomically): ``sindy.json``, ``equations.txt``,
-        ``rollout.png`` and, with ``noise_sweep``, ``noise_sweep.csv`` and ``noise_sweep.png``.
+    data : Dataset or path
+        A dataset with trajectories (``mqr-discover generate --preset sindy``), in memory or
+        its directory.
     noise : float
-        Gaussian noise added to the states before fitting, as a fraction of each state variable's
-        standard deviation.
+        Gaussian noise added to the states before fitting, as a fraction of each state
+        variable's standard deviation.
     noise_sweep : sequence of float, optional
         Also fit (and score) at each of these noise fractions.
     seed : int
         Seeds the noise, the cross-validation folds and the held-out rollers.
-    force : bool
-        Replace an existing ``out``.
     settings : SindySettings, optional
 
     Returns
     -------
-    SindyReport
+    SindyFit
+        ``save(dir)`` writes ``sindy.json``, ``equations.txt`` and ``rollout.png``.
 
     Raises
     ------
     ValueError
         Bad options, or a dataset that is missing, has no trajectories or too short ones.
-    FileExistsError
-        ``out`` exists and ``force`` is false.
     """
     start = time.perf_counter()
     _check_inputs(noise, noise_sweep, seed)
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
     settings = settings or SindySettings()
-    ds = load_dataset(data, need_trajectories=True)
+    ds = data if isinstance(data, Dataset) else load_dataset(data, need_trajectories=True)
     z, t, ids = load_scaled_trajectories(ds)
     truth_terms = true_equations(ds.params)
-    root = np.random.SeedSequence(seed)
-    noise_seed, cv_seed, held_seed = root.spawn(3)
+    noise_seed, cv_seed, held_seed = np.random.SeedSequence(seed).spawn(3)
     rollers = ds.rollers[ds.rollers["roller_id"].isin(ids)]
     held_int = int(np.random.default_rng(held_seed).integers(2**31, 2**32))
-    held = held_out_rollers(ds.manifest, rollers, ds.params, held_int)
-
-    fit = _fit_and_score(z, t, truth_terms, held, settings, noise, (noise_seed, cv_seed))
+    held = held_out_rollers(ds, rollers, held_int)
+    seeds = (noise_seed, cv_seed)
+    fit = _fit_and_score(z, t, truth_terms, held, settings, noise, seeds)
     model = fit.model
     # The error floor: the true equations integrated the same way (scoring only).
     floor = None
@@ -301,46 +342,66 @@ def fit_sindy(
         floor_errors, _ = rollout_errors(model, held, fit.truth[:, : len(model.feature_names_)])
         floor = float(np.mean(floor_errors))
     fit.metrics["rollout_rel_error_true_model"] = floor
-
     sweep = None
     if noise_sweep is not None:
-        rows = []
-        for level in noise_sweep:
-            s = _fit_and_score(
-                z, t, truth_terms, held, settings, float(level), (noise_seed, cv_seed)
-            )
-            rows.append(
-                {
-                    "noise": float(level),
-                    "support_f1": s.metrics["support_f1"],
-                    "support_precision": s.metrics["support_precision"],
-                    "support_recall": s.metrics["support_recall"],
-                    "coef_rel_error": s.metrics["coef_rel_error"],
-                    "rollout_rel_error": s.metrics["rollout_rel_error"],
-                    "rollout_rel_error_max": s.metrics["rollout_rel_error_max"],
-                    "n_terms": s.metrics["n_recovered_terms"],
-                    "differentiation": s.model.differentiation_,
-                }
-            )
-        sweep = pd.DataFrame(rows)
+        sweep = pd.DataFrame(
+            [
+                _sweep_row(_fit_and_score(z, t, truth_terms, held, settings, float(v), seeds))
+                for v in noise_sweep
+            ]
+        )
+    return SindyFit(
+        model=model,
+        feature_names=fit.names,
+        coefficients=fit.coef,
+        truth=fit.truth,
+        metrics=fit.metrics,
+        thresholds={eq: float(v) for eq, v in zip(STATE, model.threshold_, strict=True)},
+        differentiation=model.differentiation_,
+        noise=float(noise),
+        noise_sweep=sweep,
+        wall_time_s=time.perf_counter() - start,
+        diagnostics=model.diagnostics_,
+        held_out=held,
+        predictions=fit.predictions,
+        rollout=fit.rollout,
+        settings=settings,
+        seed=int(seed),
+        data=ds.name,
+    )
 
-    thresholds = {eq: float(v) for eq, v in zip(STATE, model.threshold_, strict=True)}
-    k_mid = int(np.argsort(fit.rollout)[len(fit.rollout) // 2])
-    wall = time.perf_counter() - start
-    payload = {
-        "feature_names": fit.names,
+
+def _sweep_row(s: _Fit) -> dict[str, Any]:
+    return {
+        "noise": s.noise,
+        "support_f1": s.metrics["support_f1"],
+        "support_precision": s.metrics["support_precision"],
+        "support_recall": s.metrics["support_recall"],
+        "coef_rel_error": s.metrics["coef_rel_error"],
+        "rollout_rel_error": s.metrics["rollout_rel_error"],
+        "rollout_rel_error_max": s.metrics["rollout_rel_error_max"],
+        "n_terms": s.metrics["n_recovered_terms"],
+        "differentiation": s.model.differentiation_,
+    }
+
+
+def _payload(fit: SindyFit) -> dict[str, Any]:
+    model, held = fit.model, fit.held_out
+    return {
+        "feature_names": fit.feature_names,
         "equations": list(STATE),
         "variables": list(VARIABLES),
         "units": UNITS,
-        "coefficients": {eq: fit.coef[i].tolist() for i, eq in enumerate(STATE)},
+        "coefficients": {eq: fit.coefficients[i].tolist() for i, eq in enumerate(STATE)},
         "truth": {eq: fit.truth[i].tolist() for i, eq in enumerate(STATE)},
-        "feature_exponents": [list(parse_monomial(n)) for n in fit.names],
+        "feature_exponents": [list(parse_monomial(n)) for n in fit.feature_names],
+        "state_scale": dict(zip(STATE, model.state_scale_.tolist(), strict=True)),
         "metrics": fit.metrics,
-        "diagnostics": model.diagnostics_,
+        "diagnostics": fit.diagnostics,
         "selection": {
-            "rule": settings.selection,
-            "thresholds": list(settings.thresholds),
-            "selected_threshold": thresholds,
+            "rule": fit.settings.selection,
+            "thresholds": list(fit.settings.thresholds),
+            "selected_threshold": fit.thresholds,
             "cv_mse": {eq: model.cv_mse_[:, i].tolist() for i, eq in enumerate(STATE)},
             "cv_se": {eq: model.cv_se_[:, i].tolist() for i, eq in enumerate(STATE)},
             "n_terms_on_path": {
@@ -353,7 +414,7 @@ def fit_sindy(
                     "frequency_hz": float(held.initial.frequency_hz[k]),
                     "field_mT": float(held.initial.field_mT[k]),
                     "v0_um_s": float(held.initial.v0_um_s[k]),
-                    "m0_pAm2": (held.initial.m0_Am2[k] * 1e12).tolist(),
+                    "m0_pAm2": (held.initial.m0_Am2[k] * PAM2_PER_AM2).tolist(),
                     "rel_error": float(fit.rollout[k]),
                 }
                 for k in range(len(held.initial))
@@ -362,46 +423,59 @@ def fit_sindy(
             "training std of each state variable; rollout_rel_error is the mean over rollers",
         },
         "settings": {
-            **settings.to_dict(),
-            "noise": float(noise),
-            "seed": int(seed),
-            "data": str(data),
+            **fit.settings.to_dict(),
+            "noise": fit.noise,
+            "seed": fit.seed,
+            "data": fit.data,
             "differentiation_used": model.differentiation_,
             "noise_estimate": dict(zip(STATE, model.noise_estimate_.tolist(), strict=True)),
-            "n_trajectories": len(z),
             "n_samples": model.n_samples_,
-            "sample_interval_s": float(np.mean(np.diff(t[0]))),
         },
-        "noise_sweep": None if sweep is None else sweep.to_dict(orient="records"),
-        "wall_time_s": round(wall, 2),
+        "noise_sweep": None if fit.noise_sweep is None else fit.noise_sweep.to_dict("records"),
+        "wall_time_s": round(fit.wall_time_s, 2),
     }
-    with atomic_directory(out, force=force) as staging:
-        write_json(staging / "sindy.json", payload)
-        (staging / "equations.txt").write_text(
-            format_equations(fit.names, fit.coef, fit.truth, thresholds=model.threshold_.tolist())
-        )
-        plot_rollout(
-            staging / "rollout.png",
-            held.t_s,
-            held.states[k_mid],
-            fit.predictions[k_mid],
-            title=(
-                f"Held-out roller (median of {len(fit.rollout)}): f = "
-                f"{held.initial.frequency_hz[k_mid]:g} Hz, B0 = {held.initial.field_mT[k_mid]:g}"
-                f" mT, v0 = {held.initial.v0_um_s[k_mid]:.0f} µm/s; rel. error "
-                f"{fit.rollout[k_mid]:.1e} (noise {100 * noise:g} %)"
-            ),
-        )
-        if sweep is not None:
-            sweep.to_csv(staging / "noise_sweep.csv", index=False)
-            plot_noise_sweep(staging / "noise_sweep.png", sweep)
-    return SindyReport(
-        path=out,
-        metrics=fit.metrics,
-        thresholds=thresholds,
-        differentiation=model.differentiation_,
-        noise=float(noise),
-        noise_sweep=sweep,
-        wall_time_s=time.perf_counter() - start,
-        diagnostics=model.diagnostics_,
+
+
+def _plot_median_rollout(fit: SindyFit, path: Path) -> None:
+    held, k = fit.held_out, int(np.argsort(fit.rollout)[len(fit.rollout) // 2])
+    plot_rollout(
+        path,
+        held.t_s,
+        held.states[k],
+        fit.predictions[k],
+        title=(
+            f"Held-out roller (median of {len(fit.rollout)}): f = "
+            f"{held.initial.frequency_hz[k]:g} Hz, B0 = {held.initial.field_mT[k]:g}"
+            f" mT, v0 = {held.initial.v0_um_s[k]:.0f} µm/s; rel. error "
+            f"{fit.rollout[k]:.1e} (noise {100 * fit.noise:g} %)"
+        ),
     )
+
+
+def load_sindy(path: str | os.PathLike[str]) -> MQRSindy:
+    """The fitted model saved by :meth:`SindyFit.save` (``sindy.json`` in ``path``).
+
+    Returns
+    -------
+    MQRSindy
+        With ``feature_names_``, ``exponents_``, ``coef_`` and ``state_scale_`` restored, so
+        that ``predict`` and ``simulate`` work as on the fitted original.
+
+    Raises
+    ------
+    ValueError
+        For a missing or malformed ``sindy.json``.
+    """
+    path = Path(path)
+    file = path / "sindy.json" if path.is_dir() else path
+    try:
+        payload = json.loads(file.read_text())
+        names = list(payload["feature_names"])
+        coef = np.array([payload["coefficients"][eq] for eq in STATE], dtype=np.float64)
+        scale = np.array([payload["state_scale"][eq] for eq in STATE], dtype=np.float64)
+        exponents = np.array([parse_monomial(n) for n in names], dtype=np.int64)
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{file} is not a sindy.json written by fit-sindy: {exc}") from exc
+    if coef.shape != (len(STATE), len(names)) or not np.all(np.isfinite(coef)):
+        raise ValueError(f"{file}: coefficients do not match the feature names")
+    return MQRSindy.from_coefficients(names, exponents, coef, scale)

@@ -451,6 +451,35 @@ class MQRSindy:
 
     # -- using the model ------------------------------------------------------------------
 
+    @classmethod
+    def from_coefficients(
+        cls,
+        feature_names: Sequence[str],
+        exponents: IntArray,
+        coef: FloatArray,
+        state_scale: FloatArray,
+    ) -> MQRSindy:
+        """A fitted model from known coefficients (e.g. read back from ``sindy.json``).
+
+        Parameters
+        ----------
+        feature_names : sequence of str
+            Monomial names, ``vx mz`` style.
+        exponents : ndarray of int, shape (n_features, 9)
+            Powers of ``vx vy mx my mz Bx By dBx dBy`` in each monomial.
+        coef : ndarray, shape (5, n_features)
+            Coefficients in scaled units, rows ``vx vy mx my mz``.
+        state_scale : ndarray, shape (5,)
+            Standard deviation of each state variable in the training data (sets the
+            integrator's absolute tolerance and blow-up limit).
+        """
+        model = cls()
+        model.feature_names_ = list(feature_names)
+        model.exponents_ = np.asarray(exponents, dtype=np.int64)
+        model.coef_ = np.asarray(coef, dtype=np.float64)
+        model.state_scale_ = np.asarray(state_scale, dtype=np.float64)
+        return model
+
     def predict(self, z: FloatArray) -> FloatArray:
         """Time derivatives of the state, shape (n_samples, 5), from samples (n_samples, 9)."""
         return evaluate_monomials(self.exponents_, np.atleast_2d(z)) @ self.coef_.T

@@ -3,27 +3,30 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from reference_model import (
+    PAM2_PER_AM2,
+    UM_PER_M,
     CampaignDesign,
     InitialConditions,
-    RollerParameters,
-    SimulationSettings,
     simulate_trajectories,
 )
 
+from .._dataset import Dataset
 from ._metrics import trajectory_rel_error
 from ._model import MQRSindy
 
 FloatArray = NDArray[np.float64]
 
 #: SI -> scaled units (µm/s, pAm2) of the state columns 2..6 of ``Trajectories.data``.
-_STATE_SCALE = np.array([1e6, 1e6, 1e12, 1e12, 1e12])
+_STATE_SCALE = np.array([UM_PER_M, UM_PER_M, PAM2_PER_AM2, PAM2_PER_AM2, PAM2_PER_AM2])
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,40 +47,35 @@ class HeldOut:
 
 
 def held_out_rollers(
-    manifest: dict[str, Any],
-    rollers: Any,
-    params: RollerParameters,
+    dataset: Dataset,
+    rollers: pd.DataFrame,
     seed: int,
     *,
     duration_s: float = 1.0,
 ) -> HeldOut:
-    """Fresh rollers, one per (field, frequency) block of the dataset, simulated for ``duration_s``.
+    """Fresh rollers, one per (field, frequency) block of ``rollers``, simulated for
+    ``duration_s``.
 
-    The initial conditions follow the dataset's design (its speed and moment ranges when the
-    manifest has them), drawn with ``seed`` (pick one other than the dataset's): new rollers
-    the fit never saw. The simulator runs
-    with the dataset's scheme and time step.
+    The initial conditions follow the dataset's design (its speed and moment ranges, when it
+    has one), drawn with ``seed`` (pick one other than the dataset's): new rollers the fit never
+    saw. The simulator runs with the dataset's parameters, scheme and time step.
     """
-    design = manifest.get("design") or {}
-    kwargs: dict[str, Any] = {}
-    if "speed_range_um_s" in design:
-        kwargs["speed_range_um_s"] = tuple(design["speed_range_um_s"])
-    if "moment_range_Am2" in design:
-        kwargs["moment_range_Am2"] = tuple(design["moment_range_Am2"])
+    ranges: dict[str, Any] = {}
+    if dataset.design is not None:
+        ranges = {
+            "speed_range_um_s": dataset.design.speed_range_um_s,
+            "moment_range_Am2": dataset.design.moment_range_Am2,
+        }
     initial = CampaignDesign(
         frequencies_hz=tuple(sorted(set(rollers["frequency_hz"].astype(float)))),
         fields_mT=tuple(sorted(set(rollers["field_mT"].astype(float)))),
         n_per_frequency=1,
-        **kwargs,
+        **ranges,
     ).sample(seed)
-    interval = manifest.get("trajectory_interval_s") or manifest.get("sample_interval_s", 0.01)
-    settings = SimulationSettings(
-        scheme=manifest.get("scheme", "rk4"),
-        dt_s=manifest.get("dt_s"),
-        duration_s=duration_s,
-        sample_interval_s=manifest.get("sample_interval_s", 0.01),
-    )
-    traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=interval)
+    manifest = dataset.manifest
+    interval = manifest.trajectory_interval_s or manifest.settings.sample_interval_s
+    settings = dataclasses.replace(manifest.settings, duration_s=duration_s)
+    traj = simulate_trajectories(initial, dataset.params, settings, trajectory_interval_s=interval)
     states = traj.data[:, :, 2:7] * _STATE_SCALE
     return HeldOut(initial=initial, t_s=traj.t_s, states=states)
 

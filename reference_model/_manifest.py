@@ -1,0 +1,350 @@
+"""The typed ``manifest.json`` of a dataset directory: what was simulated, how, and with what.
+
+:class:`Manifest` round-trips :class:`RollerParameters`, :class:`SimulationSettings` and
+:class:`CampaignDesign` through JSON, and :meth:`Manifest.from_dict` checks a manifest read from
+disk (schema version, types, ranges) so that a malformed one is one clear error, not a
+traceback deep inside a computation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import importlib.metadata
+import json
+import os
+import platform
+import subprocess
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ._initial import CampaignDesign
+from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
+from ._schema import PARAMETER_UNITS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS
+
+#: Distributions whose versions a manifest records (those that can change a number).
+RECORDED_PACKAGES = (
+    "numpy", "scipy", "numba", "pandas", "pyarrow", "pysindy", "scikit-learn", "skops",
+)  # fmt: skip
+
+
+def environment() -> dict[str, str | None]:
+    """Python, platform, package versions and the git commit of this code, where there is one."""
+    env: dict[str, str | None] = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+    for name in RECORDED_PACKAGES:
+        try:
+            env[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            env[name] = None
+    env["git_commit"] = _git_commit()
+    return env
+
+
+def _git_commit() -> str | None:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = out.stdout.strip()
+    return commit if out.returncode == 0 and len(commit) == 40 else None
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """How a dataset was asked for.
+
+    Attributes
+    ----------
+    command : str or None
+        The command line, if it came from the CLI.
+    preset : str or None
+        Name of the campaign preset.
+    keep_per_frequency : int or None
+        Trajectories kept per (field, frequency) block.
+    initial_conditions : str or None
+        The initial-conditions file simulated instead of a random design.
+    derived_from : str or None
+        The dataset this one was re-labelled from.
+    """
+
+    command: str | None = None
+    preset: str | None = None
+    keep_per_frequency: int | None = None
+    initial_conditions: str | None = None
+    derived_from: str | None = None
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """``manifest.json`` of a dataset directory.
+
+    Attributes
+    ----------
+    params : RollerParameters
+        Model parameters (SI).
+    settings : SimulationSettings
+        Scheme, dt [s], duration [s], label sampling [s] and threshold [deg].
+    n_rollers : int
+        Rows of ``rollers.parquet``.
+    counts : dict of str to int
+        Rollers per label (``regular``, ``anomalous``, ``straight``).
+    counts_per_frequency : tuple of dict
+        Per (field, frequency): ``field_mT``, ``frequency_hz``, the three label counts,
+        ``total``, ``anomalous_pct``.
+    seed : int or None
+        Seed of the random design (None for given initial conditions).
+    design : CampaignDesign or None
+        The random design, if the rollers were drawn from one.
+    trajectory_interval_s : float or None
+        Interval of the kept trajectories [s] (None when none were kept).
+    n_trajectories : int
+        Rollers with a row in ``trajectories.parquet``.
+    wall_time_s : float or None
+        Simulation wall time [s].
+    provenance : Provenance
+    environment : dict of str to str or None
+        Python, platform, package versions and git commit of the code that wrote it.
+    created_utc : str
+        ISO time of writing.
+    version : str
+        Package version that wrote it.
+    schema_version : int
+    """
+
+    params: RollerParameters
+    settings: SimulationSettings
+    n_rollers: int
+    counts: dict[str, int]
+    counts_per_frequency: tuple[dict[str, Any], ...] = ()
+    seed: int | None = None
+    design: CampaignDesign | None = None
+    trajectory_interval_s: float | None = None
+    n_trajectories: int = 0
+    wall_time_s: float | None = None
+    provenance: Provenance = field(default_factory=Provenance)
+    environment: dict[str, str | None] = field(default_factory=dict)
+    created_utc: str = ""
+    version: str = ""
+    schema_version: int = SCHEMA_VERSION
+
+    @property
+    def frequencies_hz(self) -> list[float]:
+        """Distinct frequencies of the dataset [Hz], sorted."""
+        return sorted({float(r["frequency_hz"]) for r in self.counts_per_frequency})
+
+    @property
+    def fields_mT(self) -> list[float]:
+        """Distinct field magnitudes of the dataset [mT], sorted."""
+        return sorted({float(r["field_mT"]) for r in self.counts_per_frequency})
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object written to ``manifest.json``."""
+        s = self.settings
+        return {
+            "schema_version": self.schema_version,
+            "package": "mqr-discover",
+            "version": self.version,
+            "created_utc": self.created_utc,
+            "parameters": dataclasses.asdict(self.params),
+            "parameter_units": PARAMETER_UNITS,
+            "scheme": s.scheme,
+            "dt_s": s.dt,
+            "sample_interval_s": s.sample_interval_s,
+            "duration_s": s.duration_s,
+            "label_threshold_deg": s.label_threshold_deg,
+            "seed": self.seed,
+            "frequencies_hz": self.frequencies_hz,
+            "fields_mT": self.fields_mT,
+            "n_per_frequency": None if self.design is None else self.design.n_per_frequency,
+            "design": None if self.design is None else dataclasses.asdict(self.design),
+            "n_rollers": self.n_rollers,
+            "counts": dict(self.counts),
+            "counts_per_frequency": list(self.counts_per_frequency),
+            "trajectory_interval_s": self.trajectory_interval_s,
+            "n_trajectories": self.n_trajectories,
+            "wall_time_s": self.wall_time_s,
+            **dataclasses.asdict(self.provenance),
+            "environment": dict(self.environment),
+        }
+
+    def write(self, directory: str | os.PathLike[str]) -> Path:
+        """Write ``manifest.json`` into ``directory``; returns its path."""
+        path = Path(directory) / "manifest.json"
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "manifest") -> Manifest:
+        """Check and convert a parsed ``manifest.json``.
+
+        Raises
+        ------
+        ValueError
+            For an unknown schema version, a missing or mistyped entry, or parameters out of
+            range; the message names ``where`` and the entry.
+        """
+        d = _Reader(data, where)
+        version = d.integer("schema_version")
+        if version not in SUPPORTED_SCHEMA_VERSIONS:
+            raise ValueError(
+                f"{where}: schema_version {version} is not supported by this version of "
+                f"mqr-discover (it reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})"
+            )
+        params = d.build("parameters", RollerParameters, d.mapping("parameters"))
+        settings = d.build(
+            "settings",
+            SimulationSettings,
+            {
+                "scheme": d.text("scheme"),
+                "dt_s": d.number("dt_s"),
+                "duration_s": d.number("duration_s"),
+                "sample_interval_s": d.number("sample_interval_s"),
+                "label_threshold_deg": d.number("label_threshold_deg"),
+            },
+        )
+        design = None
+        if d.get("design") is not None:
+            raw = dict(d.mapping("design"))
+            for key in ("frequencies_hz", "fields_mT", "speed_range_um_s", "moment_range_Am2"):
+                if isinstance(raw.get(key), list):
+                    raw[key] = tuple(raw[key])
+            design = d.build("design", CampaignDesign, raw)
+        counts = d.mapping("counts")
+        if set(counts) != set(LABEL_NAMES) or not all(_is_int(v) for v in counts.values()):
+            raise ValueError(f"{where}: 'counts' must give an integer for each of {LABEL_NAMES}")
+        provenance = Provenance(
+            **{f.name: d.get(f.name) for f in dataclasses.fields(Provenance)}  # type: ignore[arg-type]
+        )
+        return cls(
+            params=params,
+            settings=settings,
+            n_rollers=d.integer("n_rollers"),
+            counts={k: int(v) for k, v in counts.items()},
+            counts_per_frequency=tuple(d.get("counts_per_frequency") or ()),
+            seed=d.optional_integer("seed"),
+            design=design,
+            trajectory_interval_s=d.optional_number("trajectory_interval_s"),
+            n_trajectories=d.optional_integer("n_trajectories") or 0,
+            wall_time_s=d.optional_number("wall_time_s"),
+            provenance=provenance,
+            environment=dict(d.get("environment") or {}),
+            created_utc=str(d.get("created_utc") or ""),
+            version=str(d.get("version") or ""),
+            schema_version=version,
+        )
+
+    @classmethod
+    def read(cls, directory: str | os.PathLike[str]) -> Manifest:
+        """Read and check ``manifest.json`` of a dataset directory."""
+        path = Path(directory) / "manifest.json"
+        if not path.is_file():
+            raise ValueError(f"{directory} is not a dataset: no manifest.json")
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+        return cls.from_dict(data, str(path))
+
+
+def new_manifest(
+    params: RollerParameters,
+    settings: SimulationSettings,
+    counts_per_frequency: list[dict[str, Any]],
+    **fields: Any,
+) -> Manifest:
+    """A :class:`Manifest` stamped with the time, package version and environment."""
+    from . import __version__
+
+    counts = {
+        name: int(sum(int(row[name]) for row in counts_per_frequency)) for name in LABEL_NAMES
+    }
+    return Manifest(
+        params=params,
+        settings=settings,
+        counts=counts,
+        counts_per_frequency=tuple(counts_per_frequency),
+        created_utc=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        version=__version__,
+        environment=environment(),
+        **fields,
+    )
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+class _Reader:
+    """Typed access to a parsed JSON object, with errors that name the entry."""
+
+    def __init__(self, data: Any, where: str) -> None:
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: a manifest must be a JSON object")
+        self.data, self.where = data, where
+
+    def get(self, key: str) -> Any:
+        return self.data.get(key)
+
+    def _need(self, key: str) -> Any:
+        if key not in self.data:
+            raise ValueError(f"{self.where}: missing entry '{key}'")
+        return self.data[key]
+
+    def _fail(self, key: str, kind: str) -> ValueError:
+        return ValueError(f"{self.where}: '{key}' must be {kind}, got {self.data.get(key)!r}")
+
+    def mapping(self, key: str) -> Mapping[str, Any]:
+        value = self._need(key)
+        if not isinstance(value, dict):
+            raise self._fail(key, "an object")
+        return value
+
+    def text(self, key: str) -> str:
+        value = self._need(key)
+        if not isinstance(value, str):
+            raise self._fail(key, "a string")
+        return value
+
+    def number(self, key: str) -> float:
+        value = self._need(key)
+        if not _is_number(value):
+            raise self._fail(key, "a number")
+        return float(value)
+
+    def integer(self, key: str) -> int:
+        value = self._need(key)
+        if not _is_int(value):
+            raise self._fail(key, "an integer")
+        return int(value)
+
+    def optional_number(self, key: str) -> float | None:
+        return None if self.data.get(key) is None else self.number(key)
+
+    def optional_integer(self, key: str) -> int | None:
+        return None if self.data.get(key) is None else self.integer(key)
+
+    def build(self, key: str, cls: Any, values: Mapping[str, Any]) -> Any:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"{self.where}: unknown entries in '{key}': {', '.join(unknown)}")
+        try:
+            return cls(**values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{self.where}: invalid '{key}': {exc}") from exc
