@@ -66,6 +66,13 @@ class Dataset:
         """The directory it came from, or ``"<in memory>"``."""
         return "<in memory>" if self.path is None else str(self.path)
 
+    @property
+    def counts(self) -> pd.DataFrame:
+        """Label counts per (field, frequency), with the anomalous percentage."""
+        return count_labels(
+            self.rollers["field_mT"], self.rollers["frequency_hz"], self.rollers["label"]
+        )
+
     def relabel(self, threshold_deg: float, *, command: str | None = None) -> Dataset:
         """The same rollers labelled at another straightness threshold, without re-simulating.
 

@@ -272,7 +272,7 @@ def new_manifest(
     }
     return Manifest(
         params=params,
-        settings=settings,
+        settings=dataclasses.replace(settings, dt_s=settings.dt),  # as it is read back
         counts=counts,
         counts_per_frequency=tuple(counts_per_frequency),
         created_utc=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),

@@ -1,4 +1,4 @@
-"""Named campaigns of ``mqr-discover generate`` (DESIGN §7)."""
+"""Named campaigns of ``mqr-discover generate``: paper, quick and sindy."""
 
 from __future__ import annotations
 
@@ -45,6 +45,7 @@ class Preset:
         scheme: str | None = None,
         dt_s: float | None = None,
         duration_s: float | None = None,
+        label_threshold_deg: float | None = None,
         keep_per_frequency: int | None = None,
         trajectory_interval_s: float | None = None,
     ) -> Preset:
@@ -69,6 +70,8 @@ class Preset:
             settings_changes["dt_s"] = dt_s
         if duration_s is not None:
             settings_changes["duration_s"] = duration_s
+        if label_threshold_deg is not None:
+            settings_changes["label_threshold_deg"] = label_threshold_deg
         return dataclasses.replace(
             self,
             design=dataclasses.replace(self.design, **design_changes),

@@ -16,6 +16,7 @@ import click
 from ._anomaly import predict_anomaly
 from ._common import fail
 from ._generate import generate
+from ._relabel import relabel
 from ._sindy import fit_sindy
 
 
@@ -25,7 +26,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, fit_sindy, predict_anomaly):
+for _command in (generate, relabel, fit_sindy, predict_anomaly):
     cli.add_command(_command)
 
 
@@ -45,7 +46,8 @@ def main(argv: list[str] | None = None) -> None:
     warnings (e.g. rollers outside a model's training range) are one line each."""
     warnings.showwarning = _show_warning
     try:
-        cli.main(args=argv, prog_name="mqr-discover", standalone_mode=False)
+        args = sys.argv[1:] if argv is None else list(argv)
+        cli.main(args=args, prog_name="mqr-discover", standalone_mode=False, obj=args)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.UsageError as exc:

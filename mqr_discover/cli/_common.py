@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -123,3 +124,10 @@ def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
     click.echo(f"mqr-discover: error: {message}", err=True)
     sys.exit(EXIT_BAD_INPUT)
+
+
+def command_line() -> str:
+    """The command line of this run, as ``main`` received it (recorded in manifests)."""
+    root = click.get_current_context().find_root()
+    argv = root.obj if isinstance(root.obj, list) else sys.argv[1:]
+    return shlex.join(["mqr-discover", *argv])

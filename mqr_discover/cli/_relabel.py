@@ -1,0 +1,44 @@
+"""``mqr-discover relabel``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from .._dataset import load_dataset
+from .._output import check_output
+from ..campaign import format_counts
+from ._common import command_line, fail, force_option, out_option
+
+
+@click.command()
+@click.option(
+    "--data",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="Dataset directory to re-label (written by generate).",
+)
+@click.option(
+    "--label-threshold-deg",
+    type=click.FloatRange(min=0),
+    required=True,
+    help="New straightness threshold [deg]: anomalous if the stored mean turning angle is "
+    "above it, regular if below minus it, else straight.",
+)
+@force_option
+@out_option("Dataset directory to write (the input is never replaced).", required=True)
+def relabel(**opts: Any) -> None:
+    """Re-label a dataset at another threshold from its stored mean turning angles, without
+    re-simulating: roller for roller the labels a fresh campaign with that threshold gives."""
+    try:
+        check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+        dataset = load_dataset(opts["data"]).relabel(
+            opts["label_threshold_deg"], command=command_line()
+        )
+        dataset.save(opts["out"], force=opts["force"])
+    except (ValueError, FileExistsError) as exc:
+        fail(str(exc))
+    click.echo(format_counts(dataset.counts))
+    click.echo(f"{len(dataset.rollers)} rollers re-labelled -> {opts['out']}")
