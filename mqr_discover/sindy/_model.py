@@ -173,6 +173,55 @@ def estimate_noise(x: Sequence[FloatArray]) -> FloatArray:
     return sigma / np.where(std > 0, std, 1.0)  # type: ignore[no-any-return]
 
 
+@dataclass(frozen=True, eq=False)
+class _Statistics:
+    """Per-trajectory sufficient statistics of the scaled regression (columns at unit RMS).
+
+    ``gram`` (K, F, F) and ``cross`` (K, F, 5) over the kept columns, ``squares`` (K, 5) and
+    ``counts`` (K,) per trajectory; ``full_gram`` over the whole library for diagnostics.
+    """
+
+    gram: FloatArray
+    cross: FloatArray
+    squares: FloatArray
+    counts: IntArray
+    full_gram: FloatArray
+    col_scale: FloatArray
+    y_scale: FloatArray
+
+    @property
+    def n_total(self) -> int:
+        return int(self.counts.sum())
+
+    @classmethod
+    def of(
+        cls, thetas: list[FloatArray], rows_y: list[FloatArray], keep_cols: IntArray
+    ) -> _Statistics:
+        n_rows = sum(len(y) for y in rows_y)
+        col_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
+        col_scale[col_scale == 0] = 1.0
+        y_scale = np.sqrt(sum(np.sum(np.square(y), axis=0) for y in rows_y) / n_rows)
+        y_scale[y_scale == 0] = 1.0
+        grams, cross, sq, counts = [], [], [], []
+        for th, y in zip(thetas, rows_y, strict=True):
+            a = th / col_scale
+            b = y / y_scale
+            grams.append(a.T @ a)
+            cross.append(a[:, keep_cols].T @ b)
+            sq.append(np.sum(b**2, axis=0))
+            counts.append(len(b))
+        g_full = np.stack(grams)
+        return cls(
+            gram=g_full[:, keep_cols][:, :, keep_cols],
+            cross=np.stack(cross),
+            squares=np.stack(sq),
+            counts=np.asarray(counts),
+            full_gram=g_full.sum(0),
+            col_scale=col_scale,
+            y_scale=y_scale,
+        )
+
+
 class MQRSindy:
     """Sparse identification of the MQR velocity and moment equations from trajectories.
 
@@ -244,61 +293,58 @@ class MQRSindy:
         states = [zi[:, :n_state] for zi in z]
         self.noise_estimate_ = estimate_noise(states)
         self.state_scale_ = np.concatenate(states).std(axis=0)
-
-        # Library: full tensor library, minus the exactly dependent input factors (found on the
-        # raw inputs, which are exact).
-        full = tensor_exponents(st.state_degree, st.input_degree)
-        self.dependent_inputs_ = dependent_input_monomials(
-            full, np.concatenate([zi[:, n_state:] for zi in z]), tol=st.collinearity_tol
-        )
-        exps = drop_input_factors(full, self.dependent_inputs_)
-        keep_cols = _row_positions(full, exps)
-        library = MonomialLibrary(full).fit(z[0])
-        full_names = library.get_feature_names()
-        if st.formulation == "weak":
-            self.differentiation_ = "weak"
-            thetas, rows_y = _weak_rows(full, z, t, st, self.random_state)
-        else:
-            rows_x, rows_y = self._strong_rows(z, t, st)
-            thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
-
-        # Per-trajectory sufficient statistics of the scaled problem.
-        n_rows = sum(len(y) for y in rows_y)
-        col_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
-        col_scale[col_scale == 0] = 1.0
-        y_scale = np.sqrt(sum(np.sum(np.square(y), axis=0) for y in rows_y) / n_rows)
-        y_scale[y_scale == 0] = 1.0
-        grams, cross, sq, counts = [], [], [], []
-        for th, y in zip(thetas, rows_y, strict=True):
-            a = th / col_scale
-            b = y / y_scale
-            grams.append(a.T @ a)
-            cross.append(a[:, keep_cols].T @ b)
-            sq.append(np.sum(b**2, axis=0))
-            counts.append(len(b))
-        g_full = np.stack(grams)
-        n_total = int(sum(counts))
-        naive = gram_diagnostics(g_full.sum(0) / n_total, full_names)
-        gram = g_full[:, keep_cols][:, :, keep_cols]
-        bvec = np.stack(cross)
-        cvec = np.stack(sq)
-        nvec = np.asarray(counts)
-        self.exponents_ = exps
+        full, keep_cols, full_names, thetas, rows_y = self._library_rows(z, t, st)
+        stats = _Statistics.of(thetas, rows_y, keep_cols)
+        naive = gram_diagnostics(stats.full_gram / stats.n_total, full_names)
+        self.exponents_ = full[keep_cols]
         self.feature_names_ = [full_names[i] for i in keep_cols]
-        self.diagnostics_ = gram_diagnostics(gram.sum(0) / n_total, self.feature_names_)
+        self.diagnostics_ = gram_diagnostics(stats.gram.sum(0) / stats.n_total, self.feature_names_)
         self.diagnostics_["condition_number_naive"] = naive["condition_number"]
         self.diagnostics_["n_features_naive"] = naive["n_features"]
         self.diagnostics_["n_null_directions_naive"] = naive["n_null_directions"]
         self.diagnostics_["dependent_inputs"] = [
             {k: v for k, v in d.items() if k != "exponents"} for d in self.dependent_inputs_
         ]
-        self.n_samples_ = n_total
-
-        # Threshold path, cross-validated by trajectory.
+        self.n_samples_ = stats.n_total
         lams = np.asarray(st.thresholds, dtype=np.float64)
+        rng = np.random.default_rng(self.random_state)
+        chosen, path = self._select(stats, lams, st, rng)
+        self.threshold_ = lams[chosen]
+        scaled = np.stack([path[chosen[e], e] for e in range(n_state)])
+        self.inclusion_probability_ = None
+        if st.optimizer == "ensemble":
+            scaled = self._ensemble(stats, lams, chosen, st, rng)
+        self.coef_ = scaled * stats.y_scale[:, None] / stats.col_scale[keep_cols][None, :]
+        return self
+
+    def _library_rows(
+        self, z: list[FloatArray], t: list[FloatArray], st: SindySettings
+    ) -> tuple[IntArray, IntArray, list[str], list[FloatArray], list[FloatArray]]:
+        """The full tensor library, the columns kept after removing exactly dependent input
+        factors (found on the raw inputs, which are exact), and the regression rows."""
+        n_state = len(STATE)
+        full = tensor_exponents(st.state_degree, st.input_degree)
+        self.dependent_inputs_ = dependent_input_monomials(
+            full, np.concatenate([zi[:, n_state:] for zi in z]), tol=st.collinearity_tol
+        )
+        keep_cols = _row_positions(full, drop_input_factors(full, self.dependent_inputs_))
+        library = MonomialLibrary(full).fit(z[0])
+        if st.formulation == "weak":
+            self.differentiation_ = "weak"
+            thetas, rows_y = _weak_rows(full, z, t, st, self.random_state)
+        else:
+            rows_x, rows_y = self._strong_rows(z, t, st)
+            thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
+        return full, keep_cols, library.get_feature_names(), thetas, rows_y
+
+    def _select(
+        self, stats: _Statistics, lams: FloatArray, st: SindySettings, rng: np.random.Generator
+    ) -> tuple[IntArray, FloatArray]:
+        """Threshold per equation, cross-validated by trajectory; the full-data path."""
+        n_state = len(STATE)
+        gram, bvec, cvec, nvec = stats.gram, stats.cross, stats.squares, stats.counts
         k = len(nvec)
         n_folds = min(st.cv_folds, k)
-        rng = np.random.default_rng(self.random_state)
         folds = np.array_split(rng.permutation(k), n_folds)
         cv = np.zeros((n_folds, len(lams), n_state))
         for f, val in enumerate(folds):
@@ -322,26 +368,32 @@ class MQRSindy:
             else:
                 ok = self.cv_mse_[:, e] <= self.cv_mse_[best, e] + self.cv_se_[best, e]
                 chosen[e] = int(np.flatnonzero(ok).max())
-        self.threshold_ = lams[chosen]
-        scaled = np.stack([path[chosen[e], e] for e in range(n_state)])
-        self.inclusion_probability_ = None
-        if st.optimizer == "ensemble":
-            # Bootstrap over trajectories (the unit of independent data), STLSQ path on each.
-            boot = np.empty((st.ensemble_models, n_state, scaled.shape[1]))
-            stop = int(chosen.max()) + 1
-            for m in range(st.ensemble_models):
-                pick = np.bincount(rng.integers(0, k, size=k), minlength=k).astype(np.float64)
-                bpath = self._path(
-                    np.einsum("k,kfg->fg", pick, gram), np.einsum("k,kfe->fe", pick, bvec),
-                    lams[:stop], st,
-                )  # fmt: skip
-                boot[m] = np.stack([bpath[chosen[e], e] for e in range(n_state)])
-            self.inclusion_probability_ = np.mean(boot != 0, axis=0)
-            scaled = np.where(
-                self.inclusion_probability_ >= st.ensemble_inclusion, np.median(boot, axis=0), 0.0
-            )
-        self.coef_ = scaled * y_scale[:, None] / col_scale[keep_cols][None, :]
-        return self
+        return chosen, path
+
+    def _ensemble(
+        self,
+        stats: _Statistics,
+        lams: FloatArray,
+        chosen: IntArray,
+        st: SindySettings,
+        rng: np.random.Generator,
+    ) -> FloatArray:
+        """Bootstrap over trajectories (the unit of independent data), STLSQ path on each;
+        keeps the median of terms included often enough."""
+        n_state = len(STATE)
+        k = len(stats.counts)
+        boot = np.empty((st.ensemble_models, n_state, stats.gram.shape[1]))
+        stop = int(chosen.max()) + 1
+        for m in range(st.ensemble_models):
+            pick = np.bincount(rng.integers(0, k, size=k), minlength=k).astype(np.float64)
+            bpath = self._path(
+                np.einsum("k,kfg->fg", pick, stats.gram), np.einsum("k,kfe->fe", pick, stats.cross),
+                lams[:stop], st,
+            )  # fmt: skip
+            boot[m] = np.stack([bpath[chosen[e], e] for e in range(n_state)])
+        inclusion = np.mean(boot != 0, axis=0)
+        self.inclusion_probability_ = inclusion
+        return np.where(inclusion >= st.ensemble_inclusion, np.median(boot, axis=0), 0.0)  # type: ignore[no-any-return]
 
     def _strong_rows(
         self, z: list[FloatArray], t: list[FloatArray], st: SindySettings
