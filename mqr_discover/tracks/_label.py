@@ -1,0 +1,100 @@
+"""The motion label of a track: mean turning angle normalised to the 10 ms convention, with a
+bootstrap interval.
+
+The simulator's θ̄ is the mean signed turning between velocity samples 10 ms apart, i.e. the
+total signed turning × 0.01 s / T. Averaged per frame instead, θ̄ would grow in proportion
+to the frame interval for the same motion; so a track's θ̄ is its total signed turning between
+consecutive frames × 0.01 s / its duration, and the project's threshold applies as it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference_model import classify, mean_turning_angle
+
+from ._velocity import smooth_track
+
+FloatArray = NDArray[np.float64]
+
+#: The simulator's label sampling interval, to which θ̄ is normalised [s].
+LABEL_INTERVAL_S = 0.01
+
+
+def normalised_turning(velocity: FloatArray, frame_interval_s: float) -> FloatArray:
+    """θ̄ of velocity series (..., n, 2) sampled every ``frame_interval_s``, per 10 ms [deg]."""
+    n = velocity.shape[-2]
+    total = mean_turning_angle(velocity) * (n - 1)
+    return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class TrackLabel:
+    """Label of one track and how sure it is.
+
+    Attributes
+    ----------
+    mean_turning_deg : float — θ̄ per 10 ms [deg]
+    low_deg, high_deg : float — bootstrap interval of θ̄ [deg]
+    label : int — :class:`~reference_model.Label` code of θ̄
+    uncertain : bool — the interval reaches another label
+    """
+
+    mean_turning_deg: float
+    low_deg: float
+    high_deg: float
+    label: int
+    uncertain: bool
+
+
+def label_track(
+    position_um: FloatArray,
+    velocity_um_s: FloatArray,
+    window: int,
+    noise_um: float,
+    frame_interval_s: float,
+    *,
+    threshold_deg: float,
+    n_bootstrap: int,
+    confidence: float,
+    rng: np.random.Generator,
+) -> TrackLabel:
+    """Label a smoothed track; the interval comes from a parametric bootstrap.
+
+    Each bootstrap replicate is the smoothed track plus fresh Gaussian noise of the estimated
+    level, smoothed again with the same window: the spread of its θ̄ is the spread that the
+    localisation noise gives the measurement.
+
+    Parameters
+    ----------
+    position_um, velocity_um_s : ndarray, shape (n, 2)
+        Smoothed positions [µm] and velocities [µm/s].
+    window : int
+        Savitzky–Golay window used [frames].
+    noise_um : float
+        Localisation noise per coordinate [µm].
+    frame_interval_s : float
+        Time between frames [s].
+    threshold_deg : float
+        Straightness threshold on θ̄ [deg].
+    n_bootstrap : int
+        Replicates (0: no interval, it is θ̄ itself).
+    confidence : float
+        Coverage of the interval, e.g. 0.95.
+    rng : numpy Generator
+        Draws the replicate noise.
+    """
+    theta = float(normalised_turning(velocity_um_s, frame_interval_s))
+    low = high = theta
+    if n_bootstrap > 0:
+        noise = noise_um * rng.standard_normal((n_bootstrap, *position_um.shape))
+        _, vel = smooth_track(position_um[None] + noise, frame_interval_s, window)
+        replicates = normalised_turning(vel, frame_interval_s)
+        tail = 50.0 * (1.0 - confidence)
+        low, high = (float(q) for q in np.percentile(replicates, [tail, 100.0 - tail]))
+        low, high = min(low, theta), max(high, theta)
+    codes = classify(np.array([theta, low, high]), threshold_deg)
+    return TrackLabel(theta, low, high, int(codes[0]), bool(len(set(codes.tolist())) > 1))
