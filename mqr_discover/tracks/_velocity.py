@@ -10,6 +10,7 @@ E (x - x̂)² = σ² (1 - 2 w_0 + Σ w²) plus the (small) smoothing bias.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,8 +67,9 @@ def estimate_noise(xy_um: FloatArray) -> float:
     window = min(NOISE_WINDOW, n if n % 2 else n - 1)
     order = min(NOISE_POLYORDER, window - 1)
     half = window // 2
-    resid = xy_um - savgol_filter(xy_um, window, order, axis=0, mode="interp")
-    inner = resid[half : n - half] if n > window else resid
+    last = np.ascontiguousarray(xy_um.T)
+    resid = last - _savgol(last, window, order, 0, 1.0)
+    inner = resid[:, half : n - half] if n > window else resid
     _, factor = _residual_factor(window, order)
     return float(np.sqrt(np.mean(inner**2) / factor))
 
@@ -86,15 +88,42 @@ def choose_window(xy_um: FloatArray, polyorder: int = POLYORDER) -> int:
     largest = min(MAX_WINDOW, n if n % 2 else n - 1)
     best, best_score = polyorder + 2 if polyorder % 2 else polyorder + 1, np.inf
     half_max = largest // 2
+    last = np.ascontiguousarray(xy_um.T)
     for window in range(best, largest + 1, 2):
         w0, _ = _residual_factor(window, polyorder)
-        smooth = savgol_filter(xy_um, window, polyorder, axis=0, mode="interp")
+        smooth = _savgol(last, window, polyorder, 0, 1.0)
         # same interior samples for every window, so the scores compare
-        resid = (xy_um - smooth)[half_max : n - half_max] / (1.0 - w0)
+        resid = (last - smooth)[:, half_max : n - half_max] / (1.0 - w0)
         score = float(np.mean(resid**2))
         if score < best_score:
             best, best_score = window, score
     return best
+
+
+@lru_cache(maxsize=64)
+def _edge_weights(window: int, polyorder: int, deriv: int) -> FloatArray:
+    """(half, window) weights giving the first ``half`` outputs of scipy's ``mode="interp"``: the
+    polynomial fitted to the first window, evaluated (or differentiated) at those samples."""
+    t = np.arange(window, dtype=np.float64)
+    vander = np.vander(t, polyorder + 1, increasing=True)
+    powers = np.arange(polyorder + 1)
+    evaluate = np.zeros((window // 2, polyorder + 1))
+    for k in range(deriv, polyorder + 1):
+        coef = np.prod(np.arange(k - deriv + 1, k + 1)) if deriv else 1.0
+        evaluate[:, k] = coef * t[: window // 2] ** (powers[k] - deriv)
+    return evaluate @ np.linalg.pinv(vander)  # type: ignore[no-any-return]
+
+
+def _savgol(last: FloatArray, window: int, polyorder: int, deriv: int, delta: float) -> FloatArray:
+    """Savitzky–Golay along the last axis, ends as scipy's ``mode="interp"`` (but vectorised)."""
+    out = savgol_filter(last, window, polyorder, deriv=deriv, delta=delta, mode="nearest")
+    half = window // 2
+    edge = _edge_weights(window, polyorder, deriv) / delta**deriv
+    out[..., :half] = last[..., :window] @ edge.T
+    # the far end is the near end of the reversed series; a derivative changes sign
+    far = last[..., ::-1][..., :window] @ edge.T * (-1.0) ** deriv
+    out[..., last.shape[-1] - half :] = far[..., ::-1]
+    return out  # type: ignore[no-any-return]
 
 
 def smooth_track(
@@ -108,10 +137,10 @@ def smooth_track(
         Same shape as ``xy_um`` [µm] and [µm/s]; the ends use the polynomial fitted to the first
         and last window.
     """
-    kw = {"axis": -2, "mode": "interp"}
-    pos = savgol_filter(xy_um, window, polyorder, **kw)
-    vel = savgol_filter(xy_um, window, polyorder, deriv=1, delta=frame_interval_s, **kw)
-    return pos, vel
+    last = np.ascontiguousarray(np.swapaxes(xy_um, -1, -2))  # filters run along the last axis
+    pos = _savgol(last, window, polyorder, 0, 1.0)
+    vel = _savgol(last, window, polyorder, 1, frame_interval_s)
+    return np.swapaxes(pos, -1, -2), np.swapaxes(vel, -1, -2)
 
 
 def smooth(xy_um: FloatArray, frame_interval_s: float, noise_um: float | None = None) -> Smoothed:

@@ -1,0 +1,264 @@
+"""Numerics of ``mqr_discover.tracks``: the phased model against an independent ODE solution,
+reading and checking tables, noise and velocity estimates, the normalised label and its
+bootstrap, and a small simulate -> track -> infer round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.stats import binom
+
+from mqr_discover.tracks import (
+    InferSettings,
+    TracksSettings,
+    analyze_tracks,
+    simulate_tracks,
+    split_tracks,
+)
+from mqr_discover.tracks._label import label_track, normalised_turning
+from mqr_discover.tracks._model import Drive, trajectory
+from mqr_discover.tracks._velocity import estimate_noise, smooth
+from reference_model import CampaignDesign, RollerParameters, simulate
+
+PARAMS = RollerParameters()
+
+
+def _ode_positions(theta, t, frequency_hz, field_T, phase_deg, params):
+    """Positions [µm] of the continuous model with a field phase, by an adaptive ODE solver.
+
+    theta: m [pA m²] and v_e(0) [µm/s]; field B0 (cos(ωt + φ), -sin(ωt + φ)).
+    """
+    omega, phase = 2 * np.pi * frequency_hz, np.radians(phase_deg)
+    v0 = np.hypot(theta[3], theta[4])
+    g = params.g * 1e6 * 1e-12  # µm/s per (pA m² T)
+
+    def rhs(time, y):
+        mx, my, mz, angle = y[:4]
+        bx = field_T * np.cos(omega * time + phase)
+        by = -field_T * np.sin(omega * time + phase)
+        vx = v0 * np.cos(angle) + g * mz * bx
+        vy = v0 * np.sin(angle) + g * mz * by
+        w = np.array(
+            [
+                -params.c * vy * 1e-6,
+                params.c * vx * 1e-6,
+                params.mu_perp * (mx * by - my * bx) * 1e-12,
+            ]
+        )
+        dm = np.cross(w, y[:3])
+        return [dm[0], dm[1], dm[2], w[2], vx, vy]
+
+    y0 = [*theta[:3], np.arctan2(theta[4], theta[3]), 0.0, 0.0]
+    sol = solve_ivp(rhs, (0, t[-1]), y0, t_eval=t, method="DOP853", rtol=1e-11, atol=1e-12)
+    return sol.y[4:6].T
+
+
+@pytest.mark.parametrize("phase_deg", [0.0, 37.0, -120.0])
+def test_model_with_field_phase_matches_an_independent_ode_solution(phase_deg):
+    dt, n = 1 / 30, 61
+    t = np.arange(n) * dt
+    thetas = np.array([[3.0, -8.0, 12.0, 60.0, -90.0], [-1.0, 0.5, -2.0, -30.0, 150.0]])
+    drive = Drive(1.5, 11.2, phase_deg, dt, PARAMS)
+    model, _ = trajectory(thetas, n, drive)
+    for theta, pos in zip(thetas, model, strict=True):
+        ode = _ode_positions(theta, t, 1.5, 11.2e-3, phase_deg, PARAMS)
+        other = _ode_positions(theta, t, 1.5, 11.2e-3, phase_deg + 90.0, PARAMS)
+        # RK4 at dt/7 ≈ 4.8 ms is converged far below the micrometres that a wrong phase moves
+        assert np.max(np.abs(pos - ode)) < 1e-3
+        assert np.max(np.abs(other - ode)) > 1.0
+
+
+def _table(frames_by_particle, rng):
+    rows = []
+    for pid, frames in frames_by_particle.items():
+        for f in frames:
+            rows.append((f, pid, 100 + f + rng.normal(0, 0.1), 50 + 0.5 * f))
+    return pd.DataFrame(rows, columns=["frame", "particle", "x", "y"])
+
+
+def test_short_gappy_and_nan_particles_are_reported_not_dropped(rng):
+    table = _table(
+        {
+            1: range(20),
+            2: range(5),
+            3: [*range(10), *range(12, 20)],
+            4: [*range(12), 11],
+            5: range(15),
+        },
+        rng,
+    )
+    table.loc[(table.particle == 5) & (table.frame == 7), "x"] = np.nan
+    tracks, skipped = split_tracks(table.sample(frac=1.0, random_state=0), pixel_size_um=0.5)
+    assert [t.particle for t in tracks] == [1]
+    reasons = {s.particle: s.reason for s in skipped}
+    assert set(reasons) == {2, 3, 4, 5}
+    assert "fewer than 10" in reasons[2]
+    assert "gap in frames: 2 missing" in reasons[3]
+    assert "more than once" in reasons[4]
+    assert "NaN" in reasons[5]
+    assert np.allclose(tracks[0].xy_um[:, 1], 0.5 * (50 + 0.5 * np.arange(20)))  # sorted by frame
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda t: t.drop(columns="y"), "lacks column(s) y"),
+        (lambda t: t.assign(x=t.x.astype(object).where(t.frame != 3, "oops")), "non-numeric"),
+        (lambda t: t.assign(frame=t.frame + 0.5), "whole numbers"),
+        (lambda t: t.iloc[:0], "no rows"),
+    ],
+)
+def test_malformed_tables_raise_clear_errors(change, message, rng):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        split_tracks(change(_table({1: range(20)}, rng)), pixel_size_um=1.0)
+
+
+def test_noise_estimate_recovers_the_planted_noise():
+    """Several seeds of a turning track: σ̂ within 4 standard errors of σ (SE from n)."""
+    t = np.arange(400) * 0.04
+    clean = np.column_stack((100 * np.sin(1.3 * t) + 20 * t, 80 * np.cos(0.9 * t)))
+    for seed, sigma in enumerate((0.1, 0.3, 1.0)):
+        noisy = clean + sigma * np.random.default_rng(seed).standard_normal(clean.shape)
+        se = sigma / np.sqrt(2 * noisy.size) * 2  # residual df ~ half the samples
+        assert abs(estimate_noise(noisy) - sigma) < 4 * se + 0.02 * sigma
+
+
+@pytest.mark.parametrize("fps", [10.0, 25.0, 30.0])
+def test_normalised_turning_is_the_rate_times_ten_ms_at_any_frame_rate(fps):
+    rate_deg_s = -37.0  # clockwise circle
+    t = np.arange(int(8 * fps) + 1) / fps
+    angle = np.radians(rate_deg_s) * t
+    velocity = 90.0 * np.column_stack((np.cos(angle), np.sin(angle)))
+    assert normalised_turning(velocity, 1 / fps) == pytest.approx(rate_deg_s * 0.01, rel=1e-9)
+
+
+def _circle(rate_deg_s, n, dt, radius_um=40.0):
+    angle = np.radians(rate_deg_s) * np.arange(n) * dt
+    return radius_um * np.column_stack((np.sin(angle), -np.cos(angle)))
+
+
+def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
+    """40 noise draws of a circle turning at 1.5 °/s (θ̄ = 0.015°): the 90 % interval must cover
+    the truth at least as often as the 0.1 % binomial quantile allows."""
+    dt, n, truth = 0.04, 101, 0.015
+    clean = _circle(1.5, n, dt)
+    covered = 0
+    for seed in range(40):
+        rng = np.random.default_rng(100 + seed)
+        s = smooth(clean + 0.3 * rng.standard_normal(clean.shape), dt)
+        lab = label_track(
+            s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
+            threshold_deg=0.01, n_bootstrap=200, confidence=0.9, rng=rng,
+        )  # fmt: skip
+        covered += lab.low_deg <= truth <= lab.high_deg
+    assert covered >= binom.ppf(0.001, 40, 0.9)
+
+
+def test_uncertain_flag_follows_the_noise():
+    dt, n = 0.04, 101
+    clean = _circle(1.3, n, dt, radius_um=4000.0)  # 90 µm/s, θ̄ = 0.013°: near the threshold
+    flags = {}
+    for sigma in (0.01, 1.0):
+        rng = np.random.default_rng(5)
+        s = smooth(clean + sigma * rng.standard_normal(clean.shape), dt)
+        lab = label_track(
+            s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
+            threshold_deg=0.01, n_bootstrap=200, confidence=0.95, rng=rng,
+        )  # fmt: skip
+        flags[sigma] = lab.uncertain
+        if sigma < 0.01:
+            assert lab.label == 1 and lab.mean_turning_deg == pytest.approx(0.013, abs=1e-3)
+    assert flags == {0.01: False, 1.0: True}
+
+
+@pytest.fixture(scope="module")
+def rollers():
+    """Ten rollers of the paper's distribution at 1.5 and 2 Hz (seed not used elsewhere)."""
+    return CampaignDesign(frequencies_hz=(1.5, 2.0), n_per_frequency=5).sample(seed=90210)
+
+
+def test_labels_from_tracks_agree_with_the_simulator(rollers):
+    truth = simulate(rollers)
+    agree, n = 0, 0
+    for f in (1.5, 2.0):
+        sel = np.flatnonzero(rollers.frequency_hz == f)
+        table = simulate_tracks(
+            rollers.take(sel), frame_interval_s=0.04, n_frames=251, noise_um=0.3, seed=int(f * 10)
+        )
+        res = analyze_tracks(table, TracksSettings(0.04, 1.0, f, n_bootstrap=0))
+        measured = res.table.set_index("particle").loc[rollers.roller_id[sel], "label"].to_numpy()
+        keep = truth.label[sel] != 2
+        agree += int(np.sum(measured[keep] == truth.label_names[sel][keep]))
+        n += int(keep.sum())
+    # the target is 98 %: allow what a 2 % error rate gives at the 99.9 % binomial quantile
+    assert n - agree <= binom.ppf(0.999, n, 0.02)
+
+
+def test_round_trip_infers_the_planted_state_within_its_uncertainty():
+    """simulate -> 30 frames/s with 0.3 µm noise -> infer over 2 s: each converged estimate is
+    within 5 of its own standard errors of the truth, and the residual matches the noise."""
+    initial = CampaignDesign(frequencies_hz=(0.86,), n_per_frequency=3).sample(seed=5150)
+    dt, noise = 1 / 30, 0.3
+    table = simulate_tracks(initial, frame_interval_s=dt, n_frames=91, noise_um=noise, seed=4)
+    settings = TracksSettings(
+        dt, 1.0, 0.86, infer=True, n_bootstrap=0, fit=InferSettings(fit_window_s=2.0)
+    )
+    t = analyze_tracks(table, settings).table.set_index("particle").loc[initial.roller_id]
+    assert t["converged"].all()
+    # the rms residual of 2n numbers with 7 fitted has a spread of about σ/sqrt(4n)
+    assert np.all(np.abs(t["rms_um"] - noise) < 5 * noise / np.sqrt(4 * 61))
+    m_true = initial.m0_Am2
+    for k, axis in enumerate("xyz"):
+        z = (t[f"m0_{axis}_Am2"] - m_true[:, k]) / t[f"m0_{axis}_err_Am2"]
+        assert np.all(np.abs(z) < 5), (axis, z)
+    z_v0 = (t["v0_um_s"] - initial.v0_um_s) / t["v0_err_um_s"]
+    d_psi = (t["psi_deg"] - initial.psi_deg + 180.0) % 360.0 - 180.0
+    assert np.all(np.abs(z_v0) < 5) and np.all(np.abs(d_psi / t["psi_err_deg"]) < 5)
+    assert (t["predicted_label"] == simulate(initial).label_names).all()
+
+
+def test_a_field_phase_is_inferred_in_the_field_frame():
+    """Tracks of a roller whose field starts at φ = 50° are its φ = 0 tracks turned by -50°;
+    the inferred state, given in the field's frame, is the same either way."""
+    initial = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=1).sample(seed=777)
+    dt = 0.04
+    base = simulate_tracks(initial, frame_interval_s=dt, n_frames=51, noise_um=0.2, seed=9)
+    c, s = np.cos(np.radians(-50.0)), np.sin(np.radians(-50.0))
+    turned = base.assign(x=c * base.x - s * base.y, y=s * base.x + c * base.y)
+    fit = InferSettings(fit_window_s=2.0)
+    plain = analyze_tracks(base, TracksSettings(dt, 1.0, 1.0, infer=True, n_bootstrap=0, fit=fit))
+    phased = analyze_tracks(
+        turned,
+        TracksSettings(dt, 1.0, 1.0, field_phase_deg=50.0, infer=True, n_bootstrap=0, fit=fit),
+    )
+    a, b = plain.table.iloc[0], phased.table.iloc[0]
+    for col in ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2"):
+        assert b[col] == pytest.approx(a[col], abs=3 * a[col.replace("_Am2", "_err_Am2")] + 1e-15)
+    assert abs((b["psi_deg"] - a["psi_deg"] + 180) % 360 - 180) < 3 * a["psi_err_deg"] + 1e-6
+    assert b["mean_turning_deg"] == pytest.approx(a["mean_turning_deg"], rel=1e-6)
+
+
+def test_results_do_not_depend_on_row_order_and_ep_sets_the_noise():
+    initial = CampaignDesign(frequencies_hz=(2.0,), n_per_frequency=3).sample(seed=31337)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=60, noise_um=0.3, seed=1)
+    settings = TracksSettings(0.04, 1.0, 2.0, n_bootstrap=50, seed=3)
+    a = analyze_tracks(table, settings).table
+    b = analyze_tracks(table.sample(frac=1.0, random_state=1), settings).table
+    pd.testing.assert_frame_equal(a, b)
+    c = analyze_tracks(table.assign(ep=0.25), settings).table
+    assert np.allclose(c["noise_um"], 0.25) and c["noise_from_ep"].all()
+
+
+@pytest.mark.parametrize(("window", "order"), [(5, 3), (7, 4), (23, 3)])
+def test_vectorised_savitzky_golay_equals_scipy_interp_mode(window, order):
+    from scipy.signal import savgol_filter
+
+    from mqr_discover.tracks._velocity import smooth_track
+
+    xy = np.random.default_rng(window).standard_normal((4, 57, 2)).cumsum(axis=1)
+    pos, vel = smooth_track(xy, 0.04, window, order)
+    ref_pos = savgol_filter(xy, window, order, axis=1, mode="interp")
+    ref_vel = savgol_filter(xy, window, order, deriv=1, delta=0.04, axis=1, mode="interp")
+    assert np.allclose(pos, ref_pos, atol=1e-10) and np.allclose(vel, ref_vel, atol=1e-8)
