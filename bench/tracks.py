@@ -3,6 +3,7 @@
     python bench/tracks.py                               # 20 rollers per paper frequency, --infer
     python bench/tracks.py --n-per-frequency 50 --fps 30 --noise-um 0.3 --csv tracks_bench.csv
     python bench/tracks.py --no-infer --n-per-frequency 200          # labels only
+    python bench/tracks.py --scheme paper      # tracks from the paper's integrator, fit with RK4
 
 Rollers are drawn from the paper campaign's distribution (seed 20261213 by default, used by no
 test), simulated for ``--duration-s`` and written as trackpy tables (frame, particle, x, y in
@@ -24,11 +25,11 @@ import numpy as np
 import pandas as pd
 
 from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, simulate_tracks
-from reference_model import CampaignDesign, simulate
+from reference_model import CampaignDesign, SimulationSettings, simulate
 
 
-def _truth(initial) -> pd.DataFrame:  # type: ignore[no-untyped-def]
-    res = simulate(initial)
+def _truth(initial, scheme) -> pd.DataFrame:  # type: ignore[no-untyped-def]
+    res = simulate(initial, settings=SimulationSettings(scheme=scheme))
     m = initial.m0_Am2
     norm = np.linalg.norm(m, axis=1)
     return pd.DataFrame(
@@ -52,25 +53,29 @@ def main() -> None:
     parser.add_argument("--pixel-size-um", type=float, default=0.65)
     parser.add_argument("--seed", type=int, default=20261213)
     parser.add_argument("--no-infer", action="store_true")
+    parser.add_argument(
+        "--scheme", choices=("rk4", "paper"), default="rk4",
+        help="integrator of the simulated tracks and truth (the fit always uses RK4)",
+    )  # fmt: skip
     parser.add_argument("--csv", help="write the per-roller results here")
     args = parser.parse_args()
     dt = 1.0 / args.fps
     n_frames = round(args.duration_s * args.fps) + 1
     initial = CampaignDesign(n_per_frequency=args.n_per_frequency).sample(args.seed)
-    truth = _truth(initial)
+    truth = _truth(initial, args.scheme)
     rows, times, cpu = [], [], []
     warm = True
     for f in sorted(set(initial.frequency_hz)):
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         table = simulate_tracks(
             sel, frame_interval_s=dt, n_frames=n_frames, noise_um=args.noise_um,
-            pixel_size_um=args.pixel_size_um, seed=args.seed + int(1000 * f),
+            pixel_size_um=args.pixel_size_um, seed=args.seed + int(1000 * f), scheme=args.scheme,
         )  # fmt: skip
         settings = TracksSettings(
             dt, args.pixel_size_um, float(f), infer=not args.no_infer,
             fit=InferSettings(fit_window_s=args.fit_window_s),
         )  # fmt: skip
-        for pid, one in table.groupby("particle"):
+        for _, one in table.groupby("particle"):
             if warm:  # compile / load the kernels once
                 analyze_tracks(one, settings)
                 warm = False
@@ -90,7 +95,8 @@ def report(r: pd.DataFrame, args: argparse.Namespace) -> None:
     ns = r["true_label"] != "straight"
     print(
         f"{len(r)} rollers ({args.n_per_frequency} per paper frequency), {args.fps:g} frames/s, "
-        f"{args.noise_um:g} um noise, {args.duration_s:g} s, seed {args.seed}"
+        f"{args.noise_um:g} um noise, {args.duration_s:g} s, seed {args.seed}, "
+        f"tracks simulated with {args.scheme}"
     )
     agree = (r["label"] == r["true_label"])[ns]
     print(f"labels from tracks = truth: {100 * agree.mean():.2f} % of {int(ns.sum())} non-straight")
@@ -111,15 +117,21 @@ def report(r: pd.DataFrame, args: argparse.Namespace) -> None:
         print(f"  on converged: median |d norm|/norm {100 * np.median(norm_err):.2f} %, "
               f"median |d elevation| {np.median(elev_err):.2f} deg, "
               f"median |d v0|/v0 {100 * np.median(v0_err):.2f} %")  # fmt: skip
-        print(f"  predicted label = truth: {100 * pred.mean():.2f} % of {int(ns.sum())} non-straight")
+        print(
+            f"  predicted label = truth: {100 * pred.mean():.2f} % of {int(ns.sum())} non-straight"
+        )
         per_f = r.groupby("frequency_hz")["converged"].mean().mul(100).round(1)
-        print("  converged % per frequency: " + ", ".join(f"{k:g} Hz {v}" for k, v in per_f.items()))
+        print(
+            "  converged % per frequency: " + ", ".join(f"{k:g} Hz {v}" for k, v in per_f.items())
+        )
     t = r["time_s"].to_numpy()
     print(f"time per particle: median {np.median(t):.3f} s, 90th percentile "
           f"{np.percentile(t, 90):.3f} s, max {t.max():.3f} s, mean {t.mean():.3f} s")  # fmt: skip
     c = r["cpu_time_s"].to_numpy()
-    print(f"CPU time per particle: median {np.median(c):.3f} s, mean {c.mean():.3f} s "
-          "(wall and CPU differ when other processes share the cores)")
+    print(
+        f"CPU time per particle: median {np.median(c):.3f} s, mean {c.mean():.3f} s "
+        "(wall and CPU differ when other processes share the cores)"
+    )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory {peak:.0f} MB")
 

@@ -28,7 +28,7 @@ from ._infer import Fit, InferSettings, fit_track, state_columns
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
 from ._read import MIN_FRAMES, Skipped, Track, read_tracks_table, split_tracks
-from ._velocity import smooth
+from ._velocity import estimate_noise, smooth
 
 FloatArray = NDArray[np.float64]
 
@@ -221,6 +221,7 @@ def _analyze_one(
     boot, starts = _seed_sequence(settings.seed, track.particle).spawn(2)
     dt = settings.frame_interval_s
     s = smooth(track.xy_um, dt, noise_um=track.ep_um)
+    estimated = s.noise_um if track.ep_um is None else estimate_noise(track.xy_um)
     lab = label_track(
         s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
         threshold_deg=settings.label_threshold_deg, n_bootstrap=settings.n_bootstrap,
@@ -238,6 +239,7 @@ def _analyze_one(
         "field_phase_deg": drive.phase_deg,
         "noise_um": s.noise_um,
         "noise_from_ep": track.ep_um is not None,
+        "noise_estimated_um": estimated,
         "smoothing_window": s.window,
         "mean_speed_um_s": float(speed.mean()),
         "mean_turning_deg": lab.mean_turning_deg,

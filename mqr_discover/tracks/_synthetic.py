@@ -8,8 +8,10 @@ import numpy as np
 import pandas as pd
 
 from reference_model import (
+    DEFAULT_DT_S,
     InitialConditions,
     RollerParameters,
+    Scheme,
     SimulationSettings,
     simulate_trajectories,
 )
@@ -32,6 +34,7 @@ def simulate_tracks(
     pixel_size_um: float = 1.0,
     params: RollerParameters | None = None,
     seed: int = 0,
+    scheme: Scheme = "rk4",
 ) -> pd.DataFrame:
     """A trackpy-style table of simulated rollers: ``frame, particle, x, y`` in pixels.
 
@@ -54,9 +57,16 @@ def simulate_tracks(
         Model parameters.
     seed : int
         Seeds the offsets and the noise.
+    scheme : {"rk4", "paper"}
+        Integrator: RK4 at the largest step <= 5 ms dividing the frame interval, or the paper's
+        rotate–project at the largest step <= 0.1 ms dividing it.
     """
+    step = model_step(frame_interval_s)
+    if scheme == "paper":
+        step = frame_interval_s / math.ceil(frame_interval_s / DEFAULT_DT_S["paper"] - 1e-9)
     settings = SimulationSettings(
-        dt_s=model_step(frame_interval_s),
+        scheme=scheme,
+        dt_s=step,
         duration_s=(n_frames - 1) * frame_interval_s,
         sample_interval_s=frame_interval_s,
     )
