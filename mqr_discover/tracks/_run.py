@@ -21,6 +21,7 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     atomic_directory,
+    classify,
     simulate,
 )
 
@@ -278,8 +279,6 @@ def _predict_labels(
             label_threshold_deg=settings.label_threshold_deg,
         )
         mean_turning[rows] = simulate(initial.take(rows), drive.params, sim).mean_turning_deg
-    from reference_model import classify
-
     codes = classify(mean_turning, settings.label_threshold_deg)
     return table.assign(
         predicted_mean_turning_deg=mean_turning,
