@@ -262,3 +262,17 @@ def test_vectorised_savitzky_golay_equals_scipy_interp_mode(window, order):
     ref_pos = savgol_filter(xy, window, order, axis=1, mode="interp")
     ref_vel = savgol_filter(xy, window, order, deriv=1, delta=0.04, axis=1, mode="interp")
     assert np.allclose(pos, ref_pos, atol=1e-10) and np.allclose(vel, ref_vel, atol=1e-8)
+
+
+def test_a_particle_stuck_in_place_is_flagged_uncertain():
+    """Pure noise has no turning direction: whatever its θ̄, the label must be flagged."""
+    rng = np.random.default_rng(11)
+    n = 100
+    table = pd.DataFrame(
+        {"frame": np.arange(n), "particle": 3, "x": 500 + 0.3 * rng.standard_normal(n),
+         "y": 500 + 0.3 * rng.standard_normal(n)}
+    )  # fmt: skip
+    row = analyze_tracks(table, TracksSettings(0.04, 1.0, 1.0, infer=True)).table.iloc[0]
+    assert row["label_uncertain"] and row["mean_speed_um_s"] < 5.0
+    assert row["mean_turning_low_deg"] < -0.01 < 0.01 < row["mean_turning_high_deg"]
+    assert np.isfinite(row["rms_um"]) and row["v0_um_s"] > 0
