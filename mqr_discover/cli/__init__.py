@@ -18,6 +18,7 @@ from ._common import fail
 from ._generate import generate
 from ._relabel import relabel
 from ._sindy import fit_sindy
+from ._tracks import tracks
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -26,7 +27,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, relabel, fit_sindy, predict_anomaly):
+for _command in (generate, relabel, fit_sindy, predict_anomaly, tracks):
     cli.add_command(_command)
 
 

@@ -1,0 +1,161 @@
+"""Velocities from noisy positions: Savitzky–Golay smoothing with its window chosen from the data.
+
+The window is the one of least leave-one-out error of the smoothed positions. A Savitzky–Golay
+filter is linear, with weight w_0 on the centre sample, so the leave-one-out residual of an
+interior sample is (x - x̂) / (1 - w_0) and needs no refit. The localisation noise follows from
+the residuals of a short window: for white noise of standard deviation σ,
+E (x - x̂)² = σ² (1 - 2 w_0 + Σ w²) plus the (small) smoothing bias.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal import savgol_coeffs, savgol_filter
+
+FloatArray = NDArray[np.float64]
+
+#: Polynomial order of the smoothing.
+POLYORDER = 3
+#: Longest window tried [frames].
+MAX_WINDOW = 31
+#: Window [frames] and polynomial order of the noise estimate: short, so its bias stays small.
+NOISE_WINDOW, NOISE_POLYORDER = 7, 4
+
+
+@dataclass(frozen=True, eq=False)
+class Smoothed:
+    """A smoothed track.
+
+    Attributes
+    ----------
+    position_um : ndarray, shape (n, 2)
+        Smoothed positions [µm].
+    velocity_um_s : ndarray, shape (n, 2)
+        Their time derivative [µm/s].
+    window : int
+        Savitzky–Golay window [frames] (odd).
+    noise_um : float
+        Localisation noise estimated from the positions [µm], per coordinate.
+    """
+
+    position_um: FloatArray
+    velocity_um_s: FloatArray
+    window: int
+    noise_um: float
+
+
+def _residual_factor(window: int, polyorder: int) -> tuple[float, float]:
+    """Centre weight w_0 and 1 - 2 w_0 + Σ w² of a smoothing window."""
+    w = savgol_coeffs(window, polyorder)
+    w0 = float(w[window // 2])
+    return w0, 1.0 - 2.0 * w0 + float(np.sum(w * w))
+
+
+def estimate_noise(xy_um: FloatArray) -> float:
+    """Localisation noise σ of positions sampled at constant intervals [µm].
+
+    Parameters
+    ----------
+    xy_um : ndarray, shape (n, 2)
+        Positions [µm], n >= 5.
+    """
+    n = xy_um.shape[0]
+    window = min(NOISE_WINDOW, n if n % 2 else n - 1)
+    order = min(NOISE_POLYORDER, window - 1)
+    half = window // 2
+    last = np.ascontiguousarray(xy_um.T)
+    resid = last - _savgol(last, window, order, 0, 1.0)
+    inner = resid[:, half : n - half] if n > window else resid
+    _, factor = _residual_factor(window, order)
+    return float(np.sqrt(np.mean(inner**2) / factor))
+
+
+def choose_window(xy_um: FloatArray, polyorder: int = POLYORDER) -> int:
+    """Odd Savitzky–Golay window of least leave-one-out error of the smoothed positions.
+
+    Parameters
+    ----------
+    xy_um : ndarray, shape (n, 2)
+        Positions [µm], n > polyorder + 1.
+    polyorder : int
+        Polynomial order.
+    """
+    n = xy_um.shape[0]
+    largest = min(MAX_WINDOW, n if n % 2 else n - 1)
+    best, best_score = polyorder + 2 if polyorder % 2 else polyorder + 1, np.inf
+    half_max = largest // 2
+    last = np.ascontiguousarray(xy_um.T)
+    for window in range(best, largest + 1, 2):
+        w0, _ = _residual_factor(window, polyorder)
+        smooth = _savgol(last, window, polyorder, 0, 1.0)
+        # same interior samples for every window, so the scores compare
+        resid = (last - smooth)[:, half_max : n - half_max] / (1.0 - w0)
+        score = float(np.mean(resid**2))
+        if score < best_score:
+            best, best_score = window, score
+    return best
+
+
+@lru_cache(maxsize=64)
+def _edge_weights(window: int, polyorder: int, deriv: int) -> FloatArray:
+    """(half, window) weights giving the first ``half`` outputs of scipy's ``mode="interp"``: the
+    polynomial fitted to the first window, evaluated (or differentiated) at those samples."""
+    t = np.arange(window, dtype=np.float64)
+    vander = np.vander(t, polyorder + 1, increasing=True)
+    powers = np.arange(polyorder + 1)
+    evaluate = np.zeros((window // 2, polyorder + 1))
+    for k in range(deriv, polyorder + 1):
+        coef = np.prod(np.arange(k - deriv + 1, k + 1)) if deriv else 1.0
+        evaluate[:, k] = coef * t[: window // 2] ** (powers[k] - deriv)
+    return evaluate @ np.linalg.pinv(vander)  # type: ignore[no-any-return]
+
+
+def _savgol(last: FloatArray, window: int, polyorder: int, deriv: int, delta: float) -> FloatArray:
+    """Savitzky–Golay along the last axis, ends as scipy's ``mode="interp"`` (but vectorised)."""
+    out = savgol_filter(last, window, polyorder, deriv=deriv, delta=delta, mode="nearest")
+    half = window // 2
+    edge = _edge_weights(window, polyorder, deriv) / delta**deriv
+    out[..., :half] = last[..., :window] @ edge.T
+    # the far end is the near end of the reversed series; a derivative changes sign
+    far = last[..., ::-1][..., :window] @ edge.T * (-1.0) ** deriv
+    out[..., last.shape[-1] - half :] = far[..., ::-1]
+    return out  # type: ignore[no-any-return]
+
+
+def smooth_track(
+    xy_um: FloatArray, frame_interval_s: float, window: int, polyorder: int = POLYORDER
+) -> tuple[FloatArray, FloatArray]:
+    """Savitzky–Golay positions and velocities, of one track (n, 2) or a batch (..., n, 2).
+
+    Returns
+    -------
+    position_um, velocity_um_s : ndarray
+        Same shape as ``xy_um`` [µm] and [µm/s]; the ends use the polynomial fitted to the first
+        and last window.
+    """
+    last = np.ascontiguousarray(np.swapaxes(xy_um, -1, -2))  # filters run along the last axis
+    pos = _savgol(last, window, polyorder, 0, 1.0)
+    vel = _savgol(last, window, polyorder, 1, frame_interval_s)
+    return np.swapaxes(pos, -1, -2), np.swapaxes(vel, -1, -2)
+
+
+def smooth(xy_um: FloatArray, frame_interval_s: float, noise_um: float | None = None) -> Smoothed:
+    """Smooth a track with the window of least leave-one-out error.
+
+    Parameters
+    ----------
+    xy_um : ndarray, shape (n, 2)
+        Positions [µm] at constant intervals, n >= 5.
+    frame_interval_s : float
+        Time between frames [s].
+    noise_um : float, optional
+        Known localisation noise [µm] (e.g. trackpy's ``ep``); estimated when not given.
+    """
+    window = choose_window(xy_um)
+    pos, vel = smooth_track(xy_um, frame_interval_s, window)
+    noise = estimate_noise(xy_um) if noise_um is None else float(noise_um)
+    return Smoothed(pos, vel, window, noise)
