@@ -53,7 +53,7 @@ def test_physics_options_reach_the_manifest(tracks_csv, tmp_path):
     assert run(*args, "--field-mT", "9", "--bootstrap", "0", "--quiet", "--out", str(out)) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["parameters"]["mu_r"] == 4e13
-    assert manifest["parameters"]["field_T"] == pytest.approx(9e-3)
+    assert manifest["settings"]["field_mT"] == 9.0
     assert set(pd.read_parquet(out / "tracks.parquet")["field_mT"]) == {9.0}
 
 

@@ -96,7 +96,7 @@ def tracks(**opts: Any) -> None:
         figure = opts["figure_particles"]
         if figure is not None and any(p != int(p) for p in figure):
             fail("--figure-particles takes whole particle ids")
-        params = roller_parameters(opts, field_mT=opts["field_mT"])
+        params = roller_parameters(opts)
         settings = TracksSettings(
             frame_interval_s=opts["frame_interval_s"],
             pixel_size_um=opts["pixel_size_um"],

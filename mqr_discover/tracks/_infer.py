@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
+from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M
+
 from ._model import Drive, positions, rotation
 
 FloatArray = NDArray[np.float64]
@@ -130,8 +132,8 @@ def _starts(
         half = n // 2
         m[:half] = around[:3] * (1.0 + 0.3 * rng.standard_normal((half, 3)))
     phase = np.radians(drive.phase_deg)
-    b0 = drive.field_mT * 1e-3 * np.array([np.cos(phase), -np.sin(phase)])
-    g = drive.params.g * 1e6 * 1e-12  # [µm/s per pA m² T]
+    b0 = drive.field_mT / MT_PER_T * np.array([np.cos(phase), -np.sin(phase)])
+    g = drive.params.g * UM_PER_M / PAM2_PER_AM2  # [µm/s per pA m² T]
     v_e = v_start[None] - g * m[:, 2:3] * b0[None]
     return np.column_stack((m, v_e))
 
@@ -233,7 +235,7 @@ def state_columns(fit: Fit, phase_deg: float) -> dict[str, float]:
     norm, v2 = np.sqrt(norm2), max(vx * vx + vy * vy, 1e-300)
     deg = 180.0 / np.pi
     grads = {
-        "m0_norm": (norm * 1e-12, np.array([mx, my, mz, 0, 0]) / norm * 1e-12),
+        "m0_norm": (norm / PAM2_PER_AM2, np.array([mx, my, mz, 0, 0]) / norm / PAM2_PER_AM2),
         "m0_elevation": (
             np.arctan2(mz, rho) * deg,
             np.array([-mz * mx / (rho * norm2), -mz * my / (rho * norm2), rho / norm2, 0, 0]) * deg,
@@ -254,8 +256,8 @@ def state_columns(fit: Fit, phase_deg: float) -> dict[str, float]:
     }
     out: dict[str, float] = {}
     for i, axis in enumerate("xyz"):
-        out[f"m0_{axis}_Am2"] = float(theta[i] * 1e-12)
-        out[f"m0_{axis}_err_Am2"] = float(np.sqrt(max(cov[i, i], 0.0)) * 1e-12)
+        out[f"m0_{axis}_Am2"] = float(theta[i] / PAM2_PER_AM2)
+        out[f"m0_{axis}_err_Am2"] = float(np.sqrt(max(cov[i, i], 0.0)) / PAM2_PER_AM2)
     for name, (value, grad) in grads.items():
         out[f"{name}_{units[name]}"] = float(value)
         out[f"{name}_err_{units[name]}"] = float(np.sqrt(max(grad @ cov @ grad, 0.0)))

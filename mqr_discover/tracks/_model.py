@@ -19,6 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reference_model import (
+    PAM2_PER_AM2,
+    UM_PER_M,
     InitialConditions,
     RollerParameters,
     SimulationSettings,
@@ -30,7 +32,7 @@ from ._synthetic import model_step
 FloatArray = NDArray[np.float64]
 
 #: Unit of the moment in a candidate [A m²].
-MOMENT_UNIT_AM2 = 1e-12
+MOMENT_UNIT_AM2 = 1.0 / PAM2_PER_AM2
 
 
 @dataclass(frozen=True)
@@ -106,7 +108,7 @@ def trajectory(theta: FloatArray, n_frames: int, drive: Drive) -> tuple[FloatArr
         initial_conditions(field_frame, drive), drive.params, settings, trajectory_interval_s=dt
     )
     back = rotation(drive.phase_deg)  # row vectors: p R(φ) = R(-φ) p
-    return traj.position_m @ back * 1e6, traj.velocity_m_s @ back * 1e6
+    return traj.position_m @ back * UM_PER_M, traj.velocity_m_s @ back * UM_PER_M
 
 
 def positions(theta: FloatArray, n_frames: int, drive: Drive) -> FloatArray:

@@ -17,11 +17,14 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from reference_model import (
+    DEFAULT_FIELD_T,
     LABEL_NAMES,
+    MT_PER_T,
     RollerParameters,
     SimulationSettings,
     atomic_directory,
     classify,
+    environment,
     simulate,
 )
 
@@ -179,6 +182,7 @@ class TracksResult:
             "version": __version__,
             "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "parameters": dataclasses.asdict(self.params),
+            "environment": environment(),
             "settings": dataclasses.asdict(self.settings),
             "label_interval_s": LABEL_INTERVAL_S,
             "n_analysed": len(t),
@@ -353,7 +357,9 @@ def analyze_tracks(
     if not usable:
         reasons = "; ".join(f"particle {s.particle}: {s.reason}" for s in skipped[:3])
         raise ValueError(f"no particle can be analysed ({len(skipped)} skipped; {reasons})")
-    field_mT = params.field_T * 1e3 if settings.field_mT is None else settings.field_mT
+    field_mT = settings.field_mT
+    if field_mT is None:
+        field_mT = (DEFAULT_FIELD_T if params.field_T is None else params.field_T) * MT_PER_T
     drive = Drive(
         settings.frequency_hz, field_mT, settings.field_phase_deg, settings.frame_interval_s,
         params,

@@ -9,6 +9,7 @@ import pandas as pd
 
 from reference_model import (
     DEFAULT_DT_S,
+    UM_PER_M,
     InitialConditions,
     RollerParameters,
     Scheme,
@@ -74,7 +75,7 @@ def simulate_tracks(
     rng = np.random.default_rng(seed)
     k = len(initial)
     start = rng.uniform(0.0, 2000.0, (k, 1, 2))
-    xy = traj.position_m * 1e6 + start + noise_um * rng.standard_normal((k, n_frames, 2))
+    xy = traj.position_m * UM_PER_M + start + noise_um * rng.standard_normal((k, n_frames, 2))
     first = rng.integers(0, 50, k)
     return pd.DataFrame(
         {
