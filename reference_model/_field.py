@@ -1,4 +1,4 @@
-"""The clockwise rotating field of DESIGN §2."""
+"""The clockwise rotating field B(t) = B0 (cos ωt, −sin ωt, 0) (docs/model.md)."""
 
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ any frequency can share a chunk and the roller loop stays free of calls (and so 
 Rotate–project needs cos and sin of |Ω| dt, which stays small: Taylor polynomials, exact to
 rounding there, keep that loop call-free too.
 
-Continuous ODE (DESIGN §2):
+Continuous ODE (docs/model.md):
     v = v0 u + g m_z (B_x, B_y),  Ω = (-c v_y, c v_x, μ_⊥ (m_x B_y - m_y B_x)),
     dm/dt = Ω × m,  du/dt = Ω_z (-u_y, u_x).
 

@@ -1,4 +1,4 @@
-"""The label rule of DESIGN §2 on velocity series (a NumPy reference for the kernels)."""
+"""The label rule (docs/model.md, Labels) on velocity series (a NumPy reference for the kernels)."""
 
 from __future__ import annotations
 

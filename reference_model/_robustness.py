@@ -1,4 +1,4 @@
-"""How robust a label is to tiny perturbations of the initial state (DESIGN §2)."""
+"""How robust a label is to tiny perturbations of the initial state (docs/model.md)."""
 
 from __future__ import annotations
 

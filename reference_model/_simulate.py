@@ -123,7 +123,7 @@ def simulate(
     initial : InitialConditions
         N rollers; each has its own frequency and field magnitude.
     params : RollerParameters, optional
-        Model parameters (defaults of DESIGN §2).
+        Model parameters (defaults: docs/model.md).
     settings : SimulationSettings, optional
         Scheme, dt, duration and label sampling.
     keep : array_like of int, optional

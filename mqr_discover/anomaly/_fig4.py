@@ -1,4 +1,4 @@
-"""The paper's Fig. 4 from the simulation and from the classifier, side by side (DESIGN §6).
+"""The paper's Fig. 4 from the simulation and from the classifier, side by side.
 
 Each panel is a pair of axes: on the left what the simulation gives (counts of anomalous
 rollers over the whole campaign, as in the paper; panel (d) the rate map), on the right the

@@ -30,7 +30,7 @@ def plot_example_trajectories(
     Parameters
     ----------
     trajectories : DataFrame
-        ``trajectories.parquet`` (long format, DESIGN §4).
+        ``trajectories.parquet`` (long format, docs/file-format.md).
     rollers : DataFrame
         ``rollers.parquet``, for each kept roller's frequency, field and label.
     path : path

@@ -22,7 +22,7 @@ from ._common import (
 )
 
 _PAPER = PRESETS["paper"]
-_DESIGN_OPTIONS = ("frequencies", "n_per_frequency", "log_uniform_moment", "seed")
+_RANDOM_DESIGN_OPTIONS = ("frequencies", "n_per_frequency", "log_uniform_moment", "seed")
 
 _EPILOG = f"""
 Random design (each option overrides the preset): per (field, frequency) block,
@@ -164,7 +164,7 @@ def generate(**opts: Any) -> None:
 def _refuse_design_options(opts: dict[str, Any]) -> None:
     """Options of the random design do not apply to given rollers: say so, never ignore."""
     ctx = click.get_current_context()
-    for name in _DESIGN_OPTIONS:
+    for name in _RANDOM_DESIGN_OPTIONS:
         source = ctx.get_parameter_source(name)
         if source is not None and source != click.core.ParameterSource.DEFAULT:
             flag = "--" + name.replace("_", "-")

@@ -1,8 +1,8 @@
 """The candidate library of SINDy: monomials of the state times monomials of the inputs.
 
-Variables, in the scaled units of DESIGN §3 and in this order:
+Variables, in the scaled units (docs/model.md) and in this order:
 state ``vx vy`` [µm/s], ``mx my mz`` [pAm2 = 1e-12 A m²]; inputs ``Bx By`` [mT], ``dBx dBy``
-[mT/s]. A feature is a monomial named as in DESIGN §5/§7: factors in variable order, separated by
+[mT/s]. A feature is a monomial named as in ``sindy.json`` (docs/file-format.md): factors in variable order, separated by
 one space, powers written ``^k`` (``"mx my By"``, ``"my^2 Bx"``, ``"1"`` for the constant).
 """
 

@@ -1,4 +1,4 @@
-"""Scores of a recovered coefficient matrix against the truth (DESIGN §5)."""
+"""Scores of a recovered coefficient matrix against the truth (the equations of docs/model.md)."""
 
 from __future__ import annotations
 

@@ -546,7 +546,7 @@ class MQRSindy:
         rtol: float = 1e-9,
         blow_up: float = 1e3,
     ) -> FloatArray:
-        """Integrate the recovered equations in a rotating field (DESIGN §2).
+        """Integrate the recovered equations in a rotating field (docs/model.md).
 
         Parameters
         ----------

@@ -1,4 +1,4 @@
-"""The files of ``fit-sindy`` (DESIGN §7): ``sindy.json``, ``equations.txt`` and figures."""
+"""The files of ``fit-sindy`` (docs/file-format.md): ``sindy.json``, ``equations.txt`` and figures."""
 
 from __future__ import annotations
 

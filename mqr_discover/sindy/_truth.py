@@ -1,4 +1,4 @@
-"""The true equations of DESIGN §5, expanded into monomials from the model parameters.
+"""The true equations (docs/model.md), expanded into monomials from the model parameters.
 
 The equations are written once in their structural form (Ω_z, Ω_xy = c (−v_y, v_x), the drift
 g m_z B) and expanded with a small polynomial algebra, so the coefficients always follow the
@@ -13,7 +13,7 @@ from reference_model import RollerParameters
 
 from ._library import STATE, VARIABLES, monomial_name
 
-# Scaled units of DESIGN §3: µm, s, pAm2 = 1e-12 A m², mT.
+# Scaled units: µm, s, pAm2 = 1e-12 A m², mT.
 _M_PER_UM = 1e-6
 _AM2_PER_PAM2 = 1e-12
 _T_PER_MT = 1e-3
@@ -68,7 +68,7 @@ def scaled_constants(params: RollerParameters) -> dict[str, float]:
 
 
 def true_equations(params: RollerParameters, *, tol: float = 1e-12) -> dict[str, dict[str, float]]:
-    """The right-hand sides of DESIGN §5 as ``{equation: {monomial name: coefficient}}``.
+    """The right-hand sides of the five equations (docs/model.md) as ``{equation: {monomial name: coefficient}}``.
 
     Parameters
     ----------
