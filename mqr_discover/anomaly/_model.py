@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import roc_curve
-from sklearn.utils.multiclass import type_of_target
+from sklearn.utils.multiclass import check_classification_targets, type_of_target
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 #: How the decision threshold is chosen (recorded in ``metrics.json``).
@@ -80,6 +80,11 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         self.n_jobs = n_jobs
         self.random_state = random_state
 
+    def __sklearn_tags__(self) -> Any:
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False  # anomalous vs regular, nothing else
+        return tags
+
     def fit(self, X: ArrayLike, y: ArrayLike) -> AnomalyClassifier:
         """Fit the forest and choose the decision threshold.
 
@@ -97,10 +102,12 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         """
         X_arr: NDArray[np.float64]
         X_arr, y = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y)
         classes, codes = np.unique(y, return_inverse=True)
         if type_of_target(y) != "binary" or len(classes) != 2:
             raise ValueError(
-                f"AnomalyClassifier needs exactly two classes in y, got {len(classes)}"
+                "Only binary classification is supported: AnomalyClassifier needs exactly two "
+                f"classes in y, got {len(classes)} class(es)"
             )
         self.classes_ = classes
         counts = np.bincount(codes, minlength=2)
