@@ -17,6 +17,7 @@ from ._anomaly import predict_anomaly
 from ._common import fail
 from ._generate import generate
 from ._sindy import fit_sindy
+from ._sweep import sweep
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -25,7 +26,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, fit_sindy, predict_anomaly):
+for _command in (generate, fit_sindy, predict_anomaly, sweep):
     cli.add_command(_command)
 
 
