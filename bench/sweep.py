@@ -1,0 +1,199 @@
+"""Sweep throughput, a hand-started Dask cluster, and SIGKILL + resume, on the 10 x 10 grid
+(frequency 0.2-2.75 Hz x field 2-20 mT).
+
+    python bench/sweep.py throughput [--rollers-per-point N] [--duration S] [--repeats R]
+        2 local workers vs 1 (interleaved repeats, medians), and a plain `generate` of the
+        same rollers; checks that all three give the same per-roller rows.
+    python bench/sweep.py cluster [--rollers-per-point N]
+        starts `dask scheduler --host 127.0.0.1` and two `dask worker` processes (loopback
+        only), runs `mqr-discover sweep --scheduler`, and compares summary.parquet with a
+        local-cluster run and the per-roller rows with a serial run.
+    python bench/sweep.py kill [--rollers-per-point N] [--after K]
+        SIGKILLs a sweep (CLI process and its workers) once K points are written, checks that
+        no partial file counts as finished, reruns it and compares with an uninterrupted run.
+
+Everything is written to a temporary directory and removed; numbers go to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from mqr_discover.campaign import PRESETS, generate
+from mqr_discover.sweep import SweepGrid, grid_from_mapping, read_sweep_rollers, run_sweep
+from mqr_discover.sweep._store import finished_points
+
+CLI = [sys.executable, "-c", "from mqr_discover.cli import main; main()"]
+
+
+def the_grid(rollers_per_point: int, duration_s: float) -> SweepGrid:
+    return grid_from_mapping(
+        {
+            "rollers_per_point": rollers_per_point,
+            "seed": 0,
+            "duration_s": duration_s,
+            "axes": {
+                "frequency_hz": {"start": 0.2, "stop": 2.75, "num": 10},
+                "field_mT": {"start": 2.0, "stop": 20.0, "num": 10},
+            },
+        }
+    )
+
+
+def write_toml(grid: SweepGrid, path: Path) -> Path:
+    d = grid.to_dict()
+    lines = [f"{k} = {str(d[k]).lower() if isinstance(d[k], bool) else d[k]}"
+             for k in ("rollers_per_point", "seed", "duration_s")]  # fmt: skip
+    lines.append("[axes]")
+    lines += [f"{name} = {values}" for name, values in d["axes"].items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def plain_generate(grid: SweepGrid, out: Path) -> float:
+    """Wall time [s] of `generate` (all cores, one process) of the sweep's rollers."""
+    preset = PRESETS["paper"].with_overrides(
+        frequencies_hz=tuple(grid.values_of("frequency_hz")),  # type: ignore[arg-type]
+        fields_mT=tuple(grid.values_of("field_mT")),  # type: ignore[arg-type]
+        n_per_frequency=grid.rollers_per_point,
+        duration_s=grid.duration_s,
+        keep_per_frequency=0,
+    )
+    start = time.perf_counter()
+    generate(out, preset, seed=grid.seed)
+    return time.perf_counter() - start
+
+
+def same_rows(sweep_dir: Path, generate_dir: Path) -> bool:
+    rows = read_sweep_rollers(sweep_dir).drop(columns="point_id")
+    rows = rows.sort_values("roller_id", ignore_index=True)
+    return rows.equals(pd.read_parquet(generate_dir / "rollers.parquet"))
+
+
+def throughput(args: argparse.Namespace) -> None:
+    grid = the_grid(args.rollers_per_point, args.duration)
+    print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
+          f"{grid.duration_s:g} s each = {grid.n_rollers:,} rollers")  # fmt: skip
+    rates: dict[str, list[float]] = {"1 worker": [], "2 workers": []}
+    walls: dict[str, list[float]] = {"1 worker": [], "2 workers": [], "generate": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.repeats):
+            order = (1, 2) if r % 2 == 0 else (2, 1)
+            for n in order:
+                name = "1 worker" if n == 1 else "2 workers"
+                out = Path(tmp) / f"w{n}-{r}"
+                res = run_sweep(grid, out, workers=n, figure=False)
+                rates[name].append(res.rollers_per_s)
+                walls[name].append(res.wall_time_s)
+                print(f"repeat {r + 1} {name}: {res.rollers_per_s:,.0f} rollers/s, "
+                      f"compute {res.compute_time_s:.1f} s, wall {res.wall_time_s:.1f} s")  # fmt: skip
+            walls["generate"].append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
+            print(f"repeat {r + 1} generate: wall {walls['generate'][-1]:.1f} s")
+        last = args.repeats - 1
+        equal_workers = pd.read_parquet(Path(tmp) / f"w1-{last}" / "summary.parquet").equals(
+            pd.read_parquet(Path(tmp) / f"w2-{last}" / "summary.parquet")
+        )
+        equal_generate = same_rows(Path(tmp) / f"w2-{last}", Path(tmp) / f"gen-{last}")
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    print(f"median rollers/s: 1 worker {med['1 worker']:,.0f}, 2 workers {med['2 workers']:,.0f}"
+          f"; speed-up {med['2 workers'] / med['1 worker']:.2f}x (median of per-repeat ratios "
+          f"{statistics.median(b / a for a, b in zip(rates['1 worker'], rates['2 workers'], strict=True)):.2f}x)")  # fmt: skip
+    for name, values in walls.items():
+        print(f"median wall time {name}: {statistics.median(values):.1f} s "
+              f"(runs: {', '.join(f'{v:.1f}' for v in values)})")  # fmt: skip
+    print(f"summary 1 worker == 2 workers: {equal_workers}; "
+          f"sweep rows == generate rows: {equal_generate}")  # fmt: skip
+
+
+def cluster(args: argparse.Namespace) -> None:
+    grid = the_grid(args.rollers_per_point, args.duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = write_toml(grid, Path(tmp) / "grid.toml")
+        sched_file = Path(tmp) / "scheduler.json"
+        procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                   "--no-dashboard", "--scheduler-file", str(sched_file)],
+                                  stderr=subprocess.DEVNULL)]  # fmt: skip
+        try:
+            while not sched_file.exists():
+                time.sleep(0.2)
+            time.sleep(0.5)
+            import json
+
+            address = json.loads(sched_file.read_text())["address"]
+            for _ in range(2):
+                procs.append(subprocess.Popen(
+                    ["dask", "worker", "--scheduler-file", str(sched_file), "--nthreads", "1",
+                     "--host", "127.0.0.1", "--no-dashboard"], stderr=subprocess.DEVNULL))  # fmt: skip
+            time.sleep(3)
+            start = time.perf_counter()
+            subprocess.run([*CLI, "sweep", "--grid", str(toml), "--out", f"{tmp}/remote",
+                            "--scheduler", address, "--quiet"], check=True)  # fmt: skip
+            print(f"scheduler {address}, 2 dask workers: {time.perf_counter() - start:.1f} s")
+        finally:
+            for p in reversed(procs):
+                p.terminate()
+            for p in procs:
+                p.wait(timeout=30)
+        run_sweep(grid, Path(tmp) / "local", workers=2, figure=False)
+        run_sweep(grid, Path(tmp) / "serial", serial=True, figure=False)
+        remote, local, serial = (Path(tmp) / n for n in ("remote", "local", "serial"))
+        print("summary.parquet hand-started cluster == local cluster:",
+              pd.read_parquet(remote / "summary.parquet").equals(
+                  pd.read_parquet(local / "summary.parquet")))  # fmt: skip
+        print("per-roller rows hand-started cluster == serial run:",
+              read_sweep_rollers(remote).equals(read_sweep_rollers(serial)))  # fmt: skip
+
+
+def kill(args: argparse.Namespace) -> None:
+    grid = the_grid(args.rollers_per_point, args.duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = write_toml(grid, Path(tmp) / "grid.toml")
+        out = Path(tmp) / "killed"
+        cmd = [*CLI, "sweep", "--grid", str(toml), "--out", str(out), "--workers", "2", "--quiet"]
+        proc = subprocess.Popen(cmd, start_new_session=True, stderr=subprocess.DEVNULL)
+        points = out / "points"
+        while not points.exists() or len(list(points.glob("point-*.parquet"))) < args.after:
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its worker processes, at once
+        proc.wait()
+        written = len(list(points.glob("point-*.parquet")))
+        temps = len(list(points.glob(".*.tmp")))
+        done = len(finished_points(out, grid))
+        print(f"SIGKILL after {written} partitions ({temps} temporary files left); "
+              f"finished points found on restart: {done}; summary written: "
+              f"{(out / 'summary.parquet').exists()}")  # fmt: skip
+        rerun = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        print("rerun:", rerun.stdout.splitlines()[0])
+        run_sweep(grid, Path(tmp) / "whole", workers=2, figure=False)
+        print("summary killed+rerun == uninterrupted:",
+              pd.read_parquet(out / "summary.parquet").equals(
+                  pd.read_parquet(Path(tmp) / "whole" / "summary.parquet")))  # fmt: skip
+        print("per-roller rows killed+rerun == uninterrupted:",
+              read_sweep_rollers(out).equals(read_sweep_rollers(Path(tmp) / "whole")))  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument("what", choices=("throughput", "cluster", "kill"))
+    parser.add_argument("--rollers-per-point", type=int, default=10_000)
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--after", type=int, default=30, help="kill: partitions before SIGKILL")
+    args = parser.parse_args()
+    {"throughput": throughput, "cluster": cluster, "kill": kill}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
