@@ -80,37 +80,66 @@ def same_rows(sweep_dir: Path, generate_dir: Path) -> bool:
     return rows.equals(pd.read_parquet(generate_dir / "rollers.parquet"))
 
 
+def one_run(grid: SweepGrid, out: Path, workers: int) -> dict[str, float]:
+    """A sweep on a fresh local cluster as `sweep --workers N` starts it, with the CPU time
+    its worker processes used (to tell a slow run from a run whose cores were taken)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    start = time.perf_counter()
+    with (
+        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                     dashboard_address=None, silence_logs=logging.ERROR) as cluster,
+        Client(cluster) as client,
+    ):  # fmt: skip
+        startup = time.perf_counter() - start
+        cpu0 = sum(client.run(time.process_time).values())
+        res = run_sweep(grid, out, client=client, figure=False)
+        cpu = sum(client.run(time.process_time).values()) - cpu0
+    return {
+        "rate": res.rollers_per_s,
+        "compute": res.compute_time_s,
+        "wall": time.perf_counter() - start,
+        "startup": startup,
+        "share": cpu / (workers * res.compute_time_s),
+    }
+
+
 def throughput(args: argparse.Namespace) -> None:
     grid = the_grid(args.rollers_per_point, args.duration)
     print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
           f"{grid.duration_s:g} s each = {grid.n_rollers:,} rollers")  # fmt: skip
-    rates: dict[str, list[float]] = {"1 worker": [], "2 workers": []}
-    walls: dict[str, list[float]] = {"1 worker": [], "2 workers": [], "generate": []}
+    runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+    gen: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
-            order = (1, 2) if r % 2 == 0 else (2, 1)
-            for n in order:
-                name = "1 worker" if n == 1 else "2 workers"
-                out = Path(tmp) / f"w{n}-{r}"
-                res = run_sweep(grid, out, workers=n, figure=False)
-                rates[name].append(res.rollers_per_s)
-                walls[name].append(res.wall_time_s)
-                print(f"repeat {r + 1} {name}: {res.rollers_per_s:,.0f} rollers/s, "
-                      f"compute {res.compute_time_s:.1f} s, wall {res.wall_time_s:.1f} s")  # fmt: skip
-            walls["generate"].append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
-            print(f"repeat {r + 1} generate: wall {walls['generate'][-1]:.1f} s")
+            for n in (1, 2) if r % 2 == 0 else (2, 1):
+                runs[n].append(one_run(grid, Path(tmp) / f"w{n}-{r}", n))
+                m = runs[n][-1]
+                print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, compute "
+                      f"{m['compute']:.1f} s, wall {m['wall']:.1f} s (cluster start "
+                      f"{m['startup']:.1f} s), workers got {100 * m['share']:.0f} % of "
+                      f"their cores")  # fmt: skip
+            gen.append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
+            print(f"repeat {r + 1}, generate (one process, all cores): wall {gen[-1]:.1f} s")
         last = args.repeats - 1
         equal_workers = pd.read_parquet(Path(tmp) / f"w1-{last}" / "summary.parquet").equals(
             pd.read_parquet(Path(tmp) / f"w2-{last}" / "summary.parquet")
         )
         equal_generate = same_rows(Path(tmp) / f"w2-{last}", Path(tmp) / f"gen-{last}")
-    med = {k: statistics.median(v) for k, v in rates.items()}
-    print(f"median rollers/s: 1 worker {med['1 worker']:,.0f}, 2 workers {med['2 workers']:,.0f}"
-          f"; speed-up {med['2 workers'] / med['1 worker']:.2f}x (median of per-repeat ratios "
-          f"{statistics.median(b / a for a, b in zip(rates['1 worker'], rates['2 workers'], strict=True)):.2f}x)")  # fmt: skip
-    for name, values in walls.items():
-        print(f"median wall time {name}: {statistics.median(values):.1f} s "
-              f"(runs: {', '.join(f'{v:.1f}' for v in values)})")  # fmt: skip
+
+    def med(n: int, key: str) -> float:
+        return statistics.median(m[key] for m in runs[n])
+
+    ratios = [b["rate"] / a["rate"] for a, b in zip(runs[1], runs[2], strict=True)]
+    print(f"median rollers/s: 1 worker {med(1, 'rate'):,.0f}, 2 workers {med(2, 'rate'):,.0f}; "
+          f"speed-up of the medians {med(2, 'rate') / med(1, 'rate'):.2f}x, median of the "
+          f"per-repeat ratios {statistics.median(ratios):.2f}x")  # fmt: skip
+    print(f"median share of their cores the workers got: 1 worker {100 * med(1, 'share'):.0f} %, "
+          f"2 workers {100 * med(2, 'share'):.0f} %")  # fmt: skip
+    print(f"median wall time: sweep 1 worker {med(1, 'wall'):.1f} s, sweep 2 workers "
+          f"{med(2, 'wall'):.1f} s, generate {statistics.median(gen):.1f} s")  # fmt: skip
     print(f"summary 1 worker == 2 workers: {equal_workers}; "
           f"sweep rows == generate rows: {equal_generate}")  # fmt: skip
 
