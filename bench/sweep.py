@@ -4,6 +4,8 @@
     python bench/sweep.py throughput [--rollers-per-point N] [--duration S] [--repeats R]
         2 local workers vs 1 (interleaved repeats, medians), and a plain `generate` of the
         same rollers; checks that all three give the same per-roller rows.
+    python bench/sweep.py scaling [--rollers-per-point N] [--repeats R]
+        1 vs 2 hand-started workers, each in its own session (see hand_cluster).
     python bench/sweep.py cluster [--rollers-per-point N]
         starts `dask scheduler --host 127.0.0.1` and two `dask worker` processes (loopback
         only), runs `mqr-discover sweep --scheduler`, and compares summary.parquet with a
@@ -25,7 +27,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -94,15 +99,30 @@ def one_run(grid: SweepGrid, out: Path, workers: int) -> dict[str, float]:
         Client(cluster) as client,
     ):  # fmt: skip
         startup = time.perf_counter() - start
-        cpu0 = sum(client.run(time.process_time).values())
+        measured = measured_sweep(client, grid, out, workers)
+    return {**measured, "wall": time.perf_counter() - start, "startup": startup}
+
+
+def measured_sweep(client: Any, grid: SweepGrid, out: Path, workers: int) -> dict[str, float]:
+    """Run the sweep on ``client``; rollers/s, compute time, the CPU share the worker
+    processes got, and the fraction of the time they were running a task ("busy")."""
+    from distributed import get_task_stream
+
+    cpu0 = sum(client.run(time.process_time).values())
+    with get_task_stream(client) as stream:
         res = run_sweep(grid, out, client=client, figure=False)
-        cpu = sum(client.run(time.process_time).values()) - cpu0
+    cpu = sum(client.run(time.process_time).values()) - cpu0
+    busy = sum(
+        ss["stop"] - ss["start"]
+        for task in stream.data
+        for ss in task["startstops"]
+        if ss["action"] == "compute" and str(task["key"]).startswith("mqr-sweep-point")
+    )
     return {
         "rate": res.rollers_per_s,
         "compute": res.compute_time_s,
-        "wall": time.perf_counter() - start,
-        "startup": startup,
         "share": cpu / (workers * res.compute_time_s),
+        "busy": busy / (workers * res.compute_time_s),
     }
 
 
@@ -119,8 +139,8 @@ def throughput(args: argparse.Namespace) -> None:
                 m = runs[n][-1]
                 print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, compute "
                       f"{m['compute']:.1f} s, wall {m['wall']:.1f} s (cluster start "
-                      f"{m['startup']:.1f} s), workers got {100 * m['share']:.0f} % of "
-                      f"their cores")  # fmt: skip
+                      f"{m['startup']:.1f} s), workers busy {100 * m['busy']:.0f} % of the time, "
+                      f"got {100 * m['share']:.0f} % of a core each")  # fmt: skip
             gen.append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
             print(f"repeat {r + 1}, generate (one process, all cores): wall {gen[-1]:.1f} s")
         last = args.repeats - 1
@@ -136,43 +156,63 @@ def throughput(args: argparse.Namespace) -> None:
     print(f"median rollers/s: 1 worker {med(1, 'rate'):,.0f}, 2 workers {med(2, 'rate'):,.0f}; "
           f"speed-up of the medians {med(2, 'rate') / med(1, 'rate'):.2f}x, median of the "
           f"per-repeat ratios {statistics.median(ratios):.2f}x")  # fmt: skip
-    print(f"median share of their cores the workers got: 1 worker {100 * med(1, 'share'):.0f} %, "
-          f"2 workers {100 * med(2, 'share'):.0f} %")  # fmt: skip
+    print(f"median CPU share of a core per worker: 1 worker {100 * med(1, 'share'):.0f} %, "
+          f"2 workers {100 * med(2, 'share'):.0f} %; busy: {100 * med(1, 'busy'):.0f} %, "
+          f"{100 * med(2, 'busy'):.0f} %")  # fmt: skip
     print(f"median wall time: sweep 1 worker {med(1, 'wall'):.1f} s, sweep 2 workers "
           f"{med(2, 'wall'):.1f} s, generate {statistics.median(gen):.1f} s")  # fmt: skip
     print(f"summary 1 worker == 2 workers: {equal_workers}; "
           f"sweep rows == generate rows: {equal_generate}")  # fmt: skip
 
 
+@contextmanager
+def hand_cluster(tmp: Path, workers: int, own_sessions: bool = False) -> Iterator[str]:
+    """`dask scheduler --host 127.0.0.1` and ``workers`` x `dask worker --nthreads 1`, as one
+    would start them by hand (loopback only); yields the scheduler address.
+
+    ``own_sessions`` starts each worker in its own session: on a Linux desktop or shared host
+    with autogroup scheduling, CPU time is shared fairly between sessions, so workers in one
+    session share one session's CPU; in their own sessions they compete like separate machines.
+    """
+    import json
+
+    sched_file = tmp / f"scheduler-{workers}.json"
+    sched_file.unlink(missing_ok=True)
+    procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              stderr=subprocess.DEVNULL)]  # fmt: skip
+    try:
+        while not sched_file.exists():
+            time.sleep(0.1)
+        time.sleep(0.3)
+        address = json.loads(sched_file.read_text())["address"]
+        for _ in range(workers):
+            procs.append(subprocess.Popen(
+                ["dask", "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
+                 "--no-dashboard"], stderr=subprocess.DEVNULL,
+                start_new_session=own_sessions))  # fmt: skip
+        from distributed import Client
+
+        with Client(address) as client:
+            client.wait_for_workers(workers, timeout=120)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=60)
+
+
 def cluster(args: argparse.Namespace) -> None:
     grid = the_grid(args.rollers_per_point, args.duration)
     with tempfile.TemporaryDirectory() as tmp:
         toml = write_toml(grid, Path(tmp) / "grid.toml")
-        sched_file = Path(tmp) / "scheduler.json"
-        procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                   "--no-dashboard", "--scheduler-file", str(sched_file)],
-                                  stderr=subprocess.DEVNULL)]  # fmt: skip
-        try:
-            while not sched_file.exists():
-                time.sleep(0.2)
-            time.sleep(0.5)
-            import json
-
-            address = json.loads(sched_file.read_text())["address"]
-            for _ in range(2):
-                procs.append(subprocess.Popen(
-                    ["dask", "worker", "--scheduler-file", str(sched_file), "--nthreads", "1",
-                     "--host", "127.0.0.1", "--no-dashboard"], stderr=subprocess.DEVNULL))  # fmt: skip
-            time.sleep(3)
+        with hand_cluster(Path(tmp), 2) as address:
             start = time.perf_counter()
             subprocess.run([*CLI, "sweep", "--grid", str(toml), "--out", f"{tmp}/remote",
                             "--scheduler", address, "--quiet"], check=True)  # fmt: skip
-            print(f"scheduler {address}, 2 dask workers: {time.perf_counter() - start:.1f} s")
-        finally:
-            for p in reversed(procs):
-                p.terminate()
-            for p in procs:
-                p.wait(timeout=30)
+            print(f"`mqr-discover sweep --scheduler {address}`, 2 hand-started workers: "
+                  f"{time.perf_counter() - start:.1f} s")  # fmt: skip
         run_sweep(grid, Path(tmp) / "local", workers=2, figure=False)
         run_sweep(grid, Path(tmp) / "serial", serial=True, figure=False)
         remote, local, serial = (Path(tmp) / n for n in ("remote", "local", "serial"))
@@ -181,6 +221,28 @@ def cluster(args: argparse.Namespace) -> None:
                   pd.read_parquet(local / "summary.parquet")))  # fmt: skip
         print("per-roller rows hand-started cluster == serial run:",
               read_sweep_rollers(remote).equals(read_sweep_rollers(serial)))  # fmt: skip
+
+
+def scaling(args: argparse.Namespace) -> None:
+    """1 vs 2 hand-started workers, each in its own session (see :func:`hand_cluster`)."""
+    from distributed import Client
+
+    grid = the_grid(args.rollers_per_point, args.duration)
+    print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
+          f"{grid.duration_s:g} s each; workers in their own sessions")  # fmt: skip
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.repeats):
+            for n in (1, 2) if r % 2 == 0 else (2, 1):
+                with hand_cluster(Path(tmp), n, own_sessions=True) as address, Client(address) as c:
+                    m = measured_sweep(c, grid, Path(tmp) / f"s{n}-{r}", n)
+                rates[n].append(m["rate"])
+                print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, busy "
+                      f"{100 * m['busy']:.0f} %, {100 * m['share']:.0f} % of a core each")  # fmt: skip
+    ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
+    print(f"median rollers/s: 1 worker {statistics.median(rates[1]):,.0f}, 2 workers "
+          f"{statistics.median(rates[2]):,.0f}; median per-repeat speed-up "
+          f"{statistics.median(ratios):.2f}x")  # fmt: skip
 
 
 def kill(args: argparse.Namespace) -> None:
@@ -215,13 +277,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
-    parser.add_argument("what", choices=("throughput", "cluster", "kill"))
+    parser.add_argument("what", choices=("throughput", "scaling", "cluster", "kill"))
     parser.add_argument("--rollers-per-point", type=int, default=10_000)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--after", type=int, default=30, help="kill: partitions before SIGKILL")
     args = parser.parse_args()
-    {"throughput": throughput, "cluster": cluster, "kill": kill}[args.what](args)
+    {"throughput": throughput, "scaling": scaling, "cluster": cluster, "kill": kill}[args.what](
+        args
+    )
 
 
 if __name__ == "__main__":

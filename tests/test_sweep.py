@@ -125,6 +125,7 @@ def test_sweep_rows_equal_generate_of_the_same_rollers(serial_sweep, tmp_path):
 def test_dask_gives_the_serial_result_bit_for_bit(serial_sweep, client, tmp_path):
     result = run_sweep(grid_from_mapping(TINY), tmp_path / "dask", client=client)
     assert result.n_computed == 12 and result.n_skipped == 0
+    assert result.executor.endswith("workers write the partitions")
     pd.testing.assert_frame_equal(
         pd.read_parquet(tmp_path / "dask" / "summary.parquet"),
         pd.read_parquet(serial_sweep / "summary.parquet"),
@@ -132,6 +133,19 @@ def test_dask_gives_the_serial_result_bit_for_bit(serial_sweep, client, tmp_path
     )
     pd.testing.assert_frame_equal(
         read_sweep_rollers(tmp_path / "dask"), read_sweep_rollers(serial_sweep), check_exact=True
+    )
+
+
+def test_rows_travel_back_when_workers_do_not_see_the_directory(
+    serial_sweep, client, tmp_path, monkeypatch
+):
+    from mqr_discover.sweep import _run
+
+    monkeypatch.setattr(_run, "workers_share_directory", lambda client, directory: False)
+    result = run_sweep(grid_from_mapping(TINY), tmp_path / "apart", client=client, figure=False)
+    assert result.executor.endswith("partitions written here")
+    pd.testing.assert_frame_equal(
+        read_sweep_rollers(tmp_path / "apart"), read_sweep_rollers(serial_sweep), check_exact=True
     )
 
 

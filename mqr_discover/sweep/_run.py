@@ -150,7 +150,10 @@ def run_sweep(
         else:
             executor, active = stack.enter_context(_client(client, scheduler, workers))
             active.run(warm_up, grid.scheme)
-            results = _distributed(active, grid, todo)
+            shared = workers_share_directory(active, out / POINTS)
+            executor += ", workers write the partitions" if shared else ", partitions written here"
+            target = str((out / POINTS).resolve()) if shared else None
+            results = _distributed(active, grid, todo, target)
         t0 = time.perf_counter()
         _write_all(out, grid, todo, results, progress=progress, skipped=len(done))
         compute = time.perf_counter() - t0
@@ -194,7 +197,7 @@ def _write_all(
     out: Path,
     grid: SweepGrid,
     todo: list[Point],
-    results: Iterator[tuple[Point, pd.DataFrame]],
+    results: Iterator[tuple[Point, pd.DataFrame | None]],
     *,
     progress: bool,
     skipped: int,
@@ -212,22 +215,56 @@ def _write_all(
     t0 = time.perf_counter()
     with bar:
         for n, (point, frame) in enumerate(results, start=1):
-            write_parquet(out / POINTS / partition_name(point.point_id), frame, grid.fingerprint)
+            if frame is not None:
+                write_parquet(
+                    out / POINTS / partition_name(point.point_id), frame, grid.fingerprint
+                )
             rate = n * grid.rollers_per_point / max(time.perf_counter() - t0, 1e-9)
             bar.set_postfix_str(f"{rate:,.0f} rollers/s", refresh=False)
             bar.update(1)
 
 
-def _serial(grid: SweepGrid, todo: list[Point]) -> Iterator[tuple[Point, pd.DataFrame]]:
+def _serial(grid: SweepGrid, todo: list[Point]) -> Iterator[tuple[Point, pd.DataFrame | None]]:
     for point in todo:
         yield point, simulate_point(grid, point, n_threads=default_threads())
 
 
+def compute_point(grid: SweepGrid, point: Point, directory: str | None) -> pd.DataFrame | None:
+    """The task of one point: simulate it; write its partition atomically into ``directory``
+    (a path the worker sees) and return ``None``, or return the rows if ``directory`` is None."""
+    frame = simulate_point(grid, point)
+    if directory is None:
+        return frame
+    write_parquet(Path(directory) / partition_name(point.point_id), frame, grid.fingerprint)
+    return None
+
+
+def _sees(path: str, content: str) -> bool:
+    try:
+        return Path(path).read_text() == content
+    except OSError:
+        return False
+
+
+def workers_share_directory(client: Client, directory: Path) -> bool:
+    """Whether every worker sees ``directory`` as this process does (a probe file with a
+    random content is written here and read back on every worker)."""
+    probe = directory / f".probe-{uuid.uuid4().hex}.tmp"
+    content = uuid.uuid4().hex
+    probe.write_text(content)
+    try:
+        seen = client.run(_sees, str(probe.resolve()), content)
+    finally:
+        probe.unlink(missing_ok=True)
+    return bool(seen) and all(seen.values())
+
+
 def _distributed(
-    client: Client, grid: SweepGrid, todo: list[Point]
-) -> Iterator[tuple[Point, pd.DataFrame]]:
+    client: Client, grid: SweepGrid, todo: list[Point], target: str | None
+) -> Iterator[tuple[Point, pd.DataFrame | None]]:
     """Submit the points as tasks, at most a few per worker thread in flight, and yield each
-    result as it arrives (so workers never hold many finished partitions in memory)."""
+    as it finishes. With a ``target`` directory the workers write the partitions there
+    themselves; otherwise the rows travel back and are yielded for this process to write."""
     from distributed import as_completed
 
     threads = max(1, sum(client.nthreads().values()))
@@ -239,7 +276,7 @@ def _distributed(
     def submit(point: Point) -> Any:
         key = f"mqr-sweep-point-{point.point_id:06d}-{token}"
         by_key[key] = point
-        return client.submit(simulate_point, grid_future, point, key=key, pure=False)
+        return client.submit(compute_point, grid_future, point, target, key=key, pure=False)
 
     queue = as_completed([submit(p) for p in itertools.islice(pending, 2 * threads)])
     for future in queue:
