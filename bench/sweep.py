@@ -123,6 +123,7 @@ def measured_sweep(client: Any, grid: SweepGrid, out: Path, workers: int) -> dic
         "compute": res.compute_time_s,
         "share": cpu / (workers * res.compute_time_s),
         "busy": busy / (workers * res.compute_time_s),
+        "per_cpu_s": res.n_rollers_computed / cpu,
     }
 
 
@@ -140,7 +141,8 @@ def throughput(args: argparse.Namespace) -> None:
                 print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, compute "
                       f"{m['compute']:.1f} s, wall {m['wall']:.1f} s (cluster start "
                       f"{m['startup']:.1f} s), workers busy {100 * m['busy']:.0f} % of the time, "
-                      f"got {100 * m['share']:.0f} % of a core each")  # fmt: skip
+                      f"got {100 * m['share']:.0f} % of a core each, {m['per_cpu_s']:,.0f} "
+                      f"rollers per worker CPU-second")  # fmt: skip
             gen.append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
             print(f"repeat {r + 1}, generate (one process, all cores): wall {gen[-1]:.1f} s")
         last = args.repeats - 1
@@ -158,7 +160,8 @@ def throughput(args: argparse.Namespace) -> None:
           f"per-repeat ratios {statistics.median(ratios):.2f}x")  # fmt: skip
     print(f"median CPU share of a core per worker: 1 worker {100 * med(1, 'share'):.0f} %, "
           f"2 workers {100 * med(2, 'share'):.0f} %; busy: {100 * med(1, 'busy'):.0f} %, "
-          f"{100 * med(2, 'busy'):.0f} %")  # fmt: skip
+          f"{100 * med(2, 'busy'):.0f} %; rollers per worker CPU-second: {med(1, 'per_cpu_s'):,.0f}, "
+          f"{med(2, 'per_cpu_s'):,.0f}")  # fmt: skip
     print(f"median wall time: sweep 1 worker {med(1, 'wall'):.1f} s, sweep 2 workers "
           f"{med(2, 'wall'):.1f} s, generate {statistics.median(gen):.1f} s")  # fmt: skip
     print(f"summary 1 worker == 2 workers: {equal_workers}; "
@@ -231,18 +234,23 @@ def scaling(args: argparse.Namespace) -> None:
     print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
           f"{grid.duration_s:g} s each; workers in their own sessions")  # fmt: skip
     rates: dict[int, list[float]] = {1: [], 2: []}
+    per_cpu: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
             for n in (1, 2) if r % 2 == 0 else (2, 1):
                 with hand_cluster(Path(tmp), n, own_sessions=True) as address, Client(address) as c:
                     m = measured_sweep(c, grid, Path(tmp) / f"s{n}-{r}", n)
                 rates[n].append(m["rate"])
+                per_cpu[n].append(m["per_cpu_s"])
                 print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, busy "
-                      f"{100 * m['busy']:.0f} %, {100 * m['share']:.0f} % of a core each")  # fmt: skip
+                      f"{100 * m['busy']:.0f} %, {100 * m['share']:.0f} % of a core each, "
+                      f"{m['per_cpu_s']:,.0f} rollers per worker CPU-second")  # fmt: skip
     ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
     print(f"median rollers/s: 1 worker {statistics.median(rates[1]):,.0f}, 2 workers "
           f"{statistics.median(rates[2]):,.0f}; median per-repeat speed-up "
           f"{statistics.median(ratios):.2f}x")  # fmt: skip
+    print(f"median rollers per worker CPU-second: 1 worker {statistics.median(per_cpu[1]):,.0f}, "
+          f"2 workers {statistics.median(per_cpu[2]):,.0f}")  # fmt: skip
 
 
 def kill(args: argparse.Namespace) -> None:
@@ -255,6 +263,9 @@ def kill(args: argparse.Namespace) -> None:
         points = out / "points"
         while not points.exists() or len(list(points.glob("point-*.parquet"))) < args.after:
             time.sleep(0.05)
+        deadline = time.monotonic() + 30  # then wait for a write in progress, if one shows up
+        while not list(points.glob(".*.tmp")) and time.monotonic() < deadline:
+            time.sleep(0.001)
         os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its worker processes, at once
         proc.wait()
         written = len(list(points.glob("point-*.parquet")))

@@ -328,7 +328,7 @@ def _client(
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
-            silence_logs=logging.ERROR,
+            silence_logs=logging.CRITICAL,  # heartbeat races at shutdown are not news
         ) as cluster,
         Client(cluster) as local,
     ):
