@@ -65,11 +65,13 @@ def sweep(**opts: Any) -> None:
         )
         sys.exit(130)
     overall = result.summary["n_anomalous"].sum() / result.summary["n_rollers"].sum()
-    click.echo(
-        f"{result.n_computed} points simulated, {result.n_skipped} skipped (already done); "
-        f"{result.n_rollers_computed} rollers in {result.compute_time_s:.2f} s "
-        f"({result.rollers_per_s:,.0f} rollers/s, {result.executor})"
-    )
+    line = f"{result.n_computed} points simulated, {result.n_skipped} skipped (already done)"
+    if result.n_computed:
+        line += (
+            f"; {result.n_rollers_computed} rollers in {result.compute_time_s:.2f} s "
+            f"({result.rollers_per_s:,.0f} rollers/s, {result.executor})"
+        )
+    click.echo(line)
     click.echo(
         f"anomalous overall {100 * overall:.2f} % over {result.n_points} points -> {result.path}"
         + (f" (figure: {result.figure})" if result.figure else "")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
+import threading
 import time
 import uuid
 from collections.abc import Iterator
@@ -144,7 +146,7 @@ def run_sweep(
     run_record: dict[str, Any] = {"started_utc": now_utc(), "command": command}
     with ExitStack() as stack:
         if serial or not todo:
-            executor, results = "serial", _serial(grid, todo)
+            executor, results = ("serial" if todo else "nothing to do"), _serial(grid, todo)
             if todo:
                 warm_up(grid.scheme)
         else:
@@ -322,14 +324,27 @@ def _client(
             yield scheduler, remote
         return
     n = workers or default_threads()
-    with (
-        LocalCluster(
+    with _workers_ignore_ctrl_c():
+        cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
             silence_logs=logging.CRITICAL,  # heartbeat races at shutdown are not news
-        ) as cluster,
-        Client(cluster) as local,
-    ):
+        )
+    with cluster, Client(cluster) as local:
         yield f"local cluster, {n} worker{'s' if n != 1 else ''}", local
+
+
+@contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Start worker processes with SIGINT ignored (they inherit it): Ctrl-C then interrupts
+    only this process, which stops the cluster, instead of printing a traceback per worker."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
