@@ -118,8 +118,9 @@ def _two_axes(fig, ax, grid, axes, percent, ticks) -> None:  # type: ignore[no-u
     x, y = coords
     mesh = ax.pcolormesh(x, y, percent, shading="nearest", cmap="viridis")
     fig.colorbar(mesh, ax=ax, label="anomalous [%]")
-    if percent.shape[0] > 1 and percent.shape[1] > 1 and np.ptp(percent) > 0:
-        lines = ax.contour(x, y, percent, levels=6, colors="white", linewidths=0.8)
+    levels = _contour_levels(percent)
+    if percent.shape[0] > 1 and percent.shape[1] > 1 and len(levels):
+        lines = ax.contour(x, y, percent, levels=levels, colors="white", linewidths=0.8)
         ax.clabel(lines, fmt="%.2g", fontsize=7)
     for name, setter, labels in (
         (axes[0], ax.set_xticks, ticks[0]),
@@ -130,6 +131,17 @@ def _two_axes(fig, ax, grid, axes, percent, ticks) -> None:  # type: ignore[no-u
     ax.set_xlabel(_label(axes[0]))
     ax.set_ylabel(_label(axes[1]))
     _operating_line(ax, grid, axes)
+
+
+def _contour_levels(percent: np.ndarray) -> np.ndarray:
+    """Round contour levels strictly inside the data's range (none for constant data)."""
+    from matplotlib.ticker import MaxNLocator
+
+    low, high = float(np.nanmin(percent)), float(np.nanmax(percent))
+    if not high > low:
+        return np.zeros(0)
+    ticks = np.asarray(MaxNLocator(nbins=6).tick_values(low, high), dtype=float)
+    return ticks[(ticks > low) & (ticks < high)]
 
 
 def _one_axis(ax, grid, summary, name, percent, labels) -> None:  # type: ignore[no-untyped-def]
