@@ -18,6 +18,7 @@ from ._common import fail
 from ._generate import generate
 from ._relabel import relabel
 from ._sindy import fit_sindy
+from ._sweep import sweep
 from ._tracks import tracks
 
 
@@ -27,7 +28,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, relabel, fit_sindy, predict_anomaly, tracks):
+for _command in (generate, relabel, fit_sindy, predict_anomaly, tracks, sweep):
     cli.add_command(_command)
 
 
