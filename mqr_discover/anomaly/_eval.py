@@ -18,7 +18,7 @@ from sklearn.metrics import (
 )
 from sklearn.model_selection import train_test_split
 
-from ._features import NEGATIVE, POSITIVE, STRAIGHT
+from ._features import FEATURE_SETS, NEGATIVE, POSITIVE, STRAIGHT
 from ._model import THRESHOLD_RULE, AnomalyClassifier
 
 
@@ -52,6 +52,8 @@ class AnomalySettings:
         Grid points per axis of the azimuth x elevation partial dependence.
     min_per_class : int
         Fewest anomalous (and regular) rollers to train on.
+    features : str
+        ``raw`` (the six features of Fig. 4) or ``groups`` (the three dimensionless groups).
     """
 
     test_fraction: float = 0.2
@@ -66,8 +68,11 @@ class AnomalySettings:
     pd_grid: int = 25
     pd_grid_2d: int = 11
     min_per_class: int = 10
+    features: str = "raw"
 
     def __post_init__(self) -> None:
+        if self.features not in FEATURE_SETS:
+            raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}")
         if not 0.0 < self.test_fraction < 1.0:
             raise ValueError("test_fraction must be in (0, 1)")
         if self.n_estimators < 1 or self.min_samples_leaf < 1 or self.permutation_repeats < 1:
@@ -196,7 +201,8 @@ class PartialDependence:
         ``{feature: (grid, p)}``, p the mean predicted probability with the feature set to each
         grid value (a rate, 0–1).
     two_d : tuple
-        ``(azimuth_grid_deg, elevation_grid_deg, p)`` with ``p[i, j]`` at azimuth i, elevation j.
+        ``(azimuth_grid_deg, elevation_grid_deg, p)`` with ``p[i, j]`` at azimuth i, elevation j
+        (empty arrays for a model without those features).
     n_rows : int
         Held-out rows averaged over.
     """
@@ -253,6 +259,11 @@ def partial_dependences(
             kind="average",
         )
         one_d[name] = (np.asarray(res["grid_values"][0]), np.asarray(res["average"][0]))
+    if not {"m0_azimuth_deg", "m0_elevation_deg"} <= set(X_ref.columns):
+        empty = np.empty(0)
+        return PartialDependence(
+            one_d=one_d, two_d=(empty, empty, np.empty((0, 0))), n_rows=len(X_ref)
+        )
     k = settings.pd_grid_2d
     az = np.linspace(-180.0, 180.0, k)
     el = np.linspace(-90.0, 90.0, k)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from reference_model import InitialConditions
+from reference_model import InitialConditions, RollerParameters
 
 #: 1 pAm2 = 1e-12 A m².
 PAM2_PER_AM2 = 1e12
@@ -45,25 +45,110 @@ FEATURES: tuple[Feature, ...] = (
 #: Added when the training campaign varies the field magnitude B0.
 FIELD_FEATURE = Feature("field_mT", "field magnitude B0 [mT]")
 
-FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE)}
+#: The three dimensionless groups (``--features groups``): the field frequency over the rate at
+#: which the moment can follow the field, the rolling rate over the field frequency, and
+#: sin² elevation.
+GROUP_FEATURES: tuple[Feature, ...] = (
+    Feature("pi_omega", "Π_ω = ω / (√(μ_r μ_⊥) |m0| B0)"),
+    Feature("pi_v", "Π_v = μ_r v0 / (μ_t a ω)"),
+    Feature("sin2_elevation", "sin² of the moment elevation"),
+)
+#: Feature sets of the anomaly model.
+FEATURE_SETS = ("raw", "groups")
+#: The mobilities Π_ω could be built with: each of RollerParameters' three, and the geometric
+#: mean of each pair.
+MOBILITY_CANDIDATES = (
+    "mu_r",
+    "mu_perp",
+    "mu_t",
+    "sqrt(mu_r*mu_perp)",
+    "sqrt(mu_r*mu_t)",
+    "sqrt(mu_perp*mu_t)",
+)
+#: The mobility in Π_ω: the candidate that collapses the anomalous rate of campaigns with
+#: unequal mobilities best (measured by ``bench/explain.py`` with ``mqr-discover explain``).
+PI_OMEGA_MOBILITY = "sqrt(mu_r*mu_perp)"
+
+
+def mobility_value(params: RollerParameters, mobility: str) -> float:
+    """The value [1/(N m s)] of a :data:`MOBILITY_CANDIDATES` entry for ``params``."""
+    if mobility not in MOBILITY_CANDIDATES:
+        raise ValueError(f"mobility must be one of {', '.join(MOBILITY_CANDIDATES)}")
+    if mobility.startswith("sqrt("):
+        a, b = mobility[5:-1].split("*")
+        return float(np.sqrt(getattr(params, a) * getattr(params, b)))
+    return float(getattr(params, mobility))
+
+
+FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES)}
 
 #: Labels of the binary task; ``straight`` rollers are kept out of it (DESIGN §6).
 POSITIVE, NEGATIVE, STRAIGHT = "anomalous", "regular", "straight"
 
 
-def feature_names(rollers: pd.DataFrame) -> list[str]:
+def dimensionless_groups(
+    rollers: pd.DataFrame, params: RollerParameters, mobility: str = PI_OMEGA_MOBILITY
+) -> pd.DataFrame:
+    """The dimensionless groups of each roller, from the parameters it was simulated with.
+
+    Parameters
+    ----------
+    rollers : DataFrame
+        With ``frequency_hz, field_mT, m0_norm_Am2, m0_elevation_deg, v0_um_s``.
+    params : RollerParameters
+        Radius a [m] and mobilities [1/(N m s)].
+    mobility : str
+        Which mobility goes into Π_ω (one of :data:`MOBILITY_CANDIDATES`).
+
+    Returns
+    -------
+    DataFrame
+        float64 columns ``pi_omega`` = ω / (μ |m0| B0), ``pi_v`` = c v0 / ω with the rolling
+        rate per speed c = μ_r / (a μ_t) (v0 / (a ω) when μ_r = μ_t), and ``sin2_elevation``,
+        with ω = 2π f; index as ``rollers``. A zero moment gives Π_ω = inf.
+    """
+    omega = 2.0 * np.pi * rollers["frequency_hz"].to_numpy(np.float64)
+    c = params.mu_r / (params.radius_m * params.mu_t)  # rolling rate per speed [1/m]
+    rate = (
+        mobility_value(params, mobility)
+        * rollers["m0_norm_Am2"].to_numpy(np.float64)
+        * rollers["field_mT"].to_numpy(np.float64)
+        * 1e-3
+    )
+    with np.errstate(divide="ignore"):
+        pi_omega = omega / rate
+    return pd.DataFrame(
+        {
+            "pi_omega": pi_omega,
+            "pi_v": c * rollers["v0_um_s"].to_numpy(np.float64) * 1e-6 / omega,
+            "sin2_elevation": np.sin(np.radians(rollers["m0_elevation_deg"].to_numpy())) ** 2,
+        },
+        index=rollers.index,
+    )
+
+
+def feature_names(rollers: pd.DataFrame, features: str = "raw") -> list[str]:
     """The feature columns for a training campaign.
 
-    The six features of DESIGN §6, plus ``field_mT`` when the campaign has more than one B0 (a
-    model trained at one B0 cannot know how B0 acts, and says so at prediction time instead).
+    ``raw``: the six features of DESIGN §6, plus ``field_mT`` when the campaign has more than
+    one B0 (a model trained at one B0 cannot know how B0 acts, and says so at prediction time
+    instead). ``groups``: the three dimensionless groups, which carry B0 through Π_ω.
     """
+    if features not in FEATURE_SETS:
+        raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}, not {features!r}")
+    if features == "groups":
+        return [f.name for f in GROUP_FEATURES]
     names = [f.name for f in FEATURES]
     if rollers["field_mT"].nunique() > 1:
         names.append(FIELD_FEATURE.name)
     return names
 
 
-def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None) -> pd.DataFrame:
+def features_from_rollers(
+    rollers: pd.DataFrame,
+    names: list[str] | None = None,
+    params: RollerParameters | None = None,
+) -> pd.DataFrame:
     """Feature table of a ``rollers.parquet`` frame (DESIGN §4 columns).
 
     Parameters
@@ -73,6 +158,8 @@ def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None)
         psi_deg``.
     names : list of str, optional
         Columns to return (default: :func:`feature_names` of ``rollers``).
+    params : RollerParameters, optional
+        The parameters the rollers were simulated with; needed for the group features.
 
     Returns
     -------
@@ -91,10 +178,17 @@ def features_from_rollers(rollers: pd.DataFrame, names: list[str] | None = None)
         },
         index=rollers.index,
     )
-    return table[names if names is not None else feature_names(rollers)]
+    names = names if names is not None else feature_names(rollers)
+    if any(f.name in names for f in GROUP_FEATURES):
+        if params is None:
+            raise ValueError("the group features need the rollers' parameters")
+        table = table.join(dimensionless_groups(rollers, params))
+    return table[names]
 
 
-def features_from_initial(initial: InitialConditions, names: list[str]) -> pd.DataFrame:
+def features_from_initial(
+    initial: InitialConditions, names: list[str], params: RollerParameters | None = None
+) -> pd.DataFrame:
     """Feature table of initial conditions read from a file (same conventions as the dataset:
     elevation asin(m_z/|m|), azimuth atan2(m_y, m_x) in (−180°, 180°])."""
     m = initial.m0_Am2
@@ -111,4 +205,4 @@ def features_from_initial(initial: InitialConditions, names: list[str]) -> pd.Da
             "psi_deg": np.mod(initial.psi_deg, 360.0),
         }
     )
-    return features_from_rollers(rollers, names)
+    return features_from_rollers(rollers, names, params)

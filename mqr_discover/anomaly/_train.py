@@ -171,8 +171,8 @@ def train_anomaly_model(
     dataset = load_dataset(data_dir)
     rollers = dataset.rollers.reset_index(drop=True)
     check_labels(rollers, settings.min_per_class)
-    names = feature_names(rollers)
-    X_all = features_from_rollers(rollers, names)
+    names = feature_names(rollers, settings.features)
+    X_all = features_from_rollers(rollers, names, dataset.params)
     bad = ~np.isfinite(X_all.to_numpy()).all(axis=1)
     if bad.any():
         raise ValueError(
@@ -211,7 +211,7 @@ def train_anomaly_model(
         "fraction": float(np.mean(~binary)),
         "n_train_excluded": int((~binary[train_pos]).sum()),
         "n_test_excluded": len(straight_test),
-        "median_m0_norm_pAm2": float(np.median(X_all["m0_norm_pAm2"].to_numpy()[~binary]))
+        "median_m0_norm_pAm2": float(np.median(rollers["m0_norm_Am2"].to_numpy()[~binary]) * 1e12)
         if (~binary).any()
         else None,
         "mean_p_anomalous_held_out": float(
@@ -258,7 +258,7 @@ def train_anomaly_model(
             features=names,
             training_domain=domain,
         )
-        if figures:
+        if figures and settings.features == "raw":  # Fig. 4 is over the raw features
             from ._fig4 import plot_fig4
             from ._paper import write_comparison
 
@@ -298,7 +298,7 @@ def _outside_domain(
         n = int(((X[name] < lo - tol) | (X[name] > hi + tol)).sum())
         if n:
             notes.append(f"{n} roller(s) with {name} outside the training range [{lo:g}, {hi:g}]")
-    if "field_mT" not in X.columns:
+    if "field_mT" not in X.columns and "pi_omega" not in X.columns:
         lo, hi = domain["field_mT"]
         n = int((np.abs(initial_field - lo) > 1e-9 * max(abs(lo), 1.0)).sum())
         if n:
@@ -359,7 +359,7 @@ def predict_anomaly(
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{model_path}: training manifest lacks valid parameters ({exc})") from exc
     initial = read_initial_conditions(initial_conditions_path, params=params)
-    X = features_from_initial(initial, list(bundle["features"]))
+    X = features_from_initial(initial, list(bundle["features"]), params)
     for note in _outside_domain(X, initial.field_mT, bundle):
         warnings.warn(f"{initial_conditions_path}: {note}", UserWarning, stacklevel=2)
     p = estimator.predict_proba(X)[:, 1]

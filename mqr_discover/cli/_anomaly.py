@@ -20,6 +20,12 @@ from ._common import fail, force_option, out_option, seed_option
     type=click.Path(path_type=Path),
     help="CSV/Parquet of rollers to predict (columns as for generate --initial-conditions).",
 )
+@click.option(
+    "--features",
+    type=click.Choice(["raw", "groups"]),
+    help="Training: raw (the six features of Fig. 4, default) or groups (the dimensionless "
+    "groups pi_omega, pi_v, sin2_elevation, computed from the dataset's parameters).",
+)
 @seed_option("Seed of split and forest.")
 @force_option
 @out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
@@ -34,15 +40,18 @@ def predict_anomaly(**opts: Any) -> None:
         if training:
             if opts["out"] is None:
                 fail("training needs --out DIR")
-            from ..anomaly import train_anomaly_model
+            from ..anomaly import AnomalySettings, train_anomaly_model
 
+            settings = AnomalySettings(features=opts["features"] or "raw")
             report = train_anomaly_model(
-                opts["data"], opts["out"], seed=opts["seed"], force=opts["force"]
+                opts["data"], opts["out"], seed=opts["seed"], force=opts["force"], settings=settings
             )
             click.echo(report.summary())
         else:
             if opts["model"] is None or opts["initial_conditions"] is None:
                 fail("prediction needs both --model FILE and --initial-conditions FILE")
+            if opts["features"] is not None:
+                fail("--features is a training option (the model file records its features)")
             from ..anomaly import predict_anomaly as run
 
             table = run(
