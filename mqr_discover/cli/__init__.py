@@ -15,6 +15,7 @@ import click
 
 from ._anomaly import predict_anomaly
 from ._common import fail
+from ._explain import explain
 from ._generate import generate
 from ._sindy import fit_sindy
 
@@ -25,7 +26,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, fit_sindy, predict_anomaly):
+for _command in (generate, fit_sindy, predict_anomaly, explain):
     cli.add_command(_command)
 
 

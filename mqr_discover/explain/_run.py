@@ -53,6 +53,9 @@ class ExplainSettings:
         Target: the rule "keeps up" when its held-out AUC is at least this times the forest's.
     transfer_auc, transfer_ap : float
         Targets: a model "transfers" to a field when it reaches both there.
+    boosting_threads : int
+        OpenMP threads of gradient boosting (on a shared machine more threads busy-wait: one
+        thread fitted 80,000 rows in 1.0 s against 7.1 s with two, ``bench/explain.py``).
     """
 
     test_fraction: float = 0.2
@@ -70,6 +73,7 @@ class ExplainSettings:
     rule_auc_ratio: float = 0.95
     transfer_auc: float = 0.98
     transfer_ap: float = 0.8
+    boosting_threads: int = 1
 
     def __post_init__(self) -> None:
         if not 0.0 < self.test_fraction < 1.0 or not 0.0 < self.confidence < 1.0:
@@ -260,7 +264,15 @@ def explain(
     rule = GroupRule(
         settings.rule_max_conditions, settings.rule_max_depth, settings.rule_min_samples_leaf, seed
     )
-    scores, fitted = score_models(table, train, sets, forest=settings.forest, rule=rule, seed=seed)
+    scores, fitted = score_models(
+        table,
+        train,
+        sets,
+        forest=settings.forest,
+        rule=rule,
+        seed=seed,
+        boosting_threads=settings.boosting_threads,
+    )
     return ExplainResult(
         dataset_names=names,
         mobility=choose_mobility(loaded, min_n=settings.min_block_n),

@@ -11,6 +11,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.metrics import average_precision_score, roc_auc_score
+from threadpoolctl import threadpool_limits
 
 from ..anomaly._eval import AnomalySettings
 from ..anomaly._features import FEATURES, GROUP_FEATURES, features_from_rollers
@@ -78,6 +79,7 @@ def score_models(
     forest: AnomalySettings,
     rule: GroupRule,
     seed: int,
+    boosting_threads: int = 1,
 ) -> tuple[pd.DataFrame, dict[str, object]]:
     """Fit every model of :data:`MODELS` on ``train`` rows and score it on every set.
 
@@ -93,6 +95,8 @@ def score_models(
     rule : GroupRule
         The unfitted short rule.
     seed : int
+    boosting_threads : int
+        OpenMP threads of gradient boosting while it fits and predicts.
 
     Returns
     -------
@@ -107,29 +111,49 @@ def score_models(
         "groups": table[GROUPS].astype(float),
     }
     y = table["anomalous"].to_numpy().astype(int)
-    rows, fitted = [], {}
+    rows: list[dict[str, object]] = []
+    fitted: dict[str, object] = {}
     for spec in MODELS:
-        t0 = time.perf_counter()
-        est = _estimator(spec, forest, rule, seed)
-        est.fit(X[spec.features].iloc[train], y[train])  # type: ignore[attr-defined]
-        fit_s = time.perf_counter() - t0
-        fitted[spec.name] = est
-        for s in sets:
-            p = est.predict_proba(X[spec.features].iloc[s.positions])[:, 1]  # type: ignore[attr-defined]
-            ys = y[s.positions]
-            both = 0 < ys.sum() < len(ys)
-            rows.append(
-                {
-                    "model": spec.name,
-                    "kind": spec.kind,
-                    "features": spec.features,
-                    "evaluation": s.name,
-                    "field_mT": s.field_mT,
-                    "n": len(ys),
-                    "n_anomalous": int(ys.sum()),
-                    "roc_auc": float(roc_auc_score(ys, p)) if both else np.nan,
-                    "average_precision": float(average_precision_score(ys, p)) if both else np.nan,
-                    "fit_s": fit_s,
-                }
-            )
+        limit = boosting_threads if spec.kind == "boosting" else None
+        with threadpool_limits(limit, user_api="openmp"):
+            rows.extend(_fit_and_score(spec, X, y, train, sets, forest, rule, seed, fitted))
     return pd.DataFrame(rows), fitted
+
+
+def _fit_and_score(
+    spec: ModelSpec,
+    X: dict[str, pd.DataFrame],
+    y: NDArray[np.int_],
+    train: NDArray[np.intp],
+    sets: Sequence[EvaluationSet],
+    forest: AnomalySettings,
+    rule: GroupRule,
+    seed: int,
+    fitted: dict[str, object],
+) -> list[dict[str, object]]:
+    """Fit one model on the training rows and score it on every set (adds it to ``fitted``)."""
+    t0 = time.perf_counter()
+    est = _estimator(spec, forest, rule, seed)
+    est.fit(X[spec.features].iloc[train], y[train])  # type: ignore[attr-defined]
+    fit_s = time.perf_counter() - t0
+    fitted[spec.name] = est
+    rows: list[dict[str, object]] = []
+    for s in sets:
+        p = est.predict_proba(X[spec.features].iloc[s.positions])[:, 1]  # type: ignore[attr-defined]
+        ys = y[s.positions]
+        both = 0 < ys.sum() < len(ys)
+        rows.append(
+            {
+                "model": spec.name,
+                "kind": spec.kind,
+                "features": spec.features,
+                "evaluation": s.name,
+                "field_mT": s.field_mT,
+                "n": len(ys),
+                "n_anomalous": int(ys.sum()),
+                "roc_auc": float(roc_auc_score(ys, p)) if both else np.nan,
+                "average_precision": float(average_precision_score(ys, p)) if both else np.nan,
+                "fit_s": fit_s,
+            }
+        )
+    return rows

@@ -1,0 +1,54 @@
+"""``mqr-discover explain``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ._common import fail, force_option, out_option, seed_option
+
+
+@click.command("explain")
+@click.option(
+    "--data",
+    type=click.Path(path_type=Path),
+    multiple=True,
+    required=True,
+    help="Dataset directory (repeatable). Models are trained on the first one, at one field, "
+    "and scored on every other (dataset, field).",
+)
+@click.option(
+    "--train-field-mT",
+    "train_field_mT",
+    type=click.FloatRange(min=0, min_open=True),
+    help="Field B0 [mT] of the first dataset to train on (default: its most common field).",
+)
+@click.option(
+    "--n-boot",
+    type=click.IntRange(min=1),
+    default=2000,
+    show_default=True,
+    help="Bootstrap resamples of the onset threshold pi_omega*.",
+)
+@seed_option("Seed of the split, the models and the bootstrap.")
+@force_option
+@out_option("Output directory: explain.md, explain.json, collapse.png.", required=True)
+def explain(**opts: Any) -> None:
+    """Why rollers go against the field: collapse of the anomalous rate onto the dimensionless
+    groups, the onset pi_omega*, a short rule, and raw vs groups models across fields."""
+    from ..explain import ExplainSettings
+    from ..explain import explain as run
+
+    if Path(opts["out"]).exists() and not opts["force"]:
+        fail(f"{opts['out']} already exists (use --force to replace it)")
+    try:
+        settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])
+        result = run(list(opts["data"]), settings, seed=opts["seed"])
+        files = result.save(opts["out"], force=opts["force"])
+    except (ValueError, FileExistsError) as exc:
+        fail(str(exc))
+    click.echo(result.summary())
+    for name, path in files.items():
+        click.echo(f"{name:<8} {path}")
