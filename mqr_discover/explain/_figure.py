@@ -55,6 +55,8 @@ def plot_collapse(result: ExplainResult, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ._report import mobility_symbol
+
     c, s, t = result.collapse, result.settings, result.threshold
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True, constrained_layout=True)
     _draw(left, c.moment, s.min_block_n, result.dataset_names)
@@ -63,7 +65,7 @@ def plot_collapse(result: ExplainResult, path: Path) -> None:
         f"against |m0|: dispersion {c.spread_moment.dispersion:.1f} (dof {c.spread_moment.dof})"
     )
     _draw(right, c.pi_omega, s.min_block_n, result.dataset_names)
-    right.set_xlabel(f"Π_ω = ω / ({result.pi_omega_mobility} |m0| B0)")
+    right.set_xlabel(f"Π_ω = ω / ({mobility_symbol(result.pi_omega_mobility)} |m0| B0)")
     right.set_title(f"against Π_ω: dispersion {c.spread.dispersion:.1f} (dof {c.spread.dof})")
     right.axvspan(t.low, t.high, color="red", alpha=0.15)
     right.axvline(t.value, color="red", lw=1, label=f"Π_ω* = {t.value:.3g}")

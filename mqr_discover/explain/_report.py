@@ -14,6 +14,17 @@ if TYPE_CHECKING:
     from ._run import ExplainResult
 
 
+_SYMBOL = {"mu_r": "μ_r", "mu_perp": "μ_⊥", "mu_t": "μ_t"}
+
+
+def mobility_symbol(name: str) -> str:
+    """``sqrt(mu_r*mu_perp)`` -> ``√(μ_r μ_⊥)``, ``mu_t`` -> ``μ_t``."""
+    if name.startswith("sqrt("):
+        a, b = name[5:-1].split("*")
+        return f"√({_SYMBOL[a]} {_SYMBOL[b]})"
+    return _SYMBOL.get(name, name)
+
+
 def _cmp(a: float, b: float, tol: float, what: str = "") -> str:
     """'higher than' / 'lower than' / 'within tolerance of' for a - b."""
     d = a - b
@@ -30,7 +41,8 @@ def _score(r: ExplainResult, model: str, evaluation: str) -> pd.Series:
 def _mobility(r: ExplainResult) -> list[str]:
     m, z = r.mobility, r.settings.collapse_z
     values = ", ".join(
-        f"{c} {s.dispersion:.2f}" for c, s in zip(m.candidates, m.spreads, strict=True)
+        f"{mobility_symbol(c)} {s.dispersion:.2f}"
+        for c, s in zip(m.candidates, m.spreads, strict=True)
     )
     how = (
         "Campaigns are compared cell by cell of a grid over (Π_ω, Π_v, sin² elevation) "
@@ -40,13 +52,13 @@ def _mobility(r: ExplainResult) -> list[str]:
         return [
             f"{how} All datasets have the same ratios of the three mobilities, so they cannot "
             f"tell which mobility belongs in Π_ω (dispersions {values} differ only by binning). "
-            f"Π_ω uses {r.pi_omega_mobility}, the candidate that collapsed best on campaigns with "
+            f"Π_ω uses {mobility_symbol(r.pi_omega_mobility)}, the candidate that collapsed best on campaigns with "
             "unequal mobilities (`bench/explain.py` measures it)."
         ]
     verdict = (
         "confirm this choice"
         if m.best == r.pi_omega_mobility
-        else f"do not confirm it: {m.best} collapses the campaigns better here"
+        else f"do not confirm it: {mobility_symbol(m.best)} collapses the campaigns better here"
     )
     best = m.spreads[m.candidates.index(m.best)]
     pv = m.plain_pi_v
@@ -59,8 +71,8 @@ def _mobility(r: ExplainResult) -> list[str]:
     return [
         f"{how} The datasets' mobility ratios differ, so the candidates give different groups. "
         f"Dispersion between datasets with each candidate in Π_ω: {values}; the smallest is "
-        f"{m.best}, {consistent} binomial noise (tolerance z = {z:g}). Π_ω uses "
-        f"{r.pi_omega_mobility}; these datasets {verdict}.",
+        f"{mobility_symbol(m.best)}, {consistent} binomial noise (tolerance z = {z:g}). Π_ω uses "
+        f"{mobility_symbol(r.pi_omega_mobility)}; these datasets {verdict}.",
         "",
         f"Π_v with the mobility ratio (μ_r v0 / (μ_t a ω), the rolling rate over ω) "
         f"{pv_word} than v0 / (a ω): dispersion {best.dispersion:.2f} against {pv.dispersion:.2f}.",
@@ -198,9 +210,10 @@ def report_markdown(r: ExplainResult) -> str:
         "# Why rollers go against the field",
         "",
         f"Datasets: {', '.join(r.dataset_names)}. Models trained on {r.dataset_names[0]} at "
-        f"{r.train_field_mT:g} mT (seed {r.seed}). Groups: Π_ω = ω / ({r.pi_omega_mobility} |m0| B0), "
-        "Π_v = v0 / (a ω), sin²(elevation), each from its dataset's parameters. Rates are among "
-        "non-straight rollers.",
+        f"{r.train_field_mT:g} mT (seed {r.seed}). Groups: Π_ω = ω / "
+        f"({mobility_symbol(r.pi_omega_mobility)} |m0| B0), Π_v = μ_r v0 / (μ_t a ω) (the rolling "
+        "rate over ω; v0 / (a ω) for equal mobilities) and sin²(elevation), each from its "
+        "dataset's parameters. Rates are among non-straight rollers.",
         "",
         "## Which mobility belongs in Π_ω",
         "",

@@ -54,8 +54,8 @@ class ExplainSettings:
     transfer_auc, transfer_ap : float
         Targets: a model "transfers" to a field when it reaches both there.
     boosting_threads : int
-        OpenMP threads of gradient boosting (on a shared machine more threads busy-wait: one
-        thread fitted 80,000 rows in 1.0 s against 7.1 s with two, ``bench/explain.py``).
+        OpenMP threads of gradient boosting: on a shared machine more threads busy-wait and
+        slow it down many times over (``bench/explain.py`` times one and two).
     """
 
     test_fraction: float = 0.2
