@@ -306,3 +306,23 @@ def test_cli_explain_writes_report_and_rejects_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "at 3 mT" in err
     assert not (tmp_path / "y").exists()
+
+
+def test_cli_predict_anomaly_with_group_features(tmp_path, capsys):
+    data = write(tmp_path / "d", synthetic_rollers(2500, 11))
+    out = tmp_path / "m"
+    assert (
+        run("predict-anomaly", "--data", str(data), "--features", "groups", "--out", str(out)) == 0
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["features"] == ["pi_omega", "pi_v", "sin2_elevation"]
+    assert metrics["settings"]["features"] == "groups"
+    csv = tmp_path / "ic.csv"
+    cols = ["roller_id", "frequency_hz", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s", "psi_deg"]
+    load_dataset(data).rollers[cols].iloc[:10].to_csv(csv, index=False)
+    model = str(out / "model.skops")
+    assert run("predict-anomaly", "--model", model, "--initial-conditions", str(csv)) == 0
+    capsys.readouterr()
+    args = ["predict-anomaly", "--model", model, "--initial-conditions", str(csv)]
+    assert run(*args, "--features", "raw") == 2
+    assert "training option" in capsys.readouterr().err
