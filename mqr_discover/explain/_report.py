@@ -99,6 +99,17 @@ def _collapse(r: ExplainResult) -> list[str]:
             f"{tol:.2f} = 1 + {z:g}·√(2/dof)); the rate's between-curve spread beyond noise is "
             f"{100 * sp.excess_relative_sd:.0f} % of the pooled rate."
         )
+    for label, sp in (("blocks", c.joint), ("fields", c.joint_fields)):
+        if sp.dof:
+            tol = 1 + z * np.sqrt(2 / sp.dof)
+            word = "within" if sp.consistent(z) else "beyond"
+            grid = " × ".join(str(b) for b in r.settings.joint_bins)
+            lines.append(
+                f"Against all three groups at once (a {grid} grid over Π_ω, Π_v, sin² el), the "
+                f"{label} differ {word} binomial noise: dispersion {sp.dispersion:.2f} (dof "
+                f"{sp.dof}, tolerance {tol:.2f}); spread beyond noise "
+                f"{100 * sp.excess_relative_sd:.0f} % of the rate."
+            )
     if s.dof and sm.dof:
         fold = sm.dispersion / s.dispersion
         better = "reduces" if fold > 1 + z * np.sqrt(2 / s.dof) else "does not reduce"
@@ -273,6 +284,8 @@ def report_json(r: ExplainResult) -> str:
             "blocks": _spread(r.collapse.spread),
             "fields": _spread(r.collapse.spread_fields),
             "against_moment": _spread(r.collapse.spread_moment),
+            "joint_blocks": _spread(r.collapse.joint),
+            "joint_fields": _spread(r.collapse.joint_fields),
         },
         "threshold": asdict(r.threshold),
         "below_threshold": r.below.to_dict(orient="records"),
@@ -294,7 +307,9 @@ def summary_lines(r: ExplainResult) -> list[str]:
     lines = [
         f"Π_ω* = {t.value:.3g}  [{t.low:.3g}, {t.high:.3g}] ({100 * t.confidence:g} % bootstrap)",
         f"collapse dispersion (blocks) {r.collapse.spread.dispersion:.2f} against Π_ω, "
-        f"{r.collapse.spread_moment.dispersion:.2f} against |m0|",
+        f"{r.collapse.spread_moment.dispersion:.2f} against |m0|, "
+        f"{r.collapse.joint.dispersion:.2f} against the three groups "
+        f"(fields: {r.collapse.joint_fields.dispersion:.2f})",
         f"rule ({r.rule.n_conditions_} conditions): held-out AUC "
         f"{_score(r, 'rule (groups)', held)['roc_auc']:.4f}",
     ]

@@ -16,7 +16,14 @@ from reference_model import atomic_directory
 from .._dataset import Dataset, load_dataset
 from ..anomaly._eval import AnomalySettings
 from ..anomaly._features import PAM2_PER_AM2, PI_OMEGA_MOBILITY
-from ._collapse import CollapseCurves, CollapseSpread, collapse_curves, collapse_spread, log_edges
+from ._collapse import (
+    CollapseCurves,
+    CollapseSpread,
+    collapse_curves,
+    collapse_spread,
+    joint_curves,
+    log_edges,
+)
 from ._groups import BLOCK_KEYS, MobilityChoice, binary_rollers, choose_mobility
 from ._rule import GroupRule
 from ._threshold import OnsetThreshold, fraction_below, onset_threshold
@@ -35,6 +42,8 @@ class ExplainSettings:
         B0 [mT] to train on (default: the most common field of the first dataset).
     n_bins : int
         Log-spaced Π_ω bins of the collapse.
+    joint_bins : tuple of int
+        Bins of Π_ω (log), Π_v (log) and sin² elevation (even) of the joint collapse.
     min_block_n : int
         Fewest rollers of a block in a bin for it to enter the spread.
     n_boot : int
@@ -61,6 +70,7 @@ class ExplainSettings:
     test_fraction: float = 0.2
     train_field_mT: float | None = None
     n_bins: int = 16
+    joint_bins: tuple[int, int, int] = (16, 12, 3)
     min_block_n: int = 30
     n_boot: int = 2000
     confidence: float = 0.95
@@ -78,8 +88,19 @@ class ExplainSettings:
     def __post_init__(self) -> None:
         if not 0.0 < self.test_fraction < 1.0 or not 0.0 < self.confidence < 1.0:
             raise ValueError("test_fraction and confidence must be in (0, 1)")
-        if min(self.n_bins, self.min_block_n, self.n_boot, self.rule_max_conditions) < 1:
-            raise ValueError("n_bins, min_block_n, n_boot, rule_max_conditions must be >= 1")
+        if (
+            min(
+                self.n_bins,
+                self.min_block_n,
+                self.n_boot,
+                self.rule_max_conditions,
+                *self.joint_bins,
+            )
+            < 1
+        ):
+            raise ValueError(
+                "n_bins, joint_bins, min_block_n, n_boot, rule_max_conditions must be >= 1"
+            )
         if self.rule_max_depth > 3:
             raise ValueError("the short rule has depth <= 3")
 
@@ -98,6 +119,8 @@ class Collapse:
         Between-block spread of each.
     spread_fields : CollapseSpread
         Against Π_ω with one curve per (dataset, field), pooling frequencies.
+    joint, joint_fields : CollapseSpread
+        Blocks (and fields) compared cell by cell of a grid over all three groups.
     """
 
     pi_omega: CollapseCurves
@@ -105,6 +128,8 @@ class Collapse:
     spread: CollapseSpread
     spread_moment: CollapseSpread
     spread_fields: CollapseSpread
+    joint: CollapseSpread
+    joint_fields: CollapseSpread
 
 
 @dataclass(frozen=True)
@@ -181,12 +206,22 @@ def _collapse(table: pd.DataFrame, settings: ExplainSettings) -> Collapse:
     curves = collapse_curves(x, a, blocks, log_edges(x, settings.n_bins))
     moment = collapse_curves(m, a, blocks, log_edges(m, settings.n_bins))
     fields = collapse_curves(x, a, table[["dataset", "field_mT"]], curves.edges)
+    groups = [x, table["pi_v"].to_numpy(), table["sin2_elevation"].to_numpy()]
+    joint = [
+        collapse_spread(
+            joint_curves(groups, [True, True, False], settings.joint_bins, a, keys),
+            settings.min_block_n,
+        )
+        for keys in (blocks, table[["dataset", "field_mT"]])
+    ]
     return Collapse(
         pi_omega=curves,
         moment=moment,
         spread=collapse_spread(curves, settings.min_block_n),
         spread_moment=collapse_spread(moment, settings.min_block_n),
         spread_fields=collapse_spread(fields, settings.min_block_n),
+        joint=joint[0],
+        joint_fields=joint[1],
     )
 
 
@@ -235,6 +270,8 @@ def explain(
         raise ValueError("explain needs at least one dataset")
     loaded = [d if isinstance(d, Dataset) else load_dataset(d) for d in datasets]
     names = tuple(d.path.name for d in loaded)
+    if len(set(names)) < len(names):  # e.g. runs/a/data and runs/b/data
+        names = tuple(f"{i}:{n}" for i, n in enumerate(names))
     table = binary_rollers(loaded)
     first = table[table["dataset"] == 0]
     b0 = settings.train_field_mT
