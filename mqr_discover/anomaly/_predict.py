@@ -21,9 +21,11 @@ from reference_model import (
     read_initial_conditions,
 )
 
-from ._features import NEGATIVE, POSITIVE, features_from_initial
+from ._features import GROUP_FEATURES, NEGATIVE, POSITIVE, features_from_initial
 from ._io import load_model
 from ._model import AnomalyClassifier
+
+GROUP_NAMES = frozenset(f.name for f in GROUP_FEATURES)
 
 Rollers: TypeAlias = "InitialConditions | pd.DataFrame"
 
@@ -50,6 +52,11 @@ class AnomalyModel:
     training_manifest: Manifest
 
     @property
+    def features_kind(self) -> str:
+        """``groups`` if the model uses the dimensionless groups, else ``raw``."""
+        return "groups" if any(n in GROUP_NAMES for n in self.features) else "raw"
+
+    @property
     def threshold(self) -> float:
         """Decision threshold on ``p_anomalous`` chosen at training."""
         return float(self.estimator.threshold_)
@@ -72,7 +79,9 @@ class AnomalyModel:
 
     def feature_table(self, rollers: Rollers) -> pd.DataFrame:
         """The estimator's input for ``rollers``."""
-        return features_from_initial(self.initial_conditions(rollers), self.features)
+        return features_from_initial(
+            self.initial_conditions(rollers), self.features, self.training_manifest.params
+        )
 
     def predict_proba(self, rollers: Rollers) -> NDArray[np.float64]:
         """Class probabilities, shape (N, 2): column 1 is ``p_anomalous``.
@@ -94,7 +103,7 @@ class AnomalyModel:
 
     def outside_domain(self, initial: InitialConditions) -> list[str]:
         """Human-readable notes on rollers outside the training campaign's range."""
-        X = features_from_initial(initial, self.features)
+        X = features_from_initial(initial, self.features, self.training_manifest.params)
         notes = []
         for name in X.columns:
             if name.endswith("_deg"):
@@ -106,7 +115,7 @@ class AnomalyModel:
                 notes.append(
                     f"{n} roller(s) with {name} outside the training range [{lo:g}, {hi:g}]"
                 )
-        if "field_mT" not in X.columns:
+        if "field_mT" not in X.columns and self.features_kind == "raw":  # groups carry B0
             lo, _ = self.training_domain["field_mT"]
             n = int((np.abs(initial.field_mT - lo) > 1e-9 * max(abs(lo), 1.0)).sum())
             if n:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from reference_model import atomic_directory
+from reference_model import PAM2_PER_AM2, atomic_directory
 
 from .._dataset import Dataset, load_dataset
 from ._eval import (
@@ -132,7 +132,7 @@ class AnomalyFit:
                 features=self.model.features,
                 training_domain=self.model.training_domain,
             )
-            if figures:
+            if figures and self.model.features_kind == "raw":  # Fig. 4 is over raw features
                 names += self._figures(staging, metrics)
             (staging / METRICS_FILE).write_text(
                 json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n"
@@ -201,8 +201,8 @@ def train_anomaly_model(
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     rollers = dataset.rollers.reset_index(drop=True)
     check_labels(rollers, settings.min_per_class)
-    names = feature_names(rollers)
-    X_all = features_from_rollers(rollers, names)
+    names = feature_names(rollers, settings.features)
+    X_all = features_from_rollers(rollers, names, dataset.params)
     bad = ~np.isfinite(X_all.to_numpy()).all(axis=1)
     if bad.any():
         raise ValueError(f"{dataset.name}: {bad.sum()} roller(s) with non-finite features")
@@ -216,7 +216,13 @@ def train_anomaly_model(
     timing["fit_s"] = time.perf_counter() - t0 - sum(timing.values())
     metrics, pd_result = _evaluate(estimator, X_all, y_all, (tr, te), settings, seed, timing, t0)
     metrics["straight"] = _straight_summary(
-        estimator, X_all, binary, train_pos, test_pos, dataset.settings.label_threshold_deg
+        estimator,
+        X_all,
+        rollers["m0_norm_Am2"].to_numpy() * PAM2_PER_AM2,
+        binary,
+        train_pos,
+        test_pos,
+        dataset.settings.label_threshold_deg,
     )
     wall = time.perf_counter() - t0
     metrics.update(
@@ -281,6 +287,7 @@ def _evaluate(
 def _straight_summary(
     estimator: AnomalyClassifier,
     X_all: pd.DataFrame,
+    moment_pAm2: np.ndarray,
     binary: np.ndarray,
     train_pos: np.ndarray,
     test_pos: np.ndarray,
@@ -297,9 +304,7 @@ def _straight_summary(
         "fraction": float(np.mean(~binary)),
         "n_train_excluded": int((~binary[train_pos]).sum()),
         "n_test_excluded": len(straight_test),
-        "median_m0_norm_pAm2": float(np.median(X_all["m0_norm_pAm2"].to_numpy()[~binary]))
-        if (~binary).any()
-        else None,
+        "median_m0_norm_pAm2": float(np.median(moment_pAm2[~binary])) if (~binary).any() else None,
         "mean_p_anomalous_held_out": float(
             estimator.predict_proba(X_all.iloc[straight_test])[:, 1].mean()
         )

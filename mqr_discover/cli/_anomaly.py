@@ -21,6 +21,12 @@ from ._common import fail, force_option, out_option, seed_option
     type=click.Path(path_type=Path),
     help="CSV/Parquet of rollers to predict (columns as for generate --initial-conditions).",
 )
+@click.option(
+    "--features",
+    type=click.Choice(["raw", "groups"]),
+    help="Training: raw (the six features of Fig. 4, default) or groups (the dimensionless "
+    "groups pi_omega, pi_v, sin2_elevation, computed from the dataset's parameters).",
+)
 @seed_option("Seed of split and forest.")
 @force_option
 @out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
@@ -35,17 +41,21 @@ def predict_anomaly(**opts: Any) -> None:
         if training:
             if opts["out"] is None:
                 fail("training needs --out DIR")
-            from ..anomaly import train_anomaly_model
+            from ..anomaly import AnomalySettings, train_anomaly_model
 
+            settings = AnomalySettings(features=opts["features"] or "raw")
             check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
-            fit = train_anomaly_model(opts["data"], seed=opts["seed"])
+            fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
             files = fit.save(opts["out"], force=opts["force"])
             click.echo(fit.summary())
             for name in ("model", "metrics", "fig4", "paper_comparison"):
-                click.echo(f"{name:<17} {files[name]}")
+                if name in files:
+                    click.echo(f"{name:<17} {files[name]}")
         else:
             if opts["model"] is None or opts["initial_conditions"] is None:
                 fail("prediction needs both --model FILE and --initial-conditions FILE")
+            if opts["features"] is not None:
+                fail("--features is a training option (the model file records its features)")
             from ..anomaly import predict_anomaly as run
 
             if opts["out"] is not None:
