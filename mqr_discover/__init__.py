@@ -5,9 +5,12 @@
 - :func:`fit_sindy` recovers the governing equations with SINDy and scores them
   (docs/sindy.md).
 - :func:`train_anomaly_model` / :func:`predict_anomaly` learn which rollers go against the
-  field and reproduce the paper's Fig. 4 (docs/anomaly.md).
+  field and reproduce the paper's Fig. 4 (docs/anomaly.md); :func:`explain` says why, with
+  dimensionless groups that transfer to other fields (docs/explain.md).
+- :func:`analyze_tracks` labels tracked experimental rollers and infers their hidden moments
+  (docs/tracks.md); :func:`run_sweep` runs parameter grids on Dask (docs/sweep.md).
 
-The SINDy and random-forest parts import pysindy and scikit-learn only when first used.
+The heavy halves (pysindy, scikit-learn, dask) are imported only when first used.
 """
 
 from __future__ import annotations
@@ -42,6 +45,21 @@ _LAZY = {
     "AnomalyModel": ".anomaly",
     "AnomalySettings": ".anomaly",
     "AnomalyClassifier": ".anomaly",
+    "analyze_tracks": ".tracks",
+    "TracksSettings": ".tracks",
+    "InferSettings": ".tracks",
+    "TracksResult": ".tracks",
+    "simulate_tracks": ".tracks",
+    "read_grid": ".sweep",
+    "run_sweep": ".sweep",
+    "SweepGrid": ".sweep",
+    "SweepResult": ".sweep",
+    "read_sweep_rollers": ".sweep",
+    "explain": ".explain",
+    "ExplainSettings": ".explain",
+    "ExplainResult": ".explain",
+    "GroupRule": ".explain",
+    "dimensionless_groups": ".explain",
 }
 
 __all__ = [
