@@ -12,11 +12,11 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 
 __version__ = "0.1.0"
 
+from ._atomic import MARKER, atomic_directory, atomic_file, check_output, remove_stale_staging
 from ._dataset import (
     INITIAL_CONDITION_COLUMNS,
     SCHEMA_VERSION,
     DatasetWriter,
-    atomic_directory,
     label_counts,
     merge_label_counts,
     read_initial_conditions,
@@ -53,6 +53,7 @@ __all__ = [
     "DEFAULT_DT_S",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
+    "MARKER",
     "SCHEMA_VERSION",
     "SCHEMES",
     "TRAJECTORY_COLUMNS",
@@ -67,6 +68,8 @@ __all__ = [
     "Trajectories",
     "__version__",
     "atomic_directory",
+    "atomic_file",
+    "check_output",
     "classify",
     "default_threads",
     "label_counts",
@@ -75,6 +78,7 @@ __all__ = [
     "merge_label_counts",
     "read_initial_conditions",
     "read_parameters",
+    "remove_stale_staging",
     "rollers_frame",
     "rotating_field",
     "simulate",

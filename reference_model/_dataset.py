@@ -6,11 +6,7 @@ import dataclasses
 import datetime as _dt
 import json
 import os
-import shutil
-import tempfile
-import uuid
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +15,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ._atomic import atomic_directory
 from ._initial import CampaignDesign, InitialConditions
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
 from ._simulate import SimulationResult, Trajectories
@@ -42,45 +39,6 @@ INITIAL_CONDITION_COLUMNS = (
     "v0_um_s",
     "psi_deg",
 )
-
-
-@contextmanager
-def atomic_directory(out: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
-    """Build a directory in a temporary sibling and move it to ``out`` only on success.
-
-    Parameters
-    ----------
-    out : path
-        Final directory.
-    force : bool
-        Replace an existing ``out``; otherwise an existing ``out`` raises ``FileExistsError``.
-
-    Yields
-    ------
-    Path
-        The staging directory to write into. On an exception it is removed and ``out`` is left
-        as it was.
-    """
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
-    try:
-        yield staging
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
-        out.rename(old)
-        staging.rename(out)
-        if old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            old.unlink()
-    else:
-        staging.rename(out)
 
 
 def rollers_frame(result: SimulationResult) -> pd.DataFrame:

@@ -173,10 +173,14 @@ def simulate(
 
     slices = [slice(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
     with ThreadPoolExecutor(max_workers=max(1, min(n_threads, len(slices)))) as pool:
-        for future in as_completed([pool.submit(run, sl) for sl in slices]):
-            done = future.result()
-            if progress is not None:
-                progress(done)
+        try:
+            for future in as_completed([pool.submit(run, sl) for sl in slices]):
+                done = future.result()
+                if progress is not None:
+                    progress(done)
+        except BaseException:  # Ctrl-C, SIGTERM: only the chunks already running finish
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
 
     trajectories = None
     if keep is not None:

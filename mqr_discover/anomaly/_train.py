@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -24,7 +23,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from reference_model import RollerParameters, atomic_directory, read_initial_conditions
+from reference_model import (
+    RollerParameters,
+    atomic_directory,
+    atomic_file,
+    check_output,
+    read_initial_conditions,
+)
 
 from .._dataset import load_dataset
 from ._eval import (
@@ -165,8 +170,7 @@ def train_anomaly_model(
     """
     settings = settings or AnomalySettings()
     out_dir = Path(out_dir)
-    if out_dir.exists() and not force:
-        raise FileExistsError(f"{out_dir} already exists (use --force to replace it)")
+    check_output(out_dir, force=force, input_paths=[data_dir])
     t0 = time.perf_counter()
     dataset = load_dataset(data_dir)
     rollers = dataset.rollers.reset_index(drop=True)
@@ -250,7 +254,7 @@ def train_anomaly_model(
     )
 
     files: dict[str, Any] = {}
-    with atomic_directory(out_dir, force=force) as staging:
+    with atomic_directory(out_dir, force=force, input_paths=[data_dir]) as staging:
         save_model(
             staging / MODEL_FILE,
             estimator,
@@ -350,8 +354,9 @@ def predict_anomaly(
     UserWarning
         For rollers outside the range of the training campaign (the forest extrapolates flat).
     """
-    if out is not None and Path(out).exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    inputs = [model_path, initial_conditions_path]
+    if out is not None:
+        check_output(out, force=force, input_paths=inputs, directory=False)
     bundle = load_model(model_path)
     estimator = bundle["estimator"]
     try:
@@ -371,14 +376,6 @@ def predict_anomaly(
         }
     )
     if out is not None:
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
-        try:
-            with os.fdopen(fd, "w", newline="") as handle:
-                table.to_csv(handle, index=False)
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_file(out, force=force, input_paths=inputs) as staging:
+            table.to_csv(staging, index=False)
     return table

@@ -25,6 +25,7 @@ from reference_model import (
     SimulationResult,
     SimulationSettings,
     atomic_directory,
+    check_output,
     read_initial_conditions,
     simulate,
     simulate_trajectories,
@@ -127,8 +128,7 @@ def generate(
     GenerateSummary
     """
     out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    check_output(out, force=force, input_paths=[initial_conditions])
     params = params or RollerParameters()
     settings: SimulationSettings = preset.settings
     design: CampaignDesign | None = None
@@ -146,7 +146,7 @@ def generate(
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
     kept: list[pd.DataFrame] = []
     wall = 0.0
-    with atomic_directory(out, force=force) as staging:
+    with atomic_directory(out, force=force, input_paths=[initial_conditions]) as staging:
         writer = DatasetWriter(staging)
         with _progress_bar(progress, n_total) as bar:
             for initial in batches:

@@ -7,8 +7,11 @@ them, so that ``generate`` starts fast.
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import warnings
+from types import FrameType
 from typing import Any
 
 import click
@@ -40,10 +43,30 @@ def _show_warning(
     click.echo(f"mqr-discover: warning: {message}", err=True)
 
 
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up."""
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not stop the cleanup
+    raise Terminated(128 + signum)
+
+
+def _os_error(exc: OSError) -> str:
+    if exc.strerror and exc.filename:
+        return f"{exc.strerror}: {exc.filename}"
+    return str(exc) or type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: click's own usage errors are also reported on one line, with exit code 2;
-    warnings (e.g. rollers outside a model's training range) are one line each."""
+    warnings (e.g. rollers outside a model's training range) are one line each. A failing
+    file system (full disk, no permission) is one line with exit code 2; SIGTERM removes
+    partial outputs as Ctrl-C does and exits with 143."""
     warnings.showwarning = _show_warning
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         cli.main(args=argv, prog_name="mqr-discover", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -53,3 +76,13 @@ def main(argv: list[str] | None = None) -> None:
     except click.Abort:
         click.echo("mqr-discover: aborted", err=True)
         sys.exit(1)
+    except Terminated as exc:
+        click.echo("mqr-discover: terminated (SIGTERM); partial output removed", err=True)
+        sys.exit(exc.code)
+    except OSError as exc:
+        fail(_os_error(exc))
+    except MemoryError:
+        fail("out of memory: use fewer rollers per run")
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import atomic_directory
+from reference_model import atomic_directory, check_output
 
 from .._dataset import Dataset, load_dataset
 from ._library import STATE, VARIABLES, parse_monomial
@@ -281,8 +281,7 @@ def fit_sindy(
     start = time.perf_counter()
     _check_inputs(noise, noise_sweep, seed)
     out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    check_output(out, force=force, input_paths=[data])
     settings = settings or SindySettings()
     ds = load_dataset(data, need_trajectories=True)
     z, t, ids = load_scaled_trajectories(ds)
@@ -375,7 +374,7 @@ def fit_sindy(
         "noise_sweep": None if sweep is None else sweep.to_dict(orient="records"),
         "wall_time_s": round(wall, 2),
     }
-    with atomic_directory(out, force=force) as staging:
+    with atomic_directory(out, force=force, input_paths=[data]) as staging:
         write_json(staging / "sindy.json", payload)
         (staging / "equations.txt").write_text(
             format_equations(fit.names, fit.coef, fit.truth, thresholds=model.threshold_.tolist())

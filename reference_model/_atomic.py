@@ -1,0 +1,321 @@
+"""Writing outputs safely: all or nothing, never over what this tool did not write.
+
+Every output directory is built in a hidden staging sibling
+``.NAME.PID-TOKEN.partial`` and renamed into place only when complete. The rename never
+replaces an output that appeared meanwhile (``renameat2(RENAME_NOREPLACE)`` on Linux), so of two
+runs to the same path only one succeeds. ``force=True`` replaces only a directory that carries the
+marker file :data:`MARKER` (written into every output directory), an empty directory, or a
+dataset of an earlier version (its ``manifest.json`` names this package), and never one of the
+command's own inputs. Staging directories of runs that were killed (their process no longer
+exists) are removed by the next run that writes beside them. Outputs get the usual permissions
+(``0o777`` / ``0o666`` less the umask).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import json
+import os
+import re
+import secrets
+import shutil
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
+#: File in every output directory: ``force=True`` replaces only directories that have it.
+MARKER = ".mqr-discover"
+_MARKER_TEXT = "written by mqr-discover; --force may replace this directory\n"
+#: Staging and old-copy entries: ``.PREFIX.PID-TOKEN.partial`` / ``.PREFIX.PID-TOKEN.old``.
+_STAGING = re.compile(r"^\..*\.(\d+)-[0-9a-f]{8}\.(partial|old)$")
+_PREFIX_CHARS = 40
+_NAME_MAX = 255
+
+_RENAME_NOREPLACE = 1
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+try:
+    _renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    _renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p]
+    _renameat2.argtypes.append(ctypes.c_uint)
+    _renameat2.restype = ctypes.c_int
+except (AttributeError, OSError):  # pragma: no cover - not glibc >= 2.28
+    _renameat2 = None
+
+PathLike = str | os.PathLike[str]
+
+
+def check_output(
+    out: PathLike,
+    *,
+    force: bool = False,
+    input_paths: Iterable[PathLike | None] = (),
+    directory: bool = True,
+) -> Path:
+    """Check, before any work, that ``out`` can be written; return its absolute path.
+
+    Parameters
+    ----------
+    out : path
+        Output directory (``directory=True``) or file.
+    force : bool
+        Whether an existing output may be replaced (only one this tool wrote, see the module
+        docstring; for a file, an existing regular file).
+    input_paths : iterable of path
+        The command's inputs: ``out`` must not be one of them nor contain one.
+    directory : bool
+        ``out`` is a directory (else a file).
+
+    Raises
+    ------
+    FileExistsError
+        ``out`` exists and ``force`` is false.
+    ValueError
+        ``out`` is an input, is not something ``force`` may replace, has a name the file
+        system cannot hold, or its parent cannot be written.
+    """
+    shown = Path(out)
+    out = Path(os.path.abspath(out))
+    if not out.name or out.name in (".", ".."):
+        raise ValueError(f"cannot write the output to {shown}: give a new name")
+    if len(os.fsencode(out.name)) > _NAME_MAX:
+        raise ValueError(
+            f"output name {out.name[:20]}... is {len(os.fsencode(out.name))} bytes long; "
+            f"file names can have at most {_NAME_MAX}"
+        )
+    real = Path(os.path.realpath(out))
+    for given in input_paths:
+        if given is None:
+            continue
+        source = Path(os.path.realpath(given))
+        if source == real or real in source.parents:
+            raise ValueError(f"the output {shown} would replace this command's input {given}")
+    if os.path.lexists(out):
+        if not force:
+            raise FileExistsError(f"{shown} already exists (use --force to replace it)")
+        _check_replaceable(shown, directory)
+    _check_writable(out.parent)
+    return out
+
+
+def _check_replaceable(out: Path, directory: bool) -> None:
+    if not directory:
+        if out.is_symlink() or not out.is_file():
+            raise ValueError(f"{out} exists and is not a regular file; refusing to replace it")
+        return
+    if out.is_symlink() or not out.is_dir():
+        raise ValueError(f"{out} exists and is not a directory; refusing to replace it")
+    if not written_here(out):
+        raise ValueError(
+            f"{out} was not written by mqr-discover (no {MARKER} marker); refusing to replace "
+            "it with --force: remove it yourself or choose another --out"
+        )
+
+
+def written_here(directory: PathLike) -> bool:
+    """Whether ``force=True`` may replace ``directory``: it has the :data:`MARKER` file, is
+    empty, or is a dataset whose ``manifest.json`` names this package (earlier versions)."""
+    directory = Path(directory)
+    if (directory / MARKER).is_file() or not any(directory.iterdir()):
+        return True
+    try:
+        manifest = json.loads((directory / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("package") == "mqr-discover"
+
+
+def _check_writable(parent: Path) -> None:
+    """Probe the nearest existing ancestor of ``parent`` by creating and removing a directory."""
+    ancestor = parent
+    while not os.path.lexists(ancestor) and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"cannot write under {ancestor}: it is not a directory")
+    probe = ancestor / f".mqr-probe.{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        probe.mkdir()
+        probe.rmdir()
+    except OSError as exc:
+        raise ValueError(f"cannot write in {ancestor}: {exc.strerror}") from exc
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _staging_path(out: Path, kind: str) -> Path:
+    prefix = out.name[:_PREFIX_CHARS]
+    return out.with_name(f".{prefix}.{os.getpid()}-{secrets.token_hex(4)}.{kind}")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_staging(parent: PathLike) -> list[Path]:
+    """Remove staging directories (and old copies) in ``parent`` left by killed runs.
+
+    Only entries named like this tool's staging directories, holding its :data:`MARKER`,
+    whose process no longer exists, are removed. Returns what was removed.
+    """
+    removed = []
+    with suppress(OSError):
+        for entry in os.scandir(parent):
+            match = _STAGING.match(entry.name)
+            if match is None or _alive(int(match.group(1))):
+                continue
+            path = Path(entry.path)
+            if entry.is_dir(follow_symlinks=False) and (path / MARKER).is_file():
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+    return removed
+
+
+def _make_parents(parent: Path) -> list[Path]:
+    """Create the missing ancestors of an output; return them, outermost first."""
+    missing = []
+    while not os.path.lexists(parent):
+        missing.append(parent)
+        parent = parent.parent
+    for path in reversed(missing):
+        path.mkdir()
+    return list(reversed(missing))
+
+
+def _remove_dirs(created: list[Path]) -> None:
+    for path in reversed(created):
+        with suppress(OSError):
+            path.rmdir()
+
+
+def _rename(src: Path, dst: Path, flags: int) -> bool:
+    """``renameat2(src, dst, flags)``; False when the system or file system lacks it."""
+    if _renameat2 is None:  # pragma: no cover
+        return False
+    if _renameat2(_AT_FDCWD, os.fsencode(src), _AT_FDCWD, os.fsencode(dst), flags) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    if code == errno.EEXIST or code == errno.ENOTEMPTY:
+        raise FileExistsError(
+            f"{dst} was created by another run while this one was working; it is kept and "
+            "this run's output is discarded"
+        )
+    raise OSError(code, os.strerror(code), str(dst))
+
+
+def _publish(staging: Path, out: Path, *, force: bool, directory: bool) -> None:
+    """Move ``staging`` to ``out``: never over an output that appeared meanwhile; with
+    ``force``, swap atomically with the existing one (checked again) and discard it."""
+    if force and os.path.lexists(out):
+        _check_replaceable(out, directory)
+        try:
+            swapped = _rename(staging, out, _RENAME_EXCHANGE)
+        except FileNotFoundError:  # pragma: no cover - removed meanwhile
+            swapped = False
+        if swapped:
+            _discard(staging)
+            return
+        if os.path.lexists(out):  # pragma: no cover - no renameat2
+            old = _staging_path(out, "old")
+            os.rename(out, old)
+            os.rename(staging, out)
+            _discard(old)
+            return
+    if _rename(staging, out, _RENAME_NOREPLACE):
+        return
+    if os.path.lexists(out):  # pragma: no cover - no renameat2: checked, not atomic
+        raise FileExistsError(f"{out} was created by another run while this one was working")
+    os.rename(staging, out)  # pragma: no cover
+
+
+def _discard(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_directory(
+    out: PathLike, *, force: bool = False, input_paths: Iterable[PathLike | None] = ()
+) -> Iterator[Path]:
+    """Build a directory in a temporary sibling and move it to ``out`` only on success.
+
+    Parameters
+    ----------
+    out : path
+        Final directory.
+    force : bool
+        Replace an existing ``out`` that this tool wrote (see :func:`check_output`); otherwise
+        an existing ``out`` raises ``FileExistsError``.
+    input_paths : iterable of path
+        The command's inputs, which ``out`` must not replace.
+
+    Yields
+    ------
+    Path
+        The staging directory to write into (it already holds :data:`MARKER`). On an
+        exception (also ``KeyboardInterrupt`` and ``SystemExit``) it is removed and ``out`` is
+        left as it was.
+
+    Raises
+    ------
+    FileExistsError
+        ``out`` exists without ``force``, or another run created it meanwhile.
+    ValueError
+        As :func:`check_output`.
+    """
+    out = check_output(out, force=force, input_paths=input_paths)
+    created = _make_parents(out.parent)
+    remove_stale_staging(out.parent)
+    staging = _staging_path(out, "partial")
+    try:
+        staging.mkdir(0o777)  # the umask applies
+        (staging / MARKER).write_text(_MARKER_TEXT)
+        yield staging
+        _publish(staging, out, force=force, directory=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        _remove_dirs(created)
+        raise
+
+
+@contextmanager
+def atomic_file(
+    out: PathLike, *, force: bool = False, input_paths: Iterable[PathLike | None] = ()
+) -> Iterator[Path]:
+    """Write a single file through a temporary sibling, moved to ``out`` only on success.
+
+    As :func:`atomic_directory`, for one file: yields the staging path to write to (created
+    empty, mode ``0o666`` less the umask). ``force`` replaces an existing regular file.
+    """
+    out = check_output(out, force=force, input_paths=input_paths, directory=False)
+    created = _make_parents(out.parent)
+    staging = _staging_path(out, "partial")
+    try:
+        fd = os.open(staging, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask())
+        os.close(fd)
+        yield staging
+        if force and os.path.lexists(out):
+            _check_replaceable(out, directory=False)
+            os.replace(staging, out)
+        elif not _rename(staging, out, _RENAME_NOREPLACE):  # pragma: no cover
+            os.rename(staging, out)
+    except BaseException:
+        staging.unlink(missing_ok=True)
+        _remove_dirs(created)
+        raise
