@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numpy.typing import NDArray
 
 from ._atomic import atomic_directory
 from ._initial import CampaignDesign, InitialConditions
@@ -149,17 +150,14 @@ def read_initial_conditions(
     numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
     values = {}
     for c in numeric:
+        if pd.api.types.is_bool_dtype(df[c]):
+            raise ValueError(f"{path}: column {c} holds true/false values, not numbers")
         col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
         bad = ~np.isfinite(col)
         if bad.any():
             raise ValueError(f"{path}: column {c} has {bad.sum()} missing or non-numeric value(s)")
         values[c] = col
-    roller_id = None
-    if "roller_id" in df.columns:
-        ids = pd.to_numeric(df["roller_id"], errors="coerce")
-        if ids.isna().any() or not np.all(ids == np.round(ids)):
-            raise ValueError(f"{path}: roller_id must be whole numbers")
-        roller_id = ids.to_numpy(np.int64)
+    roller_id = _roller_ids(df["roller_id"], path) if "roller_id" in df.columns else None
     try:
         return InitialConditions.from_arrays(
             frequency_hz=values["frequency_hz"],
@@ -172,6 +170,32 @@ def read_initial_conditions(
         )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc
+
+
+#: Roller ids read from a file must be integers of at most this size: larger ones do not
+#: survive a float column exactly (2^53).
+MAX_ROLLER_ID = 2**53
+
+
+def _roller_ids(column: pd.Series, path: Path) -> NDArray[np.int64]:
+    """Whole numbers within ±:data:`MAX_ROLLER_ID` as int64, or a ValueError."""
+    if pd.api.types.is_bool_dtype(column):
+        raise ValueError(f"{path}: roller_id holds true/false values, not numbers")
+    if pd.api.types.is_integer_dtype(column):
+        ids = column.to_numpy()
+        big = np.abs(ids.astype(np.float64)) > MAX_ROLLER_ID
+    else:
+        floats = pd.to_numeric(column, errors="coerce").to_numpy(np.float64)
+        with np.errstate(invalid="ignore"):
+            big = ~np.isfinite(floats) | (np.abs(floats) > MAX_ROLLER_ID)
+            big |= floats != np.round(floats)
+        ids = np.where(big, 0, floats)
+    if big.any():
+        raise ValueError(
+            f"{path}: roller_id must be whole numbers within ±2^53, e.g. not "
+            f"{column.to_numpy()[np.flatnonzero(big)[0]]!s}"
+        )
+    return ids.astype(np.int64)
 
 
 class DatasetWriter:
@@ -203,16 +227,21 @@ class DatasetWriter:
         """
         rollers = rollers_frame(result)
         self._rollers = _append(self._rollers, self.directory / "rollers.parquet", rollers)
-        if result.trajectories is not None and len(result.trajectories.roller_id):
-            self._trajectories = _append(
-                self._trajectories,
-                self.directory / "trajectories.parquet",
-                trajectories_frame(result.trajectories),
-            )
-            self.n_trajectories += len(result.trajectories.roller_id)
+        if result.trajectories is not None:
+            self.add_trajectories(result.trajectories)
         self._counts.append(label_counts(result))
         self.n_rollers += len(result.initial)
         return rollers
+
+    def add_trajectories(self, trajectories: Trajectories) -> None:
+        """Write kept trajectories (of rollers added now or in other batches)."""
+        if len(trajectories.roller_id):
+            self._trajectories = _append(
+                self._trajectories,
+                self.directory / "trajectories.parquet",
+                trajectories_frame(trajectories),
+            )
+            self.n_trajectories += len(trajectories.roller_id)
 
     @property
     def counts(self) -> pd.DataFrame:

@@ -141,6 +141,10 @@ class InitialConditions:
         )
 
 
+#: Most rollers in one campaign: 10^9 rollers take hours and their table about 100 GB.
+MAX_CAMPAIGN_ROLLERS = 10**9
+
+
 @dataclass(frozen=True)
 class CampaignDesign:
     """Distribution of the random initial conditions of a campaign (paper, Section IV).
@@ -177,6 +181,11 @@ class CampaignDesign:
             raise ValueError("fields_mT must be a non-empty list of values >= 0")
         if self.n_per_frequency < 1:
             raise ValueError("n_per_frequency must be >= 1")
+        if self.n_rollers > MAX_CAMPAIGN_ROLLERS:
+            raise ValueError(
+                f"the campaign has {self.n_rollers:.3g} rollers, more than the "
+                f"{MAX_CAMPAIGN_ROLLERS:.0e} one run can simulate; split it over seeds"
+            )
         lo, hi = self.speed_range_um_s
         if not 0 < lo <= hi:
             raise ValueError("speed_range_um_s must satisfy 0 < low <= high")
@@ -194,16 +203,26 @@ class CampaignDesign:
         """The (field [mT], frequency [Hz]) blocks, in roller-id order."""
         return [(b, f) for b in self.fields_mT for f in self.frequencies_hz]
 
-    def sample_block(self, seed: int, k: int) -> InitialConditions:
-        """Draw block ``k`` of :attr:`blocks` (roller ids k n … (k+1) n - 1).
+    def sample_block(
+        self, seed: int, k: int, start: int = 0, stop: int | None = None
+    ) -> InitialConditions:
+        """Draw block ``k`` of :attr:`blocks` (roller ids k n … (k+1) n - 1), or its rollers
+        ``start`` … ``stop - 1``.
 
         The block draws from the k-th child of ``SeedSequence(seed)``, one row of uniforms per
         roller: its rollers depend only on the seed and k, and its first rollers do not change
-        when ``n_per_frequency`` grows.
+        when ``n_per_frequency`` grows. A part of a block skips the earlier rows of the stream
+        (``advance``), so drawing a block in parts gives the same rollers as drawing it whole,
+        with memory bounded by the part.
         """
         field, freq = self.blocks[k]
         n = self.n_per_frequency
-        u = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))).random((n, 5))
+        stop = n if stop is None else stop
+        if not 0 <= start <= stop <= n:
+            raise ValueError(f"rollers {start}:{stop} are not within the block of {n}")
+        bits = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(k,)))
+        bits.advance(5 * start)  # one 64-bit draw per uniform
+        u = np.random.Generator(bits).random((stop - start, 5))
         lo, hi = self.speed_range_um_s
         v0 = lo + (hi - lo) * u[:, 0]
         psi = 360.0 * u[:, 1]
@@ -225,7 +244,7 @@ class CampaignDesign:
             m0_Am2=m0,
             v0_um_s=v0,
             psi_deg=psi,
-            roller_id=np.arange(k * n, (k + 1) * n, dtype=np.int64),
+            roller_id=np.arange(k * n + start, k * n + stop, dtype=np.int64),
         )
 
     def sample(self, seed: int = 0) -> InitialConditions:

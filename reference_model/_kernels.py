@@ -302,8 +302,18 @@ def _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, cs, ss, dt, c, g, mu_perp): 
     return nx, ny, nz, px * fu, py * fu, cw * cs - sw * ss, sw * cs + cw * ss, vx * dt, vy * dt
 
 
+def rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-def]
+    """Upper bound of |Ω| dt of each roller over its whole motion [rad], shape (n,) (NumPy).
+
+    |Ω| <= c |v| + μ⊥ |m| B0 with |v| <= v0 + g |m| B0; the moment keeps its norm and the
+    field its magnitude, so the bound holds at every step. Overflow gives ``inf``.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        mnorm = np.sqrt((m0 * m0).sum(axis=1))
+        speed = v0 + g * mnorm * field
+        return (c * speed + mu * mnorm * field) * dt
+
+
 def max_rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-def]
     """Upper bound of |Ω| dt over a batch [rad] (NumPy; the paper scheme needs it <= 0.5)."""
-    mnorm = np.sqrt((m0 * m0).sum(axis=1))
-    speed = v0 + g * mnorm * field
-    return float(np.max(c * speed + mu * mnorm * field, initial=0.0) * dt)
+    return float(np.max(rotation_per_step(v0, field, m0, c, g, mu, dt), initial=0.0))

@@ -20,6 +20,11 @@ SCHEMES: tuple[Scheme, ...] = ("rk4", "paper")
 #: ``bench/convergence.py`` (README, "Choice of integrator").
 DEFAULT_DT_S: dict[str, float] = {"rk4": 5e-3, "paper": 1e-4}
 
+#: At most this many integration steps per label sample interval (dt >= 10 ns at 10 ms).
+MAX_STEPS_PER_SAMPLE = 1_000_000
+#: At most this many label sample intervals in a simulation (10^6 s at 10 ms).
+MAX_SAMPLE_INTERVALS = 100_000_000
+
 #: Calibrated common value of the three mobilities [1/(N m s)]; see :class:`RollerParameters`.
 CALIBRATED_MOBILITY = 5e13
 
@@ -165,13 +170,25 @@ def steps_per_sample(interval_s: float, dt_s: float) -> int:
     """Number of steps of size ``dt_s`` in ``interval_s``; raises if not a whole number."""
     if not (math.isfinite(interval_s) and interval_s > 0):
         raise ValueError(f"sample interval must be positive, got {interval_s!r}")
-    return _whole_ratio(
+    k = _whole_ratio(
         interval_s, dt_s, f"the interval {interval_s:g} s must be a whole multiple of dt {dt_s:g} s"
     )
+    if k > MAX_STEPS_PER_SAMPLE:
+        raise ValueError(
+            f"dt {dt_s:g} s is too small: {k:.3g} steps per {interval_s:g} s sample interval "
+            f"(at most {MAX_STEPS_PER_SAMPLE})"
+        )
+    return k
 
 
 def n_intervals(duration_s: float, interval_s: float) -> int:
     """Number of sample intervals in ``duration_s``; raises if not a whole number."""
+    ratio = duration_s / interval_s
+    if ratio > MAX_SAMPLE_INTERVALS:
+        raise ValueError(
+            f"the duration {duration_s:g} s is {ratio:.3g} sample intervals of {interval_s:g} s "
+            f"(at most {MAX_SAMPLE_INTERVALS})"
+        )
     return _whole_ratio(
         duration_s,
         interval_s,

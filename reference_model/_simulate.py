@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -13,7 +14,19 @@ from numpy.typing import ArrayLike, NDArray
 from . import _kernels
 from ._initial import FloatArray, InitialConditions, IntArray
 from ._labels import classify
-from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings, steps_per_sample
+from ._parameters import (
+    LABEL_NAMES,
+    MAX_STEPS_PER_SAMPLE,
+    RollerParameters,
+    SimulationSettings,
+    steps_per_sample,
+)
+
+#: Largest rotation bound |Ω| dt [rad] of a roller per RK4 step: beyond it labels change with
+#: dt (measured by ``bench/rk4_guard.py``, docs/robustness.md); :func:`simulate` refuses more.
+RK4_MAX_ROTATION = 1.0
+#: The same for the rotate–project scheme (its Taylor sine and cosine need |Ω| dt <= 1).
+PAPER_MAX_ROTATION = 1.0
 
 #: Rollers per kernel call: a chunk's working set (≈ 20 arrays) stays in the L2 cache.
 DEFAULT_CHUNK_SIZE = 2048
@@ -182,6 +195,7 @@ def simulate(
             pool.shutdown(wait=True, cancel_futures=True)
             raise
 
+    _check_finite(initial, theta, speed)
     trajectories = None
     if keep is not None:
         idx = _positions(initial.roller_id, np.asarray(keep, np.int64).reshape(-1))
@@ -195,6 +209,17 @@ def simulate(
         mean_speed_m_s=speed,
         trajectories=trajectories,
     )
+
+
+def _check_finite(initial: InitialConditions, theta: FloatArray, speed: FloatArray) -> None:
+    """A roller whose result is not finite is an error, never a label."""
+    bad = ~(np.isfinite(theta) & np.isfinite(speed))
+    if bad.any():
+        ids = initial.roller_id[bad][:5].tolist()
+        raise ValueError(
+            f"the simulation of {int(bad.sum())} roller(s), e.g. {ids}, gave non-finite values "
+            "(initial values or parameters out of range)"
+        )
 
 
 def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
@@ -221,17 +246,72 @@ def _prepare(
     v0 = initial.v0_um_s * 1e-6
     field = initial.field_mT * 1e-3
     dt = settings.dt
-    if settings.scheme == "paper":
-        rotation = _kernels.max_rotation_per_step(
-            v0, field, m0, params.c, params.g, params.mu_perp, dt
-        )
-        if rotation > 1.0:
-            raise ValueError(
-                f"dt {dt:g} s is too large for the paper scheme: the rollers may turn by up to "
-                f"{rotation:.2g} rad per step (it must stay below 1)"
-            )
+    check_step(initial, params, settings)
     phase = omega * (dt if settings.scheme == "paper" else 0.5 * dt)
     return m0, u0, v0, field, omega, np.cos(phase), np.sin(phase)
+
+
+def rotation_per_step(
+    initial: InitialConditions, params: RollerParameters, dt: float
+) -> FloatArray:
+    """Upper bound of each roller's rotation |Ω| dt per step [rad], shape (N,).
+
+    ``inf`` where m0, v0 or the field are so large that the rotation rate overflows.
+    """
+    return _kernels.rotation_per_step(  # type: ignore[no-any-return]
+        initial.v0_um_s * 1e-6,
+        initial.field_mT * 1e-3,
+        initial.m0_Am2,
+        params.c,
+        params.g,
+        params.mu_perp,
+        dt,
+    )
+
+
+def check_step(
+    initial: InitialConditions,
+    params: RollerParameters,
+    settings: SimulationSettings,
+    *,
+    name: str | None = None,
+) -> None:
+    """Refuse a step that turns some roller by more than the scheme's bound
+    (:data:`RK4_MAX_ROTATION`, :data:`PAPER_MAX_ROTATION`), naming the largest step that
+    would do, or rollers whose rotation rate is not even finite. :func:`simulate` calls it;
+    call it first to check a campaign before simulating (``name`` replaces "roller N" in the
+    message).
+
+    Raises
+    ------
+    ValueError
+        With the reason and the step to use.
+    """
+    dt = settings.dt
+    rotation = rotation_per_step(initial, params, dt)
+    if not np.all(np.isfinite(rotation)):
+        ids = initial.roller_id[~np.isfinite(rotation)][:5].tolist()
+        raise ValueError(
+            f"roller(s) {ids}: m0, v0 or the field are too large to simulate "
+            "(the rotation rate is not a finite number)"
+        )
+    limit = PAPER_MAX_ROTATION if settings.scheme == "paper" else RK4_MAX_ROTATION
+    worst = float(np.max(rotation, initial=0.0))
+    if worst <= limit:
+        return
+    interval = settings.sample_interval_s
+    k = math.ceil(interval / (dt * limit / worst) * (1.0 + 1e-12))
+    where = name or f"roller {initial.roller_id[int(np.argmax(rotation))]}"
+    if k > MAX_STEPS_PER_SAMPLE:
+        raise ValueError(
+            f"{where} turns at up to {worst / dt:.3g} rad/s, too fast to simulate: check m0, "
+            "v0, the field and the mobilities"
+        )
+    raise ValueError(
+        f"dt {dt:g} s is too large for the {settings.scheme} scheme with these parameters: "
+        f"{where} may turn by {worst:.3g} rad per step (at most {limit:g}, beyond which "
+        f"labels depend on dt); use dt {interval / k:.4g} s (= {interval:g} s / {k}) or smaller"
+    )
 
 
 def simulate_trajectories(

@@ -106,7 +106,8 @@ def test_strong_moment_circles_clockwise_with_radius_v_over_omega():
     ic = InitialConditions.from_arrays(
         frequency_hz=f, m0_Am2=[[3e-10, 0.0, 0.0]], v0_um_s=v0, psi_deg=30.0
     )
-    settings = SimulationSettings(duration_s=10.0)
+    # 10x the campaign's largest moment: the RK4 step guard asks for dt <= 2.5 ms
+    settings = SimulationSettings(duration_s=10.0, dt_s=2.5e-3)
     result = simulate(ic, settings=settings)
     assert result.label[0] == Label.REGULAR
     # locked to the field, the velocity turns clockwise at ω: -360 f Δt_s degrees per sample

@@ -9,6 +9,7 @@ from typing import Any
 import skops.io as sio
 
 from ._model import AnomalyClassifier
+from ._safety import check_archive, check_bundle
 
 #: What ``model.skops`` is, checked on load.
 MODEL_FORMAT = "mqr-discover anomaly model"
@@ -67,12 +68,15 @@ def load_model(path: str | os.PathLike[str]) -> dict[str, Any]:
     Raises
     ------
     ValueError
-        If the file is missing, is not a skops file, holds types outside
-        :data:`TRUSTED_TYPES`, or is not an mqr-discover anomaly model.
+        If the file is missing, is not a skops file, would unpack to far more than its size
+        (a zip bomb), holds types outside :data:`TRUSTED_TYPES`, is not an mqr-discover
+        anomaly model, or holds a tree or decision parameter that is out of range
+        (:func:`~mqr_discover.anomaly._safety.check_bundle`).
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {path} does not exist")
+    check_archive(path)  # before skops inflates anything
     try:
         untrusted = sio.get_untrusted_types(file=path)
     except Exception as exc:  # BadZipFile, KeyError, JSON errors, ...: not a model file
@@ -98,4 +102,5 @@ def load_model(path: str | os.PathLike[str]) -> dict[str, Any]:
             f"{path} has model format version {bundle.get('format_version')}, "
             f"this program reads version {MODEL_FORMAT_VERSION}"
         )
+    check_bundle(path, bundle)  # before any tree is used
     return bundle

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import math
 import os
@@ -17,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from reference_model import (
+    LABEL_NAMES,
     CampaignDesign,
     DatasetWriter,
     InitialConditions,
@@ -26,6 +26,7 @@ from reference_model import (
     SimulationSettings,
     atomic_directory,
     check_output,
+    check_step,
     read_initial_conditions,
     simulate,
     simulate_trajectories,
@@ -65,20 +66,76 @@ def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
     that turn most (largest mean turning angle) are taken, as the clearest examples; regular
     ones by lowest id; straight ones fill up last. The choice is reproducible.
     """
+    ic = result.initial
+    return _choose(
+        ic.roller_id, ic.field_mT, ic.frequency_hz, result.label, result.mean_turning_deg, per_block
+    )
+
+
+def _choose(
+    roller_id: np.ndarray,
+    field_mT: np.ndarray,
+    frequency_hz: np.ndarray,
+    label: np.ndarray,
+    turning_deg: np.ndarray,
+    per_block: int,
+) -> np.ndarray:
+    """:func:`select_examples` on arrays. The choice over a whole block is also the choice
+    over the union of the choices of its parts, so a block split over batches keeps the
+    same rollers."""
     if per_block <= 0:
         return np.zeros(0, dtype=np.int64)
-    ic = result.initial
     chosen = []
-    blocks = pd.DataFrame({"b": ic.field_mT, "f": ic.frequency_hz}).groupby(["b", "f"]).indices
+    blocks = pd.DataFrame({"b": field_mT, "f": frequency_hz}).groupby(["b", "f"]).indices
     for idx in blocks.values():
-        idx = idx[np.argsort(ic.roller_id[idx], kind="stable")]
-        labels = result.label[idx]
+        idx = idx[np.argsort(roller_id[idx], kind="stable")]
+        labels = label[idx]
         anomalous = idx[labels == Label.ANOMALOUS]
-        strongest = np.argsort(-result.mean_turning_deg[anomalous], kind="stable")
+        strongest = np.argsort(-turning_deg[anomalous], kind="stable")
         anomalous = anomalous[strongest][: math.ceil(per_block / 2)]
         rest = np.concatenate([idx[labels == Label.REGULAR], idx[labels == Label.STRAIGHT]])
         chosen.append(np.concatenate([anomalous, rest[: per_block - len(anomalous)]]))
-    return np.sort(ic.roller_id[np.concatenate(chosen)])
+    return np.sort(roller_id[np.concatenate(chosen)])
+
+
+def _examples(candidates: list[pd.DataFrame], per_block: int) -> pd.DataFrame:
+    """The rows of the rollers to keep, chosen among each batch's :func:`select_examples`."""
+    if not candidates:
+        return pd.DataFrame()
+    rows = pd.concat(candidates, ignore_index=True)
+    codes = pd.Categorical(rows["label"].astype(str), categories=list(LABEL_NAMES)).codes
+    keep = _choose(
+        rows["roller_id"].to_numpy(np.int64),
+        rows["field_mT"].to_numpy(np.float64),
+        rows["frequency_hz"].to_numpy(np.float64),
+        np.asarray(codes),
+        rows["mean_turning_deg"].to_numpy(np.float64),
+        per_block,
+    )
+    return rows[rows["roller_id"].isin(keep)]
+
+
+def _fastest(design: CampaignDesign) -> InitialConditions:
+    """A roller that turns at least as fast as any the design can draw (largest v0, |m0|, B0)."""
+    return InitialConditions.from_arrays(
+        frequency_hz=0.0,
+        m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
+        v0_um_s=design.speed_range_um_s[1],
+        psi_deg=0.0,
+        field_mT=max(design.fields_mT),
+    )
+
+
+def _initial_of(rows: pd.DataFrame) -> InitialConditions:
+    """The initial conditions of ``rollers.parquet`` rows (stored exactly as simulated)."""
+    return InitialConditions.from_arrays(
+        frequency_hz=rows["frequency_hz"].to_numpy(np.float64),
+        field_mT=rows["field_mT"].to_numpy(np.float64),
+        m0_Am2=rows[["m0_x_Am2", "m0_y_Am2", "m0_z_Am2"]].to_numpy(np.float64),
+        v0_um_s=rows["v0_um_s"].to_numpy(np.float64),
+        psi_deg=rows["psi_deg"].to_numpy(np.float64),
+        roller_id=rows["roller_id"].to_numpy(np.int64),
+    )
 
 
 #: Rollers simulated and written per batch: bounds memory whatever the campaign size.
@@ -99,8 +156,9 @@ def generate(
 ) -> GenerateSummary:
     """Simulate a campaign and write its dataset directory (DESIGN §4) atomically.
 
-    The campaign is simulated and written in batches of whole (field, frequency) blocks
-    (:data:`BATCH_ROLLERS`), so memory does not grow with the number of rollers.
+    The campaign is simulated and written in batches of about :data:`BATCH_ROLLERS` rollers
+    (small (field, frequency) blocks grouped, large ones split), so memory does not grow with
+    the number of rollers.
 
     Parameters
     ----------
@@ -134,6 +192,7 @@ def generate(
     design: CampaignDesign | None = None
     if initial_conditions is not None:
         given = read_initial_conditions(initial_conditions, params)
+        check_step(given, params, settings)
         n_total = len(given)
         batches: Iterator[InitialConditions] = (
             given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, n_total, BATCH_ROLLERS)
@@ -142,9 +201,10 @@ def generate(
         design = preset.design
         n_total = design.n_rollers
         batches = _campaign_batches(design, seed)
+        check_step(_fastest(design), params, settings, name="the design's fastest-turning roller")
     # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
-    kept: list[pd.DataFrame] = []
+    candidates: list[pd.DataFrame] = []
     wall = 0.0
     with atomic_directory(out, force=force, input_paths=[initial_conditions]) as staging:
         writer = DatasetWriter(staging)
@@ -154,19 +214,22 @@ def generate(
                     warm_up.start()  # after sampling, which needs the GIL
                 start = time.perf_counter()
                 result = simulate(initial, params, settings, n_threads=n_threads, progress=bar)
-                keep = select_examples(result, preset.keep_per_frequency)
-                if len(keep):
-                    trajectories = simulate_trajectories(
-                        initial.take(np.isin(initial.roller_id, keep)),
-                        params,
-                        settings,
-                        trajectory_interval_s=preset.trajectory_interval_s,
-                    )
-                    result = dataclasses.replace(result, trajectories=trajectories)
                 wall += time.perf_counter() - start
                 rows = writer.add(result)
+                keep = select_examples(result, preset.keep_per_frequency)
                 if len(keep):
-                    kept.append(rows[rows["roller_id"].isin(keep)])
+                    candidates.append(rows[rows["roller_id"].isin(keep)])
+        kept = _examples(candidates, preset.keep_per_frequency)
+        if len(kept):
+            start = time.perf_counter()
+            trajectories = simulate_trajectories(
+                _initial_of(kept),
+                params,
+                settings,
+                trajectory_interval_s=preset.trajectory_interval_s,
+            )
+            wall += time.perf_counter() - start
+            writer.add_trajectories(trajectories)
         writer.close()
         figure = None
         if writer.n_trajectories:
@@ -175,7 +238,7 @@ def generate(
 
             figure = staging / "trajectories.png"
             plot_example_trajectories(
-                pd.read_parquet(staging / "trajectories.parquet"), pd.concat(kept), figure
+                pd.read_parquet(staging / "trajectories.parquet"), kept, figure
             )
         writer.manifest(
             params,
@@ -204,13 +267,22 @@ def generate(
 
 
 def _campaign_batches(design: CampaignDesign, seed: int) -> Iterator[InitialConditions]:
-    """Whole (field, frequency) blocks grouped into batches of about BATCH_ROLLERS rollers."""
-    per_batch = max(1, BATCH_ROLLERS // design.n_per_frequency)
-    n_blocks = len(design.blocks)
-    for first in range(0, n_blocks, per_batch):
-        yield InitialConditions.concatenate(
-            [design.sample_block(seed, k) for k in range(first, min(first + per_batch, n_blocks))]
-        )
+    """The campaign in roller-id order, in batches of at most about BATCH_ROLLERS rollers:
+    small (field, frequency) blocks are grouped, large ones split (drawn in parts, which gives
+    the same rollers as drawing them whole)."""
+    parts: list[InitialConditions] = []
+    size = 0
+    n = design.n_per_frequency
+    for k in range(len(design.blocks)):
+        for start in range(0, n, BATCH_ROLLERS):
+            stop = min(start + BATCH_ROLLERS, n)
+            if size and size + stop - start > BATCH_ROLLERS:
+                yield InitialConditions.concatenate(parts)
+                parts, size = [], 0
+            parts.append(design.sample_block(seed, k, start, stop))
+            size += stop - start
+    if parts:
+        yield InitialConditions.concatenate(parts)
 
 
 @contextmanager
