@@ -79,8 +79,9 @@ def check_output(
     """
     shown = Path(out)
     out = Path(os.path.abspath(out))
-    if not out.name or out.name in (".", ".."):
-        raise ValueError(f"cannot write the output to {shown}: give a new name")
+    cwd = Path(os.getcwd())
+    if shown.name in ("", ".", "..") or out == cwd or out in cwd.parents:
+        raise ValueError(f"cannot write the output to {shown}: give the name of a new directory")
     if len(os.fsencode(out.name)) > _NAME_MAX:
         raise ValueError(
             f"output name {out.name[:20]}... is {len(os.fsencode(out.name))} bytes long; "

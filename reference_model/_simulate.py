@@ -310,7 +310,7 @@ def check_step(
     raise ValueError(
         f"dt {dt:g} s is too large for the {settings.scheme} scheme with these parameters: "
         f"{where} may turn by {worst:.3g} rad per step (at most {limit:g}, beyond which "
-        f"labels depend on dt); use dt {interval / k:.4g} s (= {interval:g} s / {k}) or smaller"
+        f"labels depend on dt); use dt {interval / k:.7g} s (= {interval:g} s / {k}) or smaller"
     )
 
 

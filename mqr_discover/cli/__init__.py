@@ -7,6 +7,7 @@ them, so that ``generate`` starts fast.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -78,7 +79,9 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(1)
     except Terminated as exc:
         click.echo("mqr-discover: terminated (SIGTERM); partial output removed", err=True)
-        sys.exit(exc.code)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(int(exc.code or 1))  # outputs are cleaned up; skip the slow interpreter teardown
     except OSError as exc:
         fail(_os_error(exc))
     except MemoryError:

@@ -1,0 +1,48 @@
+"""Helpers of the malformed-input corpus (``tests/test_malformed*.py``).
+
+Every refused input must give exit code 2, exactly one line on stderr starting with
+``mqr-discover: error:``, no traceback, nothing left behind and no other file touched.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = "from mqr_discover.cli import main; main()"
+
+
+def snapshot(directory: Path) -> dict[str, tuple[int, int, int]]:
+    """Every path under ``directory`` (hidden ones too) with its size, mtime and mode."""
+    out = {}
+    for path in sorted(directory.rglob("*")):
+        st = path.lstat()
+        out[str(path.relative_to(directory))] = (st.st_size, st.st_mtime_ns, st.st_mode)
+    return out
+
+
+def assert_one_line_error(err: str, *expected: str) -> str:
+    """``err`` is one ``mqr-discover: error:`` line (no traceback) containing ``expected``."""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("mqr-discover: error: "), err
+    assert "Traceback" not in err
+    for text in expected:
+        assert text in lines[0], err
+    return lines[0]
+
+
+def cli_process(*args: str, **kwargs: object) -> subprocess.Popen[str]:
+    """``mqr-discover ARGS`` in a real subprocess (for signals, limits and races)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(  # type: ignore[call-overload, no-any-return]
+        [sys.executable, "-c", CLI, *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )

@@ -1,0 +1,262 @@
+"""Hostile and careless outputs: --force over foreign files or the input, races, signals,
+leftovers, long names, read-only and full file systems, permissions."""
+
+from __future__ import annotations
+
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from helpers import run_cli as run
+from malformed import assert_one_line_error, cli_process, snapshot
+
+from reference_model import MARKER, atomic_directory, atomic_file, remove_stale_staging
+
+TINY = ["--preset", "quick", "--n-per-frequency", "10", "--duration", "0.5", "--quiet"]
+#: Long enough (a few seconds) for a signal or a second run to arrive mid-way.
+SLOW = ["--preset", "paper", "--n-per-frequency", "200000", "--duration", "5", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "d"
+    assert run("generate", *TINY, "--out", str(out)) == 0
+    return out
+
+
+def refused(capsys, *expected: str) -> str:
+    return assert_one_line_error(capsys.readouterr().err, *expected)
+
+
+def test_force_keeps_a_directory_this_tool_did_not_write(tmp_path, capsys):
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "thesis.tex").write_text("x")
+    before = snapshot(tmp_path)
+    assert run("generate", *TINY, "--out", str(d), "--force") == 2
+    refused(capsys, "not written by mqr-discover")
+    assert snapshot(tmp_path) == before
+
+
+def test_force_replaces_what_this_tool_wrote(dataset, tmp_path):
+    out = tmp_path / "d"
+    shutil.copytree(dataset, out)
+    assert run("generate", *TINY, "--seed", "5", "--out", str(out), "--force") == 0
+    assert (out / MARKER).is_file() and '"seed": 5' in (out / "manifest.json").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+
+
+def test_force_never_replaces_the_commands_own_input(dataset, tmp_path, capsys):
+    data = tmp_path / "d"
+    shutil.copytree(dataset, data)
+    before = snapshot(tmp_path)
+    rollers = str(data / "rollers.parquet")
+    assert run("generate", "--initial-conditions", rollers, "--out", str(data), "--force") == 2
+    refused(capsys, "would replace this command's input")
+    assert run("predict-anomaly", "--data", str(data), "--out", str(data), "--force") == 2
+    refused(capsys, "would replace this command's input")
+    assert run("fit-sindy", "--data", str(data), "--out", str(data), "--force") == 2
+    refused(capsys, "would replace this command's input")
+    assert snapshot(tmp_path) == before
+
+
+def test_out_dot_is_refused_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    (tmp_path / "here").mkdir()
+    monkeypatch.chdir(tmp_path / "here")
+    for out in (".", "..", "../here"):
+        for force in ([], ["--force"]):
+            assert run("generate", *TINY, "--out", out, *force) == 2
+            refused(capsys, "give the name of a new directory")
+    assert [p.name for p in tmp_path.iterdir()] == ["here"]
+    assert list((tmp_path / "here").iterdir()) == []
+
+
+def test_long_output_names(tmp_path, capsys):
+    out = tmp_path / ("n" * 245)
+    assert run("generate", *TINY, "--out", str(out)) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+    assert run("generate", *TINY, "--out", str(tmp_path / ("n" * 300))) == 2
+    refused(capsys, "300 bytes long")
+
+
+def test_parent_that_is_a_file(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    before = snapshot(tmp_path)
+    assert run("generate", *TINY, "--out", str(tmp_path / "f" / "d")) == 2
+    refused(capsys, "is not a directory")
+    assert snapshot(tmp_path) == before
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A directory nobody, not even root, can write in (immutable attribute or mode 555)."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if os.geteuid() != 0:
+        ro.chmod(0o555)
+        yield ro
+        ro.chmod(0o755)
+        return
+    if shutil.which("chattr") is None:
+        pytest.skip("no chattr to make a directory read-only for root")
+    if subprocess.run(["chattr", "+i", str(ro)], capture_output=True).returncode != 0:
+        pytest.skip("this file system has no immutable attribute")
+    try:
+        yield ro
+    finally:
+        subprocess.run(["chattr", "-i", str(ro)], check=True)
+
+
+def test_read_only_parent_is_found_before_computing(read_only_dir, dataset, capsys):
+    start = time.perf_counter()
+    assert run("generate", "--preset", "paper", "--quiet", "--out", str(read_only_dir / "d")) == 2
+    refused(capsys, "cannot write in")
+    assert run("predict-anomaly", "--data", str(dataset), "--out", str(read_only_dir / "m")) == 2
+    refused(capsys, "cannot write in")
+    assert time.perf_counter() - start < 5.0  # the paper campaign would take far longer
+    assert list(read_only_dir.iterdir()) == []
+
+
+def test_full_disk_is_one_line_and_leaves_nothing(tmp_path):
+    def small_files() -> None:  # like `ulimit -f 1`: files of at most 1 KiB
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    proc = cli_process("generate", *TINY, "--out", str(tmp_path / "d"), preexec_fn=small_files)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 2
+    assert_one_line_error(err, "File too large")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_prediction_out_that_is_a_directory_or_the_input(tmp_path, capsys):
+    (tmp_path / "p").mkdir()
+    ic = tmp_path / "ic.csv"
+    pd.DataFrame(
+        {"frequency_hz": [1.0], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [0.0],
+         "v0_um_s": [50.0], "psi_deg": [0.0]}
+    ).to_csv(ic, index=False)  # fmt: skip
+    model = tmp_path / "model.skops"
+    model.write_bytes(b"not read: the output is checked first")
+    before = snapshot(tmp_path)
+    args = ["predict-anomaly", "--model", str(model), "--initial-conditions", str(ic)]
+    assert run(*args, "--out", str(tmp_path / "p"), "--force") == 2
+    refused(capsys, "is not a regular file")
+    assert run(*args, "--out", str(ic), "--force") == 2
+    refused(capsys, "would replace this command's input")
+    assert snapshot(tmp_path) == before
+
+
+def test_outputs_follow_the_umask(tmp_path):
+    old = os.umask(0o027)
+    try:
+        with atomic_directory(tmp_path / "d") as staging:
+            (staging / "x.txt").write_text("x")
+        with atomic_file(tmp_path / "f.csv") as staging_file:
+            staging_file.write_text("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "d").stat().st_mode & 0o777 == 0o750
+    assert (tmp_path / "d" / "x.txt").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "f.csv").stat().st_mode & 0o777 == 0o640
+
+
+def test_an_error_inside_leaves_nothing_and_keeps_the_old_output(dataset, tmp_path):
+    out = tmp_path / "d"
+    shutil.copytree(dataset, out)
+    before = snapshot(tmp_path)
+    with pytest.raises(RuntimeError), atomic_directory(out, force=True) as staging:
+        (staging / "half.parquet").write_text("x")
+        raise RuntimeError("disk on fire")
+    assert snapshot(tmp_path) == before
+
+
+def _dead_pid() -> int:
+    pid = 4_000_000
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return pid
+        except PermissionError:
+            pass
+        pid += 1
+
+
+def test_stale_staging_of_dead_runs_is_removed(tmp_path):
+    stale = tmp_path / f".d.{_dead_pid()}-0123abcd.partial"
+    stale.mkdir()
+    (stale / MARKER).write_text("x")
+    (stale / "rollers.parquet").write_bytes(b"0" * 1000)
+    alive = tmp_path / f".d.{os.getpid()}-0123abcd.partial"  # a running process: kept
+    alive.mkdir()
+    (alive / MARKER).write_text("x")
+    foreign = tmp_path / f".d.{_dead_pid()}-4567abcd.partial"  # not ours (no marker): kept
+    foreign.mkdir()
+    assert remove_stale_staging(tmp_path) == [stale]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, foreign.name])
+
+
+def _wait_for_staging(parent: Path, proc: subprocess.Popen[str]) -> Path:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        found = [p for p in parent.iterdir() if p.name.endswith(".partial")]
+        if found and any((p / "rollers.parquet").exists() for p in found):
+            return found[0]
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError("no staging directory appeared")
+
+
+def test_sigterm_cleans_up_within_a_second(tmp_path):
+    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
+    _wait_for_staging(tmp_path, proc)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    took = time.monotonic() - sent
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert err.strip().splitlines() == [
+        "mqr-discover: terminated (SIGTERM); partial output removed"
+    ]
+    assert list(tmp_path.iterdir()) == []
+    assert took < 1.0
+
+
+def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path):
+    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
+    staging = _wait_for_staging(tmp_path, proc)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert staging.exists()  # nothing can clean up after SIGKILL...
+    assert run("generate", *TINY, "--out", str(tmp_path / "e")) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]  # ...but the next run does
+
+
+def test_two_runs_to_the_same_output_do_not_both_succeed(tmp_path):
+    out = str(tmp_path / "r")
+    args = ["--preset", "quick", "--n-per-frequency", "2000", "--duration", "2", "--quiet"]
+    first = cli_process("generate", *args, "--seed", "1", "--out", out)
+    second = cli_process("generate", *args, "--seed", "2", "--out", out)
+    results = [(p.wait(timeout=300), p.communicate()[1]) for p in (first, second)]
+    codes = sorted(code for code, _ in results)
+    assert codes == [0, 2], results
+    line = assert_one_line_error(next(err for code, err in results if code == 2))
+    assert "another run" in line or "already exists" in line  # at the end, or at the start
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_the_existence_check_holds_at_the_moment_of_the_rename(tmp_path):
+    """Both runs start before either has finished: the one that finishes second fails."""
+    out = tmp_path / "r"
+    with pytest.raises(FileExistsError, match="another run"), atomic_directory(out) as slow:
+        (slow / "seed").write_text("1")
+        with atomic_directory(out) as fast:
+            (fast / "seed").write_text("2")
+    assert (out / "seed").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
