@@ -302,8 +302,14 @@ def _append(writer: pq.ParquetWriter | None, path: Path, frame: pd.DataFrame) ->
     table = pa.Table.from_pandas(frame, preserve_index=False)
     if writer is None:
         writer = pq.ParquetWriter(path, table.schema)
-    writer.write_table(table)
+    # Row groups of ROW_GROUP rows: no single call runs long, so Ctrl-C and SIGTERM act at once.
+    for start in range(0, max(table.num_rows, 1), ROW_GROUP):
+        writer.write_table(table.slice(start, ROW_GROUP))
     return writer
+
+
+#: Rows per Parquet row group.
+ROW_GROUP = 32_768
 
 
 def write_dataset(

@@ -191,8 +191,8 @@ def simulate(
                 done = future.result()
                 if progress is not None:
                     progress(done)
-        except BaseException:  # Ctrl-C, SIGTERM: only the chunks already running finish
-            pool.shutdown(wait=True, cancel_futures=True)
+        except BaseException:  # Ctrl-C, SIGTERM: drop the queued chunks, do not wait for
+            pool.shutdown(wait=False, cancel_futures=True)  # the running ones to return
             raise
 
     _check_finite(initial, theta, speed)
