@@ -14,7 +14,14 @@ import argparse
 import numpy as np
 import pandas as pd
 
-from reference_model import CampaignDesign, Label, RollerParameters, simulate
+from reference_model import (
+    CampaignDesign,
+    Label,
+    RollerParameters,
+    SimulationSettings,
+    largest_stable_dt,
+    simulate,
+)
 
 PAPER_FRACTION_PCT = 3.22
 
@@ -33,7 +40,9 @@ def main() -> None:
     rows = {}
     for mu in args.mobilities:
         params = RollerParameters(mu_r=mu, mu_perp=mu, mu_t=mu)
-        result = simulate(initial, params)
+        # far from the default mobility the default 5 ms step is too large for RK4
+        dt = largest_stable_dt(initial, params, SimulationSettings())
+        result = simulate(initial, params, SimulationSettings(dt_s=dt))
         anomalous = result.label == Label.ANOMALOUS
         row = 100.0 * pd.Series(anomalous).groupby(initial.frequency_hz).mean()
         row["overall"] = 100.0 * anomalous.mean()

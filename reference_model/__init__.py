@@ -45,6 +45,7 @@ from ._simulate import (
     Trajectories,
     check_step,
     default_threads,
+    largest_stable_dt,
     simulate,
     simulate_trajectories,
 )
@@ -76,6 +77,7 @@ __all__ = [
     "default_threads",
     "label_counts",
     "label_flip_rate",
+    "largest_stable_dt",
     "mean_turning_angle",
     "merge_label_counts",
     "read_initial_conditions",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable
@@ -295,12 +296,12 @@ def check_step(
             f"roller(s) {ids}: m0, v0 or the field are too large to simulate "
             "(the rotation rate is not a finite number)"
         )
-    limit = PAPER_MAX_ROTATION if settings.scheme == "paper" else RK4_MAX_ROTATION
     worst = float(np.max(rotation, initial=0.0))
+    limit = _limit(settings)
     if worst <= limit:
         return
     interval = settings.sample_interval_s
-    k = math.ceil(interval / (dt * limit / worst) * (1.0 + 1e-12))
+    k = _steps_needed(worst, dt, limit, interval)
     where = name or f"roller {initial.roller_id[int(np.argmax(rotation))]}"
     if k > MAX_STEPS_PER_SAMPLE:
         raise ValueError(
@@ -312,6 +313,36 @@ def check_step(
         f"{where} may turn by {worst:.3g} rad per step (at most {limit:g}, beyond which "
         f"labels depend on dt); use dt {interval / k:.7g} s (= {interval:g} s / {k}) or smaller"
     )
+
+
+def _limit(settings: SimulationSettings) -> float:
+    return PAPER_MAX_ROTATION if settings.scheme == "paper" else RK4_MAX_ROTATION
+
+
+def _steps_needed(worst: float, dt: float, limit: float, interval: float) -> int:
+    """Steps per sample interval so that a rotation of ``worst`` at ``dt`` becomes <= limit."""
+    return max(1, math.ceil(interval / (dt * limit / worst) * (1.0 + 1e-12)))
+
+
+def largest_stable_dt(
+    initial: InitialConditions, params: RollerParameters, settings: SimulationSettings
+) -> float:
+    """The largest step <= ``settings.dt`` that divides the label interval and that
+    :func:`check_step` accepts for these rollers [s] (for sweeps far from the default
+    parameters: ``SimulationSettings(dt_s=largest_stable_dt(...))``).
+
+    Raises
+    ------
+    ValueError
+        For rollers that turn too fast to simulate at all.
+    """
+    interval = settings.sample_interval_s
+    rotation = rotation_per_step(initial, params, interval)
+    worst = float(np.max(rotation, initial=0.0))
+    k = max(settings.steps_per_sample, _steps_needed(worst, interval, _limit(settings), interval))
+    dt = interval / k
+    check_step(initial, params, dataclasses.replace(settings, dt_s=dt))
+    return dt
 
 
 def simulate_trajectories(

@@ -21,6 +21,7 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     check_step,
+    largest_stable_dt,
     read_initial_conditions,
     simulate,
 )
@@ -170,3 +171,17 @@ def test_split_blocks_give_the_same_dataset(tmp_path, monkeypatch):
     assert run("generate", *tiny, "--out", str(split)) == 0
     for name in ("rollers.parquet", "trajectories.parquet"):
         assert pd.read_parquet(whole / name).equals(pd.read_parquet(split / name))
+
+
+@pytest.mark.parametrize("mobility", [5e13, 5e14, STOKES])
+def test_largest_stable_dt_is_the_largest_step_the_guard_accepts(mobility):
+    params = RollerParameters(mu_r=mobility, mu_perp=mobility, mu_t=mobility)
+    initial = CampaignDesign(n_per_frequency=50).sample(1)
+    dt = largest_stable_dt(initial, params, SimulationSettings())
+    k = round(0.01 / dt)
+    check_step(initial, params, SimulationSettings(dt_s=dt))
+    if k > 2:  # the default step 5 ms is 0.01 s / 2
+        with pytest.raises(ValueError, match="too large"):
+            check_step(initial, params, SimulationSettings(dt_s=0.01 / (k - 1)))
+    else:
+        assert dt == SimulationSettings().dt
