@@ -1,7 +1,7 @@
 """Writing outputs safely: all or nothing, never over what this tool did not write.
 
 Every output directory is built in a hidden staging sibling
-``.NAME.PID-TOKEN.partial`` and renamed into place only when complete. The rename never
+``.NAME.HOST-PID-TOKEN.partial`` and renamed into place only when complete. The rename never
 replaces an output that appeared meanwhile (``renameat2(RENAME_NOREPLACE)`` on Linux), so of two
 runs to the same path only one succeeds. ``force=True`` replaces only a directory that carries the
 marker file :data:`MARKER` (written into every output directory), an empty directory, or a
@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import hashlib
 import json
 import os
 import re
 import secrets
 import shutil
+import socket
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -28,8 +30,10 @@ from typing import Any
 #: File in every output directory: ``force=True`` replaces only directories that have it.
 MARKER = ".mqr-discover"
 _MARKER_TEXT = "written by mqr-discover; --force may replace this directory\n"
-#: Staging and old-copy entries: ``.PREFIX.PID-TOKEN.partial`` / ``.PREFIX.PID-TOKEN.old``.
-_STAGING = re.compile(r"^\..*\.(\d+)-[0-9a-f]{8}\.(partial|old)$")
+#: Staging and old-copy entries: ``.PREFIX.HOST-PID-TOKEN.partial`` / ``....old``, HOST a hash
+#: of the host name (a process id means nothing on another machine sharing the directory).
+_STAGING = re.compile(r"^\..*\.([0-9a-f]{6})-(\d+)-[0-9a-f]{8}\.(partial|old)$")
+_HOST = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:6]
 _PREFIX_CHARS = 40
 _NAME_MAX = 255
 
@@ -152,7 +156,7 @@ def _umask() -> int:
 
 def _staging_path(out: Path, kind: str) -> Path:
     prefix = out.name[:_PREFIX_CHARS]
-    return out.with_name(f".{prefix}.{os.getpid()}-{secrets.token_hex(4)}.{kind}")
+    return out.with_name(f".{prefix}.{_HOST}-{os.getpid()}-{secrets.token_hex(4)}.{kind}")
 
 
 def _alive(pid: int) -> bool:
@@ -171,13 +175,14 @@ def remove_stale_staging(parent: PathLike) -> list[Path]:
     """Remove staging directories (and old copies) in ``parent`` left by killed runs.
 
     Only entries named like this tool's staging directories, holding its :data:`MARKER`,
-    whose process no longer exists, are removed. Returns what was removed.
+    made on this host by a process that no longer exists, are removed. Returns what was
+    removed.
     """
     removed = []
     with suppress(OSError):
         for entry in os.scandir(parent):
             match = _STAGING.match(entry.name)
-            if match is None or _alive(int(match.group(1))):
+            if match is None or match.group(1) != _HOST or _alive(int(match.group(2))):
                 continue
             path = Path(entry.path)
             if entry.is_dir(follow_symlinks=False) and (path / MARKER).is_file():

@@ -189,17 +189,25 @@ def _dead_pid() -> int:
 
 
 def test_stale_staging_of_dead_runs_is_removed(tmp_path):
-    stale = tmp_path / f".d.{_dead_pid()}-0123abcd.partial"
+    from reference_model._atomic import _HOST
+
+    stale = tmp_path / f".d.{_HOST}-{_dead_pid()}-0123abcd.partial"
     stale.mkdir()
     (stale / MARKER).write_text("x")
     (stale / "rollers.parquet").write_bytes(b"0" * 1000)
-    alive = tmp_path / f".d.{os.getpid()}-0123abcd.partial"  # a running process: kept
+    alive = tmp_path / f".d.{_HOST}-{os.getpid()}-0123abcd.partial"  # a running process: kept
     alive.mkdir()
     (alive / MARKER).write_text("x")
-    foreign = tmp_path / f".d.{_dead_pid()}-4567abcd.partial"  # not ours (no marker): kept
+    foreign = tmp_path / f".d.{_HOST}-{_dead_pid()}-4567abcd.partial"  # no marker: kept
     foreign.mkdir()
+    other_host = (
+        tmp_path / f".d.{'f' if _HOST[0] != 'f' else 'e'}{_HOST[1:]}-{_dead_pid()}-89abcdef.partial"
+    )
+    other_host.mkdir()
+    (other_host / MARKER).write_text("x")  # its pid may be alive on that host: kept
     assert remove_stale_staging(tmp_path) == [stale]
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, foreign.name])
+    kept = [alive.name, foreign.name, other_host.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept)
 
 
 def _wait_for_staging(parent: Path, proc: subprocess.Popen[str]) -> Path:
