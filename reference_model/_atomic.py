@@ -174,9 +174,9 @@ def _alive(pid: int) -> bool:
 def remove_stale_staging(parent: PathLike) -> list[Path]:
     """Remove staging directories (and old copies) in ``parent`` left by killed runs.
 
-    Only entries named like this tool's staging directories, holding its :data:`MARKER`,
-    made on this host by a process that no longer exists, are removed. Returns what was
-    removed.
+    Only entries named like this tool's staging entries, made on this host by a process that
+    no longer exists, are removed: directories that hold its :data:`MARKER`, and staging files
+    of single-file outputs. Returns what was removed.
     """
     removed = []
     with suppress(OSError):
@@ -187,6 +187,9 @@ def remove_stale_staging(parent: PathLike) -> list[Path]:
             path = Path(entry.path)
             if entry.is_dir(follow_symlinks=False) and (path / MARKER).is_file():
                 shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+            elif entry.is_file(follow_symlinks=False) and match.group(3) == "partial":
+                path.unlink(missing_ok=True)  # a single-file output being written
                 removed.append(path)
     return removed
 
@@ -313,6 +316,7 @@ def atomic_file(
     """
     out = check_output(out, force=force, input_paths=input_paths, directory=False)
     created = _make_parents(out.parent)
+    remove_stale_staging(out.parent)
     staging = _staging_path(out, "partial")
     try:
         fd = os.open(staging, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask())

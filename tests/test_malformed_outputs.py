@@ -205,7 +205,9 @@ def test_stale_staging_of_dead_runs_is_removed(tmp_path):
     )
     other_host.mkdir()
     (other_host / MARKER).write_text("x")  # its pid may be alive on that host: kept
-    assert remove_stale_staging(tmp_path) == [stale]
+    stale_csv = tmp_path / f".p.csv.{_HOST}-{_dead_pid()}-0123abcd.partial"
+    stale_csv.write_text("roller_id\n")
+    assert sorted(remove_stale_staging(tmp_path)) == sorted([stale, stale_csv])
     kept = [alive.name, foreign.name, other_host.name]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept)
 
