@@ -12,9 +12,9 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 
 __version__ = "0.1.0"
 
+from ._atomic import MARKER, atomic_directory, atomic_file, check_output, remove_stale_staging
 from ._dataset import (
     DatasetWriter,
-    atomic_directory,
     count_labels,
     initial_conditions_from_frame,
     label_counts,
@@ -58,7 +58,9 @@ from ._simulate import (
     SimulationResult,
     Trajectories,
     check_field,
+    check_step,
     default_threads,
+    largest_stable_dt,
     simulate,
     simulate_trajectories,
 )
@@ -69,6 +71,7 @@ __all__ = [
     "DEFAULT_FIELD_T",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
+    "MARKER",
     "MT_PER_T",
     "PAM2_PER_AM2",
     "ROLLER_COLUMNS",
@@ -91,7 +94,10 @@ __all__ = [
     "Trajectories",
     "__version__",
     "atomic_directory",
+    "atomic_file",
     "check_field",
+    "check_output",
+    "check_step",
     "classify",
     "count_labels",
     "default_threads",
@@ -99,12 +105,14 @@ __all__ = [
     "initial_conditions_from_frame",
     "label_counts",
     "label_flip_rate",
+    "largest_stable_dt",
     "mean_turning_angle",
     "merge_label_counts",
     "moment_angles",
     "new_manifest",
     "read_initial_conditions",
     "read_parameters",
+    "remove_stale_staging",
     "rollers_frame",
     "rotating_field",
     "simulate",

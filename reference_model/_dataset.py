@@ -4,11 +4,6 @@ atomically, in the file units of :mod:`reference_model._schema`."""
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
-import uuid
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -16,52 +11,14 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
+from ._atomic import atomic_directory
 from ._initial import CampaignDesign, InitialConditions
 from ._manifest import Manifest, Provenance, new_manifest
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
 from ._schema import INITIAL_CONDITION_COLUMNS, TRAJECTORY_QUANTITIES, UM_PER_M, moment_angles
 from ._simulate import SimulationResult, Trajectories
-
-
-@contextmanager
-def atomic_directory(out: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
-    """Build a directory in a temporary sibling and move it to ``out`` only on success.
-
-    Parameters
-    ----------
-    out : path
-        Final directory.
-    force : bool
-        Replace an existing ``out``; otherwise an existing ``out`` raises ``FileExistsError``.
-
-    Yields
-    ------
-    Path
-        The staging directory to write into. On an exception it is removed and ``out`` is left
-        as it was.
-    """
-    out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
-    try:
-        yield staging
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
-        out.rename(old)
-        staging.rename(out)
-        if old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            old.unlink()
-    else:
-        staging.rename(out)
 
 
 def rollers_frame(result: SimulationResult) -> pd.DataFrame:
@@ -211,17 +168,14 @@ def initial_conditions_from_frame(
     numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
     values = {}
     for c in numeric:
+        if pd.api.types.is_bool_dtype(df[c]):
+            raise ValueError(f"{where}: column {c} holds true/false values, not numbers")
         col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
         bad = ~np.isfinite(col)
         if bad.any():
             raise ValueError(f"{where}: column {c} has {bad.sum()} missing or non-numeric value(s)")
         values[c] = col
-    roller_id = None
-    if "roller_id" in df.columns:
-        ids = pd.to_numeric(df["roller_id"], errors="coerce")
-        if ids.isna().any() or not np.all(ids == np.round(ids)):
-            raise ValueError(f"{where}: roller_id must be whole numbers")
-        roller_id = ids.to_numpy(np.int64)
+    roller_id = _roller_ids(df["roller_id"], where) if "roller_id" in df.columns else None
     try:
         return InitialConditions.from_arrays(
             frequency_hz=values["frequency_hz"],
@@ -234,6 +188,32 @@ def initial_conditions_from_frame(
         )
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from exc
+
+
+#: Roller ids read from a file must be integers of at most this size: larger ones do not
+#: survive a float column exactly (2^53).
+MAX_ROLLER_ID = 2**53
+
+
+def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:
+    """Whole numbers within ±:data:`MAX_ROLLER_ID` as int64, or a ValueError."""
+    if pd.api.types.is_bool_dtype(column):
+        raise ValueError(f"{path}: roller_id holds true/false values, not numbers")
+    if pd.api.types.is_integer_dtype(column):
+        ids = column.to_numpy()
+        big = np.abs(ids.astype(np.float64)) > MAX_ROLLER_ID
+    else:
+        floats = pd.to_numeric(column, errors="coerce").to_numpy(np.float64)
+        with np.errstate(invalid="ignore"):
+            big = ~np.isfinite(floats) | (np.abs(floats) > MAX_ROLLER_ID)
+            big |= floats != np.round(floats)
+        ids = np.where(big, 0, floats)
+    if big.any():
+        raise ValueError(
+            f"{path}: roller_id must be whole numbers within ±2^53, e.g. not "
+            f"{column.to_numpy()[np.flatnonzero(big)[0]]!s}"
+        )
+    return ids.astype(np.int64)
 
 
 class DatasetWriter:
@@ -265,16 +245,21 @@ class DatasetWriter:
         """
         rollers = rollers_frame(result)
         self._rollers = _append(self._rollers, self.directory / "rollers.parquet", rollers)
-        if result.trajectories is not None and len(result.trajectories.roller_id):
-            self._trajectories = _append(
-                self._trajectories,
-                self.directory / "trajectories.parquet",
-                trajectories_frame(result.trajectories),
-            )
-            self.n_trajectories += len(result.trajectories.roller_id)
+        if result.trajectories is not None:
+            self.add_trajectories(result.trajectories)
         self._counts.append(label_counts(result))
         self.n_rollers += len(result.initial)
         return rollers
+
+    def add_trajectories(self, trajectories: Trajectories) -> None:
+        """Write kept trajectories (of rollers added now or in other batches)."""
+        if len(trajectories.roller_id):
+            self._trajectories = _append(
+                self._trajectories,
+                self.directory / "trajectories.parquet",
+                trajectories_frame(trajectories),
+            )
+            self.n_trajectories += len(trajectories.roller_id)
 
     @property
     def counts(self) -> pd.DataFrame:
@@ -319,8 +304,14 @@ def _append(writer: pq.ParquetWriter | None, path: Path, frame: pd.DataFrame) ->
     table = pa.Table.from_pandas(frame, preserve_index=False)
     if writer is None:
         writer = pq.ParquetWriter(path, table.schema)
-    writer.write_table(table)
+    # Row groups of ROW_GROUP rows: no single call runs long, so Ctrl-C and SIGTERM act at once.
+    for start in range(0, max(table.num_rows, 1), ROW_GROUP):
+        writer.write_table(table.slice(start, ROW_GROUP))
     return writer
+
+
+#: Rows per Parquet row group.
+ROW_GROUP = 32_768
 
 
 def write_dataset(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import math
 import os
@@ -17,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from reference_model import (
+    LABEL_NAMES,
     CampaignDesign,
     DatasetWriter,
     InitialConditions,
@@ -25,8 +25,11 @@ from reference_model import (
     RollerParameters,
     SimulationResult,
     SimulationSettings,
+    Trajectories,
     atomic_directory,
     check_field,
+    check_output,
+    check_step,
     label_counts,
     merge_label_counts,
     new_manifest,
@@ -72,20 +75,76 @@ def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
     that turn most (largest mean turning angle) are taken, as the clearest examples; regular
     ones by lowest id; straight ones fill up last. The choice is reproducible.
     """
+    ic = result.initial
+    return _choose(
+        ic.roller_id, ic.field_mT, ic.frequency_hz, result.label, result.mean_turning_deg, per_block
+    )
+
+
+def _choose(
+    roller_id: np.ndarray,
+    field_mT: np.ndarray,
+    frequency_hz: np.ndarray,
+    label: np.ndarray,
+    turning_deg: np.ndarray,
+    per_block: int,
+) -> np.ndarray:
+    """:func:`select_examples` on arrays. The choice over a whole block is also the choice
+    over the union of the choices of its parts, so a block split over batches keeps the
+    same rollers."""
     if per_block <= 0:
         return np.zeros(0, dtype=np.int64)
-    ic = result.initial
     chosen = []
-    blocks = pd.DataFrame({"b": ic.field_mT, "f": ic.frequency_hz}).groupby(["b", "f"]).indices
+    blocks = pd.DataFrame({"b": field_mT, "f": frequency_hz}).groupby(["b", "f"]).indices
     for idx in blocks.values():
-        idx = idx[np.argsort(ic.roller_id[idx], kind="stable")]
-        labels = result.label[idx]
+        idx = idx[np.argsort(roller_id[idx], kind="stable")]
+        labels = label[idx]
         anomalous = idx[labels == Label.ANOMALOUS]
-        strongest = np.argsort(-result.mean_turning_deg[anomalous], kind="stable")
+        strongest = np.argsort(-turning_deg[anomalous], kind="stable")
         anomalous = anomalous[strongest][: math.ceil(per_block / 2)]
         rest = np.concatenate([idx[labels == Label.REGULAR], idx[labels == Label.STRAIGHT]])
         chosen.append(np.concatenate([anomalous, rest[: per_block - len(anomalous)]]))
-    return np.sort(ic.roller_id[np.concatenate(chosen)])
+    return np.sort(roller_id[np.concatenate(chosen)])
+
+
+def _examples(candidates: list[pd.DataFrame], per_block: int) -> pd.DataFrame:
+    """The rows of the rollers to keep, chosen among each batch's :func:`select_examples`."""
+    if not candidates:
+        return pd.DataFrame()
+    rows = pd.concat(candidates, ignore_index=True)
+    codes = pd.Categorical(rows["label"].astype(str), categories=list(LABEL_NAMES)).codes
+    keep = _choose(
+        rows["roller_id"].to_numpy(np.int64),
+        rows["field_mT"].to_numpy(np.float64),
+        rows["frequency_hz"].to_numpy(np.float64),
+        np.asarray(codes),
+        rows["mean_turning_deg"].to_numpy(np.float64),
+        per_block,
+    )
+    return rows[rows["roller_id"].isin(keep)]
+
+
+def _fastest(design: CampaignDesign) -> InitialConditions:
+    """A roller that turns at least as fast as any the design can draw (largest v0, |m0|, B0)."""
+    return InitialConditions.from_arrays(
+        frequency_hz=0.0,
+        m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
+        v0_um_s=design.speed_range_um_s[1],
+        psi_deg=0.0,
+        field_mT=max(design.fields_mT),
+    )
+
+
+def _initial_of(rows: pd.DataFrame) -> InitialConditions:
+    """The initial conditions of ``rollers.parquet`` rows (stored exactly as simulated)."""
+    return InitialConditions.from_arrays(
+        frequency_hz=rows["frequency_hz"].to_numpy(np.float64),
+        field_mT=rows["field_mT"].to_numpy(np.float64),
+        m0_Am2=rows[["m0_x_Am2", "m0_y_Am2", "m0_z_Am2"]].to_numpy(np.float64),
+        v0_um_s=rows["v0_um_s"].to_numpy(np.float64),
+        psi_deg=rows["psi_deg"].to_numpy(np.float64),
+        roller_id=rows["roller_id"].to_numpy(np.int64),
+    )
 
 
 #: Rollers simulated and written per batch: bounds memory whatever the campaign size.
@@ -108,8 +167,11 @@ def _plan(
     initial_conditions: str | os.PathLike[str] | InitialConditions | None,
     seed: int,
 ) -> _Plan:
+    """The batches to simulate, checked against the step guard before any work starts."""
+    settings = preset.settings
     if initial_conditions is None:
         design = preset.design
+        check_step(_fastest(design), params, settings, name="the design's fastest-turning roller")
         return _Plan(design.n_rollers, _campaign_batches(design, seed), design, seed)
     given = (
         initial_conditions
@@ -117,29 +179,31 @@ def _plan(
         else read_initial_conditions(initial_conditions, params)
     )
     check_field(given, params)
+    check_step(given, params, settings)
     batches = (given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, len(given), BATCH_ROLLERS))
     return _Plan(len(given), batches, None, None)
 
 
-def _simulate_batch(
-    initial: InitialConditions,
-    preset: Preset,
-    params: RollerParameters,
-    n_threads: int | None,
-    progress: Callable[[int], object] | None,
-) -> SimulationResult:
-    """Labels of a batch, and the trajectories of its examples (:func:`select_examples`)."""
-    result = simulate(initial, params, preset.settings, n_threads=n_threads, progress=progress)
-    keep = select_examples(result, preset.keep_per_frequency)
-    if len(keep) == 0:
-        return result
+def _example_trajectories(
+    candidates: list[pd.DataFrame], preset: Preset, params: RollerParameters
+) -> tuple[pd.DataFrame, Trajectories | None]:
+    """The example rollers chosen over whole blocks (:func:`select_examples`), and their
+    trajectories, recomputed with the same arithmetic as the labels."""
+    kept = _examples(candidates, preset.keep_per_frequency)
+    if len(kept) == 0:
+        return kept, None
     trajectories = simulate_trajectories(
-        initial.take(np.isin(initial.roller_id, keep)),
+        _initial_of(kept),
         params,
         preset.settings,
         trajectory_interval_s=preset.trajectory_interval_s,
     )
-    return dataclasses.replace(result, trajectories=trajectories)
+    return kept, trajectories
+
+
+def _candidates(result: SimulationResult, rows: pd.DataFrame, per_block: int) -> pd.DataFrame:
+    """This batch's example candidates (a block split over batches keeps the same choice)."""
+    return rows[rows["roller_id"].isin(select_examples(result, per_block))]
 
 
 def _provenance(
@@ -160,6 +224,14 @@ def _provenance(
     )
 
 
+def _input_paths(
+    initial_conditions: str | os.PathLike[str] | InitialConditions | None,
+) -> list[str | os.PathLike[str]]:
+    if initial_conditions is None or isinstance(initial_conditions, InitialConditions):
+        return []
+    return [initial_conditions]
+
+
 def simulate_campaign(
     preset: Preset,
     *,
@@ -174,56 +246,38 @@ def simulate_campaign(
     Parameters are those of :func:`generate`; meant for campaigns that fit in memory.
     """
     params = params or RollerParameters()
+    settings = preset.settings
     plan = _plan(preset, params, initial_conditions, seed)
-    writer = _MemoryWriter()
+    rollers, counts, candidates = [], [], []
     start = time.perf_counter()
     for initial in plan.batches:
-        writer.add(_simulate_batch(initial, preset, params, n_threads, None))
-    settings = preset.settings
+        result = simulate(initial, params, settings, n_threads=n_threads)
+        rows = rollers_frame(result)
+        rows["label"] = rows["label"].astype(str)
+        rollers.append(rows)
+        counts.append(label_counts(result))
+        candidates.append(_candidates(result, rows, preset.keep_per_frequency))
+    _, trajectories = _example_trajectories(candidates, preset, params)
+    n_trajectories = 0 if trajectories is None else len(trajectories.roller_id)
     manifest = new_manifest(
         params,
         settings,
-        writer.counts.to_dict(orient="records"),
+        merge_label_counts(counts).to_dict(orient="records"),
         n_rollers=plan.n_rollers,
         seed=plan.seed,
         design=plan.design,
         trajectory_interval_s=(preset.trajectory_interval_s or settings.sample_interval_s)
-        if writer.n_trajectories
+        if n_trajectories
         else None,
-        n_trajectories=writer.n_trajectories,
+        n_trajectories=n_trajectories,
         wall_time_s=round(time.perf_counter() - start, 3),
         provenance=_provenance(preset, initial_conditions, None),
     )
-    return Dataset(manifest=manifest, rollers=writer.rollers(), trajectories=writer.trajectories())
-
-
-class _MemoryWriter:
-    """Collects batches like :class:`~reference_model.DatasetWriter`, in memory."""
-
-    def __init__(self) -> None:
-        self._rollers: list[pd.DataFrame] = []
-        self._trajectories: list[pd.DataFrame] = []
-        self._counts: list[pd.DataFrame] = []
-        self.n_trajectories = 0
-
-    def add(self, result: SimulationResult) -> None:
-        rollers = rollers_frame(result)
-        rollers["label"] = rollers["label"].astype(str)
-        self._rollers.append(rollers)
-        self._counts.append(label_counts(result))
-        if result.trajectories is not None and len(result.trajectories.roller_id):
-            self._trajectories.append(trajectories_frame(result.trajectories))
-            self.n_trajectories += len(result.trajectories.roller_id)
-
-    @property
-    def counts(self) -> pd.DataFrame:
-        return merge_label_counts(self._counts)
-
-    def rollers(self) -> pd.DataFrame:
-        return pd.concat(self._rollers, ignore_index=True)
-
-    def trajectories(self) -> pd.DataFrame | None:
-        return pd.concat(self._trajectories, ignore_index=True) if self._trajectories else None
+    return Dataset(
+        manifest=manifest,
+        rollers=pd.concat(rollers, ignore_index=True),
+        trajectories=None if trajectories is None else trajectories_frame(trajectories),
+    )
 
 
 def generate(
@@ -240,8 +294,9 @@ def generate(
 ) -> GenerateSummary:
     """Simulate a campaign and write its dataset directory atomically.
 
-    The campaign is simulated and written in batches of whole (field, frequency) blocks
-    (:data:`BATCH_ROLLERS`), so memory does not grow with the number of rollers.
+    The campaign is simulated and written in batches of about :data:`BATCH_ROLLERS` rollers
+    (small (field, frequency) blocks grouped, large ones split), so memory does not grow with
+    the number of rollers.
 
     Parameters
     ----------
@@ -259,7 +314,7 @@ def generate(
     n_threads : int, optional
         Worker threads (default: all cores); results do not depend on it.
     force : bool
-        Replace an existing ``out``.
+        Replace an existing ``out`` that this tool wrote.
     progress : bool
         Show a progress bar on stderr.
     command : str, optional
@@ -270,27 +325,31 @@ def generate(
     GenerateSummary
     """
     out = Path(out)
-    if out.exists() and not force:
-        raise FileExistsError(f"{out} already exists (use --force to replace it)")
+    inputs = _input_paths(initial_conditions)
+    check_output(out, force=force, input_paths=inputs)
     params = params or RollerParameters()
     settings: SimulationSettings = preset.settings
     plan = _plan(preset, params, initial_conditions, seed)
     # Import matplotlib while the (GIL-free) kernels run: it takes most of a second.
     warm_up = threading.Thread(target=_import_matplotlib, daemon=True)
-    kept: list[pd.DataFrame] = []
+    candidates: list[pd.DataFrame] = []
     wall = 0.0
-    with atomic_directory(out, force=force) as staging:
+    with atomic_directory(out, force=force, input_paths=inputs) as staging:
         writer = DatasetWriter(staging)
         with _progress_bar(progress, plan.n_rollers) as bar:
             for initial in plan.batches:
                 if preset.keep_per_frequency > 0 and warm_up.ident is None:
                     warm_up.start()  # after sampling, which needs the GIL
                 start = time.perf_counter()
-                result = _simulate_batch(initial, preset, params, n_threads, bar)
+                result = simulate(initial, params, settings, n_threads=n_threads, progress=bar)
                 wall += time.perf_counter() - start
                 rows = writer.add(result)
-                if result.trajectories is not None:
-                    kept.append(rows[rows["roller_id"].isin(result.trajectories.roller_id)])
+                candidates.append(_candidates(result, rows, preset.keep_per_frequency))
+        start = time.perf_counter()
+        kept, trajectories = _example_trajectories(candidates, preset, params)
+        wall += time.perf_counter() - start
+        if trajectories is not None:
+            writer.add_trajectories(trajectories)
         writer.close()
         figure = None
         if writer.n_trajectories:
@@ -299,7 +358,7 @@ def generate(
 
             figure = staging / "trajectories.png"
             plot_example_trajectories(
-                pd.read_parquet(staging / "trajectories.parquet"), pd.concat(kept), figure
+                pd.read_parquet(staging / "trajectories.parquet"), kept, figure
             )
         writer.manifest(
             params,
@@ -321,13 +380,22 @@ def generate(
 
 
 def _campaign_batches(design: CampaignDesign, seed: int) -> Iterator[InitialConditions]:
-    """Whole (field, frequency) blocks grouped into batches of about BATCH_ROLLERS rollers."""
-    per_batch = max(1, BATCH_ROLLERS // design.n_per_frequency)
-    n_blocks = len(design.blocks)
-    for first in range(0, n_blocks, per_batch):
-        yield InitialConditions.concatenate(
-            [design.sample_block(seed, k) for k in range(first, min(first + per_batch, n_blocks))]
-        )
+    """The campaign in roller-id order, in batches of at most about BATCH_ROLLERS rollers:
+    small (field, frequency) blocks are grouped, large ones split (drawn in parts, which gives
+    the same rollers as drawing them whole)."""
+    parts: list[InitialConditions] = []
+    size = 0
+    n = design.n_per_frequency
+    for k in range(len(design.blocks)):
+        for start in range(0, n, BATCH_ROLLERS):
+            stop = min(start + BATCH_ROLLERS, n)
+            if size and size + stop - start > BATCH_ROLLERS:
+                yield InitialConditions.concatenate(parts)
+                parts, size = [], 0
+            parts.append(design.sample_block(seed, k, start, stop))
+            size += stop - start
+    if parts:
+        yield InitialConditions.concatenate(parts)
 
 
 @contextmanager

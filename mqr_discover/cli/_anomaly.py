@@ -7,7 +7,9 @@ from typing import Any
 
 import click
 
-from .._output import check_output, write_csv
+from reference_model import check_output
+
+from .._output import write_csv
 from ._common import fail, force_option, out_option, seed_option
 
 
@@ -44,7 +46,7 @@ def predict_anomaly(**opts: Any) -> None:
             from ..anomaly import AnomalySettings, train_anomaly_model
 
             settings = AnomalySettings(features=opts["features"] or "raw")
-            check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+            check_output(opts["out"], force=opts["force"], input_paths=[opts["data"]])
             fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
             files = fit.save(opts["out"], force=opts["force"])
             click.echo(fit.summary())
@@ -62,13 +64,19 @@ def predict_anomaly(**opts: Any) -> None:
                 check_output(
                     opts["out"],
                     force=opts["force"],
-                    inputs=[opts["model"], opts["initial_conditions"]],
+                    input_paths=[opts["model"], opts["initial_conditions"]],
+                    directory=False,
                 )
             table = run(opts["model"], opts["initial_conditions"])
             if opts["out"] is None:
                 click.echo(table.to_csv(index=False), nl=False)
             else:
-                write_csv(table, opts["out"], force=opts["force"])
+                write_csv(
+                    table,
+                    opts["out"],
+                    force=opts["force"],
+                    input_paths=[opts["model"], opts["initial_conditions"]],
+                )
                 click.echo(f"{len(table)} predictions -> {opts['out']}")
     except (ValueError, FileExistsError) as exc:
         fail(str(exc))

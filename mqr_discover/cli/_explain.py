@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 
+from reference_model import check_output
+
 from ._common import fail, force_option, out_option, seed_option
 
 
@@ -41,9 +43,8 @@ def explain(**opts: Any) -> None:
     from ..explain import ExplainSettings
     from ..explain import explain as run
 
-    if Path(opts["out"]).exists() and not opts["force"]:
-        fail(f"{opts['out']} already exists (use --force to replace it)")
     try:
+        check_output(opts["out"], force=opts["force"], input_paths=list(opts["data"]))
         settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])
         result = run(list(opts["data"]), settings, seed=opts["seed"])
         files = result.save(opts["out"], force=opts["force"])

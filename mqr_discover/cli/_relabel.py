@@ -7,8 +7,9 @@ from typing import Any
 
 import click
 
+from reference_model import check_output
+
 from .._dataset import load_dataset
-from .._output import check_output
 from ..campaign import format_counts
 from ._common import command_line, fail, force_option, out_option
 
@@ -33,7 +34,7 @@ def relabel(**opts: Any) -> None:
     """Re-label a dataset at another threshold from its stored mean turning angles, without
     re-simulating: roller for roller the labels a fresh campaign with that threshold gives."""
     try:
-        check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+        check_output(opts["out"], force=opts["force"], input_paths=[opts["data"]])
         dataset = load_dataset(opts["data"]).relabel(
             opts["label_threshold_deg"], command=command_line()
         )

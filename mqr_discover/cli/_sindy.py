@@ -7,7 +7,8 @@ from typing import Any
 
 import click
 
-from .._output import check_output
+from reference_model import check_output
+
 from ._common import FloatList, fail, force_option, out_option, seed_option
 
 
@@ -47,7 +48,7 @@ def fit_sindy(**opts: Any) -> None:
     from ..sindy import fit_sindy as run
 
     try:
-        check_output(opts["out"], force=opts["force"], inputs=[opts["data"]])
+        check_output(opts["out"], force=opts["force"], input_paths=[opts["data"]])
         fit = run(
             opts["data"],
             noise=opts["noise"],

@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 
+from reference_model import check_output
+
 from ._common import (
     FloatList,
     fail,
@@ -96,6 +98,7 @@ def tracks(**opts: Any) -> None:
         figure = opts["figure_particles"]
         if figure is not None and any(p != int(p) for p in figure):
             fail("--figure-particles takes whole particle ids")
+        check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
         params = roller_parameters(opts)
         settings = TracksSettings(
             frame_interval_s=opts["frame_interval_s"],
