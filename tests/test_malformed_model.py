@@ -25,9 +25,16 @@ from malformed import ROOT, assert_one_line_error, snapshot
 from mqr_discover.anomaly._features import FEATURES
 from mqr_discover.anomaly._io import load_model, save_model
 from mqr_discover.anomaly._model import AnomalyClassifier
+from reference_model import RollerParameters, SimulationSettings, new_manifest
 
 NAMES = [f.name for f in FEATURES]
-PARAMETERS = {"radius_m": 1.08e-5, "field_T": 0.0112, "mu_r": 5e13, "mu_perp": 5e13, "mu_t": 5e13}
+MANIFEST = new_manifest(
+    RollerParameters(),
+    SimulationSettings(),
+    [{"field_mT": 11.2, "frequency_hz": 1.0, "regular": 1, "anomalous": 1, "straight": 0,
+      "total": 2, "anomalous_pct": 50.0}],
+    n_rollers=2,
+).to_dict()  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +47,7 @@ def valid() -> AnomalyClassifier:
 
 def write_model(path: Path, estimator: AnomalyClassifier, **changes: Any) -> Path:
     bundle: dict[str, Any] = {
-        "training_manifest": {"parameters": PARAMETERS},
+        "training_manifest": MANIFEST,
         "features": NAMES,
         "training_domain": {n: [0.0, 100.0] for n in [*NAMES, "field_mT"]},
     }
@@ -195,7 +202,10 @@ def test_bad_decision_parameters_are_refused(
         ({"features": NAMES[:5]}, "does not have the 5 features"),
         ({"training_domain": {"frequency_hz": [0, 1]}}, "training_domain['m0_norm_pAm2']"),
         ({"training_domain": {n: [1.0, math.nan] for n in [*NAMES, "field_mT"]}}, "finite"),
-        ({"training_manifest": {"no": "parameters"}}, "parameters"),
+        (
+            {"training_manifest": {k: v for k, v in MANIFEST.items() if k != "parameters"}},
+            "parameters",
+        ),
     ],
 )
 def test_inconsistent_bundles_are_refused(changes, message, valid, rollers_csv, tmp_path, capsys):
