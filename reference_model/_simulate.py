@@ -37,11 +37,18 @@ class Trajectories:
     data : ndarray, shape (K, S, 11)
         Per sample the columns of :data:`TRAJECTORY_COLUMNS`: position from the start [m],
         velocity [m/s], moment [A m²], field [T] and its time derivative [T/s].
+    mean_turning_deg : ndarray, shape (K,), or None
+        θ̄ of each roller as the recording kernel computed it [deg] (the same arithmetic as
+        :attr:`SimulationResult.mean_turning_deg`, so equal to it bit for bit).
+    mean_speed_m_s : ndarray, shape (K,), or None
+        Mean speed over the label samples, as the recording kernel computed it [m/s].
     """
 
     roller_id: IntArray
     t_s: FloatArray
     data: FloatArray
+    mean_turning_deg: FloatArray | None = None
+    mean_speed_m_s: FloatArray | None = None
 
     def column(self, name: str) -> FloatArray:
         """One column of :data:`TRAJECTORY_COLUMNS`, shape (K, S)."""
@@ -273,4 +280,10 @@ def simulate_trajectories(
         record_every, params.c, params.g, params.mu_perp, theta, speed, traj,
     )  # fmt: skip
     t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
-    return Trajectories(roller_id=initial.roller_id.copy(), t_s=t_s, data=traj)
+    return Trajectories(
+        roller_id=initial.roller_id.copy(),
+        t_s=t_s,
+        data=traj,
+        mean_turning_deg=theta,
+        mean_speed_m_s=speed,
+    )

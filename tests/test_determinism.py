@@ -26,14 +26,28 @@ def test_results_do_not_depend_on_chunks_or_threads(scheme, small_campaign):
     assert a.equals(b) and a.equals(c)
 
 
-def test_recording_kernel_reproduces_the_fast_kernel_bit_for_bit(small_campaign):
-    settings = SimulationSettings(duration_s=3.0)
+@pytest.mark.parametrize("scheme", ["rk4", "paper"])
+def test_recording_kernel_reproduces_the_fast_kernel_bit_for_bit(scheme, small_campaign):
+    """Two kernels (labels only, and labels plus trajectories) give the same θ̄ and mean speed
+    to the last bit, whether the trajectories are asked for directly or through ``keep``."""
+    settings = SimulationSettings(
+        scheme=scheme, duration_s=3.0, dt_s=5e-3 if scheme == "rk4" else 1e-3
+    )  # type: ignore[arg-type]
     fast = simulate(small_campaign, settings=settings)
-    kept = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[::7])
-    assert np.array_equal(fast.mean_turning_deg, kept.mean_turning_deg)
-    tr = simulate_trajectories(small_campaign.take(np.arange(5)), settings=settings)
-    again = simulate_trajectories(small_campaign.take(np.arange(5)), settings=settings)
-    assert np.array_equal(tr.data, again.data)
+    picked = np.arange(0, len(small_campaign), 7)
+    tr = simulate_trajectories(small_campaign.take(picked), settings=settings)
+    assert tr.mean_turning_deg is not None and tr.mean_speed_m_s is not None
+    assert np.array_equal(tr.mean_turning_deg, fast.mean_turning_deg[picked])
+    assert np.array_equal(tr.mean_speed_m_s, fast.mean_speed_m_s[picked])
+    # the comparison has teeth: the campaign holds rollers of all three labels
+    assert len(np.unique(fast.label[picked])) == 3
+    kept = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[picked])
+    assert kept.trajectories is not None
+    assert np.array_equal(kept.trajectories.mean_turning_deg, fast.mean_turning_deg[picked])
+    # the recorded velocity is the one the labels are computed from: its mean norm over the
+    # label samples (every row here) is the kernel's mean speed
+    speed = np.linalg.norm(tr.velocity_m_s, axis=-1).mean(axis=1)
+    np.testing.assert_allclose(speed, fast.mean_speed_m_s[picked], rtol=1e-12)
 
 
 def test_same_seed_same_initial_conditions_and_different_seed_differs():
