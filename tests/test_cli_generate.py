@@ -1,4 +1,4 @@
-"""``mqr-discover generate`` in-process: the files of DESIGN §4, bad input, reproducibility."""
+"""``mqr-discover generate`` in-process: the dataset files, bad input, reproducibility."""
 
 from __future__ import annotations
 
@@ -39,10 +39,42 @@ def test_generate_writes_the_file_contract(tiny_dataset, capsys):
     assert (tiny_dataset / "trajectories.png").stat().st_size > 10_000
 
 
+def _printed_table(out: str) -> pd.DataFrame:
+    """The label table ``generate`` prints, parsed back (one row per frequency, then ``all``)."""
+    lines = out.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.split()[:2] == ["f", "[Hz]"])
+    rows = []
+    for line in lines[head + 1 :]:
+        cells = line.split()
+        if len(cells) != 6:
+            break
+        rows.append(cells)
+    table = pd.DataFrame(rows, columns=["f", "regular", "anomalous", "straight", "total", "pct"])
+    return table.astype({k: int for k in ("regular", "anomalous", "straight", "total")})
+
+
 def test_generate_prints_a_table_of_label_counts(tmp_path, capsys):
-    assert run("generate", *TINY, "--out", str(tmp_path / "d")) == 0
-    out = capsys.readouterr().out
-    assert "anomalous" in out and "1.50" in out and "all" in out
+    out_dir = tmp_path / "d"
+    assert run("generate", *TINY, "--out", str(out_dir)) == 0
+    table = _printed_table(capsys.readouterr().out)
+    # an independent recount from the files
+    rollers = pd.read_parquet(out_dir / "rollers.parquet")
+    rollers["label"] = rollers["label"].astype(str)
+    recount = pd.crosstab(rollers["frequency_hz"], rollers["label"]).reindex(
+        columns=["regular", "anomalous", "straight"], fill_value=0
+    )
+    per_f = table[table["f"] != "all"]
+    assert [float(f) for f in per_f["f"]] == pytest.approx(recount.index.tolist(), abs=5e-3)
+    for name in ("regular", "anomalous", "straight"):
+        assert per_f[name].tolist() == recount[name].tolist()
+    assert per_f["total"].tolist() == rollers.groupby("frequency_hz").size().tolist()
+    expected_pct = 100 * recount["anomalous"] / recount.sum(axis=1)
+    assert [float(p) for p in per_f["pct"]] == pytest.approx(expected_pct.tolist(), abs=5e-3)
+    manifest = json.loads((out_dir / "manifest.json").read_text())
+    total = table[table["f"] == "all"].iloc[0]
+    for name in ("regular", "anomalous", "straight"):
+        assert total[name] == manifest["counts"][name] == int((rollers["label"] == name).sum())
+    assert total["total"] == len(rollers) == 90
 
 
 def test_the_same_seed_gives_the_same_rollers_whatever_the_threads(tmp_path):

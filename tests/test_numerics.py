@@ -42,11 +42,18 @@ def _order(errors: list[float], dts: list[float]) -> float:
     return float(np.polyfit(np.log(dts), np.log(errors), 1)[0])
 
 
-def test_rk4_converges_with_order_at_least_two(rollers, reference):
+def test_rk4_converges_with_fourth_order(rollers, reference):
+    """Global error C dt^4 (1 + O(dt)): the order measured from halving dt is 4 up to a
+    correction that shrinks with dt. On 20, 10 and 5 ms the errors (about 5e-2 down to 2e-4 on
+    states of order 100) sit far above both rounding (~1e-12 here) and the error of the 0.25 ms
+    reference ((0.25/5)^4 ≈ 6e-6 of the smallest error), so neither bends the slope; ±0.5 leaves
+    room for the O(dt) correction, while a second- or third-order scheme (slope 2 or 3) fails."""
     dts = [0.02, 0.01, 0.005]
     errors = [np.abs(_final_state(rollers, "rk4", dt) - reference).max() for dt in dts]
     assert errors[-1] < 1e-3 * np.abs(reference).max()
-    assert _order(errors, dts) >= 2.0  # measured ≈ 4
+    assert 3.5 <= _order(errors, dts) <= 4.5
+    local = np.log2(np.asarray(errors[:-1]) / np.asarray(errors[1:]))  # each halving on its own
+    assert np.all((local >= 3.5) & (local <= 4.5))
 
 
 def test_paper_scheme_is_first_order_and_converges_to_the_same_trajectories(rollers, reference):
@@ -122,10 +129,15 @@ def test_schemes_agree_on_label_statistics():
     ic = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=2000).sample(seed=11)
     rk4 = simulate(ic, settings=SimulationSettings())
     paper = simulate(ic, settings=SimulationSettings(scheme="paper", dt_s=1e-4))
-    n_rk4 = int((rk4.label == Label.ANOMALOUS).sum())
-    n_paper = int((paper.label == Label.ANOMALOUS).sum())
-    # DESIGN §2: rotate–project at 0.1 ms is ≈ 2-4 % high relative; flips of sensitive rollers
-    assert abs(n_paper - n_rk4) <= max(5, 0.08 * n_rk4)
+    a_rk4, a_paper = rk4.label == Label.ANOMALOUS, paper.label == Label.ANOMALOUS
+    n_rk4, n_paper = int(a_rk4.sum()), int(a_paper.sum())
+    assert n_rk4 > 50  # enough anomalous rollers for the comparison to mean something
+    # Paired rollers (McNemar): only the discordant ones move the counts, each by ±1, so
+    # without a systematic difference n_paper - n_rk4 has standard deviation sqrt(discordant).
+    # Rotate–project at 0.1 ms runs a few per cent high (relative) at this frequency: allow 4 %
+    # of n_rk4 for that, plus three standard deviations.
+    discordant = int((a_rk4 != a_paper).sum())
+    assert abs(n_paper - n_rk4) <= 0.04 * n_rk4 + 3 * np.sqrt(max(discordant, 1))
     assert (rk4.label != paper.label).mean() < 0.02
 
 
