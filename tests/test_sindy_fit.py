@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +15,17 @@ from helpers import truth_rows
 from mqr_discover import PRESETS, generate
 from mqr_discover.sindy._fit import add_noise
 from mqr_discover.sindy._library import STATE
-from mqr_discover.sindy._model import MQRSindy, SindySettings
+from mqr_discover.sindy._model import (
+    SR3_EXPECTED,
+    STLSQ_EXPECTED,
+    IntegrationError,
+    MQRSindy,
+    SindySettings,
+    _expected,
+)
 
 
+@pytest.mark.filterwarnings("error")  # the strong fit on clean data warns about nothing
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
     z, t = small_trajectories
     model = MQRSindy(SindySettings(formulation="strong"), random_state=0).fit(z, t)
@@ -134,3 +143,45 @@ def test_fit_sindy_rejects_bad_input_without_leaving_output(tiny_sindy_dataset, 
     assert run("fit-sindy", "--data", str(tiny_sindy_dataset), "--out", str(out)) == 2
     assert "already exists" in capsys.readouterr().err
     assert list(out.iterdir()) == []
+
+
+def _squared_vx_model() -> MQRSindy:
+    """dvx/dt = vx², the other rates zero: from vx(0) = 1, vx = 1 / (1 - t) blows up at t = 1."""
+    model = MQRSindy()
+    model.exponents_ = np.array([[2, 0, 0, 0, 0, 0, 0, 0, 0]])
+    model.coef_ = np.zeros((5, 1))
+    model.coef_[0, 0] = 1.0
+    model.state_scale_ = np.ones(5)
+    return model
+
+
+def test_a_model_that_blows_up_stops_at_the_limit_and_a_failed_integration_raises():
+    model, t = _squared_vx_model(), np.linspace(0.0, 2.0, 201)
+    x0 = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
+    x = model.simulate(x0, t, frequency_hz=1.0, field_mT=1.0, blow_up=100.0)
+    good = ~np.isnan(x[:, 0])
+    # the event stops the integration where vx = 100, i.e. t = 0.99: later rows are NaN
+    assert t[good].max() == pytest.approx(0.99) and np.all(np.isnan(x[~good]))
+    np.testing.assert_allclose(x[good, 0], 1 / (1 - t[good]), rtol=1e-6)
+    with pytest.raises(IntegrationError, match=r"failed at t = 1 s \(of 2 s\)"):
+        model.simulate(x0, t, frequency_hz=1.0, field_mT=1.0, blow_up=np.inf)
+
+
+def test_only_the_expected_optimizer_warnings_are_filtered():
+    from scipy.linalg import LinAlgWarning
+    from sklearn.exceptions import ConvergenceWarning
+
+    raised = [
+        ("STLSQ did not converge after 20 iterations.", ConvergenceWarning),
+        ("SR3 did not converge after 200 iterations.", ConvergenceWarning),
+        ("Sparsity parameter is too big (0.5) and eliminated all coefficients", UserWarning),
+        ("Ill-conditioned matrix", LinAlgWarning),
+        ("lbfgs failed to converge", ConvergenceWarning),
+        ("something else", UserWarning),
+    ]
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with _expected(STLSQ_EXPECTED + SR3_EXPECTED):
+            for message, category in raised:
+                warnings.warn(message, category, stacklevel=1)
+    assert [str(w.message) for w in seen] == [m for m, _ in raised[3:]]

@@ -18,6 +18,7 @@ def _rel(model: MQRSindy, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> float:
     return float(np.linalg.norm(model.coef_[list(rows)] - truth) / np.linalg.norm(truth))
 
 
+@pytest.mark.filterwarnings("error")  # pysindy's expected AxesWarning is filtered by the fit
 def test_weak_form_recovers_every_equation_from_noise_free_data(small_trajectories):
     z, t = small_trajectories
     model = MQRSindy(SindySettings(formulation="weak"), random_state=0).fit(z, t)

@@ -9,8 +9,10 @@ stacked data at a fraction of the cost and makes cross-validation by trajectory 
 
 from __future__ import annotations
 
+import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -20,6 +22,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from pysindy.utils import AxesArray
 from scipy.integrate import solve_ivp
+from sklearn.exceptions import ConvergenceWarning
 
 from reference_model import rotating_field
 
@@ -28,6 +31,42 @@ from ._library import INPUTS, STATE, MonomialLibrary, evaluate_monomials, tensor
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+try:  # pysindy's own category (private module in pysindy 2.1)
+    from pysindy.utils._axes import AxesWarning
+except ImportError:  # pragma: no cover - a later pysindy
+    AxesWarning = SyntaxWarning  # type: ignore[assignment,misc]  # its base class in pysindy 2.1
+
+#: Warnings the fit expects, as (category, message regex): nothing else is filtered.
+#: STLSQ stopping at ``stlsq_max_iter`` on one threshold of the path (the next threshold starts
+#: from the support it reached), or cutting every term at a high threshold (an empty equation is
+#: a point of the path, scored by the cross-validation like any other).
+STLSQ_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
+    (ConvergenceWarning, re.escape("STLSQ did not converge")),
+    (UserWarning, re.escape("Sparsity parameter is too big")),
+)
+#: SR3 stopping at its iteration limit (its support is refitted by least squares: ``unbias``).
+SR3_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
+    (ConvergenceWarning, re.escape("SR3 did not converge")),
+)
+#: pysindy's ``WeakPDELibrary`` labelling axes of a 1-D intermediate array.
+WEAK_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
+    (AxesWarning, r"\d+ axes labeled for array with \d+ axes"),
+)
+
+
+@contextmanager
+def _expected(rules: tuple[tuple[type[Warning], str], ...]) -> Iterator[None]:
+    """Ignore exactly the warnings of ``rules`` (category and message) inside the block."""
+    with warnings.catch_warnings():
+        for category, message in rules:
+            warnings.filterwarnings("ignore", message=message, category=category)
+        yield
+
+
+class IntegrationError(ValueError):
+    """The recovered equations could not be integrated (the integrator itself failed)."""
+
 
 Differentiation = Literal["auto", "finite_difference", "savgol"]
 Optimizer = Literal["stlsq", "sr3", "ensemble"]
@@ -364,9 +403,7 @@ class MQRSindy:
             trim = st.fd_order // 2 + 1
         rows_x, rows_y = [], []
         for zi, ti in zip(z, t, strict=True):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                dx = np.asarray(diff(zi[:, :n_state], t=ti))
+            dx = np.asarray(diff(zi[:, :n_state], t=ti))  # no warning is expected here
             xs = np.asarray(getattr(diff, "smoothed_x_", zi[:, :n_state]))
             sl = slice(trim, len(ti) - trim)
             rows_x.append(np.hstack([xs[sl], zi[sl, n_state:]]))
@@ -398,8 +435,7 @@ class MQRSindy:
                         regularizer="L0", relax_coeff_nu=st.sr3_nu, max_iter=200, tol=1e-8,
                         unbias=True,
                     )  # fmt: skip
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
+                    with _expected(SR3_EXPECTED):
                         opt.fit(r / norm, q[:, e] / norm)
                     out[li, e] = opt.coef_[0]
             return out
@@ -414,8 +450,7 @@ class MQRSindy:
                     threshold=float(lam), alpha=0.0, max_iter=st.stlsq_max_iter,
                     initial_guess=np.zeros((1, len(active))),
                 )  # fmt: skip
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
+                with _expected(STLSQ_EXPECTED):
                     opt.fit(r[:, active], q[:, e])
                 out[li, e, active] = opt.coef_[0]
                 active = active[opt.coef_[0] != 0]
@@ -484,6 +519,13 @@ class MQRSindy:
         Returns
         -------
         ndarray, shape (n, 5)
+            The states at ``t``; the rows after a blow-up (see ``blow_up``) are NaN.
+
+        Raises
+        ------
+        IntegrationError
+            If the integrator fails before the end without a blow-up (e.g. its step size
+            underflows at a singularity the ``blow_up`` limit does not catch).
         """
         active = np.flatnonzero(np.any(self.coef_ != 0, axis=0))
         exps = self.exponents_[active]
@@ -503,6 +545,11 @@ class MQRSindy:
             rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=rtol,
             atol=1e-9 * self.state_scale_, events=escaped,
         )  # fmt: skip
+        if sol.status < 0:  # 0: reached t[-1]; 1: stopped by the blow-up event
+            raise IntegrationError(
+                f"integrating the recovered equations failed at t = {sol.t[-1]:.6g} s "
+                f"(of {t[-1]:.6g} s): {sol.message}"
+            )
         out = np.full((len(t), len(x0)), np.nan)
         out[: sol.y.shape[1]] = sol.y.T
         return out
@@ -537,8 +584,7 @@ def _weak_rows(
         for zi, ti in zip(z, t, strict=True):
             key = (len(ti), round(float(ti[1] - ti[0]), 12))
             x = AxesArray(zi, {"ax_sample": 0, "ax_coord": 1})
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # AxesWarning inside WeakPDELibrary.fit
+            with _expected(WEAK_EXPECTED):
                 if key not in libs:
                     grid = ti - ti[0]
                     if not 2 * st.weak_half_width_s < grid[-1]:
