@@ -61,13 +61,29 @@ def test_same_seed_same_initial_conditions_and_different_seed_differs():
     assert np.array_equal(a.psi_deg[50:], bigger.psi_deg[80:130])
 
 
-def test_campaign_distributions_follow_the_paper(rng):
-    ic = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=20000).sample(1)
+def test_campaign_distributions_follow_the_paper():
+    """Sample means against the paper's distributions, each within four standard errors of the
+    mean (so a wrong distribution, not the luck of the draw, fails)."""
+    n = 20000
+    ic = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=n).sample(1)
     norm = np.linalg.norm(ic.m0_Am2, axis=1)
     assert norm.min() >= 3e-13 and norm.max() <= 3e-11
     assert ic.v0_um_s.min() >= 20 and ic.v0_um_s.max() <= 200
+
+    def close(sample: np.ndarray, mean: float, variance: float) -> bool:
+        return bool(abs(sample.mean() - mean) < 4 * np.sqrt(variance / n))
+
+    lo, hi = 3e-13, 3e-11  # |m0| and v0 uniform: mean (lo + hi) / 2, variance (hi - lo)² / 12
+    assert close(norm, (lo + hi) / 2, (hi - lo) ** 2 / 12)
+    assert close(ic.v0_um_s, 110.0, 180.0**2 / 12)
     unit_z = ic.m0_Am2[:, 2] / norm  # uniform on the sphere: m_z/|m| uniform in [-1, 1]
-    assert abs(unit_z.mean()) < 0.02 and abs((unit_z**2).mean() - 1 / 3) < 0.01
+    assert close(unit_z, 0.0, 1 / 3) and close(unit_z**2, 1 / 3, 1 / 5 - 1 / 9)
+    azimuth = np.arctan2(ic.m0_Am2[:, 1], ic.m0_Am2[:, 0])  # uniform: cos and sin average 0
+    psi = np.radians(ic.psi_deg)
+    for angle in (azimuth, psi):
+        assert close(np.cos(angle), 0.0, 0.5) and close(np.sin(angle), 0.0, 0.5)
+        assert close(np.cos(2 * angle), 0.0, 0.5)
+    assert ic.psi_deg.min() >= 0.0 and ic.psi_deg.max() < 360.0
 
 
 def test_label_flip_rate_is_zero_without_perturbation_and_bounded_with_one(small_campaign):
