@@ -240,3 +240,35 @@ def test_paper_campaign_meets_the_targets(tmp_path):
     verdicts = m["paper_comparison"]
     assert verdicts["direction"]["verdict"].startswith("agrees: flat")
     assert verdicts["speed"]["verdict"].startswith("agrees: rises")
+
+
+@pytest.fixture(scope="module")
+def simulated() -> pd.DataFrame:
+    """The rollers table of a small simulated campaign at the two peak frequencies."""
+    from reference_model import CampaignDesign, rollers_frame, simulate
+
+    ic = CampaignDesign(frequencies_hz=(1.5, 2.0), n_per_frequency=1500).sample(seed=5)
+    return rollers_frame(simulate(ic))
+
+
+def test_replanted_labels_of_a_simulated_campaign_flip_the_psi_and_overall_verdicts(simulated):
+    c = compare(simulated)
+    n_anom = c["overall"]["sim_n_anomalous"]
+    assert n_anom >= 100  # enough anomalous rollers for the χ² test to have bins
+    assert c["direction"]["verdict"].startswith("agrees: flat")
+    # only the two peak frequencies: ≈ 7.5 % anomalous, far from the paper's 3.2 % overall
+    assert c["overall"]["verdict"].startswith("far")
+    # ψ: the same number of anomalous rollers, now the ones whose ψ is nearest 90°
+    psi = simulated["psi_deg"].to_numpy()
+    by_psi = np.argsort(np.abs(np.mod(psi - 90.0 + 180.0, 360.0) - 180.0), kind="stable")
+    straight = simulated["label"].astype(str).to_numpy() == "straight"
+    relabel = np.where(straight, "straight", "regular").astype(object)
+    relabel[by_psi[:n_anom]] = "anomalous"
+    c_psi = compare(simulated.assign(label=relabel))
+    assert c_psi["direction"]["verdict"].startswith("differs")
+    # overall: re-planted at random with the paper's 3.22 %, then with 10 %
+    u = np.random.default_rng(0).random(len(simulated))
+    for rate, verdict in ((0.0322, ("agrees", "close")), (0.10, ("far",))):
+        planted = simulated.assign(label=np.where(u < rate, "anomalous", "regular"))
+        assert (planted["label"] == "anomalous").any()
+        assert compare(planted)["overall"]["verdict"].startswith(verdict), rate

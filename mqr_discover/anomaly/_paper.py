@@ -221,6 +221,7 @@ def _flatness(x: NDArray[np.float64], anom: NDArray[np.bool_], lo: float, hi: fl
     bins = np.clip(((x - lo) / (hi - lo) * k).astype(int), 0, k - 1)
     table = np.array([np.bincount(bins, weights=anom, minlength=k),
                       np.bincount(bins, weights=~anom, minlength=k)])  # fmt: skip
+    table = table[:, table.sum(axis=0) > 0]  # an angle bin without rollers tells nothing
     rates = table[0] / table.sum(axis=0)
     return {
         "p_value": float(chi2_contingency(table)[1]),
@@ -360,8 +361,10 @@ def _sim_speed(r: pd.DataFrame) -> Numbers:
     (k1, n1), (k2, n2) = _count(v >= v_hi, anom), _count(v <= v_lo, anom)
     edges = np.linspace(v.min(), v.max() + 1e-9, 10)
     vb = np.clip(np.digitize(v, edges) - 1, 0, 8)
-    rates = [anom[vb == b].mean() if (vb == b).any() else np.nan for b in range(9)]
-    rho = spearmanr(np.arange(9), rates, nan_policy="omit")[0]
+    rates = np.array([anom[vb == b].mean() if (vb == b).any() else np.nan for b in range(9)])
+    seen = np.isfinite(rates)
+    constant = np.nanmax(rates) == np.nanmin(rates)  # no rank correlation is defined
+    rho = float("nan") if constant else spearmanr(np.arange(9)[seen], rates[seen])[0]
     return {
         "sim_fold_top_vs_bottom_fifth": _ratio(k1 / n1, k2 / n2),
         "z_top_vs_bottom_fifth": _z(k1, n1, k2, n2),
