@@ -140,6 +140,25 @@ def test_a_peak_moved_to_two_hertz_differs(campaign):
     assert c["peak"]["verdict"].startswith("differs: peak at 2 Hz, above 1.5 Hz")
 
 
+def _exact_counts(r: pd.DataFrame, counts: dict[float, int]) -> pd.DataFrame:
+    """Labels with exactly ``counts[f]`` anomalous rollers at frequency f (the first ones drawn:
+    the rows are independent draws, so these are a random subset)."""
+    f = r["frequency_hz"].to_numpy()
+    rank = r.groupby("frequency_hz").cumcount().to_numpy()
+    k = np.array([counts[v] for v in f])
+    return r.assign(label=np.where(rank < k, "anomalous", "regular").astype(object))
+
+
+def test_a_peak_next_door_within_noise_agrees_only_within_noise(campaign):
+    counts = {f: int(5000 * rate) for f, rate in RATE_BY_F.items()} | {1.5: 480, 2.0: 500}
+    c = compare(_exact_counts(campaign, counts))
+    assert c["peak"]["sim_peak_hz"] == 2.0
+    assert abs(c["peak"]["z_peak_over_paper_peak_hz"]) < TOLERANCES.z_noise
+    assert c["peak"]["verdict"].startswith("agrees within sampling noise: peak at 2 Hz, but 1.5")
+    counts |= {1.5: 400}  # now 2 Hz is above 1.5 Hz by more than the noise
+    assert compare(_exact_counts(campaign, counts))["peak"]["verdict"].startswith("differs")
+
+
 def test_a_frequency_without_anomalies_differs(campaign):
     c = _replanted(campaign, lambda r: (r["frequency_hz"].to_numpy() != 0.2).astype(float))
     assert c["all_frequencies"]["verdict"].startswith("differs: none at 0.2 Hz")

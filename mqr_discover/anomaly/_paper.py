@@ -207,8 +207,9 @@ def _rate_words(k: int, n: int, k0: float, n0: float, tol: Tolerances) -> tuple[
         return "agrees", f"within sampling noise, z = {z:+.1f}"
     side = "lower" if rel < 0 else "higher"
     if abs(rel) <= tol.relative_close:
-        return "close", f"{abs(rel):.0%} {side}, within {tol.relative_close:.0%}; z = {z:+.1f}"
-    return "far", f"{rel + 1:.2f}× the paper's, beyond {tol.relative_close:.0%}; z = {z:+.1f}"
+        within = f"within {100 * tol.relative_close:g} %"
+        return "close", f"{100 * abs(rel):.0f} % {side}, {within}; z = {z:+.1f}"
+    return "far", f"{rel + 1:.2f}× the paper's, beyond {100 * tol.relative_close:g} %; z = {z:+.1f}"
 
 
 def _flatness(x: NDArray[np.float64], anom: NDArray[np.bool_], lo: float, hi: float,
@@ -499,19 +500,23 @@ def _verdict_overall(c: Numbers, paper: PaperReported, tol: Tolerances) -> str:
 def _verdict_peak(c: Numbers, paper: PaperReported, tol: Tolerances) -> str:
     f0, f = paper.peak_frequency_hz, c["sim_peak_hz"]
     if c["sim_pct_at_paper_peak"] is None:
-        where, located = f"the campaign has no {f0:g} Hz rollers; peak at {f:g} Hz", False
+        where = f"the campaign has no {f0:g} Hz rollers; peak at {f:g} Hz"
+        located: bool | None = False
     elif np.isclose(f, f0):
         where, located = f"peak at {f0:g} Hz as in the paper", True
     elif abs(c["z_peak_over_paper_peak_hz"]) <= tol.z_noise:
-        where = f"peak at {f:g} Hz, {f0:g} Hz within sampling noise of it"
-        where, located = f"{where} (z = {c['z_peak_over_paper_peak_hz']:+.1f})", True
+        where = f"peak at {f:g} Hz, but {f0:g} Hz within sampling noise of it"
+        where, located = f"{where} (z = {c['z_peak_over_paper_peak_hz']:+.1f})", None
     else:
         where = f"peak at {f:g} Hz, above {f0:g} Hz beyond sampling noise"
         where, located = f"{where} (z = {c['z_peak_over_paper_peak_hz']:+.1f})", False
     word, why = _rate_words(
         c["sim_peak_count"], c["sim_peak_n"], paper.peak_n_anomalous, paper.peak_n_simulated, tol
     )
-    lead = "agrees" if located and word != "far" else "differs"
+    if word == "far" or located is False:
+        lead = "differs"
+    else:
+        lead = "agrees" if located else "agrees within sampling noise"
     text = f"{lead}: {where}; peak rate {word} ({why})"
     if "clf_pd_peak_hz" in c:
         g = c["clf_pd_peak_hz"]
@@ -529,7 +534,7 @@ def _verdict_all_frequencies(c: Numbers, paper: PaperReported, tol: Tolerances) 
     if not c["sim_zero_hz"]:
         return f"agrees: anomalous rollers at all {c['sim_n_frequencies']} frequencies{span}"
     none = ", ".join(
-        f"{f:g} Hz (rate < {3 / n:.2%} at 95 % among {n})"
+        f"{f:g} Hz (rate < {300 / n:.2f} % at 95 % among {n})"
         for f, n in zip(c["sim_zero_hz"], c["sim_zero_n"], strict=True)
     )
     return f"differs: none at {none}{span}"
@@ -588,7 +593,7 @@ def _importance_clause(share: float | None, tol: Tolerances, name: str) -> str:
     if share is None:
         return ""
     uses = "ignores" if share <= tol.importance_flat else "uses"
-    return f"; the classifier {uses} {name} (importance {share:.1%} of the largest)"
+    return f"; the classifier {uses} {name} (importance {100 * share:.1f} % of the largest)"
 
 
 def _verdict_direction(c: Numbers, paper: PaperReported, tol: Tolerances) -> str:
