@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from importlib import resources
 
 import numpy as np
 import pandas as pd
@@ -194,8 +195,8 @@ def test_a_dependence_on_the_relative_azimuth_is_reported(campaign):
 
 def test_other_paper_figures_change_the_verdict(campaign, baseline, tmp_path):
     """The verdict follows the data file: a paper that reported 10 % overall is far from 3 %."""
-    raw = json.loads(load_paper_reported.__globals__["resources"].files("mqr_discover")
-                     .joinpath("data/paper_reported.json").read_text("utf-8"))  # fmt: skip
+    packaged = resources.files("mqr_discover") / "data" / "paper_reported.json"
+    raw = json.loads(packaged.read_text("utf-8"))
     raw["overall"]["n_anomalous"] = 10_000
     path = tmp_path / "paper.json"
     path.write_text(json.dumps(raw))
