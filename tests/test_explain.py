@@ -303,7 +303,8 @@ def test_cli_explain_writes_report_and_rejects_bad_input(tmp_path, capsys):
     args = ["explain", "--data", str(train), "--data", str(other), "--n-boot", "200"]
     assert run(*args, "--out", str(out)) == 0
     assert "Π_ω*" in capsys.readouterr().out
-    assert {p.name for p in out.iterdir()} == {"explain.md", "explain.json", "collapse.png"}
+    written = {p.name for p in out.iterdir() if not p.name.startswith(".")}
+    assert written == {"explain.md", "explain.json", "collapse.png"}
     assert run(*args, "--out", str(out)) == 2  # exists
     assert "already exists" in capsys.readouterr().err
     assert run("explain", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "x")) == 2

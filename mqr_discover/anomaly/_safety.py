@@ -20,7 +20,7 @@ from sklearn.ensemble import RandomForestClassifier
 from sklearn.tree import DecisionTreeClassifier
 from sklearn.tree._tree import Tree
 
-from ._features import FEATURES, FIELD_FEATURE
+from ._features import FEATURES, FIELD_FEATURE, GROUP_FEATURES
 
 #: At most this many archive entries (a trained forest of 160 trees has about 800).
 MAX_ENTRIES = 100_000
@@ -33,7 +33,7 @@ MAX_UNPACKED_BYTES = 4 * 2**30
 
 TREE_LEAF = -1
 TREE_UNDEFINED = -2
-KNOWN_FEATURES = frozenset(f.name for f in (*FEATURES, FIELD_FEATURE))
+KNOWN_FEATURES = frozenset(f.name for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES))
 
 
 def check_archive(path: str | os.PathLike[str]) -> None:
