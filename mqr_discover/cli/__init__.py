@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from ._anomaly import predict_anomaly
+from ._calibrate import calibrate
 from ._common import fail
 from ._generate import generate
 from ._sindy import fit_sindy
@@ -25,7 +26,7 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, fit_sindy, predict_anomaly):
+for _command in (generate, fit_sindy, predict_anomaly, calibrate):
     cli.add_command(_command)
 
 
