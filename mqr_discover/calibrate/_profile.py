@@ -186,9 +186,9 @@ def _interval(t: FloatArray, values: FloatArray, best: float) -> tuple[tuple[flo
 def profile_grid(
     lower: float, upper: float, centre: float, half_width: float, n_points: int
 ) -> FloatArray:
-    """Profile grid: ``n_points`` across the bounds, plus centre ± 1 and 2 half-widths inside."""
+    """Profile grid: ``n_points`` across the bounds, plus centre ± 1 half-width inside them."""
     coarse = np.linspace(lower, upper, n_points)
-    local = [centre + k * half_width for k in (-2, -1, 1, 2)] if np.isfinite(half_width) else []
+    local = [centre + k * half_width for k in (-1, 1)] if np.isfinite(half_width) else []
     spacing = (upper - lower) / (n_points - 1)
     keep = [t for t in local if lower <= t <= upper and np.min(np.abs(coarse - t)) > 0.1 * spacing]
     return np.unique(np.concatenate([coarse, keep]))
@@ -204,10 +204,14 @@ def profile(
 ) -> Profile:
     """Profile of parameter ``j``: the objective minimised over the others on a grid of its values.
 
-    The grid spans the bounds, with extra points at 1 and 2 predicted 95 % half-widths from the
-    best point (from the Fisher information); it is walked outwards from the best point, each optimisation
-    (Nelder–Mead, ``max_evaluations``) starting from the neighbour's optimum moved along the
-    Fisher-predicted ridge.
+    The grid spans the bounds, with extra points at ± the 95 % half-width that the Fisher
+    information predicts; it is walked outwards from the best point, each optimisation
+    (Nelder–Mead, ``max_evaluations``) starting where the ridge walked so far leads (the
+    Fisher-predicted slope for the first step, then the secant through the last two optima), or
+    from the best point evaluated so far near that value if it is better there. The profile is
+    finally the lower envelope with every evaluated point within half a grid step. On the
+    piecewise-constant objective of finitely many rollers a local optimiser can miss the minimum,
+    so a profile is an upper bound of the exact one.
     """
     space = objective.space
     others = [k for k in range(space.dim) if k != j]
@@ -216,24 +220,35 @@ def profile(
     schur = float(info[j, j] - (info[j, others] @ inv @ info[others, j] if others else 0.0))
     half = PROFILE_THRESHOLD**0.5 / np.sqrt(schur) if schur > 0 else float("inf")
     grid = profile_grid(space.log_lower[j], space.log_upper[j], x_best[j], half, n_points)
+    bin_width = 0.5 * (space.log_upper[j] - space.log_lower[j]) / (n_points - 1)
     points: dict[float, tuple[float, FloatArray]] = {
         float(x_best[j]): (objective(x_best), x_best[others].copy())
     }
-    for side in (grid[grid >= x_best[j]], grid[grid < x_best[j]][::-1]):
-        y = x_best[others].copy()
-        t_prev = x_best[j]
+    for side in (grid[grid > x_best[j]], grid[grid < x_best[j]][::-1]):
+        path = [(float(x_best[j]), x_best[others].copy())]
         for t in side:
-            start = y + (slope * (t - t_prev) if slope is not None else 0.0)
+            (t1, y1) = path[-1]
+            if len(path) >= 2:  # secant along the ridge walked so far: follows a curved ridge
+                (t0, y0) = path[-2]
+                start = y1 + (y1 - y0) * (t - t1) / (t1 - t0)
+            else:
+                start = y1 + (slope * (t - t1) if slope is not None else 0.0)
+            start = _better_start(objective, j, t, others, start, bin_width)
             value, y = _minimise_others(objective, j, t, others, start, max_evaluations)
             points[float(t)] = (value, y)
-            t_prev = t
+            path.append((float(t), y))
+    for t in list(points):  # lower envelope with every point evaluated near t so far
+        near = [e for e in objective.history if abs(e.x[j] - t) <= 0.5 * bin_width]
+        e = min(near, key=lambda e: e.objective, default=None)
+        if e is not None and e.objective < points[t][0]:
+            points[t] = (e.objective, e.x[others].copy())
     ts = np.array(sorted(points))
     values = np.array([points[t][0] for t in ts])
     xs = []
     for t in ts:
         full = np.empty(space.dim)
         full[j] = t
-        full[others] = points[float(t)][1]
+        full[others] = points[float(t)][1]  # (an envelope point sits within half a bin of t)
         xs.append(tuple(full.tolist()))
     interval, bounded = _interval(ts, values, objective.best.objective)
     dev = tuple(objective.evaluate(np.asarray(x)).deviance for x in xs)
@@ -247,6 +262,29 @@ def profile(
         interval,
         bounded,
     )
+
+
+def _better_start(
+    objective: CRNObjective,
+    j: int,
+    t: float,
+    others: list[int],
+    start: FloatArray,
+    bin_width: float,
+) -> FloatArray:
+    """``start``, or the other coordinates of the best point evaluated within ``bin_width`` of
+    ``t`` if that is better there: another branch of the ridge found by the Sobol stage."""
+    near = [e for e in objective.history if abs(e.x[j] - t) <= bin_width]
+    if not near:
+        return start
+    candidate = min(near, key=lambda e: e.objective).x[others]
+
+    def at(y: FloatArray) -> float:
+        x = np.empty(objective.space.dim)
+        x[j], x[others] = t, y
+        return objective(x)
+
+    return candidate if at(candidate) < at(start) else start
 
 
 def _minimise_others(

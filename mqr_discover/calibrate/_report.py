@@ -69,16 +69,19 @@ def result_json(result: CalibrationResult, *, command: str | None = None) -> dic
             n: [lo, hi] for n, lo, hi in zip(space.names, space.lower, space.upper, strict=True)
         },
         "objective": {
-            "deviance": best.deviance,
-            "peak_penalty": best.penalty,
-            "total": best.objective,
+            "deviance": result.final.deviance,
+            "peak_penalty": result.final.penalty,
+            "total": result.final.objective,
+            "n_per_frequency": result.final_n_per_frequency,
+            "search_total": best.objective,
+            "search_n_per_frequency": result.settings.n_per_frequency,
             "n_groups": len(result.target.groups),
         },
         "fit": {
             "frequencies_hz": chk.frequencies_hz,
-            "anomalous": best.fractions["anomalous"],
-            "straight": best.fractions["straight"],
-            "n_per_frequency": result.settings.n_per_frequency,
+            "anomalous": result.final.fractions["anomalous"],
+            "straight": result.final.fractions["straight"],
+            "n_per_frequency": result.final_n_per_frequency,
             "seed": result.settings.seed,
         },
         "target": {
@@ -90,6 +93,17 @@ def result_json(result: CalibrationResult, *, command: str | None = None) -> dic
             "directions": [dataclasses.asdict(d) for d in result.directions],
             "determined": [d.name for d in result.directions if d.determined],
             "undetermined": [d.name for d in result.undetermined],
+        },
+        "parameter_ranges": {
+            n: {"range": result.parameter_range(j), "determined": result.determined(j)}
+            for j, n in enumerate(space.names)
+        },
+        "confidence_set": {
+            "threshold": PROFILE_THRESHOLD,
+            "points": [
+                dict(zip(space.names, np.exp(x).tolist(), strict=True))
+                for x in result.confidence_set
+            ],
         },
         "profiles": [_profile_json(p, space.names) for p in result.profiles],
         "slices": [_profile_json(s, space.names) for s in result.slices],
@@ -203,8 +217,8 @@ def plot_calibration(result: CalibrationResult, path: Path) -> None:
     import matplotlib.ticker
 
     dim = result.space.dim
-    fig = plt.figure(figsize=(4.0 * (dim + 1), 7.5), layout="constrained")
-    grid = fig.add_gridspec(2, dim + 1)
+    fig = plt.figure(figsize=(4.0 * (dim + 1), 11.0), layout="constrained")
+    grid = fig.add_gridspec(3, dim + 1)
     _plot_fit(fig.add_subplot(grid[0, :]), result)
     best = result.best.objective
     for j, p in enumerate(result.profiles):
@@ -218,7 +232,7 @@ def plot_calibration(result: CalibrationResult, path: Path) -> None:
             label="deviance + peak penalty",
         )
         ax.plot(np.exp(p.t), np.asarray(p.deviance) - best, ":", color="C0", label="deviance alone")
-        ax.axvline(float(np.exp(result.best.x[j])), color="C3", lw=0.8)
+        ax.axvline(float(np.exp(result.final.x[j])), color="C3", lw=0.8)
         ax.axhline(PROFILE_THRESHOLD, color="grey", ls="--", lw=0.8, label="95 % threshold")
         ax.set_xscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
@@ -239,8 +253,32 @@ def plot_calibration(result: CalibrationResult, path: Path) -> None:
     ax.set_ylabel("Δ objective (slice)")
     ax.set_title("slices along the Fisher eigen-directions (dotted: deviance alone)")
     ax.legend(fontsize=7)
+    _plot_confidence_set(fig, grid, result)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _plot_confidence_set(fig: Any, grid: Any, result: CalibrationResult) -> None:
+    """Pairs of parameters: every evaluated point (grey) and those within the threshold."""
+    names = result.space.names
+    pairs = [(a, b) for a in range(len(names)) for b in range(a + 1, len(names))]
+    accepted = result.confidence_set
+    for k, (a, b) in enumerate(pairs[: len(names) + 1]):
+        ax = fig.add_subplot(grid[2, k])
+        ax.scatter(np.exp(result.evaluated_x[:, a]), np.exp(result.evaluated_x[:, b]), s=4,
+                   color="0.8", label="evaluated")  # fmt: skip
+        ax.scatter(np.exp(accepted[:, a]), np.exp(accepted[:, b]), s=12, color="C3",
+                   label="within the 95 % threshold")  # fmt: skip
+        ax.plot(
+            np.exp(result.final.x[a]), np.exp(result.final.x[b]), "k*", ms=10, label="calibrated"
+        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{SYMBOLS[names[a]]} [{_UNITS[names[a]]}]")
+        ax.set_ylabel(f"{SYMBOLS[names[b]]} [{_UNITS[names[b]]}]")
+        ax.set_title("points the target cannot tell apart")
+        if k == 0:
+            ax.legend(fontsize=7)
 
 
 def _plot_fit(ax: Any, result: CalibrationResult) -> None:
@@ -248,10 +286,10 @@ def _plot_fit(ax: Any, result: CalibrationResult) -> None:
     freqs = chk.frequencies_hz
     ax.plot(
         freqs,
-        100 * result.best.fractions["anomalous"],
+        100 * result.final.fractions["anomalous"],
         "o-",
         color="C0",
-        label=f"best fit, search rollers ({result.settings.n_per_frequency}/frequency)",
+        label=f"best fit, fitted rollers ({result.final_n_per_frequency}/frequency)",
     )
     ax.plot(
         freqs,
@@ -306,15 +344,21 @@ def format_summary(result: CalibrationResult) -> str:
         f"calibration against {result.target.source}: {space.dim} free parameter(s), "
         f"{result.n_evaluations} evaluations on {result.settings.n_per_frequency} rollers per "
         f"frequency, {result.wall_time_s:.1f} s",
-        f"objective {result.best.objective:.3g} (binomial deviance {result.best.deviance:.3g} of "
-        f"{len(result.target.groups)} group(s), peak penalty {result.best.penalty:.3g})",
+        f"objective {result.final.objective:.3g} on {result.final_n_per_frequency} rollers per "
+        f"frequency (binomial deviance {result.final.deviance:.3g} of "
+        f"{len(result.target.groups)} group(s), peak penalty {result.final.penalty:.3g}); "
+        f"{result.best.objective:.3g} on the search's rollers",
     ]
-    for j, (name, p) in enumerate(zip(space.names, result.profiles, strict=True)):
-        lo, hi = np.exp(p.interval)
+    lines.append(
+        f"parameters (95 % range: profile joined with the {len(result.confidence_set)} evaluated "
+        "points within the threshold):"
+    )
+    for j, name in enumerate(space.names):
+        lo, hi = result.parameter_range(j)
+        state = "determined" if result.determined(j) else "NOT determined (reaches the bounds)"
         lines.append(
-            f"  {name:8s} = {math.exp(result.best.x[j]):.4g} {_UNITS[name]}   95 % profile "
-            f"[{lo:.3g}, {hi:.3g}]"
-            + ("" if p.bounded else "  (reaches the scanned range: not bounded)")
+            f"  {name:8s} = {math.exp(result.final.x[j]):.4g} {_UNITS[name]}   "
+            f"[{lo:.3g}, {hi:.3g}]  {state}"
         )
     lines.append(
         "identifiability (Fisher information at the best point, 95 % half-width in ln units):"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -16,6 +17,7 @@ from reference_model import CampaignDesign, RollerParameters, SimulationSettings
 from ._check import CheckResult, check
 from ._objective import CRNObjective, Evaluation, FloatArray, ParameterSpace
 from ._profile import (
+    PROFILE_THRESHOLD,
     Direction,
     Profile,
     direction_slice,
@@ -24,7 +26,7 @@ from ._profile import (
     profile,
     rescore,
 )
-from ._search import search
+from ._search import refine, search
 from ._target import Target
 
 #: Default bounds of each mobility [1/(N m s)]: 0.25–4 times the common value 5e13.
@@ -56,13 +58,18 @@ class CalibrationSettings:
     local_evaluations : int
         Evaluations per local refinement.
     profile_points : int
-        Profile grid points across each parameter's bounds (plus up to 4 near the best point).
+        Profile grid points across each parameter's bounds (plus up to 2 near the best point).
     profile_evaluations : int
         Evaluations per profile point (the other parameters re-optimised).
     slice_points : int
         Points per slice along an eigen-direction.
     fisher_step : float
         Finite-difference step of the Fisher information [natural-log units].
+    polish_n_per_frequency : int
+        Rollers per frequency of the larger fixed set on which the best point is refined last
+        (its estimate is then less fitted to the noise of the search's rollers); 0 skips it.
+    polish_evaluations : int
+        Evaluations of that refinement.
     check_n_per_frequency : int
         Fresh rollers per frequency in the final check.
     dt_factor : int
@@ -88,10 +95,12 @@ class CalibrationSettings:
     n_sobol: int = 64
     n_starts: int = 2
     local_evaluations: int = 50
-    profile_points: int = 5
-    profile_evaluations: int = 8
+    profile_points: int = 7
+    profile_evaluations: int = 6
     slice_points: int = 7
     fisher_step: float = 0.1
+    polish_n_per_frequency: int = 8000
+    polish_evaluations: int = 20
     check_n_per_frequency: int = 10_000
     dt_factor: int = 4
     seed: int = 0
@@ -103,6 +112,8 @@ class CalibrationSettings:
         for name in ("n_per_frequency", "n_sobol", "n_starts", "check_n_per_frequency"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
+        if self.polish_n_per_frequency < 0 or self.polish_evaluations < 0:
+            raise ValueError("polish_n_per_frequency and polish_evaluations must be >= 0")
         if self.local_evaluations < 0 or self.profile_evaluations < 1:
             raise ValueError("local_evaluations must be >= 0 and profile_evaluations >= 1")
         if self.profile_points < 3 or self.slice_points < 3:
@@ -152,7 +163,11 @@ class CalibrationResult:
     space : ParameterSpace
     settings : CalibrationSettings
     best : Evaluation
-        The best point on the search's rollers.
+        The best point on the search's rollers (the profiles and directions refer to it).
+    final : Evaluation
+        The calibrated point: ``best`` refined on the larger polishing set (or ``best``).
+    final_n_per_frequency : int
+        Rollers per frequency behind ``final``.
     parameters : RollerParameters
         The calibrated parameters (SI).
     information : ndarray, shape (dim, dim)
@@ -163,6 +178,10 @@ class CalibrationResult:
         One per free parameter.
     slices : tuple of Profile
         One per eigen-direction.
+    evaluated_x : ndarray, shape (E, dim)
+        Every point simulated on the search's rollers [natural logs of the parameters].
+    evaluated_objective : ndarray, shape (E,)
+        Its objective.
     check : CheckResult
     wall_time_s : float
     stage_times_s : tuple of (str, float)
@@ -178,17 +197,53 @@ class CalibrationResult:
     space: ParameterSpace
     settings: CalibrationSettings
     best: Evaluation
+    final: Evaluation
+    final_n_per_frequency: int
     parameters: RollerParameters
     information: FloatArray
     directions: tuple[Direction, ...]
     profiles: tuple[Profile, ...]
     slices: tuple[Profile, ...]
+    evaluated_x: FloatArray
+    evaluated_objective: FloatArray
     check: CheckResult
     wall_time_s: float
     stage_times_s: tuple[tuple[str, float], ...]
     n_evaluations: int
     n_rollers_simulated: int
     path: Path | None = None
+
+    @property
+    def confidence_set(self) -> FloatArray:
+        """Evaluated points within the 95 % threshold of the best, shape (K, dim) [ln units].
+
+        Together with the profiles this shows the ridge: the parameter sets the target cannot
+        tell apart from the best one.
+        """
+        keep = self.evaluated_objective <= self.best.objective + PROFILE_THRESHOLD
+        return self.evaluated_x[keep]  # type: ignore[no-any-return]
+
+    def parameter_range(self, j: int) -> tuple[float, float]:
+        """95 % range of free parameter ``j`` [SI]: its profile interval joined with the range of
+        the confidence set."""
+        lo, hi = self.profiles[j].interval
+        xs = self.confidence_set[:, j]
+        return (float(np.exp(min(lo, xs.min()))), float(np.exp(max(hi, xs.max()))))
+
+    def determined(self, j: int) -> bool:
+        """Free parameter ``j`` is pinned inside its bounds: its profile rises above the threshold
+        on both sides and no accepted point reaches a bound."""
+        lo, hi = self.parameter_range(j)
+        width = (
+            0.5
+            * (self.space.log_upper[j] - self.space.log_lower[j])
+            / (self.settings.profile_points - 1)
+        )
+        inside = (
+            math.log(lo) > self.space.log_lower[j] + width
+            and math.log(hi) < self.space.log_upper[j] - width
+        )
+        return bool(self.profiles[j].bounded and inside)
 
     @property
     def undetermined(self) -> tuple[Direction, ...]:
@@ -255,7 +310,19 @@ def run_calibration(
         best = objective.best
     profiles = [rescore(p, best.objective) for p in profiles]
     slices = [rescore(s, best.objective) for s in slices]
-    params = space.parameters(best.x)
+    final, final_n, n_polish = best, settings.n_per_frequency, 0
+    if settings.polish_n_per_frequency > final_n and settings.polish_evaluations > 0:
+        final_n = settings.polish_n_per_frequency
+        big = CRNObjective(
+            target, space, dataclasses.replace(design, n_per_frequency=final_n), settings.seed,
+            settings.simulation, settings.n_threads,
+        )  # fmt: skip
+        final = refine(big, best.x, settings.polish_evaluations, simplex_size=0.03)
+        objective.n_rollers_simulated += big.n_rollers_simulated
+        n_polish = big.n_evaluations
+        say(f"polish on {final_n} rollers per frequency: objective {final.objective:.3g}")
+        t = stage("polish", t)
+    params = space.parameters(final.x)
     checked = check(
         objective,
         params,
@@ -269,15 +336,19 @@ def run_calibration(
         space=space,
         settings=settings,
         best=best,
+        final=final,
+        final_n_per_frequency=final_n,
         parameters=params,
         information=info,
         directions=dirs,
         profiles=tuple(profiles),
         slices=tuple(slices),
+        evaluated_x=np.array([e.x for e in objective.history]),
+        evaluated_objective=np.array([e.objective for e in objective.history]),
         check=checked,
         wall_time_s=round(time.perf_counter() - start, 3),
         stage_times_s=tuple(times),
-        n_evaluations=objective.n_evaluations,
+        n_evaluations=objective.n_evaluations + n_polish,
         n_rollers_simulated=objective.n_rollers_simulated,
     )
 

@@ -34,10 +34,12 @@ def distinct_starts(ranked: list[Evaluation], n_starts: int, width: FloatArray) 
     return starts
 
 
-def refine(objective: CRNObjective, start: FloatArray, max_evaluations: int) -> Evaluation:
+def refine(
+    objective: CRNObjective, start: FloatArray, max_evaluations: int, *, simplex_size: float = 0.1
+) -> Evaluation:
     """Nelder–Mead on the common-random-number objective from ``start``, within the bounds.
 
-    The first simplex spans 10 % of the box along each axis (inwards at a bound); the search
+    The first simplex spans ``simplex_size`` of the box along each axis (inwards at a bound); the search
     stops after ``max_evaluations`` new evaluations or when the simplex is below 1 % of the box.
     """
     space = objective.space

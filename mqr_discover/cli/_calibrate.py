@@ -90,7 +90,7 @@ def _bounds_option(flag: str, what: str) -> Any:
     type=click.IntRange(min=3),
     default=5,
     show_default=True,
-    help="Profile grid points across each parameter's bounds (plus up to 4 near the best).",
+    help="Profile grid points across each parameter's bounds (plus up to 2 near the best).",
 )
 @click.option(
     "--profile-evaluations",
@@ -98,6 +98,20 @@ def _bounds_option(flag: str, what: str) -> Any:
     default=8,
     show_default=True,
     help="Evaluations per profile point (re-optimising the other parameters).",
+)
+@click.option(
+    "--polish-n-per-frequency",
+    type=click.IntRange(min=0),
+    default=8000,
+    show_default=True,
+    help="Rollers per frequency of the larger fixed set the best point is refined on last (0: skip).",
+)
+@click.option(
+    "--polish-evaluations",
+    type=click.IntRange(min=0),
+    default=20,
+    show_default=True,
+    help="Evaluations of that last refinement.",
 )
 @click.option(
     "--check-n-per-frequency",
@@ -160,6 +174,8 @@ def calibrate(**opts: Any) -> None:
             local_evaluations=opts["local_evaluations"],
             profile_points=opts["profile_points"],
             profile_evaluations=opts["profile_evaluations"],
+            polish_n_per_frequency=opts["polish_n_per_frequency"],
+            polish_evaluations=opts["polish_evaluations"],
             check_n_per_frequency=opts["check_n_per_frequency"],
             dt_factor=opts["dt_factor"],
             seed=opts["seed"],
