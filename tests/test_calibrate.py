@@ -22,7 +22,12 @@ from mqr_discover.calibrate import (
     run_calibration,
 )
 from mqr_discover.calibrate._objective import deviance, label_fractions, peak_penalty
-from mqr_discover.calibrate._profile import combination_name, directions, fisher_information
+from mqr_discover.calibrate._profile import (
+    combination_name,
+    directions,
+    fisher_information,
+    nearest_simple,
+)
 from reference_model import (
     CampaignDesign,
     RollerParameters,
@@ -137,6 +142,8 @@ def test_fisher_information_and_its_null_direction_name_the_ridge() -> None:
     assert dirs[-1].name == "μ_r·μ_t"
     np.testing.assert_allclose(np.abs(dirs[-1].exponents), [2**-0.5, 0, 2**-0.5], atol=1e-6)
     assert combination_name(("mu_r", "mu_t"), np.array([-0.5, 1.0])) == "μ_r^-0.5·μ_t"
+    name, cos = nearest_simple(("mu_r", "mu_perp", "mu_t"), np.array([-0.6, 0.1, 0.7]))
+    assert name == "μ_t/μ_r" and cos == pytest.approx(1.3 / (2**0.5 * 0.86**0.5))
 
 
 def _synthetic_target(params: RollerParameters, freqs: tuple[float, ...], n: int,
@@ -154,9 +161,11 @@ def _synthetic_target(params: RollerParameters, freqs: tuple[float, ...], n: int
 
 def _assert_recovered(result, truth: RollerParameters) -> None:  # type: ignore[no-untyped-def]
     x_true = np.log([getattr(truth, n) for n in result.space.names])
-    for j, prof in enumerate(result.profiles):
-        lo, hi = prof.interval
-        assert lo <= x_true[j] <= hi, (prof.name, np.exp(prof.interval), np.exp(x_true[j]))
+    for j, name in enumerate(result.space.names):
+        lo, hi = result.parameter_range(j)
+        assert lo <= getattr(truth, name) <= hi, (name, lo, hi, getattr(truth, name))
+        plo, phi = result.profiles[j].interval  # the profile alone contains it too
+        assert plo <= x_true[j] <= phi, (name, np.exp(result.profiles[j].interval))
     # The joint 95 % region of the Fisher information contains the truth too.
     d = result.best.x - x_true
     assert d @ result.information @ d <= chi2.ppf(0.95, result.space.dim)

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import warnings
 from dataclasses import dataclass
 
@@ -39,6 +40,10 @@ class Direction:
         ``half_width < box_half_width``: the target pins this combination inside the box.
     name : str
         The combination as a product of powers, e.g. ``μ_r·μ_t`` or ``μ_r^0.7·μ_t^-1``.
+    nearest : str
+        The simple product or ratio closest to it, e.g. ``μ_r/μ_t``.
+    nearest_cos : float
+        |cos| of the angle between the two (1 = the same direction).
     """
 
     exponents: tuple[float, ...]
@@ -47,6 +52,8 @@ class Direction:
     box_half_width: float
     determined: bool
     name: str
+    nearest: str = ""
+    nearest_cos: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,24 @@ def combination_name(names: tuple[str, ...], v: FloatArray) -> str:
     return "·".join(parts)
 
 
+def nearest_simple(names: tuple[str, ...], v: FloatArray) -> tuple[str, float]:
+    """The product or ratio of parameters (exponents -1, 0, 1) closest in angle to ``v``, and
+    |cos| of that angle."""
+    best, best_cos = "", 0.0
+    for code in itertools.product((-1, 0, 1), repeat=len(names)):
+        w = np.array(code, dtype=float)
+        if not w.any() or w[np.flatnonzero(w)[0]] < 0:
+            continue
+        cos = abs(float(w @ v)) / float(np.linalg.norm(w) * np.linalg.norm(v))
+        if cos > best_cos + 1e-9:
+            code = tuple(int(c) for c in (w if w @ v >= 0 else -w))  # oriented like v
+            up = [SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c > 0]
+            down = [SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c < 0]
+            best = "·".join(up) + ("/" + "·".join(down) if down else "")
+            best_cos = cos
+    return best, best_cos
+
+
 def directions(objective: CRNObjective, x: FloatArray, info: FloatArray) -> tuple[Direction, ...]:
     """Eigen-directions of ``info``, best determined first."""
     space = objective.space
@@ -146,6 +171,8 @@ def directions(objective: CRNObjective, x: FloatArray, info: FloatArray) -> tupl
                 box_half_width=box,
                 determined=half < box,
                 name=combination_name(space.names, v),
+                nearest=nearest_simple(space.names, v)[0],
+                nearest_cos=nearest_simple(space.names, v)[1],
             )
         )
     return tuple(out)

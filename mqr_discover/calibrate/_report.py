@@ -246,12 +246,18 @@ def plot_calibration(result: CalibrationResult, path: Path) -> None:
     for k, (s, d) in enumerate(zip(result.slices, result.directions, strict=True)):
         label = f"{d.name} ({'determined' if d.determined else 'not determined'})"
         ax.plot(s.t, np.asarray(s.objective) - best, "o-", color=f"C{k}", label=label)
-        ax.plot(s.t, np.asarray(s.deviance) - best, ":", color=f"C{k}")
+        ax.plot(
+            s.t,
+            np.asarray(s.deviance) - best,
+            ":",
+            color=f"C{k}",
+            label="deviance alone" if k == 0 else None,
+        )
     ax.axhline(PROFILE_THRESHOLD, color="grey", ls="--", lw=0.8)
     ax.set_ylim(-1, 10 * PROFILE_THRESHOLD)
     ax.set_xlabel("step t along the eigen-direction [ln units]")
     ax.set_ylabel("Δ objective (slice)")
-    ax.set_title("slices along the Fisher eigen-directions (dotted: deviance alone)")
+    ax.set_title("slices along Fisher eigen-directions")
     ax.legend(fontsize=7)
     _plot_confidence_set(fig, grid, result)
     fig.savefig(path, dpi=110)
@@ -260,20 +266,34 @@ def plot_calibration(result: CalibrationResult, path: Path) -> None:
 
 def _plot_confidence_set(fig: Any, grid: Any, result: CalibrationResult) -> None:
     """Pairs of parameters: every evaluated point (grey) and those within the threshold."""
+    import matplotlib.ticker
+
     names = result.space.names
     pairs = [(a, b) for a in range(len(names)) for b in range(a + 1, len(names))]
     accepted = result.confidence_set
     for k, (a, b) in enumerate(pairs[: len(names) + 1]):
         ax = fig.add_subplot(grid[2, k])
-        ax.scatter(np.exp(result.evaluated_x[:, a]), np.exp(result.evaluated_x[:, b]), s=4,
-                   color="0.8", label="evaluated")  # fmt: skip
-        ax.scatter(np.exp(accepted[:, a]), np.exp(accepted[:, b]), s=12, color="C3",
-                   label="within the 95 % threshold")  # fmt: skip
+        ax.scatter(
+            np.exp(result.evaluated_x[:, a]),
+            np.exp(result.evaluated_x[:, b]),
+            s=4,
+            color="0.8",
+            label="evaluated",
+        )
+        ax.scatter(
+            np.exp(accepted[:, a]),
+            np.exp(accepted[:, b]),
+            s=12,
+            color="C3",
+            label="within the 95 % threshold",
+        )
         ax.plot(
             np.exp(result.final.x[a]), np.exp(result.final.x[b]), "k*", ms=10, label="calibrated"
         )
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel(f"{SYMBOLS[names[a]]} [{_UNITS[names[a]]}]")
         ax.set_ylabel(f"{SYMBOLS[names[b]]} [{_UNITS[names[b]]}]")
         ax.set_title("points the target cannot tell apart")
@@ -358,14 +378,17 @@ def format_summary(result: CalibrationResult) -> str:
         state = "determined" if result.determined(j) else "NOT determined (reaches the bounds)"
         lines.append(
             f"  {name:8s} = {math.exp(result.final.x[j]):.4g} {_UNITS[name]}   "
-            f"[{lo:.3g}, {hi:.3g}]  {state}"
+            f"[{lo:.3g}, {hi:.3g}] (x{hi / lo:.2g})  {state}"
         )
     lines.append(
         "identifiability (Fisher information at the best point, 95 % half-width in ln units):"
     )
     for d in result.directions:
         state = "determined    " if d.determined else "NOT determined"
-        lines.append(f"  {state} {d.name:28s} ±{d.half_width:.3g} (box ±{d.box_half_width:.3g})")
+        lines.append(
+            f"  {state} {d.name:28s} ±{d.half_width:.3g} (box ±{d.box_half_width:.3g}); "
+            f"nearest simple combination {d.nearest} (cos {d.nearest_cos:.2f})"
+        )
     lines.append(
         f"check on fresh rollers (seed {chk.seed}, {chk.n_per_frequency}/frequency), "
         f"anomalous % at dt {chk.dt_s:g} s | dt {chk.fine_dt_s:g} s | relative change | label changes:"
@@ -384,6 +407,12 @@ def format_summary(result: CalibrationResult) -> str:
         f"  overall {100 * chk.overall_anomalous:.2f} %, peak at {chk.peak_frequency_hz:g} Hz; "
         f"largest relative change {100 * chk.max_relative_change:.2f} % "
         f"({'converged' if chk.converged else 'NOT converged'} at the {100 * CONVERGENCE_TOLERANCE:g} % tolerance)"
+    )
+    empty = [f"{f:g} Hz" for f, a in zip(chk.frequencies_hz, chk.anomalous, strict=True) if a == 0]
+    lines.append(
+        "  anomalous rollers at every frequency"
+        if not empty
+        else f"  no anomalous roller at {', '.join(empty)} (of {chk.n_per_frequency})"
     )
     for c in chk.rows:
         lines.append(

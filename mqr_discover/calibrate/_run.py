@@ -314,9 +314,13 @@ def run_calibration(
     if settings.polish_n_per_frequency > final_n and settings.polish_evaluations > 0:
         final_n = settings.polish_n_per_frequency
         big = CRNObjective(
-            target, space, dataclasses.replace(design, n_per_frequency=final_n), settings.seed,
-            settings.simulation, settings.n_threads,
-        )  # fmt: skip
+            target,
+            space,
+            dataclasses.replace(design, n_per_frequency=final_n),
+            settings.seed,
+            settings.simulation,
+            settings.n_threads,
+        )
         final = refine(big, best.x, settings.polish_evaluations, simplex_size=0.03)
         objective.n_rollers_simulated += big.n_rollers_simulated
         n_polish = big.n_evaluations
