@@ -249,3 +249,12 @@ def test_cli_bad_input_is_one_line_exit_2(
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_shipped_calibrated_parameters_feed_read_parameters() -> None:
+    """``data/calibrated_parameters.json`` is a parameter file: unequal mobilities in the bounds."""
+    params = read_parameters(PAPER_TARGET.parent / "calibrated_parameters.json")
+    assert params.radius_m == RollerParameters().radius_m
+    for mu in (params.mu_r, params.mu_perp, params.mu_t):
+        assert 1.25e13 <= mu <= 2e14
+    assert len({params.mu_r, params.mu_perp, params.mu_t}) == 3
