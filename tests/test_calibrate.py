@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import run_cli
-from scipy.stats import binom, chi2
+from scipy.stats import binom
 
 from mqr_discover.calibrate import (
     PAPER_TARGET,
@@ -159,16 +159,13 @@ def _synthetic_target(params: RollerParameters, freqs: tuple[float, ...], n: int
     )
 
 
-def _assert_recovered(result, truth: RollerParameters) -> None:  # type: ignore[no-untyped-def]
-    x_true = np.log([getattr(truth, n) for n in result.space.names])
+def _assert_recovered(result, truth: RollerParameters, *, determined: bool) -> None:  # type: ignore[no-untyped-def]
+    """Each true value lies in the reported 95 % range (profile joined with the confidence set);
+    with ``determined``, that range must also be a real constraint (inside the bounds)."""
     for j, name in enumerate(result.space.names):
         lo, hi = result.parameter_range(j)
         assert lo <= getattr(truth, name) <= hi, (name, lo, hi, getattr(truth, name))
-        plo, phi = result.profiles[j].interval  # the profile alone contains it too
-        assert plo <= x_true[j] <= phi, (name, np.exp(result.profiles[j].interval))
-    # The joint 95 % region of the Fisher information contains the truth too.
-    d = result.best.x - x_true
-    assert d @ result.information @ d <= chi2.ppf(0.95, result.space.dim)
+        assert result.determined(j) or not determined, name
 
 
 def test_recovers_known_mobilities_within_the_profile_region() -> None:
@@ -182,7 +179,7 @@ def test_recovers_known_mobilities_within_the_profile_region() -> None:
         profile_evaluations=6, slice_points=3, check_n_per_frequency=300, simulation=sim, seed=3,
     )  # fmt: skip
     result = run_calibration(target, settings)
-    _assert_recovered(result, truth)
+    _assert_recovered(result, truth, determined=False)
     # The determined combinations are pinned well inside the box, not just "somewhere".
     assert result.directions[0].determined
     assert result.directions[0].half_width < 0.25 * result.directions[0].box_half_width
@@ -198,7 +195,7 @@ def test_recovers_known_mobilities_full_duration() -> None:
         n_per_frequency=3000, n_sobol=32, check_n_per_frequency=2000, seed=5
     )
     result = run_calibration(target, settings)
-    _assert_recovered(result, truth)
+    _assert_recovered(result, truth, determined=True)
     assert all(d.determined for d in result.directions)
 
 

@@ -77,6 +77,9 @@ class Profile:
         The log point reached at each t.
     interval : tuple of float
         ln-range where the objective is within :data:`PROFILE_THRESHOLD` of the best.
+    window : float
+        Half-width [ln units] of the window in which any evaluated point may lower a profile
+        value (:func:`rescore`); 0 for slices.
     bounded : bool
         The objective rises above the threshold on both sides inside the scanned range.
     """
@@ -89,6 +92,7 @@ class Profile:
     x: tuple[tuple[float, ...], ...]
     interval: tuple[float, float]
     bounded: bool
+    window: float = 0.0
 
 
 def fisher_information(objective: CRNObjective, x: FloatArray, step: float) -> FloatArray:
@@ -188,10 +192,40 @@ def _box_half_width(lower: FloatArray, upper: FloatArray, x: FloatArray, v: Floa
     return 0.5 * (t_hi - t_lo)
 
 
-def rescore(profile: Profile, best: float) -> Profile:
-    """``profile`` with its interval recomputed against the final best objective ``best``."""
-    interval, bounded = _interval(np.asarray(profile.t), np.asarray(profile.objective), best)
-    return dataclasses.replace(profile, interval=interval, bounded=bounded)
+def rescore(profile: Profile, objective: CRNObjective) -> Profile:
+    """``profile`` made the lower envelope with every point ``objective`` has evaluated within
+    ``profile.window`` of each t, and its interval recomputed against the best objective so far.
+
+    Run once all stages are done, so that a better point found later (in another profile, say)
+    shows in every profile."""
+    ts, values = list(profile.t), list(profile.objective)
+    devs, xs = list(profile.deviance), list(profile.x)
+    if profile.window > 0:
+        j = objective.space.names.index(profile.name)
+        best = objective.best
+        if all(abs(t - best.x[j]) > 1e-9 for t in ts):  # the best point belongs to every profile
+            k = int(np.searchsorted(ts, best.x[j]))
+            ts.insert(k, float(best.x[j]))
+            values.insert(k, best.objective)
+            devs.insert(k, best.deviance)
+            xs.insert(k, tuple(float(v) for v in best.x))
+        for i, t in enumerate(ts):
+            near = [e for e in objective.history if abs(e.x[j] - t) <= profile.window]
+            e = min(near, key=lambda e: e.objective, default=None)
+            if e is not None and e.objective < values[i]:
+                values[i], devs[i] = e.objective, e.deviance
+                xs[i] = tuple(float(v) for v in e.x)
+    interval, bounded = _interval(
+        np.asarray(profile.t), np.asarray(values), objective.best.objective
+    )
+    return dataclasses.replace(
+        profile,
+        objective=tuple(values),
+        deviance=tuple(devs),
+        x=tuple(xs),
+        interval=interval,
+        bounded=bounded,
+    )
 
 
 def _interval(t: FloatArray, values: FloatArray, best: float) -> tuple[tuple[float, float], bool]:
@@ -264,22 +298,17 @@ def profile(
             value, y = _minimise_others(objective, j, t, others, start, max_evaluations)
             points[float(t)] = (value, y)
             path.append((float(t), y))
-    for t in list(points):  # lower envelope with every point evaluated near t so far
-        near = [e for e in objective.history if abs(e.x[j] - t) <= 0.5 * bin_width]
-        e = min(near, key=lambda e: e.objective, default=None)
-        if e is not None and e.objective < points[t][0]:
-            points[t] = (e.objective, e.x[others].copy())
     ts = np.array(sorted(points))
     values = np.array([points[t][0] for t in ts])
     xs = []
     for t in ts:
         full = np.empty(space.dim)
         full[j] = t
-        full[others] = points[float(t)][1]  # (an envelope point sits within half a bin of t)
+        full[others] = points[float(t)][1]
         xs.append(tuple(full.tolist()))
     interval, bounded = _interval(ts, values, objective.best.objective)
     dev = tuple(objective.evaluate(np.asarray(x)).deviance for x in xs)
-    return Profile(
+    raw = Profile(
         space.names[j],
         "profile",
         tuple(ts.tolist()),
@@ -288,7 +317,9 @@ def profile(
         tuple(xs),
         interval,
         bounded,
+        window=0.5 * bin_width,
     )
+    return rescore(raw, objective)
 
 
 def _better_start(

@@ -226,9 +226,8 @@ class CalibrationResult:
     def parameter_range(self, j: int) -> tuple[float, float]:
         """95 % range of free parameter ``j`` [SI]: its profile interval joined with the range of
         the confidence set."""
-        lo, hi = self.profiles[j].interval
-        xs = self.confidence_set[:, j]
-        return (float(np.exp(min(lo, xs.min()))), float(np.exp(max(hi, xs.max()))))
+        xs = np.concatenate([self.confidence_set[:, j], self.profiles[j].interval])
+        return (float(np.exp(np.nanmin(xs))), float(np.exp(np.nanmax(xs))))
 
     def determined(self, j: int) -> bool:
         """Free parameter ``j`` is pinned inside its bounds: its profile rises above the threshold
@@ -308,8 +307,8 @@ def run_calibration(
         info = fisher_information(objective, best.x, settings.fisher_step)
         dirs = directions(objective, best.x, info)
         best = objective.best
-    profiles = [rescore(p, best.objective) for p in profiles]
-    slices = [rescore(s, best.objective) for s in slices]
+    profiles = [rescore(p, objective) for p in profiles]
+    slices = [rescore(s, objective) for s in slices]
     final, final_n, n_polish = best, settings.n_per_frequency, 0
     if settings.polish_n_per_frequency > final_n and settings.polish_evaluations > 0:
         final_n = settings.polish_n_per_frequency
