@@ -28,6 +28,7 @@ from mqr_discover.calibrate._profile import (
     fisher_information,
     nearest_simple,
 )
+from mqr_discover.calibrate._report import plot_calibration, write_json
 from reference_model import (
     CampaignDesign,
     RollerParameters,
@@ -168,7 +169,7 @@ def _assert_recovered(result, truth: RollerParameters, *, determined: bool) -> N
         assert result.determined(j) or not determined, name
 
 
-def test_recovers_known_mobilities_within_the_profile_region() -> None:
+def test_recovers_known_mobilities_within_the_profile_region(tmp_path: Path) -> None:
     """Target simulated from known mobilities on other rollers; the fit must contain them."""
     truth = RollerParameters(mu_r=3e13, mu_perp=8e13, mu_t=4e13)
     sim = SimulationSettings(duration_s=2.0)
@@ -183,6 +184,15 @@ def test_recovers_known_mobilities_within_the_profile_region() -> None:
     # The determined combinations are pinned well inside the box, not just "somewhere".
     assert result.directions[0].determined
     assert result.directions[0].half_width < 0.25 * result.directions[0].box_half_width
+    for p in (*result.profiles, *result.slices):
+        assert len(p.t) == len(p.objective) == len(p.deviance) == len(p.x)
+        assert min(p.objective) >= result.best.objective
+    assert all(
+        any(abs(t - result.best.x[j]) < 1e-9 for t in p.t) for j, p in enumerate(result.profiles)
+    )
+    plot_calibration(result, tmp_path / "calibration.png")
+    write_json(result, tmp_path / "calibration.json")
+    assert read_parameters(tmp_path / "calibration.json") == result.parameters
 
 
 @pytest.mark.slow

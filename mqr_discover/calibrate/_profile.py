@@ -215,11 +215,10 @@ def rescore(profile: Profile, objective: CRNObjective) -> Profile:
             if e is not None and e.objective < values[i]:
                 values[i], devs[i] = e.objective, e.deviance
                 xs[i] = tuple(float(v) for v in e.x)
-    interval, bounded = _interval(
-        np.asarray(profile.t), np.asarray(values), objective.best.objective
-    )
+    interval, bounded = _interval(np.asarray(ts), np.asarray(values), objective.best.objective)
     return dataclasses.replace(
         profile,
+        t=tuple(ts),
         objective=tuple(values),
         deviance=tuple(devs),
         x=tuple(xs),
