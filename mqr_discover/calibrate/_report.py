@@ -362,8 +362,8 @@ def format_summary(result: CalibrationResult) -> str:
     space, chk = result.space, result.check
     lines = [
         f"calibration against {result.target.source}: {space.dim} free parameter(s), "
-        f"{result.n_evaluations} evaluations on {result.settings.n_per_frequency} rollers per "
-        f"frequency, {result.wall_time_s:.1f} s",
+        f"{result.n_evaluations} evaluations (search on {result.settings.n_per_frequency} rollers "
+        f"per frequency, polish on {result.final_n_per_frequency}), {result.wall_time_s:.1f} s",
         f"objective {result.final.objective:.3g} on {result.final_n_per_frequency} rollers per "
         f"frequency (binomial deviance {result.final.deviance:.3g} of "
         f"{len(result.target.groups)} group(s), peak penalty {result.final.penalty:.3g}); "
