@@ -18,6 +18,7 @@ from typing import Any
 import click
 
 from ._anomaly import predict_anomaly
+from ._calibrate import calibrate
 from ._common import fail
 from ._explain import explain
 from ._generate import generate
@@ -33,7 +34,9 @@ def cli() -> None:
     """Model discovery and validation for magnetic Quincke rollers in a rotating field."""
 
 
-for _command in (generate, relabel, fit_sindy, predict_anomaly, tracks, sweep, explain):
+for _command in (
+    generate, relabel, fit_sindy, predict_anomaly, calibrate, tracks, sweep, explain,
+):  # fmt: skip
     cli.add_command(_command)
 
 
