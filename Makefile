@@ -17,13 +17,17 @@ setup: $(STAMP)
 
 demo: setup
 	$(BIN)/mqr-discover generate --preset paper --out $(OUT)/paper --force
-	$(BIN)/mqr-discover predict-anomaly --data $(OUT)/paper --out $(OUT)/anomaly --force
+	$(BIN)/mqr-discover generate --preset paper --parameters data/calibrated_parameters.json \
+		--out $(OUT)/paper-calibrated --force --quiet
+	$(BIN)/mqr-discover predict-anomaly --data $(OUT)/paper --out $(OUT)/anomaly --force \
+		--compare-with $(OUT)/paper-calibrated
 	$(BIN)/mqr-discover generate --preset sindy --out $(OUT)/sindy-data --force --quiet
 	$(BIN)/mqr-discover fit-sindy --data $(OUT)/sindy-data --out $(OUT)/sindy --force
 	@echo
 	@echo "Outputs:"
 	@echo "  $(OUT)/paper/       rollers.parquet, trajectories.parquet, trajectories.png, manifest.json"
-	@echo "  $(OUT)/anomaly/     fig4.png (+ one PNG per panel), paper_comparison.md, metrics.json, model.skops"
+	@echo "  $(OUT)/paper-calibrated/  the same campaign with the calibrated mobilities (data/calibrated_parameters.json)"
+	@echo "  $(OUT)/anomaly/     fig4.png (+ one PNG per panel), paper_comparison.md (both models), metrics.json, model.skops"
 	@echo "  $(OUT)/sindy/       equations.txt (recovered beside true), sindy.json, rollout.png"
 
 test: setup
@@ -41,6 +45,7 @@ bench: setup
 	$(BIN)/python bench/throughput.py
 	$(BIN)/python bench/calibration.py
 	$(BIN)/python bench/convergence.py
+	$(BIN)/python bench/calibrate.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache

@@ -345,3 +345,19 @@ def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, 
     assert "at least" in capsys.readouterr().err
     assert not (tmp_path / "t1").exists() and not (tmp_path / "t2").exists()
     assert not list(tmp_path.glob(".t*partial"))
+
+
+def test_comparison_sets_other_models_beside_this_one(trained, tmp_path):
+    other = planted_rollers(3000, 5)
+    other["label"] = np.where(np.arange(3000) < 300, "anomalous", "regular")  # 10 % anomalous
+    data = write_dataset(tmp_path / "other", other)
+    trained.save(tmp_path / "out", compare_with=[load_dataset(data)])
+    text = (tmp_path / "out" / "paper_comparison.md").read_text()
+    section = text[text.index("## The simulation of each model beside the paper") :]
+    assert "this campaign" in section and "(other)" in section
+    # The other campaign's own numbers, computed: 300 of 3,000 anomalous.
+    assert "300 of 3,000" in section
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    compared = metrics["paper_comparison"]["other_models"]
+    (name,) = compared
+    assert compared[name]["overall"]["sim_n_anomalous"] == 300

@@ -870,13 +870,50 @@ def write_comparison(
     pd_result: PartialDependence,
     metrics: dict[str, Any],
     path: str | os.PathLike[str],
+    others: dict[str, pd.DataFrame] | None = None,
 ) -> dict[str, Numbers]:
-    """Write ``paper_comparison.md`` and return its numbers and verdicts (for ``metrics.json``)."""
+    """Write ``paper_comparison.md`` and return its numbers and verdicts (for ``metrics.json``).
+
+    ``others`` maps a name (e.g. the mobilities of a calibrated model) to the roller table of
+    another campaign; each gets its own simulation column and verdicts, beside the trained one.
+    """
     paper = load_paper_reported()
     numbers = compare(rollers, held_out, pd_result, metrics, paper=paper)
+    text = render(numbers, metrics, int(_binary(held_out).sum()), paper=paper)
+    compared = {name: compare(table, paper=paper) for name, table in (others or {}).items()}
+    if compared:
+        text += render_models({"this campaign": numbers, **compared})
+        numbers = {**numbers, "other_models": compared}  # type: ignore[dict-item]
     with open(path, "w", encoding="utf-8") as handle:
-        handle.write(render(numbers, metrics, int(_binary(held_out).sum()), paper=paper))
+        handle.write(text)
     return numbers
+
+
+def render_models(models: dict[str, dict[str, Numbers]]) -> str:
+    """A section comparing the simulations of several models with the paper, statement by
+    statement (each model's numbers and verdict from :func:`compare`)."""
+    names = list(models)
+    texts = {name: _sim_texts(c) for name, c in models.items()}
+    head = "| statement | " + " | ".join(names) + " |"
+    lines = [
+        "",
+        "## The simulation of each model beside the paper",
+        "",
+        head,
+        "|---|" + "---|" * len(names),
+    ]
+    for key in VERDICTS:
+        cells = [f"{texts[n][key]} — **{models[n][key]['verdict']}**" for n in names]
+        lines.append(f"| {' | '.join(_cell(x) for x in [STATEMENTS[key], *cells])} |")
+    lines += ["", "Per frequency, anomalous % of all rollers (± one binomial standard error):", ""]
+    freqs = list(models[names[0]]["peak"]["sim_pct_of_all_by_frequency"])
+    lines += ["| model | " + " | ".join(freqs) + " |", "|---|" + "---|" * len(freqs)]
+    for name in names:
+        pk = models[name]["peak"]
+        pct, se = pk["sim_pct_of_all_by_frequency"], pk["sim_se_pct_by_frequency"]
+        cells = [f"{_fmt(pct[f])} ± {_fmt(se[f])}" if f in pct else "–" for f in freqs]
+        lines.append(f"| {_cell(name)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _cell(text: str) -> str:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -111,10 +112,18 @@ class AnomalyFit:
         return "\n".join(lines)
 
     def save(
-        self, out: str | os.PathLike[str], *, force: bool = False, figures: bool = True
+        self,
+        out: str | os.PathLike[str],
+        *,
+        force: bool = False,
+        figures: bool = True,
+        compare_with: Sequence[Dataset] = (),
     ) -> dict[str, Path]:
         """Write ``model.skops``, ``metrics.json`` and, with ``figures``, ``fig4.png`` (with
         one PNG per panel) and ``paper_comparison.md`` into the directory ``out``, atomically.
+
+        ``compare_with``: other campaigns (e.g. simulated with calibrated mobilities) whose
+        simulation ``paper_comparison.md`` sets beside this one's, statement by statement.
 
         Returns
         -------
@@ -133,13 +142,15 @@ class AnomalyFit:
                 training_domain=self.model.training_domain,
             )
             if figures and self.model.features_kind == "raw":  # Fig. 4 is over raw features
-                names += self._figures(staging, metrics)
+                names += self._figures(staging, metrics, compare_with)
             (staging / METRICS_FILE).write_text(
                 json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n"
             )
         return {Path(n).stem: out / n for n in names}
 
-    def _figures(self, staging: Path, metrics: dict[str, Any]) -> list[str]:
+    def _figures(
+        self, staging: Path, metrics: dict[str, Any], compare_with: Sequence[Dataset]
+    ) -> list[str]:
         from ._fig4 import plot_fig4
         from ._paper import write_comparison
 
@@ -151,8 +162,14 @@ class AnomalyFit:
             staging / FIG4_FILE,
             threshold_deg=threshold,
         )
+        others = {model_name(d): d.rollers for d in compare_with}
         metrics["paper_comparison"] = write_comparison(
-            self.rollers, self.held_out, self.partial_dependence, metrics, staging / COMPARISON_FILE
+            self.rollers,
+            self.held_out,
+            self.partial_dependence,
+            metrics,
+            staging / COMPARISON_FILE,
+            others,
         )
         return [FIG4_FILE, COMPARISON_FILE, *(p.name for p in panels)]
 
@@ -311,3 +328,9 @@ def _straight_summary(
         if len(straight_test)
         else None,
     }
+
+
+def model_name(dataset: Dataset) -> str:
+    """A short name of a campaign's model: its mobilities and where it came from."""
+    p = dataset.params
+    return f"μ_r {p.mu_r:.3g}, μ_⊥ {p.mu_perp:.3g}, μ̃_t {p.mu_t:.3g} ({Path(dataset.name).name})"

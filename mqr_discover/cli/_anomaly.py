@@ -9,6 +9,7 @@ import click
 
 from reference_model import check_output
 
+from .._dataset import load_dataset
 from .._output import write_csv
 from ._common import fail, force_option, out_option, seed_option
 
@@ -29,6 +30,14 @@ from ._common import fail, force_option, out_option, seed_option
     help="Training: raw (the six features of Fig. 4, default) or groups (the dimensionless "
     "groups pi_omega, pi_v, sin2_elevation, computed from the dataset's parameters).",
 )
+@click.option(
+    "--compare-with",
+    type=click.Path(path_type=Path),
+    multiple=True,
+    help="Training: another dataset (e.g. simulated with --parameters "
+    "data/calibrated_parameters.json) whose simulation paper_comparison.md sets beside this "
+    "one's; repeatable.",
+)
 @seed_option("Seed of split and forest.")
 @force_option
 @out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
@@ -46,9 +55,11 @@ def predict_anomaly(**opts: Any) -> None:
             from ..anomaly import AnomalySettings, train_anomaly_model
 
             settings = AnomalySettings(features=opts["features"] or "raw")
-            check_output(opts["out"], force=opts["force"], input_paths=[opts["data"]])
+            inputs = [opts["data"], *opts["compare_with"]]
+            check_output(opts["out"], force=opts["force"], input_paths=inputs)
+            others = [load_dataset(d) for d in opts["compare_with"]]
             fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
-            files = fit.save(opts["out"], force=opts["force"])
+            files = fit.save(opts["out"], force=opts["force"], compare_with=others)
             click.echo(fit.summary())
             for name in ("model", "metrics", "fig4", "paper_comparison"):
                 if name in files:
@@ -56,6 +67,8 @@ def predict_anomaly(**opts: Any) -> None:
         else:
             if opts["model"] is None or opts["initial_conditions"] is None:
                 fail("prediction needs both --model FILE and --initial-conditions FILE")
+            if opts["compare_with"]:
+                fail("--compare-with is a training option")
             if opts["features"] is not None:
                 fail("--features is a training option (the model file records its features)")
             from ..anomaly import predict_anomaly as run
