@@ -1,4 +1,4 @@
-"""The label rule (DESIGN §2) on synthetic series, and the kernels' version of it."""
+"""The label rule (docs/model.md) on synthetic series, and the kernels' version of it."""
 
 from __future__ import annotations
 

@@ -100,8 +100,8 @@ def test_truth_has_the_18_terms_of_design_section_5_with_the_default_parameters(
 
 
 def test_truth_follows_the_parameters_when_mobilities_differ():
-    """With μ_⊥ ≠ μ_r the two cancelled terms come back: 18 + 2 = 20 terms (DESIGN §5 says 22,
-    but the expansion, and the simulator below, give 20)."""
+    """With μ_⊥ ≠ μ_r the two cancelled terms come back: 18 + 2 = 20 terms (an earlier count
+    said 22, but the expansion, and the simulator below, give 20)."""
     params = RollerParameters(mu_r=5e13, mu_perp=3e13, mu_t=4e13)
     truth = true_equations(params)
     assert sum(len(v) for v in truth.values()) == 20
