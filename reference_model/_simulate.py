@@ -281,8 +281,8 @@ def rotation_per_step(
     ``inf`` where m0, v0 or the field are so large that the rotation rate overflows.
     """
     return _kernels.rotation_per_step(  # type: ignore[no-any-return]
-        initial.v0_um_s * 1e-6,
-        initial.field_mT * 1e-3,
+        initial.v0_um_s / UM_PER_M,
+        initial.field_mT / MT_PER_T,
         initial.m0_Am2,
         params.c,
         params.g,

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from reference_model import RollerParameters
+from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M, RollerParameters
 
 from ._library import STATE, VARIABLES, monomial_name
 
 # Scaled units: µm, s, pAm2 = 1e-12 A m², mT.
-_M_PER_UM = 1e-6
-_AM2_PER_PAM2 = 1e-12
-_T_PER_MT = 1e-3
+_M_PER_UM = 1.0 / UM_PER_M
+_AM2_PER_PAM2 = 1.0 / PAM2_PER_AM2
+_T_PER_MT = 1.0 / MT_PER_T
 
 
 class Poly:
