@@ -315,20 +315,8 @@ def run_calibration(
         best = objective.best
     profiles = [rescore(p, objective) for p in profiles]
     slices = [rescore(s, objective) for s in slices]
-    final, final_n, n_polish = best, settings.n_per_frequency, 0
-    if settings.polish_n_per_frequency > final_n and settings.polish_evaluations > 0:
-        final_n = settings.polish_n_per_frequency
-        big = CRNObjective(
-            target,
-            space,
-            dataclasses.replace(design, n_per_frequency=final_n),
-            settings.seed,
-            settings.simulation,
-            settings.n_threads,
-        )
-        final = refine(big, best.x, settings.polish_evaluations, simplex_size=0.03)
-        objective.n_rollers_simulated += big.n_rollers_simulated
-        n_polish = big.n_evaluations
+    final, final_n, n_polish = _polish(objective, best, design, settings)
+    if n_polish:
         say(f"polish on {final_n} rollers per frequency: objective {final.objective:.3g}")
         t = stage("polish", t)
     params = space.parameters(final.x)
@@ -360,6 +348,31 @@ def run_calibration(
         n_evaluations=objective.n_evaluations + n_polish,
         n_rollers_simulated=objective.n_rollers_simulated,
     )
+
+
+def _polish(
+    objective: CRNObjective,
+    best: Evaluation,
+    design: CampaignDesign,
+    settings: CalibrationSettings,
+) -> tuple[Evaluation, int, int]:
+    """Refine the best point on a larger fixed set of rollers, so that the estimate is less
+    fitted to the search set's noise; returns the final point, its rollers per frequency and
+    the evaluations it took (0 when the settings skip this stage)."""
+    n = settings.polish_n_per_frequency
+    if n <= settings.n_per_frequency or settings.polish_evaluations <= 0:
+        return best, settings.n_per_frequency, 0
+    big = CRNObjective(
+        objective.target,
+        objective.space,
+        dataclasses.replace(design, n_per_frequency=n),
+        settings.seed,
+        settings.simulation,
+        settings.n_threads,
+    )
+    final = refine(big, best.x, settings.polish_evaluations, simplex_size=0.03)
+    objective.n_rollers_simulated += big.n_rollers_simulated
+    return final, n, big.n_evaluations
 
 
 def calibrate(
