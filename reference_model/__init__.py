@@ -63,6 +63,7 @@ from ._simulate import (
     largest_stable_dt,
     simulate,
     simulate_trajectories,
+    stable_settings,
 )
 
 __all__ = [
@@ -117,6 +118,7 @@ __all__ = [
     "rotating_field",
     "simulate",
     "simulate_trajectories",
+    "stable_settings",
     "trajectories_frame",
     "wrap_degrees",
     "write_dataset",

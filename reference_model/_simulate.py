@@ -366,6 +366,18 @@ def largest_stable_dt(
     return dt
 
 
+def stable_settings(
+    initial: InitialConditions, params: RollerParameters, settings: SimulationSettings
+) -> SimulationSettings:
+    """``settings`` with the step reduced, where needed, to :func:`largest_stable_dt` for
+    these rollers: for callers that simulate parameters far from the defaults (calibration,
+    shooting fits). The step depends on all of ``initial``, so call it once per set of rollers
+    that must share a step, never per chunk.
+    """
+    dt = largest_stable_dt(initial, params, settings)
+    return settings if dt == settings.dt else dataclasses.replace(settings, dt_s=dt)
+
+
 def simulate_trajectories(
     initial: InitialConditions,
     params: RollerParameters | None = None,

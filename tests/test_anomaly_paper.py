@@ -258,7 +258,8 @@ def test_paper_campaign_meets_the_targets(tmp_path):
     assert report.wall_time_s <= 60.0
     for name in ("model.skops", "metrics.json", "fig4.png", "paper_comparison.md"):
         assert (tmp_path / "anomaly" / name).is_file()
-    verdicts = m["paper_comparison"]
+    written = json.loads((tmp_path / "anomaly" / "metrics.json").read_text())
+    verdicts = written["paper_comparison"]
     assert verdicts["direction"]["verdict"].startswith("agrees: flat")
     assert verdicts["speed"]["verdict"].startswith("agrees: rises")
 

@@ -8,7 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm
 
-from reference_model import CampaignDesign, InitialConditions, RollerParameters, simulate
+from reference_model import (
+    CampaignDesign,
+    InitialConditions,
+    RollerParameters,
+    simulate,
+    stable_settings,
+)
 
 from ._objective import (
     CRNObjective,
@@ -128,13 +134,13 @@ def check(
     design: CampaignDesign = dataclasses.replace(objective.design, n_per_frequency=n_per_frequency)
     initial: InitialConditions = design.sample(seed)
     freqs = objective.frequencies_hz
-    settings = objective.settings
+    run = initial
+    if "field_T" in objective.space.names:
+        run = dataclasses.replace(initial, field_mT=np.full(len(initial), _field_mT(params)))
+    settings = stable_settings(run, params, objective.settings)
     fine = dataclasses.replace(settings, dt_s=settings.dt / dt_factor)
     labels = []
     for s in (settings, fine):
-        run = initial
-        if "field_T" in objective.space.names:
-            run = dataclasses.replace(initial, field_mT=np.full(len(initial), _field_mT(params)))
         labels.append(simulate(run, params, s, n_threads=objective.n_threads).label)
         objective.n_rollers_simulated += len(run)
     coarse = label_fractions(labels[0], initial.frequency_hz, freqs)

@@ -25,6 +25,7 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     simulate,
+    stable_settings,
 )
 
 from ._target import Target
@@ -193,7 +194,9 @@ class CRNObjective:
             initial = dataclasses.replace(
                 initial, field_mT=np.full(len(initial), _field_mT(params))
             )
-        result = simulate(initial, params, settings or self.settings, n_threads=self.n_threads)
+        # Far from the defaults RK4 needs a smaller step: one step for the whole fixed set.
+        run = stable_settings(initial, params, settings or self.settings)
+        result = simulate(initial, params, run, n_threads=self.n_threads)
         self.n_rollers_simulated += len(initial)
         return label_fractions(result.label, initial.frequency_hz, self.frequencies_hz)
 

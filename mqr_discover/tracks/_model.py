@@ -25,6 +25,7 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     simulate_trajectories,
+    stable_settings,
 )
 
 from ._synthetic import model_step
@@ -104,9 +105,10 @@ def trajectory(theta: FloatArray, n_frames: int, drive: Drive) -> tuple[FloatArr
         dt_s=model_step(dt), duration_s=(n_frames - 1) * dt, sample_interval_s=dt
     )
     field_frame = to_field_frame(np.atleast_2d(theta), drive.phase_deg)
-    traj = simulate_trajectories(
-        initial_conditions(field_frame, drive), drive.params, settings, trajectory_interval_s=dt
-    )
+    initial = initial_conditions(field_frame, drive)
+    # Candidates with strong moments need a smaller step: one step for the whole batch.
+    settings = stable_settings(initial, drive.params, settings)
+    traj = simulate_trajectories(initial, drive.params, settings, trajectory_interval_s=dt)
     back = rotation(drive.phase_deg)  # row vectors: p R(φ) = R(-φ) p
     return traj.position_m @ back * UM_PER_M, traj.velocity_m_s @ back * UM_PER_M
 

@@ -26,6 +26,7 @@ from reference_model import (
     classify,
     environment,
     simulate,
+    stable_settings,
 )
 
 from ._infer import Fit, InferSettings, fit_track, state_columns
@@ -282,7 +283,9 @@ def _predict_labels(
             sample_interval_s=LABEL_INTERVAL_S,
             label_threshold_deg=settings.label_threshold_deg,
         )
-        mean_turning[rows] = simulate(initial.take(rows), drive.params, sim).mean_turning_deg
+        part = initial.take(rows)
+        sim = stable_settings(part, drive.params, sim)
+        mean_turning[rows] = simulate(part, drive.params, sim).mean_turning_deg
     codes = classify(mean_turning, settings.label_threshold_deg)
     return table.assign(
         predicted_mean_turning_deg=mean_turning,

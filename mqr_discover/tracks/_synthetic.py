@@ -15,6 +15,7 @@ from reference_model import (
     Scheme,
     SimulationSettings,
     simulate_trajectories,
+    stable_settings,
 )
 
 #: Largest integration step of the model [s] (the RK4 scheme is converged there).
@@ -71,6 +72,7 @@ def simulate_tracks(
         duration_s=(n_frames - 1) * frame_interval_s,
         sample_interval_s=frame_interval_s,
     )
+    settings = stable_settings(initial, params or RollerParameters(), settings)
     traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=frame_interval_s)
     rng = np.random.default_rng(seed)
     k = len(initial)
