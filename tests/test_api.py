@@ -169,3 +169,14 @@ def test_label_threshold_option_of_generate(tmp_path):
     expected = np.where(theta > 0.05, "anomalous", np.where(theta < -0.05, "regular", "straight"))
     assert b.rollers["label"].tolist() == expected.tolist()
     assert Label.ANOMALOUS.text == "anomalous"
+
+
+def test_saving_a_result_never_replaces_its_input(small_paper_like, tmp_path):
+    from mqr_discover import train_anomaly_model
+    from mqr_discover.anomaly import AnomalySettings
+
+    path = small_paper_like.save(tmp_path / "d")
+    fit = train_anomaly_model(load_dataset(path), settings=AnomalySettings(n_estimators=20))
+    with pytest.raises(ValueError, match="input"):
+        fit.save(path, force=True, figures=False)
+    assert load_dataset(path).manifest.n_rollers == 3000

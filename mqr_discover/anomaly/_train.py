@@ -133,7 +133,13 @@ class AnomalyFit:
         out = Path(out)
         metrics = dict(self.metrics)
         names: list[str] = [MODEL_FILE, METRICS_FILE]
-        with atomic_directory(out, force=force) as staging:
+        trained_on = self.metrics.get("dataset", {}).get("path")
+        inputs = [
+            p
+            for p in (trained_on, *(d.path for d in compare_with))
+            if p not in (None, "<in memory>")
+        ]
+        with atomic_directory(out, force=force, input_paths=inputs) as staging:
             save_model(
                 staging / MODEL_FILE,
                 self.model.estimator,

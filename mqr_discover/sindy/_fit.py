@@ -166,7 +166,8 @@ class SindyFit:
     def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
         """Write ``sindy.json``, ``equations.txt``, ``rollout.png`` (and the noise sweep)
         into the directory ``out``, atomically; :func:`load_sindy` reads it back."""
-        with atomic_directory(out, force=force) as staging:
+        inputs = [] if self.data == "<in memory>" else [self.data]  # never replace the input
+        with atomic_directory(out, force=force, input_paths=inputs) as staging:
             write_json(staging / "sindy.json", self.to_dict())
             (staging / "equations.txt").write_text(self.equations())
             _plot_median_rollout(self, staging / "rollout.png")
