@@ -9,8 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._parameters import DEFAULT_FIELD_T, RollerParameters
-from ._schema import MT_PER_T
+from ._parameters import RollerParameters
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -89,8 +88,7 @@ class InitialConditions:
             return np.ascontiguousarray(np.broadcast_to(np.asarray(values, np.float64), (n,)))
 
         if field_mT is None:
-            given = (params or RollerParameters()).field_T
-            field_mT = (DEFAULT_FIELD_T if given is None else given) * MT_PER_T
+            field_mT = (params or RollerParameters()).default_field_mT
         ids = np.arange(n, dtype=np.int64) if roller_id is None else roller_id
         return cls(
             roller_id=np.asarray(ids, dtype=np.int64).reshape(n),

@@ -312,8 +312,3 @@ def rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-d
         mnorm = np.sqrt((m0 * m0).sum(axis=1))
         speed = v0 + g * mnorm * field
         return (c * speed + mu * mnorm * field) * dt
-
-
-def max_rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-def]
-    """Upper bound of |Ω| dt over a batch [rad] (NumPy; the paper scheme needs it <= 0.5)."""
-    return float(np.max(rotation_per_step(v0, field, m0, c, g, mu, dt), initial=0.0))

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from ._schema import MT_PER_T
+
 Scheme = Literal["rk4", "paper"]
 """Integration scheme: ``"rk4"`` (default, continuous ODE) or ``"paper"`` (rotate–project)."""
 
@@ -97,6 +99,11 @@ class RollerParameters:
     def replace(self, **changes: float | None) -> RollerParameters:
         """A copy with the given fields changed (validated again)."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    @property
+    def default_field_mT(self) -> float:
+        """Field [mT] of rollers built without one: ``field_T`` if set, else the paper's B0."""
+        return (DEFAULT_FIELD_T if self.field_T is None else self.field_T) * MT_PER_T
 
     @property
     def c(self) -> float:

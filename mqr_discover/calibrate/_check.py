@@ -19,7 +19,6 @@ from reference_model import (
 from ._objective import (
     CRNObjective,
     FloatArray,
-    _field_mT,
     deviance,
     effective_size,
     label_fractions,
@@ -136,7 +135,7 @@ def check(
     freqs = objective.frequencies_hz
     run = initial
     if "field_T" in objective.space.names:
-        run = dataclasses.replace(initial, field_mT=np.full(len(initial), _field_mT(params)))
+        run = dataclasses.replace(initial, field_mT=np.full(len(initial), params.default_field_mT))
     settings = stable_settings(run, params, objective.settings)
     fine = dataclasses.replace(settings, dt_s=settings.dt / dt_factor)
     labels = []

@@ -17,8 +17,6 @@ from numpy.typing import NDArray
 from scipy.special import xlogy
 
 from reference_model import (
-    DEFAULT_FIELD_T,
-    MT_PER_T,
     CampaignDesign,
     InitialConditions,
     Label,
@@ -192,7 +190,7 @@ class CRNObjective:
         initial = self.initial if initial is None else initial
         if "field_T" in self.space.names:
             initial = dataclasses.replace(
-                initial, field_mT=np.full(len(initial), _field_mT(params))
+                initial, field_mT=np.full(len(initial), params.default_field_mT)
             )
         # Far from the defaults RK4 needs a smaller step: one step for the whole fixed set.
         run = stable_settings(initial, params, settings or self.settings)
@@ -298,8 +296,3 @@ def peak_penalty(
     excess = np.maximum(z + PEAK_MARGIN_Z, 0.0)
     excess[k] = 0.0
     return float(np.sum(excess**2))
-
-
-def _field_mT(params: RollerParameters) -> float:
-    """The field [mT] the parameters give the rollers (the paper's when they give none)."""
-    return (DEFAULT_FIELD_T if params.field_T is None else params.field_T) * MT_PER_T

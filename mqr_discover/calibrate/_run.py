@@ -21,7 +21,7 @@ from reference_model import (
 )
 
 from ._check import CheckResult, check
-from ._objective import CRNObjective, Evaluation, FloatArray, ParameterSpace, _field_mT
+from ._objective import CRNObjective, Evaluation, FloatArray, ParameterSpace
 from ._profile import (
     PROFILE_THRESHOLD,
     Direction,
@@ -273,7 +273,7 @@ def run_calibration(
     times: list[tuple[str, float]] = []
     space = settings.space()
     design = CampaignDesign(
-        fields_mT=(_field_mT(settings.base),),
+        fields_mT=(settings.base.default_field_mT,),
         n_per_frequency=settings.n_per_frequency,
         log_uniform_moment=settings.log_uniform_moment,
     )

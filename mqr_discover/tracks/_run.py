@@ -17,9 +17,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from reference_model import (
-    DEFAULT_FIELD_T,
     LABEL_NAMES,
-    MT_PER_T,
     RollerParameters,
     SimulationSettings,
     atomic_directory,
@@ -362,7 +360,7 @@ def analyze_tracks(
         raise ValueError(f"no particle can be analysed ({len(skipped)} skipped; {reasons})")
     field_mT = settings.field_mT
     if field_mT is None:
-        field_mT = (DEFAULT_FIELD_T if params.field_T is None else params.field_T) * MT_PER_T
+        field_mT = params.default_field_mT
     drive = Drive(
         settings.frequency_hz, field_mT, settings.field_phase_deg, settings.frame_interval_s,
         params,
