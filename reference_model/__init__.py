@@ -24,6 +24,7 @@ from ._dataset import (
     trajectories_frame,
     write_dataset,
 )
+from ._errors import InputError
 from ._field import rotating_field
 from ._initial import CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
@@ -85,6 +86,7 @@ __all__ = [
     "CampaignDesign",
     "DatasetWriter",
     "InitialConditions",
+    "InputError",
     "Label",
     "Manifest",
     "Provenance",

@@ -1,0 +1,91 @@
+"""Input files: every file a command reads is checked here before it is opened.
+
+An input must be an existing regular file (a FIFO would block, ``/dev/zero`` never ends) of a
+bounded size; tables must be CSV or Parquet. Each check fails with one
+:class:`~reference_model.InputError` line that names the file.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+from reference_model import InputError
+
+#: Largest parameter file, grid, manifest or other JSON/TOML input [bytes].
+MAX_CONFIG_BYTES = 1 << 20
+#: Largest table input (CSV or Parquet) [bytes].
+MAX_TABLE_BYTES = 8 << 30
+
+
+def input_file(
+    path: str | os.PathLike[str], *, what: str = "file", max_bytes: int | None = None
+) -> Path:
+    """Check that ``path`` is a regular file (symbolic links followed) of at most ``max_bytes``.
+
+    Parameters
+    ----------
+    path : path
+        The input.
+    what : str
+        What the file is, for messages (``"parameter file"``, ``"tracks table"``).
+    max_bytes : int, optional
+        Largest accepted size [bytes].
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        ``path`` is missing, a directory, a FIFO, a socket or a device, or too large.
+    """
+    path = Path(path)
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be read: {exc.strerror}") from exc
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(f"{what} {path} is a directory; give a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(
+            f"{what} {path} is not a regular file (a FIFO, socket or device); give a file"
+        )
+    if max_bytes is not None and info.st_size > max_bytes:
+        raise InputError(
+            f"{what} {path} is {info.st_size:,} bytes; at most {max_bytes:,} are accepted"
+        )
+    return path
+
+
+def read_text(
+    path: str | os.PathLike[str], *, what: str = "file", max_bytes: int = MAX_CONFIG_BYTES
+) -> str:
+    """The UTF-8 text of a regular input file of at most ``max_bytes`` (see :func:`input_file`)."""
+    path = input_file(path, what=what, max_bytes=max_bytes)
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(max_bytes + 1)  # the size can change after the check
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be read: {exc.strerror}") from exc
+    if len(data) > max_bytes:
+        raise InputError(f"{what} {path} is larger than {max_bytes:,} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{what} {path} is not UTF-8 text (byte {exc.start})") from exc
+
+
+def table_kind(path: str | os.PathLike[str], *, what: str = "table") -> str:
+    """``"parquet"`` or ``"csv"`` from the suffix of a checked table input."""
+    path = input_file(path, what=what, max_bytes=MAX_TABLE_BYTES)
+    suffix = path.suffix.lower()
+    if suffix in (".parquet", ".pq"):
+        return "parquet"
+    if suffix in (".csv", ".txt", ".tsv", ""):
+        return "csv"
+    raise InputError(f"{what} {path}: unknown table format {suffix!r}; give a .csv or .parquet")
