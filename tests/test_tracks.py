@@ -60,8 +60,11 @@ def test_model_with_field_phase_matches_an_independent_ode_solution(phase_deg):
     dt, n = 1 / 30, 61
     t = np.arange(n) * dt
     thetas = np.array([[3.0, -8.0, 12.0, 60.0, -90.0], [-1.0, 0.5, -2.0, -30.0, 150.0]])
-    drive = Drive(1.5, 11.2, phase_deg, dt, PARAMS)
-    model, _ = trajectory(thetas, n, drive)
+    drive = Drive(1.5, 11.2, dt, PARAMS)
+    model, _ = trajectory(thetas, n, drive, phase_deg)
+    # one phase per candidate gives the same as one call per phase
+    each, _ = trajectory(thetas, n, drive, np.array([phase_deg, phase_deg + 90.0]))
+    assert np.allclose(each[0], model[0]) and not np.allclose(each[1], model[1])
     for theta, pos in zip(thetas, model, strict=True):
         ode = _ode_positions(theta, t, 1.5, 11.2e-3, phase_deg, PARAMS)
         other = _ode_positions(theta, t, 1.5, 11.2e-3, phase_deg + 90.0, PARAMS)
@@ -86,16 +89,18 @@ def test_short_gappy_and_nan_particles_are_reported_not_dropped(rng):
             3: [*range(10), *range(12, 20)],
             4: [*range(12), 11],
             5: range(15),
+            6: [*range(10), *range(20, 30)],
         },
         rng,
     )
     table.loc[(table.particle == 5) & (table.frame == 7), "x"] = np.nan
     tracks, skipped = split_tracks(table.sample(frac=1.0, random_state=0), pixel_size_um=0.5)
-    assert [t.particle for t in tracks] == [1]
+    assert [t.particle for t in tracks] == [1, 3]  # a 2-frame gap is bridged
+    assert tracks[1].n_missing == 2 and tracks[1].n_frames == 18 and tracks[1].span == 20
     reasons = {s.particle: s.reason for s in skipped}
-    assert set(reasons) == {2, 3, 4, 5}
+    assert set(reasons) == {2, 4, 5, 6}
     assert "fewer than 10" in reasons[2]
-    assert "gap in frames: 2 missing" in reasons[3]
+    assert "gap of 10 missing frames" in reasons[6] and "--max-gap-frames" in reasons[6]
     assert "more than once" in reasons[4]
     assert "NaN" in reasons[5]
     assert np.allclose(tracks[0].xy_um[:, 1], 0.5 * (50 + 0.5 * np.arange(20)))  # sorted by frame
@@ -240,15 +245,22 @@ def test_a_field_phase_is_inferred_in_the_field_frame():
     assert b["mean_turning_deg"] == pytest.approx(a["mean_turning_deg"], rel=1e-6)
 
 
-def test_results_do_not_depend_on_row_order_and_ep_sets_the_noise():
+def test_results_do_not_depend_on_row_order_and_ep_sets_the_noise_when_the_data_agree():
     initial = CampaignDesign(frequencies_hz=(2.0,), n_per_frequency=3).sample(seed=31337)
-    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=60, noise_um=0.3, seed=1)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=200, noise_um=0.3, seed=1)
     settings = TracksSettings(0.04, 1.0, 2.0, n_bootstrap=50, seed=3)
     a = analyze_tracks(table, settings).table
     b = analyze_tracks(table.sample(frac=1.0, random_state=1), settings).table
     pd.testing.assert_frame_equal(a, b)
-    c = analyze_tracks(table.assign(ep=0.25), settings).table
-    assert np.allclose(c["noise_um"], 0.25) and c["noise_from_ep"].all()
+    assert (a["noise_source"] == "estimate").all()
+    # an ep within the estimate's standard error is trackpy's word, and is used
+    c = analyze_tracks(table.assign(ep=0.3), settings).table
+    assert np.allclose(c["noise_um"], 0.3) and (c["noise_source"] == "ep").all()
+    # an ep 30 % low (as trackpy's often is) disagrees with the data: the estimate is used
+    d = analyze_tracks(table.assign(ep=0.21), settings).table
+    assert (d["noise_source"] == "estimate (ep disagrees)").all()
+    assert np.allclose(d["noise_um"], a["noise_um"])
+    assert np.all(np.abs(d["noise_um"] - 0.3) < 4 * d["noise_estimated_err_um"])
 
 
 @pytest.mark.parametrize(("window", "order"), [(5, 3), (7, 4), (23, 3)])
@@ -264,15 +276,17 @@ def test_vectorised_savitzky_golay_equals_scipy_interp_mode(window, order):
     assert np.allclose(pos, ref_pos, atol=1e-10) and np.allclose(vel, ref_vel, atol=1e-8)
 
 
-def test_a_particle_stuck_in_place_is_flagged_uncertain():
-    """Pure noise has no turning direction: whatever its θ̄, the label must be flagged."""
+@pytest.mark.parametrize("noise", [0.0, 1e-9, 0.3])
+def test_a_particle_stuck_in_place_is_straight(noise):
+    """Pure noise (or none: rounding alone) has no direction: its velocities are below the noise
+    they carry, so the particle is straight, never a turn."""
     rng = np.random.default_rng(11)
     n = 100
     table = pd.DataFrame(
-        {"frame": np.arange(n), "particle": 3, "x": 500 + 0.3 * rng.standard_normal(n),
-         "y": 500 + 0.3 * rng.standard_normal(n)}
+        {"frame": np.arange(n), "particle": 3, "x": 512.3 + noise * rng.standard_normal(n),
+         "y": 500.7 + noise * rng.standard_normal(n)}
     )  # fmt: skip
-    row = analyze_tracks(table, TracksSettings(0.04, 1.0, 1.0, infer=True)).table.iloc[0]
-    assert row["label_uncertain"] and row["mean_speed_um_s"] < 5.0
-    assert row["mean_turning_low_deg"] < -0.01 < 0.01 < row["mean_turning_high_deg"]
-    assert np.isfinite(row["rms_um"]) and row["v0_um_s"] > 0
+    row = analyze_tracks(table, TracksSettings(0.04, 0.65, 1.0, infer=True)).table.iloc[0]
+    assert row["label"] == "straight" and not row["label_uncertain"]
+    assert row["mean_turning_deg"] == 0.0
+    assert np.isfinite(row["rms_um"]) and row["v0_um_s"] >= 0

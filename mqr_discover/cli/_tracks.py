@@ -7,19 +7,57 @@ from typing import Any
 
 import click
 
-from reference_model import check_output
+from reference_model import InputError, check_output
 
-from ._common import (
-    FloatList,
-    fail,
-    force_option,
-    out_option,
-    physics_options,
-    roller_parameters,
-    seed_option,
-)
+from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
+from ._common import fail, force_option, out_option, physics_options, roller_parameters, seed_option
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
+_TRACKS = TracksSettings(frame_interval_s=1.0, pixel_size_um=1.0, frequency_hz=1.0)
+_FIT = InferSettings()
+
+
+class IdList(click.ParamType):
+    """Comma-separated whole particle ids, e.g. ``3,17,42`` (exact, int64)."""
+
+    name = "IDS"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, tuple):
+            return value
+        out = []
+        for item in str(value).split(","):
+            text = item.strip()
+            if not text:
+                continue
+            try:
+                number = int(text)
+            except ValueError:
+                self.fail(
+                    f"{text!r} is not a whole particle id (give ids such as 3,17,42)", param, ctx
+                )
+            if not -(2**63) <= number < 2**63:
+                self.fail(
+                    f"{text} is outside the particle ids a table can hold (int64)", param, ctx
+                )
+            out.append(number)
+        if not out:
+            self.fail("the list is empty", param, ctx)
+        return tuple(out)
+
+
+class Phase(click.ParamType):
+    """A phase in degrees, or ``auto``."""
+
+    name = "DEG|auto"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, float) or value == "auto":
+            return value
+        try:
+            return float(value)
+        except ValueError:
+            self.fail(f"{value!r} is neither a number of degrees nor 'auto'", param, ctx)
 
 
 @click.command()
@@ -28,8 +66,9 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
     "tracks_file",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="CSV or Parquet table with trackpy's columns frame, particle, x, y [pixels]; "
-    "optional ep [pixels] is taken as the localisation noise; other columns are ignored.",
+    help="CSV or Parquet table with trackpy's columns frame, particle, x, y [pixels]; optional "
+    "ep [pixels] is taken as the localisation noise unless the track's own estimate disagrees; "
+    "other columns are ignored.",
 )
 @click.option("--frame-interval-s", type=_POSITIVE, required=True, help="Time between frames [s].")
 @click.option("--pixel-size-um", type=_POSITIVE, required=True, help="Pixel size [um].")
@@ -44,44 +83,80 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
 )
 @click.option(
     "--field-phase-deg",
-    type=float,
-    default=0.0,
+    type=Phase(),
+    default=_TRACKS.field_phase_deg,
     show_default=True,
-    help="Field phase phi at each particle's first frame: B = B0 (cos(wt + phi), -sin(wt + phi)), "
-    "t = 0 at the first frame.",
+    help="Phase phi of the field at frame 0 of the recording: B = B0 (cos(wt + phi), "
+    "-sin(wt + phi)) with t = frame x frame interval, so a particle first seen at frame k starts "
+    "at phase w k dt + phi. 'auto' fits it over the recording's particles (known modulo 180 deg: "
+    "the model is unchanged by (m, B) -> (-m, -B)).",
 )
 @click.option(
-    "--mirror-y",
-    is_flag=True,
-    help="Negate y (image rows point down), so that x, y, z-up is right-handed.",
+    "--y-axis",
+    type=click.Choice(["up", "down", "auto"]),
+    default=None,
+    help=f"Direction of the table's y axis seen from +z (default {_TRACKS.y_axis}): 'down' for "
+    "image rows (y is negated so that x, y, z-up is right-handed; a mirror swaps regular and "
+    "anomalous), 'auto' fits it.",
 )
+@click.option("--mirror-y", is_flag=True, help="The same as --y-axis down.")
 @click.option(
     "--infer", is_flag=True, help="Also infer each particle's initial moment, v0 and psi."
 )
 @click.option(
     "--fit-window-s",
-    type=_POSITIVE,
-    default=3.0,
+    type=float,
+    default=_FIT.fit_window_s,
     show_default=True,
     help="Duration fitted from each particle's first frame [s] (--infer).",
 )
 @click.option(
     "--starts",
-    type=click.IntRange(min=1),
-    default=256,
+    type=int,
+    default=_FIT.n_starts,
     show_default=True,
     help="Random starts of the first round of the fit (--infer).",
 )
 @click.option(
+    "--fit-budget-s",
+    type=float,
+    default=_FIT.max_seconds,
+    show_default=True,
+    help="Time budget of one particle's fit [s]: past it the fit keeps its best state so far "
+    "and says so in fit_status.",
+)
+@click.option(
     "--bootstrap",
-    type=click.IntRange(min=0),
-    default=200,
+    type=int,
+    default=_TRACKS.n_bootstrap,
     show_default=True,
     help="Bootstrap replicates of the mean turning angle (0: no interval).",
 )
 @click.option(
+    "--max-gap-frames",
+    type=int,
+    default=_TRACKS.max_gap_frames,
+    show_default=True,
+    help="Longest run of missing frames bridged inside a particle (trackpy's memory); "
+    "particles with longer gaps are skipped.",
+)
+@click.option(
+    "--min-frames",
+    type=int,
+    default=_TRACKS.min_frames,
+    show_default=True,
+    help=f"Particles with fewer frames are skipped (at least {MIN_FRAMES}).",
+)
+@click.option(
+    "--orientation-particles",
+    type=int,
+    default=_TRACKS.orientation_particles,
+    show_default=True,
+    help="Particles fitted to find --y-axis auto and --field-phase-deg auto.",
+)
+@click.option(
     "--figure-particles",
-    type=FloatList(),
+    type=IdList(),
     help="Particle ids drawn in the figure (default: up to 3).",
 )
 @physics_options
@@ -91,31 +166,44 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
 @out_option("Output directory to write.", required=True)
 def tracks(**opts: Any) -> None:
     """Label tracked rollers (regular / anomalous / straight) and, with --infer, infer each one's
-    hidden initial state; writes tracks.parquet, skipped.csv, manifest.json and tracks.png."""
-    from ..tracks import InferSettings, TracksSettings, analyze_tracks
+    hidden initial state; writes tracks.parquet, skipped.csv, manifest.json and tracks.png
+    (and positions.parquet with --infer, for calibrate --tracks)."""
+    from ..tracks import analyze_tracks
 
     try:
-        figure = opts["figure_particles"]
-        if figure is not None and any(p != int(p) for p in figure):
-            fail("--figure-particles takes whole particle ids")
+        y_axis = opts["y_axis"]
+        if opts["mirror_y"]:
+            if y_axis not in (None, "down"):
+                fail(f"--mirror-y means --y-axis down; it contradicts --y-axis {y_axis}")
+            y_axis = "down"
         check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
-        params = roller_parameters(opts)
+        try:
+            params = roller_parameters(opts)
+        except ValueError as exc:  # a parameter file or value out of range
+            fail(str(exc))
         settings = TracksSettings(
             frame_interval_s=opts["frame_interval_s"],
             pixel_size_um=opts["pixel_size_um"],
             frequency_hz=opts["frequency_hz"],
             field_mT=opts["field_mT"],
             field_phase_deg=opts["field_phase_deg"],
-            mirror_y=opts["mirror_y"],
+            y_axis=y_axis or _TRACKS.y_axis,
             infer=opts["infer"],
-            fit=InferSettings(fit_window_s=opts["fit_window_s"], n_starts=opts["starts"]),
+            fit=InferSettings(
+                fit_window_s=opts["fit_window_s"],
+                n_starts=opts["starts"],
+                max_seconds=opts["fit_budget_s"],
+            ),
             n_bootstrap=opts["bootstrap"],
-            figure_particles=None if figure is None else tuple(int(p) for p in figure),
+            min_frames=opts["min_frames"],
+            max_gap_frames=opts["max_gap_frames"],
+            orientation_particles=opts["orientation_particles"],
+            figure_particles=opts["figure_particles"],
             seed=opts["seed"],
         )
         result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
         result.save(opts["out"], force=opts["force"])
-    except (ValueError, FileExistsError) as exc:
+    except (InputError, FileExistsError) as exc:
         fail(str(exc))
     click.echo(result.summary())
     click.echo(f"-> {opts['out']}")

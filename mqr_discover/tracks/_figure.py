@@ -4,12 +4,10 @@ the paper's Fig. 2, with the fitted model drawn over the measurement."""
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
 
 import pandas as pd
 
-if TYPE_CHECKING:
-    from ._run import Example
+from ._example import Example
 
 
 def plot_examples(
@@ -34,15 +32,16 @@ def plot_examples(
         title = f"particle {ex.particle}: {info['label']} (θ̄ = {info['mean_turning_deg']:.3g}°)"
         for k, (name, colour) in enumerate((("x", "tab:blue"), ("y", "tab:orange"))):
             top.plot(ex.t_s, ex.xy_um[:, k], ".", ms=2, color=colour, label=f"{name} measured")
-            if ex.model_xy_um is not None:
+            if ex.model_xy_um is not None and ex.model_t_s is not None:
                 top.plot(
-                    ex.t_s, ex.model_xy_um[:, k], "-", lw=1, color="k", label="model" if k else None
-                )
+                    ex.model_t_s, ex.model_xy_um[:, k], "-", lw=1, color="k",
+                    label="model" if k else None,
+                )  # fmt: skip
         bottom.plot(
-            ex.t_s, ex.speed_um_s, ".", ms=2, color="tab:green", label="measured (smoothed)"
+            ex.speed_t_s, ex.speed_um_s, ".", ms=2, color="tab:green", label="measured (smoothed)"
         )
-        if ex.model_speed_um_s is not None:
-            bottom.plot(ex.t_s, ex.model_speed_um_s, "-", lw=1, color="k", label="model")
+        if ex.model_speed_um_s is not None and ex.model_t_s is not None:
+            bottom.plot(ex.model_t_s, ex.model_speed_um_s, "-", lw=1, color="k", label="model")
             title += f"\npredicted {info['predicted_label']}, rms {info['rms_um']:.2g} µm"
         if ex.fit_window_s is not None:
             for ax in (top, bottom):

@@ -1,65 +1,56 @@
 """Inference of a tracked roller's hidden initial state by shooting with the model.
 
-Per track, over a fitting window of its first frames: multi-start least squares on the positions,
-with the track's unknown start position profiled out (the residual is data minus model, less its
-mean). The starts are drawn around what the track shows, evaluated together in one batch of the
-kernel; the best few are refined with ``scipy.optimize.least_squares`` (Levenberg–Marquardt, its
-Jacobian from forward differences computed as one more batch). When the best fit is still far
-above the noise, a further round draws more starts, some around the best fit so far.
+Per track, over a fitting window of its first frames: multi-start least squares on the positions
+that exist (gaps are left out), with the track's unknown start position profiled out (the
+residual is data minus model, less its mean). The starts are drawn around what the track
+shows, evaluated together in one batch of the kernel; the best few are refined with
+``scipy.optimize.least_squares`` (trust-region reflective inside the model's physical range,
+its Jacobian from forward differences computed as one more batch). When the best fit is still
+far above the noise, a further round draws more starts, some around the best fit so far.
+
+The work is bounded: the state stays inside :data:`MOMENT_BOUND_PAM2` and the speed bound of
+the track, each refinement takes at most :data:`MAX_NFEV` evaluations, and the fit stops at
+its time budget with the best state so far. A candidate that the simulator refuses or that
+gives non-finite positions counts as a failed candidate, never as the run's error.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M
+from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M, RollerParameters
 
 from ._model import Drive, positions, rotation
+from ._settings import InferSettings
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
-#: Typical scale of each candidate coordinate: moment [pA m²] and velocity [µm/s].
-SCALE = np.array([1.0, 1.0, 1.0, 10.0, 10.0])
+#: Typical scale of each candidate coordinate: moment [pA m²], velocity [µm/s], phase [deg].
+SCALE = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 #: Range of ‖m0‖ the random starts are drawn from, log-uniformly [pA m²].
 START_MOMENT_RANGE = (0.1, 100.0)
+#: Physical range of each moment component [pA m²]: 3 x the largest moment of the paper's
+#: campaign (30 pA m²), rounded up.
+MOMENT_BOUND_PAM2 = 100.0
+#: Smallest bound of each component of v_e [µm/s]; a track's bound is the larger of this and
+#: twice its fastest smoothed speed plus the largest magnetic drift.
+SPEED_BOUND_UM_S = 500.0
 #: Function evaluations of one least-squares refinement at most.
 MAX_NFEV = 200
 #: Fewest frames of a continuation stage.
 MIN_STAGE_FRAMES = 12
 
+STATUS_OK = "ok"
 
-@dataclass(frozen=True)
-class InferSettings:
-    """How the initial state is inferred.
 
-    Attributes
-    ----------
-    fit_window_s : float — duration fitted, from the first frame [s]
-    n_starts : int — random starts of the first round (later rounds draw twice as many)
-    n_refine : int — best starts refined with least squares, per round
-    max_rounds : int — rounds at most
-    n_stages : int — continuation stages: windows doubling up to ``fit_window_s``
-    converged_factor : float — a fit converged if its rms residual <= this × the noise
-    """
-
-    fit_window_s: float = 3.0
-    n_starts: int = 256
-    n_refine: int = 4
-    max_rounds: int = 3
-    n_stages: int = 3
-    converged_factor: float = 1.5
-
-    def __post_init__(self) -> None:
-        if not self.fit_window_s > 0:
-            raise ValueError(f"the fitting window must be positive, got {self.fit_window_s!r}")
-        if min(self.n_starts, self.n_refine, self.max_rounds, self.n_stages) < 1:
-            raise ValueError("n_starts, n_refine, max_rounds and n_stages must be >= 1")
-        if not self.converged_factor > 0:
-            raise ValueError("converged_factor must be positive")
+class FitFailedError(Exception):
+    """No candidate of a particle could be evaluated (the particle's outcome, with a reason)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,21 +61,30 @@ class Fit:
     ----------
     theta : ndarray, shape (5,)
         Candidate in the track's frame (m [pA m²], v_e(0) [µm/s]).
+    phase_deg : float
+        Field phase at the track's first frame used (given) or fitted [deg].
     covariance : ndarray, shape (5, 5)
-        Its covariance from the Jacobian, s² (JᵀJ)⁻¹ with s² the residual variance.
+        Covariance of ``theta`` from the Jacobian, s² (JᵀJ)⁻¹ with s² the residual variance.
+    phase_err_deg : float
+        Standard error of a fitted phase [deg] (0 when the phase was given).
     rms_um : float
         Root mean square of the position residuals, per coordinate [µm].
     n_frames : int
-        Frames fitted.
+        Frames fitted (that exist in the window).
     n_starts : int
         Starts evaluated.
+    status : str
+        ``"ok"``, or why the fit stopped early (time budget).
     """
 
     theta: FloatArray
+    phase_deg: float
     covariance: FloatArray
+    phase_err_deg: float
     rms_um: float
     n_frames: int
     n_starts: int
+    status: str
 
 
 def _residuals(data: FloatArray, model: FloatArray) -> FloatArray:
@@ -94,60 +94,146 @@ def _residuals(data: FloatArray, model: FloatArray) -> FloatArray:
     return diff.reshape(diff.shape[0], -1)
 
 
-class _Problem:
-    """Residuals and batched forward-difference Jacobian of one track."""
+class Problem:
+    """Residuals and batched forward-difference Jacobian of one track's window.
 
-    def __init__(self, data: FloatArray, drive: Drive) -> None:
+    Parameters
+    ----------
+    data : ndarray, shape (n, 2)
+        Measured positions [µm] at the frames ``index``.
+    index : ndarray of int, shape (n,)
+        Frames of the positions from the first (0), increasing.
+    drive : Drive
+    phase_deg : float or None
+        Field phase at the first frame [deg]; None fits it (a sixth candidate coordinate).
+    params : RollerParameters, optional
+        In place of ``drive.params``.
+    """
+
+    def __init__(
+        self,
+        data: FloatArray,
+        index: IntArray,
+        drive: Drive,
+        phase_deg: float | None,
+        params: RollerParameters | None = None,
+    ) -> None:
         self.data = data
+        self.index = index
+        self.span = int(index[-1]) + 1
         self.drive = drive
-        self.n = data.shape[0]
+        self.phase_deg = phase_deg
+        self.params = params
+        self.dim = 6 if phase_deg is None else 5
+
+    @property
+    def n(self) -> int:
+        """Positions fitted."""
+        return int(self.data.shape[0])
+
+    def _phase(self, theta: FloatArray) -> float | FloatArray:
+        return theta[:, 5] if self.phase_deg is None else self.phase_deg
 
     def batch(self, theta: FloatArray) -> FloatArray:
-        return _residuals(self.data, positions(theta, self.n, self.drive))
+        """Residuals (K, 2n) of candidates (K, dim); rows the simulator refuses or that give
+        non-finite positions are ``inf``."""
+        theta = np.atleast_2d(theta)
+        try:
+            with np.errstate(all="ignore"):
+                pos = positions(
+                    theta[:, :5], self.span, self.drive, self._phase(theta), self.params
+                )
+            out = _residuals(self.data, pos[:, self.index])
+        except ValueError:
+            if len(theta) == 1:
+                return np.full((1, 2 * self.n), np.inf)
+            half = len(theta) // 2
+            return np.vstack((self.batch(theta[:half]), self.batch(theta[half:])))
+        out[~np.isfinite(out).all(axis=1)] = np.inf
+        return out
 
     def fun(self, theta: FloatArray) -> FloatArray:
         return self.batch(theta[None])[0]
 
     def jac(self, theta: FloatArray) -> FloatArray:
-        steps = 1e-6 * np.maximum(np.abs(theta), SCALE)
+        steps = 1e-6 * np.maximum(np.abs(theta), SCALE[: self.dim])
         batch = np.vstack([theta, theta + np.diag(steps)])
         r = self.batch(batch)
         return ((r[1:] - r[0]) / steps[:, None]).T  # type: ignore[no-any-return]
 
 
-def _starts(
-    rng: np.random.Generator, n: int, v_start: FloatArray, drive: Drive, around: FloatArray | None
-) -> FloatArray:
-    """Random candidates consistent with the track's initial velocity.
+def bounds(v_bound: float, fit_phase: bool) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds of a candidate: the model's physical range."""
+    hi = np.array([MOMENT_BOUND_PAM2] * 3 + [v_bound] * 2 + ([np.inf] if fit_phase else []))
+    return -hi, hi
 
-    The moment is drawn uniformly in direction and log-uniformly in size; v_e(0) then follows
-    from the measured initial velocity v(0) = v_e(0) + a μ̃_t m_z B(0). With ``around``, half are
-    instead perturbations of that candidate.
+
+def speed_bound(speed_um_s: FloatArray, drive: Drive) -> float:
+    """Bound of each v_e component [µm/s] of a track whose smoothed speeds are given."""
+    g = drive.params.g * UM_PER_M / PAM2_PER_AM2  # [µm/s per pA m² T]
+    drift = g * MOMENT_BOUND_PAM2 * drive.field_mT / MT_PER_T
+    fastest = float(np.max(speed_um_s)) if len(speed_um_s) else 0.0
+    return max(SPEED_BOUND_UM_S, 2.0 * fastest + drift)
+
+
+def _starts(
+    rng: np.random.Generator,
+    n: int,
+    v_start: FloatArray,
+    drive: Drive,
+    phase_deg: float | None,
+    around: FloatArray | None,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> FloatArray:
+    """Random candidates consistent with the track's initial velocity, inside the bounds.
+
+    The moment is drawn uniformly in direction and log-uniformly in size (and a fitted phase
+    uniformly); v_e(0) then follows from the measured initial velocity
+    v(0) = v_e(0) + a μ̃_t m_z B(0). With ``around``, half are instead perturbations of it.
     """
     lo, hi = np.log(START_MOMENT_RANGE)
     size = np.exp(rng.uniform(lo, hi, n))
     direction = rng.standard_normal((n, 3))
     m = direction / np.linalg.norm(direction, axis=1, keepdims=True) * size[:, None]
+    phase = rng.uniform(0.0, 360.0, n) if phase_deg is None else np.full(n, phase_deg)
+    half = n // 2
     if around is not None:
-        half = n // 2
         m[:half] = around[:3] * (1.0 + 0.3 * rng.standard_normal((half, 3)))
-    phase = np.radians(drive.phase_deg)
-    b0 = drive.field_mT / MT_PER_T * np.array([np.cos(phase), -np.sin(phase)])
+        if phase_deg is None:
+            phase[:half] = around[5] + 10.0 * rng.standard_normal(half)
+    rad = np.radians(phase)
+    b0 = drive.field_mT / MT_PER_T * np.column_stack((np.cos(rad), -np.sin(rad)))
     g = drive.params.g * UM_PER_M / PAM2_PER_AM2  # [µm/s per pA m² T]
-    v_e = v_start[None] - g * m[:, 2:3] * b0[None]
-    return np.column_stack((m, v_e))
+    v_e = v_start[None] - g * m[:, 2:3] * b0
+    out = np.column_stack((m, v_e) if phase_deg is not None else (m, v_e, phase))
+    inner_lo = np.where(np.isfinite(lower), 0.999 * lower, lower)
+    inner_hi = np.where(np.isfinite(upper), 0.999 * upper, upper)
+    return np.clip(out, inner_lo, inner_hi)  # type: ignore[no-any-return]
 
 
-def _refine(problem: _Problem, start: FloatArray) -> tuple[FloatArray, float]:
-    sol = least_squares(
-        problem.fun, start, jac=problem.jac, method="lm", x_scale=SCALE, max_nfev=MAX_NFEV
-    )
-    return sol.x, float(np.sum(sol.fun**2))
+def _refine(
+    problem: Problem, start: FloatArray, lower: FloatArray, upper: FloatArray
+) -> tuple[FloatArray, float]:
+    """Least squares from ``start``; a start the simulator refuses gives an infinite cost."""
+    if not np.all(np.isfinite(problem.fun(start))):
+        return start, np.inf
+    start = np.clip(start, lower, upper)
+    try:
+        sol = least_squares(
+            problem.fun, start, jac=problem.jac, bounds=(lower, upper), method="trf",
+            x_scale=SCALE[: problem.dim], max_nfev=MAX_NFEV,
+        )  # fmt: skip
+    except (ValueError, np.linalg.LinAlgError):  # non-finite residuals on the way
+        return start, np.inf
+    cost = float(np.sum(sol.fun**2))
+    return sol.x, cost if np.isfinite(cost) else np.inf
 
 
-def _stage_frames(n_frames: int, frame_interval_s: float, settings: InferSettings) -> list[int]:
-    """Frames of each continuation stage: windows growing by factors of 2 up to the full one."""
-    full = min(n_frames, int(np.floor(settings.fit_window_s / frame_interval_s + 1e-9)) + 1)
+def stage_spans(span: int, window_frames: int, settings: InferSettings) -> list[int]:
+    """Frames (spans) of each continuation stage: windows growing by factors of 2 up to the
+    full one."""
+    full = min(span, window_frames)
     stages = [full]
     while len(stages) < settings.n_stages and stages[-1] // 2 >= MIN_STAGE_FRAMES:
         stages.append(stages[-1] // 2)
@@ -156,13 +242,20 @@ def _stage_frames(n_frames: int, frame_interval_s: float, settings: InferSetting
 
 def fit_track(
     xy_um: FloatArray,
+    frames: IntArray,
+    window_frames: int,
     v_start_um_s: FloatArray,
+    v_bound_um_s: float,
     noise_um: float,
     drive: Drive,
+    phase_deg: float | None,
     settings: InferSettings,
     rng: np.random.Generator,
+    *,
+    params: RollerParameters | None = None,
+    n_starts: int | None = None,
 ) -> Fit:
-    """Fit a track's first ``settings.fit_window_s`` with the model.
+    """Fit a track's first ``window_frames`` frames with the model.
 
     The starts are scored on a short first window, where the misfit has few local minima; the
     best are refined there, then carried over windows that double up to the full one
@@ -171,53 +264,100 @@ def fit_track(
     Parameters
     ----------
     xy_um : ndarray, shape (n, 2)
-        Positions [µm] from the first frame.
+        Positions [µm] at ``frames``.
+    frames : ndarray of int, shape (n,)
+        Their frames from the first (0), increasing (gaps allowed).
+    window_frames : int
+        Frames of the fitting window (from the first frame, gaps included).
     v_start_um_s : ndarray, shape (2,)
         Velocity at the first frame estimated from the positions [µm/s].
+    v_bound_um_s : float
+        Bound of each component of v_e [µm/s] (:func:`speed_bound`).
     noise_um : float
         Localisation noise [µm], for the stopping rule.
     drive : Drive
+    phase_deg : float or None
+        Field phase at the first frame [deg]; None fits it.
     settings : InferSettings
     rng : numpy Generator
         Draws the starts.
+    params : RollerParameters, optional
+        In place of ``drive.params``.
+    n_starts : int, optional
+        In place of ``settings.n_starts``.
+
+    Raises
+    ------
+    FitFailedError
+        When no candidate could be evaluated.
     """
-    stages = _stage_frames(xy_um.shape[0], drive.frame_interval_s, settings)
-    problems = [_Problem(xy_um[:n], drive) for n in stages]
+    deadline = time.monotonic() + settings.max_seconds
+    stages = stage_spans(int(frames[-1]) + 1, window_frames, settings)
+    problems = []
+    for span in stages:
+        keep = frames < span
+        problems.append(Problem(xy_um[keep], frames[keep], drive, phase_deg, params))
     final = problems[-1]
-    best, best_cost, around, n_tried = np.zeros(5), np.inf, None, 0
+    lower, upper = bounds(v_bound_um_s, phase_deg is None)
+    best, best_cost, around, n_tried = np.zeros(final.dim), np.inf, None, 0
+    status = STATUS_OK
+    first_round = settings.n_starts if n_starts is None else n_starts
     for round_ in range(settings.max_rounds):
-        starts = _starts(rng, settings.n_starts * 2**round_, v_start_um_s, drive, around)
+        starts = _starts(
+            rng, first_round * 2**round_, v_start_um_s, drive, phase_deg, around, lower, upper
+        )
         n_tried += len(starts)
         cost = np.sum(problems[0].batch(starts) ** 2, axis=1)
+        cost[~np.isfinite(cost)] = np.inf
         for i in np.argsort(cost)[: settings.n_refine]:
-            theta = starts[i]
+            if not np.isfinite(cost[i]):
+                break
+            if time.monotonic() > deadline:
+                status = f"time budget of {settings.max_seconds:g} s exceeded: best state so far"
+                break
+            theta, c = starts[i], float(cost[i])
             for problem in problems:
-                theta, c = _refine(problem, theta)
+                theta, c = _refine(problem, theta, lower, upper)
+                if not np.isfinite(c):
+                    break
             if c < best_cost:
                 best, best_cost = theta, c
-        if _rms(best_cost, final.n) <= settings.converged_factor * noise_um:
+        if status != STATUS_OK or _rms(best_cost, final.n) <= settings.converged_factor * noise_um:
             break
-        around = best
+        around = best if np.isfinite(best_cost) else None
+    if not np.isfinite(best_cost):
+        raise FitFailedError(
+            f"no candidate state could be simulated over the fitting window ({n_tried} starts)"
+        )
     covariance = _covariance(final, best, best_cost)
-    return Fit(best, covariance, _rms(best_cost, final.n), final.n, n_tried)
+    fitted_phase = phase_deg is None
+    phase = float(best[5] % 360.0) if fitted_phase else float(phase_deg)  # type: ignore[arg-type]
+    phase_err = float(np.sqrt(max(covariance[5, 5], 0.0))) if fitted_phase else 0.0
+    return Fit(
+        best[:5].copy(), phase, covariance[:5, :5], phase_err, _rms(best_cost, final.n),
+        final.n, n_tried, status,
+    )  # fmt: skip
 
 
 def _rms(cost: float, n_frames: int) -> float:
     return float(np.sqrt(cost / (2 * n_frames)))
 
 
-def _covariance(problem: _Problem, theta: FloatArray, cost: float) -> FloatArray:
-    """s² (JᵀJ)⁻¹, s² = cost / (2n - 7): five parameters and the two profiled start coordinates."""
+def _covariance(problem: Problem, theta: FloatArray, cost: float) -> FloatArray:
+    """s² (JᵀJ)⁻¹, s² = cost / (2n - p - 2): p parameters and the two profiled start
+    coordinates."""
     jac = problem.jac(theta)
-    dof = max(jac.shape[0] - 7, 1)
+    if not np.all(np.isfinite(jac)):
+        return np.full((problem.dim, problem.dim), np.nan)
+    dof = max(jac.shape[0] - problem.dim - 2, 1)
     return np.linalg.pinv(jac.T @ jac) * (cost / dof)  # type: ignore[no-any-return]
 
 
-def state_columns(fit: Fit, phase_deg: float) -> dict[str, float]:
+def state_columns(fit: Fit) -> dict[str, float]:
     """The fitted initial state in the file units, with standard errors (delta method).
 
-    The moment's x, y and ψ are given in the frame where the field points along +x at the first
-    frame (the frame of an initial-conditions file); it is the track's frame when φ = 0.
+    The moment's x, y and ψ are given in the frame where the field points along +x at the
+    particle's first frame (the frame of an initial-conditions file).
 
     Returns
     -------
@@ -226,12 +366,12 @@ def state_columns(fit: Fit, phase_deg: float) -> dict[str, float]:
         ``m0_elevation_deg``, ``m0_azimuth_deg``, ``v0_um_s``.
     """
     a = np.eye(5)
-    a[0:2, 0:2] = a[3:5, 3:5] = rotation(phase_deg)
+    a[0:2, 0:2] = a[3:5, 3:5] = rotation(fit.phase_deg)
     theta = a @ fit.theta
     cov = a @ fit.covariance @ a.T
     mx, my, mz, vx, vy = theta
     rho2 = max(mx * mx + my * my, 1e-300)
-    rho, norm2 = np.sqrt(rho2), rho2 + mz * mz
+    rho, norm2 = np.sqrt(rho2), max(rho2 + mz * mz, 1e-300)
     norm, v2 = np.sqrt(norm2), max(vx * vx + vy * vy, 1e-300)
     deg = 180.0 / np.pi
     grads = {

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from reference_model import classify, mean_turning_angle
+from reference_model import classify
 
-from ._velocity import smooth_track
+from ._velocity import smooth_track, velocity_noise
 
 FloatArray = NDArray[np.float64]
 
@@ -24,10 +24,31 @@ FloatArray = NDArray[np.float64]
 LABEL_INTERVAL_S = 0.01
 
 
-def normalised_turning(velocity: FloatArray, frame_interval_s: float) -> FloatArray:
-    """θ̄ of velocity series (..., n, 2) sampled every ``frame_interval_s``, per 10 ms [deg]."""
-    n = velocity.shape[-2]
-    total = mean_turning_angle(velocity) * (n - 1)
+#: A velocity sample slower than this many standard deviations of its own noise has no
+#: direction: turning to or from it is not counted (a still particle is straight).
+MIN_SPEED_SIGMAS = 5.0
+
+
+def normalised_turning(
+    velocity: FloatArray, frame_interval_s: float, min_speed: float | FloatArray = 0.0
+) -> FloatArray:
+    """θ̄ of velocity series (..., n, 2) sampled every ``frame_interval_s``, per 10 ms [deg].
+
+    Turning between two samples is counted only when both are faster than ``min_speed``
+    (the speed that the localisation noise alone gives; one value or one per sample): the
+    direction of a velocity below the noise is noise, and rounding alone can turn a still
+    particle's by 45°.
+    """
+    v = np.asarray(velocity, dtype=np.float64)
+    n = v.shape[-2]
+    a, b = v[..., :-1, :], v[..., 1:, :]
+    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    step = np.arctan2(cross, dot)
+    speed = np.hypot(v[..., 0], v[..., 1])
+    floor = np.broadcast_to(np.asarray(min_speed, dtype=np.float64), (n,))
+    moving = (speed[..., :-1] > floor[:-1]) & (speed[..., 1:] > floor[1:])
+    total = np.degrees(np.where(moving, step, 0.0).sum(axis=-1))
     return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)  # type: ignore[no-any-return]
 
 
@@ -75,7 +96,8 @@ def label_track(
     window : int
         Savitzky–Golay window used [frames].
     noise_um : float
-        Localisation noise per coordinate [µm].
+        Localisation noise per coordinate [µm]; velocities slower than
+        :data:`MIN_SPEED_SIGMAS` times the noise it gives them have no direction.
     frame_interval_s : float
         Time between frames [s].
     threshold_deg : float
@@ -87,12 +109,15 @@ def label_track(
     rng : numpy Generator
         Draws the replicate noise.
     """
-    theta = float(normalised_turning(velocity_um_s, frame_interval_s))
+    min_speed = MIN_SPEED_SIGMAS * velocity_noise(
+        noise_um, window, frame_interval_s, len(velocity_um_s)
+    )
+    theta = float(normalised_turning(velocity_um_s, frame_interval_s, min_speed))
     low = high = theta
     if n_bootstrap > 0:
         noise = noise_um * rng.standard_normal((n_bootstrap, *position_um.shape))
         _, vel = smooth_track(position_um[None] + noise, frame_interval_s, window)
-        replicates = normalised_turning(vel, frame_interval_s)
+        replicates = normalised_turning(vel, frame_interval_s, min_speed)
         tail = 50.0 * (1.0 - confidence)
         low, high = (float(q) for q in np.percentile(replicates, [tail, 100.0 - tail]))
         low, high = min(low, theta), max(high, theta)

@@ -5,20 +5,23 @@ initial electric (Quincke) velocity v_e(0) = v0 (cos ψ, sin ψ) [µm/s], both i
 frame. Writing v_e(0) as a vector, rather than (v0, ψ), leaves no sign ambiguity (v0 > 0 and
 ψ + 180° describe the same motion as -v0 and ψ) and no wrap-around of ψ for the optimizer.
 
-The field of a track is B0 (cos(ωt + φ), -sin(ωt + φ)), t = 0 at its first frame. The model is
-unchanged by a rotation of everything about z, so a phase φ is the simulator's φ-free problem in
-a frame turned by φ: the candidate's in-plane vectors are turned by +φ, simulated with the field
-along +x at t = 0, and the positions turned back by -φ.
+The field seen by a track is B0 (cos(ωt + φ), -sin(ωt + φ)), t = 0 at its first frame (φ is the
+recording's phase at frame 0 advanced by ω × the first frame's time). The model is unchanged by a
+rotation of everything about z, so a phase φ is the simulator's φ-free problem in a frame turned
+by φ: the candidate's in-plane vectors are turned by +φ, simulated with the field along +x at
+t = 0, and the positions turned back by -φ. Each candidate of a batch may have its own φ.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from reference_model import (
+    DEFAULT_DT_S,
     PAM2_PER_AM2,
     UM_PER_M,
     InitialConditions,
@@ -28,46 +31,67 @@ from reference_model import (
     stable_settings,
 )
 
-from ._synthetic import model_step
-
 FloatArray = NDArray[np.float64]
 
 #: Unit of the moment in a candidate [A m²].
 MOMENT_UNIT_AM2 = 1.0 / PAM2_PER_AM2
+#: Largest integration step of the model [s]: the RK4 default, where the scheme is converged.
+MAX_DT_S = DEFAULT_DT_S["rk4"]
+
+
+def model_step(frame_interval_s: float) -> float:
+    """Largest RK4 step <= :data:`MAX_DT_S` that divides the frame interval [s]."""
+    return frame_interval_s / math.ceil(frame_interval_s / MAX_DT_S - 1e-9)
 
 
 @dataclass(frozen=True)
 class Drive:
-    """The rotating field of a track and the model parameters.
+    """The rotating field of a recording and the model parameters.
 
     Attributes
     ----------
     frequency_hz : float — field frequency f [Hz]
     field_mT : float — field magnitude B0 [mT]
-    phase_deg : float — field phase φ at the first frame [deg]
     frame_interval_s : float — time between frames [s]
     params : RollerParameters — model parameters
     """
 
     frequency_hz: float
     field_mT: float
-    phase_deg: float
     frame_interval_s: float
     params: RollerParameters
 
+    def start_phase_deg(self, phase_deg: float, first_frame: int) -> float:
+        """Phase [deg] of the field at a particle's first frame, in [0, 360), for the
+        recording's phase ``phase_deg`` at frame 0: φ + ω × first_frame × Δt."""
+        cycles = (self.frequency_hz * self.frame_interval_s * first_frame) % 1.0
+        return float((phase_deg + 360.0 * cycles) % 360.0)
 
-def rotation(angle_deg: float) -> FloatArray:
-    """2 x 2 matrix of a counter-clockwise rotation by ``angle_deg``."""
-    a = np.radians(angle_deg)
-    return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+
+def rotation(angle_deg: float | FloatArray) -> FloatArray:
+    """Matrix (2, 2), or (..., 2, 2) for an array of angles, of a counter-clockwise rotation
+    by ``angle_deg``."""
+    a = np.radians(np.asarray(angle_deg, dtype=np.float64))
+    c, s = np.cos(a), np.sin(a)
+    return np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), -2)
 
 
-def to_field_frame(theta: FloatArray, phase_deg: float) -> FloatArray:
-    """Candidates (..., 5) expressed in the frame where the field is along +x at t = 0."""
-    rot = rotation(phase_deg)
-    out = np.array(theta, dtype=np.float64, copy=True)
-    out[..., 0:2] = theta[..., 0:2] @ rot.T
-    out[..., 3:5] = theta[..., 3:5] @ rot.T
+def turn(vectors: FloatArray, angle_deg: float | FloatArray) -> FloatArray:
+    """Row vectors (K, ..., 2) turned counter-clockwise by one angle or one angle per row."""
+    rot = rotation(angle_deg)
+    if rot.ndim == 2:
+        return vectors @ rot.T  # type: ignore[no-any-return]
+    rot = rot.reshape(rot.shape[0], *([1] * (vectors.ndim - 2)), 2, 2)
+    return np.einsum("...ij,...j->...i", rot, vectors)  # type: ignore[no-any-return]
+
+
+def to_field_frame(theta: FloatArray, phase_deg: float | FloatArray) -> FloatArray:
+    """Candidates (K, 5) expressed in the frame where the field is along +x at t = 0 (one phase,
+    or one per candidate)."""
+    theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+    out = theta[:, :5].copy()
+    out[:, 0:2] = turn(theta[:, 0:2], phase_deg)
+    out[:, 3:5] = turn(theta[:, 3:5], phase_deg)
     return out
 
 
@@ -84,7 +108,13 @@ def initial_conditions(theta_field: FloatArray, drive: Drive) -> InitialConditio
     )
 
 
-def trajectory(theta: FloatArray, n_frames: int, drive: Drive) -> tuple[FloatArray, FloatArray]:
+def trajectory(
+    theta: FloatArray,
+    n_frames: int,
+    drive: Drive,
+    phase_deg: float | FloatArray,
+    params: RollerParameters | None = None,
+) -> tuple[FloatArray, FloatArray]:
     """Model positions and velocities of candidates at the frames, positions from (0, 0).
 
     Parameters
@@ -94,6 +124,10 @@ def trajectory(theta: FloatArray, n_frames: int, drive: Drive) -> tuple[FloatArr
     n_frames : int
         Frames t = 0, Δt, …, (n_frames - 1) Δt, n_frames >= 2.
     drive : Drive
+    phase_deg : float or ndarray, shape (K,)
+        Field phase at t = 0 [deg], one for all candidates or one each.
+    params : RollerParameters, optional
+        Model parameters in place of ``drive.params``.
 
     Returns
     -------
@@ -104,15 +138,26 @@ def trajectory(theta: FloatArray, n_frames: int, drive: Drive) -> tuple[FloatArr
     settings = SimulationSettings(
         dt_s=model_step(dt), duration_s=(n_frames - 1) * dt, sample_interval_s=dt
     )
-    field_frame = to_field_frame(np.atleast_2d(theta), drive.phase_deg)
+    params = params or drive.params
+    field_frame = to_field_frame(theta, phase_deg)
     initial = initial_conditions(field_frame, drive)
     # Candidates with strong moments need a smaller step: one step for the whole batch.
-    settings = stable_settings(initial, drive.params, settings)
-    traj = simulate_trajectories(initial, drive.params, settings, trajectory_interval_s=dt)
-    back = rotation(drive.phase_deg)  # row vectors: p R(φ) = R(-φ) p
-    return traj.position_m @ back * UM_PER_M, traj.velocity_m_s @ back * UM_PER_M
+    settings = stable_settings(initial, params, settings)
+    traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=dt)
+    back = -np.asarray(phase_deg, dtype=np.float64)
+    return (
+        turn(traj.position_m * UM_PER_M, back),
+        turn(traj.velocity_m_s * UM_PER_M, back),
+    )
 
 
-def positions(theta: FloatArray, n_frames: int, drive: Drive) -> FloatArray:
-    """Model positions [µm] of candidates (K, 5) at the frames, (K, n_frames, 2), from (0, 0)."""
-    return trajectory(theta, n_frames, drive)[0]
+def positions(
+    theta: FloatArray,
+    n_frames: int,
+    drive: Drive,
+    phase_deg: float | FloatArray,
+    params: RollerParameters | None = None,
+) -> FloatArray:
+    """Model positions [µm] of candidates (K, 5) at the frames, (K, n_frames, 2), from (0, 0)
+    (see :func:`trajectory`)."""
+    return trajectory(theta, n_frames, drive, phase_deg, params)[0]

@@ -1,78 +1,187 @@
 """Reading and checking trackpy tables: one :class:`Track` per usable particle, and the reasons
-why the others were skipped."""
+why the others were skipped.
+
+Particle ids and frame numbers are kept exact (int64): a float64 column holds integers exactly
+only below 2^53, so ids that a float cannot hold are refused rather than merged.
+"""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from reference_model import InputError
+
+from .._io import input_file, table_kind
+from .._io._files import MAX_TABLE_BYTES
+from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
+
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: Columns a tracks table must have (trackpy's names); ``ep`` is optional.
 TRACK_COLUMNS = ("frame", "particle", "x", "y")
-
-#: Fewest frames a particle needs to be analysed.
-MIN_FRAMES = 10
+#: Largest frame number accepted (a year of frames at 30 per second).
+MAX_FRAME = 10**9
+#: Largest |position| accepted [µm] (1 km): beyond it the model's arithmetic loses meaning.
+MAX_POSITION_UM = 1e9
+#: Largest exact integer of a float64.
+FLOAT_EXACT = 2**53
 
 
 @dataclass(frozen=True, eq=False)
 class Track:
-    """Positions of one particle at consecutive frames, in µm in a right-handed frame (z up).
+    """Positions of one particle, in µm in a right-handed frame (z up).
 
     Attributes
     ----------
     particle : int
         trackpy's particle id.
     first_frame : int
-        Frame number of the first position (t = 0).
+        Frame number of the first position (the particle's t = 0).
+    frames : ndarray of int64, shape (n,)
+        Frame of each position relative to ``first_frame`` (0 first, increasing; a gap is a
+        missing number).
     xy_um : ndarray, shape (n, 2)
-        Positions [µm] at t = 0, Δt, …, (n - 1) Δt.
+        Positions [µm] at t = frames × Δt.
     ep_um : float or None
         Median localisation uncertainty from the table's ``ep`` column [µm], if there is one.
     """
 
     particle: int
     first_frame: int
+    frames: IntArray
     xy_um: FloatArray
     ep_um: float | None
 
     @property
     def n_frames(self) -> int:
-        """Number of positions n."""
+        """Number of positions n (frames that exist)."""
         return int(self.xy_um.shape[0])
+
+    @property
+    def span(self) -> int:
+        """Frames from the first to the last, gaps included."""
+        return int(self.frames[-1]) + 1
+
+    @property
+    def n_missing(self) -> int:
+        """Frames missing inside the track (bridged gaps)."""
+        return self.span - self.n_frames
+
+    @property
+    def observed(self) -> NDArray[np.bool_]:
+        """Mask (span,) of the frames that exist."""
+        mask = np.zeros(self.span, dtype=bool)
+        mask[self.frames] = True
+        return mask
+
+    def filled(self) -> FloatArray:
+        """Positions (span, 2) at every frame, the missing ones interpolated (cubic spline)."""
+        if self.n_missing == 0:
+            return self.xy_um
+        from scipy.interpolate import CubicSpline
+
+        t = self.frames.astype(np.float64)
+        spline = CubicSpline(t, self.xy_um, axis=0, bc_type="natural")
+        out = spline(np.arange(self.span, dtype=np.float64))
+        out[self.frames] = self.xy_um
+        return out  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)
 class Skipped:
-    """A particle that was not analysed, and why."""
+    """A particle that was not analysed (or whose analysis failed), and why."""
 
     particle: int
     n_frames: int
     reason: str
 
 
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
 def read_tracks_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     """Read a CSV or Parquet tracks table (``.parquet``/``.pq`` are Parquet, anything else CSV).
 
+    The file must be a regular file (a FIFO or a device is refused) of bounded size.
+
     Raises
     ------
-    ValueError
-        For a missing or unreadable file.
+    InputError
+        For a missing, unreadable or malformed file, on one line naming it.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"tracks file {path} does not exist")
+    kind = table_kind(path, what="tracks table")
+    path = input_file(path, what="tracks table", max_bytes=MAX_TABLE_BYTES)
     try:
-        if path.suffix.lower() in (".parquet", ".pq"):
+        if kind == "parquet":
             return pd.read_parquet(path)
         return pd.read_csv(path)
-    except Exception as exc:
-        raise ValueError(f"cannot read tracks from {path}: {exc}") from exc
+    except (MemoryError, KeyboardInterrupt):
+        raise
+    except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
+        raise InputError(
+            f"tracks table {path} is not a readable {kind.upper()} table: "
+            f"{_one_line(exc) or type(exc).__name__}"
+        ) from exc
+
+
+def _numbers(column: pd.Series, name: str) -> FloatArray:
+    if column.dtype == bool:
+        raise InputError(f"column {name} of the tracks table holds booleans; give numbers")
+    values = pd.to_numeric(column, errors="coerce")
+    text = column.notna() & values.isna()
+    if text.any():
+        raise InputError(
+            f"column {name} of the tracks table has non-numeric value(s), e.g. "
+            f"{column[text].iloc[0]!r}"
+        )
+    return values.to_numpy(np.float64)
+
+
+def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArray:
+    """An exact int64 column with values in [low, high]."""
+    what = f"column {name} of the tracks table"
+    if column.dtype == bool:
+        raise InputError(f"{what} holds booleans; give whole numbers")
+    if pd.api.types.is_integer_dtype(column.dtype):
+        if column.dtype == np.uint64 and len(column) and int(column.max()) > high:
+            raise InputError(f"{what} has {int(column.max())}, above the largest accepted {high}")
+        values = column.to_numpy(np.int64)
+    else:
+        if column.dtype == object:
+            # strings of digits (too long for int64 in a CSV): parse exactly, then bound
+            try:
+                exact = [int(v) if isinstance(v, int | str) else v for v in column]
+            except ValueError:
+                exact = None
+            if exact is not None and all(isinstance(v, int) for v in exact):
+                worst = max(exact, key=lambda v: max(v - high, low - v))
+                if not low <= worst <= high:
+                    raise InputError(
+                        f"{what} has {str(worst)[:25]}, outside the accepted {low} to {high}"
+                    )
+                return np.array(exact, dtype=np.int64)
+        floats = _numbers(column, name)
+        if not np.all(np.isfinite(floats)):
+            raise InputError(f"{what} has {int((~np.isfinite(floats)).sum())} missing value(s)")
+        if not np.all(floats == np.round(floats)):
+            raise InputError(f"{what} must hold whole numbers")
+        if np.any(np.abs(floats) >= FLOAT_EXACT):
+            raise InputError(
+                f"{what} has values of 2^53 or more written as floating point, which cannot "
+                "hold them exactly (ids would merge): write them as integers"
+            )
+        values = floats.astype(np.int64)
+    if len(values) and (values.min() < low or values.max() > high):
+        bad = values[(values < low) | (values > high)][0]
+        raise InputError(f"{what} has {int(bad)}, outside the accepted {low} to {high}")
+    return values
 
 
 def split_tracks(
@@ -81,6 +190,7 @@ def split_tracks(
     pixel_size_um: float,
     mirror_y: bool = False,
     min_frames: int = MIN_FRAMES,
+    max_gap_frames: int = MAX_GAP_FRAMES,
 ) -> tuple[list[Track], list[Skipped]]:
     """Check a trackpy table and cut it into one :class:`Track` per particle.
 
@@ -95,83 +205,89 @@ def split_tracks(
         electric field) is right-handed.
     min_frames : int
         Particles with fewer frames are skipped.
+    max_gap_frames : int
+        Longest run of missing frames bridged inside a particle; longer gaps skip it.
 
     Returns
     -------
     tracks : list of Track
         Usable particles, by increasing particle id.
     skipped : list of Skipped
-        Particles with fewer than ``min_frames`` frames, a gap or a repeated frame, or a missing
-        (NaN) or non-finite position.
+        Particles with fewer than ``min_frames`` frames, a long gap, a repeated frame, or a
+        missing (NaN) or out-of-range position, each with its reason.
 
     Raises
     ------
-    ValueError
-        For a missing column, non-numeric values, an empty table, or a non-positive pixel size.
+    InputError
+        For a missing column, non-numeric values, ids or frames that cannot be held exactly,
+        a negative ``ep``, or an empty table.
     """
-    if not (np.isfinite(pixel_size_um) and pixel_size_um > 0):
-        raise ValueError(f"the pixel size must be positive, got {pixel_size_um!r}")
     missing = [c for c in TRACK_COLUMNS if c not in table.columns]
     if missing:
-        raise ValueError(
+        raise InputError(
             f"the tracks table lacks column(s) {', '.join(missing)} "
             f"(it needs {', '.join(TRACK_COLUMNS)}, as trackpy writes them)"
         )
     if len(table) == 0:
-        raise ValueError("the tracks table has no rows")
-    frame = _whole_numbers(table["frame"], "frame")
-    particle = _whole_numbers(table["particle"], "particle")
-    xy = np.column_stack([_numbers(table[c], c) for c in ("x", "y")]) * pixel_size_um
+        raise InputError("the tracks table has no rows")
+    frame = _whole_numbers(table["frame"], "frame", 0, MAX_FRAME)
+    particle = _whole_numbers(table["particle"], "particle", -(2**63), 2**63 - 1)
+    raw = np.column_stack([_numbers(table[c], c) for c in ("x", "y")])
+    with np.errstate(over="ignore", invalid="ignore"):
+        xy = raw * float(pixel_size_um)
     if mirror_y:
         xy[:, 1] = -xy[:, 1]
-    ep = _numbers(table["ep"], "ep") * pixel_size_um if "ep" in table.columns else None
+    ep = None
+    if "ep" in table.columns:
+        ep_px = _numbers(table["ep"], "ep")
+        if np.any(ep_px < 0):
+            raise InputError(
+                f"column ep of the tracks table has negative value(s), e.g. "
+                f"{ep_px[ep_px < 0][0]:g}: trackpy's ep is a localisation uncertainty >= 0 "
+                "[pixels] (leave it empty or drop the column to estimate the noise)"
+            )
+        ep = ep_px * float(pixel_size_um)
     tracks: list[Track] = []
     skipped: list[Skipped] = []
     order = np.lexsort((frame, particle))
     ids, starts = np.unique(particle[order], return_index=True)
     for pid, rows in zip(ids, np.split(order, starts[1:]), strict=True):
-        reason = _problem(frame[rows], xy[rows], min_frames)
+        reason = _problem(frame[rows], raw[rows], xy[rows], min_frames, max_gap_frames)
         if reason is not None:
             skipped.append(Skipped(int(pid), len(rows), reason))
             continue
         ep_um = None
         if ep is not None and np.isfinite(ep[rows]).any():
             ep_um = float(np.nanmedian(ep[rows]))
-        tracks.append(Track(int(pid), int(frame[rows[0]]), xy[rows], ep_um))
+        first = int(frame[rows[0]])
+        tracks.append(Track(int(pid), first, frame[rows] - first, xy[rows], ep_um))
     return tracks, skipped
 
 
-def _problem(frames: NDArray[np.int64], xy: FloatArray, min_frames: int) -> str | None:
+def _problem(
+    frames: IntArray, raw: FloatArray, xy: FloatArray, min_frames: int, max_gap: int
+) -> str | None:
     """Why a particle cannot be analysed, or None."""
     if len(frames) < min_frames:
         return f"only {len(frames)} frame(s), fewer than {min_frames}"
     steps = np.diff(frames)
     if np.any(steps == 0):
         return f"frame {int(frames[1:][steps == 0][0])} appears more than once"
-    if np.any(steps > 1):
-        where = int(np.argmax(steps > 1))
+    if np.any(steps > max_gap + 1):
+        where = int(np.argmax(steps > max_gap + 1))
         return (
-            f"gap in frames: {int(steps[steps > 1].sum() - (steps > 1).sum())} missing, first "
-            f"after frame {int(frames[where])}"
+            f"gap of {int(steps[where] - 1)} missing frames after frame {int(frames[where])}, "
+            f"longer than the {max_gap} bridged (--max-gap-frames)"
         )
-    bad = ~np.isfinite(xy).all(axis=1)
-    if bad.any():
-        return f"{int(bad.sum())} missing (NaN) position(s), first at frame {int(frames[bad][0])}"
+    nan = np.isnan(raw).any(axis=1)
+    if nan.any():
+        return f"{int(nan.sum())} missing (NaN) position(s), first at frame {int(frames[nan][0])}"
+    huge = ~(np.abs(xy) <= MAX_POSITION_UM).all(axis=1)
+    if huge.any():
+        value = float(np.max(np.abs(xy[huge])))
+        return (
+            f"{int(huge.sum())} position(s) beyond {MAX_POSITION_UM:g} um (x, y times the pixel "
+            f"size), e.g. {value:.3g} um at frame {int(frames[huge][0])}: check the coordinates "
+            "and --pixel-size-um"
+        )
     return None
-
-
-def _numbers(column: pd.Series, name: str) -> FloatArray:
-    values = pd.to_numeric(column, errors="coerce")
-    text = column.notna() & values.isna()
-    if text.any():
-        raise ValueError(f"column {name} has non-numeric value(s), e.g. {column[text].iloc[0]!r}")
-    return values.to_numpy(np.float64)
-
-
-def _whole_numbers(column: pd.Series, name: str) -> NDArray[np.int64]:
-    values = _numbers(column, name)
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"column {name} has {int((~np.isfinite(values)).sum())} missing value(s)")
-    if not np.all(values == np.round(values)):
-        raise ValueError(f"column {name} must hold whole numbers")
-    return values.astype(np.int64)

@@ -1,15 +1,16 @@
-"""``analyze_tracks``: label tracked rollers and, optionally, infer their hidden initial state."""
+"""``analyze_tracks``: label tracked rollers and, optionally, infer their hidden initial state.
+
+One particle never decides the run: a particle whose positions, velocities or fit give
+non-finite values, or whose fit fails, is that particle's outcome (``skipped.csv`` with its
+reason); a fit stopped by its time budget keeps its best state and says so (``fit_status``).
+"""
 
 from __future__ import annotations
 
-import dataclasses
-import datetime as _dt
-import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,199 +19,47 @@ from numpy.typing import NDArray
 
 from reference_model import (
     LABEL_NAMES,
+    InputError,
     RollerParameters,
     SimulationSettings,
-    atomic_directory,
     classify,
-    environment,
     simulate,
     stable_settings,
 )
 
-from ._infer import Fit, InferSettings, fit_track, state_columns
+from . import _diagnose
+from ._example import Example
+from ._infer import Fit, FitFailedError, fit_track, speed_bound, state_columns
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
-from ._read import MIN_FRAMES, Skipped, Track, read_tracks_table, split_tracks
-from ._velocity import estimate_noise, smooth
+from ._orient import Orientation, ProbeData, determine
+from ._read import Skipped, Track, read_tracks_table, split_tracks
+from ._result import TracksResult
+from ._settings import TracksSettings
+from ._velocity import Smoothed, noise_estimate, smooth
 
 FloatArray = NDArray[np.float64]
 
-TRACKS_FILE = "tracks.parquet"
-SKIPPED_FILE = "skipped.csv"
-MANIFEST_FILE = "manifest.json"
-FIGURE_FILE = "tracks.png"
-
-
-@dataclass(frozen=True)
-class TracksSettings:
-    """What the tracks are and how they are analysed.
-
-    Attributes
-    ----------
-    frame_interval_s : float — time between frames [s]
-    pixel_size_um : float — size of a pixel [µm]
-    frequency_hz : float — frequency f of the clockwise rotating field [Hz]
-    field_mT : float or None — field magnitude B0 [mT]; None takes the parameters' value
-    field_phase_deg : float — phase φ of the field at each particle's first frame [deg]: the
-        field is B0 (cos(ωt + φ), -sin(ωt + φ)) with t = 0 at the first frame
-    mirror_y : bool — negate y (for image axes with y pointing down)
-    infer : bool — also infer each particle's initial state
-    fit : InferSettings — how (fitting window, starts)
-    n_bootstrap : int — bootstrap replicates of θ̄
-    confidence : float — coverage of the θ̄ interval
-    label_threshold_deg : float — straightness threshold on θ̄ [deg]
-    min_frames : int — particles with fewer frames are skipped
-    figure_particles : tuple of int or None — particles drawn; None picks up to three
-    seed : int — seeds the bootstrap and the starts
-    """
-
-    frame_interval_s: float
-    pixel_size_um: float
-    frequency_hz: float
-    field_mT: float | None = None
-    field_phase_deg: float = 0.0
-    mirror_y: bool = False
-    infer: bool = False
-    fit: InferSettings = field(default_factory=InferSettings)
-    n_bootstrap: int = 200
-    confidence: float = 0.95
-    label_threshold_deg: float = 0.01
-    min_frames: int = MIN_FRAMES
-    figure_particles: tuple[int, ...] | None = None
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("frame_interval_s", "pixel_size_um"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if not (math.isfinite(self.frequency_hz) and self.frequency_hz >= 0):
-            raise ValueError(f"frequency_hz must be >= 0, got {self.frequency_hz!r}")
-        if self.field_mT is not None and not (math.isfinite(self.field_mT) and self.field_mT >= 0):
-            raise ValueError(f"field_mT must be >= 0, got {self.field_mT!r}")
-        if not math.isfinite(self.field_phase_deg):
-            raise ValueError("field_phase_deg must be finite")
-        if self.n_bootstrap < 0 or not 0 < self.confidence < 1:
-            raise ValueError("n_bootstrap must be >= 0 and confidence in (0, 1)")
-        if self.min_frames < MIN_FRAMES:
-            raise ValueError(f"min_frames must be >= {MIN_FRAMES}")
-        if self.label_threshold_deg < 0:
-            raise ValueError("label_threshold_deg must be >= 0")
+#: ep and the track's own noise estimate agree when within this many standard errors of the
+#: estimate (plus :data:`NOISE_AGREEMENT_REL`, the estimate's own bias from motion).
+NOISE_AGREEMENT_Z = 3.0
+NOISE_AGREEMENT_REL = 0.05
+#: Smallest noise the labels assume [µm]: positions are never exact to better than rounding.
+NOISE_FLOOR_UM = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
-class Example:
-    """One particle drawn in the figure: measured and (with inference) modelled series.
+class _Prepared:
+    """A track smoothed, with its noise decided (in the handedness ``y_axis = "up"``)."""
 
-    Attributes
-    ----------
-    particle : int
-    t_s : ndarray, shape (n,) — time from the first frame [s]
-    xy_um : ndarray, shape (n, 2) — measured positions relative to the first frame [µm]
-    speed_um_s : ndarray, shape (n,) — speed from the smoothed positions [µm/s]
-    model_xy_um, model_speed_um_s : ndarray or None — the fitted model over the whole track
-    fit_window_s : float or None — duration fitted [s]
-    """
-
-    particle: int
-    t_s: FloatArray
-    xy_um: FloatArray
-    speed_um_s: FloatArray
-    model_xy_um: FloatArray | None
-    model_speed_um_s: FloatArray | None
-    fit_window_s: float | None
-
-
-@dataclass(frozen=True, eq=False)
-class TracksResult:
-    """Outcome of :func:`analyze_tracks`.
-
-    Attributes
-    ----------
-    table : DataFrame
-        One row per analysed particle (docs/tracks.md lists the columns); with inference it is
-        also a valid initial-conditions file.
-    skipped : list of Skipped
-        Particles not analysed and why.
-    examples : list of Example
-        Particles for the figure.
-    settings : TracksSettings
-    params : RollerParameters
-    wall_time_s : float
-    """
-
-    table: pd.DataFrame
-    skipped: list[Skipped]
-    examples: list[Example]
-    settings: TracksSettings
-    params: RollerParameters
-    wall_time_s: float
-
-    def summary(self) -> str:
-        """A few lines: particles analysed and skipped, labels, fits."""
-        t = self.table
-        counts = t["label"].value_counts()
-        lines = [
-            f"{len(t)} particle(s) analysed, {len(self.skipped)} skipped; labels: "
-            + ", ".join(f"{name} {int(counts.get(name, 0))}" for name in LABEL_NAMES)
-            + f" ({int(t['label_uncertain'].sum())} uncertain at this noise)"
-        ]
-        for s in self.skipped[:10]:
-            lines.append(f"  skipped particle {s.particle} ({s.n_frames} frames): {s.reason}")
-        if len(self.skipped) > 10:
-            lines.append(f"  … and {len(self.skipped) - 10} more (see {SKIPPED_FILE})")
-        if "converged" in t:
-            ok = t["converged"].to_numpy(bool)
-            agree = (t["predicted_label"] == t["label"]).to_numpy(bool)
-            lines.append(
-                f"inference: {int(ok.sum())}/{len(t)} converged (rms <= "
-                f"{self.settings.fit.converged_factor:g} x noise), median rms "
-                f"{float(np.median(t['rms_um'])):.3g} um; predicted label = measured label for "
-                f"{int(agree[ok].sum())}/{int(ok.sum())} converged"
-            )
-        lines.append(f"wall time {self.wall_time_s:.1f} s")
-        return "\n".join(lines)
-
-    def manifest(self) -> dict[str, Any]:
-        """The content of ``manifest.json`` (JSON types)."""
-        from reference_model import __version__
-
-        t = self.table
-        out: dict[str, Any] = {
-            "kind": "mqr-discover tracks",
-            "version": __version__,
-            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "parameters": dataclasses.asdict(self.params),
-            "environment": environment(),
-            "settings": dataclasses.asdict(self.settings),
-            "label_interval_s": LABEL_INTERVAL_S,
-            "n_analysed": len(t),
-            "n_skipped": len(self.skipped),
-            "skipped": [dataclasses.asdict(s) for s in self.skipped],
-            "label_counts": {n: int((t["label"] == n).sum()) for n in LABEL_NAMES},
-            "n_uncertain": int(t["label_uncertain"].sum()),
-            "wall_time_s": self.wall_time_s,
-        }
-        if "converged" in t:
-            out["n_converged"] = int(t["converged"].sum())
-            out["median_rms_um"] = float(np.median(t["rms_um"]))
-        return out
-
-    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
-        """Write ``tracks.parquet``, ``skipped.csv``, ``manifest.json`` and ``tracks.png``
-        into the directory ``out`` (atomically)."""
-        from ._figure import plot_examples
-
-        with atomic_directory(out, force=force) as staging:
-            self.table.to_parquet(staging / TRACKS_FILE, index=False)
-            skipped = pd.DataFrame(
-                [dataclasses.asdict(s) for s in self.skipped],
-                columns=["particle", "n_frames", "reason"],
-            )
-            skipped.to_csv(staging / SKIPPED_FILE, index=False)
-            (staging / MANIFEST_FILE).write_text(json.dumps(self.manifest(), indent=2) + "\n")
-            plot_examples(self.examples, self.table, staging / FIGURE_FILE)
-        return Path(out)
+    track: Track
+    filled: FloatArray
+    smoothed: Smoothed
+    noise_um: float
+    noise_source: str
+    noise_estimated_um: float
+    noise_estimated_err_um: float
+    speed: FloatArray
 
 
 def _seed_sequence(seed: int, particle: int) -> np.random.SeedSequence:
@@ -218,62 +67,136 @@ def _seed_sequence(seed: int, particle: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed, spawn_key=(int(particle) & 0xFFFF_FFFF_FFFF_FFFF,))
 
 
+def _prepare(track: Track, dt: float) -> _Prepared:
+    """Smooth a track and choose its noise: trackpy's ep unless the track's own estimate
+    disagrees with it beyond its standard error."""
+    filled = track.filled()
+    observed = track.observed
+    with np.errstate(all="ignore"):
+        estimate, err = noise_estimate(filled, observed)
+    noise, source = estimate, "estimate"
+    if track.ep_um is not None:
+        if abs(track.ep_um - estimate) <= NOISE_AGREEMENT_Z * err + NOISE_AGREEMENT_REL * estimate:
+            noise, source = track.ep_um, "ep"
+        else:
+            source = "estimate (ep disagrees)"
+    scale = float(np.max(np.abs(filled))) if filled.size else 0.0
+    floor = NOISE_FLOOR_UM + 1e-12 * scale
+    with np.errstate(all="ignore"):
+        s = smooth(
+            filled,
+            dt,
+            noise_um=max(noise, floor) if math.isfinite(noise) else noise,
+            observed=observed,
+        )
+        speed = np.hypot(s.velocity_um_s[:, 0], s.velocity_um_s[:, 1])
+    return _Prepared(track, filled, s, float(noise), source, float(estimate), float(err), speed)
+
+
+def _bad_values(p: _Prepared) -> str | None:
+    """Why a prepared track cannot be used (non-finite intermediate values), or None."""
+    checks = (
+        ("the smoothed positions", p.smoothed.position_um),
+        ("the smoothed velocities", p.smoothed.velocity_um_s),
+        ("the noise estimate", np.array([p.noise_estimated_um])),
+    )
+    for what, values in checks:
+        if not np.all(np.isfinite(values)):
+            return (
+                f"{what} are not finite numbers (positions or the frame interval out of range): "
+                "check the coordinates, --pixel-size-um and --frame-interval-s"
+            )
+    return None
+
+
+def _mirrored(p: _Prepared, y_axis: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Measured, smoothed positions and velocities of a prepared track in a handedness."""
+    flip = np.array([1.0, -1.0 if y_axis == "down" else 1.0])
+    return (
+        p.track.xy_um * flip,
+        p.filled * flip,
+        p.smoothed.position_um * flip,
+        p.smoothed.velocity_um_s * flip,
+    )
+
+
 def _analyze_one(
-    track: Track, settings: TracksSettings, drive: Drive
-) -> tuple[dict[str, Any], Fit | None, FloatArray]:
-    """Row of the table, the fit (or None) and the smoothed speed of one track."""
+    p: _Prepared, settings: TracksSettings, drive: Drive, orientation: Orientation
+) -> tuple[dict[str, Any], Fit | None]:
+    """Row of the table and the fit (or None) of one track.
+
+    Raises
+    ------
+    FitFailedError
+        When the fit could not evaluate any candidate (the caller skips the particle).
+    """
+    track = p.track
     boot, starts = _seed_sequence(settings.seed, track.particle).spawn(2)
     dt = settings.frame_interval_s
-    s = smooth(track.xy_um, dt, noise_um=track.ep_um)
-    estimated = s.noise_um if track.ep_um is None else estimate_noise(track.xy_um)
+    xy, _, position, velocity = _mirrored(p, orientation.y_axis)
+    noise_for_labels = max(p.noise_um, p.smoothed.noise_um)
     lab = label_track(
-        s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
+        position, velocity, p.smoothed.window, noise_for_labels, dt,
         threshold_deg=settings.label_threshold_deg, n_bootstrap=settings.n_bootstrap,
         confidence=settings.confidence, rng=np.random.default_rng(boot),
     )  # fmt: skip
-    speed = np.hypot(s.velocity_um_s[:, 0], s.velocity_um_s[:, 1])
+    start_phase = drive.start_phase_deg(orientation.field_phase_deg, track.first_frame)
     row: dict[str, Any] = {
         "roller_id": track.particle,
         "particle": track.particle,
         "first_frame": track.first_frame,
         "n_frames": track.n_frames,
-        "duration_s": (track.n_frames - 1) * dt,
+        "n_missing_frames": track.n_missing,
+        "duration_s": (track.span - 1) * dt,
         "frequency_hz": drive.frequency_hz,
         "field_mT": drive.field_mT,
-        "field_phase_deg": drive.phase_deg,
-        "noise_um": s.noise_um,
-        "noise_from_ep": track.ep_um is not None,
-        "noise_estimated_um": estimated,
-        "smoothing_window": s.window,
-        "mean_speed_um_s": float(speed.mean()),
+        "field_phase_deg": orientation.field_phase_deg,
+        "start_phase_deg": start_phase,
+        "y_axis": orientation.y_axis,
+        "noise_um": p.noise_um,
+        "noise_source": p.noise_source,
+        "noise_ep_um": math.nan if track.ep_um is None else track.ep_um,
+        "noise_estimated_um": p.noise_estimated_um,
+        "noise_estimated_err_um": p.noise_estimated_err_um,
+        "smoothing_window": p.smoothed.window,
+        "mean_speed_um_s": float(p.speed.mean()),
         "mean_turning_deg": lab.mean_turning_deg,
         "mean_turning_low_deg": lab.low_deg,
         "mean_turning_high_deg": lab.high_deg,
         "label": LABEL_NAMES[lab.label],
         "label_uncertain": lab.uncertain,
     }
+    if not all(math.isfinite(row[k]) for k in ("mean_turning_deg", "mean_speed_um_s")):
+        raise FitFailedError("the label's turning angle or speed is not a finite number")
     fit = None
     if settings.infer:
         rng = np.random.default_rng(starts)
-        fit = fit_track(track.xy_um, s.velocity_um_s[0], s.noise_um, drive, settings.fit, rng)
-        row.update(state_columns(fit, drive.phase_deg))
+        window = settings.fit_frames(track.span)
+        fit = fit_track(
+            xy, track.frames, window, velocity[0], speed_bound(p.speed, drive), p.noise_um,
+            drive, start_phase, settings.fit, rng,
+        )  # fmt: skip
+        row.update(state_columns(fit))
         row.update(
             rms_um=fit.rms_um,
-            converged=bool(fit.rms_um <= settings.fit.converged_factor * s.noise_um),
+            converged=bool(fit.rms_um <= settings.fit.converged_factor * p.noise_um),
+            fit_status=fit.status,
             fit_frames=fit.n_frames,
+            fit_window_frames=int(window),
             n_starts=fit.n_starts,
         )
-    return row, fit, speed
+    return row, fit
 
 
 def _predict_labels(
     table: pd.DataFrame, fits: list[Fit], drive: Drive, settings: TracksSettings
 ) -> pd.DataFrame:
-    """Label that each fitted state predicts over its track's duration (10 ms sampling)."""
-    theta = to_field_frame(np.array([f.theta for f in fits]), drive.phase_deg)
+    """Label that each fitted state predicts over its track's duration (10 ms sampling); a
+    state the simulator refuses predicts nothing (NaN, ``predicted_label`` empty)."""
+    theta = np.array([to_field_frame(f.theta[None], f.phase_deg)[0] for f in fits])
     initial = initial_conditions(theta, drive)
     n_samples = np.maximum(np.rint(table["duration_s"].to_numpy() / LABEL_INTERVAL_S), 1)
-    mean_turning = np.empty(len(table))
+    mean_turning = np.full(len(table), np.nan)
     for n in np.unique(n_samples):
         rows = np.flatnonzero(n_samples == n)
         sim = SimulationSettings(
@@ -281,14 +204,35 @@ def _predict_labels(
             sample_interval_s=LABEL_INTERVAL_S,
             label_threshold_deg=settings.label_threshold_deg,
         )
+        for part_rows in _safe_groups(rows, initial, drive, sim):
+            part = initial.take(part_rows)
+            mean_turning[part_rows] = simulate(
+                part, drive.params, stable_settings(part, drive.params, sim), n_threads=1
+            ).mean_turning_deg
+    names = np.asarray(LABEL_NAMES, dtype=object)[
+        classify(mean_turning, settings.label_threshold_deg)
+    ]
+    names[~np.isfinite(mean_turning)] = ""
+    return table.assign(predicted_mean_turning_deg=mean_turning, predicted_label=names)
+
+
+def _safe_groups(
+    rows: NDArray[np.int64], initial: Any, drive: Drive, sim: SimulationSettings
+) -> list[NDArray[np.int64]]:
+    """``rows`` as one group if they simulate together, else the rows that simulate alone."""
+    try:
         part = initial.take(rows)
-        sim = stable_settings(part, drive.params, sim)
-        mean_turning[rows] = simulate(part, drive.params, sim).mean_turning_deg
-    codes = classify(mean_turning, settings.label_threshold_deg)
-    return table.assign(
-        predicted_mean_turning_deg=mean_turning,
-        predicted_label=np.asarray(LABEL_NAMES, dtype=object)[codes],
-    )
+        stable_settings(part, drive.params, sim)
+        return [rows]
+    except ValueError:
+        good = []
+        for r in rows:
+            try:
+                stable_settings(initial.take([r]), drive.params, sim)
+                good.append(np.array([r]))
+            except ValueError:
+                continue
+        return good
 
 
 def _pick_examples(table: pd.DataFrame, settings: TracksSettings) -> list[int]:
@@ -296,7 +240,9 @@ def _pick_examples(table: pd.DataFrame, settings: TracksSettings) -> list[int]:
     if settings.figure_particles is not None:
         unknown = sorted(set(settings.figure_particles) - set(table["particle"]))
         if unknown:
-            raise ValueError(f"figure particle(s) {unknown[:5]} are not among those analysed")
+            raise InputError(
+                f"--figure-particles: particle(s) {unknown[:5]} are not among those analysed"
+            )
         return list(settings.figure_particles)
     chosen = []
     for name in ("anomalous", "regular", "straight"):
@@ -306,17 +252,62 @@ def _pick_examples(table: pd.DataFrame, settings: TracksSettings) -> list[int]:
     return chosen
 
 
-def _example(track: Track, speed: FloatArray, fit: Fit | None, drive: Drive, dt: float) -> Example:
-    xy = track.xy_um - track.xy_um[0]
-    t = np.arange(track.n_frames, dtype=np.float64) * float(dt)
+def _example(p: _Prepared, fit: Fit | None, drive: Drive, y_axis: str, dt: float) -> Example:
+    track = p.track
+    xy, _, _, _ = _mirrored(p, y_axis)
+    xy = xy - xy[0]
+    t = track.frames.astype(np.float64) * float(dt)
+    speed_t = np.arange(track.span, dtype=np.float64) * float(dt)
     if fit is None:
-        return Example(track.particle, t, xy, speed, None, None, None)
-    pos, vel = trajectory(fit.theta[None], track.n_frames, drive)
-    offset = (xy[: fit.n_frames] - pos[0, : fit.n_frames]).mean(axis=0)
+        return Example(track.particle, t, xy, speed_t, p.speed, None, None, None, None)
+    try:
+        with np.errstate(all="ignore"):
+            pos, vel = trajectory(fit.theta[None], track.span, drive, fit.phase_deg)
+    except ValueError:
+        return Example(track.particle, t, xy, speed_t, p.speed, None, None, None, None)
+    keep = track.frames[: fit.n_frames]  # the frames fitted
+    offset = (xy[: len(keep)] - pos[0, keep]).mean(axis=0)
     model_speed = np.hypot(vel[0, :, 0], vel[0, :, 1])
+    fit_window = float(track.frames[fit.n_frames - 1]) * dt
     return Example(
-        track.particle, t, xy, speed, pos[0] + offset, model_speed, (fit.n_frames - 1) * dt
+        track.particle, t, xy, speed_t, p.speed, speed_t, pos[0] + offset, model_speed, fit_window
     )
+
+
+def _probe_data(prepared: list[_Prepared], settings: TracksSettings) -> list[ProbeData]:
+    """Probe candidates for the orientation: long, clearly turning tracks first."""
+    out = []
+    for p in prepared:
+        s = p.smoothed
+        lab_sign = abs(float(np.sum(np.sign(np.cross(s.velocity_um_s[:-1], s.velocity_um_s[1:])))))
+        priority = min(p.track.span, settings.fit_frames(p.track.span)) + lab_sign / max(
+            p.track.span, 1
+        )
+        out.append(
+            ProbeData(
+                p.track.particle,
+                p.track.first_frame,
+                p.track.frames,
+                p.track.xy_um,
+                s.velocity_um_s[0],
+                p.speed,
+                p.noise_um,
+                p.track.span,
+                float(priority),
+            )
+        )
+    return out
+
+
+def _frame_columns(table: pd.DataFrame, settings: TracksSettings) -> tuple[Any, Any, FloatArray]:
+    """Frames, particles and positions [µm] of a table already checked by split_tracks."""
+    from ._read import _numbers, _whole_numbers
+
+    frame = _whole_numbers(table["frame"], "frame", 0, 2**63 - 1)
+    particle = _whole_numbers(table["particle"], "particle", -(2**63), 2**63 - 1)
+    with np.errstate(all="ignore"):
+        xy = np.column_stack([_numbers(table[c], c) for c in ("x", "y")]) * settings.pixel_size_um
+    return frame, particle, xy
 
 
 def analyze_tracks(
@@ -345,46 +336,136 @@ def analyze_tracks(
 
     Raises
     ------
-    ValueError
-        For an unreadable or malformed table, or when no particle can be analysed.
+    InputError
+        For an unreadable or malformed table, settings whose work would not fit in memory, or
+        when no particle can be analysed. A problem of one particle is never raised: it is
+        that particle's outcome.
     """
     start = time.perf_counter()
     params = params or RollerParameters()
+    source = None if isinstance(tracks, pd.DataFrame) else os.fspath(tracks)
     table = tracks if isinstance(tracks, pd.DataFrame) else read_tracks_table(tracks)
     usable, skipped = split_tracks(
-        table, pixel_size_um=settings.pixel_size_um, mirror_y=settings.mirror_y,
-        min_frames=settings.min_frames,
+        table, pixel_size_um=settings.pixel_size_um, min_frames=settings.min_frames,
+        max_gap_frames=settings.max_gap_frames,
+    )  # fmt: skip
+    warnings: list[str] = []
+    n_short = sum(s.reason.startswith("only ") for s in skipped)
+    frame, particle, xy = _frame_columns(table, settings)
+    fragment_warning = _diagnose.fragments(
+        frame, particle, xy, n_short, min_frames=settings.min_frames,
+        pixel_size_um=settings.pixel_size_um, frame_interval_s=settings.frame_interval_s,
     )  # fmt: skip
     if not usable:
         reasons = "; ".join(f"particle {s.particle}: {s.reason}" for s in skipped[:3])
-        raise ValueError(f"no particle can be analysed ({len(skipped)} skipped; {reasons})")
+        extra = f" ({fragment_warning})" if fragment_warning else ""
+        raise InputError(f"no particle can be analysed ({len(skipped)} skipped; {reasons}){extra}")
+    if fragment_warning:
+        warnings.append(fragment_warning)
+    settings.check_memory(max(t.span for t in usable))
     field_mT = settings.field_mT
     if field_mT is None:
         field_mT = params.default_field_mT
-    drive = Drive(
-        settings.frequency_hz, field_mT, settings.field_phase_deg, settings.frame_interval_s,
-        params,
-    )  # fmt: skip
+    drive = Drive(settings.frequency_hz, field_mT, settings.frame_interval_s, params)
     from tqdm.auto import tqdm
 
-    rows, fits, speeds = [], [], []
-    for track in tqdm(usable, desc="tracks", unit="particle", disable=not progress):
-        row, fit, speed = _analyze_one(track, settings, drive)
+    prepared: list[_Prepared] = []
+    for track in usable:
+        p = _prepare(track, settings.frame_interval_s)
+        reason = _bad_values(p)
+        if reason is None:
+            prepared.append(p)
+        else:
+            skipped.append(Skipped(track.particle, track.n_frames, reason))
+    orientation = _orientation(prepared, settings, drive)
+    rows, fits, kept = [], [], []
+    for p in tqdm(prepared, desc="tracks", unit="particle", disable=not progress):
+        try:
+            row, fit = _analyze_one(p, settings, drive, orientation)
+        except FitFailedError as exc:
+            skipped.append(Skipped(p.track.particle, p.track.n_frames, f"fit failed: {exc}"))
+            continue
         rows.append(row)
         fits.append(fit)
-        speeds.append(speed)
+        kept.append(p)
+    if not rows:
+        reasons = "; ".join(f"particle {s.particle}: {s.reason}" for s in skipped[:3])
+        raise InputError(f"no particle can be analysed ({len(skipped)} skipped; {reasons})")
     result_table = pd.DataFrame(rows)
     if settings.infer:
         result_table = _predict_labels(
             result_table, [f for f in fits if f is not None], drive, settings
         )
-    index = {t.particle: i for i, t in enumerate(usable)}
+    warnings.extend(_outcome_warnings(result_table, settings, orientation))
+    skipped.sort(key=lambda s: s.particle)
+    index = {p.track.particle: i for i, p in enumerate(kept)}
     examples = [
         _example(
-            usable[index[p]], speeds[index[p]], fits[index[p]], drive, settings.frame_interval_s
+            kept[index[q]], fits[index[q]], drive, orientation.y_axis, settings.frame_interval_s
         )
-        for p in _pick_examples(result_table, settings)
+        for q in _pick_examples(result_table, settings)
     ]
+    positions = _positions_table(kept, orientation.y_axis) if settings.infer else None
     return TracksResult(
-        result_table, skipped, examples, settings, params, time.perf_counter() - start
+        table=result_table,
+        skipped=skipped,
+        examples=examples,
+        settings=settings,
+        params=params,
+        orientation=orientation,
+        warnings=warnings,
+        positions=positions,
+        source=source,
+        wall_time_s=time.perf_counter() - start,
     )
+
+
+def _orientation(prepared: list[_Prepared], settings: TracksSettings, drive: Drive) -> Orientation:
+    if settings.y_axis != "auto" and not settings.phase_is_fitted:
+        return Orientation(
+            settings.y_axis,
+            "given",
+            float(settings.field_phase_deg),
+            "given",  # type: ignore[arg-type]
+        )
+    return determine(_probe_data(prepared, settings), settings, drive, settings.seed)
+
+
+def _outcome_warnings(
+    table: pd.DataFrame, settings: TracksSettings, orientation: Orientation
+) -> list[str]:
+    phase = f"{orientation.field_phase_deg:.4g}" + (
+        " fitted" if orientation.phase_source == "fitted" else ""
+    )
+    y_axis = orientation.y_axis + (" fitted" if orientation.y_axis_source == "fitted" else "")
+    out = [
+        _diagnose.orientation(
+            orientation.determined, orientation.y_axis_source == "fitted",
+            orientation.phase_source == "fitted",
+        ),
+        _diagnose.labels(
+            int((table["label"] == "anomalous").sum()), int((table["label"] != "straight").sum()),
+            y_axis,
+        ),
+    ]  # fmt: skip
+    if "converged" in table:
+        out.append(_diagnose.fits(int(table["converged"].sum()), len(table), y_axis, phase))
+    return [w for w in out if w]
+
+
+def _positions_table(prepared: list[_Prepared], y_axis: str) -> pd.DataFrame:
+    """The positions that were analysed, in the right-handed frame [µm] (for calibrate)."""
+    parts = []
+    for p in prepared:
+        xy, _, _, _ = _mirrored(p, y_axis)
+        parts.append(
+            pd.DataFrame(
+                {
+                    "particle": np.full(p.track.n_frames, p.track.particle, dtype=np.int64),
+                    "frame": p.track.first_frame + p.track.frames,
+                    "x_um": xy[:, 0],
+                    "y_um": xy[:, 1],
+                }
+            )
+        )
+    return pd.concat(parts, ignore_index=True)

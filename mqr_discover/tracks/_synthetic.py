@@ -18,13 +18,7 @@ from reference_model import (
     stable_settings,
 )
 
-#: Largest integration step of the model [s] (the RK4 scheme is converged there).
-MAX_DT_S = 5e-3
-
-
-def model_step(frame_interval_s: float) -> float:
-    """Largest RK4 step <= 5 ms that divides the frame interval [s]."""
-    return frame_interval_s / math.ceil(frame_interval_s / MAX_DT_S - 1e-9)
+from ._model import Drive, model_step, turn
 
 
 def simulate_tracks(
@@ -37,16 +31,23 @@ def simulate_tracks(
     params: RollerParameters | None = None,
     seed: int = 0,
     scheme: Scheme = "rk4",
+    field_phase_deg: float = 0.0,
+    y_axis: str = "up",
+    max_first_frame: int = 49,
 ) -> pd.DataFrame:
     """A trackpy-style table of simulated rollers: ``frame, particle, x, y`` in pixels.
 
     Each roller starts at a random place of a 2 mm field of view and at a random first frame
-    (0–49); particle ids are ``initial.roller_id``. The field is at +x at each roller's first frame.
+    k (0 to ``max_first_frame``); particle ids are ``initial.roller_id``. The recording's field
+    is B0 (cos(ωt + φ), −sin(ωt + φ)) with t from frame 0 and φ = ``field_phase_deg``, so a roller
+    first seen at frame k starts with the field at phase ω k Δt + φ; its initial conditions are
+    given in the frame where the field points along +x at its own first frame (the frame of an
+    initial-conditions file, and of ``tracks --infer``'s estimates).
 
     Parameters
     ----------
     initial : InitialConditions
-        The rollers.
+        The rollers (one frequency and field each, as in a file).
     frame_interval_s : float
         Time between frames [s].
     n_frames : int
@@ -58,11 +59,18 @@ def simulate_tracks(
     params : RollerParameters, optional
         Model parameters.
     seed : int
-        Seeds the offsets and the noise.
+        Seeds the offsets, the first frames and the noise.
     scheme : {"rk4", "paper"}
         Integrator: RK4 at the largest step <= 5 ms dividing the frame interval, or the paper's
         rotate–project at the largest step <= 0.1 ms dividing it.
+    field_phase_deg : float
+        Phase φ of the field at frame 0 [deg].
+    y_axis : {"up", "down"}
+        ``"down"`` writes y as image rows do (negated).
+    max_first_frame : int
+        Largest first frame.
     """
+    params = params or RollerParameters()
     step = model_step(frame_interval_s)
     if scheme == "paper":
         step = frame_interval_s / math.ceil(frame_interval_s / DEFAULT_DT_S["paper"] - 1e-9)
@@ -72,13 +80,22 @@ def simulate_tracks(
         duration_s=(n_frames - 1) * frame_interval_s,
         sample_interval_s=frame_interval_s,
     )
-    settings = stable_settings(initial, params or RollerParameters(), settings)
+    settings = stable_settings(initial, params, settings)
     traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=frame_interval_s)
     rng = np.random.default_rng(seed)
     k = len(initial)
     start = rng.uniform(0.0, 2000.0, (k, 1, 2))
-    xy = traj.position_m * UM_PER_M + start + noise_um * rng.standard_normal((k, n_frames, 2))
-    first = rng.integers(0, 50, k)
+    first = rng.integers(0, max_first_frame + 1, k)
+    phases = np.array(
+        [
+            Drive(float(f), 0.0, frame_interval_s, params).start_phase_deg(field_phase_deg, int(j))
+            for f, j in zip(initial.frequency_hz, first, strict=True)
+        ]
+    )
+    track = turn(traj.position_m * UM_PER_M, -phases)
+    xy = track + start + noise_um * rng.standard_normal((k, n_frames, 2))
+    if y_axis == "down":
+        xy[:, :, 1] = -xy[:, :, 1]
     return pd.DataFrame(
         {
             "frame": (first[:, None] + np.arange(n_frames)).ravel(),

@@ -9,6 +9,7 @@ E (x - x̂)² = σ² (1 - 2 w_0 + Σ w²) plus the (small) smoothing bias.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -55,26 +56,70 @@ def _residual_factor(window: int, polyorder: int) -> tuple[float, float]:
     return w0, 1.0 - 2.0 * w0 + float(np.sum(w * w))
 
 
-def estimate_noise(xy_um: FloatArray) -> float:
-    """Localisation noise σ of positions sampled at constant intervals [µm].
-
-    Parameters
-    ----------
-    xy_um : ndarray, shape (n, 2)
-        Positions [µm], n >= 5.
-    """
+def _noise_residuals(
+    xy_um: FloatArray, observed: NDArray[np.bool_] | None
+) -> tuple[FloatArray, int, int]:
+    """Interior residuals (2, m) of the short noise window at frames whose whole window was
+    observed, and that window and order."""
     n = xy_um.shape[0]
     window = min(NOISE_WINDOW, n if n % 2 else n - 1)
     order = min(NOISE_POLYORDER, window - 1)
     half = window // 2
     last = np.ascontiguousarray(xy_um.T)
     resid = last - _savgol(last, window, order, 0, 1.0)
-    inner = resid[:, half : n - half] if n > window else resid
-    _, factor = _residual_factor(window, order)
-    return float(np.sqrt(np.mean(inner**2) / factor))
+    if n <= window:
+        return resid, window, order
+    keep = np.ones(n, dtype=bool)
+    keep[:half] = keep[n - half :] = False
+    if observed is not None and not observed.all():
+        # a residual is white-noise-like only where every sample of its window was measured
+        missing = np.convolve((~observed).astype(np.float64), np.ones(window), mode="same") > 0
+        keep &= ~missing
+    return resid[:, keep], window, order
 
 
-def choose_window(xy_um: FloatArray, polyorder: int = POLYORDER) -> int:
+def estimate_noise(xy_um: FloatArray, observed: NDArray[np.bool_] | None = None) -> float:
+    """Localisation noise σ of positions sampled at constant intervals [µm].
+
+    Parameters
+    ----------
+    xy_um : ndarray, shape (n, 2)
+        Positions [µm], n >= 5 (missing frames filled in).
+    observed : ndarray of bool, shape (n,), optional
+        Frames that were measured; residuals touching a filled-in frame are left out.
+    """
+    return noise_estimate(xy_um, observed)[0]
+
+
+def noise_estimate(
+    xy_um: FloatArray, observed: NDArray[np.bool_] | None = None
+) -> tuple[float, float]:
+    """σ̂ (see :func:`estimate_noise`) and its standard error for white Gaussian noise [µm].
+
+    The interior residual r = x - x̂ is a moving average of the noise with weights a = e_0 - w,
+    so E r² = σ² ρ(0) and var(Σ r²) = 2 σ⁴ Σ_ℓ (M - |ℓ|) ρ(ℓ)² with ρ(ℓ) = Σ_j a_j a_(j+ℓ) over
+    the M residuals of each coordinate; the delta method gives SE(σ̂) = σ̂ sqrt(var) / (2 E Σ r²).
+    """
+    resid, window, order = _noise_residuals(xy_um, observed)
+    w = savgol_coeffs(window, order)
+    a = -w
+    a[window // 2] += 1.0
+    rho = np.correlate(a, a, mode="full")[window - 1 :]
+    m = resid.shape[1]
+    if m == 0:
+        return math.nan, math.inf
+    factor = float(rho[0])
+    sigma = float(np.sqrt(np.mean(resid**2) / factor))
+    lags = np.arange(len(rho))
+    var_sum = 2.0 * float(np.sum(np.maximum(m - lags, 0) * rho**2 * np.where(lags, 2.0, 1.0)))
+    # two coordinates, independent
+    rel = np.sqrt(2.0 * var_sum) / (2.0 * 2.0 * m * factor)
+    return sigma, sigma * float(rel)
+
+
+def choose_window(
+    xy_um: FloatArray, polyorder: int = POLYORDER, observed: NDArray[np.bool_] | None = None
+) -> int:
     """Odd Savitzky–Golay window of least leave-one-out error of the smoothed positions.
 
     Parameters
@@ -83,17 +128,25 @@ def choose_window(xy_um: FloatArray, polyorder: int = POLYORDER) -> int:
         Positions [µm], n > polyorder + 1.
     polyorder : int
         Polynomial order.
+    observed : ndarray of bool, shape (n,), optional
+        Frames that were measured; only those are scored.
     """
     n = xy_um.shape[0]
     largest = min(MAX_WINDOW, n if n % 2 else n - 1)
     best, best_score = polyorder + 2 if polyorder % 2 else polyorder + 1, np.inf
     half_max = largest // 2
     last = np.ascontiguousarray(xy_um.T)
+    score_mask = np.zeros(n, dtype=bool)
+    score_mask[half_max : n - half_max] = True
+    if observed is not None:
+        score_mask &= observed
+    if not score_mask.any():
+        score_mask[:] = True
     for window in range(best, largest + 1, 2):
         w0, _ = _residual_factor(window, polyorder)
         smooth = _savgol(last, window, polyorder, 0, 1.0)
-        # same interior samples for every window, so the scores compare
-        resid = (last - smooth)[:, half_max : n - half_max] / (1.0 - w0)
+        # same samples for every window, so the scores compare
+        resid = (last - smooth)[:, score_mask] / (1.0 - w0)
         score = float(np.mean(resid**2))
         if score < best_score:
             best, best_score = window, score
@@ -143,19 +196,41 @@ def smooth_track(
     return np.swapaxes(pos, -1, -2), np.swapaxes(vel, -1, -2)
 
 
-def smooth(xy_um: FloatArray, frame_interval_s: float, noise_um: float | None = None) -> Smoothed:
+def smooth(
+    xy_um: FloatArray,
+    frame_interval_s: float,
+    noise_um: float | None = None,
+    observed: NDArray[np.bool_] | None = None,
+) -> Smoothed:
     """Smooth a track with the window of least leave-one-out error.
 
     Parameters
     ----------
     xy_um : ndarray, shape (n, 2)
-        Positions [µm] at constant intervals, n >= 5.
+        Positions [µm] at constant intervals, n >= 5 (missing frames filled in).
     frame_interval_s : float
         Time between frames [s].
     noise_um : float, optional
-        Known localisation noise [µm] (e.g. trackpy's ``ep``); estimated when not given.
+        Known localisation noise [µm]; estimated when not given.
+    observed : ndarray of bool, shape (n,), optional
+        Frames that were measured (see :func:`choose_window`, :func:`estimate_noise`).
     """
-    window = choose_window(xy_um)
+    window = choose_window(xy_um, observed=observed)
     pos, vel = smooth_track(xy_um, frame_interval_s, window)
-    noise = estimate_noise(xy_um) if noise_um is None else float(noise_um)
+    noise = estimate_noise(xy_um, observed) if noise_um is None else float(noise_um)
     return Smoothed(pos, vel, window, noise)
+
+
+def velocity_noise(
+    noise_um: float, window: int, frame_interval_s: float, n: int
+) -> FloatArray:
+    """Standard deviation of one smoothed velocity coordinate at each of ``n`` samples from
+    white position noise of ``noise_um`` alone [µm/s]: σ ‖w'‖ / Δt, w' the derivative weights
+    of that sample (larger at the ends, where the polynomial is extrapolated)."""
+    centre = float(np.linalg.norm(savgol_coeffs(window, POLYORDER, deriv=1, delta=1.0)))
+    gain = np.full(n, centre)
+    half = min(window // 2, n // 2)
+    edge = np.linalg.norm(_edge_weights(window, POLYORDER, 1), axis=1)[:half]
+    gain[:half] = edge
+    gain[n - half :] = edge[::-1]
+    return noise_um * gain / frame_interval_s  # type: ignore[no-any-return]

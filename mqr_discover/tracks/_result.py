@@ -1,0 +1,98 @@
+"""The result of :func:`~mqr_discover.tracks.analyze_tracks`."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from reference_model import RollerParameters
+
+from .._io import atomic_directory, write_json
+from ._example import Example
+from ._orient import Orientation
+from ._read import Skipped
+from ._report import manifest, summary_lines
+from ._settings import TracksSettings
+
+TRACKS_FILE = "tracks.parquet"
+SKIPPED_FILE = "skipped.csv"
+MANIFEST_FILE = "manifest.json"
+FIGURE_FILE = "tracks.png"
+POSITIONS_FILE = "positions.parquet"
+
+
+@dataclass(frozen=True, eq=False)
+class TracksResult:
+    """Outcome of :func:`~mqr_discover.tracks.analyze_tracks`.
+
+    Attributes
+    ----------
+    table : DataFrame
+        One row per analysed particle (docs/tracks.md lists the columns); with inference it is
+        also a valid initial-conditions file.
+    skipped : list of Skipped
+        Particles not analysed, or whose analysis failed, and why.
+    examples : list of Example
+        Particles for the figure.
+    settings : TracksSettings
+    params : RollerParameters
+    orientation : Orientation
+        The y axis and field phase used, given or fitted.
+    warnings : list of str
+        What the outcome says about the options (broken linking, most fits failing, most
+        labels anomalous, an orientation that could not be determined).
+    positions : DataFrame or None
+        With inference, the positions analysed (``particle, frame, x_um, y_um`` in the
+        right-handed frame), for ``calibrate --tracks``.
+    source : str or None
+        The table's path, when it was read from a file.
+    wall_time_s : float
+    """
+
+    table: pd.DataFrame
+    skipped: list[Skipped]
+    examples: list[Example]
+    settings: TracksSettings
+    params: RollerParameters
+    orientation: Orientation
+    warnings: list[str]
+    positions: pd.DataFrame | None
+    source: str | None
+    wall_time_s: float
+
+    def summary(self) -> str:
+        """The lines the command line prints: particles analysed and skipped, labels, fits,
+        orientation, warnings."""
+        return "\n".join(summary_lines(self))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``manifest.json`` (JSON types)."""
+        return manifest(self)
+
+    def manifest(self) -> dict[str, Any]:
+        """Same as :meth:`to_dict`."""
+        return self.to_dict()
+
+    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write ``tracks.parquet``, ``skipped.csv``, ``manifest.json``, ``tracks.png`` (and
+        with inference ``positions.parquet``) into the directory ``out``, atomically; never
+        over the table it was read from. Returns ``out``."""
+        from ._figure import plot_examples
+
+        with atomic_directory(out, force=force, input_paths=[self.source]) as staging:
+            self.table.to_parquet(staging / TRACKS_FILE, index=False)
+            skipped = pd.DataFrame(
+                [dataclasses.asdict(s) for s in self.skipped],
+                columns=["particle", "n_frames", "reason"],
+            )
+            skipped.to_csv(staging / SKIPPED_FILE, index=False)
+            if self.positions is not None:
+                self.positions.to_parquet(staging / POSITIONS_FILE, index=False)
+            write_json(staging / MANIFEST_FILE, self.to_dict())
+            plot_examples(self.examples, self.table, staging / FIGURE_FILE)
+        return Path(out)
