@@ -221,9 +221,7 @@ def smooth(
     return Smoothed(pos, vel, window, noise)
 
 
-def velocity_noise(
-    noise_um: float, window: int, frame_interval_s: float, n: int
-) -> FloatArray:
+def velocity_noise(noise_um: float, window: int, frame_interval_s: float, n: int) -> FloatArray:
     """Standard deviation of one smoothed velocity coordinate at each of ``n`` samples from
     white position noise of ``noise_um`` alone [µm/s]: σ ‖w'‖ / Δt, w' the derivative weights
     of that sample (larger at the ends, where the polynomial is extrapolated)."""

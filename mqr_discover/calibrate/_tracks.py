@@ -1,0 +1,531 @@
+"""``mqr-discover calibrate --tracks``: the mobility ratios μ_⊥/μ_r and μ̃_t/μ_r from tracked
+rollers, fitted jointly with every particle's initial state, with profile intervals.
+
+Tracks fix ratios only. The model is unchanged by (m0, μ_r, μ_⊥, μ̃_t) → (m0/k, k μ_r, k μ_⊥,
+k μ̃_t): the same trajectories, with moments k times smaller. The convention here holds μ_r at
+the value the tracks were analysed with (their manifest's parameters); the calibrated
+``parameters`` then give the same trajectories as any other μ_r with the moments rescaled, so
+labels and fits do not depend on the convention, and only the moments' scale does.
+
+The fit (``mqr_discover.tracks._joint``): the ratios start at the tracks' own parameters and
+are moved by Levenberg–Marquardt steps on the ratios and every state together, over fitting
+windows that grow to the tracks' own (continuation: short windows have a wide basin); at each
+window the particles that the model does not fit are fitted again from many random starts at
+the current ratios, and only the particles it fits (rms <= 1.5 x noise) inform the ratios.
+Each ratio's profile (the other ratio and all states re-fitted at each value) gives its
+interval: Δχ² <= χ²₁(0.95) x max(1, χ²/dof).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from scipy.stats import chi2 as chi2_dist
+
+from reference_model import InputError, RollerParameters, read_parameters
+
+from .._io import atomic_directory, input_file, read_json, write_json
+from ..tracks._infer import FitFailedError, fit_track, speed_bound
+from ..tracks._joint import (
+    RATIO_NAMES,
+    Group,
+    JointParticle,
+    chi2_per_particle,
+    lm,
+    ratio_params,
+)
+from ..tracks._model import Drive, rotation
+from ..tracks._settings import InferSettings
+
+FloatArray = NDArray[np.float64]
+
+CALIBRATION_FILE = "calibration.json"
+#: Coverage of the profile intervals.
+CONFIDENCE = 0.95
+_STATE = ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2")
+
+
+@dataclass(frozen=True)
+class TracksCalibrationSettings:
+    """How the ratios are fitted.
+
+    Attributes
+    ----------
+    inlier_factor : float — particles with rms <= this x noise inform the ratios
+    n_windows : int — continuation windows: the tracks' fitting window / 4, / 2, / 1
+    n_starts : int — random starts when a particle is fitted again at new ratios
+    profile_points : int — points of each profile on each side of the best value
+    max_particles : int — particles used at most (the longest first)
+    seed : int — seeds the starts
+    max_seconds : float — time budget [s]: past it the fit stops where it is and says so
+    """
+
+    inlier_factor: float = 1.5
+    n_windows: int = 3
+    n_starts: int = 64
+    profile_points: int = 4
+    max_particles: int = 2000
+    seed: int = 0
+    max_seconds: float = 3600.0
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.inlier_factor <= 100.0:
+            raise InputError(f"inlier_factor must be from 1 to 100, got {self.inlier_factor!r}")
+        for name, low, high in (
+            ("n_windows", 1, 6), ("n_starts", 1, 4096), ("profile_points", 2, 50),
+            ("max_particles", 1, 100_000),
+        ):  # fmt: skip
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise InputError(f"{name} must be a whole number from {low} to {high}, got {value!r}")
+        if not 0 < self.max_seconds <= 1e6:
+            raise InputError(f"max_seconds must be in (0, 1e6] s, got {self.max_seconds!r}")
+
+
+@dataclass(frozen=True)
+class RatioEstimate:
+    """One ratio's estimate and profile.
+
+    Attributes
+    ----------
+    name : str — ``"mu_perp/mu_r"`` or ``"mu_t/mu_r"``
+    value : float
+    low, high : float — profile interval at :data:`CONFIDENCE`
+    profile_values : list of float — ratios of the profile
+    profile_delta_chi2 : list of float — χ² above the best, re-fitted at each
+    bounded : bool — the interval reached the end of the profile (it is wider than given)
+    """
+
+    name: str
+    value: float
+    low: float
+    high: float
+    profile_values: list[float]
+    profile_delta_chi2: list[float]
+    bounded: bool
+
+
+@dataclass(frozen=True, eq=False)
+class TracksCalibrationResult:
+    """Outcome of :func:`calibrate_from_tracks`.
+
+    Attributes
+    ----------
+    parameters : RollerParameters — calibrated (μ_r held, the ratios fitted)
+    start : RollerParameters — the tracks' parameters
+    ratios : list of RatioEstimate
+    chi2, dof, scale : float — χ² of the informing particles, its degrees of freedom,
+        max(1, χ²/dof) (the intervals' inflation)
+    n_particles, n_inliers : int
+    per_recording : list of dict — per tracks directory: path, frequency, particles, inliers
+    sources : list of str — the tracks directories
+    settings : TracksCalibrationSettings
+    stopped : str or None — why the fit stopped early (time budget), else None
+    wall_time_s : float
+    """
+
+    parameters: RollerParameters
+    start: RollerParameters
+    ratios: list[RatioEstimate]
+    chi2: float
+    dof: int
+    scale: float
+    n_particles: int
+    n_inliers: int
+    per_recording: list[dict[str, Any]]
+    sources: list[str]
+    settings: TracksCalibrationSettings
+    stopped: str | None
+    wall_time_s: float
+    command: str | None = None
+
+    def summary(self) -> str:
+        """The lines the command line prints."""
+        lines = [
+            f"calibrated from {self.n_particles} tracked particle(s) in {len(self.sources)} "
+            f"recording(s); {self.n_inliers} fitted within {self.settings.inlier_factor:g} x their "
+            f"noise inform the ratios (chi2/dof {self.chi2 / max(self.dof, 1):.3g})"
+        ]
+        for r in self.ratios:
+            lines.append(
+                f"  {r.name} = {r.value:.4g}  ({100 * CONFIDENCE:g} % profile interval "
+                f"{r.low:.4g} - {r.high:.4g}{'; wider: the profile ends inside it' if r.bounded else ''})"
+            )
+        p = self.parameters
+        lines.append(
+            f"  mu_r held at {p.mu_r:.4g} (the tracks' own; tracks fix ratios only: "
+            f"(m0, mu_r, mu_perp, mu_t) -> (m0/k, k mu_r, k mu_perp, k mu_t) changes nothing) -> "
+            f"mu_perp {p.mu_perp:.4g}, mu_t {p.mu_t:.4g} 1/(N m s)"
+        )
+        if self.stopped:
+            lines.append(f"warning: {self.stopped}")
+        lines.append(f"wall time {self.wall_time_s:.1f} s")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``calibration.json``; its ``parameters`` feed ``--parameters``."""
+        from reference_model import __version__
+
+        return {
+            "kind": "mqr-discover calibrate --tracks",
+            "version": __version__,
+            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "parameters": dataclasses.asdict(self.parameters),
+            "units": {
+                "radius_m": "m", "field_T": "T", "mu_r": "1/(N m s)", "mu_perp": "1/(N m s)",
+                "mu_t": "1/(N m s)",
+            },  # fmt: skip
+            "convention": (
+                "mu_r is held at the tracks' own value; tracks determine the ratios "
+                "mu_perp/mu_r and mu_t/mu_r only, because (m0, mu_r, mu_perp, mu_t) -> "
+                "(m0/k, k mu_r, k mu_perp, k mu_t) leaves every trajectory unchanged"
+            ),
+            "start_parameters": dataclasses.asdict(self.start),
+            "ratios": {
+                r.name: {
+                    "value": r.value, "interval": [r.low, r.high], "confidence": CONFIDENCE,
+                    "interval_reaches_profile_end": r.bounded,
+                    "profile": {"values": r.profile_values, "delta_chi2": r.profile_delta_chi2},
+                }
+                for r in self.ratios
+            },  # fmt: skip
+            "fit": {
+                "chi2": self.chi2, "dof": self.dof, "scale": self.scale,
+                "threshold_delta_chi2": float(chi2_dist.ppf(CONFIDENCE, 1)) * self.scale,
+                "n_particles": self.n_particles, "n_inliers": self.n_inliers,
+                "per_recording": self.per_recording,
+            },  # fmt: skip
+            "tracks": self.sources,
+            "settings": dataclasses.asdict(self.settings),
+            "stopped": self.stopped,
+            "wall_time_s": self.wall_time_s,
+            "command": self.command,
+        }
+
+    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write ``calibration.json`` into the directory ``out`` (atomically; never over one of
+        the tracks directories it read). Returns ``out``."""
+        inputs = [Path(s) / name for s in self.sources for name in ("manifest.json", "tracks.parquet", "positions.parquet")]
+        with atomic_directory(out, force=force, input_paths=inputs) as staging:
+            write_json(staging / CALIBRATION_FILE, self.to_dict())
+        return Path(out)
+
+
+@dataclass(eq=False)
+class _Recording:
+    path: str
+    drive: Drive
+    particles: list[JointParticle] = field(default_factory=list)
+    window_frames: int = 0
+
+
+def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recording, RollerParameters]:
+    """One ``tracks --infer`` output directory."""
+    base = Path(path)
+    where = f"--tracks {base}"
+    if not base.is_dir():
+        raise InputError(f"{where}: not a directory (give a tracks --infer output directory)")
+    manifest = read_json(base / "manifest.json", what="tracks manifest")
+    if not isinstance(manifest, dict) or manifest.get("kind") != "mqr-discover tracks":
+        raise InputError(f"{where}: manifest.json is not that of mqr-discover tracks")
+    try:
+        params = read_parameters(base / "manifest.json")
+        settings = manifest["settings"]
+        dt = float(settings["frame_interval_s"])
+        frequency = float(settings["frequency_hz"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{where}: manifest.json lacks the tracks settings ({exc})") from exc
+    table_path = input_file(base / "tracks.parquet", what="tracks table")
+    positions_path = base / "positions.parquet"
+    if not positions_path.exists():
+        raise InputError(f"{where} has no positions.parquet: run tracks with --infer (this version)")
+    input_file(positions_path, what="positions table")
+    try:
+        table = pd.read_parquet(table_path)
+        pos = pd.read_parquet(positions_path)
+    except Exception as exc:  # pyarrow raises many types for a damaged file
+        raise InputError(f"{where}: cannot read its tables: {' '.join(str(exc).split())}") from exc
+    needed = {
+        "particle", "first_frame", "noise_um", "start_phase_deg", "field_mT", "fit_window_frames",
+        "mean_speed_um_s", *_STATE, "v0_um_s", "psi_deg",
+    }  # fmt: skip
+    missing = sorted(needed - set(table.columns))
+    if missing or not {"particle", "frame", "x_um", "y_um"} <= set(pos.columns):
+        raise InputError(f"{where}: tracks.parquet lacks {', '.join(missing) or 'nothing'} or positions.parquet its columns: run tracks with --infer")
+    fields = table["field_mT"].to_numpy(np.float64)
+    if len(table) == 0 or not np.all(fields == fields[0]):
+        raise InputError(f"{where}: no particle, or more than one field, in tracks.parquet")
+    drive = Drive(frequency, float(fields[0]), dt, params)
+    rec = _Recording(str(base), drive)
+    groups = dict(tuple(pos.groupby("particle")))
+    for row in table.itertuples(index=False):
+        pid = int(row.particle)
+        if pid not in groups:
+            continue
+        g = groups[pid].sort_values("frame")
+        frames = g["frame"].to_numpy(np.int64) - int(row.first_frame)
+        window = int(row.fit_window_frames)
+        keep = frames < window
+        data = g[["x_um", "y_um"]].to_numpy(np.float64)[keep]
+        if keep.sum() < 8 or not np.all(np.isfinite(data)) or not np.isfinite(row.noise_um) or row.noise_um <= 0:
+            continue
+        field_frame = np.array(
+            [row.m0_x_Am2, row.m0_y_Am2, row.m0_z_Am2, row.v0_um_s * np.cos(np.radians(row.psi_deg)),
+             row.v0_um_s * np.sin(np.radians(row.psi_deg))], dtype=np.float64,
+        )  # fmt: skip
+        field_frame[:3] *= 1e12  # pA m²
+        back = rotation(-float(row.start_phase_deg))
+        theta = field_frame.copy()
+        theta[0:2] = back @ field_frame[0:2]
+        theta[3:5] = back @ field_frame[3:5]
+        v_bound = speed_bound(np.array([3.0 * float(row.mean_speed_um_s)]), drive)
+        rec.particles.append(
+            JointParticle(
+                (index, pid), data, frames[keep], window, float(row.noise_um),
+                float(row.start_phase_deg), np.clip(theta, -0.999 * np.array([100, 100, 100, v_bound, v_bound]), 0.999 * np.array([100, 100, 100, v_bound, v_bound])), v_bound,
+            )  # fmt: skip
+        )
+        rec.window_frames = max(rec.window_frames, window)
+    if not rec.particles:
+        raise InputError(f"{where}: no particle with a fit and its positions")
+    return rec, params
+
+
+def _ratios(params: RollerParameters) -> FloatArray:
+    return np.log(np.array([params.mu_perp / params.mu_r, params.mu_t / params.mu_r]))
+
+
+def calibrate_from_tracks(
+    tracks: Sequence[str | os.PathLike[str]],
+    settings: TracksCalibrationSettings | None = None,
+    *,
+    progress: Callable[[str], object] | None = None,
+    command: str | None = None,
+) -> TracksCalibrationResult:
+    """Fit μ_⊥/μ_r and μ̃_t/μ_r to tracked rollers (module docstring).
+
+    Parameters
+    ----------
+    tracks : sequence of path
+        ``tracks --infer`` output directories (each with its frequency, field and
+        orientation), analysed with the same radius and μ_r.
+    settings : TracksCalibrationSettings, optional
+    progress : callable, optional
+        Called with a line per stage.
+    command : str, optional
+        The command line, recorded.
+
+    Returns
+    -------
+    TracksCalibrationResult
+
+    Raises
+    ------
+    InputError
+        For a directory that is not a ``tracks --infer`` output, or recordings analysed with
+        different radii or μ_r.
+    """
+    start_time = time.perf_counter()
+    settings = settings or TracksCalibrationSettings()
+    if not tracks:
+        raise InputError("--tracks: give at least one tracks --infer output directory")
+    say = progress or (lambda _m: None)
+    recordings, base = [], None
+    for i, path in enumerate(tracks):
+        rec, params = _read_recording(path, i)
+        if base is None:
+            base = params
+        elif not (np.isclose(params.mu_r, base.mu_r, rtol=1e-12) and np.isclose(params.radius_m, base.radius_m, rtol=1e-12)):
+            raise InputError(
+                f"--tracks {path} was analysed with mu_r {params.mu_r:g}, radius {params.radius_m:g} m; "
+                f"the first with mu_r {base.mu_r:g}, radius {base.radius_m:g} m: the ratios need one convention"
+            )
+        recordings.append(rec)
+    assert base is not None
+    particles = [p for r in recordings for p in r.particles]
+    if len(particles) > settings.max_particles:
+        particles.sort(key=lambda p: -len(p.index))
+        keep = {p.key for p in particles[: settings.max_particles]}
+        for r in recordings:
+            r.particles = [p for p in r.particles if p.key in keep]
+    base = base.replace(field_T=None)
+    q = _ratios(base)
+    deadline_at = time.monotonic() + settings.max_seconds
+    stopped = None
+
+    def deadline() -> bool:
+        return time.monotonic() > deadline_at
+
+    fit_settings = InferSettings(n_stages=2, max_rounds=2, max_seconds=60.0)
+    rng = np.random.default_rng(settings.seed)
+    fractions = [2.0 ** -(settings.n_windows - 1 - k) for k in range(settings.n_windows)] + [1.0]
+    for stage, fraction in enumerate(fractions):
+        groups = _windowed(recordings, fraction)
+        flat = [p for g in groups for p in g.particles]
+        chi = chi2_per_particle(groups, base, q)
+        n_dof = np.array([p.data.size for p in flat])
+        bad = ~(chi <= settings.inlier_factor**2 * n_dof)
+        say(f"window {stage + 1}/{len(fractions)} ({100 * fraction:g} %): refitting {int(bad.sum())} of {len(flat)} particles at {_fmt(q)}")
+        params = ratio_params(base, q)
+        for i in np.flatnonzero(bad):
+            if deadline():
+                stopped = f"time budget of {settings.max_seconds:g} s exceeded; the result is where the fit had got to"
+                break
+            p = flat[i]
+            g = next(g for g in groups if p in g.particles)
+            try:
+                fit = fit_track(
+                    p.data, p.index, p.span, _v_start(p, g.drive.frame_interval_s), p.v_bound_um_s,
+                    p.noise_um, g.drive, p.phase_deg, fit_settings, rng, params=params,
+                    n_starts=settings.n_starts,
+                )  # fmt: skip
+            except FitFailedError:
+                continue
+            new = JointParticle(p.key, p.data, p.index, p.span, p.noise_um, p.phase_deg, fit.theta, p.v_bound_um_s)
+            if _chi(g, new, base, q) < chi[i]:
+                p.theta = fit.theta
+        chi = chi2_per_particle(groups, base, q)
+        inliers = chi <= settings.inlier_factor**2 * n_dof
+        if inliers.sum() < 2:
+            inliers = chi <= np.sort(chi / n_dof)[min(len(chi) - 1, 4)] * n_dof
+        q, _, n_iter = lm(groups, base, q, (0, 1), inliers, deadline=deadline)
+        _write_back(recordings, groups)
+        say(f"  {int(inliers.sum())} particles inform the ratios; LM {n_iter} steps -> {_fmt(q)}")
+        if deadline():
+            stopped = stopped or f"time budget of {settings.max_seconds:g} s exceeded"
+            break
+    groups = _windowed(recordings, 1.0)
+    flat = [p for g in groups for p in g.particles]
+    n_dof = np.array([p.data.size for p in flat])
+    chi = chi2_per_particle(groups, base, q)
+    inliers = chi <= settings.inlier_factor**2 * n_dof
+    best_chi2 = float(np.sum(chi[inliers]))
+    dof = int(np.sum(n_dof[inliers]) - 7 * inliers.sum() - 2)
+    scale = max(1.0, best_chi2 / max(dof, 1))
+    say(f"profiles ({int(inliers.sum())} particles, chi2/dof {best_chi2 / max(dof, 1):.3g})")
+    estimates = [
+        _profile(groups, base, q, j, inliers, best_chi2, scale, settings, deadline) for j in (0, 1)
+    ]
+    per_recording = []
+    for r in recordings:
+        keys = {p.key for p in r.particles}
+        mask = np.array([p.key in keys for p in flat])
+        per_recording.append(
+            {
+                "path": r.path, "frequency_hz": r.drive.frequency_hz, "field_mT": r.drive.field_mT,
+                "n_particles": int(mask.sum()), "n_inliers": int((mask & inliers).sum()),
+            }
+        )  # fmt: skip
+    return TracksCalibrationResult(
+        parameters=ratio_params(base, q), start=base, ratios=estimates, chi2=best_chi2, dof=dof,
+        scale=scale, n_particles=len(flat), n_inliers=int(inliers.sum()),
+        per_recording=per_recording, sources=[r.path for r in recordings], settings=settings,
+        stopped=stopped, wall_time_s=time.perf_counter() - start_time, command=command,
+    )  # fmt: skip
+
+
+def _fmt(q: FloatArray) -> str:
+    return ", ".join(f"{n} {np.exp(v):.4g}" for n, v in zip(RATIO_NAMES, q, strict=True))
+
+
+def _v_start(p: JointParticle, dt: float) -> FloatArray:
+    """Initial velocity from the first frames (a line through the first five positions)."""
+    n = min(5, len(p.index))
+    t = p.index[:n] * dt
+    return np.array([np.polyfit(t, p.data[:n, k], 1)[0] for k in range(2)])
+
+
+def _chi(group: Group, p: JointParticle, base: RollerParameters, q: FloatArray) -> float:
+    return float(chi2_per_particle([Group(group.drive, [p])], base, q)[0])
+
+
+def _windowed(recordings: list[_Recording], fraction: float) -> list[Group]:
+    groups = []
+    for r in recordings:
+        span = max(12, int(round(r.window_frames * fraction)))
+        groups.append(Group(r.drive, [p.window(span) for p in r.particles]))
+    return groups
+
+
+def _write_back(recordings: list[_Recording], groups: list[Group]) -> None:
+    for r, g in zip(recordings, groups, strict=True):
+        for full, part in zip(r.particles, g.particles, strict=True):
+            full.theta = part.theta
+
+
+def _profile(
+    groups: list[Group], base: RollerParameters, q: FloatArray, j: int,
+    inliers: NDArray[np.bool_], best: float, scale: float,
+    settings: TracksCalibrationSettings, deadline: Callable[[], bool],
+) -> RatioEstimate:  # fmt: skip
+    """Profile of ratio ``j``: the other ratio and every state re-fitted at each value,
+    stepping out from the best on each side until Δχ² passes the threshold."""
+    threshold = float(chi2_dist.ppf(CONFIDENCE, 1)) * scale
+    other = 1 - j
+    saved = [p.theta.copy() for g in groups for p in g.particles]
+    # the step from the curvature of the profiled χ² (a short quadratic probe)
+    h = 0.01
+    probe_q = q.copy()
+    probe_q[j] += h
+    probe, _, _ = lm(groups, base, probe_q, (other,), inliers, max_iter=10, deadline=deadline)
+    rise = float(np.sum(chi2_per_particle(groups, base, probe)[inliers])) - best
+    _restore(groups, saved)
+    sd = h / np.sqrt(max(rise, 1e-12) / 1.0) if rise > 0 else 0.05
+    step = float(np.clip(sd * np.sqrt(threshold) / 2.0, 1e-4, 0.5))
+    points: list[tuple[float, float]] = [(float(q[j]), 0.0)]
+    bounded = False
+    for direction in (-1.0, 1.0):
+        _restore(groups, saved)
+        current = q.copy()
+        for k in range(1, settings.profile_points * 3 + 1):
+            trial = current.copy()
+            trial[j] = q[j] + direction * k * step
+            current, value, _ = lm(groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline)
+            delta = value - best
+            points.append((float(trial[j]), float(delta)))
+            if delta > threshold and k >= settings.profile_points // 2:
+                break
+        else:
+            bounded = True
+    _restore(groups, saved)
+    points.sort()
+    t = np.array([p[0] for p in points])
+    d = np.array([p[1] for p in points])
+    low, high = _crossings(t, d, threshold, float(q[j]))
+    bounded = bounded or not (np.isfinite(low) and np.isfinite(high))
+    return RatioEstimate(
+        RATIO_NAMES[j], float(np.exp(q[j])), float(np.exp(low)), float(np.exp(high)),
+        np.exp(t).tolist(), d.tolist(), bool(bounded),
+    )  # fmt: skip
+
+
+def _restore(groups: list[Group], saved: list[FloatArray]) -> None:
+    for p, theta in zip((p for g in groups for p in g.particles), saved, strict=True):
+        p.theta = theta.copy()
+
+
+def _crossings(t: FloatArray, d: FloatArray, threshold: float, centre: float) -> tuple[float, float]:
+    """Where the profile crosses ``threshold`` each side of ``centre`` (linear interpolation);
+    the profile's end when it does not."""
+    i0 = int(np.argmin(np.abs(t - centre)))
+    low = t[0]
+    for i in range(i0, 0, -1):
+        if d[i - 1] > threshold >= d[i]:
+            low = t[i] + (threshold - d[i]) / (d[i - 1] - d[i]) * (t[i - 1] - t[i])
+            break
+    high = t[-1]
+    for i in range(i0, len(t) - 1):
+        if d[i + 1] > threshold >= d[i]:
+            high = t[i] + (threshold - d[i]) / (d[i + 1] - d[i]) * (t[i + 1] - t[i])
+            break
+    return float(low), float(high)

@@ -1,0 +1,259 @@
+"""The mobility ratios fitted jointly with every tracked particle's initial state.
+
+The model has an exact symmetry: (m0, μ_r, μ_⊥, μ̃_t) → (m0/k, k μ_r, k μ_⊥, k μ̃_t) leaves every
+trajectory unchanged (c = μ_r/(a μ̃_t), g m_z = a μ̃_t m_z and μ_⊥ m × B are invariant), so tracks
+determine μ_⊥/μ_r and μ̃_t/μ_r and not the scale, which a convention fixes (μ_r held). The
+unknowns are q = (ln μ_⊥/μ_r, ln μ̃_t/μ_r) and five state coordinates per particle; each
+particle's residuals depend on its own state and on q only, so a Levenberg–Marquardt step
+solves the per-particle 5 x 5 blocks and a Schur complement for q (as in bundle adjustment).
+The residuals are weighted by each particle's noise, so the cost is a χ²; only particles that
+the model fits (rms <= a factor x noise) inform q.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference_model import RollerParameters
+
+from ._infer import SCALE, bounds
+from ._model import Drive, positions
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The free ratios, in the order of q.
+RATIO_NAMES = ("mu_perp/mu_r", "mu_t/mu_r")
+#: Relative step of the forward differences in q (a step in ln ratio).
+Q_STEP = 1e-5
+#: Bounds of each ratio while fitting.
+RATIO_BOUNDS = (1.0 / 64.0, 64.0)
+
+
+@dataclass(eq=False)
+class JointParticle:
+    """One particle of the joint fit.
+
+    Attributes
+    ----------
+    key : tuple — (recording index, particle id)
+    data : ndarray (n, 2) — measured positions in the fitting window [µm]
+    index : ndarray (n,) — their frames from the first
+    span : int — frames of the window (gaps included)
+    noise_um : float
+    phase_deg : float — field phase at the first frame [deg]
+    theta : ndarray (5,) — state in the track's frame (updated by the fit)
+    v_bound_um_s : float — bound of v_e's components [µm/s]
+    """
+
+    key: tuple[int, int]
+    data: FloatArray
+    index: IntArray
+    span: int
+    noise_um: float
+    phase_deg: float
+    theta: FloatArray
+    v_bound_um_s: float
+
+    def window(self, span: int) -> JointParticle:
+        """The same particle over its first ``span`` frames."""
+        keep = self.index < span
+        return JointParticle(
+            self.key, self.data[keep], self.index[keep], min(span, self.span), self.noise_um,
+            self.phase_deg, self.theta, self.v_bound_um_s,
+        )  # fmt: skip
+
+
+@dataclass(eq=False)
+class Group:
+    """Particles recorded with one field and frame interval."""
+
+    drive: Drive
+    particles: list[JointParticle] = field(default_factory=list)
+
+
+def ratio_params(base: RollerParameters, q: FloatArray) -> RollerParameters:
+    """``base`` with μ_⊥ = e^q0 μ_r and μ̃_t = e^q1 μ_r (μ_r held)."""
+    return base.replace(mu_perp=base.mu_r * float(np.exp(q[0])), mu_t=base.mu_r * float(np.exp(q[1])))
+
+
+def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
+    """Residuals (K, 2n) of model positions (K, span, 2), start profiled out, over the noise."""
+    diff = p.data[None] - model[:, p.index]
+    diff -= diff.mean(axis=1, keepdims=True)
+    out = diff.reshape(diff.shape[0], -1) / p.noise_um
+    out[~np.isfinite(out).all(axis=1)] = np.inf
+    return out  # type: ignore[no-any-return]
+
+
+def _simulate(group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters) -> FloatArray:
+    span = max(p.span for p in group.particles)
+    try:
+        with np.errstate(all="ignore"):
+            return positions(thetas, span, group.drive, phases, params)
+    except ValueError:  # a candidate the simulator refuses: evaluate one at a time
+        out = np.full((len(thetas), span, 2), np.inf)
+        for i in range(len(thetas)):
+            try:
+                with np.errstate(all="ignore"):
+                    out[i] = positions(thetas[i : i + 1], span, group.drive, phases[i : i + 1], params)[0]
+            except ValueError:
+                continue
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Linearised:
+    """Residuals and Jacobians of every particle at one point."""
+
+    r: list[FloatArray]  # (2n,)
+    a: list[FloatArray]  # (2n, 5)
+    b: list[FloatArray]  # (2n, len(free))
+
+
+def residuals(groups: list[Group], base: RollerParameters, q: FloatArray) -> list[FloatArray]:
+    """Weighted residuals of every particle (group order, then particle order)."""
+    params = ratio_params(base, q)
+    out = []
+    for g in groups:
+        thetas = np.array([p.theta for p in g.particles])
+        phases = np.array([p.phase_deg for p in g.particles])
+        model = _simulate(g, thetas, phases, params)
+        out.extend(_weighted(p, model[i : i + 1])[0] for i, p in enumerate(g.particles))
+    return out
+
+
+def linearise(
+    groups: list[Group], base: RollerParameters, q: FloatArray, free: tuple[int, ...]
+) -> Linearised:
+    """Residuals and forward-difference Jacobians in the states and the free ratios."""
+    params = ratio_params(base, q)
+    rs, as_, bs = [], [], []
+    for g in groups:
+        k = len(g.particles)
+        thetas = np.array([p.theta for p in g.particles])
+        phases = np.array([p.phase_deg for p in g.particles])
+        steps = 1e-6 * np.maximum(np.abs(thetas), SCALE[:5])
+        batch = np.concatenate([thetas[:, None, :], thetas[:, None, :] + steps[:, :, None] * np.eye(5)[None]], axis=1)
+        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params).reshape(k, 6, -1, 2)
+        shifted = []
+        for j in free:
+            dq = np.array(q, dtype=np.float64)
+            dq[j] += Q_STEP
+            shifted.append(_simulate(g, thetas, phases, ratio_params(base, dq)))
+        for i, p in enumerate(g.particles):
+            r6 = _weighted(p, model[i])
+            r0 = r6[0]
+            rs.append(r0)
+            as_.append(((r6[1:] - r0) / steps[i][:, None]).T)
+            cols = [(_weighted(p, s[i : i + 1])[0] - r0) / Q_STEP for s in shifted]
+            bs.append(np.column_stack(cols) if cols else np.zeros((len(r0), 0)))
+    return Linearised(rs, as_, bs)
+
+
+def _particles(groups: list[Group]) -> list[JointParticle]:
+    return [p for g in groups for p in g.particles]
+
+
+def chi2_per_particle(groups: list[Group], base: RollerParameters, q: FloatArray) -> FloatArray:
+    """χ² of each particle."""
+    return np.array([float(np.sum(r * r)) for r in residuals(groups, base, q)])
+
+
+def lm(
+    groups: list[Group],
+    base: RollerParameters,
+    q: FloatArray,
+    free: tuple[int, ...],
+    inliers: NDArray[np.bool_],
+    *,
+    max_iter: int = 40,
+    tol: float = 1e-6,
+    deadline: Callable[[], bool] | None = None,
+) -> tuple[FloatArray, float, int]:
+    """Levenberg–Marquardt on the free ratios and every state, the ratios informed by the
+    ``inliers`` only (outliers' states follow the ratios but do not move them).
+
+    Returns
+    -------
+    q : ndarray — the ratios (logs) at the end
+    chi2 : float — χ² of the inliers there
+    n_iter : int
+    """
+    q = np.array(q, dtype=np.float64)
+    particles = _particles(groups)
+    lower, upper = [], []
+    for p in particles:
+        lo, hi = bounds(p.v_bound_um_s, False)
+        lower.append(lo)
+        upper.append(hi)
+    q_lo, q_hi = np.log(RATIO_BOUNDS[0]), np.log(RATIO_BOUNDS[1])
+    lam = 1e-3
+    lin = linearise(groups, base, q, free)
+    chi = np.array([float(np.sum(r * r)) for r in lin.r])
+    current = float(np.sum(chi[inliers]))
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):  # noqa: B007
+        if deadline is not None and deadline():
+            break
+        nf = len(free)
+        hs, gs, cs = [], [], []
+        s = np.zeros((nf, nf))
+        t = np.zeros(nf)
+        for i in range(len(particles)):
+            a, b, r = lin.a[i], lin.b[i], lin.r[i]
+            if not np.all(np.isfinite(a)) or not np.all(np.isfinite(r)):
+                hs.append(None)
+                gs.append(None)
+                cs.append(None)
+                continue
+            h = a.T @ a
+            h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(5)
+            g = a.T @ r
+            c = a.T @ b
+            hs.append(h)
+            gs.append(g)
+            cs.append(c)
+            if inliers[i] and nf:
+                hinv_c = np.linalg.solve(h, c)
+                hinv_g = np.linalg.solve(h, g)
+                bb = b.T @ b
+                s += bb + lam * np.diag(np.diag(bb)) - c.T @ hinv_c
+                t += b.T @ r - c.T @ hinv_g
+        dq = np.zeros(len(q))
+        if nf:
+            dq_free = -np.linalg.solve(s + 1e-12 * np.eye(nf), t)
+            dq[list(free)] = dq_free
+        trial_q = np.clip(q + dq, q_lo, q_hi)
+        old = [p.theta.copy() for p in particles]
+        for i, p in enumerate(particles):
+            if hs[i] is None:
+                continue
+            rhs = gs[i] + (cs[i] @ dq[list(free)] if nf else 0.0)
+            step = -np.linalg.solve(hs[i], rhs)
+            p.theta = np.clip(p.theta + step, lower[i], upper[i])
+        trial_chi = chi2_per_particle(groups, base, trial_q)
+        # outliers keep whichever state fits them better
+        trial = float(np.sum(trial_chi[inliers]))
+        if np.isfinite(trial) and trial < current:
+            worse = ~inliers & ~(trial_chi <= chi)
+            for i in np.flatnonzero(worse):
+                particles[i].theta = old[i]
+            improvement = (current - trial) / max(current, 1e-300)
+            q, current = trial_q, trial
+            lam = max(lam / 3.0, 1e-9)
+            lin = linearise(groups, base, q, free)
+            chi = np.array([float(np.sum(r * r)) for r in lin.r])
+            if improvement < tol:
+                break
+        else:
+            for p, theta in zip(particles, old, strict=True):
+                p.theta = theta
+            lam *= 4.0
+            if lam > 1e8:
+                break
+    return q, current, n_iter
