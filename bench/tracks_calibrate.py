@@ -60,7 +60,9 @@ def main() -> None:
     frequencies = tuple(float(f) for f in args.frequencies.split(","))
     dt, px = 0.04, 0.65
     n_frames = round(args.duration_s / dt) + 1
-    initial = CampaignDesign(frequencies_hz=frequencies, n_per_frequency=args.n_per_frequency).sample(args.seed)
+    initial = CampaignDesign(
+        frequencies_hz=frequencies, n_per_frequency=args.n_per_frequency
+    ).sample(args.seed)
     truth = pd.Series(simulate(initial, TRUTH).label_names, index=initial.roller_id)
     tables = {}
     for f in frequencies:

@@ -87,7 +87,9 @@ class TracksCalibrationSettings:
         ):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                raise InputError(f"{name} must be a whole number from {low} to {high}, got {value!r}")
+                raise InputError(
+                    f"{name} must be a whole number from {low} to {high}, got {value!r}"
+                )
         if not 0 < self.max_seconds <= 1e6:
             raise InputError(f"max_seconds must be in (0, 1e6] s, got {self.max_seconds!r}")
 
@@ -182,9 +184,12 @@ class TracksCalibrationResult:
             "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "parameters": dataclasses.asdict(self.parameters),
             "units": {
-                "radius_m": "m", "field_T": "T", "mu_r": "1/(N m s)", "mu_perp": "1/(N m s)",
+                "radius_m": "m",
+                "field_T": "T",
+                "mu_r": "1/(N m s)",
+                "mu_perp": "1/(N m s)",
                 "mu_t": "1/(N m s)",
-            },  # fmt: skip
+            },
             "convention": (
                 "mu_r is held at the tracks' own value; tracks determine the ratios "
                 "mu_perp/mu_r and mu_t/mu_r only, because (m0, mu_r, mu_perp, mu_t) -> "
@@ -193,18 +198,23 @@ class TracksCalibrationResult:
             "start_parameters": dataclasses.asdict(self.start),
             "ratios": {
                 r.name: {
-                    "value": r.value, "interval": [r.low, r.high], "confidence": CONFIDENCE,
+                    "value": r.value,
+                    "interval": [r.low, r.high],
+                    "confidence": CONFIDENCE,
                     "interval_reaches_profile_end": r.bounded,
                     "profile": {"values": r.profile_values, "delta_chi2": r.profile_delta_chi2},
                 }
                 for r in self.ratios
-            },  # fmt: skip
+            },
             "fit": {
-                "chi2": self.chi2, "dof": self.dof, "scale": self.scale,
+                "chi2": self.chi2,
+                "dof": self.dof,
+                "scale": self.scale,
                 "threshold_delta_chi2": float(chi2_dist.ppf(CONFIDENCE, 1)) * self.scale,
-                "n_particles": self.n_particles, "n_inliers": self.n_inliers,
+                "n_particles": self.n_particles,
+                "n_inliers": self.n_inliers,
                 "per_recording": self.per_recording,
-            },  # fmt: skip
+            },
             "tracks": self.sources,
             "settings": dataclasses.asdict(self.settings),
             "stopped": self.stopped,
@@ -215,7 +225,11 @@ class TracksCalibrationResult:
     def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
         """Write ``calibration.json`` into the directory ``out`` (atomically; never over one of
         the tracks directories it read). Returns ``out``."""
-        inputs = [Path(s) / name for s in self.sources for name in ("manifest.json", "tracks.parquet", "positions.parquet")]
+        inputs = [
+            Path(s) / name
+            for s in self.sources
+            for name in ("manifest.json", "tracks.parquet", "positions.parquet")
+        ]
         with atomic_directory(out, force=force, input_paths=inputs) as staging:
             write_json(staging / CALIBRATION_FILE, self.to_dict())
         return Path(out)
@@ -229,7 +243,9 @@ class _Recording:
     window_frames: int = 0
 
 
-def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recording, RollerParameters]:
+def _read_recording(
+    path: str | os.PathLike[str], index: int
+) -> tuple[_Recording, RollerParameters]:
     """One ``tracks --infer`` output directory."""
     base = Path(path)
     where = f"--tracks {base}"
@@ -248,7 +264,9 @@ def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recordin
     table_path = input_file(base / "tracks.parquet", what="tracks table")
     positions_path = base / "positions.parquet"
     if not positions_path.exists():
-        raise InputError(f"{where} has no positions.parquet: run tracks with --infer (this version)")
+        raise InputError(
+            f"{where} has no positions.parquet: run tracks with --infer (this version)"
+        )
     input_file(positions_path, what="positions table")
     try:
         table = pd.read_parquet(table_path)
@@ -261,7 +279,9 @@ def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recordin
     }  # fmt: skip
     missing = sorted(needed - set(table.columns))
     if missing or not {"particle", "frame", "x_um", "y_um"} <= set(pos.columns):
-        raise InputError(f"{where}: tracks.parquet lacks {', '.join(missing) or 'nothing'} or positions.parquet its columns: run tracks with --infer")
+        raise InputError(
+            f"{where}: tracks.parquet lacks {', '.join(missing) or 'nothing'} or positions.parquet its columns: run tracks with --infer"
+        )
     fields = table["field_mT"].to_numpy(np.float64)
     if len(table) == 0 or not np.all(fields == fields[0]):
         raise InputError(f"{where}: no particle, or more than one field, in tracks.parquet")
@@ -277,7 +297,12 @@ def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recordin
         window = int(row.fit_window_frames)
         keep = frames < window
         data = g[["x_um", "y_um"]].to_numpy(np.float64)[keep]
-        if keep.sum() < 8 or not np.all(np.isfinite(data)) or not np.isfinite(row.noise_um) or row.noise_um <= 0:
+        if (
+            keep.sum() < 8
+            or not np.all(np.isfinite(data))
+            or not np.isfinite(row.noise_um)
+            or row.noise_um <= 0
+        ):
             continue
         field_frame = np.array(
             [row.m0_x_Am2, row.m0_y_Am2, row.m0_z_Am2, row.v0_um_s * np.cos(np.radians(row.psi_deg)),
@@ -291,9 +316,19 @@ def _read_recording(path: str | os.PathLike[str], index: int) -> tuple[_Recordin
         v_bound = speed_bound(np.array([3.0 * float(row.mean_speed_um_s)]), drive)
         rec.particles.append(
             JointParticle(
-                (index, pid), data, frames[keep], window, float(row.noise_um),
-                float(row.start_phase_deg), np.clip(theta, -0.999 * np.array([100, 100, 100, v_bound, v_bound]), 0.999 * np.array([100, 100, 100, v_bound, v_bound])), v_bound,
-            )  # fmt: skip
+                (index, pid),
+                data,
+                frames[keep],
+                window,
+                float(row.noise_um),
+                float(row.start_phase_deg),
+                np.clip(
+                    theta,
+                    -0.999 * np.array([100, 100, 100, v_bound, v_bound]),
+                    0.999 * np.array([100, 100, 100, v_bound, v_bound]),
+                ),
+                v_bound,
+            )
         )
         rec.window_frames = max(rec.window_frames, window)
     if not rec.particles:
@@ -345,7 +380,10 @@ def calibrate_from_tracks(
         rec, params = _read_recording(path, i)
         if base is None:
             base = params
-        elif not (np.isclose(params.mu_r, base.mu_r, rtol=1e-12) and np.isclose(params.radius_m, base.radius_m, rtol=1e-12)):
+        elif not (
+            np.isclose(params.mu_r, base.mu_r, rtol=1e-12)
+            and np.isclose(params.radius_m, base.radius_m, rtol=1e-12)
+        ):
             raise InputError(
                 f"--tracks {path} was analysed with mu_r {params.mu_r:g}, radius {params.radius_m:g} m; "
                 f"the first with mu_r {base.mu_r:g}, radius {base.radius_m:g} m: the ratios need one convention"
@@ -375,9 +413,11 @@ def calibrate_from_tracks(
         chi = chi2_per_particle(groups, base, q)
         n_dof = np.array([p.data.size for p in flat])
         bad = ~(chi <= settings.inlier_factor**2 * n_dof)
-        say(f"window {stage + 1}/{len(fractions)} ({100 * fraction:g} %): refitting {int(bad.sum())} of {len(flat)} particles at {_fmt(q)}")
+        say(
+            f"window {stage + 1}/{len(fractions)} ({100 * fraction:g} %): refitting {int(bad.sum())} of {len(flat)} particles at {_fmt(q)}"
+        )
         params = ratio_params(base, q)
-        for i in np.flatnonzero(bad):
+        for i in np.flatnonzero(bad).tolist():
             if deadline():
                 stopped = f"time budget of {settings.max_seconds:g} s exceeded; the result is where the fit had got to"
                 break
@@ -391,7 +431,9 @@ def calibrate_from_tracks(
                 )  # fmt: skip
             except FitFailedError:
                 continue
-            new = JointParticle(p.key, p.data, p.index, p.span, p.noise_um, p.phase_deg, fit.theta, p.v_bound_um_s)
+            new = JointParticle(
+                p.key, p.data, p.index, p.span, p.noise_um, p.phase_deg, fit.theta, p.v_bound_um_s
+            )
             if _chi(g, new, base, q) < chi[i]:
                 p.theta = fit.theta
         chi = chi2_per_particle(groups, base, q)
@@ -452,7 +494,7 @@ def _chi(group: Group, p: JointParticle, base: RollerParameters, q: FloatArray) 
 def _windowed(recordings: list[_Recording], fraction: float) -> list[Group]:
     groups = []
     for r in recordings:
-        span = max(12, int(round(r.window_frames * fraction)))
+        span = max(12, round(r.window_frames * fraction))
         groups.append(Group(r.drive, [p.window(span) for p in r.particles]))
     return groups
 
@@ -490,7 +532,9 @@ def _profile(
         for k in range(1, settings.profile_points * 3 + 1):
             trial = current.copy()
             trial[j] = q[j] + direction * k * step
-            current, value, _ = lm(groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline)
+            current, value, _ = lm(
+                groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline
+            )
             delta = value - best
             points.append((float(trial[j]), float(delta)))
             if delta > threshold and k >= settings.profile_points // 2:
@@ -514,7 +558,9 @@ def _restore(groups: list[Group], saved: list[FloatArray]) -> None:
         p.theta = theta.copy()
 
 
-def _crossings(t: FloatArray, d: FloatArray, threshold: float, centre: float) -> tuple[float, float]:
+def _crossings(
+    t: FloatArray, d: FloatArray, threshold: float, centre: float
+) -> tuple[float, float]:
     """Where the profile crosses ``threshold`` each side of ``centre`` (linear interpolation);
     the profile's end when it does not."""
     i0 = int(np.argmin(np.abs(t - centre)))

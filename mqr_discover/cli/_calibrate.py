@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shlex
 import sys
+from pathlib import Path
 from typing import Any
 
 import click
@@ -17,7 +18,7 @@ from reference_model import (
     SimulationSettings,
 )
 
-from ._common import FloatList, fail, force_option, out_option, seed_option
+from ._common import FloatList, command_line, fail, force_option, out_option, seed_option
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
 
@@ -42,9 +43,18 @@ def _bounds_option(flag: str, what: str) -> Any:
 @click.command()
 @click.option(
     "--target",
-    required=True,
     help="CSV of observed label counts (statistic, frequencies_hz, count, n_rollers[, peak, "
     "note]); 'paper' is the seed paper's reported statistics (mqr_discover/data/paper_target.csv).",
+)
+@click.option(
+    "--tracks",
+    "tracks_dirs",
+    multiple=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Instead of --target: a tracks --infer output directory (repeat for several "
+    "recordings); fits mu_perp/mu_r and mu_t/mu_r jointly with every particle's state, mu_r held "
+    "at the tracks' own value (tracks fix ratios only). Of the other options only --out, "
+    "--force, --seed and --quiet apply.",
 )
 @out_option("Directory to write (calibration.json, calibration.png).", required=True)
 @_bounds_option("--bounds-roll", "the rolling mobility mu_r")
@@ -157,6 +167,11 @@ def _bounds_option(flag: str, what: str) -> Any:
 @click.option("--quiet", is_flag=True, help="No stage messages on stderr.")
 def calibrate(**opts: Any) -> None:
     """Fit the mobilities (and optionally B0) to observed label counts; show what stays open."""
+    if opts["tracks_dirs"]:
+        _calibrate_tracks(opts)
+        return
+    if opts["target"] is None:
+        fail("give --target (label statistics) or --tracks (tracks --infer outputs)")
     from ..calibrate import MOBILITY_BOUNDS, CalibrationSettings, format_summary, read_target
     from ..calibrate import calibrate as run
 
@@ -202,3 +217,31 @@ def calibrate(**opts: Any) -> None:
         fail(str(exc))
     click.echo(format_summary(result))
     click.echo(f"-> {result.path}/calibration.json, calibration.png")
+
+
+def _calibrate_tracks(opts: dict[str, Any]) -> None:
+    """``calibrate --tracks``: one library call (:func:`calibrate_from_tracks`)."""
+    from reference_model import InputError, check_output
+
+    from ..calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
+
+    if opts["target"] is not None:
+        fail("--tracks and --target are two calibrations: give one")
+    try:
+        inputs = [
+            d / name
+            for d in opts["tracks_dirs"]
+            for name in ("manifest.json", "tracks.parquet", "positions.parquet")
+        ]
+        check_output(opts["out"], force=opts["force"], input_paths=inputs)
+        result = calibrate_from_tracks(
+            opts["tracks_dirs"],
+            TracksCalibrationSettings(seed=opts["seed"]),
+            progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
+            command=command_line(),
+        )
+        out = result.save(opts["out"], force=opts["force"])
+    except (InputError, FileExistsError) as exc:
+        fail(str(exc))
+    click.echo(result.summary())
+    click.echo(f"-> {out}/calibration.json")

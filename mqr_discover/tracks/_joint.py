@@ -78,7 +78,9 @@ class Group:
 
 def ratio_params(base: RollerParameters, q: FloatArray) -> RollerParameters:
     """``base`` with μ_⊥ = e^q0 μ_r and μ̃_t = e^q1 μ_r (μ_r held)."""
-    return base.replace(mu_perp=base.mu_r * float(np.exp(q[0])), mu_t=base.mu_r * float(np.exp(q[1])))
+    return base.replace(
+        mu_perp=base.mu_r * float(np.exp(q[0])), mu_t=base.mu_r * float(np.exp(q[1]))
+    )
 
 
 def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
@@ -90,7 +92,9 @@ def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
     return out  # type: ignore[no-any-return]
 
 
-def _simulate(group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters) -> FloatArray:
+def _simulate(
+    group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters
+) -> FloatArray:
     span = max(p.span for p in group.particles)
     try:
         with np.errstate(all="ignore"):
@@ -100,7 +104,9 @@ def _simulate(group: Group, thetas: FloatArray, phases: FloatArray, params: Roll
         for i in range(len(thetas)):
             try:
                 with np.errstate(all="ignore"):
-                    out[i] = positions(thetas[i : i + 1], span, group.drive, phases[i : i + 1], params)[0]
+                    out[i] = positions(
+                        thetas[i : i + 1], span, group.drive, phases[i : i + 1], params
+                    )[0]
             except ValueError:
                 continue
         return out
@@ -118,7 +124,7 @@ class Linearised:
 def residuals(groups: list[Group], base: RollerParameters, q: FloatArray) -> list[FloatArray]:
     """Weighted residuals of every particle (group order, then particle order)."""
     params = ratio_params(base, q)
-    out = []
+    out: list[FloatArray] = []
     for g in groups:
         thetas = np.array([p.theta for p in g.particles])
         phases = np.array([p.phase_deg for p in g.particles])
@@ -138,8 +144,12 @@ def linearise(
         thetas = np.array([p.theta for p in g.particles])
         phases = np.array([p.phase_deg for p in g.particles])
         steps = 1e-6 * np.maximum(np.abs(thetas), SCALE[:5])
-        batch = np.concatenate([thetas[:, None, :], thetas[:, None, :] + steps[:, :, None] * np.eye(5)[None]], axis=1)
-        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params).reshape(k, 6, -1, 2)
+        batch = np.concatenate(
+            [thetas[:, None, :], thetas[:, None, :] + steps[:, :, None] * np.eye(5)[None]], axis=1
+        )
+        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params).reshape(
+            k, 6, -1, 2
+        )
         shifted = []
         for j in free:
             dq = np.array(q, dtype=np.float64)
@@ -201,7 +211,9 @@ def lm(
         if deadline is not None and deadline():
             break
         nf = len(free)
-        hs, gs, cs = [], [], []
+        hs: list[FloatArray | None] = []
+        gs: list[FloatArray | None] = []
+        cs: list[FloatArray | None] = []
         s = np.zeros((nf, nf))
         t = np.zeros(nf)
         for i in range(len(particles)):
@@ -231,18 +243,19 @@ def lm(
         trial_q = np.clip(q + dq, q_lo, q_hi)
         old = [p.theta.copy() for p in particles]
         for i, p in enumerate(particles):
-            if hs[i] is None:
+            h_i, g_i, c_i = hs[i], gs[i], cs[i]
+            if h_i is None or g_i is None or c_i is None:
                 continue
-            rhs = gs[i] + (cs[i] @ dq[list(free)] if nf else 0.0)
-            step = -np.linalg.solve(hs[i], rhs)
+            rhs = g_i + (c_i @ dq[list(free)] if nf else 0.0)
+            step = -np.linalg.solve(h_i, rhs)
             p.theta = np.clip(p.theta + step, lower[i], upper[i])
         trial_chi = chi2_per_particle(groups, base, trial_q)
         # outliers keep whichever state fits them better
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
             worse = ~inliers & ~(trial_chi <= chi)
-            for i in np.flatnonzero(worse):
-                particles[i].theta = old[i]
+            for w in np.flatnonzero(worse).tolist():
+                particles[w].theta = old[w]
             improvement = (current - trial) / max(current, 1e-300)
             q, current = trial_q, trial
             lam = max(lam / 3.0, 1e-9)
