@@ -309,6 +309,10 @@ def fit_track(
         n_tried += len(starts)
         cost = np.sum(problems[0].batch(starts) ** 2, axis=1)
         cost[~np.isfinite(cost)] = np.inf
+        if not np.isfinite(best_cost) and np.isfinite(cost.min()):
+            # the best start so far, in case the budget ends before any refinement
+            first = starts[int(np.argmin(cost))]
+            best, best_cost = first, float(np.sum(final.fun(first) ** 2))
         for i in np.argsort(cost)[: settings.n_refine]:
             if not np.isfinite(cost[i]):
                 break

@@ -11,6 +11,7 @@ reported in [0°, 180°) (the moments then have the sign that goes with that cho
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -135,6 +136,9 @@ def determine(
     fit_phase = settings.phase_is_fitted
     given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)  # type: ignore[arg-type]
     chosen = sorted(probes, key=lambda p: -p.priority)[: settings.orientation_particles]
+    # one round of starts per probe: a probe in the wrong handedness never converges, and more
+    # rounds would only make it cost more; a probe that does not converge is simply not counted
+    probe_fit = dataclasses.replace(settings.fit, max_rounds=1)
     results: list[Probe] = []
     for axis in axes:
         flip = np.array([1.0, -1.0 if axis == "down" else 1.0])
@@ -146,7 +150,7 @@ def determine(
             try:
                 fit = fit_track(
                     p.xy_um * flip, p.frames, settings.fit_frames(p.span), p.v_start_um_s * flip,
-                    speed_bound(p.speed_um_s, drive), p.noise_um, drive, start_phase, settings.fit,
+                    speed_bound(p.speed_um_s, drive), p.noise_um, drive, start_phase, probe_fit,
                     rng, n_starts=settings.fit.n_starts * (2 if fit_phase else 1),
                 )  # fmt: skip
             except FitFailedError:

@@ -191,48 +191,38 @@ def _analyze_one(
 def _predict_labels(
     table: pd.DataFrame, fits: list[Fit], drive: Drive, settings: TracksSettings
 ) -> pd.DataFrame:
-    """Label that each fitted state predicts over its track's duration (10 ms sampling); a
-    state the simulator refuses predicts nothing (NaN, ``predicted_label`` empty)."""
+    """Label that each fitted state predicts over its track's duration (10 ms sampling).
+
+    Each particle is simulated at its own largest stable step, so that its prediction does not
+    depend on the other particles of the table; a state the simulator refuses predicts
+    nothing (NaN, ``predicted_label`` empty).
+    """
     theta = np.array([to_field_frame(f.theta[None], f.phase_deg)[0] for f in fits])
     initial = initial_conditions(theta, drive)
     n_samples = np.maximum(np.rint(table["duration_s"].to_numpy() / LABEL_INTERVAL_S), 1)
+    steps = np.full(len(table), np.nan)
+    for i in range(len(table)):
+        sim = SimulationSettings(duration_s=float(n_samples[i]) * LABEL_INTERVAL_S)
+        try:
+            steps[i] = stable_settings(initial.take([i]), drive.params, sim).dt
+        except ValueError:
+            continue
     mean_turning = np.full(len(table), np.nan)
-    for n in np.unique(n_samples):
-        rows = np.flatnonzero(n_samples == n)
+    for n, dt in {(n, dt) for n, dt in zip(n_samples, steps, strict=True) if np.isfinite(dt)}:
+        rows = np.flatnonzero((n_samples == n) & (steps == dt))
         sim = SimulationSettings(
+            dt_s=float(dt),
             duration_s=float(n) * LABEL_INTERVAL_S,
             sample_interval_s=LABEL_INTERVAL_S,
             label_threshold_deg=settings.label_threshold_deg,
         )
-        for part_rows in _safe_groups(rows, initial, drive, sim):
-            part = initial.take(part_rows)
-            mean_turning[part_rows] = simulate(
-                part, drive.params, stable_settings(part, drive.params, sim), n_threads=1
-            ).mean_turning_deg
-    names = np.asarray(LABEL_NAMES, dtype=object)[
-        classify(mean_turning, settings.label_threshold_deg)
-    ]
+        mean_turning[rows] = simulate(
+            initial.take(rows), drive.params, sim, n_threads=1
+        ).mean_turning_deg
+    codes = classify(mean_turning, settings.label_threshold_deg)
+    names = np.asarray(LABEL_NAMES, dtype=object)[codes]
     names[~np.isfinite(mean_turning)] = ""
     return table.assign(predicted_mean_turning_deg=mean_turning, predicted_label=names)
-
-
-def _safe_groups(
-    rows: NDArray[np.int64], initial: Any, drive: Drive, sim: SimulationSettings
-) -> list[NDArray[np.int64]]:
-    """``rows`` as one group if they simulate together, else the rows that simulate alone."""
-    try:
-        part = initial.take(rows)
-        stable_settings(part, drive.params, sim)
-        return [rows]
-    except ValueError:
-        good = []
-        for r in rows:
-            try:
-                stable_settings(initial.take([r]), drive.params, sim)
-                good.append(np.array([r]))
-            except ValueError:
-                continue
-        return good
 
 
 def _pick_examples(table: pd.DataFrame, settings: TracksSettings) -> list[int]:
