@@ -19,6 +19,12 @@ from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, s
 from reference_model import CampaignDesign, InitialConditions, simulate
 
 trackpy = pytest.importorskip("trackpy")
+# trackpy's own warnings about its pandas calls and empty search windows, by category
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::UserWarning:trackpy.*"),
+    pytest.mark.filterwarnings("ignore::DeprecationWarning:trackpy.*"),
+    pytest.mark.filterwarnings("ignore::FutureWarning:trackpy.*"),
+]
 
 DT, PIXEL_UM, FREQUENCY = 0.04, 2.0, 1.5
 N_FRAMES = 101  # 4 s
@@ -76,7 +82,7 @@ def video_tracks():
 
 
 def test_trackpy_finds_every_roller(video_tracks):
-    initial, planted, linked = video_tracks
+    initial, _, linked = video_tracks
     lengths = linked.groupby("particle").size()
     assert (lengths >= 60).sum() == len(initial)
     assert set(linked.columns) >= {"frame", "particle", "x", "y", "ep"}

@@ -151,7 +151,9 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
         raise InputError(f"{what} holds booleans; give whole numbers")
     if pd.api.types.is_integer_dtype(column.dtype):
         if column.dtype == np.uint64 and len(column) and int(column.max()) > high:
-            raise InputError(f"{what} has {int(column.max())}, above the largest accepted {high}")
+            raise InputError(
+                f"{what} has {int(column.max())}, outside the accepted {low} to {high}"
+            )
         values = column.to_numpy(np.int64)
     else:
         if column.dtype == object:

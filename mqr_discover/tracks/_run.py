@@ -269,7 +269,8 @@ def _probe_data(prepared: list[_Prepared], settings: TracksSettings) -> list[Pro
     out = []
     for p in prepared:
         s = p.smoothed
-        lab_sign = abs(float(np.sum(np.sign(np.cross(s.velocity_um_s[:-1], s.velocity_um_s[1:])))))
+        a, b = s.velocity_um_s[:-1], s.velocity_um_s[1:]
+        lab_sign = abs(float(np.sum(np.sign(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))))
         priority = min(p.track.span, settings.fit_frames(p.track.span)) + lab_sign / max(
             p.track.span, 1
         )

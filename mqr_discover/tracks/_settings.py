@@ -87,8 +87,12 @@ class InferSettings:
     max_seconds: float = 60.0
 
     def __post_init__(self) -> None:
-        _check_range(self.fit_window_s, 1e-6, 1e6, "fit_window_s", "--fit-window-s", "s")
-        _check_count(self.n_starts, 1, 1 << 20, "n_starts", "--starts")
+        if not (math.isfinite(self.fit_window_s) and 0 < self.fit_window_s <= 1e6):
+            raise InputError(
+                f"fit_window_s (--fit-window-s) must be positive and at most 1e6 s (and cover "
+                f"at least {MIN_FIT_FRAMES} frames), got {self.fit_window_s!r}"
+            )
+        _check_count(self.n_starts, 1, 1 << 40, "n_starts", "--starts")
         _check_count(self.n_refine, 1, 64, "n_refine", "n_refine")
         _check_count(self.max_rounds, 1, MAX_ROUNDS, "max_rounds", "max_rounds")
         _check_count(self.n_stages, 1, MAX_STAGES, "n_stages", "n_stages")
@@ -182,7 +186,7 @@ class TracksSettings:
             raise InputError(
                 f"y_axis (--y-axis) must be one of up, down, auto, got {self.y_axis!r}"
             )
-        _check_count(self.n_bootstrap, 0, 100_000, "n_bootstrap", "--bootstrap")
+        _check_count(self.n_bootstrap, 0, 1 << 40, "n_bootstrap", "--bootstrap")
         _check_range(self.confidence, 0.5, 0.9999, "confidence", "confidence", "")
         _check_range(self.label_threshold_deg, 0.0, 180.0, "label_threshold_deg", "--label-threshold-deg", "deg")  # fmt: skip
         _check_count(self.min_frames, MIN_FRAMES, 1 << 30, "min_frames", "--min-frames")
@@ -207,8 +211,9 @@ class TracksSettings:
         if self.infer and window_frames < MIN_FIT_FRAMES:
             raise InputError(
                 f"fit_window_s (--fit-window-s) {self.fit.fit_window_s:g} s covers "
-                f"{window_frames:.3g} frames at {self.frame_interval_s:g} s a frame; give at "
-                f"least {(MIN_FIT_FRAMES - 1) * self.frame_interval_s:g} s ({MIN_FIT_FRAMES} frames)"
+                f"{window_frames:.3g} frames at {self.frame_interval_s:g} s a frame; give from "
+                f"{(MIN_FIT_FRAMES - 1) * self.frame_interval_s:g} s ({MIN_FIT_FRAMES} frames) "
+                "to 1e6 s"
             )
 
     @property

@@ -1,0 +1,249 @@
+"""Hostile and careless inputs to ``mqr-discover tracks`` (the malformed-input corpus): each is
+refused at once with one line that says what is wrong and what would be valid, writes nothing
+and touches no other file; or, where one particle is at fault, is that particle's outcome.
+Each case is tried as reported and in a variant."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import run_cli as run
+from malformed import assert_one_line_error, snapshot
+
+from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
+from reference_model import CampaignDesign
+
+DT, PIXEL = 0.04, 0.65
+BASE = ["--frame-interval-s", str(DT), "--pixel-size-um", str(PIXEL), "--frequency-hz", "1.5"]
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory) -> pd.DataFrame:
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=2).sample(seed=141421)
+    return simulate_tracks(
+        initial, frame_interval_s=DT, n_frames=40, noise_um=0.3, pixel_size_um=PIXEL, seed=1
+    )
+
+
+def refused(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) -> str:
+    """``tracks ARGS`` exits 2 within seconds with one error line, writing nothing."""
+    before = snapshot(tmp_path)
+    start = time.perf_counter()
+    assert run("tracks", *args, "--quiet", "--out", str(tmp_path / "never")) == 2
+    assert time.perf_counter() - start < 30.0  # refused before the work
+    line = assert_one_line_error(capsys.readouterr().err, *expected)
+    assert snapshot(tmp_path) == before
+    return line
+
+
+def _csv(tmp_path: Path, table: pd.DataFrame, name: str = "t.csv") -> str:
+    path = tmp_path / name
+    table.to_csv(path, index=False)
+    return str(path)
+
+
+# --- files -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+def test_a_table_that_is_not_a_regular_file(kind, tmp_path, capsys):
+    path = tmp_path / "t.csv"
+    if kind == "fifo":
+        os.mkfifo(path)
+        expected = ("not a regular file",)
+    else:
+        path.mkdir()
+        expected = ("is a directory",)
+    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=(str(path), *expected))
+
+
+@pytest.mark.parametrize("extra", [",5", ",5,6,7"])
+def test_a_ragged_csv_is_one_line(extra, good, tmp_path, capsys):
+    path = Path(_csv(tmp_path, good))
+    lines = path.read_text().splitlines()
+    lines[3] += extra
+    path.write_text("\n".join(lines) + "\n")
+    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=("not a readable CSV", "line"))
+
+
+@pytest.mark.parametrize("target", ["binary", "png"])
+def test_a_symlink_to_a_non_table_is_one_line(target, tmp_path, capsys):
+    data = tmp_path / "data"
+    data.write_bytes(
+        bytes(range(256)) * 64 if target == "binary" else b"\x89PNG\r\n\x1a\n" + b"\x00" * 500
+    )
+    link = tmp_path / "t.csv"
+    link.symlink_to(data)
+    refused(tmp_path, capsys, "--tracks", str(link), *BASE, expected=(str(link),))
+
+
+# --- values in the table -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("ep", [-1.0, -1e-9])
+def test_a_negative_ep_is_refused(ep, good, tmp_path, capsys):
+    table = good.assign(ep=0.1)
+    table.loc[5, "ep"] = ep
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, table),
+        *BASE,
+        expected=("column ep", "negative"),
+    )
+
+
+def test_particle_ids_beyond_two_to_the_53_stay_exact(good, tmp_path, capsys):
+    big = 2**53
+    table = good.copy()
+    ids = sorted(table["particle"].unique())
+    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big + 1})
+    out = tmp_path / "out"
+    assert (
+        run(
+            "tracks",
+            "--tracks",
+            _csv(tmp_path, table),
+            *BASE,
+            "--bootstrap",
+            "0",
+            "--quiet",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
+    capsys.readouterr()
+    assert sorted(pd.read_parquet(out / "tracks.parquet")["particle"]) == [big, big + 1]
+
+
+@pytest.mark.parametrize("value", ["9007199254740993.0", "1e17"])
+def test_particle_ids_written_as_floats_beyond_two_to_the_53_are_refused(
+    value, good, tmp_path, capsys
+):
+    table = good.astype({"particle": object})
+    table.loc[table.index[:40], "particle"] = value
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, table),
+        *BASE,
+        expected=("column particle", "2^53"),
+    )
+
+
+@pytest.mark.parametrize("frame", [str(2**63 + 5), str(10**10)])
+def test_frame_numbers_out_of_range_are_refused(frame, good, tmp_path, capsys):
+    table = good.astype({"frame": object})
+    table.loc[3, "frame"] = frame
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, table),
+        *BASE,
+        expected=("column frame", "outside"),
+    )
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e20])
+def test_huge_coordinates_are_that_particles_error(scale, good, tmp_path, capsys):
+    table = good.copy()
+    victim = table["particle"] == table["particle"].iloc[0]
+    table.loc[victim, ["x", "y"]] *= scale
+    out = tmp_path / "out"
+    assert (
+        run(
+            "tracks",
+            "--tracks",
+            _csv(tmp_path, table),
+            *BASE,
+            "--bootstrap",
+            "0",
+            "--quiet",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "beyond" in printed and "--pixel-size-um" in printed
+    assert len(pd.read_parquet(out / "tracks.parquet")) == 1
+    # and when every particle is so, the run says so
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good.assign(x=good.x * scale), "all.csv"), *BASE,
+            expected=("no particle can be analysed", "beyond"))  # fmt: skip
+
+
+def test_a_particle_that_never_moves_is_straight():
+    table = pd.DataFrame({"frame": np.arange(60), "particle": 1, "x": 1234.5678, "y": 0.1})
+    row = analyze_tracks(table, TracksSettings(DT, PIXEL, 1.5)).table.iloc[0]
+    assert row["label"] == "straight" and row["mean_turning_deg"] == 0.0
+
+
+# --- options -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "expected"),
+    [
+        ("--frame-interval-s", "1e-300", ("--frame-interval-s", "1e-06 to 60")),
+        ("--frame-interval-s", "1e9", ("--frame-interval-s",)),
+        ("--pixel-size-um", "1e308", ("--pixel-size-um", "0.0001 to 10000")),
+        ("--pixel-size-um", "1e-30", ("--pixel-size-um",)),
+        ("--frequency-hz", "1e300", ("--frequency-hz",)),
+        ("--bootstrap", "-1", ("--bootstrap",)),
+        ("--field-phase-deg", "nan", ("--field-phase-deg",)),
+        ("--field-phase-deg", "sideways", ("--field-phase-deg",)),
+    ],
+)
+def test_absurd_scales_are_refused_up_front(option, value, expected, good, tmp_path, capsys):
+    args = [a for a in BASE]
+    if option in args:
+        args[args.index(option) + 1] = value
+    else:
+        args += [option, value]
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *args, expected=expected)
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--infer", "--starts", "1000000000"], ("--starts", "at most")),
+        (["--infer", "--starts", "3000000"], ("--starts", "at most")),
+        (["--bootstrap", "100000000"], ("--bootstrap",)),
+        (["--bootstrap", "1000000"], ("--bootstrap", "GB", "at most")),
+    ],
+)
+def test_sizes_are_bounded_from_memory_before_any_work(args, expected, good, tmp_path, capsys):
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, *args, expected=expected)
+
+
+@pytest.mark.parametrize("window", ["1e-9", "0.1"])
+def test_a_fitting_window_too_short_names_the_option_and_the_range(window, good, tmp_path, capsys):
+    line = refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--infer",
+                   "--fit-window-s", window, expected=("--fit-window-s",))  # fmt: skip
+    assert "at least" in line or "from" in line
+    assert "duration_s" not in line
+
+
+@pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999"])
+def test_figure_particles_must_be_whole_ids(value, good, tmp_path, capsys):
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", value,
+            expected=("--figure-particles",))  # fmt: skip
+
+
+def test_figure_particles_not_in_the_table(good, tmp_path, capsys):
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", "123456",
+            expected=("--figure-particles", "123456"))  # fmt: skip
+
+
+def test_mirror_y_contradicting_y_axis(good, tmp_path, capsys):
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--mirror-y", "--y-axis", "up",
+            expected=("--mirror-y", "--y-axis"))  # fmt: skip
