@@ -52,6 +52,10 @@ FloatArray = NDArray[np.float64]
 CALIBRATION_FILE = "calibration.json"
 #: Coverage of the profile intervals.
 CONFIDENCE = 0.95
+#: Rounds of (joint fit, particles fitted again) per window at most.
+MAX_SWEEPS = 3
+#: A sweep that moves no ln ratio by more than this, and improves no particle, ends a window.
+RATIO_TOLERANCE = 1e-3
 _STATE = ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2")
 
 
@@ -404,47 +408,60 @@ def calibrate_from_tracks(
     def deadline() -> bool:
         return time.monotonic() > deadline_at
 
-    fit_settings = InferSettings(n_stages=2, max_rounds=2, max_seconds=60.0)
+    # a particle fitted again at new ratios: one round of starts, the best two refined
+    fit_settings = InferSettings(n_stages=2, max_rounds=1, n_refine=2, max_seconds=30.0)
     rng = np.random.default_rng(settings.seed)
-    fractions = [2.0 ** -(settings.n_windows - 1 - k) for k in range(settings.n_windows)] + [1.0]
+    fractions = [2.0 ** -(settings.n_windows - 1 - k) for k in range(settings.n_windows)]
     for stage, fraction in enumerate(fractions):
         groups = _windowed(recordings, fraction)
         flat = [p for g in groups for p in g.particles]
-        chi = chi2_per_particle(groups, base, q)
+        owner = [g for g in groups for _ in g.particles]
         n_dof = np.array([p.data.size for p in flat])
-        bad = ~(chi <= settings.inlier_factor**2 * n_dof)
-        say(
-            f"window {stage + 1}/{len(fractions)} ({100 * fraction:g} %): refitting {int(bad.sum())} of {len(flat)} particles at {_fmt(q)}"
-        )
-        params = ratio_params(base, q)
-        for i in np.flatnonzero(bad).tolist():
-            if deadline():
-                stopped = f"time budget of {settings.max_seconds:g} s exceeded; the result is where the fit had got to"
-                break
-            p = flat[i]
-            g = next(g for g in groups if p in g.particles)
-            try:
-                fit = fit_track(
-                    p.data, p.index, p.span, _v_start(p, g.drive.frame_interval_s), p.v_bound_um_s,
-                    p.noise_um, g.drive, p.phase_deg, fit_settings, rng, params=params,
-                    n_starts=settings.n_starts,
-                )  # fmt: skip
-            except FitFailedError:
-                continue
-            new = JointParticle(
-                p.key, p.data, p.index, p.span, p.noise_um, p.phase_deg, fit.theta, p.v_bound_um_s
+        for sweep in range(MAX_SWEEPS):
+            chi = chi2_per_particle(groups, base, q)
+            inliers = chi <= settings.inlier_factor**2 * n_dof
+            if inliers.sum() < 2:
+                inliers = chi <= np.sort(chi / n_dof)[min(len(chi) - 1, 4)] * n_dof
+            before = q.copy()
+            q, _, n_iter = lm(groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline)
+            chi = chi2_per_particle(groups, base, q)
+            bad = np.flatnonzero(~(chi <= settings.inlier_factor**2 * n_dof)).tolist()
+            say(
+                f"window {stage + 1}/{len(fractions)} ({100 * fraction:g} %), sweep {sweep + 1}: "
+                f"{int(inliers.sum())} of {len(flat)} particles inform the ratios; {n_iter} LM "
+                f"steps -> {_fmt(q)}; fitting {len(bad)} again"
             )
-            if _chi(g, new, base, q) < chi[i]:
-                p.theta = fit.theta
-        chi = chi2_per_particle(groups, base, q)
-        inliers = chi <= settings.inlier_factor**2 * n_dof
-        if inliers.sum() < 2:
-            inliers = chi <= np.sort(chi / n_dof)[min(len(chi) - 1, 4)] * n_dof
-        q, _, n_iter = lm(groups, base, q, (0, 1), inliers, deadline=deadline)
-        _write_back(recordings, groups)
-        say(f"  {int(inliers.sum())} particles inform the ratios; LM {n_iter} steps -> {_fmt(q)}")
-        if deadline():
-            stopped = stopped or f"time budget of {settings.max_seconds:g} s exceeded"
+            params = ratio_params(base, q)
+            improved = 0
+            for i in bad:
+                if deadline():
+                    break
+                p, g = flat[i], owner[i]
+                try:
+                    fit = fit_track(
+                        p.data, p.index, p.span, _v_start(p, g.drive.frame_interval_s),
+                        p.v_bound_um_s, p.noise_um, g.drive, p.phase_deg, fit_settings, rng,
+                        params=params, n_starts=settings.n_starts,
+                    )  # fmt: skip
+                except FitFailedError:
+                    continue
+                trial = JointParticle(
+                    p.key, p.data, p.index, p.span, p.noise_um, p.phase_deg, fit.theta,
+                    p.v_bound_um_s,
+                )  # fmt: skip
+                if _chi(g, trial, base, q) < chi[i]:
+                    p.theta = fit.theta
+                    improved += 1
+            _write_back(recordings, groups)
+            if deadline():
+                stopped = (
+                    f"time budget of {settings.max_seconds:g} s exceeded; the result is where "
+                    "the fit had got to"
+                )
+                break
+            if np.max(np.abs(q - before)) < RATIO_TOLERANCE and improved == 0:
+                break
+        if stopped:
             break
     groups = _windowed(recordings, 1.0)
     flat = [p for g in groups for p in g.particles]

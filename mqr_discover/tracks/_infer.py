@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 
 from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M, RollerParameters
 
-from ._model import Drive, positions, rotation
+from ._model import Drive, fit_step, positions, rotation
 from ._settings import InferSettings
 
 FloatArray = NDArray[np.float64]
@@ -125,6 +125,7 @@ class Problem:
         self.phase_deg = phase_deg
         self.params = params
         self.dim = 6 if phase_deg is None else 5
+        self.dt_s: float | None = None
 
     @property
     def n(self) -> int:
@@ -299,6 +300,10 @@ def fit_track(
         problems.append(Problem(xy_um[keep], frames[keep], drive, phase_deg, params))
     final = problems[-1]
     lower, upper = bounds(v_bound_um_s, phase_deg is None)
+    # one step for every evaluation of this fit: its differences never mix two discretisations
+    step = fit_step(drive, params or drive.params, MOMENT_BOUND_PAM2, v_bound_um_s)
+    for problem in problems:
+        problem.dt_s = step
     best, best_cost, around, n_tried = np.zeros(final.dim), np.inf, None, 0
     status = STATUS_OK
     first_round = settings.n_starts if n_starts is None else n_starts

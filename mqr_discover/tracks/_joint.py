@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 from reference_model import RollerParameters
 
-from ._infer import SCALE, bounds
-from ._model import Drive, positions
+from ._infer import MOMENT_BOUND_PAM2, SCALE, bounds
+from ._model import Drive, fit_step, positions
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -92,20 +92,27 @@ def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
     return out  # type: ignore[no-any-return]
 
 
+def group_step(group: Group, params: RollerParameters) -> float:
+    """One integration step [s] for every candidate of a group inside its bounds, at these
+    parameters: the fit's differences in the states and the ratios never mix two steps."""
+    v_bound = max(p.v_bound_um_s for p in group.particles)
+    return fit_step(group.drive, params, MOMENT_BOUND_PAM2, v_bound)
+
+
 def _simulate(
-    group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters
+    group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters, dt_s: float
 ) -> FloatArray:
     span = max(p.span for p in group.particles)
     try:
         with np.errstate(all="ignore"):
-            return positions(thetas, span, group.drive, phases, params)
+            return positions(thetas, span, group.drive, phases, params, dt_s)
     except ValueError:  # a candidate the simulator refuses: evaluate one at a time
         out = np.full((len(thetas), span, 2), np.inf)
         for i in range(len(thetas)):
             try:
                 with np.errstate(all="ignore"):
                     out[i] = positions(
-                        thetas[i : i + 1], span, group.drive, phases[i : i + 1], params
+                        thetas[i : i + 1], span, group.drive, phases[i : i + 1], params, dt_s
                     )[0]
             except ValueError:
                 continue
@@ -121,45 +128,53 @@ class Linearised:
     b: list[FloatArray]  # (2n, len(free))
 
 
-def residuals(groups: list[Group], base: RollerParameters, q: FloatArray) -> list[FloatArray]:
-    """Weighted residuals of every particle (group order, then particle order)."""
+def residuals(
+    groups: list[Group], base: RollerParameters, q: FloatArray, steps: list[float] | None = None
+) -> list[FloatArray]:
+    """Weighted residuals of every particle (group order, then particle order), at one step
+    per group (``steps``, default :func:`group_step` at these ratios)."""
     params = ratio_params(base, q)
+    steps = steps or [group_step(g, params) for g in groups]
     out: list[FloatArray] = []
-    for g in groups:
+    for g, dt_s in zip(groups, steps, strict=True):
         thetas = np.array([p.theta for p in g.particles])
         phases = np.array([p.phase_deg for p in g.particles])
-        model = _simulate(g, thetas, phases, params)
+        model = _simulate(g, thetas, phases, params, dt_s)
         out.extend(_weighted(p, model[i : i + 1])[0] for i, p in enumerate(g.particles))
     return out
 
 
 def linearise(
-    groups: list[Group], base: RollerParameters, q: FloatArray, free: tuple[int, ...]
+    groups: list[Group],
+    base: RollerParameters,
+    q: FloatArray,
+    free: tuple[int, ...],
+    steps: list[float],
 ) -> Linearised:
-    """Residuals and forward-difference Jacobians in the states and the free ratios."""
+    """Residuals and forward-difference Jacobians in the states and the free ratios, at one
+    integration step per group."""
     params = ratio_params(base, q)
     rs, as_, bs = [], [], []
-    for g in groups:
+    for g, dt_s in zip(groups, steps, strict=True):
         k = len(g.particles)
         thetas = np.array([p.theta for p in g.particles])
         phases = np.array([p.phase_deg for p in g.particles])
-        steps = 1e-6 * np.maximum(np.abs(thetas), SCALE[:5])
+        h = 1e-6 * np.maximum(np.abs(thetas), SCALE[:5])
         batch = np.concatenate(
-            [thetas[:, None, :], thetas[:, None, :] + steps[:, :, None] * np.eye(5)[None]], axis=1
+            [thetas[:, None, :], thetas[:, None, :] + h[:, :, None] * np.eye(5)[None]], axis=1
         )
-        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params).reshape(
-            k, 6, -1, 2
-        )
+        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params, dt_s)
+        model = model.reshape(k, 6, -1, 2)
         shifted = []
         for j in free:
             dq = np.array(q, dtype=np.float64)
             dq[j] += Q_STEP
-            shifted.append(_simulate(g, thetas, phases, ratio_params(base, dq)))
+            shifted.append(_simulate(g, thetas, phases, ratio_params(base, dq), dt_s))
         for i, p in enumerate(g.particles):
             r6 = _weighted(p, model[i])
             r0 = r6[0]
             rs.append(r0)
-            as_.append(((r6[1:] - r0) / steps[i][:, None]).T)
+            as_.append(((r6[1:] - r0) / h[i][:, None]).T)
             cols = [(_weighted(p, s[i : i + 1])[0] - r0) / Q_STEP for s in shifted]
             bs.append(np.column_stack(cols) if cols else np.zeros((len(r0), 0)))
     return Linearised(rs, as_, bs)
@@ -169,9 +184,11 @@ def _particles(groups: list[Group]) -> list[JointParticle]:
     return [p for g in groups for p in g.particles]
 
 
-def chi2_per_particle(groups: list[Group], base: RollerParameters, q: FloatArray) -> FloatArray:
+def chi2_per_particle(
+    groups: list[Group], base: RollerParameters, q: FloatArray, steps: list[float] | None = None
+) -> FloatArray:
     """χ² of each particle."""
-    return np.array([float(np.sum(r * r)) for r in residuals(groups, base, q)])
+    return np.array([float(np.sum(r * r)) for r in residuals(groups, base, q, steps)])
 
 
 def lm(
@@ -203,7 +220,16 @@ def lm(
         upper.append(hi)
     q_lo, q_hi = np.log(RATIO_BOUNDS[0]), np.log(RATIO_BOUNDS[1])
     lam = 1e-3
-    lin = linearise(groups, base, q, free)
+
+    def steps_at(q_: FloatArray) -> list[float]:
+        # a little below the ratios' stable step, so that the trial steps share it
+        margin = ratio_params(base, q_).replace(
+            mu_perp=ratio_params(base, q_).mu_perp * 1.2, mu_r=base.mu_r * 1.2
+        )
+        return [group_step(g, margin) for g in groups]
+
+    steps = steps_at(q)
+    lin = linearise(groups, base, q, free, steps)
     chi = np.array([float(np.sum(r * r)) for r in lin.r])
     current = float(np.sum(chi[inliers]))
     n_iter = 0
@@ -249,7 +275,7 @@ def lm(
             rhs = g_i + (c_i @ dq[list(free)] if nf else 0.0)
             step = -np.linalg.solve(h_i, rhs)
             p.theta = np.clip(p.theta + step, lower[i], upper[i])
-        trial_chi = chi2_per_particle(groups, base, trial_q)
+        trial_chi = chi2_per_particle(groups, base, trial_q, steps)
         # outliers keep whichever state fits them better
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
@@ -259,7 +285,11 @@ def lm(
             improvement = (current - trial) / max(current, 1e-300)
             q, current = trial_q, trial
             lam = max(lam / 3.0, 1e-9)
-            lin = linearise(groups, base, q, free)
+            new_steps = steps_at(q)
+            if new_steps != steps:
+                steps = new_steps
+                current = float(np.sum(chi2_per_particle(groups, base, q, steps)[inliers]))
+            lin = linearise(groups, base, q, free, steps)
             chi = np.array([float(np.sum(r * r)) for r in lin.r])
             if improvement < tol:
                 break

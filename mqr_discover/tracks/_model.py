@@ -114,6 +114,7 @@ def trajectory(
     drive: Drive,
     phase_deg: float | FloatArray,
     params: RollerParameters | None = None,
+    dt_s: float | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Model positions and velocities of candidates at the frames, positions from (0, 0).
 
@@ -128,21 +129,32 @@ def trajectory(
         Field phase at t = 0 [deg], one for all candidates or one each.
     params : RollerParameters, optional
         Model parameters in place of ``drive.params``.
+    dt_s : float, optional
+        Integration step [s], dividing the frame interval; by default the largest stable one
+        for the batch. A fit passes one step for all its evaluations (:func:`fit_step`), so that
+        its differences never mix two discretisations.
 
     Returns
     -------
     position_um, velocity_um_s : ndarray, shape (K, n_frames, 2)
         In the track's frame [µm] and [µm/s].
+
+    Raises
+    ------
+    ValueError
+        For candidates that ``dt_s`` cannot integrate stably (or at all).
     """
     dt = drive.frame_interval_s
     settings = SimulationSettings(
-        dt_s=model_step(dt), duration_s=(n_frames - 1) * dt, sample_interval_s=dt
-    )
+        dt_s=model_step(dt) if dt_s is None else dt_s, duration_s=(n_frames - 1) * dt,
+        sample_interval_s=dt,
+    )  # fmt: skip
     params = params or drive.params
     field_frame = to_field_frame(theta, phase_deg)
     initial = initial_conditions(field_frame, drive)
-    # Candidates with strong moments need a smaller step: one step for the whole batch.
-    settings = stable_settings(initial, params, settings)
+    if dt_s is None:
+        # candidates with strong moments need a smaller step: one step for the whole batch
+        settings = stable_settings(initial, params, settings)
     traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=dt)
     back = -np.asarray(phase_deg, dtype=np.float64)
     return (
@@ -157,7 +169,21 @@ def positions(
     drive: Drive,
     phase_deg: float | FloatArray,
     params: RollerParameters | None = None,
+    dt_s: float | None = None,
 ) -> FloatArray:
     """Model positions [µm] of candidates (K, 5) at the frames, (K, n_frames, 2), from (0, 0)
     (see :func:`trajectory`)."""
-    return trajectory(theta, n_frames, drive, phase_deg, params)[0]
+    return trajectory(theta, n_frames, drive, phase_deg, params, dt_s)[0]
+
+
+def fit_step(drive: Drive, params: RollerParameters, moment_bound: float, v_bound: float) -> float:
+    """The largest stable step [s] for every candidate inside the bounds (each moment component
+    within ±``moment_bound`` pA m², each v_e component within ±``v_bound`` µm/s): the worst
+    corner of the box, so that one step serves a whole fit."""
+    dt = drive.frame_interval_s
+    corner = InitialConditions.from_arrays(
+        frequency_hz=drive.frequency_hz, field_mT=drive.field_mT,
+        m0_Am2=[[moment_bound * MOMENT_UNIT_AM2] * 3], v0_um_s=np.sqrt(2.0) * v_bound, psi_deg=0.0,
+    )  # fmt: skip
+    settings = SimulationSettings(dt_s=model_step(dt), duration_s=dt, sample_interval_s=dt)
+    return float(stable_settings(corner, params, settings).dt)

@@ -1,0 +1,106 @@
+"""``calibrate --tracks``: the mobility ratios from tracks, their symmetry, and the file that
+feeds ``tracks --parameters`` and ``generate --parameters``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import run_cli as run
+
+from mqr_discover.calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
+from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, simulate_tracks
+from mqr_discover.tracks._model import Drive, trajectory
+from reference_model import CampaignDesign, RollerParameters, read_parameters
+
+TRUTH = RollerParameters(mu_r=5e13, mu_perp=6.5e13, mu_t=4.2e13)  # ratios 1.3, 0.84
+DT, PIXEL = 0.04, 0.65
+
+
+def test_scaling_all_mobilities_and_dividing_the_moment_changes_no_trajectory():
+    """The symmetry that leaves the scale to a convention: (m0, μ) -> (m0/k, k μ)."""
+    theta = np.array([[4.0, -7.0, 9.0, 50.0, -80.0], [-2.0, 1.0, -15.0, -30.0, 120.0]])
+    base = Drive(1.5, 11.2, DT, TRUTH)
+    pos, _ = trajectory(theta, 76, base, 33.0)
+    for k in (0.5, 3.0):
+        scaled = TRUTH.replace(mu_r=k * TRUTH.mu_r, mu_perp=k * TRUTH.mu_perp, mu_t=k * TRUTH.mu_t)
+        moved = theta.copy()
+        moved[:, :3] /= k
+        other, _ = trajectory(moved, 76, Drive(1.5, 11.2, DT, scaled), 33.0)
+        assert np.max(np.abs(other - pos)) < 1e-6 * np.max(np.abs(pos))
+    # while a change of one ratio moves the rollers by many times the noise
+    other, _ = trajectory(theta, 76, Drive(1.5, 11.2, DT, TRUTH.replace(mu_t=1.05 * TRUTH.mu_t)), 33.0)
+    assert np.max(np.abs(other - pos)) > 1.0
+
+
+@pytest.fixture(scope="module")
+def tracks_dirs(tmp_path_factory):
+    """Two short recordings of rollers with unequal mobilities, analysed with equal ones."""
+    root = tmp_path_factory.mktemp("tracks-calibrate")
+    dirs = []
+    initial = CampaignDesign(frequencies_hz=(1.0, 2.0), n_per_frequency=3).sample(seed=60221)
+    for f in (1.0, 2.0):
+        sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
+        table = simulate_tracks(
+            sel, frame_interval_s=DT, n_frames=51, noise_um=0.3, pixel_size_um=PIXEL,
+            params=TRUTH, seed=int(10 * f), field_phase_deg=40.0,
+        )  # fmt: skip
+        settings = TracksSettings(
+            DT, PIXEL, f, field_phase_deg=40.0, infer=True, n_bootstrap=0,
+            fit=InferSettings(fit_window_s=2.0, n_starts=64, max_rounds=2),
+        )  # fmt: skip
+        out = root / f"tracks-{f:g}"
+        analyze_tracks(table, settings).save(out)
+        dirs.append(out)
+    return dirs
+
+
+def test_the_ratios_are_recovered_within_their_intervals(tracks_dirs):
+    result = calibrate_from_tracks(tracks_dirs, TracksCalibrationSettings(seed=1, n_starts=32))
+    truth = {"mu_perp/mu_r": 1.3, "mu_t/mu_r": 0.84}
+    for r in result.ratios:
+        assert r.low <= truth[r.name] <= r.high, r
+        assert r.low < r.value < r.high
+    assert result.parameters.mu_r == RollerParameters().mu_r  # the convention: μ_r held
+    assert result.n_inliers >= 4
+
+
+def test_calibration_json_feeds_tracks_and_generate(tracks_dirs, tmp_path, capsys):
+    out = tmp_path / "cal"
+    args = ["calibrate", "--seed", "1", "--quiet", "--out", str(out)]
+    for d in tracks_dirs:
+        args += ["--tracks", str(d)]
+    assert run(*args) == 0
+    printed = capsys.readouterr().out
+    assert "mu_perp/mu_r" in printed and "tracks fix ratios only" in printed
+    payload = json.loads((out / "calibration.json").read_text())
+    assert payload["kind"] == "mqr-discover calibrate --tracks" and "convention" in payload
+    params = read_parameters(out / "calibration.json")
+    assert params.mu_perp != params.mu_t
+    ic = tmp_path / "ic.csv"
+    pd.DataFrame(
+        {"frequency_hz": [1.0], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [2e-12],
+         "v0_um_s": [60.0], "psi_deg": [0.0]}
+    ).to_csv(ic, index=False)  # fmt: skip
+    gen = ["generate", "--initial-conditions", str(ic), "--duration", "1", "--quiet"]
+    assert run(*gen, "--parameters", str(out / "calibration.json"), "--out", str(tmp_path / "g")) == 0
+    table = pd.read_parquet(tracks_dirs[0] / "positions.parquet")
+    assert {"particle", "frame", "x_um", "y_um"} <= set(table.columns)
+
+
+@pytest.mark.parametrize(
+    ("make", "expected"),
+    [
+        (lambda d, t: t / "missing", "not a directory"),
+        (lambda d, t: (t / "empty").mkdir() or t / "empty", "manifest.json"),
+    ],
+)
+def test_a_directory_that_is_not_a_tracks_output_is_one_line(make, expected, tracks_dirs, tmp_path, capsys):
+    from malformed import assert_one_line_error
+
+    bad = make(tracks_dirs, tmp_path)
+    assert run("calibrate", "--tracks", str(bad), "--quiet", "--out", str(tmp_path / "never")) == 2
+    assert_one_line_error(capsys.readouterr().err, expected)
+    assert not (tmp_path / "never").exists()
