@@ -20,6 +20,9 @@ from reference_model import (
 
 from ._model import Drive, model_step, turn
 
+#: Steps of the synthetic tracks' integration per step of the fits' model.
+TRUTH_SUBSTEPS = 4
+
 
 def simulate_tracks(
     initial: InitialConditions,
@@ -61,8 +64,8 @@ def simulate_tracks(
     seed : int
         Seeds the offsets, the first frames and the noise.
     scheme : {"rk4", "paper"}
-        Integrator: RK4 at the largest step <= 5 ms dividing the frame interval, or the paper's
-        rotate–project at the largest step <= 0.1 ms dividing it.
+        Integrator: RK4 at a quarter of the largest step <= 5 ms dividing the frame interval,
+        or the paper's rotate–project at the largest step <= 0.1 ms dividing it.
     field_phase_deg : float
         Phase φ of the field at frame 0 [deg].
     y_axis : {"up", "down"}
@@ -71,7 +74,10 @@ def simulate_tracks(
         Largest first frame.
     """
     params = params or RollerParameters()
-    step = model_step(frame_interval_s)
+    # a quarter of the fit's step: the tracks stand for continuous motion, so that their own
+    # discretisation error (up to 0.5 um over 3 s for the strongest rollers at 4 ms) is not
+    # signal that a fit of the ratios would read
+    step = model_step(frame_interval_s) / TRUTH_SUBSTEPS
     if scheme == "paper":
         step = frame_interval_s / math.ceil(frame_interval_s / DEFAULT_DT_S["paper"] - 1e-9)
     settings = SimulationSettings(
