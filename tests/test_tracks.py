@@ -4,6 +4,8 @@ bootstrap, and a small simulate -> track -> infer round trip."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -290,3 +292,86 @@ def test_a_particle_stuck_in_place_is_straight(noise):
     assert row["label"] == "straight" and not row["label_uncertain"]
     assert row["mean_turning_deg"] == 0.0
     assert np.isfinite(row["rms_um"]) and row["v0_um_s"] >= 0
+
+
+def test_the_phase_belongs_to_the_recording():
+    """A particle first seen at frame k starts with the field at phase ω k Δt + φ."""
+    drive = Drive(1.5, 11.2, 0.04, PARAMS)
+    assert drive.start_phase_deg(30.0, 0) == pytest.approx(30.0)
+    assert drive.start_phase_deg(30.0, 5) == pytest.approx((30.0 + 360.0 * 1.5 * 0.2) % 360.0)
+    # exact for frames far into a long recording (no loss to the size of ω k Δt)
+    assert drive.start_phase_deg(0.0, 10**9) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_noise_estimates_standard_error_is_what_its_spread_is():
+    """Over 200 noise draws of a moving track, the spread of σ̂ matches its computed standard
+    error within the sampling error of a standard deviation from 200 values (±15 % at 3 SE)."""
+    from mqr_discover.tracks._velocity import noise_estimate
+
+    t = np.arange(150) * 0.04
+    clean = np.column_stack((60 * t + 5 * np.sin(2 * t), 30 * np.cos(1.1 * t)))
+    rng = np.random.default_rng(2024)
+    draws = [noise_estimate(clean + 0.3 * rng.standard_normal(clean.shape)) for _ in range(200)]
+    sigma, se = np.array(draws).T
+    assert abs(np.mean(sigma) - 0.3) < 3 * np.std(sigma) / np.sqrt(200) + 0.003
+    assert np.std(sigma) == pytest.approx(np.median(se), rel=3 * np.sqrt(1 / (2 * 199)))
+
+
+def test_gaps_are_bridged_for_the_label_and_left_out_of_the_fit():
+    """A track with trackpy-style gaps (memory) gives the same label and state as the whole
+    track, within the state's standard errors."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=1).sample(seed=4711)
+    full = simulate_tracks(initial, frame_interval_s=0.04, n_frames=101, noise_um=0.3, seed=8)
+    first = int(full["frame"].min())
+    gappy = full[~full["frame"].isin(first + np.array([7, 8, 30, 31, 32, 55, 80, 81]))]
+    settings = TracksSettings(
+        0.04, 1.0, 1.5, infer=True, n_bootstrap=0, fit=InferSettings(fit_window_s=2.0)
+    )
+    a = analyze_tracks(full, settings).table.iloc[0]
+    b = analyze_tracks(gappy, settings).table.iloc[0]
+    assert b["n_missing_frames"] == 8 and b["label"] == a["label"] and b["converged"]
+    assert b["fit_frames"] == a["fit_frames"] - 5  # the frames missing in the 2 s window
+    for col in ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s"):
+        err = col.replace("_Am2", "_err_Am2").replace("_um_s", "_err_um_s")
+        assert abs(b[col] - a[col]) < 3 * b[err]
+
+
+def test_most_particles_fragments_warns_with_the_search_range_the_data_need():
+    """Tracks cut every 5 frames, as a too small search_range leaves them: the warning gives the
+    step the data imply (the planted speed) and a search range above it."""
+    n, speed_px = 60, 7.0  # px per frame
+    rows = []
+    for pid in range(6):
+        for f in range(n):
+            rows.append((f, pid * 100 + f // 5, 50 + speed_px * f, 100 + 80 * pid))
+    table = pd.DataFrame(rows, columns=["frame", "particle", "x", "y"])
+    whole = table.assign(particle=table["particle"] // 100)
+    extra = whole.assign(particle=whole["particle"] + 1000, y=whole["y"] + 5000)
+    result = analyze_tracks(
+        pd.concat([table, extra]), TracksSettings(0.04, 0.5, 1.0, n_bootstrap=0)
+    )
+    (warning,) = [w for w in result.warnings if "fragments" in w]
+    assert "72 of 78" in warning
+    step = float(warning.split(" apart")[0].split("are ")[-1].split(" px")[0])
+    assert step == pytest.approx(speed_px, rel=1e-6)
+    needed = float(warning.split("search_range of at least ")[1].split(" px")[0])
+    assert needed > speed_px
+    assert not any(
+        "fragments" in w
+        for w in analyze_tracks(extra, TracksSettings(0.04, 0.5, 1.0, n_bootstrap=0)).warnings
+    )
+
+
+def test_a_mirrored_recording_says_which_options_to_check():
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=1618)
+    table = simulate_tracks(
+        initial, frame_interval_s=0.04, n_frames=76, noise_um=0.3, seed=2, y_axis="down"
+    )
+    settings = TracksSettings(
+        0.04, 1.0, 1.5, infer=True, n_bootstrap=0, fit=InferSettings(fit_window_s=2.0, max_rounds=1)
+    )
+    result = analyze_tracks(table, settings)
+    assert any("most fits did not converge" in w and "--y-axis" in w for w in result.warnings)
+    assert "warning: most fits did not converge" in result.summary()
+    fixed = analyze_tracks(table, dataclasses.replace(settings, y_axis="down"))
+    assert not fixed.warnings and fixed.table["converged"].all()

@@ -31,7 +31,9 @@ def test_scaling_all_mobilities_and_dividing_the_moment_changes_no_trajectory():
         other, _ = trajectory(moved, 76, Drive(1.5, 11.2, DT, scaled), 33.0)
         assert np.max(np.abs(other - pos)) < 1e-6 * np.max(np.abs(pos))
     # while a change of one ratio moves the rollers by many times the noise
-    other, _ = trajectory(theta, 76, Drive(1.5, 11.2, DT, TRUTH.replace(mu_t=1.05 * TRUTH.mu_t)), 33.0)
+    other, _ = trajectory(
+        theta, 76, Drive(1.5, 11.2, DT, TRUTH.replace(mu_t=1.05 * TRUTH.mu_t)), 33.0
+    )
     assert np.max(np.abs(other - pos)) > 1.0
 
 
@@ -85,7 +87,9 @@ def test_calibration_json_feeds_tracks_and_generate(tracks_dirs, tmp_path, capsy
          "v0_um_s": [60.0], "psi_deg": [0.0]}
     ).to_csv(ic, index=False)  # fmt: skip
     gen = ["generate", "--initial-conditions", str(ic), "--duration", "1", "--quiet"]
-    assert run(*gen, "--parameters", str(out / "calibration.json"), "--out", str(tmp_path / "g")) == 0
+    assert (
+        run(*gen, "--parameters", str(out / "calibration.json"), "--out", str(tmp_path / "g")) == 0
+    )
     table = pd.read_parquet(tracks_dirs[0] / "positions.parquet")
     assert {"particle", "frame", "x_um", "y_um"} <= set(table.columns)
 
@@ -97,7 +101,9 @@ def test_calibration_json_feeds_tracks_and_generate(tracks_dirs, tmp_path, capsy
         (lambda d, t: (t / "empty").mkdir() or t / "empty", "manifest.json"),
     ],
 )
-def test_a_directory_that_is_not_a_tracks_output_is_one_line(make, expected, tracks_dirs, tmp_path, capsys):
+def test_a_directory_that_is_not_a_tracks_output_is_one_line(
+    make, expected, tracks_dirs, tmp_path, capsys
+):
     from malformed import assert_one_line_error
 
     bad = make(tracks_dirs, tmp_path)

@@ -45,6 +45,8 @@ def test_tracks_infer_writes_a_valid_initial_conditions_file(tracks_csv, tmp_pat
     assert manifest["n_analysed"] == 3 and manifest["n_skipped"] == 1
     assert manifest["settings"]["frame_interval_s"] == 0.04
     assert (out / "tracks.png").stat().st_size > 10_000
+    assert set(pd.read_parquet(out / "positions.parquet")["particle"]) == {0, 1, 2}
+    assert manifest["orientation"]["field_phase_deg"] == 0.0
 
 
 def test_physics_options_reach_the_manifest(tracks_csv, tmp_path):
@@ -82,3 +84,63 @@ def test_existing_output_is_kept_without_force(tracks_csv, tmp_path, capsys):
     assert "--force" in capsys.readouterr().err
     assert run(*args, "--force", "--out", str(out)) == 0
     assert (out / "tracks.parquet").exists()
+
+
+def test_every_default_of_tracks_is_the_librarys():
+    """The command line reads its defaults from the settings dataclasses (never retyped)."""
+    from mqr_discover.cli._tracks import tracks
+    from mqr_discover.tracks import InferSettings, TracksSettings
+
+    library = TracksSettings(frame_interval_s=1.0, pixel_size_um=1.0, frequency_hz=1.0)
+    fit = InferSettings()
+    expected = {
+        "field_phase_deg": library.field_phase_deg,
+        "fit_window_s": fit.fit_window_s,
+        "starts": fit.n_starts,
+        "fit_budget_s": fit.max_seconds,
+        "bootstrap": library.n_bootstrap,
+        "max_gap_frames": library.max_gap_frames,
+        "min_frames": library.min_frames,
+        "orientation_particles": library.orientation_particles,
+        "seed": library.seed,
+    }
+    defaults = {p.name: p.default for p in tracks.params}
+    for name, value in expected.items():
+        assert defaults[name] == value, name
+    assert defaults["y_axis"] is None and library.y_axis == "up"  # None: --mirror-y may set it
+
+
+def test_mirror_y_is_y_axis_down(tracks_csv, tmp_path, capsys):
+    flipped = tmp_path / "rows.csv"
+    t = pd.read_csv(tracks_csv)
+    t.assign(y=-t["y"]).to_csv(flipped, index=False)
+    outs = {}
+    for name, flag in (("mirror", ["--mirror-y"]), ("down", ["--y-axis", "down"])):
+        out = tmp_path / name
+        args = ["tracks", "--tracks", str(flipped), *BASE, *flag, "--bootstrap", "0", "--quiet"]
+        assert run(*args, "--out", str(out)) == 0
+        outs[name] = pd.read_parquet(out / "tracks.parquet")
+    capsys.readouterr()
+    pd.testing.assert_frame_equal(outs["mirror"], outs["down"])
+    plain = tmp_path / "plain"
+    assert (
+        run(
+            "tracks",
+            "--tracks",
+            str(tracks_csv),
+            *BASE,
+            "--bootstrap",
+            "0",
+            "--quiet",
+            "--out",
+            str(plain),
+        )
+        == 0
+    )
+    same = pd.read_parquet(plain / "tracks.parquet")
+    assert (same["label"] == outs["down"]["label"]).all()
+    manifest = json.loads((tmp_path / "down" / "manifest.json").read_text())
+    assert (
+        manifest["orientation"]["y_axis"] == "down"
+        and manifest["orientation"]["y_axis_source"] == "given"
+    )
