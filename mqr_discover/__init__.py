@@ -18,7 +18,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ._dataset import Dataset, load_dataset
+from ._dataset import Dataset, DatasetWriter, load_dataset, write_dataset
+from ._inputs import read_initial_conditions, read_parameters
+from ._io import InputError, package_version
 from .campaign import (
     PRESETS,
     GenerateSummary,
@@ -29,7 +31,7 @@ from .campaign import (
     simulate_campaign,
 )
 
-__version__ = "0.1.0"
+__version__ = package_version()
 
 # Public names of the heavy halves, imported on first access.
 _LAZY = {
@@ -65,14 +67,19 @@ _LAZY = {
 __all__ = [
     "PRESETS",
     "Dataset",
+    "DatasetWriter",
+    "InputError",
     "GenerateSummary",
     "Preset",
     "__version__",
     "format_counts",
     "generate",
     "load_dataset",
+    "read_initial_conditions",
+    "read_parameters",
     "select_examples",
     "simulate_campaign",
+    "write_dataset",
     *_LAZY,
 ]
 

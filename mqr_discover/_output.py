@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from reference_model import atomic_file, check_output
+from ._io import atomic_file, check_output
 
 
 def write_csv(

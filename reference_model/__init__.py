@@ -10,25 +10,27 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 >>> result.label_names[:3]  # doctest: +SKIP
 """
 
-__version__ = "0.1.0"
+import importlib.metadata as _metadata
 
-from ._atomic import MARKER, atomic_directory, atomic_file, check_output, remove_stale_staging
-from ._dataset import (
-    DatasetWriter,
+try:
+    #: Version of the ``mqr-discover`` distribution this package ships in (from pyproject.toml).
+    __version__ = _metadata.version("mqr-discover")
+except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
+    __version__ = "0+unknown"
+
+from ._errors import InputError
+from ._field import rotating_field
+from ._frames import (
     count_labels,
     initial_conditions_from_frame,
     label_counts,
     merge_label_counts,
-    read_initial_conditions,
     rollers_frame,
     trajectories_frame,
-    write_dataset,
 )
-from ._errors import InputError
-from ._field import rotating_field
 from ._initial import CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
-from ._manifest import Manifest, Provenance, environment, new_manifest
+from ._manifest import Manifest, Provenance
 from ._parameters import (
     CALIBRATED_MOBILITY,
     DEFAULT_DT_S,
@@ -39,7 +41,6 @@ from ._parameters import (
     RollerParameters,
     Scheme,
     SimulationSettings,
-    read_parameters,
 )
 from ._robustness import label_flip_rate
 from ._schema import (
@@ -73,7 +74,6 @@ __all__ = [
     "DEFAULT_FIELD_T",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
-    "MARKER",
     "MT_PER_T",
     "PAM2_PER_AM2",
     "ROLLER_COLUMNS",
@@ -84,7 +84,6 @@ __all__ = [
     "TRAJECTORY_FILE_COLUMNS",
     "UM_PER_M",
     "CampaignDesign",
-    "DatasetWriter",
     "InitialConditions",
     "InputError",
     "Label",
@@ -96,15 +95,11 @@ __all__ = [
     "SimulationSettings",
     "Trajectories",
     "__version__",
-    "atomic_directory",
-    "atomic_file",
     "check_field",
-    "check_output",
     "check_step",
     "classify",
     "count_labels",
     "default_threads",
-    "environment",
     "initial_conditions_from_frame",
     "label_counts",
     "label_flip_rate",
@@ -112,10 +107,6 @@ __all__ = [
     "mean_turning_angle",
     "merge_label_counts",
     "moment_angles",
-    "new_manifest",
-    "read_initial_conditions",
-    "read_parameters",
-    "remove_stale_staging",
     "rollers_frame",
     "rotating_field",
     "simulate",
@@ -123,5 +114,4 @@ __all__ = [
     "stable_settings",
     "trajectories_frame",
     "wrap_degrees",
-    "write_dataset",
 ]

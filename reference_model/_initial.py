@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._errors import InputError
 from ._parameters import RollerParameters
 
 FloatArray = NDArray[np.float64]
@@ -49,20 +50,20 @@ class InitialConditions:
         n = len(self.roller_id)
         for name in ("frequency_hz", "field_mT", "v0_um_s", "psi_deg"):
             if getattr(self, name).shape != (n,):
-                raise ValueError(f"{name} must have shape ({n},), got {getattr(self, name).shape}")
+                raise InputError(f"{name} must have shape ({n},), got {getattr(self, name).shape}")
         if self.m0_Am2.shape != (n, 3):
-            raise ValueError(f"m0_Am2 must have shape ({n}, 3), got {self.m0_Am2.shape}")
+            raise InputError(f"m0_Am2 must have shape ({n}, 3), got {self.m0_Am2.shape}")
         for name in ("frequency_hz", "field_mT", "m0_Am2", "v0_um_s", "psi_deg"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{name} has non-finite values")
+                raise InputError(f"{name} has non-finite values")
         if np.any(self.frequency_hz < 0):
-            raise ValueError("frequency_hz must be >= 0 (the field turns clockwise)")
+            raise InputError("frequency_hz must be >= 0 (the field turns clockwise)")
         if np.any(self.field_mT < 0):
-            raise ValueError("field_mT must be >= 0")
+            raise InputError("field_mT must be >= 0")
         if np.any(self.v0_um_s <= 0):
-            raise ValueError("v0_um_s must be > 0 (it sets the direction of the polarization)")
+            raise InputError("v0_um_s must be > 0 (it sets the direction of the polarization)")
         if len(np.unique(self.roller_id)) != n:
-            raise ValueError("roller_id values must be unique")
+            raise InputError("roller_id values must be unique")
 
     @classmethod
     def from_arrays(
@@ -178,22 +179,22 @@ class CampaignDesign:
 
     def __post_init__(self) -> None:
         if not self.frequencies_hz or any(f < 0 for f in self.frequencies_hz):
-            raise ValueError("frequencies_hz must be a non-empty list of values >= 0")
+            raise InputError("frequencies_hz must be a non-empty list of values >= 0")
         if not self.fields_mT or any(b < 0 for b in self.fields_mT):
-            raise ValueError("fields_mT must be a non-empty list of values >= 0")
+            raise InputError("fields_mT must be a non-empty list of values >= 0")
         if self.n_per_frequency < 1:
-            raise ValueError("n_per_frequency must be >= 1")
+            raise InputError("n_per_frequency must be >= 1")
         if self.n_rollers > MAX_CAMPAIGN_ROLLERS:
-            raise ValueError(
+            raise InputError(
                 f"the campaign has {self.n_rollers:.3g} rollers, more than the "
                 f"{MAX_CAMPAIGN_ROLLERS:.0e} one run can simulate; split it over seeds"
             )
         lo, hi = self.speed_range_um_s
         if not 0 < lo <= hi:
-            raise ValueError("speed_range_um_s must satisfy 0 < low <= high")
+            raise InputError("speed_range_um_s must satisfy 0 < low <= high")
         lo, hi = self.moment_range_Am2
         if not 0 < lo <= hi:
-            raise ValueError("moment_range_Am2 must satisfy 0 < low <= high")
+            raise InputError("moment_range_Am2 must satisfy 0 < low <= high")
 
     @property
     def n_rollers(self) -> int:
@@ -221,7 +222,7 @@ class CampaignDesign:
         n = self.n_per_frequency
         stop = n if stop is None else stop
         if not 0 <= start <= stop <= n:
-            raise ValueError(f"rollers {start}:{stop} are not within the block of {n}")
+            raise InputError(f"rollers {start}:{stop} are not within the block of {n}")
         bits = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(k,)))
         bits.advance(5 * start)  # one 64-bit draw per uniform
         u = np.random.Generator(bits).random((stop - start, 5))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._errors import InputError
 from ._parameters import Label
 
 
@@ -24,7 +25,7 @@ def mean_turning_angle(velocity: ArrayLike) -> NDArray[np.float64]:
     """
     v = np.asarray(velocity, dtype=np.float64)
     if v.ndim < 2 or v.shape[-1] != 2 or v.shape[-2] < 2:
-        raise ValueError(f"velocity must have shape (..., S >= 2, 2), got {v.shape}")
+        raise InputError(f"velocity must have shape (..., S >= 2, 2), got {v.shape}")
     a, b = v[..., :-1, :], v[..., 1:, :]
     cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]

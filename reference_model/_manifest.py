@@ -3,62 +3,21 @@
 :class:`Manifest` round-trips :class:`RollerParameters`, :class:`SimulationSettings` and
 :class:`CampaignDesign` through JSON, and :meth:`Manifest.from_dict` checks a manifest read from
 disk (schema version, types, ranges) so that a malformed one is one clear error, not a
-traceback deep inside a computation.
+traceback deep inside a computation. Reading and writing the file, and stamping a new manifest
+with the time and the environment, is :mod:`mqr_discover`'s job.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
-import importlib.metadata
-import json
-import os
-import platform
-import subprocess
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+from ._errors import InputError
 from ._initial import CampaignDesign
 from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
 from ._schema import PARAMETER_UNITS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS
-
-#: Distributions whose versions a manifest records (those that can change a number).
-RECORDED_PACKAGES = (
-    "numpy", "scipy", "numba", "pandas", "pyarrow", "pysindy", "scikit-learn", "skops",
-)  # fmt: skip
-
-
-def environment() -> dict[str, str | None]:
-    """Python, platform, package versions and the git commit of this code, where there is one."""
-    env: dict[str, str | None] = {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-    }
-    for name in RECORDED_PACKAGES:
-        try:
-            env[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            env[name] = None
-    env["git_commit"] = _git_commit()
-    return env
-
-
-def _git_commit() -> str | None:
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    commit = out.stdout.strip()
-    return commit if out.returncode == 0 and len(commit) == 40 else None
 
 
 @dataclass(frozen=True)
@@ -179,26 +138,20 @@ class Manifest:
             "environment": dict(self.environment),
         }
 
-    def write(self, directory: str | os.PathLike[str]) -> Path:
-        """Write ``manifest.json`` into ``directory``; returns its path."""
-        path = Path(directory) / "manifest.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        return path
-
     @classmethod
     def from_dict(cls, data: Any, where: str = "manifest") -> Manifest:
         """Check and convert a parsed ``manifest.json``.
 
         Raises
         ------
-        ValueError
+        InputError
             For an unknown schema version, a missing or mistyped entry, or parameters out of
             range; the message names ``where`` and the entry.
         """
         d = _Reader(data, where)
         version = d.integer("schema_version")
         if version not in SUPPORTED_SCHEMA_VERSIONS:
-            raise ValueError(
+            raise InputError(
                 f"{where}: schema_version {version} is not supported by this version of "
                 f"mqr-discover (it reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})"
             )
@@ -223,7 +176,7 @@ class Manifest:
             design = d.build("design", CampaignDesign, raw)
         counts = d.mapping("counts")
         if set(counts) != set(LABEL_NAMES) or not all(_is_int(v) for v in counts.values()):
-            raise ValueError(f"{where}: 'counts' must give an integer for each of {LABEL_NAMES}")
+            raise InputError(f"{where}: 'counts' must give an integer for each of {LABEL_NAMES}")
         provenance = Provenance(
             **{f.name: d.get(f.name) for f in dataclasses.fields(Provenance)}  # type: ignore[arg-type]
         )
@@ -245,42 +198,6 @@ class Manifest:
             schema_version=version,
         )
 
-    @classmethod
-    def read(cls, directory: str | os.PathLike[str]) -> Manifest:
-        """Read and check ``manifest.json`` of a dataset directory."""
-        path = Path(directory) / "manifest.json"
-        if not path.is_file():
-            raise ValueError(f"{directory} is not a dataset: no manifest.json")
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-        return cls.from_dict(data, str(path))
-
-
-def new_manifest(
-    params: RollerParameters,
-    settings: SimulationSettings,
-    counts_per_frequency: list[dict[str, Any]],
-    **fields: Any,
-) -> Manifest:
-    """A :class:`Manifest` stamped with the time, package version and environment."""
-    from . import __version__
-
-    counts = {
-        name: int(sum(int(row[name]) for row in counts_per_frequency)) for name in LABEL_NAMES
-    }
-    return Manifest(
-        params=params,
-        settings=dataclasses.replace(settings, dt_s=settings.dt),  # as it is read back
-        counts=counts,
-        counts_per_frequency=tuple(counts_per_frequency),
-        created_utc=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        version=__version__,
-        environment=environment(),
-        **fields,
-    )
-
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
@@ -295,7 +212,7 @@ class _Reader:
 
     def __init__(self, data: Any, where: str) -> None:
         if not isinstance(data, dict):
-            raise ValueError(f"{where}: a manifest must be a JSON object")
+            raise InputError(f"{where}: a manifest must be a JSON object")
         self.data, self.where = data, where
 
     def get(self, key: str) -> Any:
@@ -303,11 +220,11 @@ class _Reader:
 
     def _need(self, key: str) -> Any:
         if key not in self.data:
-            raise ValueError(f"{self.where}: missing entry '{key}'")
+            raise InputError(f"{self.where}: missing entry '{key}'")
         return self.data[key]
 
-    def _fail(self, key: str, kind: str) -> ValueError:
-        return ValueError(f"{self.where}: '{key}' must be {kind}, got {self.data.get(key)!r}")
+    def _fail(self, key: str, kind: str) -> InputError:
+        return InputError(f"{self.where}: '{key}' must be {kind}, got {self.data.get(key)!r}")
 
     def mapping(self, key: str) -> Mapping[str, Any]:
         value = self._need(key)
@@ -343,8 +260,8 @@ class _Reader:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - names)
         if unknown:
-            raise ValueError(f"{self.where}: unknown entries in '{key}': {', '.join(unknown)}")
+            raise InputError(f"{self.where}: unknown entries in '{key}': {', '.join(unknown)}")
         try:
             return cls(**values)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{self.where}: invalid '{key}': {exc}") from exc
+            raise InputError(f"{self.where}: invalid '{key}': {exc}") from exc

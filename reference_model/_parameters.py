@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import json
 import math
-import os
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
+from ._errors import InputError
 from ._schema import MT_PER_T
 
 Scheme = Literal["rk4", "paper"]
@@ -92,9 +90,9 @@ class RollerParameters:
         for name in ("radius_m", "mu_r", "mu_perp", "mu_t"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+                raise InputError(f"{name} must be a positive finite number, got {value!r}")
         if self.field_T is not None and not (math.isfinite(self.field_T) and self.field_T >= 0):
-            raise ValueError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
+            raise InputError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
 
     def replace(self, **changes: float | None) -> RollerParameters:
         """A copy with the given fields changed (validated again)."""
@@ -144,13 +142,13 @@ class SimulationSettings:
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+            raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
         if self.dt_s is not None and not (math.isfinite(self.dt_s) and self.dt_s > 0):
-            raise ValueError(f"dt_s must be positive, got {self.dt_s!r}")
+            raise InputError(f"dt_s must be positive, got {self.dt_s!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+            raise InputError(f"duration_s must be positive, got {self.duration_s!r}")
         if not (self.label_threshold_deg >= 0):
-            raise ValueError("label_threshold_deg must be >= 0")
+            raise InputError("label_threshold_deg must be >= 0")
         steps_per_sample(self.sample_interval_s, self.dt)
         n_intervals(self.duration_s, self.sample_interval_s)
 
@@ -174,19 +172,19 @@ def _whole_ratio(numerator: float, denominator: float, what: str) -> int:
     ratio = numerator / denominator
     k = round(ratio)
     if k < 1 or abs(ratio - k) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"{what} (ratio {ratio:.6g})")
+        raise InputError(f"{what} (ratio {ratio:.6g})")
     return int(k)
 
 
 def steps_per_sample(interval_s: float, dt_s: float) -> int:
     """Number of steps of size ``dt_s`` in ``interval_s``; raises if not a whole number."""
     if not (math.isfinite(interval_s) and interval_s > 0):
-        raise ValueError(f"sample interval must be positive, got {interval_s!r}")
+        raise InputError(f"sample interval must be positive, got {interval_s!r}")
     k = _whole_ratio(
         interval_s, dt_s, f"the interval {interval_s:g} s must be a whole multiple of dt {dt_s:g} s"
     )
     if k > MAX_STEPS_PER_SAMPLE:
-        raise ValueError(
+        raise InputError(
             f"dt {dt_s:g} s is too small: {k:.3g} steps per {interval_s:g} s sample interval "
             f"(at most {MAX_STEPS_PER_SAMPLE})"
         )
@@ -197,7 +195,7 @@ def n_intervals(duration_s: float, interval_s: float) -> int:
     """Number of sample intervals in ``duration_s``; raises if not a whole number."""
     ratio = duration_s / interval_s
     if ratio > MAX_SAMPLE_INTERVALS:
-        raise ValueError(
+        raise InputError(
             f"the duration {duration_s:g} s is {ratio:.3g} sample intervals of {interval_s:g} s "
             f"(at most {MAX_SAMPLE_INTERVALS})"
         )
@@ -206,42 +204,3 @@ def n_intervals(duration_s: float, interval_s: float) -> int:
         interval_s,
         f"the duration {duration_s:g} s must be a whole multiple of the interval {interval_s:g} s",
     )
-
-
-def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
-    """Model parameters from a JSON file with a ``"parameters"`` object in SI units.
-
-    A dataset's ``manifest.json`` and ``mqr-discover calibrate``'s ``calibration.json`` both
-    have one; so does a hand-written ``{"parameters": {"mu_r": 4e13}}`` (missing fields keep
-    their defaults).
-
-    Raises
-    ------
-    ValueError
-        For a missing or unreadable file, no ``parameters`` object, an unknown field or a value
-        out of range.
-    """
-    path = Path(path)
-    try:
-        payload = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot read parameters from {path}: {exc}") from exc
-    values = payload.get("parameters") if isinstance(payload, dict) else None
-    if not isinstance(values, dict):
-        raise ValueError(f"{path} has no 'parameters' object")
-    known = {f.name for f in dataclasses.fields(RollerParameters)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"{path}: unknown parameter(s) {', '.join(unknown)}")
-    bad = [
-        k
-        for k, v in values.items()
-        if isinstance(v, bool) or not (isinstance(v, int | float) or (k == "field_T" and v is None))
-    ]
-    if bad:
-        raise ValueError(f"{path}: parameter(s) {', '.join(bad)} must be numbers")
-    try:
-        cleaned: dict[str, Any] = {k: None if v is None else float(v) for k, v in values.items()}
-        return RollerParameters(**cleaned)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from exc

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ._errors import InputError
 from ._initial import InitialConditions
 from ._parameters import RollerParameters, SimulationSettings
 from ._simulate import simulate
@@ -43,7 +44,7 @@ def label_flip_rate(
         Fraction of the perturbed copies whose label differs, in [0, 1].
     """
     if repeats < 1:
-        raise ValueError("repeats must be >= 1")
+        raise InputError("repeats must be >= 1")
     base = simulate(initial, params, settings, n_threads=n_threads).label
     flips = np.zeros(len(initial))
     for child in np.random.SeedSequence(seed).spawn(repeats):

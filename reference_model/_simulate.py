@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels
+from ._errors import InputError
 from ._initial import FloatArray, InitialConditions, IntArray
 from ._labels import classify
 from ._parameters import (
@@ -166,10 +167,10 @@ def simulate(
     settings = settings or SimulationSettings()
     check_field(initial, params)
     if chunk_size < 1:
-        raise ValueError("chunk_size must be >= 1")
+        raise InputError("chunk_size must be >= 1")
     n_threads = default_threads() if n_threads is None else n_threads
     if n_threads < 1:
-        raise ValueError("n_threads must be >= 1")
+        raise InputError("n_threads must be >= 1")
     n = len(initial)
     h = settings.dt
     sps = settings.steps_per_sample
@@ -226,7 +227,7 @@ def check_field(initial: InitialConditions, params: RollerParameters) -> None:
     wanted = params.field_T * MT_PER_T
     other = initial.field_mT[~np.isclose(initial.field_mT, wanted, rtol=1e-12, atol=0.0)]
     if len(other):
-        raise ValueError(
+        raise InputError(
             f"params.field_T is {wanted:g} mT but {len(other)} roller(s) have another field "
             f"(e.g. {other[0]:g} mT); the field of each roller is InitialConditions.field_mT "
             "(leave field_T as None to use them)"
@@ -238,7 +239,7 @@ def _check_finite(initial: InitialConditions, theta: FloatArray, speed: FloatArr
     bad = ~(np.isfinite(theta) & np.isfinite(speed))
     if bad.any():
         ids = initial.roller_id[bad][:5].tolist()
-        raise ValueError(
+        raise InputError(
             f"the simulation of {int(bad.sum())} roller(s), e.g. {ids}, gave non-finite values "
             "(initial values or parameters out of range)"
         )
@@ -249,7 +250,7 @@ def _positions(roller_id: IntArray, wanted: IntArray) -> IntArray:
     where = {rid: i for i, rid in enumerate(roller_id.tolist())}
     missing = [rid for rid in wanted.tolist() if rid not in where]
     if missing:
-        raise ValueError(f"keep names unknown roller ids, e.g. {missing[:5]}")
+        raise InputError(f"keep names unknown roller ids, e.g. {missing[:5]}")
     return np.array([where[rid] for rid in wanted.tolist()], dtype=np.int64)
 
 
@@ -313,7 +314,7 @@ def check_step(
     rotation = rotation_per_step(initial, params, dt)
     if not np.all(np.isfinite(rotation)):
         ids = initial.roller_id[~np.isfinite(rotation)][:5].tolist()
-        raise ValueError(
+        raise InputError(
             f"roller(s) {ids}: m0, v0 or the field are too large to simulate "
             "(the rotation rate is not a finite number)"
         )
@@ -325,11 +326,11 @@ def check_step(
     k = _steps_needed(worst, dt, limit, interval)
     where = name or f"roller {initial.roller_id[int(np.argmax(rotation))]}"
     if k > MAX_STEPS_PER_SAMPLE:
-        raise ValueError(
+        raise InputError(
             f"{where} turns at up to {worst / dt:.3g} rad/s, too fast to simulate: check m0, "
             "v0, the field and the mobilities"
         )
-    raise ValueError(
+    raise InputError(
         f"dt {dt:g} s is too large for the {settings.scheme} scheme with these parameters: "
         f"{where} may turn by {worst:.3g} rad per step (at most {limit:g}, beyond which "
         f"labels depend on dt); use dt {interval / k:.7g} s (= {interval:g} s / {k}) or smaller"
@@ -410,7 +411,7 @@ def simulate_trajectories(
     record_every = steps_per_sample(trajectory_interval_s or settings.sample_interval_s, h)
     n_steps = (n_samples - 1) * sps
     if n_steps % record_every:
-        raise ValueError("the duration must be a whole multiple of the trajectory interval")
+        raise InputError("the duration must be a whole multiple of the trajectory interval")
     n_rows = n_steps // record_every + 1
     k = len(initial)
     m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)

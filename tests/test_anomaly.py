@@ -21,6 +21,7 @@ from mqr_discover import (
     predict_anomaly,
     train_anomaly_model,
 )
+from mqr_discover._dataset import new_manifest
 from mqr_discover.anomaly._eval import AnomalySettings, held_out_importance
 from mqr_discover.anomaly._io import TRUSTED_TYPES, load_model
 from mqr_discover.anomaly._model import AnomalyClassifier
@@ -30,7 +31,6 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     count_labels,
-    new_manifest,
 )
 
 FAST = AnomalySettings(n_estimators=40, pd_rows=300, pd_grid=9, pd_grid_2d=5, permutation_repeats=3)
@@ -339,7 +339,7 @@ def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, 
     # Training on a broken dataset leaves no output directory.
     broken = write_dataset(tmp_path / "broken", planted_rollers(300, 2).drop(columns=["psi_deg"]))
     assert run("predict-anomaly", "--data", str(broken), "--out", str(tmp_path / "t1")) == 2
-    few = planted_rollers(300, 2).assign(label="regular")
+    few = planted_rollers(300, 2).assign(label="regular", mean_turning_deg=-1.0)
     few = write_dataset(tmp_path / "few", few)
     assert run("predict-anomaly", "--data", str(few), "--out", str(tmp_path / "t2")) == 2
     assert "at least" in capsys.readouterr().err
@@ -350,6 +350,7 @@ def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, 
 def test_comparison_sets_other_models_beside_this_one(trained, tmp_path):
     other = planted_rollers(3000, 5)
     other["label"] = np.where(np.arange(3000) < 300, "anomalous", "regular")  # 10 % anomalous
+    other["mean_turning_deg"] = np.where(other["label"] == "anomalous", 0.3, -1.0)
     data = write_dataset(tmp_path / "other", other)
     trained.save(tmp_path / "out", compare_with=[load_dataset(data)])
     text = (tmp_path / "out" / "paper_comparison.md").read_text()

@@ -15,11 +15,11 @@ from helpers import run_cli
 import mqr_discover
 import reference_model
 from mqr_discover import PRESETS, Dataset, load_dataset, simulate_campaign
+from mqr_discover._dataset import read_manifest
 from reference_model import (
     CampaignDesign,
     InitialConditions,
     Label,
-    Manifest,
     RollerParameters,
     SimulationSettings,
     simulate,
@@ -89,7 +89,7 @@ def test_relabel_command_writes_a_new_dataset(small_paper_like, tmp_path, capsys
 
 def test_manifest_round_trips_the_typed_objects(small_paper_like, tmp_path):
     path = small_paper_like.save(tmp_path / "d")
-    manifest = Manifest.read(path)
+    manifest = read_manifest(path)
     assert manifest.params == small_paper_like.params
     assert manifest.settings == small_paper_like.settings
     assert manifest.design == small_paper_like.design

@@ -11,6 +11,7 @@ import pytest
 from helpers import run_cli
 from scipy.stats import binom
 
+from mqr_discover import read_parameters
 from mqr_discover.calibrate import (
     PAPER_TARGET,
     CalibrationSettings,
@@ -29,13 +30,7 @@ from mqr_discover.calibrate._profile import (
     nearest_simple,
 )
 from mqr_discover.calibrate._report import plot_calibration, write_json
-from reference_model import (
-    CampaignDesign,
-    RollerParameters,
-    SimulationSettings,
-    read_parameters,
-    simulate,
-)
+from reference_model import CampaignDesign, RollerParameters, SimulationSettings, simulate
 
 PAPER_FREQUENCIES = (0.2, 0.26, 0.46, 0.6, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
 

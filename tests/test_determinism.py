@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mqr_discover import read_initial_conditions
+from mqr_discover._dataset import write_dataset
 from reference_model import (
     CampaignDesign,
     SimulationSettings,
@@ -107,7 +109,7 @@ def test_keep_returns_the_named_rollers_in_order_and_rejects_unknown_ids(small_c
 
 def test_write_dataset_round_trips_through_the_file_contract(small_campaign, tmp_path):
     from mqr_discover import load_dataset
-    from reference_model import RollerParameters, read_initial_conditions, write_dataset
+    from reference_model import RollerParameters
 
     settings = SimulationSettings(duration_s=1.0)
     result = simulate(small_campaign, settings=settings, keep=small_campaign.roller_id[:3])

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
-from mqr_discover._dataset import Dataset, load_dataset
+from mqr_discover._dataset import Dataset, load_dataset, new_manifest
 from mqr_discover.anomaly import AnomalySettings, predict_anomaly, train_anomaly_model
 from mqr_discover.anomaly._features import dimensionless_groups
 from mqr_discover.anomaly._io import load_model
@@ -32,7 +32,6 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
     count_labels,
-    new_manifest,
 )
 
 PARAMS = RollerParameters()

@@ -14,6 +14,7 @@ import pytest
 from helpers import run_cli as run
 from malformed import assert_one_line_error, snapshot
 
+from mqr_discover import read_initial_conditions
 from reference_model import (
     CampaignDesign,
     InitialConditions,
@@ -22,7 +23,6 @@ from reference_model import (
     SimulationSettings,
     check_step,
     largest_stable_dt,
-    read_initial_conditions,
     simulate,
 )
 from reference_model._simulate import RK4_MAX_ROTATION, _check_finite, rotation_per_step

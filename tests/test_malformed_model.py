@@ -22,10 +22,11 @@ import pytest
 from helpers import run_cli as run
 from malformed import ROOT, assert_one_line_error, snapshot
 
+from mqr_discover._dataset import new_manifest
 from mqr_discover.anomaly._features import FEATURES
 from mqr_discover.anomaly._io import load_model, save_model
 from mqr_discover.anomaly._model import AnomalyClassifier
-from reference_model import RollerParameters, SimulationSettings, new_manifest
+from reference_model import RollerParameters, SimulationSettings
 
 NAMES = [f.name for f in FEATURES]
 MANIFEST = new_manifest(

@@ -16,7 +16,7 @@ import pytest
 from helpers import run_cli as run
 from malformed import assert_one_line_error, cli_process, snapshot
 
-from reference_model import MARKER, atomic_directory, atomic_file, remove_stale_staging
+from mqr_discover._io import MARKER, atomic_directory, atomic_file, remove_stale_staging
 
 TINY = ["--preset", "quick", "--n-per-frequency", "10", "--duration", "0.5", "--quiet"]
 #: Long enough (a few seconds) for a signal or a second run to arrive mid-way.
@@ -189,7 +189,7 @@ def _dead_pid() -> int:
 
 
 def test_stale_staging_of_dead_runs_is_removed(tmp_path):
-    from reference_model._atomic import _HOST
+    from mqr_discover._io._atomic import _HOST
 
     stale = tmp_path / f".d.{_HOST}-{_dead_pid()}-0123abcd.partial"
     stale.mkdir()

@@ -8,8 +8,9 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
+from mqr_discover import read_initial_conditions
 from mqr_discover.tracks import simulate_tracks
-from reference_model import CampaignDesign, read_initial_conditions
+from reference_model import CampaignDesign
 
 
 @pytest.fixture(scope="module")

@@ -3,38 +3,59 @@
 - :mod:`._files`: every input is a bounded regular file (:func:`input_file`, :func:`read_text`).
 - :mod:`._json`: strict JSON out (:func:`write_json`), bounded JSON and TOML in
   (:func:`read_json`, :func:`read_toml`).
-- atomic outputs (:func:`atomic_directory`, :func:`atomic_file`, :func:`check_output`): built
-  in a hidden staging sibling, published only when complete, replacing only what this tool wrote.
+- :mod:`._atomic`: atomic outputs (:func:`atomic_directory`, :func:`atomic_file`,
+  :func:`check_output`): built in a hidden staging sibling, flushed, published only when
+  complete, replacing only what this tool wrote and never an input (:mod:`._registry`).
+- :mod:`._provenance`: the package version, time stamps and the environment of every output.
 """
 
-from reference_model import (
+from reference_model import InputError
+
+from ._atomic import (
     MARKER,
-    InputError,
     atomic_directory,
     atomic_file,
     check_output,
     remove_stale_staging,
+    written_here,
 )
-
-from ._files import MAX_CONFIG_BYTES, MAX_TABLE_BYTES, input_file, read_text, table_kind
+from ._files import (
+    MAX_CONFIG_BYTES,
+    MAX_TABLE_BYTES,
+    input_file,
+    read_table,
+    read_text,
+    table_kind,
+)
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
+from ._provenance import PACKAGE, environment, package_version, utc_now
+from ._registry import inputs_read, reading_inputs, register_input
 
 __all__ = [
     "MARKER",
     "MAX_CONFIG_BYTES",
     "MAX_DEPTH",
     "MAX_TABLE_BYTES",
+    "PACKAGE",
     "InputError",
     "atomic_directory",
     "atomic_file",
     "check_output",
     "dumps_json",
+    "environment",
     "input_file",
+    "inputs_read",
+    "package_version",
     "read_json",
+    "read_table",
     "read_text",
     "read_toml",
+    "reading_inputs",
+    "register_input",
     "remove_stale_staging",
     "table_kind",
     "to_jsonable",
+    "utc_now",
     "write_json",
+    "written_here",
 ]

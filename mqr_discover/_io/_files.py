@@ -9,14 +9,20 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Sequence
 from pathlib import Path
+
+import pandas as pd
 
 from reference_model import InputError
 
+from ._registry import register_input
+
 #: Largest parameter file, grid, manifest or other JSON/TOML input [bytes].
 MAX_CONFIG_BYTES = 1 << 20
-#: Largest table input (CSV or Parquet) [bytes].
-MAX_TABLE_BYTES = 8 << 30
+#: Largest table input (CSV or Parquet) [bytes]: a table in memory takes several times its
+#: file size, so this keeps one input well inside the memory of a workstation.
+MAX_TABLE_BYTES = 2 << 30
 
 
 def input_file(
@@ -59,6 +65,7 @@ def input_file(
         raise InputError(
             f"{what} {path} is {info.st_size:,} bytes; at most {max_bytes:,} are accepted"
         )
+    register_input(path)
     return path
 
 
@@ -89,3 +96,38 @@ def table_kind(path: str | os.PathLike[str], *, what: str = "table") -> str:
     if suffix in (".csv", ".txt", ".tsv", ""):
         return "csv"
     raise InputError(f"{what} {path}: unknown table format {suffix!r}; give a .csv or .parquet")
+
+
+def read_table(
+    path: str | os.PathLike[str],
+    *,
+    what: str = "table",
+    columns: Sequence[str] | None = None,
+) -> pd.DataFrame:
+    """Read a CSV or Parquet input (see :func:`table_kind`) into a DataFrame.
+
+    Parameters
+    ----------
+    path : path
+        The file: ``.parquet`` / ``.pq`` is Parquet, anything else CSV.
+    what : str
+        What the file is, for messages.
+    columns : sequence of str, optional
+        Read only these columns of a Parquet file (all of a CSV are parsed).
+
+    Raises
+    ------
+    InputError
+        The file is not a bounded regular file, or not a readable table of its kind (a ragged
+        CSV, a damaged Parquet file, a link to something else); one line that names it.
+    """
+    kind = table_kind(path, what=what)
+    try:
+        if kind == "parquet":
+            return pd.read_parquet(path, columns=None if columns is None else list(columns))
+        return pd.read_csv(path)
+    except MemoryError:
+        raise
+    except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{what} {path} is not a readable {kind.upper()} table: {reason}") from exc

@@ -18,9 +18,9 @@ from reference_model import (
     Manifest,
     RollerParameters,
     initial_conditions_from_frame,
-    read_initial_conditions,
 )
 
+from .._inputs import read_initial_conditions
 from ._features import GROUP_FEATURES, NEGATIVE, POSITIVE, features_from_initial
 from ._io import load_model
 from ._model import AnomalyClassifier

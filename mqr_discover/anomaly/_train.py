@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from reference_model import PAM2_PER_AM2, atomic_directory
+from reference_model import PAM2_PER_AM2
 
 from .._dataset import Dataset, load_dataset
+from .._io import atomic_directory
 from ._eval import (
     AnomalySettings,
     PartialDependence,

@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from reference_model import RollerParameters, read_parameters
+from reference_model import RollerParameters
 
+from .._inputs import read_parameters
 from ._check import CONVERGENCE_TOLERANCE
 from ._objective import SYMBOLS
 from ._profile import PROFILE_THRESHOLD, Profile

@@ -12,14 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reference_model import (
-    CampaignDesign,
-    RollerParameters,
-    SimulationSettings,
-    atomic_directory,
-    check_output,
-)
+from reference_model import CampaignDesign, RollerParameters, SimulationSettings
 
+from .._io import atomic_directory, check_output
 from ._check import CheckResult, check
 from ._objective import CRNObjective, Evaluation, FloatArray, ParameterSpace
 from ._profile import (

@@ -18,7 +18,6 @@ import pandas as pd
 from reference_model import (
     LABEL_NAMES,
     CampaignDesign,
-    DatasetWriter,
     InitialConditions,
     Label,
     Provenance,
@@ -26,21 +25,19 @@ from reference_model import (
     SimulationResult,
     SimulationSettings,
     Trajectories,
-    atomic_directory,
     check_field,
-    check_output,
     check_step,
     label_counts,
     merge_label_counts,
-    new_manifest,
-    read_initial_conditions,
     rollers_frame,
     simulate,
     simulate_trajectories,
     trajectories_frame,
 )
 
-from .._dataset import Dataset
+from .._dataset import Dataset, DatasetWriter, new_manifest
+from .._inputs import read_initial_conditions
+from .._io import atomic_directory, check_output
 from ._presets import Preset
 
 

@@ -7,9 +7,8 @@ from typing import Any
 
 import click
 
-from reference_model import check_output
-
 from .._dataset import load_dataset
+from .._io import check_output
 from .._output import write_csv
 from ._common import fail, force_option, out_option, seed_option
 

@@ -10,7 +10,9 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import UM_PER_M, RollerParameters, read_parameters
+from reference_model import UM_PER_M, RollerParameters
+
+from .._inputs import read_parameters
 
 EXIT_BAD_INPUT = 2
 

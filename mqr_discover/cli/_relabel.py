@@ -7,9 +7,8 @@ from typing import Any
 
 import click
 
-from reference_model import check_output
-
 from .._dataset import load_dataset
+from .._io import check_output
 from ..campaign import format_counts
 from ._common import command_line, fail, force_option, out_option
 

@@ -7,8 +7,7 @@ from typing import Any
 
 import click
 
-from reference_model import check_output
-
+from .._io import check_output
 from ._common import (
     FloatList,
     fail,

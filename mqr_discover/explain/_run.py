@@ -11,9 +11,8 @@ import numpy as np
 import pandas as pd
 from sklearn.model_selection import train_test_split
 
-from reference_model import atomic_directory
-
 from .._dataset import Dataset, load_dataset
+from .._io import atomic_directory
 from ..anomaly._eval import AnomalySettings
 from ..anomaly._features import PAM2_PER_AM2, PI_OMEGA_MOBILITY
 from ._collapse import (

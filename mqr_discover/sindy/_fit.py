@@ -23,9 +23,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import PAM2_PER_AM2, atomic_directory
+from reference_model import PAM2_PER_AM2
 
 from .._dataset import Dataset, load_dataset
+from .._io import atomic_directory
 from ._library import STATE, VARIABLES, parse_monomial
 from ._metrics import coef_rel_error, per_equation_errors, support_scores
 from ._model import MQRSindy, SindySettings

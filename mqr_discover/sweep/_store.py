@@ -14,8 +14,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from reference_model import SCHEMA_VERSION, __version__, environment
+from reference_model import SCHEMA_VERSION
 
+from .._io import environment, package_version
 from ._grid import SweepGrid
 from ._summary import partition_name
 
@@ -109,7 +110,7 @@ def prepare(out: Path, grid: SweepGrid, *, force: bool) -> dict[str, Any]:
             "kind": _KIND,
             "schema_version": SCHEMA_VERSION,
             "package": "mqr-discover",
-            "version": __version__,
+            "version": package_version(),
             "created_utc": now_utc(),
             "environment": environment(),
             "fingerprint": grid.fingerprint,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 import json
 import math
 import os
@@ -20,13 +19,12 @@ from reference_model import (
     LABEL_NAMES,
     RollerParameters,
     SimulationSettings,
-    atomic_directory,
     classify,
-    environment,
     simulate,
     stable_settings,
 )
 
+from .._io import atomic_directory, environment, package_version, utc_now
 from ._infer import Fit, InferSettings, fit_track, state_columns
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
@@ -173,13 +171,11 @@ class TracksResult:
 
     def manifest(self) -> dict[str, Any]:
         """The content of ``manifest.json`` (JSON types)."""
-        from reference_model import __version__
-
         t = self.table
         out: dict[str, Any] = {
             "kind": "mqr-discover tracks",
-            "version": __version__,
-            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "version": package_version(),
+            "created_utc": utc_now(),
             "parameters": dataclasses.asdict(self.params),
             "environment": environment(),
             "settings": dataclasses.asdict(self.settings),

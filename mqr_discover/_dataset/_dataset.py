@@ -1,4 +1,4 @@
-"""A dataset in memory or on disk: the typed manifest, the roller table and the trajectories."""
+"""A dataset in memory: the typed manifest, the roller table and the trajectories."""
 
 from __future__ import annotations
 
@@ -8,20 +8,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-import pyarrow.parquet as pq
 
 from reference_model import (
     LABEL_NAMES,
-    ROLLER_COLUMNS,
-    TRAJECTORY_FILE_COLUMNS,
     CampaignDesign,
     Manifest,
     RollerParameters,
     SimulationSettings,
-    atomic_directory,
     classify,
     count_labels,
 )
+
+from .._io import atomic_directory
+from ._write import ROLLERS_FILE, TRAJECTORIES_FILE, write_manifest
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,61 +104,13 @@ class Dataset:
         return Dataset(manifest=manifest, rollers=rollers, trajectories=self.trajectories)
 
     def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
-        """Write the dataset directory atomically (``manifest.json`` and the Parquet files)."""
-        with atomic_directory(out, force=force) as staging:
+        """Write the dataset directory atomically (``manifest.json`` and the Parquet files);
+        ``force`` replaces an output this tool wrote, never the dataset this one came from."""
+        with atomic_directory(out, force=force, input_paths=[self.path]) as staging:
             rollers = self.rollers.copy()
             rollers["label"] = pd.Categorical(rollers["label"], categories=list(LABEL_NAMES))
-            rollers.to_parquet(staging / "rollers.parquet", index=False)
+            rollers.to_parquet(staging / ROLLERS_FILE, index=False)
             if self.trajectories is not None and len(self.trajectories):
-                self.trajectories.to_parquet(staging / "trajectories.parquet", index=False)
-            self.manifest.write(staging)
+                self.trajectories.to_parquet(staging / TRAJECTORIES_FILE, index=False)
+            write_manifest(staging, self.manifest)
         return Path(out)
-
-
-def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = False) -> Dataset:
-    """Read and check a dataset directory.
-
-    Parameters
-    ----------
-    path : path
-        Directory with ``manifest.json`` and ``rollers.parquet`` (and ``trajectories.parquet``).
-    need_trajectories : bool
-        Raise if the dataset kept no trajectories.
-
-    Raises
-    ------
-    ValueError
-        When a file or column of the contract is missing, the manifest is malformed, or its
-        schema version is not one this version reads.
-    """
-    path = Path(path)
-    if not path.is_dir():
-        raise ValueError(f"dataset directory {path} does not exist")
-    manifest = Manifest.read(path)
-    rollers = _read_table(path / "rollers.parquet", tuple(ROLLER_COLUMNS))
-    rollers["label"] = rollers["label"].astype(str)
-    unknown = sorted(set(rollers["label"]) - set(LABEL_NAMES))
-    if unknown:
-        raise ValueError(f"{path}/rollers.parquet has unknown labels: {', '.join(unknown)}")
-    trajectories = None
-    if (path / "trajectories.parquet").is_file():
-        trajectories = _read_table(path / "trajectories.parquet", TRAJECTORY_FILE_COLUMNS)
-    elif need_trajectories:
-        raise ValueError(
-            f"{path} has no trajectories.parquet; generate it with --keep-trajectories "
-            "(or --preset sindy)"
-        )
-    return Dataset(manifest=manifest, rollers=rollers, trajectories=trajectories, path=path)
-
-
-def _read_table(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
-    if not path.is_file():
-        raise ValueError(f"{path.parent} is not a dataset: no {path.name}")
-    try:
-        present = pq.read_schema(path).names
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise ValueError(f"{path} is not a readable Parquet file: {exc}") from exc
-    missing = [c for c in columns if c not in present]
-    if missing:
-        raise ValueError(f"{path} lacks column(s) {', '.join(missing)}")
-    return pd.read_parquet(path)

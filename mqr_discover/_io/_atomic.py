@@ -6,9 +6,13 @@ replaces an output that appeared meanwhile (``renameat2(RENAME_NOREPLACE)`` on L
 runs to the same path only one succeeds. ``force=True`` replaces only a directory that carries the
 marker file :data:`MARKER` (written into every output directory), an empty directory, or a
 dataset of an earlier version (its ``manifest.json`` names this package), and never one of the
-command's own inputs. Staging directories of runs that were killed (their process no longer
-exists) are removed by the next run that writes beside them. Outputs get the usual permissions
-(``0o777`` / ``0o666`` less the umask).
+command's own inputs: those passed as ``input_paths`` and every file read through
+:func:`~mqr_discover._io.input_file` while :func:`reading_inputs` is active (the command line
+keeps it active for the whole command). Before the rename every file written and the staging
+directory are flushed to disk (``fsync``), so that a crash never publishes a half-written output,
+and the parent directory is flushed after it. Staging directories of runs that were killed
+(their process no longer exists) are removed by the next run that writes beside them. Outputs
+get the usual permissions (``0o777`` / ``0o666`` less the umask, which the system applies).
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ from __future__ import annotations
 import ctypes
 import errno
 import hashlib
-import json
 import os
 import re
 import secrets
@@ -26,6 +29,11 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
+
+from reference_model import InputError
+
+from ._json import read_json
+from ._registry import inputs_read
 
 #: File in every output directory: ``force=True`` replaces only directories that have it.
 MARKER = ".mqr-discover"
@@ -50,6 +58,19 @@ except (AttributeError, OSError):  # pragma: no cover - not glibc >= 2.28
     _renameat2 = None
 
 PathLike = str | os.PathLike[str]
+
+
+def _all_inputs(given: Iterable[PathLike | None]) -> list[tuple[str, Path]]:
+    listed = [(str(p), Path(os.path.realpath(p))) for p in given if p is not None]
+    return listed + [(str(p), p) for p in sorted(inputs_read())]
+
+
+def _check_inputs(shown: Path, out: Path, given: Iterable[PathLike | None]) -> None:
+    """``out`` must not be an input nor contain one (after resolving links)."""
+    real = Path(os.path.realpath(out))
+    for name, source in _all_inputs(given):
+        if source == real or real in source.parents:
+            raise InputError(f"the output {shown} would replace this command's input {name}")
 
 
 def check_output(
@@ -77,7 +98,7 @@ def check_output(
     ------
     FileExistsError
         ``out`` exists and ``force`` is false.
-    ValueError
+    InputError
         ``out`` is an input, is not something ``force`` may replace, has a name the file
         system cannot hold, or its parent cannot be written.
     """
@@ -85,19 +106,13 @@ def check_output(
     out = Path(os.path.abspath(out))
     cwd = Path(os.getcwd())
     if shown.name in ("", ".", "..") or out == cwd or out in cwd.parents:
-        raise ValueError(f"cannot write the output to {shown}: give the name of a new directory")
+        raise InputError(f"cannot write the output to {shown}: give the name of a new directory")
     if len(os.fsencode(out.name)) > _NAME_MAX:
-        raise ValueError(
+        raise InputError(
             f"output name {out.name[:20]}... is {len(os.fsencode(out.name))} bytes long; "
             f"file names can have at most {_NAME_MAX}"
         )
-    real = Path(os.path.realpath(out))
-    for given in input_paths:
-        if given is None:
-            continue
-        source = Path(os.path.realpath(given))
-        if source == real or real in source.parents:
-            raise ValueError(f"the output {shown} would replace this command's input {given}")
+    _check_inputs(shown, out, input_paths)
     if os.path.lexists(out):
         if not force:
             raise FileExistsError(f"{shown} already exists (use --force to replace it)")
@@ -109,12 +124,12 @@ def check_output(
 def _check_replaceable(out: Path, directory: bool) -> None:
     if not directory:
         if out.is_symlink() or not out.is_file():
-            raise ValueError(f"{out} exists and is not a regular file; refusing to replace it")
+            raise InputError(f"{out} exists and is not a regular file; refusing to replace it")
         return
     if out.is_symlink() or not out.is_dir():
-        raise ValueError(f"{out} exists and is not a directory; refusing to replace it")
+        raise InputError(f"{out} exists and is not a directory; refusing to replace it")
     if not written_here(out):
-        raise ValueError(
+        raise InputError(
             f"{out} was not written by mqr-discover (no {MARKER} marker); refusing to replace "
             "it with --force: remove it yourself or choose another --out"
         )
@@ -127,8 +142,8 @@ def written_here(directory: PathLike) -> bool:
     if (directory / MARKER).is_file() or not any(directory.iterdir()):
         return True
     try:
-        manifest = json.loads((directory / "manifest.json").read_text())
-    except (OSError, ValueError):
+        manifest = read_json(directory / "manifest.json", what="manifest")
+    except InputError:
         return False
     return isinstance(manifest, dict) and manifest.get("package") == "mqr-discover"
 
@@ -139,19 +154,13 @@ def _check_writable(parent: Path) -> None:
     while not os.path.lexists(ancestor) and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     if not ancestor.is_dir():
-        raise ValueError(f"cannot write under {ancestor}: it is not a directory")
+        raise InputError(f"cannot write under {ancestor}: it is not a directory")
     probe = ancestor / f".mqr-probe.{os.getpid()}-{secrets.token_hex(4)}"
     try:
         probe.mkdir()
         probe.rmdir()
     except OSError as exc:
-        raise ValueError(f"cannot write in {ancestor}: {exc.strerror}") from exc
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+        raise InputError(f"cannot write in {ancestor}: {exc.strerror}") from exc
 
 
 def _staging_path(out: Path, kind: str) -> Path:
@@ -253,6 +262,22 @@ def _publish(staging: Path, out: Path, *, force: bool, directory: bool) -> None:
     os.rename(staging, out)  # pragma: no cover
 
 
+def _sync_tree(root: Path) -> None:
+    """Flush every regular file below ``root`` and every directory of it to disk."""
+    for directory, _, files in os.walk(root):
+        for name in files:
+            _fsync(Path(directory) / name, os.O_RDONLY)
+        _fsync(Path(directory), os.O_RDONLY | os.O_DIRECTORY)
+
+
+def _fsync(path: Path, flags: int) -> None:
+    fd = os.open(path, flags)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def _discard(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path, ignore_errors=True)
@@ -287,9 +312,10 @@ def atomic_directory(
     ------
     FileExistsError
         ``out`` exists without ``force``, or another run created it meanwhile.
-    ValueError
+    InputError
         As :func:`check_output`.
     """
+    input_paths = list(input_paths)
     out = check_output(out, force=force, input_paths=input_paths)
     created = _make_parents(out.parent)
     remove_stale_staging(out.parent)
@@ -298,6 +324,7 @@ def atomic_directory(
         staging.mkdir(0o777)  # the umask applies
         (staging / MARKER).write_text(_MARKER_TEXT)
         yield staging
+        _check_inputs(out, out, input_paths)  # inputs read while the output was built
         _publish(staging, out, force=force, directory=True)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -314,19 +341,23 @@ def atomic_file(
     As :func:`atomic_directory`, for one file: yields the staging path to write to (created
     empty, mode ``0o666`` less the umask). ``force`` replaces an existing regular file.
     """
+    input_paths = list(input_paths)
     out = check_output(out, force=force, input_paths=input_paths, directory=False)
     created = _make_parents(out.parent)
     remove_stale_staging(out.parent)
     staging = _staging_path(out, "partial")
     try:
-        fd = os.open(staging, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask())
-        os.close(fd)
+        os.close(os.open(staging, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # less the umask
         yield staging
+        _check_inputs(out, out, input_paths)
+        _fsync(staging, os.O_RDONLY)
         if force and os.path.lexists(out):
             _check_replaceable(out, directory=False)
             os.replace(staging, out)
         elif not _rename(staging, out, _RENAME_NOREPLACE):  # pragma: no cover
             os.rename(staging, out)
+        with suppress(OSError):
+            _fsync(out.parent, os.O_RDONLY | os.O_DIRECTORY)
     except BaseException:
         staging.unlink(missing_ok=True)
         _remove_dirs(created)

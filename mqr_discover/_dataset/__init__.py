@@ -1,0 +1,29 @@
+"""The dataset directory: :class:`Dataset` in memory, :func:`load_dataset` (checked against
+its manifest), :class:`DatasetWriter` / :func:`write_dataset` (atomic)."""
+
+from ._dataset import Dataset
+from ._read import check_rollers, check_trajectories, load_dataset, read_manifest
+from ._write import (
+    MANIFEST_FILE,
+    ROLLERS_FILE,
+    TRAJECTORIES_FILE,
+    DatasetWriter,
+    new_manifest,
+    write_dataset,
+    write_manifest,
+)
+
+__all__ = [
+    "MANIFEST_FILE",
+    "ROLLERS_FILE",
+    "TRAJECTORIES_FILE",
+    "Dataset",
+    "DatasetWriter",
+    "check_rollers",
+    "check_trajectories",
+    "load_dataset",
+    "new_manifest",
+    "read_manifest",
+    "write_dataset",
+    "write_manifest",
+]

@@ -1,0 +1,185 @@
+"""The tables of the dataset files in memory: simulation results to the rows of
+``rollers.parquet`` and ``trajectories.parquet`` (in the file units of
+:mod:`reference_model._schema`), label counts per block, and initial conditions from a table."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from ._errors import InputError
+from ._initial import InitialConditions
+from ._parameters import LABEL_NAMES, RollerParameters
+from ._schema import INITIAL_CONDITION_COLUMNS, TRAJECTORY_QUANTITIES, UM_PER_M, moment_angles
+from ._simulate import SimulationResult, Trajectories
+
+
+def rollers_frame(result: SimulationResult) -> pd.DataFrame:
+    """One row per roller with the columns of ``rollers.parquet`` (:data:`ROLLER_COLUMNS`)."""
+    ic = result.initial
+    m = ic.m0_Am2
+    norm, elevation, azimuth = moment_angles(m)
+    return pd.DataFrame(
+        {
+            "roller_id": ic.roller_id.astype(np.int64),
+            "frequency_hz": ic.frequency_hz,
+            "field_mT": ic.field_mT,
+            "m0_x_Am2": m[:, 0],
+            "m0_y_Am2": m[:, 1],
+            "m0_z_Am2": m[:, 2],
+            "m0_norm_Am2": norm,
+            "m0_elevation_deg": elevation,
+            "m0_azimuth_deg": azimuth,
+            "v0_um_s": ic.v0_um_s,
+            "psi_deg": ic.psi_deg,
+            "mean_turning_deg": result.mean_turning_deg,
+            "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
+            "mean_speed_um_s": result.mean_speed_m_s * UM_PER_M,
+        }
+    )
+
+
+def trajectories_frame(traj: Trajectories) -> pd.DataFrame:
+    """Long-format table of ``trajectories.parquet`` (:data:`TRAJECTORY_FILE_COLUMNS`)."""
+    k, s = traj.data.shape[:2]
+    d = traj.data.reshape(k * s, -1)
+    columns: dict[str, Any] = {
+        "roller_id": np.repeat(traj.roller_id.astype(np.int64), s),
+        "t_s": np.tile(traj.t_s, k),
+    }
+    columns.update({name: d[:, j] * f for j, (name, _, f) in enumerate(TRAJECTORY_QUANTITIES)})
+    return pd.DataFrame(columns)
+
+
+def label_counts(result: SimulationResult) -> pd.DataFrame:
+    """Counts of each label per (field, frequency), with the anomalous fraction in percent."""
+    return count_labels(result.initial.field_mT, result.initial.frequency_hz, result.label)
+
+
+def count_labels(field_mT: ArrayLike, frequency_hz: ArrayLike, label: ArrayLike) -> pd.DataFrame:
+    """Label counts per (field, frequency) block.
+
+    Parameters
+    ----------
+    field_mT, frequency_hz : array_like, shape (N,)
+        Block of each roller [mT], [Hz].
+    label : array_like, shape (N,)
+        :class:`~reference_model.Label` codes, or the label names.
+
+    Returns
+    -------
+    DataFrame
+        ``field_mT, frequency_hz, regular, anomalous, straight, total, anomalous_pct``.
+    """
+    label = np.asarray(label)
+    categories = list(LABEL_NAMES)
+    df = pd.DataFrame(
+        {
+            "field_mT": np.asarray(field_mT, dtype=np.float64),
+            "frequency_hz": np.asarray(frequency_hz, dtype=np.float64),
+            "label": pd.Categorical(label, categories=categories)
+            if label.dtype.kind in "OUS"
+            else pd.Categorical.from_codes(label, categories=categories),
+        }
+    )
+    table = (
+        df.groupby(["field_mT", "frequency_hz", "label"], observed=False)
+        .size()
+        .unstack("label")
+        .reindex(columns=list(LABEL_NAMES), fill_value=0)
+        .reset_index()
+    )
+    return merge_label_counts([table])
+
+
+def merge_label_counts(tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Sum per-batch :func:`label_counts` tables; recompute totals and the anomalous percentage."""
+    table = (
+        pd.concat(tables)
+        .groupby(["field_mT", "frequency_hz"])[list(LABEL_NAMES)]
+        .sum()
+        .astype(np.int64)
+    )
+    table["total"] = table.sum(axis=1)
+    table = table[table["total"] > 0]
+    table["anomalous_pct"] = 100.0 * table["anomalous"] / table["total"]
+    return table.reset_index()
+
+
+def initial_conditions_from_frame(
+    df: pd.DataFrame, params: RollerParameters | None = None, *, where: str = "rollers"
+) -> InitialConditions:
+    """Validated initial conditions from a table with the columns of a file.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Columns :data:`INITIAL_CONDITION_COLUMNS`, optional ``roller_id`` and ``field_mT``;
+        extra columns are ignored (a ``rollers.parquet`` table works as it is).
+    params : RollerParameters, optional
+        Gives the field of rollers without ``field_mT`` (see :meth:`InitialConditions.from_arrays`).
+    where : str
+        Names the source in error messages.
+
+    Raises
+    ------
+    ValueError
+        For a missing column, no rows, or a non-finite or out-of-range value.
+    """
+    missing = [c for c in INITIAL_CONDITION_COLUMNS if c not in df.columns]
+    if missing:
+        raise InputError(f"{where} lacks column(s) {', '.join(missing)}")
+    if len(df) == 0:
+        raise InputError(f"{where} has no rows")
+    numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
+    values = {}
+    for c in numeric:
+        if pd.api.types.is_bool_dtype(df[c]):
+            raise InputError(f"{where}: column {c} holds true/false values, not numbers")
+        col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
+        bad = ~np.isfinite(col)
+        if bad.any():
+            raise InputError(f"{where}: column {c} has {bad.sum()} missing or non-numeric value(s)")
+        values[c] = col
+    roller_id = _roller_ids(df["roller_id"], where) if "roller_id" in df.columns else None
+    try:
+        return InitialConditions.from_arrays(
+            frequency_hz=values["frequency_hz"],
+            m0_Am2=np.column_stack([values[f"m0_{a}_Am2"] for a in "xyz"]),
+            v0_um_s=values["v0_um_s"],
+            psi_deg=values["psi_deg"],
+            field_mT=values.get("field_mT"),
+            roller_id=roller_id,
+            params=params,
+        )
+    except ValueError as exc:
+        raise InputError(f"{where}: {exc}") from exc
+
+
+#: Roller ids read from a file must be integers of at most this size: larger ones do not
+#: survive a float column exactly (2^53).
+MAX_ROLLER_ID = 2**53
+
+
+def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:
+    """Whole numbers within ±:data:`MAX_ROLLER_ID` as int64, or a ValueError."""
+    if pd.api.types.is_bool_dtype(column):
+        raise InputError(f"{path}: roller_id holds true/false values, not numbers")
+    if pd.api.types.is_integer_dtype(column):
+        ids = column.to_numpy()
+        big = np.abs(ids.astype(np.float64)) > MAX_ROLLER_ID
+    else:
+        floats = pd.to_numeric(column, errors="coerce").to_numpy(np.float64)
+        with np.errstate(invalid="ignore"):
+            big = ~np.isfinite(floats) | (np.abs(floats) > MAX_ROLLER_ID)
+            big |= floats != np.round(floats)
+        ids = np.where(big, 0, floats)
+    if big.any():
+        raise InputError(
+            f"{path}: roller_id must be whole numbers within ±2^53, e.g. not "
+            f"{column.to_numpy()[np.flatnonzero(big)[0]]!s}"
+        )
+    return ids.astype(np.int64)
