@@ -103,6 +103,13 @@ def check_output(
         system cannot hold, or its parent cannot be written.
     """
     shown = Path(out)
+    try:
+        os.fspath(shown).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(
+            f"the output path {os.fsencode(shown)!r} is not valid UTF-8 (outputs record their "
+            "path as text): choose a UTF-8 name"
+        ) from None
     out = Path(os.path.abspath(out))
     cwd = Path(os.getcwd())
     if shown.name in ("", ".", "..") or out == cwd or out in cwd.parents:

@@ -167,7 +167,7 @@ def _plan(
     """The batches to simulate, checked against the step guard before any work starts."""
     settings = preset.settings
     if initial_conditions is None:
-        design = preset.design
+        design = preset.for_parameters(params).design
         check_step(_fastest(design), params, settings, name="the design's fastest-turning roller")
         return _Plan(design.n_rollers, _campaign_batches(design, seed), design, seed)
     given = (

@@ -6,7 +6,13 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from reference_model import CampaignDesign, SimulationSettings
+from reference_model import (
+    MT_PER_T,
+    CampaignDesign,
+    InputError,
+    RollerParameters,
+    SimulationSettings,
+)
 
 
 @dataclass(frozen=True)
@@ -26,6 +32,12 @@ class Preset:
         Trajectories kept per (field, frequency) block.
     trajectory_interval_s : float or None
         Interval of the kept trajectories [s]; ``None`` is the label interval.
+    field_from_parameters : bool
+        Whether a field that the model parameters fix (``RollerParameters.field_T``, e.g. from
+        a ``calibration.json`` that fitted B0) replaces the design's field. True for designs
+        at the paper's single field; False once the fields were given explicitly
+        (:meth:`with_overrides`) or when the design varies the field (``sindy``), where a
+        parameter field that differs is an error.
     """
 
     name: str
@@ -34,6 +46,31 @@ class Preset:
     settings: SimulationSettings
     keep_per_frequency: int = 4
     trajectory_interval_s: float | None = None
+    field_from_parameters: bool = True
+
+    def for_parameters(self, params: RollerParameters) -> Preset:
+        """This preset with the field that ``params`` fixes, if any (see
+        ``field_from_parameters``).
+
+        Raises
+        ------
+        InputError
+            ``params`` fixes a field that the explicitly given design fields contradict.
+        """
+        if params.field_T is None:
+            return self
+        field = params.field_T * MT_PER_T
+        if self.field_from_parameters:
+            return dataclasses.replace(
+                self, design=dataclasses.replace(self.design, fields_mT=(field,))
+            )
+        if self.design.fields_mT != (field,):
+            fields = ", ".join(f"{b:g}" for b in self.design.fields_mT)
+            raise InputError(
+                f"the parameters fix the field at {field:g} mT but the design draws at "
+                f"{fields} mT: give one or the other"
+            )
+        return self
 
     def with_overrides(
         self,
@@ -79,6 +116,7 @@ class Preset:
             keep_per_frequency=(
                 self.keep_per_frequency if keep_per_frequency is None else keep_per_frequency
             ),
+            field_from_parameters=self.field_from_parameters and fields_mT is None,
             trajectory_interval_s=(
                 self.trajectory_interval_s
                 if trajectory_interval_s is None
@@ -100,6 +138,7 @@ def _sindy_preset() -> Preset:
         settings=SimulationSettings(duration_s=2.0),
         keep_per_frequency=8,
         trajectory_interval_s=0.005,
+        field_from_parameters=False,
     )
 
 

@@ -1,6 +1,12 @@
 """The ``mqr-discover`` command line: each subcommand parses and validates its options, then
 calls one library function and prints what it returns.
 
+Errors are handled here, once: an :class:`~reference_model.InputError` (bad input) or a refused
+output is one line on stderr with exit code 2; a failing file system one line with exit code 2;
+any other exception is a bug, reported as such on one line with exit code 1 (set
+``MQR_DISCOVER_TRACEBACK=1`` to see the traceback). Every file a command reads is recorded
+(:func:`mqr_discover._io.reading_inputs`), so that no output replaces one of them.
+
 Heavy libraries (pysindy, scikit-learn, dask) are imported inside the subcommand that needs
 them, so that ``generate`` starts fast.
 """
@@ -17,9 +23,12 @@ from typing import Any
 
 import click
 
+from reference_model import InputError
+
+from .._io import reading_inputs
 from ._anomaly import predict_anomaly
 from ._calibrate import calibrate
-from ._common import fail
+from ._common import fail, one_line
 from ._explain import explain
 from ._generate import generate
 from ._relabel import relabel
@@ -66,6 +75,21 @@ def _os_error(exc: OSError) -> str:
     return str(exc) or type(exc).__name__
 
 
+def _internal_error(exc: BaseException) -> None:
+    if os.environ.get("MQR_DISCOVER_TRACEBACK"):
+        raise exc
+    click.echo(
+        f"mqr-discover: internal error (a bug, not your input): {type(exc).__name__}: "
+        f"{one_line(exc)}; rerun with MQR_DISCOVER_TRACEBACK=1 and report the traceback",
+        err=True,
+    )
+    sys.exit(EXIT_INTERNAL_ERROR)
+
+
+#: Exit code of an internal error (a bug).
+EXIT_INTERNAL_ERROR = 1
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: click's own usage errors are also reported on one line, with exit code 2;
     warnings (e.g. rollers outside a model's training range) are one line each. A failing
@@ -77,7 +101,10 @@ def main(argv: list[str] | None = None) -> None:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         args = sys.argv[1:] if argv is None else list(argv)
-        cli.main(args=args, prog_name="mqr-discover", standalone_mode=False, obj=args)
+        with reading_inputs():
+            cli.main(args=args, prog_name="mqr-discover", standalone_mode=False, obj=args)
+    except (InputError, FileExistsError) as exc:
+        fail(one_line(exc))
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.UsageError as exc:
@@ -94,6 +121,8 @@ def main(argv: list[str] | None = None) -> None:
         fail(_os_error(exc))
     except MemoryError:
         fail("out of memory: use fewer rollers per run")
+    except Exception as exc:  # a bug: say so, never as the user's bad input
+        _internal_error(exc)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -122,9 +122,16 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     return base.replace(**changes)
 
 
+def one_line(message: object) -> str:
+    """``message`` as one line: its whitespace runs (newlines included) become one space, and
+    characters the terminal cannot encode (a path that is not UTF-8) are escaped."""
+    text = " ".join(str(message).split())
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
-    click.echo(f"mqr-discover: error: {message}", err=True)
+    click.echo(f"mqr-discover: error: {one_line(message)}", err=True)
     sys.exit(EXIT_BAD_INPUT)
 
 

@@ -13,7 +13,6 @@ from ..campaign import PRESETS
 from ._common import (
     FloatList,
     command_line,
-    fail,
     force_option,
     out_option,
     physics_options,
@@ -117,43 +116,40 @@ def generate(**opts: Any) -> None:
     from ..campaign import format_counts
     from ..campaign import generate as run
 
-    try:
-        params = roller_parameters(opts)
-        fields = opts["field_mT"]
-        if opts["initial_conditions"] is not None:
-            _refuse_design_options(opts)
-            if fields is not None:
-                if len(fields) != 1:
-                    raise ValueError("with --initial-conditions, --field-mT takes one value")
-                params = params.replace(field_T=fields[0] / MT_PER_T)
-                fields = None
-        elif fields is None and params.field_T is not None:
-            fields = (params.field_T * MT_PER_T,)  # the field a parameter file names
-        preset = PRESETS[opts["preset"]].with_overrides(
-            frequencies_hz=opts["frequencies"],
-            fields_mT=fields,
-            n_per_frequency=opts["n_per_frequency"],
-            log_uniform_moment=opts["log_uniform_moment"],
-            scheme=opts["scheme"],
-            dt_s=opts["dt"],
-            duration_s=opts["duration"],
-            label_threshold_deg=opts["label_threshold_deg"],
-            keep_per_frequency=opts["keep_trajectories"],
-            trajectory_interval_s=opts["trajectory_interval"],
-        )
-        summary = run(
-            opts["out"],
-            preset,
-            params=params,
-            initial_conditions=opts["initial_conditions"],
-            seed=opts["seed"],
-            n_threads=opts["threads"],
-            force=opts["force"],
-            progress=not opts["quiet"],
-            command=command_line(),
-        )
-    except (ValueError, FileExistsError) as exc:
-        fail(str(exc))
+    params = roller_parameters(opts)
+    fields = opts["field_mT"]
+    if opts["initial_conditions"] is not None:
+        _refuse_design_options(opts)
+        if fields is not None:  # the field of rollers the file gives none
+            if len(fields) != 1:
+                raise click.BadParameter(
+                    "with --initial-conditions it takes one value", param_hint="--field-mT"
+                )
+            params = params.replace(field_T=fields[0] / MT_PER_T)
+            fields = None
+    preset = PRESETS[opts["preset"]].with_overrides(
+        frequencies_hz=opts["frequencies"],
+        fields_mT=fields,
+        n_per_frequency=opts["n_per_frequency"],
+        log_uniform_moment=opts["log_uniform_moment"],
+        scheme=opts["scheme"],
+        dt_s=opts["dt"],
+        duration_s=opts["duration"],
+        label_threshold_deg=opts["label_threshold_deg"],
+        keep_per_frequency=opts["keep_trajectories"],
+        trajectory_interval_s=opts["trajectory_interval"],
+    )
+    summary = run(
+        opts["out"],
+        preset,
+        params=params,
+        initial_conditions=opts["initial_conditions"],
+        seed=opts["seed"],
+        n_threads=opts["threads"],
+        force=opts["force"],
+        progress=not opts["quiet"],
+        command=command_line(),
+    )
     click.echo(format_counts(summary.counts))
     click.echo(
         f"{summary.n_rollers} rollers simulated in {summary.wall_time_s:.2f} s -> {summary.path}"
@@ -168,7 +164,7 @@ def _refuse_design_options(opts: dict[str, Any]) -> None:
         source = ctx.get_parameter_source(name)
         if source is not None and source != click.core.ParameterSource.DEFAULT:
             flag = "--" + name.replace("_", "-")
-            raise ValueError(
+            raise click.UsageError(
                 f"{flag} applies to the random design, not to --initial-conditions (the file "
                 "gives every roller)"
             )
