@@ -65,7 +65,7 @@ def main() -> None:
         for _ in range(args.repeats):
             out = Path(tempfile.mkdtemp()) / "calibration"
             start = time.perf_counter()
-            calibrate(read_target("paper"), out, CalibrationSettings())
+            calibrate(read_target("paper"), CalibrationSettings(), out=out)
             walls.append(time.perf_counter() - start)
         peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         cpu = resource.getrusage(resource.RUSAGE_SELF)

@@ -88,6 +88,15 @@ PARAMETER_UNITS: dict[str, str] = {
     "mu_t": "1/(N m s)",
 }
 
+#: The symbol of each model parameter in text and figures.
+PARAMETER_SYMBOLS: dict[str, str] = {
+    "radius_m": "a",
+    "field_T": "B0",
+    "mu_r": "μ_r",
+    "mu_perp": "μ_⊥",
+    "mu_t": "μ_t",
+}
+
 
 def moment_angles(
     m0_Am2: ArrayLike,

@@ -277,11 +277,13 @@ def _prepare(
 def rotation_per_step(
     initial: InitialConditions, params: RollerParameters, dt: float
 ) -> FloatArray:
-    """Upper bound of each roller's rotation |Ω| dt per step [rad], shape (N,).
+    """Upper bound of what turns in one step [rad], shape (N,): each roller's rotation
+    |Ω| dt, or the field's own ω dt where that is larger (a field that turns by more than the
+    step can resolve is as wrong as a roller that does).
 
-    ``inf`` where m0, v0 or the field are so large that the rotation rate overflows.
+    ``inf`` where m0, v0, the field or its frequency are so large that the rate overflows.
     """
-    return _kernels.rotation_per_step(  # type: ignore[no-any-return]
+    roller = _kernels.rotation_per_step(
         initial.v0_um_s / UM_PER_M,
         initial.field_mT / MT_PER_T,
         initial.m0_Am2,
@@ -290,6 +292,9 @@ def rotation_per_step(
         params.mu_perp,
         dt,
     )
+    with np.errstate(over="ignore"):
+        field = 2.0 * np.pi * initial.frequency_hz * dt
+    return np.maximum(roller, field)  # type: ignore[no-any-return]
 
 
 def check_step(
@@ -328,7 +333,7 @@ def check_step(
     if k > MAX_STEPS_PER_SAMPLE:
         raise InputError(
             f"{where} turns at up to {worst / dt:.3g} rad/s, too fast to simulate: check m0, "
-            "v0, the field and the mobilities"
+            "v0, the field, its frequency and the mobilities"
         )
     raise InputError(
         f"dt {dt:g} s is too large for the {settings.scheme} scheme with these parameters: "

@@ -29,7 +29,6 @@ from mqr_discover.calibrate._profile import (
     fisher_information,
     nearest_simple,
 )
-from mqr_discover.calibrate._report import plot_calibration, write_json
 from reference_model import CampaignDesign, RollerParameters, SimulationSettings, simulate
 
 PAPER_FREQUENCIES = (0.2, 0.26, 0.46, 0.6, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
@@ -185,9 +184,9 @@ def test_recovers_known_mobilities_within_the_profile_region(tmp_path: Path) -> 
     assert all(
         any(abs(t - result.best.x[j]) < 1e-9 for t in p.t) for j, p in enumerate(result.profiles)
     )
-    plot_calibration(result, tmp_path / "calibration.png")
-    write_json(result, tmp_path / "calibration.json")
-    assert read_parameters(tmp_path / "calibration.json") == result.parameters
+    out = result.save(tmp_path / "cal")
+    assert (out / "calibration.png").stat().st_size > 0
+    assert read_parameters(out / "calibration.json") == result.parameters
 
 
 @pytest.mark.slow
@@ -238,7 +237,7 @@ def test_cli_calibrates_and_the_result_feeds_generate(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--target", "missing.csv"], "cannot read the target"),
+        (["--target", "missing.csv"], "does not exist"),
         (["--target", "paper", "--bounds-roll", "1,2,3"], "two numbers"),
         (["--target", "paper", "--bounds-roll", "2e14,1e13"], "0 < low <= high"),
         (["--target", "paper", "--seed", "3", "--check-seed", "3"], "must differ"),

@@ -5,18 +5,16 @@ observed label statistics, with a binomial likelihood, and the combinations the 
 from ._check import CONVERGENCE_TOLERANCE, CheckResult, RowCheck, check
 from ._objective import PARAMETER_NAMES, CRNObjective, Evaluation, ParameterSpace
 from ._profile import PROFILE_THRESHOLD, Direction, Profile
-from ._report import CalibrationRecord, format_summary, load_calibration, result_json
-from ._run import (
-    MOBILITY_BOUNDS,
-    CalibrationResult,
-    CalibrationSettings,
-    calibrate,
-    run_calibration,
-)
+from ._record import CalibrationRecord, load_calibration
+from ._result import CALIBRATION_FILE, CalibrationResult
+from ._run import calibrate, parameter_space, run_calibration
+from ._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
 from ._target import PAPER_TARGET, STATISTICS, Target, TargetGroup, TargetRow, read_target
 
 __all__ = [
+    "CALIBRATION_FILE",
     "CONVERGENCE_TOLERANCE",
+    "FIELD_BOUNDS_T",
     "MOBILITY_BOUNDS",
     "PAPER_TARGET",
     "PARAMETER_NAMES",
@@ -37,9 +35,8 @@ __all__ = [
     "TargetRow",
     "calibrate",
     "check",
-    "format_summary",
     "load_calibration",
+    "parameter_space",
     "read_target",
-    "result_json",
     "run_calibration",
 ]

@@ -6,16 +6,17 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
 
 from reference_model import (
     CampaignDesign,
     InitialConditions,
+    InputError,
     RollerParameters,
     simulate,
     stable_settings,
 )
 
+from .._stats import fraction_interval
 from ._objective import (
     CRNObjective,
     FloatArray,
@@ -23,7 +24,7 @@ from ._objective import (
     effective_size,
     label_fractions,
 )
-from ._target import Target, TargetRow
+from ._target import TargetRow
 
 #: Largest relative change of a frequency's anomalous fraction between dt and dt/k that counts
 #: as converged.
@@ -40,8 +41,9 @@ class RowCheck:
     predicted : float
         Fraction of the fresh simulated rollers with the label, pooled like the row.
     low, high : float
-        95 % interval of the observed fraction if the model were true: binomial spread of both
-        the observed and the simulated rollers.
+        95 % interval of the observed fraction if the model were true: the Wilson interval of
+        the predicted fraction at the effective size of the observed and simulated rollers
+        together (:func:`~mqr_discover.calibrate._objective.effective_size`).
     consistent : bool
         The observed fraction lies in [low, high].
     """
@@ -127,9 +129,9 @@ def check(
     initial conditions the search did not fit.
     """
     if seed == objective.seed:
-        raise ValueError("the check needs fresh initial conditions: use another seed")
+        raise InputError("the check needs fresh initial conditions: use another seed")
     if dt_factor < 2:
-        raise ValueError("dt_factor must be >= 2")
+        raise InputError("dt_factor must be >= 2")
     design: CampaignDesign = dataclasses.replace(objective.design, n_per_frequency=n_per_frequency)
     initial: InitialConditions = design.sample(seed)
     freqs = objective.frequencies_hz
@@ -174,17 +176,5 @@ def _row_check(
     idx = [int(np.flatnonzero(np.isclose(freqs, f))[0]) for f in row.frequencies_hz]
     p = float(np.mean(fractions[row.statistic][idx]))
     n = effective_size(row.n_rollers, n_per_frequency * len(idx))
-    half = float(norm.ppf(0.975)) * np.sqrt(max(p * (1 - p), 0.25 / n) / n)
-    low, high = max(0.0, p - half), min(1.0, p + half)
+    low, high = (float(v) for v in fraction_interval(p * n, n))
     return RowCheck(row, p, low, high, bool(low <= row.fraction <= high))
-
-
-def targets_check(target: Target) -> str:
-    """One line naming what the check compares (for the printed summary)."""
-    return ", ".join(
-        f"{r.statistic} {r.count}/{r.n_rollers} at {_freqs(r.frequencies_hz)}" for r in target.rows
-    )
-
-
-def _freqs(freqs: tuple[float, ...]) -> str:
-    return f"{freqs[0]:g} Hz" if len(freqs) == 1 else f"{len(freqs)} frequencies"

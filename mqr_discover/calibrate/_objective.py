@@ -33,9 +33,6 @@ FloatArray = NDArray[np.float64]
 #: Names of the parameters a calibration may fit, in this order.
 PARAMETER_NAMES: tuple[str, ...] = ("mu_r", "mu_perp", "mu_t", "field_T")
 
-#: Symbols used in printed output.
-SYMBOLS: dict[str, str] = {"mu_r": "μ_r", "mu_perp": "μ_⊥", "mu_t": "μ_t", "field_T": "B0"}
-
 #: "Significantly lower at other frequencies": each other frequency must lie below the peak by at
 #: least this many standard errors of the difference (the 95 % two-sided z value).
 PEAK_MARGIN_Z = 1.96

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import OptimizeWarning, minimize
 from scipy.stats import chi2
 
-from ._objective import SYMBOLS, CRNObjective, FloatArray, effective_size, group_fraction
+from reference_model import PARAMETER_SYMBOLS
+
+from ._objective import CRNObjective, FloatArray, effective_size, group_fraction
+from ._search import XATOL_FRACTION, nelder_mead
 
 #: Confidence level of the profile intervals and of the Fisher half-widths.
 CONFIDENCE = 0.95
@@ -134,7 +135,7 @@ def combination_name(names: tuple[str, ...], v: FloatArray) -> str:
     for name, power in zip(names, e, strict=True):
         if abs(power) < 0.1:
             continue
-        symbol = SYMBOLS.get(name, name)
+        symbol = PARAMETER_SYMBOLS.get(name, name)
         parts.append(symbol if abs(power - 1) < 0.05 else f"{symbol}^{power:.2g}")
     return "·".join(parts)
 
@@ -150,8 +151,8 @@ def nearest_simple(names: tuple[str, ...], v: FloatArray) -> tuple[str, float]:
         cos = abs(float(w @ v)) / float(np.linalg.norm(w) * np.linalg.norm(v))
         if cos > best_cos + 1e-9:
             code = tuple(int(c) for c in (w if w @ v >= 0 else -w))  # oriented like v
-            up = [SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c > 0]
-            down = [SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c < 0]
+            up = [PARAMETER_SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c > 0]
+            down = [PARAMETER_SYMBOLS.get(n, n) for n, c in zip(names, code, strict=True) if c < 0]
             best = "·".join(up) + ("/" + "·".join(down) if down else "")
             best_cos = cos
     return best, best_cos
@@ -261,12 +262,13 @@ def profile(
     j: int,
     n_points: int,
     max_evaluations: int,
+    simplex_size: float,
 ) -> Profile:
     """Profile of parameter ``j``: the objective minimised over the others on a grid of its values.
 
     The grid spans the bounds, with extra points at ± the 95 % half-width that the Fisher
     information predicts; it is walked outwards from the best point, each optimisation
-    (Nelder–Mead, ``max_evaluations``) starting where the ridge walked so far leads (the
+    (Nelder–Mead, ``max_evaluations``, first simplex ``simplex_size`` of the box) starting where the ridge walked so far leads (the
     Fisher-predicted slope for the first step, then the secant through the last two optima), or
     from the best point evaluated so far near that value if it is better there. The profile is
     finally the lower envelope with every evaluated point within half a grid step. On the
@@ -294,7 +296,9 @@ def profile(
             else:
                 start = y1 + (slope * (t - t1) if slope is not None else 0.0)
             start = _better_start(objective, j, t, others, start, bin_width)
-            value, y = _minimise_others(objective, j, t, others, start, max_evaluations)
+            value, y = _minimise_others(
+                objective, j, t, others, start, max_evaluations, simplex_size
+            )
             points[float(t)] = (value, y)
             path.append((float(t), y))
     ts = np.array(sorted(points))
@@ -351,6 +355,7 @@ def _minimise_others(
     others: list[int],
     start: FloatArray,
     max_evaluations: int,
+    simplex_size: float,
 ) -> tuple[float, FloatArray]:
     space = objective.space
 
@@ -363,31 +368,15 @@ def _minimise_others(
     if not others:
         return objective(full(np.zeros(0))), np.zeros(0)
     lo, hi = space.log_lower[others], space.log_upper[others]
-    start = np.clip(start, lo, hi)
-    width = hi - lo
-    simplex = [start] + [
-        start
-        + np.where(
-            np.arange(len(others)) == i,
-            np.where(start[i] + 0.05 * width[i] <= hi[i], 1, -1) * 0.05 * width[i],
-            0.0,
-        )
-        for i in range(len(others))
-    ]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", OptimizeWarning)
-        res = minimize(
-            lambda y: objective(full(y)),
-            start,
-            method="Nelder-Mead",
-            bounds=list(zip(lo, hi, strict=True)),
-            options={
-                "initial_simplex": np.array(simplex),
-                "maxfev": max_evaluations,
-                "xatol": 0.005 * float(np.min(width)),
-                "fatol": 0.05,
-            },
-        )
+    res = nelder_mead(
+        lambda y: objective(full(y)),
+        start,
+        lo,
+        hi,
+        simplex_size=simplex_size,
+        max_evaluations=max_evaluations,
+        xatol_fraction=XATOL_FRACTION / 2,
+    )
     return float(res.fun), np.clip(np.asarray(res.x), lo, hi)
 
 

@@ -3,252 +3,88 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from reference_model import CampaignDesign, RollerParameters, SimulationSettings
+from reference_model import CampaignDesign, InitialConditions, InputError, largest_stable_dt
 
-from .._io import atomic_directory, check_output
-from ._check import CheckResult, check
-from ._objective import CRNObjective, Evaluation, FloatArray, ParameterSpace
+from .._io import check_output
+from .._resources import check_memory
+from ._check import check
+from ._objective import CRNObjective, Evaluation, ParameterSpace
 from ._profile import (
-    PROFILE_THRESHOLD,
-    Direction,
-    Profile,
     direction_slice,
     directions,
     fisher_information,
     profile,
     rescore,
 )
+from ._result import CalibrationResult
 from ._search import refine, search
+from ._settings import CalibrationSettings
 from ._target import Target
 
-#: Default bounds of each mobility [1/(N m s)]: 0.25–4 times the common value 5e13.
-MOBILITY_BOUNDS = (1.25e13, 2e14)
+
+def parameter_space(settings: CalibrationSettings) -> ParameterSpace:
+    """The free parameters with their bounds; fixed ones (equal bounds) go into the base."""
+    bounds = settings.bounds
+    free = {k: b for k, b in bounds.items() if b[0] < b[1]}
+    fixed = {k: b[0] for k, b in bounds.items() if b[0] == b[1]}
+    return ParameterSpace(
+        names=tuple(free),
+        lower=tuple(b[0] for b in free.values()),
+        upper=tuple(b[1] for b in free.values()),
+        base=settings.base.replace(**fixed),
+    )
 
 
-@dataclass(frozen=True)
-class CalibrationSettings:
-    """What to fit and how hard to look.
+#: The fastest corner of the box may need a step at most this many times finer than the
+#: scheme's dt: beyond it one evaluation takes minutes, and the box is almost surely a mistake.
+MAX_STEP_REFINEMENT = 100
+#: Memory of one simulated roller in the fixed sets (initial state, labels, fractions) [bytes],
+#: generous.
+BYTES_PER_ROLLER = 512
 
-    Attributes
-    ----------
-    mu_r_bounds, mu_perp_bounds, mu_t_bounds : tuple of float
-        Bounds of each mobility [1/(N m s)]; equal bounds fix it at that value.
-    fit_field : bool
-        Also fit the field magnitude B0, within ``field_bounds_T``.
-    field_bounds_T : tuple of float
-        Bounds of B0 [T].
-    base : RollerParameters
-        Radius, and the field when it is not fitted.
-    log_uniform_moment : bool
-        Draw ‖m0‖ log-uniformly instead of uniformly (the moment distribution of the campaign).
-    n_per_frequency : int
-        Simulated rollers per frequency in the fixed set of the search.
-    n_sobol : int
-        Points of the global Sobol stage (rounded up to a power of 2).
-    n_starts : int
-        Local refinements, each from one of the best distinct Sobol points.
-    local_evaluations : int
-        Evaluations per local refinement.
-    profile_points : int
-        Profile grid points across each parameter's bounds (plus up to 2 near the best point).
-    profile_evaluations : int
-        Evaluations per profile point (the other parameters re-optimised).
-    slice_points : int
-        Points per slice along an eigen-direction.
-    fisher_step : float
-        Finite-difference step of the Fisher information [natural-log units].
-    polish_n_per_frequency : int
-        Rollers per frequency of the larger fixed set on which the best point is refined last
-        (its estimate is then less fitted to the noise of the search's rollers); 0 skips it.
-    polish_evaluations : int
-        Evaluations of that refinement.
-    check_n_per_frequency : int
-        Fresh rollers per frequency in the final check.
-    dt_factor : int
-        The final check also runs at dt / dt_factor.
-    seed : int
-        Seed of the search's rollers and of the Sobol scrambling.
-    check_seed : int or None
-        Seed of the fresh rollers of the check (default ``seed + 1``).
-    simulation : SimulationSettings
-        Scheme, dt [s], duration [s], label rule.
-    n_threads : int or None
-        Worker threads (default all cores); results do not depend on it.
-    """
 
-    mu_r_bounds: tuple[float, float] = MOBILITY_BOUNDS
-    mu_perp_bounds: tuple[float, float] = MOBILITY_BOUNDS
-    mu_t_bounds: tuple[float, float] = MOBILITY_BOUNDS
-    fit_field: bool = False
-    field_bounds_T: tuple[float, float] = (8e-3, 14e-3)
-    base: RollerParameters = field(default_factory=RollerParameters)
-    log_uniform_moment: bool = False
-    n_per_frequency: int = 2000
-    n_sobol: int = 64
-    n_starts: int = 2
-    local_evaluations: int = 50
-    profile_points: int = 7
-    profile_evaluations: int = 6
-    slice_points: int = 7
-    fisher_step: float = 0.1
-    polish_n_per_frequency: int = 8000
-    polish_evaluations: int = 20
-    check_n_per_frequency: int = 10_000
-    dt_factor: int = 4
-    seed: int = 0
-    check_seed: int | None = None
-    simulation: SimulationSettings = field(default_factory=SimulationSettings)
-    n_threads: int | None = None
+def check_sizes(settings: CalibrationSettings, n_frequencies: int) -> None:
+    """Before any simulation: the roller sets fit in memory (InputError naming the option)."""
+    for option, n in (
+        ("--n-per-frequency", settings.n_per_frequency),
+        ("--polish-n-per-frequency", settings.polish_n_per_frequency),
+        ("--check-n-per-frequency", settings.check_n_per_frequency),
+    ):
+        check_memory(n * n_frequencies, BYTES_PER_ROLLER, what="simulated rollers", option=option)
 
-    def __post_init__(self) -> None:
-        for name in ("n_per_frequency", "n_sobol", "n_starts", "check_n_per_frequency"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1")
-        if self.polish_n_per_frequency < 0 or self.polish_evaluations < 0:
-            raise ValueError("polish_n_per_frequency and polish_evaluations must be >= 0")
-        if self.local_evaluations < 0 or self.profile_evaluations < 1:
-            raise ValueError("local_evaluations must be >= 0 and profile_evaluations >= 1")
-        if self.profile_points < 3 or self.slice_points < 3:
-            raise ValueError("profile_points and slice_points must be >= 3")
-        if not (math.isfinite(self.fisher_step) and self.fisher_step > 0):
-            raise ValueError("fisher_step must be positive")
-        if self.dt_factor < 2:
-            raise ValueError("dt_factor must be >= 2")
-        for name in ("mu_r_bounds", "mu_perp_bounds", "mu_t_bounds", "field_bounds_T"):
-            lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-                raise ValueError(f"{name} must satisfy 0 < low <= high, got {lo}, {hi}")
-        if self.check_seed is not None and self.check_seed == self.seed:
-            raise ValueError("check_seed must differ from seed (the check needs fresh rollers)")
 
-    @property
-    def fresh_seed(self) -> int:
-        """Seed of the final check's rollers."""
-        return self.seed + 1 if self.check_seed is None else self.check_seed
-
-    def space(self) -> ParameterSpace:
-        """The free parameters with their bounds; fixed ones go into the base parameters."""
-        bounds = {
-            "mu_r": self.mu_r_bounds,
-            "mu_perp": self.mu_perp_bounds,
-            "mu_t": self.mu_t_bounds,
-        }
-        if self.fit_field:
-            bounds["field_T"] = self.field_bounds_T
-        free = {k: b for k, b in bounds.items() if b[0] < b[1]}
-        fixed = {k: b[0] for k, b in bounds.items() if b[0] == b[1]}
-        return ParameterSpace(
-            names=tuple(free),
-            lower=tuple(b[0] for b in free.values()),
-            upper=tuple(b[1] for b in free.values()),
-            base=self.base.replace(**fixed),
+def check_box(space: ParameterSpace, design: CampaignDesign, settings: CalibrationSettings) -> None:
+    """Before any simulation: the design's fastest-turning roller can be simulated at the upper
+    corner of the box (InputError naming the options to change)."""
+    corner = space.parameters(np.asarray(space.log_upper))
+    fastest = InitialConditions.from_arrays(
+        frequency_hz=max(design.frequencies_hz),
+        m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
+        v0_um_s=design.speed_range_um_s[1],
+        psi_deg=0.0,
+        field_mT=corner.default_field_mT,
+    )
+    dt = settings.simulation.dt
+    shown = ", ".join(
+        [f"{n} {getattr(corner, n):.3g}" for n in space.names if n != "field_T"]
+        + [f"B0 {corner.default_field_mT:.3g} mT"]
+    )
+    try:
+        needed = largest_stable_dt(fastest, corner, settings.simulation)
+    except InputError:
+        needed = 0.0
+    if needed * MAX_STEP_REFINEMENT < dt:
+        raise InputError(
+            f"at the upper bounds ({shown}) rollers turn too fast to simulate with a step near "
+            f"dt {dt:g} s (at most {MAX_STEP_REFINEMENT}x finer): lower the upper bounds "
+            "(--bounds-roll, --bounds-slide, --bounds-translate, --field-bounds-mT) or --field-mT"
         )
-
-
-@dataclass(frozen=True, eq=False)
-class CalibrationResult:
-    """Everything ``calibrate`` found.
-
-    Attributes
-    ----------
-    target : Target
-    space : ParameterSpace
-    settings : CalibrationSettings
-    best : Evaluation
-        The best point on the search's rollers (the profiles and directions refer to it).
-    final : Evaluation
-        The calibrated point: ``best`` refined on the larger polishing set (or ``best``).
-    final_n_per_frequency : int
-        Rollers per frequency behind ``final``.
-    parameters : RollerParameters
-        The calibrated parameters (SI).
-    information : ndarray, shape (dim, dim)
-        Fisher information at the best point [1/ln-unit²].
-    directions : tuple of Direction
-        Its eigen-directions, best determined first.
-    profiles : tuple of Profile
-        One per free parameter.
-    slices : tuple of Profile
-        One per eigen-direction.
-    evaluated_x : ndarray, shape (E, dim)
-        Every point simulated on the search's rollers [natural logs of the parameters].
-    evaluated_objective : ndarray, shape (E,)
-        Its objective.
-    check : CheckResult
-    wall_time_s : float
-    stage_times_s : tuple of (str, float)
-        Wall time of each stage [s].
-    n_evaluations : int
-        Parameter points simulated on the search's rollers.
-    n_rollers_simulated : int
-    path : Path or None
-        The output directory, once written.
-    """
-
-    target: Target
-    space: ParameterSpace
-    settings: CalibrationSettings
-    best: Evaluation
-    final: Evaluation
-    final_n_per_frequency: int
-    parameters: RollerParameters
-    information: FloatArray
-    directions: tuple[Direction, ...]
-    profiles: tuple[Profile, ...]
-    slices: tuple[Profile, ...]
-    evaluated_x: FloatArray
-    evaluated_objective: FloatArray
-    check: CheckResult
-    wall_time_s: float
-    stage_times_s: tuple[tuple[str, float], ...]
-    n_evaluations: int
-    n_rollers_simulated: int
-    path: Path | None = None
-
-    @property
-    def confidence_set(self) -> FloatArray:
-        """Evaluated points within the 95 % threshold of the best, shape (K, dim) [ln units].
-
-        Together with the profiles this shows the ridge: the parameter sets the target cannot
-        tell apart from the best one.
-        """
-        keep = self.evaluated_objective <= self.best.objective + PROFILE_THRESHOLD
-        return self.evaluated_x[keep]  # type: ignore[no-any-return]
-
-    def parameter_range(self, j: int) -> tuple[float, float]:
-        """95 % range of free parameter ``j`` [SI]: its profile interval joined with the range of
-        the confidence set."""
-        xs = np.concatenate([self.confidence_set[:, j], self.profiles[j].interval])
-        return (float(np.exp(np.nanmin(xs))), float(np.exp(np.nanmax(xs))))
-
-    def determined(self, j: int) -> bool:
-        """Free parameter ``j`` is pinned inside its bounds: its profile rises above the threshold
-        on both sides and no accepted point reaches a bound."""
-        lo, hi = self.parameter_range(j)
-        width = (
-            0.5
-            * (self.space.log_upper[j] - self.space.log_lower[j])
-            / (self.settings.profile_points - 1)
-        )
-        inside = (
-            math.log(lo) > self.space.log_lower[j] + width
-            and math.log(hi) < self.space.log_upper[j] - width
-        )
-        return bool(self.profiles[j].bounded and inside)
-
-    @property
-    def undetermined(self) -> tuple[Direction, ...]:
-        """Directions the target does not pin down inside the bounds."""
-        return tuple(d for d in self.directions if not d.determined)
 
 
 def run_calibration(
@@ -256,6 +92,7 @@ def run_calibration(
     settings: CalibrationSettings,
     *,
     progress: Callable[[str], object] | None = None,
+    command: str | None = None,
 ) -> CalibrationResult:
     """Fit the free parameters to ``target`` (no files written; see :func:`calibrate`).
 
@@ -266,12 +103,15 @@ def run_calibration(
     say = progress or (lambda _msg: None)
     start = time.perf_counter()
     times: list[tuple[str, float]] = []
-    space = settings.space()
+    space = parameter_space(settings)
+    check_sizes(settings, len(target.frequencies_hz))
     design = CampaignDesign(
+        frequencies_hz=target.frequencies_hz,
         fields_mT=(settings.base.default_field_mT,),
         n_per_frequency=settings.n_per_frequency,
         log_uniform_moment=settings.log_uniform_moment,
     )
+    check_box(space, design, settings)
     objective = CRNObjective(
         target, space, design, settings.seed, settings.simulation, settings.n_threads
     )
@@ -292,13 +132,22 @@ def run_calibration(
         n_starts=settings.n_starts,
         max_evaluations=settings.local_evaluations,
         seed=settings.seed,
+        simplex_size=settings.simplex_size,
     )
     t = stage("search", t)
     x0 = objective.best.x
     info = fisher_information(objective, x0, settings.fisher_step)
     dirs = directions(objective, x0, info)
     profiles = [
-        profile(objective, x0, info, j, settings.profile_points, settings.profile_evaluations)
+        profile(
+            objective,
+            x0,
+            info,
+            j,
+            settings.profile_points,
+            settings.profile_evaluations,
+            settings.profile_simplex_size,
+        )
         for j in range(space.dim)
     ]
     slices = [direction_slice(objective, x0, d, settings.slice_points) for d in dirs]
@@ -342,6 +191,7 @@ def run_calibration(
         stage_times_s=tuple(times),
         n_evaluations=objective.n_evaluations + n_polish,
         n_rollers_simulated=objective.n_rollers_simulated,
+        command=command,
     )
 
 
@@ -365,38 +215,51 @@ def _polish(
         settings.simulation,
         settings.n_threads,
     )
-    final = refine(big, best.x, settings.polish_evaluations, simplex_size=0.03)
+    final = refine(
+        big, best.x, settings.polish_evaluations, simplex_size=settings.polish_simplex_size
+    )
     objective.n_rollers_simulated += big.n_rollers_simulated
     return final, n, big.n_evaluations
 
 
 def calibrate(
     target: Target,
-    out: str | os.PathLike[str],
     settings: CalibrationSettings | None = None,
     *,
+    out: str | os.PathLike[str] | None = None,
     force: bool = False,
     progress: Callable[[str], object] | None = None,
     command: str | None = None,
 ) -> CalibrationResult:
-    """Calibrate and write ``out/calibration.json`` and ``out/calibration.png`` atomically.
+    """Calibrate the model to ``target``; with ``out``, also write the result there.
 
-    ``calibration.json`` has a top-level ``"parameters"`` object in SI, so that
-    ``generate --parameters out/calibration.json`` simulates the calibrated model.
+    Parameters
+    ----------
+    target : Target
+        Observed label counts (:func:`read_target`).
+    settings : CalibrationSettings, optional
+        What to fit and how hard to look.
+    out : path, optional
+        Directory for ``calibration.json`` and ``calibration.png``
+        (:meth:`CalibrationResult.save`), checked before any simulation.
+    force : bool
+        Replace an ``out`` that this tool wrote.
+    progress : callable, optional
+        Called with one line per stage.
+    command : str, optional
+        The command line, recorded in ``calibration.json``.
 
     Raises
     ------
     FileExistsError
-        If ``out`` exists and ``force`` is false (checked before any simulation).
-    ValueError
-        For inconsistent settings.
+        If ``out`` exists and ``force`` is false.
+    InputError
+        For settings that cannot be simulated, or an ``out`` that may not be written.
     """
-    from ._report import plot_calibration, write_json
-
     settings = settings or CalibrationSettings()
-    out = check_output(out, force=force)
-    result = run_calibration(target, settings, progress=progress)
-    with atomic_directory(out, force=force) as staging:
-        write_json(result, staging / "calibration.json", command=command)
-        plot_calibration(result, staging / "calibration.png")
-    return CalibrationResult(**{**result.__dict__, "path": out})
+    if out is not None:
+        check_output(out, force=force)
+    result = run_calibration(target, settings, progress=progress, command=command)
+    if out is not None:
+        result.save(out, force=force)
+    return result

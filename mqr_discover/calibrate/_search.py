@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import OptimizeWarning, minimize
+from scipy.optimize import OptimizeResult, OptimizeWarning, minimize
 from scipy.stats import qmc
 
 from ._objective import CRNObjective, Evaluation, FloatArray
@@ -34,37 +35,80 @@ def distinct_starts(ranked: list[Evaluation], n_starts: int, width: FloatArray) 
     return starts
 
 
-def refine(
-    objective: CRNObjective, start: FloatArray, max_evaluations: int, *, simplex_size: float = 0.1
-) -> Evaluation:
-    """Nelder–Mead on the common-random-number objective from ``start``, within the bounds.
+#: Nelder–Mead stops when the simplex is below this fraction of the narrowest bound (search and
+#: polish; profiles use half of it, their steps being finer) or the objective spread below
+#: :data:`FATOL` (a twentieth of the 95 % threshold's scale: the objective is a deviance).
+XATOL_FRACTION = 0.01
+FATOL = 0.05
 
-    The first simplex spans ``simplex_size`` of the box along each axis (inwards at a bound); the search
-    stops after ``max_evaluations`` new evaluations or when the simplex is below 1 % of the box.
+
+def nelder_mead(
+    fun: Callable[[FloatArray], float],
+    start: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    *,
+    simplex_size: float,
+    max_evaluations: int,
+    xatol_fraction: float = XATOL_FRACTION,
+) -> OptimizeResult:
+    """Bounded Nelder–Mead from ``start`` (the one wrapper of scipy's that calibration uses).
+
+    Parameters
+    ----------
+    fun : callable
+        Objective of a point, shape (dim,).
+    start, lower, upper : ndarray, shape (dim,)
+        Start and bounds (natural-log units).
+    simplex_size : float
+        The first simplex spans this fraction of the box along each axis (inwards at a bound).
+    max_evaluations : int
+        At most this many evaluations.
+    xatol_fraction : float
+        Stop when the simplex is below this fraction of the narrowest bound.
+
+    Returns
+    -------
+    scipy.optimize.OptimizeResult
     """
-    space = objective.space
-    width = space.log_upper - space.log_lower
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    start = np.clip(np.asarray(start, dtype=float), lower, upper)
+    width = upper - lower
     simplex = [start]
-    for i in range(space.dim):
-        step = np.zeros(space.dim)
-        step[i] = (
-            0.1 * width[i] if start[i] + 0.1 * width[i] <= space.log_upper[i] else -0.1 * width[i]
-        )
-        simplex.append(start + step)
+    for i in range(len(start)):
+        step = np.zeros(len(start))
+        step[i] = simplex_size * width[i]
+        simplex.append(start + step if start[i] + step[i] <= upper[i] else start - step)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", OptimizeWarning)
-        minimize(
-            objective,
+        warnings.simplefilter("ignore", OptimizeWarning)  # bounds with an initial simplex
+        return minimize(
+            fun,
             start,
             method="Nelder-Mead",
-            bounds=list(zip(space.log_lower, space.log_upper, strict=True)),
+            bounds=list(zip(lower, upper, strict=True)),
             options={
                 "initial_simplex": np.array(simplex),
                 "maxfev": max_evaluations,
-                "xatol": 0.01 * float(np.min(width)),
-                "fatol": 0.05,
+                "xatol": xatol_fraction * float(np.min(width)),
+                "fatol": FATOL,
             },
         )
+
+
+def refine(
+    objective: CRNObjective, start: FloatArray, max_evaluations: int, *, simplex_size: float
+) -> Evaluation:
+    """Nelder–Mead on the common-random-number objective from ``start``, within the bounds
+    (:func:`nelder_mead`); returns the best evaluation so far."""
+    space = objective.space
+    nelder_mead(
+        objective,
+        start,
+        space.log_lower,
+        space.log_upper,
+        simplex_size=simplex_size,
+        max_evaluations=max_evaluations,
+    )
     return objective.best
 
 
@@ -75,6 +119,7 @@ def search(
     n_starts: int,
     max_evaluations: int,
     seed: int,
+    simplex_size: float,
 ) -> Evaluation:
     """Global Sobol stage, then Nelder–Mead from the ``n_starts`` best distinct points.
 
@@ -83,5 +128,5 @@ def search(
     ranked = sobol_stage(objective, n_sobol, seed)
     width = objective.space.log_upper - objective.space.log_lower
     for start in distinct_starts(ranked, n_starts, width):
-        refine(objective, start, max_evaluations)
+        refine(objective, start, max_evaluations, simplex_size=simplex_size)
     return objective.best

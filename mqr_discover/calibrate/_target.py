@@ -20,10 +20,15 @@ from __future__ import annotations
 
 import csv
 import importlib.resources
+import io
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from reference_model import InputError
+
+from .._io import read_text
 
 STATISTICS: tuple[str, ...] = ("anomalous", "straight")
 """Labels a target may count."""
@@ -32,6 +37,10 @@ STATISTICS: tuple[str, ...] = ("anomalous", "straight")
 PAPER_TARGET = Path(str(importlib.resources.files("mqr_discover") / "data" / "paper_target.csv"))
 
 _COLUMNS = ("statistic", "frequencies_hz", "count", "n_rollers")
+
+#: Most rollers a target row may count: far beyond any experiment, and small enough that the
+#: binomial likelihood stays exact in floating point.
+MAX_OBSERVED_ROLLERS = 10**12
 
 
 @dataclass(frozen=True)
@@ -62,24 +71,29 @@ class TargetRow:
 
     def __post_init__(self) -> None:
         if self.statistic not in STATISTICS:
-            raise ValueError(
+            raise InputError(
                 f"statistic must be one of {', '.join(STATISTICS)}, got {self.statistic!r}"
             )
         if not self.frequencies_hz or any(
             not (math.isfinite(f) and f >= 0) for f in self.frequencies_hz
         ):
-            raise ValueError("frequencies_hz must be a non-empty list of frequencies >= 0")
+            raise InputError("frequencies_hz must be a non-empty list of frequencies >= 0")
         if len(set(self.frequencies_hz)) != len(self.frequencies_hz):
-            raise ValueError(f"frequencies_hz has repeated values: {self.frequencies_hz}")
+            raise InputError(f"frequencies_hz has repeated values: {self.frequencies_hz}")
+        if self.n_rollers > MAX_OBSERVED_ROLLERS:
+            raise InputError(
+                f"n_rollers {self.n_rollers:.3g} is more rollers than any experiment observes "
+                f"(at most {MAX_OBSERVED_ROLLERS:.0e})"
+            )
         if self.n_rollers < 1 or not 0 <= self.count <= self.n_rollers:
-            raise ValueError(f"need 0 <= count <= n_rollers and n_rollers >= 1, got {self}")
+            raise InputError(f"need 0 <= count <= n_rollers and n_rollers >= 1, got {self}")
         if self.n_rollers % len(self.frequencies_hz):
-            raise ValueError(
+            raise InputError(
                 f"n_rollers {self.n_rollers} is not the same at each of "
                 f"{len(self.frequencies_hz)} frequencies"
             )
         if self.peak and len(self.frequencies_hz) != 1:
-            raise ValueError("a peak row must name a single frequency")
+            raise InputError("a peak row must name a single frequency")
 
     @property
     def fraction(self) -> float:
@@ -128,9 +142,9 @@ class Target:
 
     def __post_init__(self) -> None:
         if not self.rows:
-            raise ValueError("the target has no rows")
+            raise InputError("the target has no rows")
         if sum(r.peak for r in self.rows) > 1:
-            raise ValueError("at most one row may be the peak")
+            raise InputError("at most one row may be the peak")
         self.groups  # noqa: B018 - validates the nesting
 
     @property
@@ -162,9 +176,9 @@ class Target:
                     continue
                 theirs = set(other.frequencies_hz)
                 if theirs == own:
-                    raise ValueError(f"two {row.statistic} rows pool the same frequencies")
+                    raise InputError(f"two {row.statistic} rows pool the same frequencies")
                 if own & theirs and not (theirs < own or own < theirs):
-                    raise ValueError(
+                    raise InputError(
                         f"{row.statistic} rows at {sorted(own)} and {sorted(theirs)} overlap "
                         "partly; rows must be nested or disjoint"
                     )
@@ -183,7 +197,7 @@ def _residual(row: TargetRow, direct: list[TargetRow]) -> list[TargetGroup]:
     """``row`` minus its directly nested rows; empty if nothing is left."""
     for child in direct:
         if child.per_frequency != row.per_frequency:
-            raise ValueError(
+            raise InputError(
                 f"nested rows must have equal rollers per frequency: {row.per_frequency} at "
                 f"{list(row.frequencies_hz)} but {child.per_frequency} at {list(child.frequencies_hz)}"
             )
@@ -192,7 +206,7 @@ def _residual(row: TargetRow, direct: list[TargetRow]) -> list[TargetGroup]:
     count = row.count - sum(c.count for c in direct)
     n = row.n_rollers - sum(c.n_rollers for c in direct)
     if count < 0 or count > n:
-        raise ValueError(
+        raise InputError(
             f"the {row.statistic} rows nested in {list(row.frequencies_hz)} count more rollers "
             "than it does"
         )
@@ -206,20 +220,20 @@ def read_target(path: str | os.PathLike[str]) -> Target:
 
     Raises
     ------
-    ValueError
+    InputError
         For a missing or malformed file (with the row number).
     """
     path = PAPER_TARGET if str(path) == "paper" else Path(path)
+    text = read_text(path, what="target file")
     try:
-        with path.open(newline="") as handle:
-            records = list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ValueError(f"cannot read the target {path}: {exc}") from exc
+        records = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise InputError(f"the target {path} is not a readable CSV table: {exc}") from exc
     if not records:
-        raise ValueError(f"the target {path} has no rows")
+        raise InputError(f"the target {path} has no rows")
     missing = [c for c in _COLUMNS if c not in records[0]]
     if missing:
-        raise ValueError(f"the target {path} lacks column(s) {', '.join(missing)}")
+        raise InputError(f"the target {path} lacks column(s) {', '.join(missing)}")
     rows = []
     for i, rec in enumerate(records, start=2):
         try:
@@ -234,8 +248,8 @@ def read_target(path: str | os.PathLike[str]) -> Target:
                 )
             )
         except (ValueError, TypeError, AttributeError) as exc:
-            raise ValueError(f"{path}, line {i}: {exc}") from exc
+            raise InputError(f"{path}, line {i}: {exc}") from exc
     try:
         return Target(tuple(rows), source=str(path))
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from exc
+        raise InputError(f"{path}: {exc}") from exc

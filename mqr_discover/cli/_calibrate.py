@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shlex
-import sys
 from typing import Any
 
 import click
@@ -17,25 +15,42 @@ from reference_model import (
     SimulationSettings,
 )
 
-from ._common import FloatList, fail, force_option, out_option, seed_option
+from ..calibrate._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
+from ._common import FloatList, command_line, force_option, out_option, seed_option
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
+_DEFAULTS = CalibrationSettings()
+_PARAMETERS = RollerParameters()
+_FIELD_BOUNDS_MT = tuple(b * MT_PER_T for b in FIELD_BOUNDS_T)
 
 
-def _bounds(value: tuple[float, ...] | None, name: str) -> tuple[float, float] | None:
+def _bounds(value: tuple[float, ...] | None, flag: str) -> tuple[float, float] | None:
     if value is None:
         return None
     if len(value) != 2:
-        raise ValueError(f"{name} takes two numbers LOW,HIGH, got {len(value)}")
+        raise click.BadParameter(f"takes two numbers LOW,HIGH, got {len(value)}", param_hint=flag)
     return (value[0], value[1])
 
 
 def _bounds_option(flag: str, what: str) -> Any:
+    low, high = MOBILITY_BOUNDS
     return click.option(
         flag,
         type=FloatList(),
-        help=f"Bounds LOW,HIGH of {what} [1/(N m s)] (default 1.25e13,2e14 = 0.25-4 x 5e13); "
-        "LOW = HIGH fixes it.",
+        help=f"Bounds LOW,HIGH of {what} [1/(N m s)] (default {low:g},{high:g}); LOW = HIGH "
+        "fixes it.",
+    )
+
+
+def _count_option(flag: str, name: str, minimum: int, text: str) -> Any:
+    """An integer option whose default is the :class:`CalibrationSettings` field ``name``."""
+    return click.option(
+        flag,
+        name,
+        type=click.IntRange(min=minimum),
+        default=getattr(_DEFAULTS, name),
+        show_default=True,
+        help=text,
     )
 
 
@@ -55,89 +70,67 @@ def _bounds_option(flag: str, what: str) -> Any:
     "--field-bounds-mT",
     "field_bounds_mT",
     type=FloatList(),
-    help="Bounds of B0 [mT] (default 8,14).",
+    help=f"Bounds of B0 [mT] (default {_FIELD_BOUNDS_MT[0]:g},{_FIELD_BOUNDS_MT[1]:g}).",
 )
 @click.option(
-    "--field-mT", "field_mT", type=_POSITIVE, help="B0 when not fitted [mT] (default 11.2)."
+    "--field-mT",
+    "field_mT",
+    type=_POSITIVE,
+    help=f"B0 when not fitted [mT] (default {_PARAMETERS.default_field_mT:g}).",
 )
-@click.option("--radius-um", type=_POSITIVE, help="Particle radius a [um] (default 10.8).")
+@click.option(
+    "--radius-um",
+    type=_POSITIVE,
+    help=f"Particle radius a [um] (default {_PARAMETERS.radius_m * UM_PER_M:g}).",
+)
 @click.option(
     "--log-uniform-moment", is_flag=True, help="Draw |m0| log-uniformly (default uniform)."
 )
-@click.option(
+@_count_option(
     "--n-per-frequency",
-    type=click.IntRange(min=1),
-    default=2000,
-    show_default=True,
-    help="Rollers per frequency in the one fixed set the search simulates.",
+    "n_per_frequency",
+    1,
+    "Rollers per frequency in the one fixed set the search simulates.",
 )
-@click.option(
-    "--sobol-points",
-    type=click.IntRange(min=1),
-    default=64,
-    show_default=True,
-    help="Points of the global Sobol stage (rounded up to a power of 2).",
+@_count_option(
+    "--sobol-points", "n_sobol", 1, "Points of the global Sobol stage (rounded up to a power of 2)."
 )
-@click.option(
-    "--starts",
-    type=click.IntRange(min=1),
-    default=2,
-    show_default=True,
-    help="Local Nelder-Mead refinements from the best distinct Sobol points.",
+@_count_option(
+    "--starts", "n_starts", 1, "Local Nelder-Mead refinements from the best distinct Sobol points."
 )
-@click.option(
-    "--local-evaluations",
-    type=click.IntRange(min=0),
-    default=50,
-    show_default=True,
-    help="Evaluations per local refinement.",
-)
-@click.option(
+@_count_option("--local-evaluations", "local_evaluations", 0, "Evaluations per local refinement.")
+@_count_option(
     "--profile-points",
-    type=click.IntRange(min=3),
-    default=5,
-    show_default=True,
-    help="Profile grid points across each parameter's bounds (plus up to 2 near the best).",
+    "profile_points",
+    3,
+    "Profile grid points across each parameter's bounds (plus up to 2 near the best).",
 )
-@click.option(
+@_count_option(
     "--profile-evaluations",
-    type=click.IntRange(min=1),
-    default=8,
-    show_default=True,
-    help="Evaluations per profile point (re-optimising the other parameters).",
+    "profile_evaluations",
+    1,
+    "Evaluations per profile point (re-optimising the other parameters).",
 )
-@click.option(
+@_count_option(
     "--polish-n-per-frequency",
-    type=click.IntRange(min=0),
-    default=8000,
-    show_default=True,
-    help="Rollers per frequency of the larger fixed set the best point is refined on last (0: skip).",
+    "polish_n_per_frequency",
+    0,
+    "Rollers per frequency of the larger fixed set the best point is refined on last (0: skip).",
 )
-@click.option(
-    "--polish-evaluations",
-    type=click.IntRange(min=0),
-    default=20,
-    show_default=True,
-    help="Evaluations of that last refinement.",
+@_count_option(
+    "--polish-evaluations", "polish_evaluations", 0, "Evaluations of that last refinement."
 )
-@click.option(
+@_count_option(
     "--check-n-per-frequency",
-    type=click.IntRange(min=1),
-    default=10_000,
-    show_default=True,
-    help="Fresh rollers per frequency in the final check.",
+    "check_n_per_frequency",
+    1,
+    "Fresh rollers per frequency in the final check.",
 )
-@click.option(
-    "--dt-factor",
-    type=click.IntRange(min=2),
-    default=4,
-    show_default=True,
-    help="The final check also runs at dt / this factor.",
-)
+@_count_option("--dt-factor", "dt_factor", 2, "The final check also runs at dt / this factor.")
 @click.option(
     "--scheme",
     type=click.Choice(SCHEMES),
-    default="rk4",
+    default=_DEFAULTS.simulation.scheme,
     show_default=True,
     help="Integration scheme.",
 )
@@ -157,48 +150,45 @@ def _bounds_option(flag: str, what: str) -> Any:
 @click.option("--quiet", is_flag=True, help="No stage messages on stderr.")
 def calibrate(**opts: Any) -> None:
     """Fit the mobilities (and optionally B0) to observed label counts; show what stays open."""
-    from ..calibrate import MOBILITY_BOUNDS, CalibrationSettings, format_summary, read_target
     from ..calibrate import calibrate as run
+    from ..calibrate import read_target
 
-    try:
-        base = RollerParameters()
-        if opts["radius_um"] is not None:
-            base = base.replace(radius_m=opts["radius_um"] / UM_PER_M)
-        if opts["field_mT"] is not None:
-            base = base.replace(field_T=opts["field_mT"] / MT_PER_T)
-        field_bounds = _bounds(opts["field_bounds_mT"], "--field-bounds-mT") or (8.0, 14.0)
-        settings = CalibrationSettings(
-            mu_r_bounds=_bounds(opts["bounds_roll"], "--bounds-roll") or MOBILITY_BOUNDS,
-            mu_perp_bounds=_bounds(opts["bounds_slide"], "--bounds-slide") or MOBILITY_BOUNDS,
-            mu_t_bounds=_bounds(opts["bounds_translate"], "--bounds-translate") or MOBILITY_BOUNDS,
-            fit_field=opts["fit_field"],
-            field_bounds_T=(field_bounds[0] / MT_PER_T, field_bounds[1] / MT_PER_T),
-            base=base,
-            log_uniform_moment=opts["log_uniform_moment"],
-            n_per_frequency=opts["n_per_frequency"],
-            n_sobol=opts["sobol_points"],
-            n_starts=opts["starts"],
-            local_evaluations=opts["local_evaluations"],
-            profile_points=opts["profile_points"],
-            profile_evaluations=opts["profile_evaluations"],
-            polish_n_per_frequency=opts["polish_n_per_frequency"],
-            polish_evaluations=opts["polish_evaluations"],
-            check_n_per_frequency=opts["check_n_per_frequency"],
-            dt_factor=opts["dt_factor"],
-            seed=opts["seed"],
-            check_seed=opts["check_seed"],
-            simulation=SimulationSettings(scheme=opts["scheme"], dt_s=opts["dt"]),
-            n_threads=opts["threads"],
-        )
-        result = run(
-            read_target(opts["target"]),
-            opts["out"],
-            settings,
-            force=opts["force"],
-            progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
-            command=shlex.join(["mqr-discover", *sys.argv[1:]]),
-        )
-    except (ValueError, FileExistsError) as exc:
-        fail(str(exc))
-    click.echo(format_summary(result))
-    click.echo(f"-> {result.path}/calibration.json, calibration.png")
+    base = _PARAMETERS
+    if opts["radius_um"] is not None:
+        base = base.replace(radius_m=opts["radius_um"] / UM_PER_M)
+    if opts["field_mT"] is not None:
+        base = base.replace(field_T=opts["field_mT"] / MT_PER_T)
+    field_bounds = _bounds(opts["field_bounds_mT"], "--field-bounds-mT") or _FIELD_BOUNDS_MT
+    settings = CalibrationSettings(
+        mu_r_bounds=_bounds(opts["bounds_roll"], "--bounds-roll") or MOBILITY_BOUNDS,
+        mu_perp_bounds=_bounds(opts["bounds_slide"], "--bounds-slide") or MOBILITY_BOUNDS,
+        mu_t_bounds=_bounds(opts["bounds_translate"], "--bounds-translate") or MOBILITY_BOUNDS,
+        fit_field=opts["fit_field"],
+        field_bounds_T=(field_bounds[0] / MT_PER_T, field_bounds[1] / MT_PER_T),
+        base=base,
+        log_uniform_moment=opts["log_uniform_moment"],
+        n_per_frequency=opts["n_per_frequency"],
+        n_sobol=opts["n_sobol"],
+        n_starts=opts["n_starts"],
+        local_evaluations=opts["local_evaluations"],
+        profile_points=opts["profile_points"],
+        profile_evaluations=opts["profile_evaluations"],
+        polish_n_per_frequency=opts["polish_n_per_frequency"],
+        polish_evaluations=opts["polish_evaluations"],
+        check_n_per_frequency=opts["check_n_per_frequency"],
+        dt_factor=opts["dt_factor"],
+        seed=opts["seed"],
+        check_seed=opts["check_seed"],
+        simulation=SimulationSettings(scheme=opts["scheme"], dt_s=opts["dt"]),
+        n_threads=opts["threads"],
+    )
+    result = run(
+        read_target(opts["target"]),
+        settings,
+        out=opts["out"],
+        force=opts["force"],
+        progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
+        command=command_line(),
+    )
+    click.echo(result.summary())
+    click.echo(f"-> {opts['out']}/calibration.json, calibration.png")
