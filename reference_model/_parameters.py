@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import sys
 from dataclasses import dataclass
 from typing import Literal
 
@@ -89,10 +90,20 @@ class RollerParameters:
     def __post_init__(self) -> None:
         for name in ("radius_m", "mu_r", "mu_perp", "mu_t"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(f"{name} must be a positive finite number, got {value!r}")
+            if not (math.isfinite(value) and value >= sys.float_info.min):
+                raise InputError(
+                    f"{name} must be a positive finite number of at least "
+                    f"{sys.float_info.min:.3g} (the smallest normal float), got {value!r}"
+                )
         if self.field_T is not None and not (math.isfinite(self.field_T) and self.field_T >= 0):
             raise InputError(f"field_T must be a non-negative finite number, got {self.field_T!r}")
+        g = self.radius_m * self.mu_t
+        if not (math.isfinite(g) and g >= sys.float_info.min and math.isfinite(self.mu_r / g)):
+            raise InputError(
+                f"radius_m {self.radius_m!r} and the mobilities mu_r {self.mu_r!r}, mu_t "
+                f"{self.mu_t!r} give a coupling c = mu_r / (a mu_t) or drift g = a mu_t that is "
+                "not a finite positive number: give values of a physical size"
+            )
 
     def replace(self, **changes: float | None) -> RollerParameters:
         """A copy with the given fields changed (validated again)."""

@@ -46,3 +46,15 @@ def small_trajectories() -> tuple[list[np.ndarray], list[np.ndarray]]:
     )
     z = [traj.data[k, :, 2:] * TO_SCALED for k in range(len(traj.roller_id))]
     return z, [traj.t_s] * len(z)
+
+
+@pytest.fixture
+def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Any simulation fails the test: for inputs that must be refused before computing."""
+    import reference_model._kernels as kernels
+
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated although the input should have been refused first")
+
+    for name in ("labels", "record"):
+        monkeypatch.setattr(kernels, name, forbidden)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,17 +30,21 @@ G = ["generate", "--preset", "quick", "--duration", "1", "--quiet"]
 STOKES = 2.3e16  # the bulk Stokes mobility [1/(N m s)]
 
 
-def refused_cli(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) -> str:
+@pytest.fixture
+def refused_cli(no_simulation):
+    """Run the CLI on input that must be refused before anything is simulated."""
+    return _refused_cli
+
+
+def _refused_cli(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) -> str:
     before = snapshot(tmp_path)
-    start = time.perf_counter()
     assert run(*args, "--out", str(tmp_path / "never")) == 2
-    assert time.perf_counter() - start < 10.0  # refused before computing
     line = assert_one_line_error(capsys.readouterr().err, *expected)
     assert snapshot(tmp_path) == before
     return line
 
 
-def test_stokes_mobility_is_refused_with_the_step_to_use(tmp_path, capsys):
+def test_stokes_mobility_is_refused_with_the_step_to_use(tmp_path, capsys, refused_cli):
     line = refused_cli(tmp_path, capsys, *G, "--mobility", f"{STOKES:g}", expected=("too large",))
     assert "use dt" in line and "or smaller" in line
 
@@ -78,7 +81,7 @@ def test_the_guard_lets_the_calibration_range_through_at_the_default_step():
     ("column", "value"),
     [("m0_x_Am2", 1e300), ("m0_z_Am2", -1e300), ("v0_um_s", 1e300), ("field_mT", 1e300)],
 )
-def test_huge_values_are_an_error_not_a_label(column, value, tmp_path, capsys):
+def test_huge_values_are_an_error_not_a_label(column, value, tmp_path, capsys, refused_cli):
     rows = {
         "roller_id": [0, 1], "frequency_hz": [1.5, 1.5], "m0_x_Am2": [1e-11, 1e-11],
         "m0_y_Am2": [0.0, 0.0], "m0_z_Am2": [1e-12, 1e-12], "v0_um_s": [50.0, 50.0],
@@ -110,7 +113,7 @@ def test_a_non_finite_result_is_an_error():
         (["--n-per-frequency", "1000000000000"], "rollers, more than"),
     ],
 )
-def test_absurd_sizes_are_refused_at_once(args, message, tmp_path, capsys):
+def test_absurd_sizes_are_refused_at_once(args, message, tmp_path, capsys, refused_cli):
     refused_cli(tmp_path, capsys, *G, *args, expected=(message,))
 
 
@@ -124,7 +127,7 @@ def test_absurd_sizes_are_refused_at_once(args, message, tmp_path, capsys):
         (["True", "False"], "true/false"),
     ],
 )
-def test_roller_ids_that_do_not_fit_are_refused(ids, message, tmp_path, capsys):
+def test_roller_ids_that_do_not_fit_are_refused(ids, message, tmp_path, capsys, refused_cli):
     ic = tmp_path / "ic.csv"
     ic.write_text(
         "roller_id,frequency_hz,m0_x_Am2,m0_y_Am2,m0_z_Am2,v0_um_s,psi_deg\n"

@@ -113,13 +113,11 @@ def read_only_dir(tmp_path):
         subprocess.run(["chattr", "-i", str(ro)], check=True)
 
 
-def test_read_only_parent_is_found_before_computing(read_only_dir, dataset, capsys):
-    start = time.perf_counter()
+def test_read_only_parent_is_found_before_computing(read_only_dir, dataset, capsys, no_simulation):
     assert run("generate", "--preset", "paper", "--quiet", "--out", str(read_only_dir / "d")) == 2
     refused(capsys, "cannot write in")
     assert run("predict-anomaly", "--data", str(dataset), "--out", str(read_only_dir / "m")) == 2
     refused(capsys, "cannot write in")
-    assert time.perf_counter() - start < 5.0  # the paper campaign would take far longer
     assert list(read_only_dir.iterdir()) == []
 
 
@@ -223,20 +221,17 @@ def _wait_for_staging(parent: Path, proc: subprocess.Popen[str]) -> Path:
     raise AssertionError("no staging directory appeared")
 
 
-def test_sigterm_cleans_up_within_a_second(tmp_path):
+def test_sigterm_cleans_up(tmp_path):
     proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
     _wait_for_staging(tmp_path, proc)
-    sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     assert proc.stderr is not None
     line = proc.stderr.readline()  # written once the staging directory is gone
-    took = time.monotonic() - sent
     _, rest = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM
     assert line.strip() == "mqr-discover: terminated (SIGTERM); partial output removed"
     assert rest == ""
-    assert list(tmp_path.iterdir()) == []
-    assert took < 1.0
+    assert list(tmp_path.iterdir()) == []  # how fast: bench/robustness.py
 
 
 def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path):

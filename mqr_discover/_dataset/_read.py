@@ -105,8 +105,8 @@ def check_rollers(rollers: pd.DataFrame, manifest: Manifest, where: str) -> pd.D
         raise InputError(f"{where} has unknown labels: {', '.join(unknown)}")
     _check_derived(rollers, where)
     _check_labels(rollers, labels, manifest, where)
-    _check_blocks(rollers, labels, manifest, where)
     _check_design(rollers, manifest, where)
+    _check_blocks(rollers, labels, manifest, where)
     return rollers.assign(label=labels)
 
 

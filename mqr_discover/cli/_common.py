@@ -119,6 +119,8 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
             changes[name] = opts[option]
     if opts.get("radius_um") is not None:
         changes["radius_m"] = opts["radius_um"] / UM_PER_M
+        if changes["radius_m"] == 0:
+            raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
     return base.replace(**changes)
 
 

@@ -1,0 +1,242 @@
+"""Tampered datasets and inputs inside ``--out``: a dataset is used only when it agrees with its
+own manifest, and no command replaces a file it reads.
+
+Each case is refused with one line (exit 2), nothing is written, and nothing the user made is
+touched (``malformed.snapshot``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import run_cli as run
+from malformed import assert_one_line_error, snapshot
+
+from mqr_discover import load_dataset, read_parameters
+
+GENERATE = ["generate", "--preset", "quick", "--n-per-frequency", "40", "--duration", "1",
+            "--keep-trajectories", "1", "--quiet"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "d"
+    assert run(*GENERATE, "--seed", "3", "--out", str(out)) == 0
+    return out
+
+
+def _tampered(
+    dataset: Path, tmp_path: Path, change: Callable[[pd.DataFrame], pd.DataFrame]
+) -> Path:
+    copy = tmp_path / "tampered"
+    shutil.copytree(dataset, copy)
+    rollers = pd.read_parquet(copy / "rollers.parquet")
+    change(rollers).to_parquet(copy / "rollers.parquet", index=False)
+    return copy
+
+
+def _first_anomalous_or_regular(r: pd.DataFrame, label: str) -> int:
+    return int(np.flatnonzero(r["label"].astype(str).to_numpy() == label)[0])
+
+
+TAMPERS: dict[str, tuple[Callable[[pd.DataFrame], pd.DataFrame], str]] = {
+    "10 extra rows": (
+        lambda r: pd.concat(
+            [r, r.iloc[:10].assign(roller_id=r["roller_id"].max() + 1 + np.arange(10))]
+        ),
+        "rows but the manifest says",
+    ),
+    "10 fewer rows": (lambda r: r.iloc[10:], "rows but the manifest says"),
+    "no rows": (lambda r: r.iloc[:0], "rows but the manifest says"),
+    "a duplicated roller_id": (
+        lambda r: r.assign(roller_id=np.r_[r["roller_id"].iloc[1], r["roller_id"].iloc[1:]]),
+        "appears more than once",
+    ),
+    "a frequency outside the design": (
+        lambda r: r.assign(frequency_hz=np.r_[0.7, r["frequency_hz"].iloc[1:]]),
+        "a frequency outside the manifest's design",
+    ),
+    "v0 stored as text": (lambda r: r.assign(v0_um_s=r["v0_um_s"].astype(str)), "must be numbers"),
+    "a NaN turning angle": (
+        lambda r: r.assign(mean_turning_deg=np.r_[np.nan, r["mean_turning_deg"].iloc[1:]]),
+        "non-finite",
+    ),
+    "an infinite turning angle": (
+        lambda r: r.assign(mean_turning_deg=np.r_[np.inf, r["mean_turning_deg"].iloc[1:]]),
+        "non-finite",
+    ),
+    "a label that does not follow from the angle": (
+        lambda r: (
+            r.assign(label=np.where(np.arange(len(r)) == 0, "anomalous", r["label"].astype(str)))
+            if r["label"].astype(str).iloc[0] != "anomalous"
+            else r.assign(label=np.where(np.arange(len(r)) == 0, "regular", r["label"].astype(str)))
+        ),
+        "does not follow from mean_turning_deg",
+    ),
+    "a moment norm that is not |m0|": (
+        lambda r: r.assign(m0_norm_Am2=r["m0_norm_Am2"] * np.r_[2.0, np.ones(len(r) - 1)]),
+        "m0_norm_Am2 is not |m0|",
+    ),
+    "a speed outside the design": (
+        lambda r: r.assign(v0_um_s=np.r_[-50.0, r["v0_um_s"].iloc[1:]]),
+        "outside the manifest's design",
+    ),
+    "labels and counts moved together": (
+        lambda r: r.assign(
+            mean_turning_deg=np.r_[-r["mean_turning_deg"].iloc[0], r["mean_turning_deg"].iloc[1:]],
+            label=np.concatenate(
+                [
+                    [{"regular": "anomalous", "anomalous": "regular"}.get(str(r["label"].iloc[0]))],
+                    r["label"].astype(str).iloc[1:],
+                ]
+            ),
+        ),
+        "the manifest says",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(TAMPERS))
+def test_tampered_rollers_are_refused_by_every_reader(dataset, tmp_path, capsys, case):
+    change, expected = TAMPERS[case]
+    bad = _tampered(dataset, tmp_path, change)
+    before = snapshot(tmp_path)
+    commands = [
+        ["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
+        ["predict-anomaly", "--data", str(bad)],
+        ["explain", "--data", str(bad)],
+    ]
+    for command in commands:
+        capsys.readouterr()
+        assert run(*command, "--out", str(tmp_path / "out")) == 2, command
+        assert_one_line_error(capsys.readouterr().err, expected, "rollers.parquet")
+        assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=expected):
+        load_dataset(bad)
+
+
+def test_the_untampered_dataset_loads_and_relabels_consistently(dataset, tmp_path):
+    assert run("relabel", "--data", str(dataset), "--label-threshold-deg", "0.05",
+               "--out", str(tmp_path / "r")) == 0  # fmt: skip
+    again = load_dataset(tmp_path / "r")  # relabel's output passes the same checks
+    assert again.manifest.n_rollers == len(again.rollers) == len(load_dataset(dataset).rollers)
+
+
+def test_tampered_trajectories_and_manifest_are_refused(dataset, tmp_path, capsys):
+    copy = tmp_path / "t"
+    shutil.copytree(dataset, copy)
+    traj = pd.read_parquet(copy / "trajectories.parquet")
+    traj.assign(roller_id=traj["roller_id"] + 10**6).to_parquet(copy / "trajectories.parquet")
+    with pytest.raises(ValueError, match="has a trajectory but no row"):
+        load_dataset(copy)
+    manifest = json.loads((dataset / "manifest.json").read_text())
+    for key, value, expected in (
+        ("n_rollers", "120", "'n_rollers' must be an integer"),
+        ("schema_version", 99, "schema_version 99 is not supported"),
+        ("counts", {}, "'counts' must give an integer"),
+    ):
+        shutil.copytree(dataset, copy, dirs_exist_ok=True)
+        (copy / "manifest.json").write_text(json.dumps({**manifest, key: value}))
+        assert run("relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
+                   "--out", str(tmp_path / "o")) == 2  # fmt: skip
+        assert_one_line_error(capsys.readouterr().err, expected)
+    (copy / "manifest.json").write_text("[" * 5000 + "]" * 5000)
+    assert run("relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
+               "--out", str(tmp_path / "o")) == 2  # fmt: skip
+    assert_one_line_error(capsys.readouterr().err, "nested more than")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('{"parameters": ' + "[" * 3000 + "]" * 3000 + "}", "nested more than"),
+        ('{"parameters": {"mu_r": ' + "9" * 401 + "}}", "an integer of 401 digits"),
+        ('{"parameters": {"mu_r": ' + "7" * 5001 + "}}", "an integer of 5001 digits"),
+        ('{"parameters": {"mu_r": NaN}}', "NaN is not a number JSON allows"),
+        ('{"parameters": {"mu_r": Infinity}}', "Infinity is not a number JSON allows"),
+        ('{"parameters": {"mu_r": 5e-324}}', "smallest normal float"),
+        ('{"parameters": {"mu_t": 1e-320}}', "smallest normal float"),
+        ('{"parameters": {"mu_r": 1e400}}', "must be a positive finite number"),
+        ('{"parameters": {"mu_r": true}}', "must be numbers"),
+        ('{"parameters": {"mu": 1e13}}', "unknown parameter(s) mu"),
+        ("[]", "has no 'parameters' object"),
+        ("\xff\xfe", "is not UTF-8 text"),
+        ('{"parameters": {', "is not valid JSON"),
+    ],
+)
+def test_hostile_parameter_files_are_one_line(tmp_path, capsys, no_simulation, text, expected):
+    path = tmp_path / "p.json"
+    path.write_bytes(text.encode("latin-1") if text.startswith("\xff") else text.encode())
+    before = snapshot(tmp_path)
+    assert run(*GENERATE, "--parameters", str(path), "--out", str(tmp_path / "o")) == 2
+    assert_one_line_error(capsys.readouterr().err, expected)
+    assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        read_parameters(path)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "directory"])
+def test_inputs_that_are_not_regular_files_are_refused_at_once(
+    tmp_path, capsys, no_simulation, kind
+):
+    if kind == "fifo":
+        path = tmp_path / "fifo"
+        os.mkfifo(path)
+    elif kind == "dev-zero":
+        path = Path("/dev/zero")
+    else:
+        path = tmp_path / "dir.json"
+        path.mkdir()
+    expected = "is a directory" if kind == "directory" else "is not a regular file"
+    for args in (
+        [*GENERATE, "--parameters", str(path)],
+        ["generate", "--initial-conditions", str(path), "--quiet"],
+        ["calibrate", "--target", str(path), "--quiet"],
+    ):
+        capsys.readouterr()
+        assert run(*args, "--out", str(tmp_path / "o")) == 2, args
+        assert_one_line_error(capsys.readouterr().err, expected)
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_input_inside_out_is_never_replaced(dataset, tmp_path, capsys, no_simulation):
+    out = tmp_path / "D"
+    shutil.copytree(dataset, out)
+    (out / "calibration.json").write_text(json.dumps({"parameters": {"mu_r": 4e13}}))
+    pd.read_parquet(out / "rollers.parquet").head(3).to_csv(out / "ic.csv", index=False)
+    (out / "t.csv").write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
+    before = snapshot(out)
+    for args in (
+        [*GENERATE, "--parameters", str(out / "calibration.json")],
+        [*GENERATE, "--parameters", str(out / "manifest.json")],
+        ["generate", "--initial-conditions", str(out / "ic.csv"), "--quiet"],
+        ["calibrate", "--target", str(out / "t.csv"), "--quiet"],
+        ["relabel", "--data", str(out), "--label-threshold-deg", "0.1"],
+    ):
+        capsys.readouterr()
+        assert run(*args, "--out", str(out), "--force") == 2, args
+        assert_one_line_error(capsys.readouterr().err, "would replace this command's input")
+        assert snapshot(out) == before
+    # Through a symbolic link to it, too.
+    link = tmp_path / "link"
+    link.symlink_to(out)
+    assert run(*GENERATE, "--parameters", str(out / "calibration.json"), "--out", str(link),
+               "--force") == 2  # fmt: skip
+    assert_one_line_error(capsys.readouterr().err, "would replace")
+    assert snapshot(out) == before
+
+
+def test_non_utf8_output_path_is_refused(tmp_path, capsys, no_simulation):
+    name = os.fsdecode(os.fsencode(str(tmp_path)) + b"/out\xff")
+    assert run(*GENERATE, "--out", name) == 2
+    assert_one_line_error(capsys.readouterr().err, "not valid UTF-8")
+    assert list(tmp_path.iterdir()) == []
