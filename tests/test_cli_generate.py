@@ -180,7 +180,7 @@ def test_help_states_units(capsys):
 
 
 def test_batches_do_not_change_the_dataset(tmp_path, monkeypatch):
-    import mqr_discover.campaign._generate as gen
+    import mqr_discover.campaign._run as gen
 
     whole, batched = tmp_path / "whole", tmp_path / "batched"
     assert run("generate", *TINY, "--keep-trajectories", "2", "--out", str(whole)) == 0

@@ -164,7 +164,7 @@ def test_a_block_drawn_in_parts_is_the_block_drawn_whole():
 
 
 def test_split_blocks_give_the_same_dataset(tmp_path, monkeypatch):
-    import mqr_discover.campaign._generate as gen
+    import mqr_discover.campaign._run as gen
 
     tiny = ["--preset", "quick", "--n-per-frequency", "40", "--duration", "1", "--quiet"]
     tiny += ["--keep-trajectories", "3"]

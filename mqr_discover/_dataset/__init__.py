@@ -3,6 +3,7 @@ its manifest), :class:`DatasetWriter` / :func:`write_dataset` (atomic)."""
 
 from ._dataset import Dataset
 from ._read import check_rollers, check_trajectories, load_dataset, read_manifest
+from ._report import format_counts
 from ._write import (
     MANIFEST_FILE,
     ROLLERS_FILE,
@@ -21,6 +22,7 @@ __all__ = [
     "DatasetWriter",
     "check_rollers",
     "check_trajectories",
+    "format_counts",
     "load_dataset",
     "new_manifest",
     "read_manifest",

@@ -6,6 +6,7 @@ import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -20,6 +21,7 @@ from reference_model import (
 )
 
 from .._io import atomic_directory
+from ._report import format_counts
 from ._write import ROLLERS_FILE, TRAJECTORIES_FILE, write_manifest
 
 
@@ -71,6 +73,14 @@ class Dataset:
         return count_labels(
             self.rollers["field_mT"], self.rollers["frequency_hz"], self.rollers["label"]
         )
+
+    def summary(self) -> str:
+        """The label counts per (field, frequency) block, as ``generate`` prints them."""
+        return format_counts(self.counts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``manifest.json``."""
+        return self.manifest.to_dict()
 
     def relabel(self, threshold_deg: float, *, command: str | None = None) -> Dataset:
         """The same rollers labelled at another straightness threshold, without re-simulating.

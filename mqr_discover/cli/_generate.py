@@ -113,7 +113,6 @@ formats: docs/file-format.md.
 @out_option("Dataset directory to write.", required=True)
 def generate(**opts: Any) -> None:
     """Simulate a campaign of rollers and write a dataset directory."""
-    from ..campaign import format_counts
     from ..campaign import generate as run
 
     params = roller_parameters(opts)
@@ -150,11 +149,7 @@ def generate(**opts: Any) -> None:
         progress=not opts["quiet"],
         command=command_line(),
     )
-    click.echo(format_counts(summary.counts))
-    click.echo(
-        f"{summary.n_rollers} rollers simulated in {summary.wall_time_s:.2f} s -> {summary.path}"
-        + (f" (figure: {summary.figure})" if summary.figure else "")
-    )
+    click.echo(summary.summary())
 
 
 def _refuse_design_options(opts: dict[str, Any]) -> None:

@@ -39,30 +39,7 @@ from .._dataset import Dataset, DatasetWriter, new_manifest
 from .._inputs import read_initial_conditions
 from .._io import atomic_directory, check_output
 from ._presets import Preset
-
-
-@dataclass(frozen=True)
-class GenerateSummary:
-    """What ``generate`` wrote.
-
-    Attributes
-    ----------
-    path : Path
-        The dataset directory.
-    counts : DataFrame
-        Label counts per (field, frequency) with the anomalous percentage.
-    n_rollers : int
-    wall_time_s : float
-        Simulation wall time [s].
-    figure : Path or None
-        The example-trajectory figure, if trajectories were kept.
-    """
-
-    path: Path
-    counts: pd.DataFrame
-    n_rollers: int
-    wall_time_s: float
-    figure: Path | None
+from ._result import GenerateSummary
 
 
 def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
@@ -351,7 +328,7 @@ def generate(
         figure = None
         if writer.n_trajectories:
             warm_up.join()
-            from ._figures import plot_example_trajectories
+            from ._figure import plot_example_trajectories
 
             figure = staging / "trajectories.png"
             plot_example_trajectories(
@@ -411,31 +388,3 @@ def _import_matplotlib() -> None:
 
     matplotlib.use("Agg")
     importlib.import_module("matplotlib.pyplot")
-
-
-def format_counts(counts: pd.DataFrame) -> str:
-    """The per-frequency label table printed at the end of ``generate``."""
-    table = counts.copy()
-    total = table[["regular", "anomalous", "straight", "total"]].sum()
-    show_field = table["field_mT"].nunique() > 1
-    lines = []
-    head = f"{'B0 [mT]':>8} " if show_field else ""
-    head += (
-        f"{'f [Hz]':>7} {'regular':>9} {'anomalous':>10} {'straight':>9} {'total':>8} {'anom %':>7}"
-    )
-    lines.append(head)
-    for row in table.itertuples(index=False):
-        line = f"{row.field_mT:8.2f} " if show_field else ""
-        line += (
-            f"{row.frequency_hz:7.2f} {row.regular:9d} {row.anomalous:10d} {row.straight:9d} "
-            f"{row.total:8d} {row.anomalous_pct:7.2f}"
-        )
-        lines.append(line)
-    pct = 100.0 * total["anomalous"] / total["total"]
-    line = f"{'':8} " if show_field else ""
-    line += (
-        f"{'all':>7} {total['regular']:9d} {total['anomalous']:10d} {total['straight']:9d} "
-        f"{total['total']:8d} {pct:7.2f}"
-    )
-    lines.append(line)
-    return "\n".join(lines)
