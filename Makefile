@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= demo
 
-.PHONY: setup demo test test-all lint bench clean
+.PHONY: setup demo test test-all lint docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,11 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+
+# The API reference from the docstrings and the pages of docs/: nitpicky, warnings are errors.
+docs: setup
+	rm -rf docs/_build docs/generated
+	$(BIN)/sphinx-build -n -W --keep-going -q -b html docs docs/_build/html
 
 bench: setup
 	$(BIN)/python bench/throughput.py
