@@ -28,9 +28,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from mqr_discover._inputs import read_parameters
 from mqr_discover.calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
-from reference_model import CampaignDesign, RollerParameters, read_parameters, simulate
+from reference_model import CampaignDesign, RollerParameters, simulate
 
 TRUTH = RollerParameters(mu_r=5e13, mu_perp=8e13, mu_t=3.5e13)
 

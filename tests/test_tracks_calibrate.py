@@ -10,10 +10,11 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
+from mqr_discover._inputs import read_parameters
 from mqr_discover.calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
 from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, simulate_tracks
 from mqr_discover.tracks._model import Drive, trajectory
-from reference_model import CampaignDesign, RollerParameters, read_parameters
+from reference_model import CampaignDesign, RollerParameters
 
 TRUTH = RollerParameters(mu_r=5e13, mu_perp=6.5e13, mu_t=4.2e13)  # ratios 1.3, 0.84
 DT, PIXEL = 0.04, 0.65

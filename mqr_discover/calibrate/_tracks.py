@@ -19,7 +19,6 @@ interval: Δχ² <= χ²₁(0.95) x max(1, χ²/dof).
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -28,13 +27,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 from scipy.stats import chi2 as chi2_dist
 
-from reference_model import InputError, RollerParameters, read_parameters
+from reference_model import InputError, RollerParameters
 
-from .._io import atomic_directory, input_file, read_json, write_json
+from .._inputs import read_parameters
+from .._io import (
+    atomic_directory,
+    package_version,
+    read_json,
+    read_table,
+    utc_now,
+    write_json,
+)
 from ..tracks._infer import FitFailedError, fit_track, speed_bound
 from ..tracks._joint import (
     RATIO_NAMES,
@@ -180,12 +186,10 @@ class TracksCalibrationResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The content of ``calibration.json``; its ``parameters`` feed ``--parameters``."""
-        from reference_model import __version__
-
         return {
             "kind": "mqr-discover calibrate --tracks",
-            "version": __version__,
-            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "version": package_version(),
+            "created_utc": utc_now(),
             "parameters": dataclasses.asdict(self.parameters),
             "units": {
                 "radius_m": "m",
@@ -265,18 +269,13 @@ def _read_recording(
         frequency = float(settings["frequency_hz"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: manifest.json lacks the tracks settings ({exc})") from exc
-    table_path = input_file(base / "tracks.parquet", what="tracks table")
     positions_path = base / "positions.parquet"
     if not positions_path.exists():
         raise InputError(
             f"{where} has no positions.parquet: run tracks with --infer (this version)"
         )
-    input_file(positions_path, what="positions table")
-    try:
-        table = pd.read_parquet(table_path)
-        pos = pd.read_parquet(positions_path)
-    except Exception as exc:  # pyarrow raises many types for a damaged file
-        raise InputError(f"{where}: cannot read its tables: {' '.join(str(exc).split())}") from exc
+    table = read_table(base / "tracks.parquet", what="tracks table")
+    pos = read_table(positions_path, what="positions table")
     needed = {
         "particle", "first_frame", "noise_um", "start_phase_deg", "field_mT", "fit_window_frames",
         "mean_speed_um_s", *_STATE, "v0_um_s", "psi_deg",

@@ -7,10 +7,11 @@ from typing import Any
 
 import click
 
-from reference_model import InputError, check_output
+from reference_model import InputError
 
+from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
-from ._common import fail, force_option, out_option, physics_options, roller_parameters, seed_option
+from ._common import force_option, out_option, physics_options, roller_parameters, seed_option
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
 _TRACKS = TracksSettings(frame_interval_s=1.0, pixel_size_um=1.0, frequency_hz=1.0)
@@ -170,40 +171,34 @@ def tracks(**opts: Any) -> None:
     (and positions.parquet with --infer, for calibrate --tracks)."""
     from ..tracks import analyze_tracks
 
-    try:
-        y_axis = opts["y_axis"]
-        if opts["mirror_y"]:
-            if y_axis not in (None, "down"):
-                fail(f"--mirror-y means --y-axis down; it contradicts --y-axis {y_axis}")
-            y_axis = "down"
-        check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
-        try:
-            params = roller_parameters(opts)
-        except ValueError as exc:  # a parameter file or value out of range
-            fail(str(exc))
-        settings = TracksSettings(
-            frame_interval_s=opts["frame_interval_s"],
-            pixel_size_um=opts["pixel_size_um"],
-            frequency_hz=opts["frequency_hz"],
-            field_mT=opts["field_mT"],
-            field_phase_deg=opts["field_phase_deg"],
-            y_axis=y_axis or _TRACKS.y_axis,
-            infer=opts["infer"],
-            fit=InferSettings(
-                fit_window_s=opts["fit_window_s"],
-                n_starts=opts["starts"],
-                max_seconds=opts["fit_budget_s"],
-            ),
-            n_bootstrap=opts["bootstrap"],
-            min_frames=opts["min_frames"],
-            max_gap_frames=opts["max_gap_frames"],
-            orientation_particles=opts["orientation_particles"],
-            figure_particles=opts["figure_particles"],
-            seed=opts["seed"],
-        )
-        result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
-        result.save(opts["out"], force=opts["force"])
-    except (InputError, FileExistsError) as exc:
-        fail(str(exc))
+    y_axis = opts["y_axis"]
+    if opts["mirror_y"]:
+        if y_axis not in (None, "down"):
+            raise InputError(f"--mirror-y means --y-axis down; it contradicts --y-axis {y_axis}")
+        y_axis = "down"
+    check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
+    params = roller_parameters(opts)
+    settings = TracksSettings(
+        frame_interval_s=opts["frame_interval_s"],
+        pixel_size_um=opts["pixel_size_um"],
+        frequency_hz=opts["frequency_hz"],
+        field_mT=opts["field_mT"],
+        field_phase_deg=opts["field_phase_deg"],
+        y_axis=y_axis or _TRACKS.y_axis,
+        infer=opts["infer"],
+        fit=InferSettings(
+            fit_window_s=opts["fit_window_s"],
+            n_starts=opts["starts"],
+            max_seconds=opts["fit_budget_s"],
+        ),
+        n_bootstrap=opts["bootstrap"],
+        min_frames=opts["min_frames"],
+        max_gap_frames=opts["max_gap_frames"],
+        orientation_particles=opts["orientation_particles"],
+        figure_particles=opts["figure_particles"],
+        seed=opts["seed"],
+    )
+    result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
+    result.save(opts["out"], force=opts["force"])
     click.echo(result.summary())
     click.echo(f"-> {opts['out']}")

@@ -16,8 +16,7 @@ from numpy.typing import NDArray
 
 from reference_model import InputError
 
-from .._io import input_file, table_kind
-from .._io._files import MAX_TABLE_BYTES
+from .._io import read_table
 from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
 
 FloatArray = NDArray[np.float64]
@@ -116,19 +115,7 @@ def read_tracks_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     InputError
         For a missing, unreadable or malformed file, on one line naming it.
     """
-    kind = table_kind(path, what="tracks table")
-    path = input_file(path, what="tracks table", max_bytes=MAX_TABLE_BYTES)
-    try:
-        if kind == "parquet":
-            return pd.read_parquet(path)
-        return pd.read_csv(path)
-    except (MemoryError, KeyboardInterrupt):
-        raise
-    except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
-        raise InputError(
-            f"tracks table {path} is not a readable {kind.upper()} table: "
-            f"{_one_line(exc) or type(exc).__name__}"
-        ) from exc
+    return read_table(path, what="tracks table")
 
 
 def _numbers(column: pd.Series, name: str) -> FloatArray:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from reference_model import LABEL_NAMES, environment
+from reference_model import LABEL_NAMES
 
+from .._io import environment, package_version, utc_now
 from ._label import LABEL_INTERVAL_S
 from ._orient import AMBIGUITY
 
@@ -75,13 +75,11 @@ def summary_lines(result: TracksResult) -> list[str]:
 
 def manifest(result: TracksResult) -> dict[str, Any]:
     """The content of ``manifest.json`` (JSON types, non-finite numbers as null)."""
-    from reference_model import __version__
-
     t = result.table
     out: dict[str, Any] = {
         "kind": "mqr-discover tracks",
-        "version": __version__,
-        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "version": package_version(),
+        "created_utc": utc_now(),
         "source": result.source,
         "parameters": dataclasses.asdict(result.params),
         "environment": environment(),
