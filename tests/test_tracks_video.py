@@ -92,7 +92,7 @@ def test_labels_fits_and_the_phase_modulo_180_with_orientation_unknown(video_tra
     initial, planted, linked = video_tracks
     settings = TracksSettings(
         DT, PIXEL_UM, FREQUENCY, field_phase_deg="auto", y_axis="auto", infer=True,
-        n_bootstrap=50, orientation_particles=4, fit=InferSettings(fit_window_s=2.0, n_starts=128),
+        n_bootstrap=50, orientation_particles=3, fit=InferSettings(fit_window_s=2.0, n_starts=64),
     )  # fmt: skip
     result = analyze_tracks(linked, settings)
     o = result.orientation

@@ -68,11 +68,23 @@ class TracksResult:
     def summary(self) -> str:
         """The lines the command line prints: particles analysed and skipped, labels, fits,
         orientation, warnings."""
-        return "\n".join(summary_lines(self))
+        return "\n".join(
+            summary_lines(
+                self.table,
+                self.skipped,
+                self.settings,
+                self.orientation,
+                self.warnings,
+                self.wall_time_s,
+            )
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The content of ``manifest.json`` (JSON types)."""
-        return manifest(self)
+        return manifest(
+            self.table, self.skipped, self.settings, self.params, self.orientation,
+            self.warnings, self.source, self.wall_time_s,
+        )  # fmt: skip
 
     def manifest(self) -> dict[str, Any]:
         """Same as :meth:`to_dict`."""

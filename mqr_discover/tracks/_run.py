@@ -27,7 +27,10 @@ from reference_model import (
     stable_settings,
 )
 
-from . import _diagnose
+from ._diagnose import fits as fits_warning
+from ._diagnose import fragments as fragments_warning
+from ._diagnose import labels as labels_warning
+from ._diagnose import orientation as orientation_warning
 from ._example import Example
 from ._infer import Fit, FitFailedError, fit_track, speed_bound, state_columns
 from ._label import LABEL_INTERVAL_S, label_track
@@ -343,7 +346,7 @@ def analyze_tracks(
     warnings: list[str] = []
     n_short = sum(s.reason.startswith("only ") for s in skipped)
     frame, particle, xy = _frame_columns(table, settings)
-    fragment_warning = _diagnose.fragments(
+    fragment_warning = fragments_warning(
         frame, particle, xy, n_short, min_frames=settings.min_frames,
         pixel_size_um=settings.pixel_size_um, frame_interval_s=settings.frame_interval_s,
     )  # fmt: skip
@@ -430,17 +433,17 @@ def _outcome_warnings(
     )
     y_axis = orientation.y_axis + (" fitted" if orientation.y_axis_source == "fitted" else "")
     out = [
-        _diagnose.orientation(
+        orientation_warning(
             orientation.determined, orientation.y_axis_source == "fitted",
             orientation.phase_source == "fitted",
         ),
-        _diagnose.labels(
+        labels_warning(
             int((table["label"] == "anomalous").sum()), int((table["label"] != "straight").sum()),
             y_axis,
         ),
     ]  # fmt: skip
     if "converged" in table:
-        out.append(_diagnose.fits(int(table["converged"].sum()), len(table), y_axis, phase))
+        out.append(fits_warning(int(table["converged"].sum()), len(table), y_axis, phase))
     return [w for w in out if w]
 
 
