@@ -48,6 +48,7 @@ from ..tracks._joint import (
     JointParticle,
     chi2_per_particle,
     lm,
+    margin_steps,
     ratio_params,
 )
 from ..tracks._model import Drive, rotation
@@ -60,6 +61,11 @@ CALIBRATION_FILE = "calibration.json"
 CONFIDENCE = 0.95
 #: Rounds of (joint fit, particles fitted again) per window at most.
 MAX_SWEEPS = 3
+#: A profile point this far below the fit's χ² restarts the fit there, at most this often.
+RECENTRE_DELTA = 0.05
+MAX_RECENTRES = 2
+#: Rounds of line searches along the ratios before the profiles at most.
+POLISH_ROUNDS = 6
 #: A sweep that moves no ln ratio by more than this, and improves no particle, ends a window.
 RATIO_TOLERANCE = 1e-3
 _STATE = ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2")
@@ -465,15 +471,37 @@ def calibrate_from_tracks(
     groups = _windowed(recordings, 1.0)
     flat = [p for g in groups for p in g.particles]
     n_dof = np.array([p.data.size for p in flat])
-    chi = chi2_per_particle(groups, base, q)
+    # one integration step per recording for the final fit and every profile point, so that
+    # their χ² compare
+    steps = margin_steps(groups, base, q)
+    chi = chi2_per_particle(groups, base, q, steps)
     inliers = chi <= settings.inlier_factor**2 * n_dof
-    best_chi2 = float(np.sum(chi[inliers]))
+    q, best_chi2, _ = lm(
+        groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline, steps=steps
+    )
+    q, best_chi2 = _polish(groups, base, q, inliers, best_chi2, steps, deadline, say)
     dof = int(np.sum(n_dof[inliers]) - 7 * inliers.sum() - 2)
     scale = max(1.0, best_chi2 / max(dof, 1))
-    say(f"profiles ({int(inliers.sum())} particles, chi2/dof {best_chi2 / max(dof, 1):.3g})")
-    estimates = [
-        _profile(groups, base, q, j, inliers, best_chi2, scale, settings, deadline) for j in (0, 1)
-    ]
+    for attempt in range(MAX_RECENTRES + 1):
+        say(f"profiles ({int(inliers.sum())} particles, chi2/dof {best_chi2 / max(dof, 1):.3g})")
+        estimates, better = [], None
+        for j in (0, 1):
+            est, point = _profile(
+                groups, base, q, j, inliers, best_chi2, scale, settings, deadline, steps
+            )
+            estimates.append(est)
+            if point is not None and (better is None or point[1] < better[1]):
+                better = point
+        if better is None or attempt == MAX_RECENTRES or deadline():
+            break
+        # a profile found a lower χ² than the fit: start again from there
+        q, _, thetas = better
+        _restore(groups, thetas)
+        q, best_chi2, _ = lm(
+            groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline, steps=steps
+        )
+        say(f"  a profile found a better fit: {_fmt(q)}")
+    _write_back(recordings, groups)
     per_recording = []
     for r in recordings:
         keys = {p.key for p in r.particles}
@@ -524,10 +552,13 @@ def _write_back(recordings: list[_Recording], groups: list[Group]) -> None:
 def _profile(
     groups: list[Group], base: RollerParameters, q: FloatArray, j: int,
     inliers: NDArray[np.bool_], best: float, scale: float,
-    settings: TracksCalibrationSettings, deadline: Callable[[], bool],
-) -> RatioEstimate:  # fmt: skip
+    settings: TracksCalibrationSettings, deadline: Callable[[], bool], steps: list[float],
+) -> tuple[RatioEstimate, tuple[FloatArray, float, list[FloatArray]] | None]:  # fmt: skip
     """Profile of ratio ``j``: the other ratio and every state re-fitted at each value,
-    stepping out from the best on each side until Δχ² passes the threshold."""
+    stepping out from the best on each side until Δχ² passes the threshold.
+
+    Returns the estimate, and the lowest point (q, χ², states) when it is below ``best`` by
+    more than :data:`RECENTRE_DELTA` (the fit had not reached the minimum), else None."""
     threshold = float(chi2_dist.ppf(CONFIDENCE, 1)) * scale
     other = 1 - j
     saved = [p.theta.copy() for g in groups for p in g.particles]
@@ -535,13 +566,16 @@ def _profile(
     h = 0.01
     probe_q = q.copy()
     probe_q[j] += h
-    probe, _, _ = lm(groups, base, probe_q, (other,), inliers, max_iter=10, deadline=deadline)
-    rise = float(np.sum(chi2_per_particle(groups, base, probe)[inliers])) - best
+    _, value, _ = lm(
+        groups, base, probe_q, (other,), inliers, max_iter=10, deadline=deadline, steps=steps
+    )
+    rise = value - best
     _restore(groups, saved)
     sd = h / np.sqrt(max(rise, 1e-12) / 1.0) if rise > 0 else 0.05
     step = float(np.clip(sd * np.sqrt(threshold) / 2.0, 1e-4, 0.5))
     points: list[tuple[float, float]] = [(float(q[j]), 0.0)]
     bounded = False
+    lowest: tuple[FloatArray, float, list[FloatArray]] | None = None
     for direction in (-1.0, 1.0):
         _restore(groups, saved)
         current = q.copy()
@@ -549,10 +583,17 @@ def _profile(
             trial = current.copy()
             trial[j] = q[j] + direction * k * step
             current, value, _ = lm(
-                groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline
-            )
+                groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline,
+                steps=steps,
+            )  # fmt: skip
             delta = value - best
             points.append((float(trial[j]), float(delta)))
+            if delta < -RECENTRE_DELTA and (lowest is None or value < lowest[1]):
+                lowest = (
+                    current.copy(),
+                    value,
+                    [p.theta.copy() for g in groups for p in g.particles],
+                )
             if delta > threshold and k >= settings.profile_points // 2:
                 break
         else:
@@ -563,10 +604,68 @@ def _profile(
     d = np.array([p[1] for p in points])
     low, high = _crossings(t, d, threshold, float(q[j]))
     bounded = bounded or not (np.isfinite(low) and np.isfinite(high))
-    return RatioEstimate(
+    estimate = RatioEstimate(
         RATIO_NAMES[j], float(np.exp(q[j])), float(np.exp(low)), float(np.exp(high)),
         np.exp(t).tolist(), d.tolist(), bool(bounded),
     )  # fmt: skip
+    return estimate, lowest
+
+
+def _polish(
+    groups: list[Group], base: RollerParameters, q: FloatArray, inliers: NDArray[np.bool_],
+    best: float, steps: list[float], deadline: Callable[[], bool],
+    say: Callable[[str], object],
+) -> tuple[FloatArray, float]:  # fmt: skip
+    """Line searches along each ratio on the profiled χ² (the other ratio and the states
+    re-fitted at each point), a parabola through three points at a time, until neither ratio
+    moves by more than a fifth of its standard error: the joint steps crawl near the minimum,
+    where a few sensitive particles keep the damping high."""
+    h = np.array([5e-4, 5e-4])
+    for round_ in range(POLISH_ROUNDS):
+        moved = False
+        for j in (0, 1):
+            if deadline():
+                return q, best
+            centre = [p.theta.copy() for g in groups for p in g.particles]
+            points = [(0.0, best, q.copy(), centre)]
+            for sign in (-1.0, 1.0):
+                _restore(groups, centre)
+                trial = q.copy()
+                trial[j] += sign * h[j]
+                got, value, _ = lm(
+                    groups, base, trial, (1 - j,), inliers, max_iter=15, deadline=deadline,
+                    steps=steps,
+                )  # fmt: skip
+                points.append(
+                    (sign * h[j], value, got, [p.theta.copy() for g in groups for p in g.particles])
+                )
+            f0, fm, fp = points[0][1], points[1][1], points[2][1]
+            curvature = (fp + fm - 2.0 * f0) / (2.0 * h[j] ** 2)
+            if curvature > 0:
+                sd = 1.0 / np.sqrt(curvature)
+                shift = float(np.clip(-(fp - fm) / (4.0 * curvature * h[j]), -3 * h[j], 3 * h[j]))
+                _restore(groups, centre)
+                trial = q.copy()
+                trial[j] += shift
+                got, value, _ = lm(
+                    groups, base, trial, (1 - j,), inliers, max_iter=15, deadline=deadline,
+                    steps=steps,
+                )  # fmt: skip
+                points.append(
+                    (shift, value, got, [p.theta.copy() for g in groups for p in g.particles])
+                )
+                h[j] = float(np.clip(sd, 1e-5, 0.05))
+            else:
+                sd = h[j]
+            lowest = min(points, key=lambda pt: pt[1])
+            _restore(groups, lowest[3])
+            if lowest[1] < best:
+                moved = moved or abs(lowest[0]) > 0.2 * sd
+                q, best = lowest[2], lowest[1]
+        say(f"  polish {round_ + 1}: {_fmt(q)} (chi2 {best:.6g})")
+        if not moved:
+            break
+    return q, best
 
 
 def _restore(groups: list[Group], saved: list[FloatArray]) -> None:

@@ -99,6 +99,14 @@ def group_step(group: Group, params: RollerParameters) -> float:
     return fit_step(group.drive, params, MOMENT_BOUND_PAM2, v_bound)
 
 
+def margin_steps(groups: list[Group], base: RollerParameters, q: FloatArray) -> list[float]:
+    """Per group, a step a little below the stable one at ratios ``q`` (mobilities 20 % up), so
+    that nearby ratios share it."""
+    p = ratio_params(base, q)
+    margin = p.replace(mu_perp=p.mu_perp * 1.2, mu_r=p.mu_r * 1.2)
+    return [group_step(g, margin) for g in groups]
+
+
 def _simulate(
     group: Group, thetas: FloatArray, phases: FloatArray, params: RollerParameters, dt_s: float
 ) -> FloatArray:
@@ -199,11 +207,15 @@ def lm(
     inliers: NDArray[np.bool_],
     *,
     max_iter: int = 40,
-    tol: float = 1e-6,
+    tol: float = 1e-3,
     deadline: Callable[[], bool] | None = None,
+    steps: list[float] | None = None,
 ) -> tuple[FloatArray, float, int]:
     """Levenberg–Marquardt on the free ratios and every state, the ratios informed by the
     ``inliers`` only (outliers' states follow the ratios but do not move them).
+
+    ``tol`` is the smallest improvement of χ² (absolute) that continues; ``steps`` fixes the
+    integration step of each group for the whole run (else it follows the ratios).
 
     Returns
     -------
@@ -220,15 +232,8 @@ def lm(
         upper.append(hi)
     q_lo, q_hi = np.log(RATIO_BOUNDS[0]), np.log(RATIO_BOUNDS[1])
     lam = 1e-3
-
-    def steps_at(q_: FloatArray) -> list[float]:
-        # a little below the ratios' stable step, so that the trial steps share it
-        margin = ratio_params(base, q_).replace(
-            mu_perp=ratio_params(base, q_).mu_perp * 1.2, mu_r=base.mu_r * 1.2
-        )
-        return [group_step(g, margin) for g in groups]
-
-    steps = steps_at(q)
+    fixed = steps is not None
+    steps = list(steps) if steps is not None else margin_steps(groups, base, q)
     lin = linearise(groups, base, q, free, steps)
     chi = np.array([float(np.sum(r * r)) for r in lin.r])
     current = float(np.sum(chi[inliers]))
@@ -276,16 +281,15 @@ def lm(
             step = -np.linalg.solve(h_i, rhs)
             p.theta = np.clip(p.theta + step, lower[i], upper[i])
         trial_chi = chi2_per_particle(groups, base, trial_q, steps)
-        # outliers keep whichever state fits them better
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
             worse = ~inliers & ~(trial_chi <= chi)
             for w in np.flatnonzero(worse).tolist():
-                particles[w].theta = old[w]
-            improvement = (current - trial) / max(current, 1e-300)
+                particles[w].theta = old[w]  # outliers keep whichever state fits them better
+            improvement = current - trial
             q, current = trial_q, trial
             lam = max(lam / 3.0, 1e-9)
-            new_steps = steps_at(q)
+            new_steps = steps if fixed else margin_steps(groups, base, q)
             if new_steps != steps:
                 steps = new_steps
                 current = float(np.sum(chi2_per_particle(groups, base, q, steps)[inliers]))
