@@ -36,14 +36,14 @@ from reference_model import CampaignDesign, RollerParameters, simulate
 TRUTH = RollerParameters(mu_r=5e13, mu_perp=8e13, mu_t=3.5e13)
 
 
-def _run_tracks(tables, params, out_root: Path, tag: str, dt: float, px: float):  # type: ignore[no-untyped-def]
+def _run_tracks(tables, params, out_root: Path, tag: str, dt: float, px: float, force=False):  # type: ignore[no-untyped-def]
     dirs, parts = [], []
     start = time.perf_counter()
     for f, table in tables.items():
         settings = TracksSettings(dt, px, f, infer=True, n_bootstrap=0)
         result = analyze_tracks(table, settings, params)
         out = out_root / f"{tag}-{f:g}"
-        result.save(out)
+        result.save(out, force=force)
         dirs.append(out)
         parts.append(result.table)
     return dirs, pd.concat(parts).set_index("particle"), time.perf_counter() - start
@@ -57,6 +57,10 @@ def main() -> None:
     parser.add_argument("--noise-um", type=float, default=0.3)
     parser.add_argument("--seed", type=int, default=424242)
     parser.add_argument("--out", help="keep the directories here (default: a temporary one)")
+    parser.add_argument(
+        "--reuse", action="store_true",
+        help="reuse the tracks --infer outputs (default-*) already in --out (same arguments)",
+    )  # fmt: skip
     args = parser.parse_args()
     frequencies = tuple(float(f) for f in args.frequencies.split(","))
     dt, px = 0.04, 0.65
@@ -74,7 +78,14 @@ def main() -> None:
         )  # fmt: skip
     root = Path(args.out or tempfile.mkdtemp(prefix="tracks-calibrate-"))
     root.mkdir(parents=True, exist_ok=True)
-    dirs, before, t_before = _run_tracks(tables, RollerParameters(), root, "default", dt, px)
+    if args.reuse:
+        dirs = [root / f"default-{f:g}" for f in frequencies]
+        before = pd.concat(pd.read_parquet(d / "tracks.parquet") for d in dirs).set_index(
+            "particle"
+        )
+        t_before = float("nan")
+    else:
+        dirs, before, t_before = _run_tracks(tables, RollerParameters(), root, "default", dt, px)
     print(f"{len(initial)} rollers ({args.n_per_frequency} x {len(frequencies)} frequencies), "
           f"truth mu_perp/mu_r {TRUTH.mu_perp / TRUTH.mu_r:g}, mu_t/mu_r {TRUTH.mu_t / TRUTH.mu_r:g}")  # fmt: skip
     report("default mobilities", before, truth, t_before)
@@ -84,7 +95,7 @@ def main() -> None:
         progress=lambda m: print("   ", m, flush=True),
     )  # fmt: skip
     t_cal = time.perf_counter() - start
-    cal.save(root / "calibration")
+    cal.save(root / "calibration", force=args.reuse)
     print(cal.summary())
     print(f"calibrate --tracks: {t_cal:.1f} s wall for {cal.n_particles} particles")
     true_ratio = {"mu_perp/mu_r": TRUTH.mu_perp / TRUTH.mu_r, "mu_t/mu_r": TRUTH.mu_t / TRUTH.mu_r}
@@ -93,7 +104,7 @@ def main() -> None:
         print(f"  {r.name}: {r.value:.4g} vs truth {true_ratio[r.name]:.4g} ({100 * err:+.2f} %), "
               f"interval [{r.low:.4g}, {r.high:.4g}] covers truth: {r.low <= true_ratio[r.name] <= r.high}")  # fmt: skip
     params = read_parameters(root / "calibration" / "calibration.json")
-    _, after, t_after = _run_tracks(tables, params, root, "calibrated", dt, px)
+    _, after, t_after = _run_tracks(tables, params, root, "calibrated", dt, px, force=args.reuse)
     report("calibrated mobilities", after, truth, t_after)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory {peak:.0f} MB; outputs in {root}")

@@ -50,6 +50,7 @@ from ..tracks._joint import (
     lm,
     margin_steps,
     ratio_params,
+    refine_states,
 )
 from ..tracks._model import Drive, rotation
 from ..tracks._settings import InferSettings
@@ -61,10 +62,9 @@ CALIBRATION_FILE = "calibration.json"
 CONFIDENCE = 0.95
 #: Rounds of (joint fit, particles fitted again) per window at most.
 MAX_SWEEPS = 3
-#: A profile point this far below the fit's χ² restarts the fit there, at most this often.
-RECENTRE_DELTA = 0.05
-MAX_RECENTRES = 2
-#: Rounds of line searches along the ratios before the profiles at most.
+#: The final fit's particles: χ² below this quantile of its distribution for their residuals.
+FINAL_QUANTILE = 0.999
+#: Newton steps on the profiled χ² at most.
 POLISH_ROUNDS = 6
 #: A sweep that moves no ln ratio by more than this, and improves no particle, ends a window.
 RATIO_TOLERANCE = 1e-3
@@ -146,6 +146,7 @@ class TracksCalibrationResult:
         max(1, χ²/dof) (the intervals' inflation)
     n_particles, n_inliers : int
     per_recording : list of dict — per tracks directory: path, frequency, particles, inliers
+    per_particle : list of dict — recording, particle, χ², number of residuals n, inlier
     sources : list of str — the tracks directories
     settings : TracksCalibrationSettings
     stopped : str or None — why the fit stopped early (time budget), else None
@@ -161,6 +162,7 @@ class TracksCalibrationResult:
     n_particles: int
     n_inliers: int
     per_recording: list[dict[str, Any]]
+    per_particle: list[dict[str, Any]]
     sources: list[str]
     settings: TracksCalibrationSettings
     stopped: str | None
@@ -171,8 +173,9 @@ class TracksCalibrationResult:
         """The lines the command line prints."""
         lines = [
             f"calibrated from {self.n_particles} tracked particle(s) in {len(self.sources)} "
-            f"recording(s); {self.n_inliers} fitted within {self.settings.inlier_factor:g} x their "
-            f"noise inform the ratios (chi2/dof {self.chi2 / max(self.dof, 1):.3g})"
+            f"recording(s); the {self.n_inliers} whose fit is consistent with their noise "
+            f"(chi2 below its {100 * FINAL_QUANTILE:g} % quantile) inform the ratios "
+            f"(chi2/dof {self.chi2 / max(self.dof, 1):.3g})"
         ]
         for r in self.ratios:
             lines.append(
@@ -228,6 +231,7 @@ class TracksCalibrationResult:
                 "n_particles": self.n_particles,
                 "n_inliers": self.n_inliers,
                 "per_recording": self.per_recording,
+                "per_particle": self.per_particle,
             },
             "tracks": self.sources,
             "settings": dataclasses.asdict(self.settings),
@@ -476,32 +480,32 @@ def calibrate_from_tracks(
     steps = margin_steps(groups, base, q)
     chi = chi2_per_particle(groups, base, q, steps)
     inliers = chi <= settings.inlier_factor**2 * n_dof
+    q, _, _ = lm(groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline, steps=steps)
+    # the final fit: only particles whose fit is consistent with their noise (χ² below its
+    # 99.9 % quantile) inform the ratios; a particle fitted in a wrong basin biases them
+    chi = chi2_per_particle(groups, base, q, steps)
+    inliers = chi <= chi2_dist.ppf(FINAL_QUANTILE, np.maximum(n_dof - 7, 1))
     q, best_chi2, _ = lm(
         groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline, steps=steps
     )
-    q, best_chi2 = _polish(groups, base, q, inliers, best_chi2, steps, deadline, say)
+    profiled = _Profiled(groups, base, inliers, steps)
+    q, best_chi2 = profiled.minimise(q, deadline, say)
     dof = int(np.sum(n_dof[inliers]) - 7 * inliers.sum() - 2)
     scale = max(1.0, best_chi2 / max(dof, 1))
-    for attempt in range(MAX_RECENTRES + 1):
-        say(f"profiles ({int(inliers.sum())} particles, chi2/dof {best_chi2 / max(dof, 1):.3g})")
-        estimates, better = [], None
-        for j in (0, 1):
-            est, point = _profile(
-                groups, base, q, j, inliers, best_chi2, scale, settings, deadline, steps
-            )
-            estimates.append(est)
-            if point is not None and (better is None or point[1] < better[1]):
-                better = point
-        if better is None or attempt == MAX_RECENTRES or deadline():
-            break
-        # a profile found a lower χ² than the fit: start again from there
-        q, _, thetas = better
-        _restore(groups, thetas)
-        q, best_chi2, _ = lm(
-            groups, base, q, (0, 1), inliers, max_iter=100, deadline=deadline, steps=steps
-        )
-        say(f"  a profile found a better fit: {_fmt(q)}")
+    say(f"intervals ({int(inliers.sum())} particles, chi2/dof {best_chi2 / max(dof, 1):.3g})")
+    estimates = profiled.intervals(q, best_chi2, float(chi2_dist.ppf(CONFIDENCE, 1)) * scale)
     _write_back(recordings, groups)
+    final_chi = chi2_per_particle(groups, base, q, steps)
+    per_particle = [
+        {
+            "recording": p.key[0],
+            "particle": p.key[1],
+            "chi2": float(c),
+            "n": int(n),
+            "inlier": bool(i),
+        }
+        for p, c, n, i in zip(flat, final_chi, n_dof, inliers, strict=True)
+    ]
     per_recording = []
     for r in recordings:
         keys = {p.key for p in r.particles}
@@ -515,7 +519,7 @@ def calibrate_from_tracks(
     return TracksCalibrationResult(
         parameters=ratio_params(base, q), start=base, ratios=estimates, chi2=best_chi2, dof=dof,
         scale=scale, n_particles=len(flat), n_inliers=int(inliers.sum()),
-        per_recording=per_recording, sources=[r.path for r in recordings], settings=settings,
+        per_recording=per_recording, per_particle=per_particle, sources=[r.path for r in recordings], settings=settings,
         stopped=stopped, wall_time_s=time.perf_counter() - start_time, command=command,
     )  # fmt: skip
 
@@ -549,123 +553,105 @@ def _write_back(recordings: list[_Recording], groups: list[Group]) -> None:
             full.theta = part.theta
 
 
-def _profile(
-    groups: list[Group], base: RollerParameters, q: FloatArray, j: int,
-    inliers: NDArray[np.bool_], best: float, scale: float,
-    settings: TracksCalibrationSettings, deadline: Callable[[], bool], steps: list[float],
-) -> tuple[RatioEstimate, tuple[FloatArray, float, list[FloatArray]] | None]:  # fmt: skip
-    """Profile of ratio ``j``: the other ratio and every state re-fitted at each value,
-    stepping out from the best on each side until Δχ² passes the threshold.
+class _Profiled:
+    """The profiled χ²: at given ratios, every particle's state fitted on its own to
+    convergence (:func:`~mqr_discover.tracks._joint.refine_states`), from the best states so
+    far. Its minimum and intervals come from quadratic models through points where it was
+    evaluated exactly; each interval end is then evaluated and corrected by one secant step."""
 
-    Returns the estimate, and the lowest point (q, χ², states) when it is below ``best`` by
-    more than :data:`RECENTRE_DELTA` (the fit had not reached the minimum), else None."""
-    threshold = float(chi2_dist.ppf(CONFIDENCE, 1)) * scale
-    other = 1 - j
-    saved = [p.theta.copy() for g in groups for p in g.particles]
-    # the step from the curvature of the profiled χ² (a short quadratic probe)
-    h = 0.01
-    probe_q = q.copy()
-    probe_q[j] += h
-    _, value, _ = lm(
-        groups, base, probe_q, (other,), inliers, max_iter=10, deadline=deadline, steps=steps
-    )
-    rise = value - best
-    _restore(groups, saved)
-    sd = h / np.sqrt(max(rise, 1e-12) / 1.0) if rise > 0 else 0.05
-    step = float(np.clip(sd * np.sqrt(threshold) / 2.0, 1e-4, 0.5))
-    points: list[tuple[float, float]] = [(float(q[j]), 0.0)]
-    bounded = False
-    lowest: tuple[FloatArray, float, list[FloatArray]] | None = None
-    for direction in (-1.0, 1.0):
-        _restore(groups, saved)
-        current = q.copy()
-        for k in range(1, settings.profile_points * 3 + 1):
-            trial = current.copy()
-            trial[j] = q[j] + direction * k * step
-            current, value, _ = lm(
-                groups, base, trial, (other,), inliers, max_iter=15, deadline=deadline,
-                steps=steps,
-            )  # fmt: skip
-            delta = value - best
-            points.append((float(trial[j]), float(delta)))
-            if delta < -RECENTRE_DELTA and (lowest is None or value < lowest[1]):
-                lowest = (
-                    current.copy(),
-                    value,
-                    [p.theta.copy() for g in groups for p in g.particles],
-                )
-            if delta > threshold and k >= settings.profile_points // 2:
-                break
-        else:
-            bounded = True
-    _restore(groups, saved)
-    points.sort()
-    t = np.array([p[0] for p in points])
-    d = np.array([p[1] for p in points])
-    low, high = _crossings(t, d, threshold, float(q[j]))
-    bounded = bounded or not (np.isfinite(low) and np.isfinite(high))
-    estimate = RatioEstimate(
-        RATIO_NAMES[j], float(np.exp(q[j])), float(np.exp(low)), float(np.exp(high)),
-        np.exp(t).tolist(), d.tolist(), bool(bounded),
-    )  # fmt: skip
-    return estimate, lowest
+    def __init__(
+        self, groups: list[Group], base: RollerParameters, inliers: NDArray[np.bool_],
+        steps: list[float],
+    ) -> None:  # fmt: skip
+        self.groups, self.base, self.inliers, self.steps = groups, base, inliers, steps
+        self.best_states = [p.theta.copy() for g in groups for p in g.particles]
+        self.points: list[tuple[FloatArray, float]] = []
 
+    def value(self, q: FloatArray) -> tuple[float, list[FloatArray]]:
+        _restore(self.groups, self.best_states)
+        chi = refine_states(self.groups, self.base, q, self.steps)
+        value = float(np.sum(chi[self.inliers]))
+        self.points.append((q.copy(), value))
+        return value, [p.theta.copy() for g in self.groups for p in g.particles]
 
-def _polish(
-    groups: list[Group], base: RollerParameters, q: FloatArray, inliers: NDArray[np.bool_],
-    best: float, steps: list[float], deadline: Callable[[], bool],
-    say: Callable[[str], object],
-) -> tuple[FloatArray, float]:  # fmt: skip
-    """Line searches along each ratio on the profiled χ² (the other ratio and the states
-    re-fitted at each point), a parabola through three points at a time, until neither ratio
-    moves by more than a fifth of its standard error: the joint steps crawl near the minimum,
-    where a few sensitive particles keep the damping high."""
-    h = np.array([5e-4, 5e-4])
-    for round_ in range(POLISH_ROUNDS):
-        moved = False
-        for j in (0, 1):
+    def _quadratic(self, q: FloatArray, f0: float, h: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Gradient and Hessian of the profiled χ² at ``q`` from 5 more points."""
+        e = np.eye(2)
+        f = {}
+        for key, d in (("+0", h[0] * e[0]), ("-0", -h[0] * e[0]), ("+1", h[1] * e[1]),
+                       ("-1", -h[1] * e[1]), ("++", h[0] * e[0] + h[1] * e[1])):  # fmt: skip
+            f[key] = self.value(q + d)[0]
+        grad = np.array([(f["+0"] - f["-0"]) / (2 * h[0]), (f["+1"] - f["-1"]) / (2 * h[1])])
+        h00 = (f["+0"] + f["-0"] - 2 * f0) / h[0] ** 2
+        h11 = (f["+1"] + f["-1"] - 2 * f0) / h[1] ** 2
+        h01 = (f["++"] - f["+0"] - f["+1"] + f0) / (h[0] * h[1])
+        return grad, np.array([[h00, h01], [h01, h11]])
+
+    def minimise(
+        self, q: FloatArray, deadline: Callable[[], bool], say: Callable[[str], object]
+    ) -> tuple[FloatArray, float]:
+        f0, states = self.value(q)
+        self.best_states = states
+        h = np.array([1e-3, 1e-3])
+        self.hessian = np.diag(1.0 / h**2)
+        for _ in range(POLISH_ROUNDS):
             if deadline():
-                return q, best
-            centre = [p.theta.copy() for g in groups for p in g.particles]
-            points = [(0.0, best, q.copy(), centre)]
-            for sign in (-1.0, 1.0):
-                _restore(groups, centre)
-                trial = q.copy()
-                trial[j] += sign * h[j]
-                got, value, _ = lm(
-                    groups, base, trial, (1 - j,), inliers, max_iter=15, deadline=deadline,
-                    steps=steps,
-                )  # fmt: skip
-                points.append(
-                    (sign * h[j], value, got, [p.theta.copy() for g in groups for p in g.particles])
-                )
-            f0, fm, fp = points[0][1], points[1][1], points[2][1]
-            curvature = (fp + fm - 2.0 * f0) / (2.0 * h[j] ** 2)
-            if curvature > 0:
-                sd = 1.0 / np.sqrt(curvature)
-                shift = float(np.clip(-(fp - fm) / (4.0 * curvature * h[j]), -3 * h[j], 3 * h[j]))
-                _restore(groups, centre)
-                trial = q.copy()
-                trial[j] += shift
-                got, value, _ = lm(
-                    groups, base, trial, (1 - j,), inliers, max_iter=15, deadline=deadline,
-                    steps=steps,
-                )  # fmt: skip
-                points.append(
-                    (shift, value, got, [p.theta.copy() for g in groups for p in g.particles])
-                )
-                h[j] = float(np.clip(sd, 1e-5, 0.05))
+                break
+            grad, hess = self._quadratic(q, f0, h)
+            self.hessian = hess
+            if np.all(np.linalg.eigvalsh(hess) > 0):
+                step = -np.linalg.solve(hess, grad)
+                sd = np.sqrt(np.diag(np.linalg.inv(hess)) * 2.0)
+                h = np.clip(sd, 1e-5, 0.05)
             else:
-                sd = h[j]
-            lowest = min(points, key=lambda pt: pt[1])
-            _restore(groups, lowest[3])
-            if lowest[1] < best:
-                moved = moved or abs(lowest[0]) > 0.2 * sd
-                q, best = lowest[2], lowest[1]
-        say(f"  polish {round_ + 1}: {_fmt(q)} (chi2 {best:.6g})")
-        if not moved:
-            break
-    return q, best
+                step = -np.sign(grad) * h
+                sd = h
+            step = np.clip(step, -5 * h, 5 * h)
+            trial, states = self.value(q + step)
+            say(f"  profiled chi2 {f0:.7g} at {_fmt(q)}; step to {_fmt(q + step)}: {trial:.7g}")
+            if trial < f0:
+                q, f0, self.best_states = q + step, trial, states
+            if np.all(np.abs(step) < 0.2 * sd):
+                break
+        _restore(self.groups, self.best_states)
+        return q, f0
+
+    def intervals(self, q: FloatArray, best: float, threshold: float) -> list[RatioEstimate]:
+        """Each ratio's interval where the profiled χ² is within ``threshold`` of ``best``."""
+        hess = self.hessian
+        out = []
+        for j in (0, 1):
+            o = 1 - j
+            ends = []
+            for sign in (-1.0, 1.0):
+                # on the profile line: the other ratio at its conditional minimum
+                inv = (
+                    np.linalg.inv(hess)
+                    if np.all(np.linalg.eigvalsh(hess) > 0)
+                    else np.diag(1 / np.maximum(np.diag(hess), 1e-300))
+                )
+                delta = sign * np.sqrt(2.0 * threshold * inv[j, j])
+                d = np.zeros(2)
+                d[j] = delta
+                d[o] = -hess[o, j] / hess[o, o] * delta if hess[o, o] > 0 else 0.0
+                rise = self.value(q + d)[0] - best
+                if rise > 0:  # one secant step on a profile taken as quadratic
+                    delta *= np.sqrt(threshold / rise)
+                ends.append(q[j] + delta)
+            values = sorted((pt[0][j], pt[1] - best) for pt in self.points)
+            out.append(
+                RatioEstimate(
+                    RATIO_NAMES[j],
+                    float(np.exp(q[j])),
+                    float(np.exp(min(ends))),
+                    float(np.exp(max(ends))),
+                    [float(np.exp(v[0])) for v in values],
+                    [float(v[1]) for v in values],
+                    False,
+                )
+            )
+        _restore(self.groups, self.best_states)
+        return out
 
 
 def _restore(groups: list[Group], saved: list[FloatArray]) -> None:

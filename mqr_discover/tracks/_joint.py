@@ -304,3 +304,50 @@ def lm(
             if lam > 1e8:
                 break
     return q, current, n_iter
+
+
+def refine_states(
+    groups: list[Group],
+    base: RollerParameters,
+    q: FloatArray,
+    steps: list[float],
+    *,
+    max_nfev: int = 60,
+) -> FloatArray:
+    """Every particle's state fitted on its own at the ratios ``q`` (trust-region reflective
+    from its current state, inside its bounds); returns each particle's χ².
+
+    At given ratios the particles are independent, so each converges at its own pace: this is
+    the exact profiled χ² that the joint steps only approach.
+    """
+    from scipy.optimize import least_squares
+
+    from ._infer import Problem
+
+    params = ratio_params(base, q)
+    out = []
+    for g, dt_s in zip(groups, steps, strict=True):
+        for p in g.particles:
+            problem = Problem(p.data, p.index, g.drive, p.phase_deg, params)
+            problem.dt_s = dt_s
+            lo, hi = bounds(p.v_bound_um_s, False)
+            start = np.clip(p.theta, lo, hi)
+            r0 = problem.fun(start)
+            if not np.all(np.isfinite(r0)):
+                out.append(np.inf)
+                continue
+            try:
+                sol = least_squares(
+                    problem.fun, start, jac=problem.jac, bounds=(lo, hi), method="trf",
+                    x_scale=SCALE[:5], max_nfev=max_nfev,
+                )  # fmt: skip
+            except (ValueError, np.linalg.LinAlgError):
+                out.append(float(np.sum(r0**2)) / p.noise_um**2)
+                continue
+            cost = float(np.sum(sol.fun**2))
+            if np.isfinite(cost) and cost <= float(np.sum(r0**2)):
+                p.theta = sol.x
+            else:
+                cost = float(np.sum(r0**2))
+            out.append(cost / p.noise_um**2)
+    return np.array(out)
