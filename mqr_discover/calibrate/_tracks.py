@@ -8,12 +8,15 @@ the value the tracks were analysed with (their manifest's parameters); the calib
 labels and fits do not depend on the convention, and only the moments' scale does.
 
 The fit (``mqr_discover.tracks._joint``): the ratios start at the tracks' own parameters and
-are moved by Levenberg–Marquardt steps on the ratios and every state together, over fitting
-windows that grow to the tracks' own (continuation: short windows have a wide basin); at each
-window the particles that the model does not fit are fitted again from many random starts at
-the current ratios, and only the particles it fits (rms <= 1.5 x noise) inform the ratios.
-Each ratio's profile (the other ratio and all states re-fitted at each value) gives its
-interval: Δχ² <= χ²₁(0.95) x max(1, χ²/dof).
+are moved by Levenberg–Marquardt steps on the ratios and every state together (a Schur
+complement for the ratios), over windows that double up to ``window_fraction`` of the tracks'
+fitting window (continuation: short windows have a wide basin); at each window the particles
+that the model does not fit within 1.5 x their noise are fitted again from random starts at the
+current ratios, and only the particles it fits inform the ratios. The final fit uses the
+particles whose χ² is below its 99.9 % quantile. The profiled χ² (every state fitted on its own
+at given ratios) is then minimised by Newton steps on quadratic models through points where it
+was evaluated; each ratio's interval is where it stays within χ²₁(0.95) x max(1, χ²/dof) of the
+minimum, the other ratio re-fitted, each end evaluated and corrected by one secant step.
 """
 
 from __future__ import annotations
@@ -78,27 +81,36 @@ class TracksCalibrationSettings:
     Attributes
     ----------
     inlier_factor : float — particles with rms <= this x noise inform the ratios
-    n_windows : int — continuation windows: the tracks' fitting window / 4, / 2, / 1
+    window_fraction : float — the ratios are fitted over this fraction of each particle's
+        fitting window (default a half: 1.5 s of the default 3 s). Over longer windows the
+        likelihood of the chaotic particles becomes rugged (a 0.3 % change of a ratio can throw
+        a particle out of its basin), which pins the ratios to the basins found: measured on
+        180 rollers (bench/tracks_calibrate.py), μ_⊥/μ_r came out 0.25 % high over 3 s, outside
+        its interval, and within it over 1.5 s
+    n_windows : int — continuation windows, doubling up to ``window_fraction``
     n_starts : int — random starts when a particle is fitted again at new ratios
-    profile_points : int — points of each profile on each side of the best value
     max_particles : int — particles used at most (the longest first)
     seed : int — seeds the starts
     max_seconds : float — time budget [s]: past it the fit stops where it is and says so
     """
 
     inlier_factor: float = 1.5
-    n_windows: int = 3
+    window_fraction: float = 0.5
+    n_windows: int = 2
     n_starts: int = 64
-    profile_points: int = 4
     max_particles: int = 2000
     seed: int = 0
     max_seconds: float = 3600.0
 
     def __post_init__(self) -> None:
+        if not 0.05 <= self.window_fraction <= 1.0:
+            raise InputError(
+                f"window_fraction must be from 0.05 to 1, got {self.window_fraction!r}"
+            )
         if not 1.0 <= self.inlier_factor <= 100.0:
             raise InputError(f"inlier_factor must be from 1 to 100, got {self.inlier_factor!r}")
         for name, low, high in (
-            ("n_windows", 1, 6), ("n_starts", 1, 4096), ("profile_points", 2, 50),
+            ("n_windows", 1, 6), ("n_starts", 1, 4096),
             ("max_particles", 1, 100_000),
         ):  # fmt: skip
             value = getattr(self, name)
@@ -121,7 +133,7 @@ class RatioEstimate:
     low, high : float — profile interval at :data:`CONFIDENCE`
     profile_values : list of float — ratios of the profile
     profile_delta_chi2 : list of float — χ² above the best, re-fitted at each
-    bounded : bool — the interval reached the end of the profile (it is wider than given)
+    bounded : bool — the interval is wider than given (reserved; always False here)
     """
 
     name: str
@@ -420,7 +432,10 @@ def calibrate_from_tracks(
     # a particle fitted again at new ratios: one round of starts, the best two refined
     fit_settings = InferSettings(n_stages=2, max_rounds=1, n_refine=2, max_seconds=30.0)
     rng = np.random.default_rng(settings.seed)
-    fractions = [2.0 ** -(settings.n_windows - 1 - k) for k in range(settings.n_windows)]
+    fractions = [
+        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
+        for k in range(settings.n_windows)
+    ]
     for stage, fraction in enumerate(fractions):
         groups = _windowed(recordings, fraction)
         flat = [p for g in groups for p in g.particles]
@@ -472,7 +487,7 @@ def calibrate_from_tracks(
                 break
         if stopped:
             break
-    groups = _windowed(recordings, 1.0)
+    groups = _windowed(recordings, settings.window_fraction)
     flat = [p for g in groups for p in g.particles]
     n_dof = np.array([p.data.size for p in flat])
     # one integration step per recording for the final fit and every profile point, so that
