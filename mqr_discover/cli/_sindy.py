@@ -7,9 +7,14 @@ from typing import Any
 
 import click
 
-from reference_model import check_output
+from reference_model import InputError, check_output
 
-from ._common import FloatList, fail, force_option, out_option, seed_option
+# Light modules (no pysindy): the defaults come from the settings, never typed twice.
+from ..sindy._settings import FORMULATIONS, LIBRARIES, TRUTHS, FitOptions, SindySettings
+from ._common import FloatList, fail, force_option, out_option
+
+_RUN = FitOptions()
+_EST = SindySettings()
 
 
 @click.command("fit-sindy")
@@ -17,34 +22,59 @@ from ._common import FloatList, fail, force_option, out_option, seed_option
     "--data",
     type=click.Path(path_type=Path),
     required=True,
-    help="Dataset directory with trajectories (mqr-discover generate --preset sindy).",
+    help="Dataset directory with trajectories: mqr-discover generate --preset sindy, or "
+    "trajectories from elsewhere in the same format (docs/file-format.md).",
+)
+@click.option(
+    "--truth",
+    type=click.Choice(TRUTHS),
+    default=_RUN.truth,
+    show_default=True,
+    help="manifest: the mobilities the manifest states are a claim, checked against the data "
+    "and scored against (a manifest with null mobilities states none); none: fit without "
+    "scoring. The mobilities are estimated from the coefficients either way.",
 )
 @click.option(
     "--noise",
     type=click.FloatRange(min=0),
-    default=0.0,
+    default=_RUN.noise,
     show_default=True,
     help="Gaussian noise added before fitting, as a fraction of each variable's std.",
 )
 @click.option(
     "--noise-sweep",
     type=FloatList(),
-    help="Also fit at these noise fractions, e.g. 0,0.01,0.02,0.05,0.1: table and PNG.",
+    help="Also fit at these noise fractions, e.g. 0,0.1,0.2,0.3: table and PNG.",
 )
 @click.option(
     "--formulation",
-    type=click.Choice(["weak", "strong"]),
-    default="weak",
+    type=click.Choice(FORMULATIONS),
+    default=_EST.formulation,
     show_default=True,
     help="weak: integrals against test functions, no derivatives; strong: differentiated "
     "states (finite differences, Savitzky-Golay under noise). See docs/sindy.md.",
 )
-@seed_option("Seed of the noise.")
+@click.option(
+    "--library",
+    type=click.Choice(LIBRARIES),
+    default=_EST.library,
+    show_default=True,
+    help="symmetric: only terms that turn with the plane (rotation about z), the two "
+    "components of a vector equation sharing coefficients; monomial: every monomial in every "
+    "equation. See docs/sindy.md.",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=_RUN.seed,
+    show_default=True,
+    help="Seed of the noise, the folds, the bootstrap and the held-out rollers.",
+)
 @force_option
 @out_option("Output directory.", required=True)
 def fit_sindy(**opts: Any) -> None:
-    """Recover the velocity and moment equations with SINDy and score them against the truth."""
-    from ..sindy import SindySettings
+    """Recover the velocity and moment equations with SINDy, estimate the mobilities from the
+    coefficients, and check (and score against) the truth the manifest claims."""
     from ..sindy import fit_sindy as run
 
     try:
@@ -54,10 +84,11 @@ def fit_sindy(**opts: Any) -> None:
             noise=opts["noise"],
             noise_sweep=opts["noise_sweep"],
             seed=opts["seed"],
-            settings=SindySettings(formulation=opts["formulation"]),
+            truth=opts["truth"],
+            settings=SindySettings(formulation=opts["formulation"], library=opts["library"]),
         )
         fit.save(opts["out"], force=opts["force"])
-    except (ValueError, FileExistsError) as exc:
+    except (InputError, FileExistsError) as exc:
         fail(str(exc))
     click.echo(fit.summary())
     click.echo(f"-> {opts['out']} (sindy.json, equations.txt, rollout.png)")

@@ -40,8 +40,9 @@ def dependent_input_monomials(
     Returns
     -------
     list of dict
-        Per dependent monomial: ``term`` (its name), ``relation`` (``"term = a * t1 + ..."``)
-        and ``exponents`` (over :data:`INPUTS`), in library order.
+        Per dependent monomial: ``term`` (its name), ``relation`` (``"term = a * t1 + ..."``),
+        ``exponents`` (over :data:`INPUTS`) and ``combination`` (the relation as
+        ``(exponents, coefficient)`` pairs over the kept input monomials), in library order.
     """
     n_state = len(STATE)
     unique: list[tuple[int, ...]] = []
@@ -62,7 +63,7 @@ def dependent_input_monomials(
         norm = np.linalg.norm(col)
         if norm == 0:
             dependent.append({"term": monomial_name(unique[j], INPUTS), "relation": "= 0",
-                              "exponents": list(unique[j])})  # fmt: skip
+                              "exponents": list(unique[j]), "combination": []})  # fmt: skip
             continue
         if kept:
             basis = np.column_stack([columns[i] for i in kept])
@@ -81,6 +82,9 @@ def dependent_input_monomials(
                     "term": monomial_name(unique[j], INPUTS),
                     "relation": f"{monomial_name(unique[j], INPUTS)} = {_join(parts)}",
                     "exponents": list(unique[j]),
+                    "combination": [
+                        (list(unique[i]), float(c)) for c, i in zip(coef, kept, strict=True)
+                    ],
                 }
             )
         else:

@@ -1,264 +1,97 @@
-"""The SINDy estimator for MQR trajectories: differentiation, library, sparse fit, selection.
+"""The SINDy estimator for MQR trajectories: rows, candidate terms, sparse fit, selection,
+bootstrap; and the fitted model's right-hand side, integration and initial state.
 
-pysindy 2.1 supplies the differentiation (``FiniteDifference``, ``SmoothedFiniteDifference``)
-and the sparse regression (``STLSQ``); the library is a pysindy feature library
-(:class:`~mqr_discover._sindy_library.MonomialLibrary`). The regression runs on per-trajectory
-sufficient statistics (Gram matrices), which gives exactly the least-squares problems of the
-stacked data at a fraction of the cost and makes cross-validation by trajectory cheap.
+pysindy 2.1 supplies the weak-form library (``WeakPDELibrary``), the differentiation of the
+strong form and SR3; the candidate terms are pysindy feature libraries
+(:class:`~mqr_discover.sindy._library.MonomialLibrary`), combined by the model's symmetry
+(:mod:`~mqr_discover.sindy._symmetry`); the regression runs on per-trajectory sufficient
+statistics (:mod:`~mqr_discover.sindy._regression`).
 """
 
 from __future__ import annotations
 
-import re
-import warnings
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-import pysindy as ps
-import scipy.linalg
-from numpy.typing import NDArray
-from pysindy.utils import AxesArray
-from scipy.integrate import solve_ivp
-from sklearn.exceptions import ConvergenceWarning
+from numpy.typing import ArrayLike, NDArray
 
-from reference_model import rotating_field
+from reference_model import PAM2_PER_AM2, rotating_field
 
 from ._diagnostics import dependent_input_monomials, drop_input_factors, gram_diagnostics
-from ._library import INPUTS, STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
+from ._library import STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
+from ._regression import (
+    Problem,
+    Selection,
+    Statistics,
+    bootstrap_fits,
+    folds_by_trajectory,
+    reduce_groups,
+    reduction_matrix,
+    select,
+)
+from ._rows import WeakWindow, estimate_noise, strong_rows, validate, weak_rows, weak_window
+from ._settings import SindySettings
+from ._symmetry import monomial_groups, symmetric_groups
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-try:  # pysindy's own category (private module in pysindy 2.1)
-    from pysindy.utils._axes import AxesWarning
-except ImportError:  # pragma: no cover - a later pysindy
-    AxesWarning = SyntaxWarning  # type: ignore[assignment,misc]  # its base class in pysindy 2.1
-
-#: Warnings the fit expects, as (category, message regex): nothing else is filtered.
-#: STLSQ stopping at ``stlsq_max_iter`` on one threshold of the path (the next threshold starts
-#: from the support it reached), or cutting every term at a high threshold (an empty equation is
-#: a point of the path, scored by the cross-validation like any other).
-STLSQ_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
-    (ConvergenceWarning, re.escape("STLSQ did not converge")),
-    (UserWarning, re.escape("Sparsity parameter is too big")),
-)
-#: SR3 stopping at its iteration limit (its support is refitted by least squares: ``unbias``).
-SR3_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
-    (ConvergenceWarning, re.escape("SR3 did not converge")),
-)
-#: pysindy's ``WeakPDELibrary`` labelling axes of a 1-D intermediate array.
-WEAK_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
-    (AxesWarning, r"\d+ axes labeled for array with \d+ axes"),
-)
-
-
-@contextmanager
-def _expected(rules: tuple[tuple[type[Warning], str], ...]) -> Iterator[None]:
-    """Ignore exactly the warnings of ``rules`` (category and message) inside the block."""
-    with warnings.catch_warnings():
-        for category, message in rules:
-            warnings.filterwarnings("ignore", message=message, category=category)
-        yield
 
 
 class IntegrationError(ValueError):
     """The recovered equations could not be integrated (the integrator itself failed)."""
 
 
-Differentiation = Literal["auto", "finite_difference", "savgol"]
-Optimizer = Literal["stlsq", "sr3", "ensemble"]
-Formulation = Literal["strong", "weak"]
+def initial_state(
+    v0_um_s: ArrayLike,
+    psi_deg: ArrayLike,
+    m0_Am2: ArrayLike,
+    *,
+    frequency_hz: ArrayLike,
+    field_mT: ArrayLike,
+    g: float,
+    t0_s: ArrayLike = 0.0,
+) -> FloatArray:
+    """The state ``x0 = (vx, vy, mx, my, mz)`` that :meth:`MQRSindy.simulate` starts from.
 
-
-@dataclass(frozen=True)
-class SindySettings:
-    """Settings of :class:`MQRSindy` (all dimensionless unless stated).
-
-    Attributes
-    ----------
-    state_degree, input_degree : int
-        The library is every monomial of ``vx vy mx my mz`` of degree <= ``state_degree`` times
-        every monomial of ``Bx By dBx dBy`` of degree <= ``input_degree``, minus the input
-        monomials that are exact linear combinations of earlier ones on the data.
-    differentiation : {"auto", "finite_difference", "savgol"}
-        ``finite_difference``: central differences of order ``fd_order`` on the raw samples.
-        ``savgol``: pysindy's ``SmoothedFiniteDifference`` (Savitzky–Golay smoothing of the
-        states, used for the library too). ``auto``: ``savgol`` when the noise estimated from the
-        data exceeds ``auto_noise_level``, else ``finite_difference``.
-    fd_order : int
-        Order of accuracy of the finite differences.
-    savgol_window, savgol_polyorder : int
-        Savitzky–Golay window [samples] and polynomial order.
-    auto_noise_level : float
-        Noise level (fraction of a variable's standard deviation, estimated from 4th differences)
-        above which ``auto`` smooths.
-    thresholds : tuple of float
-        STLSQ thresholds tried, on coefficients of the scaled problem (library columns and
-        derivatives scaled to unit RMS): a term whose typical contribution is below this fraction
-        of the typical rate of its equation is cut.
-    cv_folds : int
-        Folds of the cross-validation by trajectory that selects the threshold.
-    selection : {"1se", "min"}
-        Per equation, ``min`` takes the threshold of least held-out derivative error, ``1se`` the
-        largest threshold whose error is within one standard error of that minimum.
-    stlsq_max_iter : int
-        STLSQ iterations.
-    collinearity_tol : float
-        Relative residual under which an input monomial counts as dependent.
-    optimizer : {"stlsq", "sr3", "ensemble"}
-        Sparse regression along the threshold path (docs/sindy.md, "Optimizers, measured").
-        ``stlsq``: pysindy ``STLSQ``, warm path. ``sr3``: pysindy ``SR3`` with the L0 penalty of
-        the same threshold (``reg_weight_lam = threshold² / (2 nu)``), refitted on its support.
-        ``ensemble``: the ``stlsq`` fit, then ``ensemble_models`` STLSQ paths on bootstrap
-        resamples of the *trajectories* at each equation's selected threshold; the coefficients
-        are the medians (bragging), a term is kept when its inclusion probability is at least
-        ``ensemble_inclusion``.
-    formulation : {"weak", "strong"}
-        ``weak`` (default, measured better under noise: docs/sindy.md). ``strong``: regress the differentiated states on the library at the samples. ``weak``:
-        pysindy's ``WeakPDELibrary`` over the same monomials: per trajectory ``weak_subdomains``
-        random windows of half-width ``weak_half_width_s`` with test functions
-        ``(1 - s²)^weak_p``; the rate is integrated by parts onto the test function (no
-        differentiation, no smoothing: ``differentiation`` and the ``savgol_*``/``fd_order``
-        settings are ignored).
-    sr3_nu : float
-        Relaxation ``nu`` of SR3 (on the problem normalised to a unit-diagonal Gram matrix).
-    ensemble_models : int
-        Bootstrap resamples of the trajectories.
-    ensemble_inclusion : float
-        Inclusion probability a term needs to be kept, in (0, 1].
-    weak_subdomains : int
-        Test-function windows per trajectory (``K`` of ``WeakPDELibrary``).
-    weak_half_width_s : float
-        Half-width of a window [s] (``H_xt``).
-    weak_p : int
-        Exponent of the test function.
-    """
-
-    state_degree: int = 2
-    input_degree: int = 2
-    differentiation: Differentiation = "auto"
-    fd_order: int = 4
-    savgol_window: int = 9
-    savgol_polyorder: int = 3
-    auto_noise_level: float = 1e-3
-    thresholds: tuple[float, ...] = (0.01, 0.02, 0.035, 0.06, 0.1, 0.17, 0.3, 0.5)
-    cv_folds: int = 5
-    selection: Literal["1se", "min"] = "1se"
-    stlsq_max_iter: int = 20
-    collinearity_tol: float = 1e-8
-    optimizer: Optimizer = "stlsq"
-    formulation: Formulation = "weak"
-    sr3_nu: float = 1.0
-    ensemble_models: int = 30
-    ensemble_inclusion: float = 0.5
-    weak_subdomains: int = 100
-    weak_half_width_s: float = 0.05
-    weak_p: int = 4
-
-    def __post_init__(self) -> None:
-        if self.state_degree < 1 or self.input_degree < 1:
-            raise ValueError("state_degree and input_degree must be >= 1")
-        if self.differentiation not in ("auto", "finite_difference", "savgol"):
-            raise ValueError(f"unknown differentiation {self.differentiation!r}")
-        if self.savgol_window % 2 == 0 or self.savgol_window <= self.savgol_polyorder:
-            raise ValueError("savgol_window must be odd and larger than savgol_polyorder")
-        if not self.thresholds or any(not t > 0 for t in self.thresholds):
-            raise ValueError("thresholds must be a non-empty list of positive numbers")
-        if self.cv_folds < 2:
-            raise ValueError("cv_folds must be >= 2")
-        if self.selection not in ("1se", "min"):
-            raise ValueError(f"unknown selection {self.selection!r}")
-        if self.optimizer not in ("stlsq", "sr3", "ensemble"):
-            raise ValueError(f"unknown optimizer {self.optimizer!r}")
-        if self.formulation not in ("strong", "weak"):
-            raise ValueError(f"unknown formulation {self.formulation!r}")
-        if not self.sr3_nu > 0:
-            raise ValueError("sr3_nu must be > 0")
-        if self.ensemble_models < 2:
-            raise ValueError("ensemble_models must be >= 2")
-        if not 0 < self.ensemble_inclusion <= 1:
-            raise ValueError("ensemble_inclusion must be in (0, 1]")
-        if self.weak_subdomains < 1 or self.weak_p < 1:
-            raise ValueError("weak_subdomains and weak_p must be >= 1")
-        if not self.weak_half_width_s > 0:
-            raise ValueError("weak_half_width_s must be > 0")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready copy."""
-        return asdict(self)
-
-
-def estimate_noise(x: Sequence[FloatArray]) -> FloatArray:
-    """Noise of each column as a fraction of its standard deviation, from 4th differences.
-
-    For white noise of variance σ², the 4th difference has variance 70 σ²; a smooth signal
-    sampled finely contributes (ω Δt)^4 of its amplitude. The median absolute deviation keeps the
-    estimate robust to fast transients.
+    The state holds the *total* velocity ``v = v_e + g m_z B`` (docs/model.md), not the
+    electric part ``v_e = v0 (cos ψ, sin ψ)`` that a roller's initial conditions give: with
+    ``v_e`` alone the drift ``g m_z B(t0)`` is missing and a rollout starts from the wrong
+    velocity.
 
     Parameters
     ----------
-    x : sequence of ndarray, each (n_samples, n_vars)
+    v0_um_s, psi_deg : array_like, shape (N,) or scalar
+        Initial speed |v_e| [µm/s] and direction of v_e, counter-clockwise from +x [deg].
+    m0_Am2 : array_like, shape (N, 3) or (3,)
+        Initial moment [A m²] (the units of ``rollers.parquet``).
+    frequency_hz, field_mT : array_like
+        The rotating field B(t) = B0 (cos ωt, −sin ωt).
+    g : float
+        Drift coefficient a μ̃_t [µm s⁻¹ (pAm2 mT)⁻¹] (``scaled_constants(params)["g"]``, or
+        :meth:`MQRSindy.drift` of a fitted model).
+    t0_s : array_like
+        Time of the initial state [s].
 
     Returns
     -------
-    ndarray, shape (n_vars,)
+    ndarray, shape (N, 5) or (5,)
+        ``vx vy`` [µm/s], ``mx my mz`` [pAm2].
     """
-    d4 = np.concatenate([np.diff(xi, n=4, axis=0) for xi in x if len(xi) > 4])
-    sigma = 1.4826 * np.median(np.abs(d4), axis=0) / np.sqrt(70.0)
-    std = np.concatenate(x).std(axis=0)
-    return sigma / np.where(std > 0, std, 1.0)  # type: ignore[no-any-return]
-
-
-@dataclass(frozen=True, eq=False)
-class _Statistics:
-    """Per-trajectory sufficient statistics of the scaled regression (columns at unit RMS).
-
-    ``gram`` (K, F, F) and ``cross`` (K, F, 5) over the kept columns, ``squares`` (K, 5) and
-    ``counts`` (K,) per trajectory; ``full_gram`` over the whole library for diagnostics.
-    """
-
-    gram: FloatArray
-    cross: FloatArray
-    squares: FloatArray
-    counts: IntArray
-    full_gram: FloatArray
-    col_scale: FloatArray
-    y_scale: FloatArray
-
-    @property
-    def n_total(self) -> int:
-        return int(self.counts.sum())
-
-    @classmethod
-    def of(
-        cls, thetas: list[FloatArray], rows_y: list[FloatArray], keep_cols: IntArray
-    ) -> _Statistics:
-        n_rows = sum(len(y) for y in rows_y)
-        col_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
-        col_scale[col_scale == 0] = 1.0
-        y_scale = np.sqrt(sum(np.sum(np.square(y), axis=0) for y in rows_y) / n_rows)
-        y_scale[y_scale == 0] = 1.0
-        grams, cross, sq, counts = [], [], [], []
-        for th, y in zip(thetas, rows_y, strict=True):
-            a = th / col_scale
-            b = y / y_scale
-            grams.append(a.T @ a)
-            cross.append(a[:, keep_cols].T @ b)
-            sq.append(np.sum(b**2, axis=0))
-            counts.append(len(b))
-        g_full = np.stack(grams)
-        return cls(
-            gram=g_full[:, keep_cols][:, :, keep_cols],
-            cross=np.stack(cross),
-            squares=np.stack(sq),
-            counts=np.asarray(counts),
-            full_gram=g_full.sum(0),
-            col_scale=col_scale,
-            y_scale=y_scale,
-        )
+    m0 = np.asarray(m0_Am2, dtype=np.float64)
+    single = m0.ndim == 1
+    m0 = np.atleast_2d(m0) * PAM2_PER_AM2
+    n = len(m0)
+    psi = np.radians(np.broadcast_to(np.asarray(psi_deg, dtype=np.float64), (n,)))
+    v0 = np.broadcast_to(np.asarray(v0_um_s, dtype=np.float64), (n,))
+    b, _ = rotating_field(
+        np.broadcast_to(np.asarray(t0_s, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(frequency_hz, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(field_mT, dtype=np.float64), (n,)),
+    )
+    v = v0[:, None] * np.column_stack([np.cos(psi), np.sin(psi)]) + g * m0[:, 2:3] * b
+    out = np.column_stack([v, m0])
+    return out[0] if single else out  # type: ignore[no-any-return]
 
 
 class MQRSindy:
@@ -268,37 +101,54 @@ class MQRSindy:
     ----------
     settings : SindySettings
     random_state : int or numpy.random.SeedSequence
-        Seeds the assignment of trajectories to cross-validation folds.
+        Seeds the test-function windows, the cross-validation folds and the bootstrap.
 
     Attributes
     ----------
     exponents_ : ndarray of int, shape (n_features, 9)
-        The library after removing exactly dependent input factors.
+        The real monomials, after removing exactly dependent input factors.
     feature_names_ : list of str
     coef_ : ndarray, shape (5, n_features)
         Recovered coefficients in scaled units, rows ``vx vy mx my mz``.
     threshold_ : ndarray, shape (5,)
-        Selected STLSQ threshold per equation.
+        Selected threshold per equation (shared by the equations of a group).
     cv_mse_, cv_se_ : ndarray, shape (n_thresholds, 5)
-        Held-out mean squared error of the scaled derivatives (1 = the variance of the rate) and
-        its standard error over folds.
+        Held-out mean squared error of the scaled rates (1 = their variance) and its standard
+        error over folds, per equation (the group's for grouped equations).
     path_n_terms_ : ndarray of int, shape (n_thresholds, 5)
-        Terms per equation of the full-data fit at each threshold.
+        Monomials per equation of the full-data fit at each threshold.
+    inclusion_probability_ : ndarray, shape (5, n_features)
+        Fraction of the bootstrap fits (trajectories resampled) that keep each term.
+    bootstrap_coef_ : ndarray, shape (n_bootstrap, 5, n_features)
+    bootstrap_weights_ : ndarray, shape (n_bootstrap, n_trajectories)
+        How often each trajectory was drawn in each resample.
+    fold_coef_ : ndarray, shape (n_folds, 5, n_features)
+        Fits without each cross-validation fold, at the selected thresholds.
+    folds_ : list of ndarray of int
+        The trajectories each fold holds out.
+    statistics_ : Statistics
+        Per-trajectory sufficient statistics of the kept monomials.
+    full_feature_names_ : list of str
+        The whole tensor library, dependent input factors included.
+    reduction_ : ndarray, shape (n_features, n_full)
+        Coefficients of the whole library onto the kept monomials, the same rates on the data.
     differentiation_ : str
-        The method used (``auto`` resolved).
+        ``weak``, or the method of the strong form (``auto`` resolved).
+    window_ : WeakWindow or None
+        The weak form's test-function window.
     noise_estimate_ : ndarray, shape (5,)
         Estimated noise of each state variable (fraction of its standard deviation).
     dependent_inputs_ : list of dict
         Input monomials dropped as exact combinations of others (with the relation).
     diagnostics_ : dict
-        :func:`~mqr_discover._sindy_diagnostics.gram_diagnostics` of the library in use, plus
-        ``condition_number_naive`` of the full tensor library and ``dependent_inputs``.
+        :func:`~mqr_discover.sindy._diagnostics.gram_diagnostics` of the monomials in use,
+        plus ``condition_number_naive`` of the full tensor library, ``dependent_inputs`` and
+        ``n_parameters`` of the regression.
     state_scale_ : ndarray, shape (5,)
         Standard deviation of each state variable in the training data.
     n_samples_ : int
-        Rows used in the regression (test-function windows for the weak formulation).
-    inclusion_probability_ : ndarray, shape (5, n_features), or None
-        With ``optimizer="ensemble"``: the fraction of bootstrap models that keep each term.
+        Rows per equation in the regression (test-function windows for the weak form).
+    n_trajectories_ : int
     """
 
     def __init__(
@@ -309,7 +159,7 @@ class MQRSindy:
         self.settings = settings
         self.random_state = random_state
 
-    # -- fitting --------------------------------------------------------------------------
+    # -- fitting ------------------------------------------------------------------------
 
     def fit(self, z: Sequence[FloatArray], t: Sequence[FloatArray]) -> MQRSindy:
         """Fit on trajectories.
@@ -319,224 +169,115 @@ class MQRSindy:
         z : sequence of ndarray, each (n_samples_k, 9)
             Per trajectory the columns ``vx vy mx my mz Bx By dBx dBy`` in scaled units
             (µm/s, pAm2, mT, mT/s); the states may be noisy, the inputs are taken as exact.
+            ``vx vy`` is the total velocity.
         t : sequence of ndarray, each (n_samples_k,)
-            Sample times [s], increasing.
+            Sample times [s], increasing and evenly spaced.
 
         Returns
         -------
         self
         """
         st = self.settings or SindySettings()
-        z, t = self._validate(z, t, st)
+        z, t = validate(z, t, st)
         n_state = len(STATE)
         states = [zi[:, :n_state] for zi in z]
         self.noise_estimate_ = estimate_noise(states)
         self.state_scale_ = np.concatenate(states).std(axis=0)
-        full, keep_cols, full_names, thetas, rows_y = self._library_rows(z, t, st)
-        stats = _Statistics.of(thetas, rows_y, keep_cols)
-        naive = gram_diagnostics(stats.full_gram / stats.n_total, full_names)
-        self.exponents_ = full[keep_cols]
-        self.feature_names_ = [full_names[i] for i in keep_cols]
-        self.diagnostics_ = gram_diagnostics(stats.gram.sum(0) / stats.n_total, self.feature_names_)
-        self.diagnostics_["condition_number_naive"] = naive["condition_number"]
-        self.diagnostics_["n_features_naive"] = naive["n_features"]
-        self.diagnostics_["n_null_directions_naive"] = naive["n_null_directions"]
-        self.diagnostics_["dependent_inputs"] = [
-            {k: v for k, v in d.items() if k != "exponents"} for d in self.dependent_inputs_
-        ]
-        self.n_samples_ = stats.n_total
-        lams = np.asarray(st.thresholds, dtype=np.float64)
-        rng = np.random.default_rng(self.random_state)
-        chosen, path = self._select(stats, lams, st, rng)
-        self.threshold_ = lams[chosen]
-        scaled = np.stack([path[chosen[e], e] for e in range(n_state)])
-        self.inclusion_probability_ = None
-        if st.optimizer == "ensemble":
-            scaled = self._ensemble(stats, lams, chosen, st, rng)
-        self.coef_ = scaled * stats.y_scale[:, None] / stats.col_scale[keep_cols][None, :]
-        return self
-
-    def _library_rows(
-        self, z: list[FloatArray], t: list[FloatArray], st: SindySettings
-    ) -> tuple[IntArray, IntArray, list[str], list[FloatArray], list[FloatArray]]:
-        """The full tensor library, the columns kept after removing exactly dependent input
-        factors (found on the raw inputs, which are exact), and the regression rows."""
-        n_state = len(STATE)
+        self.n_trajectories_ = len(z)
         full = tensor_exponents(st.state_degree, st.input_degree)
         self.dependent_inputs_ = dependent_input_monomials(
             full, np.concatenate([zi[:, n_state:] for zi in z]), tol=st.collinearity_tol
         )
         keep_cols = _row_positions(full, drop_input_factors(full, self.dependent_inputs_))
         library = MonomialLibrary(full).fit(z[0])
+        full_names = library.get_feature_names()
+        self.window_: WeakWindow | None = None
         if st.formulation == "weak":
             self.differentiation_ = "weak"
-            thetas, rows_y = _weak_rows(full, z, t, st, self.random_state)
+            self.window_ = weak_window(t, st)
+            thetas, rows_y = weak_rows(full, z, t, st, self.window_, self.random_state)
         else:
-            rows_x, rows_y = self._strong_rows(z, t, st)
+            self.differentiation_, rows_x, rows_y = strong_rows(z, t, st, self.noise_estimate_)
             thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
-        return full, keep_cols, library.get_feature_names(), thetas, rows_y
-
-    def _select(
-        self, stats: _Statistics, lams: FloatArray, st: SindySettings, rng: np.random.Generator
-    ) -> tuple[IntArray, FloatArray]:
-        """Threshold per equation, cross-validated by trajectory; the full-data path."""
-        n_state = len(STATE)
-        gram, bvec, cvec, nvec = stats.gram, stats.cross, stats.squares, stats.counts
-        k = len(nvec)
-        n_folds = min(st.cv_folds, k)
-        folds = np.array_split(rng.permutation(k), n_folds)
-        cv = np.zeros((n_folds, len(lams), n_state))
-        for f, val in enumerate(folds):
-            train = np.setdiff1d(np.arange(k), val)
-            path = self._path(gram[train].sum(0), bvec[train].sum(0), lams, st)
-            gv, bv, cvv, nv = gram[val].sum(0), bvec[val].sum(0), cvec[val].sum(0), nvec[val].sum()
-            for li in range(len(lams)):
-                xi = path[li]  # (5, F)
-                cv[f, li] = (
-                    np.einsum("ef,fg,eg->e", xi, gv, xi) - 2 * np.einsum("ef,fe->e", xi, bv) + cvv
-                ) / nv
-        path = self._path(gram.sum(0), bvec.sum(0), lams, st)
-        self.cv_mse_ = cv.mean(0)
-        self.cv_se_ = cv.std(0, ddof=1) / np.sqrt(n_folds)
-        self.path_n_terms_ = np.count_nonzero(path, axis=2)
-        chosen = np.empty(n_state, dtype=np.int64)
-        for e in range(n_state):
-            best = int(np.argmin(self.cv_mse_[:, e]))
-            if st.selection == "min":
-                chosen[e] = best
-            else:
-                ok = self.cv_mse_[:, e] <= self.cv_mse_[best, e] + self.cv_se_[best, e]
-                chosen[e] = int(np.flatnonzero(ok).max())
-        return chosen, path
-
-    def _ensemble(
-        self,
-        stats: _Statistics,
-        lams: FloatArray,
-        chosen: IntArray,
-        st: SindySettings,
-        rng: np.random.Generator,
-    ) -> FloatArray:
-        """Bootstrap over trajectories (the unit of independent data), STLSQ path on each;
-        keeps the median of terms included often enough."""
-        n_state = len(STATE)
-        k = len(stats.counts)
-        boot = np.empty((st.ensemble_models, n_state, stats.gram.shape[1]))
-        stop = int(chosen.max()) + 1
-        for m in range(st.ensemble_models):
-            pick = np.bincount(rng.integers(0, k, size=k), minlength=k).astype(np.float64)
-            bpath = self._path(
-                np.einsum("k,kfg->fg", pick, stats.gram), np.einsum("k,kfe->fe", pick, stats.cross),
-                lams[:stop], st,
-            )  # fmt: skip
-            boot[m] = np.stack([bpath[chosen[e], e] for e in range(n_state)])
-        inclusion = np.mean(boot != 0, axis=0)
-        self.inclusion_probability_ = inclusion
-        return np.where(inclusion >= st.ensemble_inclusion, np.median(boot, axis=0), 0.0)  # type: ignore[no-any-return]
-
-    def _strong_rows(
-        self, z: list[FloatArray], t: list[FloatArray], st: SindySettings
-    ) -> tuple[list[FloatArray], list[FloatArray]]:
-        """Per trajectory the library inputs (smoothed states, inputs) and the derivatives."""
-        n_state = len(STATE)
-        method = st.differentiation
-        if method == "auto":
-            noisy = float(self.noise_estimate_.max()) > st.auto_noise_level
-            method = "savgol" if noisy else "finite_difference"
-        self.differentiation_ = method
-        # Derivatives (and smoothed states) with pysindy, ends trimmed.
-        if method == "savgol":
-            diff: ps.BaseDifferentiation = ps.SmoothedFiniteDifference(
-                smoother_kws={"window_length": st.savgol_window, "polyorder": st.savgol_polyorder}
-            )
-            trim = st.savgol_window // 2 + 1
+        stats = Statistics.of(thetas, rows_y, keep_cols)
+        self.statistics_ = stats
+        self.exponents_ = full[keep_cols]
+        self.feature_names_ = [full_names[i] for i in keep_cols]
+        self.full_feature_names_ = full_names
+        self.reduction_ = reduction_matrix(full, keep_cols, self.dependent_inputs_)
+        if st.library == "symmetric":
+            groups = symmetric_groups(full, st.state_degree, st.input_degree)
+            groups = reduce_groups(groups, self.reduction_)
+            problems = [Problem.of(g, thetas, rows_y, stats, keep_cols, identity=False)
+                        for g in groups]  # fmt: skip
         else:
-            diff = ps.FiniteDifference(order=st.fd_order)
-            trim = st.fd_order // 2 + 1
-        rows_x, rows_y = [], []
-        for zi, ti in zip(z, t, strict=True):
-            dx = np.asarray(diff(zi[:, :n_state], t=ti))  # no warning is expected here
-            xs = np.asarray(getattr(diff, "smoothed_x_", zi[:, :n_state]))
-            sl = slice(trim, len(ti) - trim)
-            rows_x.append(np.hstack([xs[sl], zi[sl, n_state:]]))
-            rows_y.append(dx[sl])
-        return rows_x, rows_y
+            groups = monomial_groups(len(keep_cols))
+            problems = [Problem.of(g, thetas, rows_y, stats, keep_cols, identity=True)
+                        for g in groups]  # fmt: skip
+        self._diagnose(stats, full_names, problems)
+        self.n_samples_ = stats.n_total
+        lams = np.asarray(st.thresholds, dtype=np.float64)
+        cv_seed, boot_seed = np.random.SeedSequence(_entropy(self.random_state)).spawn(2)
+        folds = folds_by_trajectory(len(z), st.cv_folds, np.random.default_rng(cv_seed))
+        selections = [select(p, lams, st, folds) for p in problems]
+        self._store_selection(problems, selections, lams)
+        weights, boot = bootstrap_fits(
+            problems, lams, [s.chosen for s in selections], st, np.random.default_rng(boot_seed)
+        )
+        self.bootstrap_weights_, self.bootstrap_coef_ = weights, boot
+        self.inclusion_probability_ = np.mean(boot != 0, axis=0)
+        if st.optimizer == "ensemble":
+            keep = self.inclusion_probability_ >= st.ensemble_inclusion
+            self.coef_ = np.where(keep, np.median(boot, axis=0), 0.0)
+        return self
 
-    @staticmethod
-    def _path(gram: FloatArray, b: FloatArray, lams: FloatArray, st: SindySettings) -> FloatArray:
-        """STLSQ fits along the increasing thresholds, shape (n_thresholds, 5, n_features).
+    def _diagnose(self, stats: Statistics, full_names: list[str], problems: list[Problem]) -> None:
+        naive = gram_diagnostics(stats.full_gram / stats.n_total, full_names)
+        self.diagnostics_: dict[str, Any] = gram_diagnostics(
+            stats.gram.sum(0) / stats.n_total, self.feature_names_
+        )
+        self.diagnostics_["condition_number_naive"] = naive["condition_number"]
+        self.diagnostics_["n_features_naive"] = naive["n_features"]
+        self.diagnostics_["n_null_directions_naive"] = naive["n_null_directions"]
+        self.diagnostics_["dependent_inputs"] = [
+            {k: v for k, v in d.items() if k in ("term", "relation")}
+            for d in self.dependent_inputs_
+        ]
+        self.diagnostics_["n_parameters"] = {
+            " ".join(STATE[e] for e in p.group.equations): p.group.n_params for p in problems
+        }
+        conds = []
+        for p in problems:
+            ev = np.linalg.eigvalsh(p.gram.sum(0) / p.counts.sum())
+            conds.append(float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf"))
+        # The regression's own condition number: of the candidates actually regressed on.
+        self.diagnostics_["condition_number_regression"] = max(conds)
 
-        ``gram = AᵀA`` and ``b = AᵀY``: with ``R`` the Cholesky factor of ``gram`` the problem
-        ``min ‖Rξ − R⁻ᵀb‖`` has the least-squares solutions of ``min ‖Aξ − Y‖`` on every support.
-        Each threshold starts from the terms that survived the previous one (a warm path), so
-        only the first fit sees the whole library.
-        """
-        n_feat, n_eq = b.shape
-        jitter = 1e-12 * np.trace(gram) / n_feat
-        r = scipy.linalg.cholesky(gram + jitter * np.eye(n_feat))
-        q = scipy.linalg.solve_triangular(r, b, trans="T")
-        out = np.zeros((len(lams), n_eq, n_feat))
-        if st.optimizer == "sr3":
-            # Normalised so that rᵀr has a unit diagonal (the scaled columns have unit RMS):
-            # nu then weighs the relaxation against a data term of order one.
-            norm = np.sqrt(np.mean(np.diag(gram)))
-            for e in range(n_eq):
-                for li, lam in enumerate(lams):
-                    opt = ps.SR3(
-                        reg_weight_lam=ps.SR3.calculate_l0_weight(float(lam), st.sr3_nu),
-                        regularizer="L0", relax_coeff_nu=st.sr3_nu, max_iter=200, tol=1e-8,
-                        unbias=True,
-                    )  # fmt: skip
-                    with _expected(SR3_EXPECTED):
-                        opt.fit(r / norm, q[:, e] / norm)
-                    out[li, e] = opt.coef_[0]
-            return out
-        for e in range(n_eq):
-            active = np.arange(n_feat)
-            for li, lam in enumerate(lams):
-                if len(active) == 0:
-                    break
-                # The initial guess only skips pysindy's redundant first lstsq: STLSQ's first
-                # iteration regresses on every column it is given anyway.
-                opt = ps.STLSQ(
-                    threshold=float(lam), alpha=0.0, max_iter=st.stlsq_max_iter,
-                    initial_guess=np.zeros((1, len(active))),
-                )  # fmt: skip
-                with _expected(STLSQ_EXPECTED):
-                    opt.fit(r[:, active], q[:, e])
-                out[li, e, active] = opt.coef_[0]
-                active = active[opt.coef_[0] != 0]
-        return out
+    def _store_selection(
+        self, problems: list[Problem], selections: list[Selection], lams: FloatArray
+    ) -> None:
+        n_state, n_feat = len(STATE), len(self.feature_names_)
+        self.coef_ = np.zeros((n_state, n_feat))
+        self.threshold_ = np.zeros(n_state)
+        self.cv_mse_ = np.zeros((len(lams), n_state))
+        self.cv_se_ = np.zeros((len(lams), n_state))
+        self.path_n_terms_ = np.zeros((len(lams), n_state), dtype=np.int64)
+        self.folds_ = selections[0].folds
+        self.fold_coef_ = np.zeros((len(self.folds_), n_state, n_feat))
+        for prob, sel in zip(problems, selections, strict=True):
+            eqs = list(prob.group.equations)
+            self.coef_[eqs] = prob.coefficients(sel.path[sel.chosen])
+            self.threshold_[eqs] = lams[sel.chosen]
+            self.cv_mse_[:, eqs] = sel.cv_mse[:, None]
+            self.cv_se_[:, eqs] = sel.cv_se[:, None]
+            for li in range(len(lams)):
+                self.path_n_terms_[li, eqs] = np.count_nonzero(
+                    prob.coefficients(sel.path[li]), axis=1
+                )
+            for f in range(len(self.folds_)):
+                self.fold_coef_[f][eqs] = prob.coefficients(sel.fold_fits[f])
 
-    @staticmethod
-    def _validate(
-        z: Sequence[FloatArray], t: Sequence[FloatArray], st: SindySettings
-    ) -> tuple[list[FloatArray], list[FloatArray]]:
-        if len(z) != len(t):
-            raise ValueError("z and t must hold the same number of trajectories")
-        if len(z) < 2:
-            raise ValueError("SINDy needs at least 2 trajectories")
-        need = max(st.savgol_window, st.fd_order + 1) + 2 * (st.savgol_window // 2 + 1) + 1
-        zz, tt = [], []
-        for zi, ti in zip(z, t, strict=True):
-            zi = np.asarray(zi, dtype=np.float64)
-            ti = np.asarray(ti, dtype=np.float64)
-            if zi.ndim != 2 or zi.shape[1] != len(STATE) + len(INPUTS):
-                raise ValueError(f"each trajectory must have shape (n, 9), got {zi.shape}")
-            if len(ti) != len(zi):
-                raise ValueError("each t must have one time per sample")
-            if len(ti) < need:
-                raise ValueError(f"each trajectory needs at least {need} samples, got {len(ti)}")
-            if not (np.all(np.isfinite(zi)) and np.all(np.isfinite(ti))):
-                raise ValueError("trajectories contain non-finite values")
-            dt = np.diff(ti)
-            if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * dt.mean():
-                raise ValueError("sample times must be increasing and evenly spaced")
-            zz.append(zi)
-            tt.append(ti)
-        return zz, tt
-
-    # -- using the model ------------------------------------------------------------------
+    # -- using the model ----------------------------------------------------------------
 
     @classmethod
     def from_coefficients(
@@ -571,6 +312,43 @@ class MQRSindy:
         """Time derivatives of the state, shape (n_samples, 5), from samples (n_samples, 9)."""
         return evaluate_monomials(self.exponents_, np.atleast_2d(z)) @ self.coef_.T
 
+    def drift(self) -> float:
+        """The drift coefficient g = a μ̃_t the model recovered [µm s⁻¹ (pAm2 mT)⁻¹]: the
+        mean of the coefficients of ``mz dBx`` in dvx/dt and ``mz dBy`` in dvy/dt.
+
+        Raises
+        ------
+        ValueError
+            If the model has neither term.
+        """
+        values = [
+            self.coef_[STATE.index(eq), self.feature_names_.index(term)]
+            for eq, term in (("vx", "mz dBx"), ("vy", "mz dBy"))
+            if term in self.feature_names_
+        ]
+        values = [v for v in values if v != 0]
+        if not values:
+            raise ValueError("the model has no drift term (mz dBx, mz dBy): pass g explicitly")
+        return float(np.mean(values))
+
+    def initial_state(
+        self,
+        v0_um_s: ArrayLike,
+        psi_deg: ArrayLike,
+        m0_Am2: ArrayLike,
+        *,
+        frequency_hz: ArrayLike,
+        field_mT: ArrayLike,
+        t0_s: ArrayLike = 0.0,
+        g: float | None = None,
+    ) -> FloatArray:
+        """:func:`initial_state` with the model's own drift (:meth:`drift`) unless ``g`` is
+        given: the state :meth:`simulate` needs from a roller's v0, ψ, m0 and field."""
+        return initial_state(
+            v0_um_s, psi_deg, m0_Am2, frequency_hz=frequency_hz, field_mT=field_mT,
+            g=self.drift() if g is None else g, t0_s=t0_s,
+        )  # fmt: skip
+
     def simulate(
         self,
         x0: FloatArray,
@@ -586,7 +364,9 @@ class MQRSindy:
         Parameters
         ----------
         x0 : ndarray, shape (5,)
-            Initial ``vx vy mx my mz`` [µm/s, pAm2].
+            Initial ``vx vy mx my mz`` [µm/s, pAm2]. ``vx vy`` is the **total** velocity
+            ``v = v_e + g m_z B(t0)``, not the electric part ``v0 (cos ψ, sin ψ)``: build it
+            from a roller's initial conditions with :meth:`initial_state`.
         t : ndarray, shape (n,)
             Output times [s], starting at the initial time.
         frequency_hz, field_mT : float
@@ -608,6 +388,8 @@ class MQRSindy:
             If the integrator fails before the end without a blow-up (e.g. its step size
             underflows at a singularity the ``blow_up`` limit does not catch).
         """
+        from scipy.integrate import solve_ivp
+
         active = np.flatnonzero(np.any(self.coef_ != 0, axis=0))
         exps = self.exponents_[active]
         coef = self.coef_[:, active]
@@ -616,7 +398,7 @@ class MQRSindy:
         def rhs(time: float, x: FloatArray) -> FloatArray:
             b, db = rotating_field(time, frequency_hz, field_mT)
             zrow = np.concatenate([x, b, db])[None, :]
-            return coef @ evaluate_monomials(exps, zrow)[0]
+            return coef @ evaluate_monomials(exps, zrow)[0]  # type: ignore[no-any-return]
 
         def escaped(time: float, x: FloatArray) -> float:
             return float(np.min(limit - np.abs(x)))
@@ -636,51 +418,13 @@ class MQRSindy:
         return out
 
 
-def _weak_rows(
-    exponents: IntArray,
-    z: list[FloatArray],
-    t: list[FloatArray],
-    st: SindySettings,
-    random_state: int | np.random.SeedSequence,
-) -> tuple[list[FloatArray], list[FloatArray]]:
-    """Weak-form rows of each trajectory with pysindy's ``WeakPDELibrary``.
-
-    Returns, per trajectory, the integrals of every monomial against the test functions
-    (``weak_subdomains`` rows) and the rates integrated by parts, ``-∫ φ' x dt``. One library
-    (one set of windows, drawn from numpy's global generator, seeded here and restored) serves
-    every trajectory with the same time grid.
-    """
-    n_state = len(STATE)
-    seq = random_state if isinstance(random_state, np.random.SeedSequence) else None
-    seq = seq or np.random.SeedSequence(int(random_state))  # type: ignore[arg-type]
-    # A child of the seed that does not touch the caller's SeedSequence (no spawn()).
-    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0x3EA6))
-    seed_int = int(child.generate_state(1)[0] % 2**31)
-    libs: dict[tuple[int, float], Any] = {}
-    # pysindy draws the windows from numpy's global generator.
-    saved = np.random.get_state()  # noqa: NPY002
-    thetas, rates = [], []
-    try:
-        np.random.seed(seed_int)  # noqa: NPY002
-        for zi, ti in zip(z, t, strict=True):
-            key = (len(ti), round(float(ti[1] - ti[0]), 12))
-            x = AxesArray(zi, {"ax_sample": 0, "ax_coord": 1})
-            with _expected(WEAK_EXPECTED):
-                if key not in libs:
-                    grid = ti - ti[0]
-                    if not 2 * st.weak_half_width_s < grid[-1]:
-                        raise ValueError("weak_half_width_s is too large for the trajectories")
-                    libs[key] = ps.WeakPDELibrary(
-                        function_library=MonomialLibrary(exponents),
-                        spatiotemporal_grid=grid, K=st.weak_subdomains,
-                        H_xt=st.weak_half_width_s, p=st.weak_p,
-                    ).fit([x])  # fmt: skip
-                lib = libs[key]
-                thetas.append(np.asarray(lib.transform([x])[0]))
-                rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :n_state])))
-    finally:
-        np.random.set_state(saved)  # noqa: NPY002
-    return thetas, rates
+def _entropy(random_state: int | np.random.SeedSequence) -> Any:
+    if isinstance(random_state, np.random.SeedSequence):
+        # A child that does not touch the caller's SeedSequence (no spawn()).
+        return np.random.SeedSequence(
+            random_state.entropy, spawn_key=(*random_state.spawn_key, 0x5E1)
+        ).generate_state(4)
+    return int(random_state)
 
 
 def _row_positions(full: IntArray, subset: IntArray) -> IntArray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -16,12 +16,16 @@ from reference_model import (
     UM_PER_M,
     CampaignDesign,
     InitialConditions,
+    RollerParameters,
     simulate_trajectories,
 )
 
 from .._dataset import Dataset
 from ._metrics import trajectory_rel_error
 from ._model import MQRSindy
+
+if TYPE_CHECKING:
+    from ._data import SindyData
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +54,7 @@ def held_out_rollers(
     dataset: Dataset,
     rollers: pd.DataFrame,
     seed: int,
+    params: RollerParameters,
     *,
     duration_s: float = 1.0,
 ) -> HeldOut:
@@ -58,7 +63,8 @@ def held_out_rollers(
 
     The initial conditions follow the dataset's design (its speed and moment ranges, when it
     has one), drawn with ``seed`` (pick one other than the dataset's): new rollers the fit never
-    saw. The simulator runs with the dataset's parameters, scheme and time step.
+    saw. The simulator runs with ``params`` (the claimed truth) and the dataset's scheme and
+    time step.
     """
     ranges: dict[str, Any] = {}
     if dataset.design is not None:
@@ -75,7 +81,7 @@ def held_out_rollers(
     manifest = dataset.manifest
     interval = manifest.trajectory_interval_s or manifest.settings.sample_interval_s
     settings = dataclasses.replace(manifest.settings, duration_s=duration_s)
-    traj = simulate_trajectories(initial, dataset.params, settings, trajectory_interval_s=interval)
+    traj = simulate_trajectories(initial, params, settings, trajectory_interval_s=interval)
     states = traj.data[:, :, 2:7] * _STATE_SCALE
     return HeldOut(initial=initial, t_s=traj.t_s, states=states)
 
@@ -96,7 +102,7 @@ def rollout_errors(
     Returns
     -------
     errors : ndarray, shape (K,)
-        :func:`~mqr_discover._sindy_metrics.trajectory_rel_error` per roller, each state variable
+        :func:`~mqr_discover.sindy._metrics.trajectory_rel_error` per roller, each state variable
         scaled by its training standard deviation; ``inf`` where the model blew up.
     predictions : ndarray, shape (K, S, 5)
     """
@@ -115,3 +121,53 @@ def rollout_errors(
         )
         errors[k] = trajectory_rel_error(preds[k], held_out.states[k], model.state_scale_)
     return errors, preds
+
+
+@dataclass(frozen=True, eq=False)
+class DataRollouts:
+    """Rollouts of the model against trajectories of the data themselves (one per block).
+
+    Attributes
+    ----------
+    roller_ids : list of int
+    t_s : list of ndarray
+    states, predictions : list of ndarray, each (S, 5)
+    errors : ndarray, shape (K,)
+    duration_s : float
+    """
+
+    roller_ids: list[int]
+    t_s: list[FloatArray]
+    states: list[FloatArray]
+    predictions: list[FloatArray]
+    errors: FloatArray
+    duration_s: float
+
+
+def data_rollouts(
+    model: MQRSindy, data: SindyData, rng: np.random.Generator, *, duration_s: float = 1.0
+) -> DataRollouts:
+    """Integrate the model from the first sample of one trajectory per (field, frequency)
+    block, drawn with ``rng``, over ``duration_s`` (or the trajectory), in the documented
+    rotating field, and compare with the trajectory as given (before any added noise).
+
+    These trajectories were among those fitted: the error measures how well the recovered
+    equations reproduce the data, not a prediction for new rollers.
+    """
+    by_block: dict[tuple[float, float], list[int]] = {}
+    for k, key in enumerate(zip(data.field_mT.tolist(), data.frequency_hz.tolist(), strict=True)):
+        by_block.setdefault(key, []).append(k)
+    picks = [int(rng.choice(ks)) for _, ks in sorted(by_block.items())]
+    ids, ts, states, preds, errors = [], [], [], [], []
+    for k in picks:
+        t = data.t[k]
+        keep = t <= t[0] + duration_s + 1e-9
+        tk, ref = t[keep], data.z[k][keep, :5]
+        pred = model.simulate(ref[0], tk, frequency_hz=float(data.frequency_hz[k]),
+                              field_mT=float(data.field_mT[k]))  # fmt: skip
+        ids.append(data.roller_ids[k])
+        ts.append(tk)
+        states.append(ref)
+        preds.append(pred)
+        errors.append(trajectory_rel_error(pred, ref, model.state_scale_))
+    return DataRollouts(ids, ts, states, preds, np.asarray(errors), duration_s)

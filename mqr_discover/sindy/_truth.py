@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import numpy as np
+from numpy.typing import NDArray
+
 from reference_model import MT_PER_T, PAM2_PER_AM2, UM_PER_M, RollerParameters
 
 from ._library import STATE, VARIABLES, monomial_name
@@ -80,9 +83,18 @@ def true_equations(params: RollerParameters, *, tol: float = 1e-12) -> dict[str,
     Returns
     -------
     dict
-        Keyed by ``vx vy mx my mz``; 18 terms with μ_⊥ = μ_r, 22 otherwise.
+        Keyed by ``vx vy mx my mz``; 18 terms with μ_⊥ = μ_r, 20 otherwise (the two terms
+        ``vy my Bx`` and ``vx mx By`` come back with coefficient μ_⊥ − μ_r).
     """
-    k = scaled_constants(params)
+    return constants_equations(scaled_constants(params), tol=tol)
+
+
+def constants_equations(
+    k: Mapping[str, float], *, tol: float = 1e-12
+) -> dict[str, dict[str, float]]:
+    """:func:`true_equations` from the scaled constants ``c mu_r mu_perp g``
+    (:func:`scaled_constants`); ``tol=0`` keeps every term that is not exactly zero, so that the
+    coefficients are smooth functions of the constants."""
     vx, vy, mx, my, mz, bx, by, dbx, dby = (Poly.var(n) for n in VARIABLES)
     c, mu_r, mu_perp, g = k["c"], k["mu_r"], k["mu_perp"], k["g"]
     omega_z = mu_perp * (mx * by - my * bx)
@@ -97,8 +109,46 @@ def true_equations(params: RollerParameters, *, tol: float = 1e-12) -> dict[str,
     out: dict[str, dict[str, float]] = {}
     for eq in STATE:
         terms = rhs[eq].terms
-        biggest = max(abs(v) for v in terms.values())
+        biggest = max((abs(v) for v in terms.values()), default=0.0)
         out[eq] = {
             monomial_name(e): float(v) for e, v in sorted(terms.items()) if abs(v) > tol * biggest
         }
+    return out
+
+
+#: The structural constants the coefficients are linear in.
+STRUCTURE: tuple[str, ...] = ("c", "mu_perp", "mu_perp*g", "mu_r", "g")
+
+
+def structure_matrix(feature_names: list[str]) -> NDArray[np.float64]:
+    """The truth as a linear function of the structural constants :data:`STRUCTURE`.
+
+    Every true coefficient is a sum of one of c, μ_⊥, μ_⊥ g, μ_r, g (scaled units) times a
+    fixed number: ``coef = basis @ kappa`` with ``kappa`` the five constants.
+
+    Returns
+    -------
+    ndarray, shape (5, n_features, 5)
+        ``[equation, feature, constant]``; true terms outside ``feature_names`` are left out
+        (give the whole tensor library and reduce it, as :func:`~._estimate.structure` does).
+    """
+    index = {n: j for j, n in enumerate(feature_names)}
+    out = np.zeros((len(STATE), len(feature_names), len(STRUCTURE)))
+    probes = {
+        "c": {"c": 1.0, "mu_r": 0.0, "mu_perp": 0.0, "g": 0.0},
+        "mu_perp": {"c": 0.0, "mu_r": 0.0, "mu_perp": 1.0, "g": 0.0},
+        "mu_r": {"c": 0.0, "mu_r": 1.0, "mu_perp": 0.0, "g": 0.0},
+        "g": {"c": 0.0, "mu_r": 0.0, "mu_perp": 0.0, "g": 1.0},
+        "both": {"c": 0.0, "mu_r": 0.0, "mu_perp": 1.0, "g": 1.0},
+    }
+    values = {name: constants_equations(k, tol=0.0) for name, k in probes.items()}
+    for i, eq in enumerate(STATE):
+        for name, col in (("c", 0), ("mu_perp", 1), ("mu_r", 3), ("g", 4)):
+            for term, v in values[name][eq].items():
+                if term in index:
+                    out[i, index[term], col] += v
+        for term, v in values["both"][eq].items():
+            both = v - values["mu_perp"][eq].get(term, 0.0) - values["g"][eq].get(term, 0.0)
+            if term in index:
+                out[i, index[term], 2] += both
     return out

@@ -1,0 +1,198 @@
+"""The mobilities from the recovered coefficients, and the check of a claimed truth.
+
+**Estimate.** Every true coefficient is c, μ_⊥, μ_⊥ g, μ_r or g times a fixed number
+(:func:`~._truth.structure_matrix`), with c = μ_r / (a μ̃_t) and g = a μ̃_t. The three
+mobilities are fitted to the recovered coefficients in the metric of the candidates' Gram
+matrix — the inverse covariance of least-squares coefficients, so that a well-determined term
+weighs more than a poorly determined one — each equation normalised by its rates' sum of
+squares. Intervals: the same fit on each bootstrap resample of the trajectories (percentiles).
+
+**Check.** A claimed model is compared with the data's own model on trajectories neither was
+fitted to: for each trajectory the residual of the claimed coefficients against that of the fit
+made without the trajectory's cross-validation fold. A true claim does not predict held-out
+trajectories worse than an estimate does; a one-sided test over the (independent) trajectories
+per equation, at level ``check_alpha`` split over the five equations, flags a claim that does,
+by more than ``check_margin`` of the rates' variance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reference_model import RollerParameters
+
+from ._library import STATE
+from ._model import MQRSindy
+from ._regression import Statistics
+from ._settings import SindySettings
+from ._truth import STRUCTURE, scaled_constants, structure_matrix
+
+FloatArray = NDArray[np.float64]
+
+MOBILITY_NAMES = ("mu_r", "mu_perp", "mu_t")
+UNIT = "1/(N m s)"
+
+
+def _constants(log_mu: FloatArray, radius_m: float) -> FloatArray:
+    mu_r, mu_perp, mu_t = np.exp(log_mu)
+    k = scaled_constants(RollerParameters(radius_m=radius_m, mu_r=mu_r, mu_perp=mu_perp, mu_t=mu_t))
+    return np.array([k["c"], k["mu_perp"], k["mu_perp"] * k["g"], k["mu_r"], k["g"]])
+
+
+def _normal_equations(
+    coef: FloatArray, gram: FloatArray, squares: FloatArray, basis: FloatArray, scale: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``M``, ``v`` of ``Σ_e (Sκ − ξ_e)ᵀ G (Sκ − ξ_e) / q_e = κᵀMκ − 2κᵀv + const``."""
+    m = np.zeros((len(STRUCTURE), len(STRUCTURE)))
+    v = np.zeros(len(STRUCTURE))
+    for e in range(len(STATE)):
+        s_e = basis[e] * scale[:, None]  # onto the pre-scaled columns
+        x_e = coef[e] * scale
+        gs = gram @ s_e
+        m += s_e.T @ gs / squares[e]
+        v += gs.T @ x_e / squares[e]
+    return m, v
+
+
+def fit_mobilities(
+    coef: FloatArray,
+    gram: FloatArray,
+    squares: FloatArray,
+    basis: FloatArray,
+    scale: FloatArray,
+    radius_m: float,
+) -> FloatArray:
+    """μ_r, μ_⊥, μ̃_t [1/(N m s)] fitted to ``coef`` (5, F) in the metric ``gram`` (F, F)."""
+    from scipy.optimize import least_squares
+
+    m, v = _normal_equations(coef, gram, squares, basis, scale)
+    w, u = np.linalg.eigh(0.5 * (m + m.T))
+    w = np.clip(w, w.max() * 1e-14, None)
+    root = (u * np.sqrt(w)) @ u.T
+    target = np.linalg.solve(root, v)
+    kappa = np.linalg.lstsq(m, v, rcond=None)[0]  # the five constants, unconstrained
+    torque = scaled_constants(RollerParameters(radius_m=radius_m, mu_r=1.0, mu_perp=1.0, mu_t=1.0))
+    start = []
+    for value, unit in ((kappa[3], torque["mu_r"]), (kappa[1], torque["mu_perp"]),
+                        (kappa[4] / torque["g"], 1.0)):  # fmt: skip
+        guess = value / unit
+        start.append(math.log(guess) if np.isfinite(guess) and guess > 0 else math.log(5e13))
+    sol = least_squares(
+        lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="lm",
+        xtol=1e-14, ftol=1e-14,
+    )  # fmt: skip
+    return np.exp(sol.x)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The mobilities and their bootstrap intervals (95 %), [1/(N m s)]."""
+
+    value: dict[str, float]
+    interval: dict[str, tuple[float, float]]
+    radius_m: float
+    n_bootstrap: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            name: {
+                "value": self.value[name],
+                "interval_95": list(self.interval[name]),
+                "unit": UNIT,
+            }
+            for name in MOBILITY_NAMES
+        } | {
+            "radius_m": self.radius_m,
+            "method": "the truth's structure fitted to the recovered coefficients in the "
+            "metric of the candidates' Gram matrix; intervals: percentiles over "
+            f"{self.n_bootstrap} bootstrap resamples of the trajectories",
+        }
+
+
+def structure(model: MQRSindy) -> FloatArray:
+    """:func:`~._truth.structure_matrix` over the model's monomials, shape (5, F, 5): over the
+    whole tensor library, reduced onto the kept monomials by the data's input relations."""
+    full = structure_matrix(model.full_feature_names_)
+    return np.einsum("kf,efc->ekc", model.reduction_, full)  # type: ignore[no-any-return]
+
+
+def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
+    """μ_r, μ_⊥ and μ̃_t from a fitted model (see the module docstring)."""
+    stats: Statistics = model.statistics_
+    basis = structure(model)
+    squares = stats.squares.sum(0)
+    value = fit_mobilities(
+        model.coef_, stats.gram.sum(0), squares, basis, stats.col_scale, radius_m
+    )
+    boots = []
+    for w, coef in zip(model.bootstrap_weights_, model.bootstrap_coef_, strict=True):
+        gram = np.einsum("k,kfg->fg", w, stats.gram)
+        sq = w @ stats.squares
+        boots.append(fit_mobilities(coef, gram, sq, basis, stats.col_scale, radius_m))
+    b = np.array(boots)
+    lo, hi = np.percentile(b, [2.5, 97.5], axis=0)
+    return Estimate(
+        value=dict(zip(MOBILITY_NAMES, value.tolist(), strict=True)),
+        interval={n: (float(lo[i]), float(hi[i])) for i, n in enumerate(MOBILITY_NAMES)},
+        radius_m=radius_m,
+        n_bootstrap=len(b),
+    )
+
+
+def claimed_coefficients(model: MQRSindy, params: RollerParameters) -> FloatArray:
+    """The claimed model over the model's monomials, shape (5, F): the truth's structure at the
+    claimed constants (its terms are all in the library whenever the fit can represent it)."""
+    k = scaled_constants(params)
+    kappa = np.array([k["c"], k["mu_perp"], k["mu_perp"] * k["g"], k["mu_r"], k["g"]])
+    return structure(model) @ kappa  # type: ignore[no-any-return]
+
+
+def check_claim(
+    model: MQRSindy, claimed: RollerParameters, estimate: Estimate, st: SindySettings
+) -> dict[str, Any]:
+    """``truth_check`` of ``sindy.json``: the claim against the data (module docstring)."""
+    from scipy.stats import norm
+
+    stats: Statistics = model.statistics_
+    claim = claimed_coefficients(model, claimed)
+    rss_claim = stats.residuals(claim)  # (K, 5)
+    rss_oof = np.zeros_like(rss_claim)
+    for f, held in enumerate(model.folds_):
+        rss_oof[held] = stats.residuals(model.fold_coef_[f])[held]
+    total = stats.squares.sum(0)  # (5,)
+    d = (rss_claim - rss_oof) / total  # each trajectory's share of the excess, per equation
+    k = len(d)
+    excess = d.sum(0)
+    se = d.std(0, ddof=1) * math.sqrt(k)
+    z = np.where(se > 0, excess / np.where(se > 0, se, 1.0), np.inf * np.sign(excess))
+    critical = float(norm.ppf(1 - st.check_alpha / len(STATE)))
+    worse = (z > critical) & (excess > st.check_margin)
+    per_eq = {
+        eq: {
+            "excess_error": float(excess[i]),
+            "z": float(z[i]),
+            "claimed_error": float(rss_claim[:, i].sum() / total[i]),
+            "data_model_error": float(rss_oof[:, i].sum() / total[i]),
+            "inconsistent": bool(worse[i]),
+        }
+        for i, eq in enumerate(STATE)
+    }
+    claimed_mu = {"mu_r": claimed.mu_r, "mu_perp": claimed.mu_perp, "mu_t": claimed.mu_t}
+    return {
+        "consistent": not bool(worse.any()),
+        "claimed_parameters": claimed_mu,
+        "estimated_parameters": estimate.to_dict(),
+        "per_equation": per_eq,
+        "rule": (
+            "per equation, the claimed model's error on held-out trajectories minus that of "
+            "the fit made without them, as a fraction of the rates' sum of squares "
+            f"(excess_error); inconsistent if z > {critical:.3g} (one-sided, level "
+            f"{st.check_alpha:g} over {len(STATE)} equations, over {k} trajectories) and "
+            f"excess_error > {st.check_margin:g}"
+        ),
+    }
