@@ -13,16 +13,11 @@ from helpers import run_cli as run
 from helpers import truth_rows
 
 from mqr_discover import PRESETS, generate
-from mqr_discover.sindy._fit import add_noise
+from mqr_discover.sindy._data import add_noise
 from mqr_discover.sindy._library import STATE
-from mqr_discover.sindy._model import (
-    SR3_EXPECTED,
-    STLSQ_EXPECTED,
-    IntegrationError,
-    MQRSindy,
-    SindySettings,
-    _expected,
-)
+from mqr_discover.sindy._model import IntegrationError, MQRSindy
+from mqr_discover.sindy._regression import SR3_EXPECTED, expected_warnings
+from mqr_discover.sindy._settings import SindySettings
 
 
 @pytest.mark.filterwarnings("error")  # the strong fit on clean data warns about nothing
@@ -172,16 +167,14 @@ def test_only_the_expected_optimizer_warnings_are_filtered():
     from sklearn.exceptions import ConvergenceWarning
 
     raised = [
-        ("STLSQ did not converge after 20 iterations.", ConvergenceWarning),
         ("SR3 did not converge after 200 iterations.", ConvergenceWarning),
-        ("Sparsity parameter is too big (0.5) and eliminated all coefficients", UserWarning),
         ("Ill-conditioned matrix", LinAlgWarning),
         ("lbfgs failed to converge", ConvergenceWarning),
         ("something else", UserWarning),
     ]
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
-        with _expected(STLSQ_EXPECTED + SR3_EXPECTED):
+        with expected_warnings(SR3_EXPECTED):
             for message, category in raised:
                 warnings.warn(message, category, stacklevel=1)
-    assert [str(w.message) for w in seen] == [m for m, _ in raised[3:]]
+    assert [str(w.message) for w in seen] == [m for m, _ in raised[1:]]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -22,7 +21,6 @@ from mqr_discover.sindy._metrics import (
     support_scores,
     trajectory_rel_error,
 )
-from mqr_discover.sindy._report import _clean
 from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters, rotating_field
 
@@ -197,8 +195,3 @@ def test_gram_diagnostics_names_a_collinear_group():
     d = gram_diagnostics(a.T @ a / len(a), ["p", "q", "r", "s"])
     assert d["condition_number"] > 1e3
     assert set(d["collinear_groups"][0]["terms"]) == {"p", "q", "s"}
-
-
-def test_json_cleaning_turns_non_finite_into_null():
-    text = json.dumps(_clean({"a": np.float64("inf"), "b": [np.int64(2), np.nan]}), allow_nan=False)
-    assert json.loads(text) == {"a": None, "b": [2, None]}

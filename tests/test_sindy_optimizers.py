@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from helpers import truth_rows
 
-from mqr_discover.sindy._fit import add_noise
+from mqr_discover.sindy._data import add_noise
 from mqr_discover.sindy._library import STATE
-from mqr_discover.sindy._model import MQRSindy, SindySettings
+from mqr_discover.sindy._model import MQRSindy
+from mqr_discover.sindy._settings import SindySettings
 
 QUICK = {"thresholds": (0.03, 0.06, 0.1, 0.2, 0.3), "cv_folds": 3}
 
@@ -49,16 +50,12 @@ def test_weak_form_beats_smoothing_on_the_moment_equations_at_1pc_noise(small_tr
 @pytest.mark.parametrize("optimizer", ["sr3", "ensemble"])
 def test_sr3_and_the_trajectory_bootstrap_recover_noise_free_data(small_trajectories, optimizer):
     z, t = small_trajectories
-    st = SindySettings(optimizer=optimizer, ensemble_models=5, **QUICK)
+    st = SindySettings(optimizer=optimizer, n_bootstrap=5, **QUICK)
     model = MQRSindy(st, random_state=0).fit(z, t)
     truth = truth_rows(model)
     assert np.array_equal(model.coef_ != 0, truth != 0)
     assert _rel(model) < 1e-3
-    if optimizer == "ensemble":
-        assert model.inclusion_probability_ is not None
-        assert np.all(model.inclusion_probability_[truth != 0] == 1.0)
-    else:
-        assert model.inclusion_probability_ is None
+    assert np.all(model.inclusion_probability_[truth != 0] == 1.0)
 
 
 @pytest.mark.parametrize(
@@ -67,10 +64,11 @@ def test_sr3_and_the_trajectory_bootstrap_recover_noise_free_data(small_trajecto
         ({"optimizer": "lasso"}, "optimizer"),
         ({"formulation": "integral"}, "formulation"),
         ({"sr3_nu": 0.0}, "sr3_nu"),
-        ({"ensemble_models": 1}, "ensemble_models"),
+        ({"n_bootstrap": 1}, "n_bootstrap"),
         ({"ensemble_inclusion": 0.0}, "ensemble_inclusion"),
         ({"weak_subdomains": 0}, "weak_subdomains"),
         ({"weak_half_width_s": -1.0}, "weak_half_width_s"),
+        ({"library": "fourier"}, "library"),
     ],
 )
 def test_bad_optimizer_settings_are_rejected(kwargs, match):
@@ -78,7 +76,14 @@ def test_bad_optimizer_settings_are_rejected(kwargs, match):
         SindySettings(**kwargs)
 
 
-def test_weak_windows_longer_than_the_trajectories_are_rejected(small_trajectories):
-    z, t = small_trajectories
-    with pytest.raises(ValueError, match="weak_half_width_s"):
-        MQRSindy(SindySettings(formulation="weak", weak_half_width_s=0.3)).fit(z, t)
+def test_the_weak_window_follows_the_sampling_and_fits_the_trajectories(small_trajectories):
+    from mqr_discover.sindy._rows import weak_window
+
+    z, t = small_trajectories  # 0.5 s every 5 ms
+    w = weak_window(t, SindySettings())
+    assert w.half_width_s == pytest.approx(0.05) and w.samples_per_window == 21
+    coarse = [ti[::4] for ti in t]  # every 20 ms: the window widens with the interval
+    w = weak_window(coarse, SindySettings())
+    assert w.half_width_s == pytest.approx(0.2) and w.samples_per_window == 21
+    w = weak_window(t, SindySettings(weak_half_width_s=0.3))  # longer than half the data
+    assert w.shortened and w.half_width_s == pytest.approx(0.45 * 0.5)
