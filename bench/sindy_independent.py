@@ -52,7 +52,7 @@ def main() -> None:
                 start = time.perf_counter()
                 fit = fit_sindy(data, noise=level, seed=seed, truth="none")
                 wall = time.perf_counter() - start
-                names, truth = truth_matrix(truth_terms, fit.feature_names)
+                _names, truth = truth_matrix(truth_terms, fit.feature_names)
                 coef = np.zeros_like(truth)
                 coef[:, : fit.coefficients.shape[1]] = fit.coefficients
                 s = support_scores(coef, truth)

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from mqr_discover.sindy._fit import _fit_and_score, load_scaled_trajectories
 
 from mqr_discover import PRESETS, generate
 from mqr_discover._dataset import load_dataset
-from mqr_discover.sindy._fit import _fit_and_score, load_scaled_trajectories
 from mqr_discover.sindy._model import SindySettings
 from mqr_discover.sindy._rollout import held_out_rollers
 from mqr_discover.sindy._truth import true_equations

@@ -54,7 +54,7 @@ def plain_pysindy(data, noise: float, seed: int, held) -> dict[str, float]:
             model.fit(x, t=data.t, u=u, feature_names=NAMES)
         names = [n.replace(" ", " ") for n in model.get_feature_names()]
         coef = np.asarray(model.coefficients())
-        names_all, truth = truth_matrix(truth_terms, names)
+        _names_all, truth = truth_matrix(truth_terms, names)
         full = np.zeros_like(truth)
         full[:, : len(names)] = coef
         s = support_scores(full, truth)

@@ -149,7 +149,7 @@ def test_a_manifest_without_mobilities_is_fitted_unscored_and_the_mobilities_est
         lo, hi = est[name]["interval_95"]
         assert lo <= est[name]["value"] <= hi
     # The support, scored here against the values the data were made with.
-    names, truth = truth_matrix(
+    _names, truth = truth_matrix(
         true_equations(RollerParameters(**UNEQUAL)), report["feature_names"]
     )
     coef = np.array([report["coefficients"][eq] for eq in ("vx", "vy", "mx", "my", "mz")])

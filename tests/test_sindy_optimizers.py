@@ -79,7 +79,7 @@ def test_bad_optimizer_settings_are_rejected(kwargs, match):
 def test_the_weak_window_follows_the_sampling_and_fits_the_trajectories(small_trajectories):
     from mqr_discover.sindy._rows import weak_window
 
-    z, t = small_trajectories  # 0.5 s every 5 ms
+    _z, t = small_trajectories  # 0.5 s every 5 ms
     w = weak_window(t, SindySettings())
     assert w.half_width_s == pytest.approx(0.05) and w.samples_per_window == 21
     coarse = [ti[::4] for ti in t]  # every 20 ms: the window widens with the interval

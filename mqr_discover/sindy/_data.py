@@ -102,6 +102,7 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
         A missing or malformed dataset, a ``tracks`` output (positions only), or trajectories
         that fail a check; one line naming the file, the roller and the column.
     """
+    claimed: RollerParameters | None
     if isinstance(data, Dataset):
         ds, claimed = data, data.params
     else:

@@ -14,6 +14,7 @@ import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -57,7 +58,10 @@ def reduction_matrix(
     reduce = np.zeros((len(keep_cols), len(full)))
     for c, j in kept_pos.items():
         reduce[j, c] = 1.0
-    relations = {tuple(d["exponents"]): d["combination"] for d in dependent}  # type: ignore[arg-type,call-overload]
+    relations: dict[tuple[int, ...], Any] = {
+        tuple(d["exponents"]): d["combination"]  # type: ignore[arg-type]
+        for d in dependent
+    }
     for i, row in enumerate(np.asarray(full)):
         u = tuple(int(v) for v in row[n_state:])
         if i in kept_pos or u not in relations:

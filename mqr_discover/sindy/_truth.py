@@ -25,7 +25,7 @@ _T_PER_MT = 1.0 / MT_PER_T
 class Poly:
     """A polynomial over :data:`VARIABLES`: ``{exponent tuple: coefficient}``."""
 
-    def __init__(self, terms: Mapping[tuple[int, ...], float] | None = None) -> None:
+    def __init__(self, terms: Mapping[tuple[int, ...], complex] | None = None) -> None:
         self.terms = {e: c for e, c in (terms or {}).items() if c != 0.0}
 
     @classmethod
@@ -46,10 +46,10 @@ class Poly:
     def __sub__(self, other: Poly) -> Poly:
         return self + (-other)
 
-    def __mul__(self, other: Poly | float) -> Poly:
+    def __mul__(self, other: Poly | complex) -> Poly:
         if not isinstance(other, Poly):
             return Poly({e: c * other for e, c in self.terms.items()})
-        out: dict[tuple[int, ...], float] = {}
+        out: dict[tuple[int, ...], complex] = {}
         for e1, c1 in self.terms.items():
             for e2, c2 in other.terms.items():
                 e = tuple(a + b for a, b in zip(e1, e2, strict=True))
@@ -111,7 +111,9 @@ def constants_equations(
         terms = rhs[eq].terms
         biggest = max((abs(v) for v in terms.values()), default=0.0)
         out[eq] = {
-            monomial_name(e): float(v) for e, v in sorted(terms.items()) if abs(v) > tol * biggest
+            monomial_name(e): float(complex(v).real)
+            for e, v in sorted(terms.items())
+            if abs(v) > tol * biggest
         }
     return out
 
