@@ -21,8 +21,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--optimizer", default="stlsq", choices=["stlsq", "sr3", "ensemble"])
     ap.add_argument("--formulation", default="weak", choices=["strong", "weak"])
+    ap.add_argument("--library", default="symmetric", choices=["symmetric", "monomial"])
     args = ap.parse_args()
-    settings = SindySettings(optimizer=args.optimizer, formulation=args.formulation)
+    settings = SindySettings(
+        optimizer=args.optimizer, formulation=args.formulation, library=args.library
+    )
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data
         if data is None:
@@ -37,7 +40,10 @@ def main() -> None:
         )
         wall = time.perf_counter() - start
     assert report.noise_sweep is not None
-    print(f"optimizer {args.optimizer}, formulation {args.formulation}, seed {args.seed}")
+    print(
+        f"optimizer {args.optimizer}, formulation {args.formulation}, library {args.library}, "
+        f"seed {args.seed}"
+    )
     print(report.noise_sweep.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     n = len(report.noise_sweep) + 1
     print(f"wall time {wall:.1f} s for {n} fits with rollouts ({wall / n:.1f} s per fit)")

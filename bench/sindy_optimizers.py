@@ -1,8 +1,8 @@
 """Optimizers and formulations of ``fit-sindy``, measured on ``--preset sindy`` data.
 
-Same data, noise, seeds, library (the collinearity-free monomial library), cross-validated 1-SE
+Same data, noise, seeds, cross-validated 1-SE
 threshold selection, scores and held-out rollouts as ``mqr-discover fit-sindy``; only
-``SindySettings.optimizer`` / ``formulation`` change. The truth is used only for scoring.
+``SindySettings.optimizer`` / ``formulation`` / ``library`` change. The truth is used only for scoring.
 
     .venv/bin/python bench/sindy_optimizers.py                 # generates the data in a temp dir
     .venv/bin/python bench/sindy_optimizers.py --data data/sindy --noise 0,0.1 --methods stlsq,weak
@@ -19,29 +19,27 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
-from mqr_discover.sindy._fit import _fit_and_score, load_scaled_trajectories
 
 from mqr_discover import PRESETS, generate
-from mqr_discover._dataset import load_dataset
-from mqr_discover.sindy._model import SindySettings
-from mqr_discover.sindy._rollout import held_out_rollers
-from mqr_discover.sindy._truth import true_equations
+from mqr_discover.sindy import SindySettings, fit_sindy
 
+MONO = {"library": "monomial"}
 METHODS: dict[str, SindySettings] = {
-    # STLSQ on derivatives (finite differences, Savitzky-Golay under noise): the default
-    # before this comparison.
-    "stlsq": SindySettings(formulation="strong"),
-    # STLSQ, then 30 bootstrap resamples of the trajectories at the selected thresholds:
+    # STLSQ on derivatives (finite differences, Savitzky-Golay under noise), every monomial in
+    # every equation: the first default.
+    "stlsq": SindySettings(formulation="strong", **MONO),
+    # STLSQ, then the bootstrap resamples of the trajectories at the selected thresholds:
     # median coefficients, kept if the inclusion probability is >= 0.5.
-    "ensemble": SindySettings(formulation="strong", optimizer="ensemble"),
+    "ensemble": SindySettings(formulation="strong", optimizer="ensemble", **MONO),
     # pysindy SR3, L0 penalty equivalent to the same thresholds, refitted on its support.
-    "sr3": SindySettings(formulation="strong", optimizer="sr3"),
-    # Weak form (pysindy WeakPDELibrary over the same monomials), STLSQ: the default now.
-    "weak": SindySettings(formulation="weak"),
+    "sr3": SindySettings(formulation="strong", optimizer="sr3", **MONO),
+    # Weak form (pysindy WeakPDELibrary over the same monomials), STLSQ: the second default.
+    "weak": SindySettings(formulation="weak", **MONO),
     # Weak form and the trajectory bootstrap.
-    "weak+ensemble": SindySettings(formulation="weak", optimizer="ensemble"),
+    "weak+ensemble": SindySettings(formulation="weak", optimizer="ensemble", **MONO),
+    # Weak form, rotation-covariant candidates thresholded on the monomials: the default now.
+    "weak+symmetric": SindySettings(),
 }
 
 
@@ -73,19 +71,11 @@ def main() -> None:
         if data is None:
             data = Path(tmp) / "sindy"
             generate(data, PRESETS["sindy"], seed=0)
-        ds = load_dataset(data, need_trajectories=True)
-        z, t, ids = load_scaled_trajectories(ds)
-        truth = true_equations(ds.params)
-        # Seeds exactly as fit_sindy derives them.
-        noise_seed, cv_seed, held_seed = np.random.SeedSequence(args.seed).spawn(3)
-        rollers = ds.rollers[ds.rollers["roller_id"].isin(ids)]
-        held_int = int(np.random.default_rng(held_seed).integers(2**31, 2**32))
-        held = held_out_rollers(ds, rollers, held_int)
         rows = []
         for noise in [float(v) for v in args.noise.split(",")]:
             for name in args.methods.split(","):
                 start = time.perf_counter()
-                fit = _fit_and_score(z, t, truth, held, METHODS[name], noise, (noise_seed, cv_seed))
+                fit = fit_sindy(data, noise=noise, seed=args.seed, settings=METHODS[name])
                 wall = time.perf_counter() - start
                 m = fit.metrics
                 rows.append(
