@@ -7,7 +7,9 @@ from typing import Any
 
 import click
 
-from reference_model import InputError, check_output
+from reference_model import InputError
+
+from .._io import check_output
 
 # Light modules (no pysindy): the defaults come from the settings, never typed twice.
 from ..sindy._settings import FORMULATIONS, LIBRARIES, TRUTHS, FitOptions, SindySettings

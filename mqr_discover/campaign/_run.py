@@ -18,7 +18,6 @@ import pandas as pd
 from reference_model import (
     LABEL_NAMES,
     CampaignDesign,
-    DatasetWriter,
     InitialConditions,
     Label,
     Provenance,
@@ -26,46 +25,21 @@ from reference_model import (
     SimulationResult,
     SimulationSettings,
     Trajectories,
-    atomic_directory,
     check_field,
-    check_output,
     check_step,
     label_counts,
     merge_label_counts,
-    new_manifest,
-    read_initial_conditions,
     rollers_frame,
     simulate,
     simulate_trajectories,
     trajectories_frame,
 )
 
-from .._dataset import Dataset
+from .._dataset import Dataset, DatasetWriter, new_manifest
+from .._inputs import read_initial_conditions
+from .._io import atomic_directory, check_output
 from ._presets import Preset
-
-
-@dataclass(frozen=True)
-class GenerateSummary:
-    """What ``generate`` wrote.
-
-    Attributes
-    ----------
-    path : Path
-        The dataset directory.
-    counts : DataFrame
-        Label counts per (field, frequency) with the anomalous percentage.
-    n_rollers : int
-    wall_time_s : float
-        Simulation wall time [s].
-    figure : Path or None
-        The example-trajectory figure, if trajectories were kept.
-    """
-
-    path: Path
-    counts: pd.DataFrame
-    n_rollers: int
-    wall_time_s: float
-    figure: Path | None
+from ._result import GenerateSummary
 
 
 def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:
@@ -170,7 +144,7 @@ def _plan(
     """The batches to simulate, checked against the step guard before any work starts."""
     settings = preset.settings
     if initial_conditions is None:
-        design = preset.design
+        design = preset.for_parameters(params).design
         check_step(_fastest(design), params, settings, name="the design's fastest-turning roller")
         return _Plan(design.n_rollers, _campaign_batches(design, seed), design, seed)
     given = (
@@ -354,7 +328,7 @@ def generate(
         figure = None
         if writer.n_trajectories:
             warm_up.join()
-            from ._figures import plot_example_trajectories
+            from ._figure import plot_example_trajectories
 
             figure = staging / "trajectories.png"
             plot_example_trajectories(
@@ -414,31 +388,3 @@ def _import_matplotlib() -> None:
 
     matplotlib.use("Agg")
     importlib.import_module("matplotlib.pyplot")
-
-
-def format_counts(counts: pd.DataFrame) -> str:
-    """The per-frequency label table printed at the end of ``generate``."""
-    table = counts.copy()
-    total = table[["regular", "anomalous", "straight", "total"]].sum()
-    show_field = table["field_mT"].nunique() > 1
-    lines = []
-    head = f"{'B0 [mT]':>8} " if show_field else ""
-    head += (
-        f"{'f [Hz]':>7} {'regular':>9} {'anomalous':>10} {'straight':>9} {'total':>8} {'anom %':>7}"
-    )
-    lines.append(head)
-    for row in table.itertuples(index=False):
-        line = f"{row.field_mT:8.2f} " if show_field else ""
-        line += (
-            f"{row.frequency_hz:7.2f} {row.regular:9d} {row.anomalous:10d} {row.straight:9d} "
-            f"{row.total:8d} {row.anomalous_pct:7.2f}"
-        )
-        lines.append(line)
-    pct = 100.0 * total["anomalous"] / total["total"]
-    line = f"{'':8} " if show_field else ""
-    line += (
-        f"{'all':>7} {total['regular']:9d} {total['anomalous']:10d} {total['straight']:9d} "
-        f"{total['total']:8d} {pct:7.2f}"
-    )
-    lines.append(line)
-    return "\n".join(lines)
