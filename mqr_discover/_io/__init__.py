@@ -5,6 +5,8 @@
   (:func:`read_json`, :func:`read_toml`).
 - atomic outputs (:func:`atomic_directory`, :func:`atomic_file`, :func:`check_output`): built
   in a hidden staging sibling, published only when complete, replacing only what this tool wrote.
+- :mod:`._durable`: single files written durably into an output that grows while a command
+  runs (:func:`replace_file`, :func:`append_line`).
 """
 
 from reference_model import (
@@ -16,6 +18,7 @@ from reference_model import (
     remove_stale_staging,
 )
 
+from ._durable import append_line, replace_file
 from ._files import MAX_CONFIG_BYTES, MAX_TABLE_BYTES, input_file, read_text, table_kind
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
 
@@ -25,6 +28,7 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_TABLE_BYTES",
     "InputError",
+    "append_line",
     "atomic_directory",
     "atomic_file",
     "check_output",
@@ -34,6 +38,7 @@ __all__ = [
     "read_text",
     "read_toml",
     "remove_stale_staging",
+    "replace_file",
     "table_kind",
     "to_jsonable",
     "write_json",

@@ -107,18 +107,20 @@ def _integer(text: str, where: str) -> int:
 
 
 def _check_integers(value: Any, where: str) -> None:
-    """TOML has no hook for integer literals: check the parsed values instead."""
-    stack = [value]
+    """TOML has no hook for integer literals: check the parsed values instead (the message
+    names the key, ``axes.frequency_hz.num``)."""
+    stack: list[tuple[str, Any]] = [("", value)]
     while stack:
-        item = stack.pop()
+        key, item = stack.pop()
+        at = f"{where}: {key}" if key else where
         if isinstance(item, dict):
-            stack.extend(item.values())
+            stack.extend((f"{key}.{k}" if key else str(k), v) for k, v in item.items())
         elif isinstance(item, list):
-            stack.extend(item)
+            stack.extend((f"{key}[{i}]", v) for i, v in enumerate(item))
         elif isinstance(item, int) and not isinstance(item, bool) and abs(item) >= 2**63:
-            raise InputError(f"{where}: the integer {str(item)[:12]}... is too large")
+            raise InputError(f"{at}: the integer {str(item)[:12]}... is too large")
         elif isinstance(item, float) and not math.isfinite(item):
-            raise InputError(f"{where}: {item} is not a finite number")
+            raise InputError(f"{at}: {item} is not a finite number")
 
 
 def read_json(
