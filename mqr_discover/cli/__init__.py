@@ -19,7 +19,7 @@ import click
 
 from ._anomaly import predict_anomaly
 from ._calibrate import calibrate
-from ._common import fail
+from ._common import Terminated, fail
 from ._explain import explain
 from ._generate import generate
 from ._relabel import relabel
@@ -49,10 +49,6 @@ def _show_warning(
     line: str | None = None,
 ) -> None:
     click.echo(f"mqr-discover: warning: {message}", err=True)
-
-
-class Terminated(SystemExit):
-    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up."""
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:
@@ -86,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("mqr-discover: aborted", err=True)
         sys.exit(1)
     except Terminated as exc:
-        click.echo("mqr-discover: terminated (SIGTERM); partial output removed", err=True)
+        click.echo(f"mqr-discover: terminated (SIGTERM); {exc.outcome}", err=True)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(int(exc.code or 1))  # outputs are cleaned up; skip the slow interpreter teardown

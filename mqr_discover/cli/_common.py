@@ -120,6 +120,16 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     return base.replace(**changes)
 
 
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up.
+
+    ``outcome`` is what the message says was left; a command that keeps part of its work (a
+    sweep's finished points) sets it before the exception leaves it.
+    """
+
+    outcome: str = "partial output removed"
+
+
 def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
     click.echo(f"mqr-discover: error: {message}", err=True)
