@@ -54,6 +54,7 @@ _LAZY = {
     "run_sweep": ".sweep",
     "SweepGrid": ".sweep",
     "SweepResult": ".sweep",
+    "SweepSettings": ".sweep",
     "read_sweep_rollers": ".sweep",
     "explain": ".explain",
     "ExplainSettings": ".explain",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import logging
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,15 +16,19 @@ from helpers import run_cli as run
 from mqr_discover.campaign import PRESETS, generate
 from mqr_discover.sweep import (
     SweepGrid,
+    SweepSettings,
     grid_from_mapping,
     point_initial_conditions,
     read_grid,
     read_sweep_rollers,
     run_sweep,
-    wilson_interval,
 )
 from mqr_discover.sweep._figure import pooled_fraction
 from reference_model import InitialConditions
+from reference_model._atomic import _HOST
+
+SERIAL = SweepSettings(serial=True)
+QUIET = SweepSettings(serial=True, figure=False)
 
 #: A tiny sweep: 3 frequencies x 2 fields x 2 mobilities, 40 rollers, 0.5 s each.
 TINY = {
@@ -53,7 +59,7 @@ def client():
 @pytest.fixture(scope="module")
 def serial_sweep(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sweep") / "serial"
-    run_sweep(grid_from_mapping(TINY), out, serial=True)
+    run_sweep(grid_from_mapping(TINY), out, SERIAL)
     return out
 
 
@@ -142,44 +148,58 @@ def test_rows_travel_back_when_workers_do_not_see_the_directory(
     from mqr_discover.sweep import _run
 
     monkeypatch.setattr(_run, "workers_share_directory", lambda client, directory: False)
-    result = run_sweep(grid_from_mapping(TINY), tmp_path / "apart", client=client, figure=False)
+    result = run_sweep(
+        grid_from_mapping(TINY), tmp_path / "apart", SweepSettings(figure=False), client=client
+    )
     assert result.executor.endswith("partitions written here")
     pd.testing.assert_frame_equal(
         read_sweep_rollers(tmp_path / "apart"), read_sweep_rollers(serial_sweep), check_exact=True
     )
 
 
+def _dead_pid() -> int:
+    """The id of a process that has ended."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
 def test_resume_after_a_crash_computes_only_the_missing_points(serial_sweep, client, tmp_path):
     grid = grid_from_mapping(TINY)
     out = tmp_path / "crashed"
-    run_sweep(grid, out, serial=True, figure=False)
+    run_sweep(grid, out, QUIET)
     points = out / "points"
-    # the crash: one point never written, one caught mid-write (a temp file), a torn final file
-    (points / "point-000004.parquet").unlink()
-    (points / "point-000007.parquet").rename(points / ".point-000007.parquet.0badc0de.tmp")
-    data = (points / "point-000009.parquet").read_bytes()
-    (points / "point-000009.parquet").write_bytes(data[: len(data) // 2])
+    ledger = out / "ledger.jsonl"
+    # the crash: point 4 written by a worker but not yet recorded, point 7 caught mid-write
+    # (a staging file of the dead process), and the ledger's last line torn
+    lines = ledger.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if '"point_id":4,' not in line and '"point_id":7,' not in line]
+    ledger.write_text("".join(kept[:-2]) + kept[-2][: len(kept[-2]) // 2])
+    (points / "point-000007.parquet").rename(
+        points / f".point-000007.parquet.{_HOST}-{_dead_pid()}-0badc0de.partial"
+    )
     (out / "summary.parquet").unlink()
     with pytest.raises(ValueError, match="not a finished sweep"):
         read_sweep_rollers(out)
     result = run_sweep(grid, out, client=client)
-    assert (result.n_computed, result.n_skipped) == (3, 9)
+    # 4 and 7 unrecorded, the torn line's point too: recomputed without a warning
+    assert (result.n_computed, result.n_skipped) == (4, 8) and result.rejected == ()
     assert not list(points.glob(".*"))
-    pd.testing.assert_frame_equal(result.summary, pd.read_parquet(serial_sweep / "summary.parquet"))
+    pd.testing.assert_frame_equal(result.table, pd.read_parquet(serial_sweep / "summary.parquet"))
     pd.testing.assert_frame_equal(read_sweep_rollers(out), read_sweep_rollers(serial_sweep))
-    again = run_sweep(grid, out, serial=True, figure=False)
+    again = run_sweep(grid, out, QUIET)
     assert (again.n_computed, again.n_skipped) == (0, 12)
     runs = json.loads((out / "manifest.json").read_text())["runs"]
-    assert [r["points_computed"] for r in runs] == [12, 3, 0]
+    assert [r["points_computed"] for r in runs] == [12, 4, 0]
 
 
 def test_a_different_grid_is_refused_unless_forced(serial_sweep, tmp_path):
     out = tmp_path / "s"
-    run_sweep(grid_from_mapping(TINY), out, serial=True, figure=False)
+    run_sweep(grid_from_mapping(TINY), out, QUIET)
     other = grid_from_mapping({**TINY, "seed": 4})
     with pytest.raises(ValueError, match="different grid"):
-        run_sweep(other, out, serial=True)
-    assert run_sweep(other, out, serial=True, force=True, figure=False).n_computed == 12
+        run_sweep(other, out, SERIAL)
+    assert run_sweep(other, out, QUIET, force=True).n_computed == 12
 
 
 def test_summary_counts_and_wilson_interval(serial_sweep):
@@ -188,15 +208,16 @@ def test_summary_counts_and_wilson_interval(serial_sweep):
     counted = rows.groupby("point_id")["label"].apply(lambda s: int((s == "anomalous").sum()))
     np.testing.assert_array_equal(summary["n_anomalous"], counted.to_numpy())
     assert (summary[["n_regular", "n_anomalous", "n_straight"]].sum(axis=1) == 40).all()
-    # the Wilson bounds solve |k/n - p| = z sqrt(p (1 - p) / n)
-    k, n = np.array([0, 3, 17, 40]), np.array([40, 40, 40, 40])
-    low, high = wilson_interval(k, n)
-    p_hat, z = k / n, 1.959964
-    for sel, bound in ((slice(1, None), low[1:]), (slice(None, -1), high[:-1])):
+    assert (summary["n_rollers"] == 40).all()
+    # the Wilson bounds solve |k/n - p| = z sqrt(p (1 - p) / n), z the 97.5 % normal quantile
+    k, n = summary["n_anomalous"].to_numpy(), summary["n_rollers"].to_numpy()
+    z = 1.959964
+    for bound, inside in ((summary["anomalous_low"], k > 0), (summary["anomalous_high"], k < n)):
+        p = bound.to_numpy()[inside]
         np.testing.assert_allclose(
-            np.abs(p_hat[sel] - bound), z * np.sqrt(bound * (1 - bound) / n[sel]), rtol=1e-5
+            np.abs(k[inside] / n[inside] - p), z * np.sqrt(p * (1 - p) / n[inside]), rtol=1e-5
         )
-    assert low[0] == pytest.approx(0, abs=1e-12) and high[-1] == pytest.approx(1, abs=1e-12)
+    assert (summary["anomalous_low"][k == 0] == 0).all()
 
 
 def test_phase_diagram_pools_the_other_axes_and_is_drawn(serial_sweep):
@@ -231,7 +252,10 @@ def test_cli_sweep_runs_and_says_what_it_skipped(tmp_path, capsys):
     [
         ("rollers_per_point = 10\n[axes]\nfrequency = [1]\n", "unknown axis 'frequency'"),
         ("rollers_per_point = 10\n[axes]\nfield_mT = [5]\n", "frequency_hz must be an axis"),
-        ("rollers_per_point = 0\n[axes]\nfrequency_hz = [1]\n", "rollers_per_point must be >= 1"),
+        (
+            "rollers_per_point = 0\n[axes]\nfrequency_hz = [1]\n",
+            "rollers_per_point must be a whole number from 1",
+        ),
         ("[axes]\nfrequency_hz = [1, 1]\n", "repeated values"),
         ("[axes]\nfrequency_hz = [1]\ndt_s = [0.003]\n", "whole multiple of dt"),
         ("[axes]\nfrequency_hz = [1]\nspeed_range_um_s = [20]\n", "range [low, high]"),
@@ -239,7 +263,7 @@ def test_cli_sweep_runs_and_says_what_it_skipped(tmp_path, capsys):
         ("[axes]\nfrequency_hz = [1]\n[fixed]\nfrequency_hz = 2\n", "both swept and fixed"),
         ("[axes]\nfrequency_hz = [1]\n[figure]\nx = 'mu_r'\n", "figure axis 'mu_r'"),
         ("[axes\nfrequency_hz = [1]\n", "is not valid TOML"),
-        ("seed = 'a'\n[axes]\nfrequency_hz = [1]\n", "seed must be int"),
+        ("seed = 'a'\n[axes]\nfrequency_hz = [1]\n", "seed must be a whole number"),
     ],
 )
 def test_bad_grid_files_are_rejected_on_one_line(tmp_path, capsys, text, message):

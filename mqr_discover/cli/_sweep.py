@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
-from ._common import fail, force_option, out_option
+from reference_model import InputError
+
+from ..sweep._settings import SweepSettings
+from ._common import Terminated, command_line, fail, force_option, out_option
+
+_DEFAULTS = SweepSettings()
 
 
 @click.command()
@@ -25,54 +29,54 @@ from ._common import fail, force_option, out_option
 @out_option("Sweep directory: created, or resumed if it holds the same grid.", required=True)
 @click.option(
     "--scheduler",
+    default=_DEFAULTS.scheduler,
     help="Address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: start a "
     "local cluster).",
 )
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
-    help="Worker processes of the local cluster, one thread each (default: the cores).",
+    default=_DEFAULTS.workers,
+    help="Worker processes of the local cluster, one thread each (default: the cores; never "
+    "more than the points nor the cores).",
 )
-@click.option("--serial", is_flag=True, help="No Dask: simulate the points one by one here.")
+@click.option(
+    "--serial",
+    is_flag=True,
+    default=_DEFAULTS.serial,
+    help="No Dask: simulate the points one by one here.",
+)
 @force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sweep(**opts: Any) -> None:
-    """Simulate a grid of campaigns (a phase diagram) on Dask; rerun to resume after a crash."""
-    from ..sweep import read_grid, run_sweep
+    """Simulate a grid of campaigns (a phase diagram) on Dask; rerun to resume after a crash.
+
+    With --force an existing sweep is replaced only once the new one is complete.
+    """
+    from ..sweep import run_sweep
+    from ..sweep._report import stop_note
 
     if opts["scheduler"] and (opts["workers"] or opts["serial"]):
         fail("--scheduler cannot be combined with --workers or --serial")
+    settings = SweepSettings(
+        scheduler=opts["scheduler"], workers=opts["workers"], serial=opts["serial"]
+    )
     try:
-        grid = read_grid(opts["grid_file"])
-        if not opts["quiet"]:
-            click.echo(f"{grid.n_points} points x {grid.rollers_per_point} rollers", err=True)
         result = run_sweep(
-            grid,
+            opts["grid_file"],
             opts["out"],
-            scheduler=opts["scheduler"],
-            workers=opts["workers"],
-            serial=opts["serial"],
+            settings,
             force=opts["force"],
             progress=not opts["quiet"],
-            command=shlex.join(["mqr-discover", *sys.argv[1:]]),
+            command=command_line(),
         )
-    except (ValueError, FileExistsError) as exc:
+    except (InputError, FileExistsError) as exc:
         fail(str(exc))
-    except KeyboardInterrupt:
-        click.echo(
-            "mqr-discover: interrupted; finished points are kept, rerun the same command to resume",
-            err=True,
-        )
+    except KeyboardInterrupt as exc:
+        click.echo(f"mqr-discover: interrupted; {stop_note(getattr(exc, '__notes__', None))}",
+                   err=True)  # fmt: skip
         sys.exit(130)
-    overall = result.summary["n_anomalous"].sum() / result.summary["n_rollers"].sum()
-    line = f"{result.n_computed} points simulated, {result.n_skipped} skipped (already done)"
-    if result.n_computed:
-        line += (
-            f"; {result.n_rollers_computed} rollers in {result.compute_time_s:.2f} s "
-            f"({result.rollers_per_s:,.0f} rollers/s, {result.executor})"
-        )
-    click.echo(line)
-    click.echo(
-        f"anomalous overall {100 * overall:.2f} % over {result.n_points} points -> {result.path}"
-        + (f" (figure: {result.figure})" if result.figure else "")
-    )
+    except Terminated as exc:
+        exc.outcome = stop_note(getattr(exc, "__notes__", None))
+        raise
+    click.echo(result.summary())

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
+from .._stats import fraction_interval
+from ..campaign import PRESETS
 from ._grid import AXES, RANGE_AXES, SweepGrid
 
-#: The paper's campaign: field magnitude [mT] and frequency range [Hz].
-PAPER_FIELD_MT = 11.2
-PAPER_FREQUENCIES_HZ = (0.2, 2.75)
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+_PAPER = PRESETS["paper"].design
+#: The paper's campaign, from the ``paper`` preset: field magnitude [mT] and frequency range [Hz].
+PAPER_FIELD_MT = _PAPER.fields_mT[0]
+PAPER_FREQUENCIES_HZ = (min(_PAPER.frequencies_hz), max(_PAPER.frequencies_hz))
 
 _LABELS = {
     "frequency_hz": "frequency f [Hz]",
@@ -38,8 +44,8 @@ def figure_axes(grid: SweepGrid) -> tuple[str, ...]:
 def _axis_codes(grid: SweepGrid, name: str, summary: pd.DataFrame) -> tuple[np.ndarray, list[str]]:
     """Per summary row the index of its value on axis ``name``, and the tick labels."""
     values = grid.values_of(name)
-    points = grid.points()
-    codes = np.array([values.index(p.get(name)) for p in points])  # type: ignore[arg-type]
+    index = {value: i for i, value in enumerate(values)}
+    codes = np.array([index[p.get(name)] for p in grid.points()], dtype=np.int64)  # type: ignore[index]
     order = summary["point_id"].to_numpy()
     ticks = [f"{v[0]:.3g}-{v[1]:.3g}" if isinstance(v, tuple) else f"{v:.4g}" for v in values]
     return codes[order], ticks
@@ -72,22 +78,26 @@ def pooled_fraction(
     return (k / n).reshape(shape), ticks
 
 
-def phase_diagram(summary: pd.DataFrame, grid: SweepGrid, path: str | Path) -> Path:
-    """Draw the anomalous fraction [%] over the figure axes and write it to ``path``.
+def phase_diagram(summary: pd.DataFrame, grid: SweepGrid) -> Figure:
+    """The anomalous fraction [%] over the figure axes.
 
     With two axes: a colour map with contour lines, cells at the grid values (numeric axes
     on their own scale, ranges as categories); with one axis: the fraction with its Wilson
     interval. Axes not drawn are pooled (rollers summed over their values). The paper's
-    operating line (11.2 mT, 0.2–2.75 Hz) is drawn wherever the drawn axes show it.
-    """
-    import matplotlib
+    operating line (its field and frequency range, from the ``paper`` preset) is drawn wherever
+    the drawn axes show it.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot; ``fig.savefig(path)`` writes it.
+    """
+    from matplotlib.figure import Figure
 
     axes = figure_axes(grid)
     fraction, ticks = pooled_fraction(grid, summary, axes)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), layout="constrained")
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.subplots()
     if len(axes) == 1:
         _one_axis(ax, grid, summary, axes[0], 100 * fraction, ticks[0])
     else:
@@ -97,12 +107,16 @@ def phase_diagram(summary: pd.DataFrame, grid: SweepGrid, path: str | Path) -> P
     if pooled:
         title += f"\n(pooled over {', '.join(pooled)})"
     ax.set_title(title, fontsize=10)
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return fig
+
+
+def png_bytes(fig: Figure, *, dpi: int = 120) -> bytes:
+    """The PNG file of ``fig``."""
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
 
 
 def _numeric(grid: SweepGrid, name: str) -> np.ndarray | None:
@@ -150,9 +164,7 @@ def _one_axis(ax, grid, summary, name, percent, labels) -> None:  # type: ignore
     codes, _ = _axis_codes(grid, name, summary)
     k = np.bincount(codes, summary["n_anomalous"].to_numpy(), minlength=len(x))
     n = np.bincount(codes, summary["n_rollers"].to_numpy(), minlength=len(x))
-    from ._summary import wilson_interval
-
-    low, high = wilson_interval(k, n)
+    low, high = fraction_interval(k, n)
     ax.fill_between(x, 100 * low, 100 * high, alpha=0.3, label="95 % Wilson interval")
     ax.plot(x, percent, "o-", label="anomalous fraction")
     if values is None:
@@ -164,9 +176,10 @@ def _one_axis(ax, grid, summary, name, percent, labels) -> None:  # type: ignore
 
 
 def _operating_line(ax, grid: SweepGrid, axes: tuple[str, ...]) -> None:  # type: ignore[no-untyped-def]
-    """Mark the paper's campaign, 11.2 mT and 0.2–2.75 Hz, where the drawn axes show it."""
-    style = {"color": "red", "linewidth": 2.0, "label": "paper: 11.2 mT, 0.2-2.75 Hz"}
+    """Mark the paper's campaign (its field and frequency range) where the drawn axes show it."""
     f0, f1 = PAPER_FREQUENCIES_HZ
+    label = f"paper: {PAPER_FIELD_MT:g} mT, {f0:g}-{f1:g} Hz"
+    style = {"color": "red", "linewidth": 2.0, "label": label}
     if axes == ("frequency_hz", "field_mT"):
         ax.plot([f0, f1], [PAPER_FIELD_MT, PAPER_FIELD_MT], **style)
     elif axes == ("field_mT", "frequency_hz"):

@@ -1,4 +1,9 @@
-"""The sweep grid: a small TOML file read into frozen dataclasses, validated with clear errors."""
+"""The sweep grid: a small TOML file read into frozen dataclasses, validated with clear errors.
+
+Sizes are checked from the axes' lengths before any value or point is built
+(:data:`~mqr_discover.sweep.MAX_POINTS`, :data:`~mqr_discover.sweep.MAX_ROLLERS_PER_POINT`),
+and building and validating a grid take time proportional to its number of points.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +12,25 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from reference_model import (
-    DEFAULT_FIELD_T,
     MT_PER_T,
     SCHEMES,
     UM_PER_M,
     CampaignDesign,
+    InputError,
     RollerParameters,
     SimulationSettings,
 )
 
-#: Axes a grid may sweep, with their unit and meaning.
+from .._io import read_toml
+from ._settings import MAX_POINTS, MAX_ROLLERS_PER_POINT, MAX_SWEEP_ROLLERS
+
+#: Axes a grid may sweep, with their unit and meaning. Points are numbered with the axes in
+#: this order (the last varying fastest), whatever their order in the grid file.
 AXES: dict[str, str] = {
     "frequency_hz": "field frequency f [Hz]",
     "field_mT": "field magnitude B0 [mT]",
@@ -48,6 +55,13 @@ SETTINGS_KEYS = (
     "radius_um",
     "log_uniform_moment",
 )
+
+#: Version of the point numbering and of the fingerprint; a sweep written under another one
+#: is not resumed.
+FORMAT = 2
+
+#: The field of points whose grid sets none [mT] (the model's default).
+DEFAULT_FIELD_MT = RollerParameters().default_field_mT
 
 AxisValue = float | tuple[float, float]
 
@@ -75,9 +89,10 @@ class Point:
     Attributes
     ----------
     point_id : int
-        Position in the grid (last axis varies fastest).
+        Position in the grid: the axes in :data:`AXES` order, the last varying fastest.
     values : tuple of (str, value) pairs
-        Every parameter of :data:`AXES` that the point sets: swept and fixed alike.
+        Every parameter of :data:`AXES` that the point sets: swept and fixed alike, and the
+        field (the model's default if the grid sets none), in :data:`AXES` order.
     block : int
         Index of the point's (field, frequency) pair, field-major: it keys the random draw.
     """
@@ -89,6 +104,11 @@ class Point:
     def get(self, name: str) -> AxisValue | None:
         """The point's value of parameter ``name``, or ``None`` if neither swept nor fixed."""
         return dict(self.values).get(name)
+
+    def describe(self) -> str:
+        """``point 3 (frequency_hz=1.5, field_mT=11.2, mobility=4e+13)``, for messages."""
+        parts = ", ".join(f"{name}={_show(value)}" for name, value in self.values)
+        return f"point {self.point_id} ({parts})"
 
 
 @dataclass(frozen=True)
@@ -102,7 +122,7 @@ class SweepGrid:
     fixed : tuple of (str, value) pairs
         Parameters of :data:`AXES` held at one value (``[fixed]`` table).
     rollers_per_point : int
-        Rollers simulated at each point.
+        Rollers simulated at each point, at most :data:`~mqr_discover.sweep.MAX_ROLLERS_PER_POINT`.
     seed : int
         Seed of the random initial conditions.
     scheme : {"rk4", "paper"}
@@ -115,16 +135,21 @@ class SweepGrid:
         Draw |m0| log-uniformly instead of uniformly.
     figure_axes : tuple of str
         The one or two axes of the phase diagram (x, then y).
+
+    Raises
+    ------
+    InputError
+        A value out of range or a grid too large (checked from the axes' lengths first).
     """
 
     axes: tuple[Axis, ...]
     fixed: tuple[tuple[str, AxisValue], ...] = ()
-    rollers_per_point: int = 10_000
+    rollers_per_point: int = CampaignDesign.n_per_frequency
     seed: int = 0
-    scheme: str = "rk4"
-    duration_s: float = 10.0
-    radius_um: float = 10.8
-    log_uniform_moment: bool = False
+    scheme: str = SimulationSettings.scheme
+    duration_s: float = SimulationSettings.duration_s
+    radius_um: float = RollerParameters.radius_m * UM_PER_M
+    log_uniform_moment: bool = CampaignDesign.log_uniform_moment
     figure_axes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -132,7 +157,7 @@ class SweepGrid:
 
     @property
     def shape(self) -> tuple[int, ...]:
-        """Number of values of each axis."""
+        """Number of values of each axis, in :attr:`axes` (file) order."""
         return tuple(len(a.values) for a in self.axes)
 
     @property
@@ -145,6 +170,12 @@ class SweepGrid:
         """Rollers in the whole sweep."""
         return self.n_points * self.rollers_per_point
 
+    @property
+    def numbering(self) -> tuple[Axis, ...]:
+        """The axes in the order that numbers the points (:data:`AXES` order)."""
+        rank = {name: i for i, name in enumerate(AXES)}
+        return tuple(sorted(self.axes, key=lambda a: rank[a.name]))
+
     def values_of(self, name: str) -> tuple[AxisValue, ...]:
         """The values ``name`` takes in the grid: its axis, its fixed value, or ``()``."""
         for axis in self.axes:
@@ -154,16 +185,21 @@ class SweepGrid:
         return (fixed[name],) if name in fixed else ()
 
     def points(self) -> list[Point]:
-        """Every grid point, in ``point_id`` order."""
-        fields = self.values_of("field_mT") or (DEFAULT_FIELD_T * MT_PER_T,)
+        """Every grid point, in ``point_id`` order (time and memory linear in the points)."""
+        fields = self.values_of("field_mT") or (DEFAULT_FIELD_MT,)
         freqs = self.values_of("frequency_hz")
+        field_index = {value: i for i, value in enumerate(fields)}
+        freq_index = {value: i for i, value in enumerate(freqs)}
+        order = self.numbering
+        names = [a.name for a in order]
+        fixed = dict(self.fixed)
         out = []
-        for pid, combo in enumerate(itertools.product(*(a.values for a in self.axes))):
-            values = dict(self.fixed)
-            values.update(zip((a.name for a in self.axes), combo, strict=True))
+        for pid, combo in enumerate(itertools.product(*(a.values for a in order))):
+            values = dict(fixed)
+            values.update(zip(names, combo, strict=True))
             values.setdefault("field_mT", fields[0])
-            block = fields.index(values["field_mT"]) * len(freqs) + freqs.index(
-                values["frequency_hz"]
+            block = (
+                field_index[values["field_mT"]] * len(freqs) + freq_index[values["frequency_hz"]]
             )
             ordered = tuple((name, values[name]) for name in AXES if name in values)
             out.append(Point(point_id=pid, values=ordered, block=block))
@@ -181,7 +217,7 @@ class SweepGrid:
         return CampaignDesign(
             frequencies_hz=tuple(float(f) for f in self.values_of("frequency_hz")),  # type: ignore[arg-type]
             fields_mT=tuple(float(b) for b in self.values_of("field_mT"))  # type: ignore[arg-type]
-            or (DEFAULT_FIELD_T * MT_PER_T,),
+            or (DEFAULT_FIELD_MT,),
             n_per_frequency=self.rollers_per_point,
             speed_range_um_s=speed,  # type: ignore[arg-type]
             moment_range_Am2=moment,  # type: ignore[arg-type]
@@ -211,7 +247,7 @@ class SweepGrid:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready description; :func:`grid_from_mapping` reads it back."""
+        """JSON-ready description, axes in file order; :func:`grid_from_mapping` reads it back."""
         return {
             "rollers_per_point": self.rollers_per_point,
             "seed": self.seed,
@@ -226,15 +262,26 @@ class SweepGrid:
 
     @property
     def fingerprint(self) -> str:
-        """SHA-256 of everything that determines the results (not the figure's axes)."""
+        """SHA-256 of everything that determines the points and their results: the settings,
+        the fixed values, and the axes *in numbering order* with their values in order (the
+        same axes listed in another file order are the same points; values in another order
+        are not). The figure's axes do not count."""
         payload = self.to_dict()
         del payload["figure"]
+        payload["axes"] = [[a.name, [_plain(v) for v in a.values]] for a in self.numbering]
+        payload["format"] = FORMAT
         text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _plain(value: AxisValue) -> float | list[float]:
     return list(value) if isinstance(value, tuple) else value
+
+
+def _show(value: AxisValue) -> str:
+    if isinstance(value, tuple):
+        return f"[{value[0]:g}, {value[1]:g}]"
+    return f"{value:g}"
 
 
 def read_grid(path: str | os.PathLike[str]) -> SweepGrid:
@@ -248,31 +295,38 @@ def read_grid(path: str | os.PathLike[str]) -> SweepGrid:
 
     Raises
     ------
-    ValueError
-        Unreadable file, invalid TOML, unknown key or a value out of range; the message is one
-        line that names the file and the key.
+    InputError
+        Not a regular file, too large, invalid TOML, unknown key, a value out of range or a
+        grid too large; the message is one line that names the file and the key.
     """
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read grid file {path}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path} is not valid TOML: {exc}") from exc
+    data = read_toml(path, what="grid file")
     try:
         return grid_from_mapping(data)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from exc
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from exc
 
 
 def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
-    """Build a :class:`SweepGrid` from the parsed TOML (or :meth:`SweepGrid.to_dict`)."""
+    """Build a :class:`SweepGrid` from the parsed TOML (or :meth:`SweepGrid.to_dict`).
+
+    The number of points is checked from the axes' lengths (a table's ``num``) before any
+    value is built.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_grid`, without the file name.
+    """
+    if not isinstance(data, Mapping):
+        raise InputError("a grid is a table of settings with an [axes] table")
     unknown = sorted(set(data) - {*SETTINGS_KEYS, "axes", "fixed", "figure"})
     if unknown:
-        raise ValueError(f"unknown key(s) {', '.join(unknown)}")
+        raise InputError(f"unknown key(s) {', '.join(map(str, unknown))}")
     axes_table = _table(data, "axes")
     if not axes_table:
-        raise ValueError("the [axes] table must name at least one axis")
+        raise InputError("the [axes] table must name at least one axis")
+    lengths = {name: _axis_length(name, raw) for name, raw in axes_table.items()}
+    _check_size(lengths)
     axes = tuple(Axis(name, _axis_values(name, raw)) for name, raw in axes_table.items())
     fixed = tuple(
         (name, _axis_value(name, raw, f"fixed.{name}"))
@@ -281,7 +335,10 @@ def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
     figure = _table(data, "figure")
     bad = sorted(set(figure) - {"x", "y"})
     if bad:
-        raise ValueError(f"unknown key(s) figure.{', figure.'.join(bad)} (use x and y)")
+        raise InputError(f"unknown key(s) figure.{', figure.'.join(bad)} (use x and y)")
+    for key in ("x", "y"):
+        if key in figure and not isinstance(figure[key], str):
+            raise InputError(f"figure.{key} must be the name of an axis, got {figure[key]!r}")
     settings: dict[str, Any] = {}
     for key, kind in (
         ("rollers_per_point", int),
@@ -296,7 +353,7 @@ def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
     return SweepGrid(
         axes=axes,
         fixed=fixed,
-        figure_axes=tuple(str(figure[k]) for k in ("x", "y") if k in figure),
+        figure_axes=tuple(figure[k] for k in ("x", "y") if k in figure),
         **settings,
     )
 
@@ -304,37 +361,62 @@ def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
 def _table(data: Mapping[str, Any], key: str) -> dict[str, Any]:
     value = data.get(key, {})
     if not isinstance(value, dict):
-        raise ValueError(f"{key} must be a table ([{key}])")
+        raise InputError(f"{key} must be a table ([{key}])")
     return value
 
 
 def _typed(key: str, value: Any, kind: type) -> Any:
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+    if kind is float and _is_number(value):
         value = float(value)
-    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        raise ValueError(f"{key} must be {'a number' if kind is float else kind.__name__}")
+        if not math.isfinite(value):
+            raise InputError(f"{key} must be a finite number, got {value}")
+    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+        wanted = {float: "a number", int: "a whole number", str: "a string", bool: "true/false"}
+        raise InputError(f"{key} must be {wanted[kind]}, got {value!r}"[:200])
     return value
 
 
-def _axis_values(name: str, raw: Any) -> tuple[AxisValue, ...]:
+def _axis_length(name: str, raw: Any) -> int:
+    """The number of values of axis ``name``, read without building them."""
     if name not in AXES:
-        raise ValueError(f"unknown axis {name!r} (known: {', '.join(AXES)})")
+        raise InputError(f"unknown axis {name!r} (known: {', '.join(AXES)})")
+    if isinstance(raw, dict):
+        if set(raw) != {"start", "stop", "num"} or name in RANGE_AXES:
+            raise InputError(f"axes.{name}: a table axis needs exactly start, stop and num")
+        num = _typed(f"axes.{name}.num", raw["num"], int)
+        if not 1 <= num <= MAX_POINTS:
+            raise InputError(
+                f"axes.{name}.num must be between 1 and {MAX_POINTS:,} (the most points a "
+                f"grid may have), got {num:,}"
+            )
+        return int(num)
+    if not isinstance(raw, list) or not raw:
+        raise InputError(f"axes.{name} must be a non-empty list or a table {{start, stop, num}}")
+    return len(raw)
+
+
+def _check_size(lengths: Mapping[str, int]) -> None:
+    """Refuse a grid of more than :data:`MAX_POINTS` points, from the axes' lengths."""
+    total = math.prod(lengths.values())
+    if total > MAX_POINTS:
+        sizes = " x ".join(f"{n:,} ({name})" for name, n in lengths.items())
+        raise InputError(
+            f"the grid has {sizes} = {total:.3g} points; at most {MAX_POINTS:,} are accepted "
+            "(each point is a task and a file): use fewer values or several sweeps"
+        )
+
+
+def _axis_values(name: str, raw: Any) -> tuple[AxisValue, ...]:
     if isinstance(raw, dict):
         raw = _linspace(name, raw)
-    if not isinstance(raw, list) or not raw:
-        raise ValueError(f"axes.{name} must be a non-empty list or a table {{start, stop, num}}")
     values = tuple(_axis_value(name, v, f"axes.{name}") for v in raw)
     if len(set(values)) != len(values):
-        raise ValueError(f"axes.{name} has repeated values")
+        raise InputError(f"axes.{name} has repeated values")
     return values
 
 
 def _linspace(name: str, raw: dict[str, Any]) -> list[float]:
-    if set(raw) != {"start", "stop", "num"} or name in RANGE_AXES:
-        raise ValueError(f"axes.{name}: a table axis needs exactly start, stop and num")
     num = raw["num"]
-    if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-        raise ValueError(f"axes.{name}.num must be a positive integer")
     start = _typed(f"axes.{name}.start", raw["start"], float)
     stop = _typed(f"axes.{name}.stop", raw["stop"], float)
     if num == 1:
@@ -345,17 +427,23 @@ def _linspace(name: str, raw: dict[str, Any]) -> list[float]:
 
 def _axis_value(name: str, raw: Any, where: str) -> AxisValue:
     if name not in AXES:
-        raise ValueError(f"unknown parameter {where!r} (known: {', '.join(AXES)})")
+        raise InputError(f"unknown parameter {where!r} (known: {', '.join(AXES)})")
     if name in RANGE_AXES:
         ok = isinstance(raw, list) and len(raw) == 2 and all(_is_number(v) for v in raw)
-        if not ok or not 0 < raw[0] <= raw[1]:
-            raise ValueError(f"{where}: each value must be a range [low, high], 0 < low <= high")
-        return (float(raw[0]), float(raw[1]))
+        if ok:
+            low, high = float(raw[0]), float(raw[1])
+            ok = math.isfinite(low) and math.isfinite(high) and 0 < low <= high
+        if not ok:
+            raise InputError(
+                f"{where}: each value must be a range [low, high] of finite numbers, "
+                f"0 < low <= high, got {raw!r}"[:200]
+            )
+        return (low, high)
     if not _is_number(raw) or not math.isfinite(raw):
-        raise ValueError(f"{where}: values must be numbers, got {raw!r}")
+        raise InputError(f"{where}: values must be finite numbers, got {raw!r}"[:200])
     value = float(raw)
     if value < 0 or (value == 0 and name != "frequency_hz" and name != "field_mT"):
-        raise ValueError(f"{where}: values must be positive, got {raw!r}")
+        raise InputError(f"{where}: values must be positive, got {raw!r}")
     return value
 
 
@@ -364,30 +452,67 @@ def _is_number(value: Any) -> bool:
 
 
 def _validate(grid: SweepGrid) -> None:
+    """Check sizes first (from the axes' lengths), then every value once: time linear in the
+    axes' lengths, never in the number of points."""
+    if not grid.axes or not all(isinstance(a, Axis) and a.name in AXES for a in grid.axes):
+        raise InputError(f"axes must be a non-empty tuple of Axis named from {', '.join(AXES)}")
+    _check_size({a.name: len(a.values) for a in grid.axes})
+    rpp = grid.rollers_per_point
+    if not isinstance(rpp, int) or isinstance(rpp, bool) or not 1 <= rpp <= MAX_ROLLERS_PER_POINT:
+        raise InputError(
+            f"rollers_per_point must be a whole number from 1 to {MAX_ROLLERS_PER_POINT:,} (a "
+            f"point is simulated in one worker's memory), got {rpp!r}"
+        )
+    if grid.n_rollers > MAX_SWEEP_ROLLERS:
+        raise InputError(
+            f"the sweep has {grid.n_points:,} points x {rpp:,} rollers = {grid.n_rollers:.3g} "
+            f"rollers, more than the {MAX_SWEEP_ROLLERS:.0e} one sweep may simulate"
+        )
     names = [a.name for a in grid.axes] + [name for name, _ in grid.fixed]
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
-        raise ValueError(f"{', '.join(repeated)} both swept and fixed")
+        raise InputError(f"{', '.join(repeated)} both swept and fixed (or given twice)")
     if "frequency_hz" not in names:
-        raise ValueError("frequency_hz must be an axis or a fixed value")
+        raise InputError("frequency_hz must be an axis or a fixed value")
     if "mobility" in names and {"mu_r", "mu_perp", "mu_t"} & set(names):
-        raise ValueError("give either mobility (all three) or mu_r/mu_perp/mu_t, not both")
-    if grid.rollers_per_point < 1:
-        raise ValueError("rollers_per_point must be >= 1")
-    if grid.seed < 0:
-        raise ValueError("seed must be >= 0")
+        raise InputError("give either mobility (all three) or mu_r/mu_perp/mu_t, not both")
+    if not isinstance(grid.seed, int) or not 0 <= grid.seed < 2**63:
+        raise InputError(f"seed must be a whole number from 0 to 2^63 - 1, got {grid.seed!r}")
     if grid.scheme not in SCHEMES:
-        raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {grid.scheme!r}")
-    if not (math.isfinite(grid.duration_s) and grid.duration_s > 0):
-        raise ValueError("duration_s must be positive")
-    if not (math.isfinite(grid.radius_um) and grid.radius_um > 0):
-        raise ValueError("radius_um must be positive")
+        raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {grid.scheme!r}")
+    for key in ("duration_s", "radius_um"):
+        value = getattr(grid, key)
+        if not (_is_number(value) and math.isfinite(value) and value > 0):
+            raise InputError(f"{key} must be a positive finite number, got {value!r}")
     swept = [a.name for a in grid.axes]
     for name in grid.figure_axes:
         if name not in swept:
-            raise ValueError(f"figure axis {name!r} is not one of the axes ({', '.join(swept)})")
-    if len(set(grid.figure_axes)) != len(grid.figure_axes):
-        raise ValueError("figure x and y must be different axes")
-    for point in grid.points():
-        grid.settings(point)  # dt must divide the label interval, etc.
-        grid.parameters(point)
+            raise InputError(f"figure axis {name!r} is not one of the axes ({', '.join(swept)})")
+    if len(set(grid.figure_axes)) != len(grid.figure_axes) or len(grid.figure_axes) > 2:
+        raise InputError("figure x and y must be different axes")
+    _validate_values(grid)
+
+
+def _validate_values(grid: SweepGrid) -> None:
+    """Each value where the model checks it: the radius and every mobility in
+    :class:`RollerParameters`, every step with the duration in :class:`SimulationSettings`."""
+    where = {a.name: f"axes.{a.name}" for a in grid.axes} | {
+        name: f"fixed.{name}" for name, _ in grid.fixed
+    }
+    try:
+        RollerParameters(radius_m=grid.radius_um / UM_PER_M)
+    except ValueError as exc:
+        raise InputError(f"radius_um: {exc}") from None
+    for name in ("mobility", "mu_r", "mu_perp", "mu_t"):
+        for value in grid.values_of(name):
+            try:
+                RollerParameters(mu_r=float(value))  # type: ignore[arg-type]
+            except ValueError as exc:
+                raise InputError(f"{where[name]}: {exc}") from None
+    steps = grid.values_of("dt_s") or (None,)
+    for dt in steps:
+        try:
+            SimulationSettings(scheme=grid.scheme, dt_s=dt, duration_s=grid.duration_s)  # type: ignore[arg-type]
+        except ValueError as exc:
+            key = where.get("dt_s", "duration_s") if dt is not None else "duration_s"
+            raise InputError(f"{key}: {exc}") from None

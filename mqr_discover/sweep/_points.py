@@ -1,11 +1,12 @@
-"""One grid point: its rollers (seeded by its (field, frequency) block) and their simulation."""
+"""One grid point: its rollers (seeded by its (field, frequency) block), their simulation, and
+the check, before anything runs, that the simulation will accept every point's step."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 
-from reference_model import InitialConditions, rollers_frame, simulate
+from reference_model import InitialConditions, InputError, check_step, rollers_frame, simulate
 
 from ._grid import RANGE_AXES, AxisValue, Point, SweepGrid
 
@@ -43,18 +44,62 @@ def simulate_point(grid: SweepGrid, point: Point, *, n_threads: int = 1) -> pd.D
         ``point_id``, then the per-roller columns of a dataset's ``rollers.parquet``, then one
         column per swept parameter other than frequency and field (ranges as ``_low`` and
         ``_high`` columns).
+
+    Raises
+    ------
+    InputError
+        The simulation refuses the point's parameters (a step too large, values that overflow);
+        the message names the point.
     """
-    result = simulate(
-        point_initial_conditions(grid, point),
-        grid.parameters(point),
-        grid.settings(point),
-        n_threads=n_threads,
-    )
+    initial = point_initial_conditions(grid, point)
+    params, settings = grid.parameters(point), grid.settings(point)
+    try:
+        result = simulate(initial, params, settings, n_threads=n_threads)
+    except ValueError as exc:  # the simulator's refusals of parameters, as bad input
+        raise InputError(f"grid {point.describe()}: {exc}") from None
     frame = rollers_frame(result)
     frame.insert(0, POINT_COLUMN, np.full(len(frame), point.point_id, dtype=np.int64))
     for name, value in point_columns(grid, point).items():
         frame[name] = value
     return frame
+
+
+def check_steps(grid: SweepGrid, points: list[Point]) -> None:
+    """Refuse, before anything is simulated, a point whose step the simulator would refuse.
+
+    The step bound (:func:`~reference_model.check_step`) grows with v0, ‖m0‖ and the field
+    and does not depend on the frequency, so each distinct set of the other parameters is
+    checked once with its fastest possible roller (the top of the speed and moment ranges);
+    only if that one is refused are the point's own rollers checked, which is the test the
+    simulation applies.
+
+    Raises
+    ------
+    InputError
+        Naming the point, the reason and the step to use.
+    """
+    seen: set[tuple[tuple[str, AxisValue], ...]] = set()
+    for point in points:
+        key = tuple(item for item in point.values if item[0] != "frequency_hz")
+        if key in seen:
+            continue
+        seen.add(key)
+        params, settings = grid.parameters(point), grid.settings(point)
+        design = grid.design(point)
+        fastest = InitialConditions.from_arrays(
+            frequency_hz=0.0,
+            field_mT=point.get("field_mT"),
+            m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
+            v0_um_s=design.speed_range_um_s[1],
+            psi_deg=0.0,
+        )
+        try:
+            check_step(fastest, params, settings)
+        except ValueError:
+            try:
+                check_step(point_initial_conditions(grid, point), params, settings)
+            except ValueError as exc:
+                raise InputError(f"grid {point.describe()}: {exc}") from None
 
 
 def point_columns(grid: SweepGrid, point: Point) -> dict[str, float]:
@@ -65,6 +110,17 @@ def point_columns(grid: SweepGrid, point: Point) -> dict[str, float]:
             continue
         out.update(flat_value(axis.name, point.get(axis.name)))  # type: ignore[arg-type]
     return out
+
+
+def point_coordinates(grid: SweepGrid, point: Point) -> dict[str, float]:
+    """Every column value that all of the point's rows must hold: ``point_id``, frequency,
+    field and the other swept parameters (what a partition is checked against)."""
+    return {
+        POINT_COLUMN: point.point_id,
+        "frequency_hz": float(point.get("frequency_hz")),  # type: ignore[arg-type]
+        "field_mT": float(point.get("field_mT")),  # type: ignore[arg-type]
+        **point_columns(grid, point),
+    }
 
 
 def flat_value(name: str, value: AxisValue) -> dict[str, float]:

@@ -1,129 +1,74 @@
-"""Run a sweep: serially, on an embedded Dask ``LocalCluster`` or on an existing cluster."""
+"""Run a sweep (:func:`run_sweep`): serially, on an embedded Dask ``LocalCluster`` or on an
+existing cluster; resumable, and the same whatever the scheduling."""
 
 from __future__ import annotations
 
-import itertools
 import os
-import signal
-import threading
 import time
-import uuid
 from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
+from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+from reference_model import LABEL_NAMES
 
-from reference_model import LABEL_NAMES, InitialConditions, default_threads, simulate
-
-from ._grid import Point, SweepGrid
-from ._points import simulate_point
+from ._execute import dask_client, run_distributed, run_serial, warm_up, workers_share_directory
+from ._figure import phase_diagram, png_bytes
+from ._grid import SweepGrid, read_grid
+from ._points import check_steps
+from ._result import SweepResult
+from ._settings import SweepSettings
 from ._store import (
     FIGURE,
-    MANIFEST,
-    POINTS,
     SUMMARY,
-    finished_points,
+    Partition,
+    SweepDirectory,
     now_utc,
-    prepare,
-    read_labels,
-    write_json,
-    write_parquet,
+    open_sweep,
+    table_bytes,
 )
-from ._summary import partition_name, point_counts, summary_frame
+from ._summary import summary_frame
 
 if TYPE_CHECKING:
     from distributed import Client
 
 
-@dataclass(frozen=True)
-class SweepResult:
-    """What :func:`run_sweep` did.
-
-    Attributes
-    ----------
-    path : Path
-        The sweep directory.
-    summary : DataFrame
-        The table of ``summary.parquet`` (see :func:`~mqr_discover.sweep.summary_frame`).
-    n_points : int
-        Points in the grid.
-    n_computed : int
-        Points simulated by this run.
-    n_skipped : int
-        Points already finished by an earlier run, not simulated again.
-    n_rollers_computed : int
-        Rollers simulated by this run.
-    compute_time_s : float
-        Wall time from the first task submitted to the last partition written [s].
-    wall_time_s : float
-        Wall time of the whole run, cluster start and figure included [s].
-    figure : Path or None
-        ``phase_diagram.png``, or ``None`` if it was not drawn.
-    executor : str
-        ``"serial"``, ``"local cluster, N workers"`` or the scheduler address.
-    """
-
-    path: Path
-    summary: pd.DataFrame
-    n_points: int
-    n_computed: int
-    n_skipped: int
-    n_rollers_computed: int
-    compute_time_s: float
-    wall_time_s: float
-    figure: Path | None
-    executor: str
-
-    @property
-    def rollers_per_s(self) -> float:
-        """Rollers simulated per second of compute time by this run."""
-        return self.n_rollers_computed / self.compute_time_s if self.compute_time_s > 0 else 0.0
-
-
 def run_sweep(
-    grid: SweepGrid,
+    grid: SweepGrid | str | os.PathLike[str],
     out: str | os.PathLike[str],
+    settings: SweepSettings | None = None,
     *,
-    scheduler: str | None = None,
-    workers: int | None = None,
     client: Client | None = None,
-    serial: bool = False,
     force: bool = False,
     progress: bool = False,
-    figure: bool = True,
     command: str | None = None,
 ) -> SweepResult:
     """Simulate every grid point not yet finished in ``out``, then summarise the sweep.
 
     Each point is one task; its rollers are seeded by its (field, frequency) block (see
-    :func:`point_initial_conditions`), so results do not depend on the executor, the number of
-    workers or the order in which points finish. Each point's rows are written atomically to
-    ``out/points/point-NNNNNN.parquet`` as soon as it finishes; rerunning after a crash or
-    Ctrl-C simulates only the missing points.
+    :func:`~mqr_discover.sweep.point_initial_conditions`), so results do not depend on the
+    executor, the number of workers or the order in which points finish. Each point's rows are
+    written whole to ``out/points/point-NNNNNN.parquet`` as soon as it finishes and recorded,
+    with their checksum, in ``out/ledger.jsonl``; rerunning after a crash, SIGKILL or Ctrl-C
+    checks the finished points and simulates only the others. What a run that does not finish
+    leaves is said in :mod:`mqr_discover.sweep._store` (and in the exception's note).
 
     Parameters
     ----------
-    grid : SweepGrid
+    grid : SweepGrid or path
+        The grid, or its TOML file (see :func:`~mqr_discover.sweep.read_grid`); a file is an
+        input that ``out`` must not hold.
     out : path
         Sweep directory: created, or resumed if it holds this grid's sweep.
-    scheduler : str, optional
-        Address of a running Dask scheduler (``tcp://host:port``). Default: an embedded
-        ``LocalCluster``.
-    workers : int, optional
-        Worker processes of the embedded cluster (one thread each); default: the cores.
+    settings : SweepSettings, optional
+        Executor (serial, local cluster of N workers, a scheduler) and the figure.
     client : distributed.Client, optional
-        Use this client (for tests and notebooks); overrides ``scheduler`` and ``workers``.
-    serial : bool
-        Simulate the points one after the other in this process, without Dask.
+        Use this client (for tests and notebooks); overrides the scheduler and workers.
     force : bool
-        Start over in an ``out`` that holds a sweep (of this or another grid).
+        Replace an ``out`` that holds a sweep (of this or another grid) or another output of
+        mqr-discover: the new sweep is built aside and replaces it only once complete.
     progress : bool
         Show a progress bar over the points on stderr, with rollers per second.
-    figure : bool
-        Draw ``phase_diagram.png``.
     command : str, optional
         The command line, recorded in the manifest.
 
@@ -133,218 +78,117 @@ def run_sweep(
 
     Raises
     ------
-    ValueError
-        ``out`` holds another grid's sweep, or a worker rejected the input.
+    InputError
+        A bad grid (file or values), a point the simulator refuses (checked before anything
+        runs), a scheduler that does not answer, or an ``out`` that cannot be used (another
+        grid's sweep, an input of this run, another run working in it).
     FileExistsError
-        ``out`` exists and is not a sweep directory.
+        ``out`` exists and is not a sweep directory (without ``force``).
     """
     start = time.perf_counter()
-    out = Path(out)
-    manifest = prepare(out, grid, force=force)
-    done = finished_points(out, grid)
-    todo = [p for p in grid.points() if p.point_id not in done]
+    settings = settings or SweepSettings()
+    source = None if isinstance(grid, SweepGrid) else Path(grid)
+    if source is not None:
+        grid = read_grid(source)
+    assert isinstance(grid, SweepGrid)
+    points = grid.points()
+    check_steps(grid, points)
     run_record: dict[str, Any] = {"started_utc": now_utc(), "command": command}
-    with ExitStack() as stack:
-        if serial or not todo:
-            executor, results = ("serial" if todo else "nothing to do"), _serial(grid, todo)
-            if todo:
-                warm_up(grid.scheme)
-        else:
-            executor, active = stack.enter_context(_client(client, scheduler, workers))
-            active.run(warm_up, grid.scheme)
-            shared = workers_share_directory(active, out / POINTS)
-            executor += ", workers write the partitions" if shared else ", partitions written here"
-            target = str((out / POINTS).resolve()) if shared else None
-            results = _distributed(active, grid, todo, target)
-        t0 = time.perf_counter()
-        _write_all(out, grid, todo, results, progress=progress, skipped=len(done))
-        compute = time.perf_counter() - t0
-    counts = {p.point_id: point_counts(read_labels(out, p.point_id)) for p in grid.points()}
-    summary = summary_frame(grid, counts)
-    write_parquet(out / SUMMARY, summary)
-    figure_path = None
-    if figure:
-        from ._figure import phase_diagram
-
-        figure_path = phase_diagram(summary, grid, out / FIGURE)
-    run_record.update(
-        finished_utc=now_utc(),
-        executor=executor,
-        points_computed=len(todo),
-        points_skipped=len(done),
-        compute_time_s=compute,
-        wall_time_s=time.perf_counter() - start,
-    )
-    manifest["runs"].append(run_record)
-    manifest.update(
-        status="complete",
-        counts={name: int(summary[f"n_{name}"].sum()) for name in LABEL_NAMES},
-    )
-    write_json(out / MANIFEST, manifest)
+    with open_sweep(out, grid, force=force, input_paths=[source]) as sweep:
+        todo = [p for p in points if p.point_id not in sweep.finished]
+        skipped = len(points) - len(todo)
+        if todo and sweep.manifest.get("status") != "running":
+            sweep.manifest["status"] = "running"
+            sweep.write_manifest()
+        with ExitStack() as stack:
+            executor, results = _executor(stack, sweep, grid, todo, settings, client)
+            t0 = time.perf_counter()
+            _record_all(sweep, grid, results, len(todo), skipped, progress=progress)
+            compute = time.perf_counter() - t0
+        table = summary_frame(grid, sweep.finished)
+        sweep.write_file(SUMMARY, table_bytes(table))
+        if settings.figure:
+            sweep.write_file(FIGURE, png_bytes(phase_diagram(table, grid)))
+        run_record.update(
+            finished_utc=now_utc(),
+            executor=executor,
+            points_computed=len(todo),
+            points_skipped=skipped,
+            points_recomputed=[pid for pid, _ in sweep.rejected],
+            compute_time_s=compute,
+            wall_time_s=time.perf_counter() - start,
+        )
+        sweep.manifest["runs"].append(run_record)
+        sweep.manifest.update(
+            status="complete",
+            counts={name: int(table[f"n_{name}"].sum()) for name in LABEL_NAMES},
+        )
+        sweep.write_manifest()
     return SweepResult(
-        path=out,
-        summary=summary,
+        path=sweep.out,
+        table=table,
+        manifest=sweep.manifest,
         n_points=grid.n_points,
         n_computed=len(todo),
-        n_skipped=len(done),
+        n_skipped=skipped,
+        rejected=tuple(sweep.rejected),
         n_rollers_computed=len(todo) * grid.rollers_per_point,
         compute_time_s=compute,
         wall_time_s=time.perf_counter() - start,
-        figure=figure_path,
+        figure=sweep.out / FIGURE if settings.figure else None,
         executor=executor,
     )
 
 
-def _write_all(
-    out: Path,
+def _executor(
+    stack: ExitStack,
+    sweep: SweepDirectory,
     grid: SweepGrid,
-    todo: list[Point],
-    results: Iterator[tuple[Point, pd.DataFrame | None]],
+    todo: list[Any],
+    settings: SweepSettings,
+    client: Client | None,
+) -> tuple[str, Iterator[tuple[Partition, bytes | None]]]:
+    """The executor's description and the stream of finished points it yields."""
+    if not todo:
+        return "nothing to do", iter(())
+    if settings.serial and client is None:
+        return "serial", run_serial(grid, todo)
+    executor, active = stack.enter_context(
+        dask_client(
+            client,
+            settings.scheduler,
+            settings.workers,
+            len(todo),
+            timeout_s=settings.connect_timeout_s,
+        )
+    )
+    active.run(warm_up, grid.scheme)
+    shared = workers_share_directory(active, sweep.points_dir)
+    executor += ", workers write the partitions" if shared else ", partitions written here"
+    target = str(sweep.points_dir.resolve()) if shared else None
+    return executor, run_distributed(active, grid, todo, target)
+
+
+def _record_all(
+    sweep: SweepDirectory,
+    grid: SweepGrid,
+    results: Iterator[tuple[Partition, bytes | None]],
+    total: int,
+    skipped: int,
     *,
     progress: bool,
-    skipped: int,
 ) -> None:
-    """Write each finished point's partition, with a progress bar over the points."""
+    """Write (if a worker did not) and record each finished point, with a progress bar."""
     from tqdm import tqdm
 
-    bar = tqdm(
-        total=len(todo),
-        unit="point",
-        disable=not progress,
-        desc=f"sweep ({skipped} of {grid.n_points} points already done)" if skipped else "sweep",
-        dynamic_ncols=True,
-    )
+    desc = f"sweep: {grid.n_points} points x {grid.rollers_per_point} rollers"
+    if skipped:
+        desc += f" ({skipped} already done)"
+    bar = tqdm(total=total, unit="point", disable=not progress, desc=desc, dynamic_ncols=True)
     t0 = time.perf_counter()
     with bar:
-        for n, (point, frame) in enumerate(results, start=1):
-            if frame is not None:
-                write_parquet(
-                    out / POINTS / partition_name(point.point_id), frame, grid.fingerprint
-                )
+        for n, (partition, data) in enumerate(results, start=1):
+            sweep.record(partition, data)
             rate = n * grid.rollers_per_point / max(time.perf_counter() - t0, 1e-9)
             bar.set_postfix_str(f"{rate:,.0f} rollers/s", refresh=False)
             bar.update(1)
-
-
-def _serial(grid: SweepGrid, todo: list[Point]) -> Iterator[tuple[Point, pd.DataFrame | None]]:
-    for point in todo:
-        yield point, simulate_point(grid, point, n_threads=default_threads())
-
-
-def compute_point(grid: SweepGrid, point: Point, directory: str | None) -> pd.DataFrame | None:
-    """The task of one point: simulate it; write its partition atomically into ``directory``
-    (a path the worker sees) and return ``None``, or return the rows if ``directory`` is None."""
-    frame = simulate_point(grid, point)
-    if directory is None:
-        return frame
-    write_parquet(Path(directory) / partition_name(point.point_id), frame, grid.fingerprint)
-    return None
-
-
-def _sees(path: str, content: str) -> bool:
-    try:
-        return Path(path).read_text() == content
-    except OSError:
-        return False
-
-
-def workers_share_directory(client: Client, directory: Path) -> bool:
-    """Whether every worker sees ``directory`` as this process does (a probe file with a
-    random content is written here and read back on every worker)."""
-    probe = directory / f".probe-{uuid.uuid4().hex}.tmp"
-    content = uuid.uuid4().hex
-    probe.write_text(content)
-    try:
-        seen = client.run(_sees, str(probe.resolve()), content)
-    finally:
-        probe.unlink(missing_ok=True)
-    return bool(seen) and all(seen.values())
-
-
-def _distributed(
-    client: Client, grid: SweepGrid, todo: list[Point], target: str | None
-) -> Iterator[tuple[Point, pd.DataFrame | None]]:
-    """Submit the points as tasks, at most a few per worker thread in flight, and yield each
-    as it finishes. With a ``target`` directory the workers write the partitions there
-    themselves; otherwise the rows travel back and are yielded for this process to write."""
-    from distributed import as_completed
-
-    threads = max(1, sum(client.nthreads().values()))
-    token = uuid.uuid4().hex[:8]
-    grid_future = client.scatter(grid, broadcast=True)
-    pending = iter(todo)
-    by_key: dict[str, Point] = {}
-
-    def submit(point: Point) -> Any:
-        key = f"mqr-sweep-point-{point.point_id:06d}-{token}"
-        by_key[key] = point
-        return client.submit(compute_point, grid_future, point, target, key=key, pure=False)
-
-    queue = as_completed([submit(p) for p in itertools.islice(pending, 2 * threads)])
-    for future in queue:
-        frame = future.result()
-        point = by_key.pop(future.key)
-        future.release()
-        nxt = next(pending, None)
-        if nxt is not None:
-            queue.add(submit(nxt))
-        yield point, frame
-
-
-def warm_up(scheme: str) -> None:
-    """Load the compiled simulation kernels in this process (from Numba's on-disk cache) by
-    simulating one roller for one label interval; later tasks then start at full speed."""
-    from reference_model import SimulationSettings
-
-    one = InitialConditions.from_arrays(
-        frequency_hz=1.0, m0_Am2=[[1e-12, 0.0, 0.0]], v0_um_s=50.0, psi_deg=0.0
-    )
-    settings = SimulationSettings(scheme=scheme, duration_s=0.01)  # type: ignore[arg-type]
-    simulate(one, settings=settings, n_threads=1)
-
-
-@contextmanager
-def _client(
-    client: Client | None, scheduler: str | None, workers: int | None
-) -> Iterator[tuple[str, Client]]:
-    """The Dask client to use, and a description of it; starts (and stops) a LocalCluster."""
-    if client is not None:
-        yield f"client of {client.scheduler_info().get('address', '?')}", client
-        return
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    if scheduler is not None:
-        try:
-            remote = Client(scheduler, timeout="20s")
-        except OSError as exc:
-            raise ValueError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from exc
-        with remote:
-            yield scheduler, remote
-        return
-    n = workers or default_threads()
-    with _workers_ignore_ctrl_c():
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.CRITICAL,  # heartbeat races at shutdown are not news
-        )
-    with cluster, Client(cluster) as local:
-        yield f"local cluster, {n} worker{'s' if n != 1 else ''}", local
-
-
-@contextmanager
-def _workers_ignore_ctrl_c() -> Iterator[None]:
-    """Start worker processes with SIGINT ignored (they inherit it): Ctrl-C then interrupts
-    only this process, which stops the cluster, instead of printing a traceback per worker."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)

@@ -1,30 +1,89 @@
-"""The sweep directory on disk: atomic file writes, the manifest, and which points are done."""
+"""The sweep directory on disk: how a run opens it, which points are finished, and what is
+left when a run does not finish.
+
+A sweep directory holds ``manifest.json``, ``ledger.jsonl``, ``points/point-NNNNNN.parquet``
+and, once every point is there, ``summary.parquet`` and ``phase_diagram.png``. A partition is
+written whole (:func:`~mqr_discover._io.replace_file`) and then recorded in the ledger with the
+SHA-256 of its bytes; a point counts as finished only if its file matches that checksum, carries
+the sweep's fingerprint and holds exactly the point's rows (its ``point_id``, frequency, field
+and swept values, its roller ids). One run at a time works in a directory (a lock on it).
+
+How a run opens ``out`` (:func:`open_sweep`):
+
+- ``out`` does not exist: a new sweep is published at once (manifest, empty ledger) and its
+  points are written into it as they finish.
+- ``out`` holds this grid's sweep: it is resumed; partitions that fail their check are
+  recomputed (a :class:`PartitionWarning` says which and why).
+- ``force``: a new sweep is built aside and replaces ``out`` only once it is complete, and only
+  if this tool wrote ``out``; until then ``out`` is untouched.
+
+What is left when a run does not finish:
+
+- bad input (:class:`~reference_model.InputError`, e.g. a point the simulator refuses): no
+  trace of this run — a new sweep is removed, a resumed one keeps exactly the points it had;
+- an interruption (Ctrl-C, SIGTERM, SIGKILL) or another failure (a lost scheduler, a full
+  disk): every finished point is kept, and the same command resumes; a new sweep in which no
+  point finished is removed;
+- with ``force``: ``out`` as it was, nothing of this run.
+"""
 
 from __future__ import annotations
 
 import datetime as _dt
+import errno
+import fcntl
+import hashlib
+import io
 import json
 import os
 import shutil
-import uuid
+import warnings
+from collections.abc import Iterable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from reference_model import SCHEMA_VERSION, __version__, environment
+from reference_model import LABEL_NAMES, SCHEMA_VERSION, __version__, environment
 
-from ._grid import SweepGrid
-from ._summary import partition_name
+from .._io import (
+    InputError,
+    append_line,
+    atomic_directory,
+    check_output,
+    dumps_json,
+    input_file,
+    read_json,
+    remove_stale_staging,
+    replace_file,
+)
+from ._grid import FORMAT, Point, SweepGrid, grid_from_mapping
+from ._points import POINT_COLUMN, point_coordinates
 
 MANIFEST = "manifest.json"
+LEDGER = "ledger.jsonl"
 SUMMARY = "summary.parquet"
 FIGURE = "phase_diagram.png"
 POINTS = "points"
-_KIND = "mqr-discover sweep"
+KIND = "mqr-discover sweep"
 _FINGERPRINT_KEY = b"mqr_sweep_fingerprint"
+#: A ledger line is well under this many bytes.
+_LINE_BYTES = 512
+
+
+class PartitionWarning(UserWarning):
+    """A partition of a resumed sweep failed its check (changed, damaged, swapped or missing)
+    and is recomputed."""
+
+
+def partition_name(point_id: int) -> str:
+    """File name of a point's per-roller rows inside ``points/``."""
+    return f"point-{point_id:06d}.parquet"
 
 
 def now_utc() -> str:
@@ -32,140 +91,459 @@ def now_utc() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-def write_atomic(path: Path, write: Any) -> None:
-    """Write ``path`` so that it exists whole or not at all.
+@dataclass(frozen=True)
+class Partition:
+    """A finished point: its file's checksum and its label counts.
 
-    ``write(file)`` fills a temporary file in the same directory (its name starts with a dot,
-    so dataset readers skip it); the file is flushed to disk and renamed over ``path``, and the
-    directory entry is synced too.
+    Attributes
+    ----------
+    point_id : int
+    sha256 : str
+        SHA-256 of the partition file's bytes (hex).
+    rows : int
+        Rollers in the partition.
+    counts : dict of str to int
+        Rollers of each label (``{"regular": .., "anomalous": .., "straight": ..}``).
     """
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+
+    point_id: int
+    sha256: str
+    rows: int
+    counts: dict[str, int]
+
+    def ledger_line(self) -> str:
+        """The partition's line in ``ledger.jsonl``."""
+        record = {
+            "point_id": self.point_id,
+            "file": f"{POINTS}/{partition_name(self.point_id)}",
+            "rows": self.rows,
+            "sha256": self.sha256,
+        }
+        return json.dumps(record, separators=(",", ":"))
 
 
-def write_json(path: Path, payload: dict[str, Any]) -> None:
-    """Write a JSON file atomically."""
-    text = (json.dumps(payload, indent=2) + "\n").encode()
-    write_atomic(path, lambda handle: handle.write(text))
+def label_counts(labels: Any) -> dict[str, int]:
+    """Rollers of each label in a ``label`` column."""
+    text = np.asarray(labels).astype(str)
+    return {name: int(np.count_nonzero(text == name)) for name in LABEL_NAMES}
 
 
-def write_parquet(path: Path, frame: pd.DataFrame, fingerprint: str | None = None) -> None:
-    """Write a table atomically, tagged with the sweep's fingerprint if given."""
+def encode_partition(frame: pd.DataFrame, fingerprint: str) -> tuple[bytes, Partition]:
+    """The Parquet bytes of one point's rows, tagged with the sweep's fingerprint, and their
+    :class:`Partition` record."""
     table = pa.Table.from_pandas(frame, preserve_index=False)
-    if fingerprint is not None:
-        metadata = dict(table.schema.metadata or {})
-        metadata[_FINGERPRINT_KEY] = fingerprint.encode()
-        table = table.replace_schema_metadata(metadata)
-    write_atomic(path, lambda handle: pq.write_table(table, handle))
+    metadata = dict(table.schema.metadata or {})
+    metadata[_FINGERPRINT_KEY] = fingerprint.encode()
+    buffer = io.BytesIO()
+    pq.write_table(table.replace_schema_metadata(metadata), buffer)
+    data = buffer.getvalue()
+    point_id = int(frame[POINT_COLUMN].iloc[0]) if len(frame) else -1
+    record = Partition(
+        point_id=point_id,
+        sha256=hashlib.sha256(data).hexdigest(),
+        rows=len(frame),
+        counts=label_counts(frame["label"]),
+    )
+    return data, record
+
+
+def write_partition(directory: str | os.PathLike[str], point_id: int, data: bytes) -> Path:
+    """Write a partition's bytes into ``directory`` (the sweep's ``points/``), durably."""
+    return replace_file(Path(directory) / partition_name(point_id), data)
+
+
+def table_bytes(frame: pd.DataFrame) -> bytes:
+    """Parquet bytes of a table."""
+    buffer = io.BytesIO()
+    pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), buffer)
+    return buffer.getvalue()
+
+
+def new_manifest(grid: SweepGrid) -> dict[str, Any]:
+    """The manifest of a sweep that has just started."""
+    return {
+        "kind": KIND,
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "package": "mqr-discover",
+        "version": __version__,
+        "created_utc": now_utc(),
+        "environment": environment(),
+        "fingerprint": grid.fingerprint,
+        "grid": grid.to_dict(),
+        "n_points": grid.n_points,
+        "rollers_per_point": grid.rollers_per_point,
+        "n_rollers": grid.n_rollers,
+        "status": "running",
+        "runs": [],
+    }
 
 
 def read_manifest(out: Path) -> dict[str, Any] | None:
-    """The sweep manifest in ``out``, or ``None`` if ``out`` is not a sweep directory."""
+    """The sweep manifest in ``out``, or ``None`` if ``out`` holds no readable sweep manifest."""
     try:
-        payload = json.loads((out / MANIFEST).read_text())
-    except (OSError, ValueError):
+        payload = read_json(out / MANIFEST, what="sweep manifest")
+    except InputError:
         return None
-    return payload if isinstance(payload, dict) and payload.get("kind") == _KIND else None
+    return payload if isinstance(payload, dict) and payload.get("kind") == KIND else None
 
 
-def prepare(out: Path, grid: SweepGrid, *, force: bool) -> dict[str, Any]:
-    """Create the sweep directory, or check that an existing one holds this very sweep.
+@dataclass
+class SweepDirectory:
+    """The sweep directory of one run, and what the run has done in it.
 
-    Returns the manifest to continue (a new one for a new directory).
+    Attributes
+    ----------
+    out : Path
+        The directory the user named.
+    path : Path
+        Where this run writes: ``out``, or (``mode == "replace"``) the staging directory that
+        replaces ``out`` once the sweep is complete.
+    mode : {"new", "resume", "replace"}
+    manifest : dict
+        The manifest, updated and written at the end of the run.
+    finished : dict of int to Partition
+        Finished points: verified at the start, or written by this run.
+    rejected : list of (int, str)
+        Points whose partition failed its check at the start, with the reason.
+    written : list of int
+        Points this run wrote.
+    """
+
+    out: Path
+    path: Path
+    mode: Literal["new", "resume", "replace"]
+    manifest: dict[str, Any]
+    finished: dict[int, Partition] = field(default_factory=dict)
+    rejected: list[tuple[int, str]] = field(default_factory=list)
+    written: list[int] = field(default_factory=list)
+    ledger_size: int = 0
+
+    @property
+    def points_dir(self) -> Path:
+        return self.path / POINTS
+
+    def record(self, partition: Partition, data: bytes | None = None) -> None:
+        """Note a finished point: write its bytes (unless a worker already wrote the file),
+        then append its line to the ledger."""
+        if data is not None:
+            write_partition(self.points_dir, partition.point_id, data)
+        self.written.append(partition.point_id)
+        append_line(self.path / LEDGER, partition.ledger_line())
+        self.finished[partition.point_id] = partition
+
+    def write_file(self, name: str, data: bytes) -> Path:
+        """Write one top-level file of the sweep (summary, figure), durably."""
+        return replace_file(self.path / name, data)
+
+    def write_manifest(self) -> None:
+        replace_file(self.path / MANIFEST, dumps_json(self.manifest).encode())
+
+
+def _as_input_error(call: Any, *args: Any, **kwargs: Any) -> Any:
+    """Call an output check; its refusals (``ValueError``) are the user's bad input."""
+    try:
+        return call(*args, **kwargs)
+    except InputError:
+        raise
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
+def _lock(directory: Path, out: Path) -> int:
+    """Hold an exclusive lock on ``directory`` (an open descriptor of it) so that one run at a
+    time works in a sweep. File systems without locks (some network mounts) are used unlocked."""
+    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise InputError(
+            f"another sweep is running in {out}; wait for it to finish or use another --out"
+        ) from None
+    except OSError as exc:  # pragma: no cover - no locks on this file system
+        if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL, errno.EBADF):
+            os.close(fd)
+            raise
+    return fd
+
+
+def _initialise(path: Path, manifest: dict[str, Any]) -> None:
+    (path / POINTS).mkdir()
+    (path / LEDGER).touch()
+    replace_file(path / MANIFEST, dumps_json(manifest).encode())
+
+
+@contextmanager
+def open_sweep(
+    out: str | os.PathLike[str],
+    grid: SweepGrid,
+    *,
+    force: bool = False,
+    input_paths: Iterable[str | os.PathLike[str] | None] = (),
+) -> Iterator[SweepDirectory]:
+    """Open ``out`` for a run of ``grid``: create, resume or (``force``) replace it, as the
+    module docstring says, and on leaving without success leave what it says.
+
+    An exception that leaves the block gets a note (``exc.__notes__``) saying what was kept.
 
     Raises
     ------
     FileExistsError
-        ``out`` exists and is not a sweep directory.
-    ValueError
-        ``out`` holds a sweep of a different grid and ``force`` is not set.
+        ``out`` exists and is not a sweep directory (without ``force``).
+    InputError
+        ``out`` holds another grid's sweep (without ``force``), is one of the inputs or holds
+        one, cannot be written, or another run is working in it.
     """
-    manifest = read_manifest(out) if out.exists() else None
-    if out.exists() and manifest is None and (not out.is_dir() or any(out.iterdir())):
-        raise FileExistsError(f"{out} exists and is not a sweep directory")
-    if manifest is not None and manifest.get("fingerprint") != grid.fingerprint and not force:
-        raise ValueError(
+    out = Path(out)
+    inputs = [p for p in input_paths if p is not None]
+    if os.path.lexists(out) and not force:
+        opened = _resume(out, grid, inputs)
+    elif os.path.lexists(out):
+        opened = _replace(out, grid, inputs)
+    else:
+        opened = _create(out, grid, inputs)
+    with opened as sweep:
+        yield sweep
+
+
+@contextmanager
+def _create(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
+    _as_input_error(check_output, out, input_paths=inputs)
+    manifest = new_manifest(grid)
+    with ExitStack() as stack:
+        with atomic_directory(out, input_paths=inputs) as staging:
+            _initialise(staging, manifest)
+            lock = _lock(staging, out)  # the same directory once it is renamed to out
+            stack.callback(os.close, lock)
+        sweep = SweepDirectory(out=out, path=out, mode="new", manifest=manifest)
+        try:
+            yield sweep
+        except BaseException as exc:
+            keep = bool(sweep.finished) and not isinstance(exc, InputError)
+            if keep:
+                exc.add_note(_kept(sweep, grid))
+            else:
+                _remove_own(out, lock)
+                exc.add_note(f"no point was kept: {out} was removed")
+            raise
+
+
+def _remove_own(out: Path, lock: int) -> None:
+    """Remove the directory this run created, if ``out`` is still that directory."""
+    try:
+        same = os.path.samestat(os.fstat(lock), os.stat(out))
+    except OSError:
+        return
+    if same:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def _kept(sweep: SweepDirectory, grid: SweepGrid) -> str:
+    return (
+        f"{len(sweep.finished)} of {grid.n_points} points are finished and kept in "
+        f"{sweep.out}; run the same command again to resume"
+    )
+
+
+@contextmanager
+def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
+    manifest = read_manifest(out) if out.is_dir() and not out.is_symlink() else None
+    if manifest is None:
+        raise FileExistsError(
+            f"{out} exists and is not a sweep directory (use --force to replace an output of "
+            "mqr-discover, or choose another --out)"
+        )
+    if manifest.get("fingerprint") != grid.fingerprint:
+        if manifest.get("format") != FORMAT:
+            raise InputError(
+                f"{out} holds a sweep written by an earlier version of mqr-discover (without "
+                "partition checksums); use --force to run it again, or another --out"
+            )
+        raise InputError(
             f"{out} holds a sweep of a different grid (use --force to replace it, or another --out)"
         )
-    if manifest is not None and force:
-        shutil.rmtree(out)
-        manifest = None
-    (out / POINTS).mkdir(parents=True, exist_ok=True)
-    if manifest is None:
-        manifest = {
-            "kind": _KIND,
-            "schema_version": SCHEMA_VERSION,
-            "package": "mqr-discover",
-            "version": __version__,
-            "created_utc": now_utc(),
-            "environment": environment(),
-            "fingerprint": grid.fingerprint,
-            "grid": grid.to_dict(),
-            "n_points": grid.n_points,
-            "rollers_per_point": grid.rollers_per_point,
-            "n_rollers": grid.n_rollers,
-            "status": "running",
-            "runs": [],
-        }
-        write_json(out / MANIFEST, manifest)
-    return manifest
-
-
-def finished_points(out: Path, grid: SweepGrid) -> set[int]:
-    """Point ids whose partition is complete; removes temporary files left by a crash.
-
-    A partition counts only if it was renamed into place (writes are atomic), carries this
-    sweep's fingerprint and holds ``rollers_per_point`` rows.
-    """
-    directory = out / POINTS
-    for stale in directory.glob(".*.tmp"):
-        stale.unlink(missing_ok=True)
-    done = set()
-    for point in grid.points():
-        path = directory / partition_name(point.point_id)
-        if not path.exists():
-            continue
+    _as_input_error(check_output, out, force=True, input_paths=inputs)
+    lock = _lock(out, out)
+    try:
+        remove_stale_staging(out)
+        remove_stale_staging(out / POINTS)
+        sweep = SweepDirectory(out=out, path=out, mode="resume", manifest=manifest)
+        _verify(sweep, grid)
         try:
-            meta = pq.read_metadata(path)
-        except (OSError, pa.ArrowException):
-            continue
-        tag = (meta.metadata or {}).get(_FINGERPRINT_KEY, b"").decode()
-        if tag == grid.fingerprint and meta.num_rows == grid.rollers_per_point:
-            done.add(point.point_id)
-    return done
+            yield sweep
+        except InputError:
+            _undo(sweep)
+            raise
+        except BaseException as exc:
+            exc.add_note(_kept(sweep, grid))
+            raise
+    finally:
+        os.close(lock)
 
 
-def read_labels(out: Path, point_id: int) -> pd.DataFrame:
-    """The ``label`` column of one partition."""
-    return pd.read_parquet(out / POINTS / partition_name(point_id), columns=["label"])
+def _undo(sweep: SweepDirectory) -> None:
+    """Take back what a resumed run added: its partitions and their ledger lines."""
+    with open(sweep.path / LEDGER, "r+b") as handle:
+        handle.truncate(sweep.ledger_size)
+        os.fsync(handle.fileno())
+    for point_id in sweep.written:
+        (sweep.points_dir / partition_name(point_id)).unlink(missing_ok=True)
+
+
+@contextmanager
+def _replace(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
+    _as_input_error(check_output, out, force=True, input_paths=inputs)
+    with ExitStack() as stack:
+        if out.is_dir() and not out.is_symlink():
+            stack.callback(os.close, _lock(out, out))  # no run resumes it meanwhile
+        staging = stack.enter_context(atomic_directory(out, force=True, input_paths=inputs))
+        manifest = new_manifest(grid)
+        _initialise(staging, manifest)
+        sweep = SweepDirectory(out=out, path=staging, mode="replace", manifest=manifest)
+        try:
+            yield sweep
+        except BaseException as exc:
+            exc.add_note(f"{out} is left as it was; nothing of this run is kept")
+            raise
+
+
+def _ledger_entries(path: Path, n_points: int) -> tuple[dict[int, dict[str, Any]], int]:
+    """The last well-formed record of each point in a ledger, and the number of malformed
+    lines (a final line without its newline was torn by a crash and is not counted)."""
+    limit = 2 * _LINE_BYTES * n_points + (1 << 20)
+    try:
+        input_file(path, what="sweep ledger", max_bytes=limit)
+        data = path.read_bytes()
+    except (InputError, OSError):
+        return {}, 0
+    lines = data.split(b"\n")
+    entries: dict[int, dict[str, Any]] = {}
+    bad = 0
+    for line in lines[:-1]:  # lines[-1] is empty, or a torn last line
+        try:
+            record = json.loads(line)
+            point_id, sha, rows = record["point_id"], record["sha256"], record["rows"]
+            ok = (
+                type(point_id) is int
+                and 0 <= point_id < n_points
+                and type(rows) is int
+                and isinstance(sha, str)
+                and len(sha) == 64
+            )
+        except (ValueError, TypeError, KeyError):
+            ok = False
+        if ok:
+            entries[point_id] = record
+        else:
+            bad += 1
+    return entries, bad
+
+
+def _check_partition(
+    path: Path, grid: SweepGrid, point: Point, sha256: str, *, whole: bool = False
+) -> tuple[Partition | None, pd.DataFrame | None, str]:
+    """Check one partition file against its ledger checksum and the point it must hold.
+
+    Returns the partition (``None`` if it fails, with the reason) and, with ``whole``, its rows.
+    """
+    try:
+        input_file(path, what="partition", max_bytes=(1 << 20) + 1024 * grid.rollers_per_point)
+        data = path.read_bytes()
+    except (InputError, OSError) as exc:
+        return None, None, f"its file cannot be used ({exc})"
+    if hashlib.sha256(data).hexdigest() != sha256:
+        return None, None, "its bytes do not match the checksum in the ledger (changed or damaged)"
+    try:
+        table = pq.read_table(pa.BufferReader(data))
+        frame = table.to_pandas()
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        return None, None, f"it is not a readable Parquet file ({exc})"
+    tag = (table.schema.metadata or {}).get(_FINGERPRINT_KEY, b"")
+    if tag != grid.fingerprint.encode():
+        return None, None, "it belongs to another grid (its fingerprint differs)"
+    if len(frame) != grid.rollers_per_point:
+        return None, None, f"it has {len(frame)} rows, not {grid.rollers_per_point}"
+    for column, value in point_coordinates(grid, point).items():
+        if column not in frame or not bool((frame[column].to_numpy() == value).all()):
+            return None, None, f"its rows are not those of {point.describe()} ({column} differs)"
+    first = point.block * grid.rollers_per_point
+    expected = np.arange(first, first + grid.rollers_per_point, dtype=np.int64)
+    if "roller_id" not in frame or not np.array_equal(frame["roller_id"].to_numpy(), expected):
+        return None, None, f"its roller ids are not those of {point.describe()}"
+    if "label" not in frame:
+        return None, None, "it has no label column"
+    partition = Partition(point.point_id, sha256, len(frame), label_counts(frame["label"]))
+    return partition, (frame if whole else None), ""
+
+
+def _verify(sweep: SweepDirectory, grid: SweepGrid) -> None:
+    """Find the finished points of a resumed sweep; warn about partitions that fail their
+    check (they are recomputed), and rewrite the ledger with only the finished points."""
+    entries, bad = _ledger_entries(sweep.path / LEDGER, grid.n_points)
+    points = grid.points()
+    for point_id, entry in sorted(entries.items()):
+        path = sweep.points_dir / partition_name(point_id)
+        partition, _, reason = _check_partition(path, grid, points[point_id], entry["sha256"])
+        if partition is None:
+            sweep.rejected.append((point_id, reason))
+        else:
+            sweep.finished[point_id] = partition
+    if sweep.rejected or bad:
+        shown = "; ".join(f"point {pid}: {why}" for pid, why in sweep.rejected[:3])
+        more = f" (and {len(sweep.rejected) - 3} more)" if len(sweep.rejected) > 3 else ""
+        lines = f"; {bad} unreadable ledger line(s) ignored" if bad else ""
+        warnings.warn(
+            f"{sweep.out}: {len(sweep.rejected)} finished partition(s) failed their check and "
+            f"are recomputed: {shown}{more}{lines}",
+            PartitionWarning,
+            stacklevel=4,
+        )
+    text = "".join(p.ledger_line() + "\n" for _, p in sorted(sweep.finished.items()))
+    replace_file(sweep.path / LEDGER, text.encode())
+    sweep.ledger_size = len(text.encode())
 
 
 def read_sweep_rollers(out: str | os.PathLike[str]) -> pd.DataFrame:
     """Per-roller rows of a finished sweep, in ``point_id`` order.
 
-    Only the partitions that the sweep's ``summary.parquet`` lists are read, so an unfinished
-    sweep (no summary yet) raises rather than returning part of the points.
+    Every partition is checked as a resumed sweep checks it (its checksum in the ledger, the
+    grid's fingerprint, the point's rows) before it is returned.
 
     Raises
     ------
-    ValueError
-        ``out`` is not a finished sweep directory.
+    InputError
+        ``out`` is not a finished sweep, or a partition fails its check (rerunning the same
+        sweep command recomputes it).
     """
     out = Path(out)
-    if read_manifest(out) is None or not (out / SUMMARY).exists():
-        raise ValueError(f"{out} is not a finished sweep (no {SUMMARY}; rerun the sweep)")
-    files = pd.read_parquet(out / SUMMARY, columns=["file"])["file"]
-    return pd.concat([pd.read_parquet(out / f) for f in files], ignore_index=True)
+    manifest = read_manifest(out)
+    if manifest is None:
+        raise InputError(f"{out} is not a sweep directory (no readable {MANIFEST})")
+    if manifest.get("format") != FORMAT:
+        raise InputError(
+            f"{out} was written by an earlier version of mqr-discover sweep (without partition "
+            "checksums); run the sweep again with --force"
+        )
+    if manifest.get("status") != "complete" or not (out / SUMMARY).is_file():
+        raise InputError(f"{out} is not a finished sweep (no {SUMMARY}; rerun the sweep)")
+    try:
+        grid = grid_from_mapping(manifest.get("grid"))  # type: ignore[arg-type]
+    except InputError as exc:
+        raise InputError(f"{out / MANIFEST}: grid: {exc}") from None
+    if grid.fingerprint != manifest.get("fingerprint"):
+        raise InputError(f"{out / MANIFEST}: the grid does not match its fingerprint")
+    entries, _ = _ledger_entries(out / LEDGER, grid.n_points)
+    frames = []
+    for point in grid.points():
+        path = out / POINTS / partition_name(point.point_id)
+        entry = entries.get(point.point_id)
+        if entry is None:
+            raise InputError(
+                f"{path} is not recorded in {out / LEDGER}; rerun the same sweep command"
+            )
+        _, frame, reason = _check_partition(path, grid, point, entry["sha256"], whole=True)
+        if frame is None:
+            raise InputError(f"{path}: {reason}; rerun the same sweep command to recompute it")
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)

@@ -1,0 +1,56 @@
+"""How a sweep runs (:class:`SweepSettings`), and the bounds every grid is checked against
+before anything is built or simulated."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from reference_model import InputError
+from reference_model._initial import MAX_CAMPAIGN_ROLLERS
+
+#: Most points in one grid. Each point is a task, a partition file, a ledger line and a
+#: summary row; planning takes about 2 kB and 10 µs per point (``python bench/sweep.py
+#: plan``), so 10^5 points are planned in a second and about 0.2 GB.
+MAX_POINTS = 100_000
+#: Most rollers at one point. A point is simulated and written in one piece in one worker's
+#: memory, about 0.5 kB per roller at its peak (``python bench/sweep.py memory``): 10^7
+#: rollers need about 5 GB on that worker.
+MAX_ROLLERS_PER_POINT = 10_000_000
+#: Most rollers in one sweep, as in one ``generate`` campaign: 10^9 rollers take hours and
+#: their partitions about 90 GB.
+MAX_SWEEP_ROLLERS = MAX_CAMPAIGN_ROLLERS
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Where and how the points of a sweep are simulated; the results never depend on it.
+
+    Attributes
+    ----------
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:port``); ``None`` starts a local
+        cluster (or runs serially with ``serial``).
+    workers : int or None
+        Worker processes of the local cluster, one thread each; ``None`` is one per core.
+        Never more than the points to simulate nor the cores are started.
+    serial : bool
+        Simulate the points one after the other in this process, without Dask.
+    figure : bool
+        Draw ``phase_diagram.png``.
+    connect_timeout_s : float
+        How long to wait for the scheduler to answer [s].
+    """
+
+    scheduler: str | None = None
+    workers: int | None = None
+    serial: bool = False
+    figure: bool = True
+    connect_timeout_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise InputError(f"workers must be >= 1, got {self.workers}")
+        if self.scheduler is not None and (self.workers is not None or self.serial):
+            raise InputError("a scheduler cannot be combined with workers or serial")
+        if not self.connect_timeout_s > 0:
+            raise InputError(f"connect_timeout_s must be positive, got {self.connect_timeout_s}")
