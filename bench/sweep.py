@@ -13,6 +13,12 @@
     python bench/sweep.py kill [--rollers-per-point N] [--after K]
         SIGKILLs a sweep (CLI process and its workers) once K points are written, checks that
         no partial file counts as finished, reruns it and compares with an uninterrupted run.
+    python bench/sweep.py plan [--repeats R]
+        time and memory to build and check grids of 5,000 to 100,000 points (medians): the
+        bound MAX_POINTS and the claim that planning is linear.
+    python bench/sweep.py memory [--repeats R]
+        peak memory per roller of one point (simulated, encoded and hashed in one piece, as a
+        worker does): the bound MAX_ROLLERS_PER_POINT.
 
 Everything is written to a temporary directory and removed; numbers go to stdout.
 """
@@ -35,8 +41,16 @@ from typing import Any
 import pandas as pd
 
 from mqr_discover.campaign import PRESETS, generate
-from mqr_discover.sweep import SweepGrid, grid_from_mapping, read_sweep_rollers, run_sweep
-from mqr_discover.sweep._store import finished_points
+from mqr_discover.sweep import (
+    MAX_POINTS,
+    MAX_ROLLERS_PER_POINT,
+    SweepGrid,
+    SweepSettings,
+    grid_from_mapping,
+    read_sweep_rollers,
+    run_sweep,
+)
+from mqr_discover.sweep._store import LEDGER
 
 CLI = [sys.executable, "-c", "from mqr_discover.cli import main; main()"]
 
@@ -110,7 +124,7 @@ def measured_sweep(client: Any, grid: SweepGrid, out: Path, workers: int) -> dic
 
     cpu0 = sum(client.run(time.process_time).values())
     with get_task_stream(client) as stream:
-        res = run_sweep(grid, out, client=client, figure=False)
+        res = run_sweep(grid, out, SweepSettings(figure=False), client=client)
     cpu = sum(client.run(time.process_time).values()) - cpu0
     busy = sum(
         ss["stop"] - ss["start"]
@@ -216,8 +230,8 @@ def cluster(args: argparse.Namespace) -> None:
                             "--scheduler", address, "--quiet"], check=True)  # fmt: skip
             print(f"`mqr-discover sweep --scheduler {address}`, 2 hand-started workers: "
                   f"{time.perf_counter() - start:.1f} s")  # fmt: skip
-        run_sweep(grid, Path(tmp) / "local", workers=2, figure=False)
-        run_sweep(grid, Path(tmp) / "serial", serial=True, figure=False)
+        run_sweep(grid, Path(tmp) / "local", SweepSettings(workers=2, figure=False))
+        run_sweep(grid, Path(tmp) / "serial", SweepSettings(serial=True, figure=False))
         remote, local, serial = (Path(tmp) / n for n in ("remote", "local", "serial"))
         print("summary.parquet hand-started cluster == local cluster:",
               pd.read_parquet(remote / "summary.parquet").equals(
@@ -264,19 +278,19 @@ def kill(args: argparse.Namespace) -> None:
         while not points.exists() or len(list(points.glob("point-*.parquet"))) < args.after:
             time.sleep(0.05)
         deadline = time.monotonic() + 30  # then wait for a write in progress, if one shows up
-        while not list(points.glob(".*.tmp")) and time.monotonic() < deadline:
+        while not list(points.glob(".*.partial")) and time.monotonic() < deadline:
             time.sleep(0.001)
         os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its worker processes, at once
         proc.wait()
         written = len(list(points.glob("point-*.parquet")))
-        temps = len(list(points.glob(".*.tmp")))
-        done = len(finished_points(out, grid))
+        temps = len(list(points.glob(".*.partial")))
+        done = (out / LEDGER).read_bytes().count(b"\n")
         print(f"SIGKILL after {written} partitions ({temps} temporary files left); "
               f"finished points found on restart: {done}; summary written: "
               f"{(out / 'summary.parquet').exists()}")  # fmt: skip
         rerun = subprocess.run(cmd, capture_output=True, text=True, check=True)
         print("rerun:", rerun.stdout.splitlines()[0])
-        run_sweep(grid, Path(tmp) / "whole", workers=2, figure=False)
+        run_sweep(grid, Path(tmp) / "whole", SweepSettings(workers=2, figure=False))
         print("summary killed+rerun == uninterrupted:",
               pd.read_parquet(out / "summary.parquet").equals(
                   pd.read_parquet(Path(tmp) / "whole" / "summary.parquet")))  # fmt: skip
@@ -284,19 +298,89 @@ def kill(args: argparse.Namespace) -> None:
               read_sweep_rollers(out).equals(read_sweep_rollers(Path(tmp) / "whole")))  # fmt: skip
 
 
+def _peak_rss_mb(code: str) -> float:
+    """Peak resident memory [MB] of a fresh Python process running ``code``."""
+    wrapper = f"{code}\nimport resource; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    out = subprocess.run([sys.executable, "-c", wrapper], capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    return int(out.stdout.split()[-1]) / 1024
+
+
+def plan(args: argparse.Namespace) -> None:
+    """Build, validate and step-check grids of growing size (one frequency axis, so that each
+    point has its own field value: the worst case for the step check)."""
+    from mqr_discover.sweep._points import check_steps
+
+    base = _peak_rss_mb("import mqr_discover.sweep._points")
+    print(f"MAX_POINTS = {MAX_POINTS:,}")
+    for n in (5_000, 10_000, 20_000, MAX_POINTS):
+        spec = {"rollers_per_point": 10, "axes": {
+            "frequency_hz": {"start": 0.1, "stop": 3.0, "num": 10},
+            "field_mT": {"start": 1.0, "stop": 20.0, "num": n // 10}}}  # fmt: skip
+        times, check = [], []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            grid = grid_from_mapping(spec)
+            points = grid.points()
+            times.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            check_steps(grid, points)
+            check.append(time.perf_counter() - t0)
+        peak = _peak_rss_mb(
+            "from mqr_discover.sweep import grid_from_mapping\n"
+            f"from mqr_discover.sweep._points import check_steps\ng = grid_from_mapping({spec!r})\n"
+            "p = g.points(); check_steps(g, p)"
+        )
+        t, c = statistics.median(times), statistics.median(check)
+        print(f"{n:>7,} points: build + points() {t:.3f} s ({1e6 * t / n:.1f} us/point), step "
+              f"check {c:.3f} s ({1e6 * c / n:.1f} us/point), peak memory +{peak - base:.0f} MB "
+              f"({1024 * (peak - base) / n:.2f} kB/point)")  # fmt: skip
+
+
+def memory(args: argparse.Namespace) -> None:
+    """Peak memory of one point of N rollers, as a worker simulates, encodes and hashes it."""
+    print(f"MAX_ROLLERS_PER_POINT = {MAX_ROLLERS_PER_POINT:,}")
+    code = (
+        "from mqr_discover.sweep import grid_from_mapping\n"
+        "from mqr_discover.sweep._execute import compute_point\n"
+        "g = grid_from_mapping({{'rollers_per_point': {n}, 'duration_s': 0.02, "
+        "'axes': {{'frequency_hz': [1.0]}}}})\n"
+        "{run}"
+    )
+    base = statistics.median(
+        _peak_rss_mb(code.format(n=1, run="compute_point(g, g.points()[0], None)"))
+        for _ in range(args.repeats)
+    )
+    for n in (300_000, 1_000_000, 3_000_000):
+        peak = statistics.median(
+            _peak_rss_mb(code.format(n=n, run="compute_point(g, g.points()[0], None)"))
+            for _ in range(args.repeats)
+        )
+        print(f"{n:>9,} rollers: peak +{peak - base:,.0f} MiB = "
+              f"{1e6 * (peak - base) / n * 1.048576:,.0f} bytes per roller")  # fmt: skip
+    from mqr_discover.sweep._execute import compute_point
+
+    grid = grid_from_mapping({"rollers_per_point": 100_000, "axes": {"frequency_hz": [1.0]}})
+    record, data = compute_point(grid, grid.points()[0], None)
+    print(f"partition file: {len(data) / record.rows:.0f} bytes per roller (100,000 rollers, "
+          f"10 s)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
-    parser.add_argument("what", choices=("throughput", "scaling", "cluster", "kill"))
+    parser.add_argument(
+        "what", choices=("throughput", "scaling", "cluster", "kill", "plan", "memory")
+    )
     parser.add_argument("--rollers-per-point", type=int, default=10_000)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--after", type=int, default=30, help="kill: partitions before SIGKILL")
     args = parser.parse_args()
-    {"throughput": throughput, "scaling": scaling, "cluster": cluster, "kill": kill}[args.what](
-        args
-    )
+    commands = {"throughput": throughput, "scaling": scaling, "cluster": cluster, "kill": kill,
+                "plan": plan, "memory": memory}  # fmt: skip
+    commands[args.what](args)
 
 
 if __name__ == "__main__":

@@ -279,3 +279,61 @@ def test_grid_round_trips_through_its_dict():
     grid = grid_from_mapping({**TINY, "figure": {"x": "mobility", "y": "frequency_hz"}})
     assert grid_from_mapping(grid.to_dict()) == grid
     assert isinstance(grid, SweepGrid) and grid.figure_axes == ("mobility", "frequency_hz")
+
+
+def test_the_manifest_records_the_command_line_given_not_sys_argv(tmp_path):
+    grid = tmp_path / "g.toml"
+    grid.write_text("rollers_per_point = 5\nduration_s = 0.1\n[axes]\nfrequency_hz = [1.0]\n")
+    args = ["sweep", "--grid", str(grid), "--out", str(tmp_path / "o"), "--serial", "--quiet"]
+    assert run(*args) == 0
+    runs = json.loads((tmp_path / "o" / "manifest.json").read_text())["runs"]
+    assert runs[0]["command"] == " ".join(["mqr-discover", *args])
+
+
+def test_cli_defaults_are_the_settings_defaults():
+    from mqr_discover.cli._sweep import sweep
+
+    defaults = SweepSettings()
+    options = {p.name: p.default for p in sweep.params}
+    for name in ("scheduler", "workers", "serial"):
+        assert options[name] == getattr(defaults, name), name
+
+
+def test_the_result_follows_the_protocol_and_saves_a_copy(serial_sweep, tmp_path):
+    from mqr_discover._result import Result
+
+    result = run_sweep(grid_from_mapping(TINY), serial_sweep, QUIET)
+    assert isinstance(result, Result)
+    assert result.to_dict()["fingerprint"] == grid_from_mapping(TINY).fingerprint
+    assert "0 points simulated, 12 skipped" in result.summary()
+    assert result.save(serial_sweep) == serial_sweep
+    copy = result.save(tmp_path / "copy")
+    pd.testing.assert_frame_equal(read_sweep_rollers(copy), read_sweep_rollers(serial_sweep))
+    with pytest.raises(FileExistsError):
+        result.save(tmp_path / "copy")
+
+
+def test_one_run_at_a_time_works_in_a_sweep(serial_sweep):
+    from mqr_discover.sweep._store import open_sweep
+
+    grid = grid_from_mapping(TINY)
+    with (
+        open_sweep(serial_sweep, grid),
+        pytest.raises(ValueError, match="another sweep is running"),
+    ):
+        run_sweep(grid, serial_sweep, QUIET)
+    assert run_sweep(grid, serial_sweep, QUIET).n_skipped == 12
+
+
+def test_a_new_sweep_interrupted_before_its_first_point_is_removed(tmp_path, monkeypatch):
+    from mqr_discover.sweep import _run
+
+    def interrupted(grid, todo):
+        raise KeyboardInterrupt
+        yield
+
+    monkeypatch.setattr(_run, "run_serial", interrupted)
+    with pytest.raises(KeyboardInterrupt) as info:
+        run_sweep(grid_from_mapping(TINY), tmp_path / "a" / "s", QUIET)
+    assert "no point was kept" in info.value.__notes__[-1]
+    assert list(tmp_path.iterdir()) == []

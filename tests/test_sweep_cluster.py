@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from mqr_discover.sweep import read_grid, read_sweep_rollers, run_sweep
+from mqr_discover.sweep import SweepSettings, read_grid, read_sweep_rollers, run_sweep
 
 pytestmark = pytest.mark.slow
 
@@ -39,7 +39,7 @@ def serial(tmp_path_factory) -> tuple[Path, Path]:
     grid = tmp / "grid.toml"
     grid.write_text(GRID)
     out = tmp / "serial"
-    run_sweep(read_grid(grid), out, serial=True, figure=False)
+    run_sweep(read_grid(grid), out, SweepSettings(serial=True, figure=False))
     return grid, out
 
 

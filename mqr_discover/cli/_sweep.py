@@ -58,10 +58,10 @@ def sweep(**opts: Any) -> None:
 
     if opts["scheduler"] and (opts["workers"] or opts["serial"]):
         fail("--scheduler cannot be combined with --workers or --serial")
-    settings = SweepSettings(
-        scheduler=opts["scheduler"], workers=opts["workers"], serial=opts["serial"]
-    )
     try:
+        settings = SweepSettings(
+            scheduler=opts["scheduler"], workers=opts["workers"], serial=opts["serial"]
+        )
         result = run_sweep(
             opts["grid_file"],
             opts["out"],

@@ -114,7 +114,10 @@ def local_workers(asked: int | None, n_points: int) -> tuple[int, str]:
     n = max(1, min(wanted, n_points, cores))
     text = f"local cluster, {n} worker{'s' if n != 1 else ''}"
     if asked is not None and n < asked:
-        text += f" ({asked} asked; at most one per point and per core, {cores} cores)"
+        text += (
+            f" ({asked} asked; at most one per point and per core, {cores} "
+            f"core{'s' if cores != 1 else ''})"
+        )
     return n, text
 
 

@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from reference_model import InitialConditions, InputError, check_step, rollers_frame, simulate
+from reference_model import (
+    CampaignDesign,
+    InitialConditions,
+    InputError,
+    check_step,
+    rollers_frame,
+    simulate,
+)
 
 from ._grid import RANGE_AXES, AxisValue, Point, SweepGrid
 
@@ -85,12 +92,13 @@ def check_steps(grid: SweepGrid, points: list[Point]) -> None:
             continue
         seen.add(key)
         params, settings = grid.parameters(point), grid.settings(point)
-        design = grid.design(point)
+        speed = point.get("speed_range_um_s") or CampaignDesign.speed_range_um_s
+        moment = point.get("moment_range_Am2") or CampaignDesign.moment_range_Am2
         fastest = InitialConditions.from_arrays(
             frequency_hz=0.0,
             field_mT=point.get("field_mT"),
-            m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
-            v0_um_s=design.speed_range_um_s[1],
+            m0_Am2=[[0.0, 0.0, moment[1]]],  # type: ignore[index]
+            v0_um_s=speed[1],  # type: ignore[index]
             psi_deg=0.0,
         )
         try:

@@ -63,7 +63,7 @@ def run_sweep(
     settings : SweepSettings, optional
         Executor (serial, local cluster of N workers, a scheduler) and the figure.
     client : distributed.Client, optional
-        Use this client (for tests and notebooks); overrides the scheduler and workers.
+        Use this client (for tests and notebooks); overrides the scheduler, workers and serial.
     force : bool
         Replace an ``out`` that holds a sweep (of this or another grid) or another output of
         mqr-discover: the new sweep is built aside and replaces it only once complete.

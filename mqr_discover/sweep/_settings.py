@@ -9,15 +9,16 @@ from reference_model import InputError
 from reference_model._initial import MAX_CAMPAIGN_ROLLERS
 
 #: Most points in one grid. Each point is a task, a partition file, a ledger line and a
-#: summary row; planning takes about 2 kB and 10 µs per point (``python bench/sweep.py
-#: plan``), so 10^5 points are planned in a second and about 0.2 GB.
+#: summary row; building, numbering and step-checking a grid take about 0.8 kB and 30 µs per
+#: point (``python bench/sweep.py plan``), so 10^5 points are planned in a few seconds and
+#: under 0.1 GB, before the first task starts.
 MAX_POINTS = 100_000
-#: Most rollers at one point. A point is simulated and written in one piece in one worker's
-#: memory, about 0.5 kB per roller at its peak (``python bench/sweep.py memory``): 10^7
+#: Most rollers at one point. A point is simulated and encoded in one piece in one worker's
+#: memory, 0.4-0.5 kB per roller at its peak (``python bench/sweep.py memory``): 10^7
 #: rollers need about 5 GB on that worker.
 MAX_ROLLERS_PER_POINT = 10_000_000
-#: Most rollers in one sweep, as in one ``generate`` campaign: 10^9 rollers take hours and
-#: their partitions about 90 GB.
+#: Most rollers in one sweep, as in one ``generate`` campaign: 10^9 rollers take hours, and
+#: their partitions (about 100 bytes per roller, ``python bench/sweep.py memory``) 100 GB.
 MAX_SWEEP_ROLLERS = MAX_CAMPAIGN_ROLLERS
 
 
@@ -50,6 +51,8 @@ class SweepSettings:
     def __post_init__(self) -> None:
         if self.workers is not None and self.workers < 1:
             raise InputError(f"workers must be >= 1, got {self.workers}")
+        if self.scheduler is not None and not self.scheduler.strip():
+            raise InputError("the scheduler address is empty; give e.g. tcp://10.0.0.5:8786")
         if self.scheduler is not None and (self.workers is not None or self.serial):
             raise InputError("a scheduler cannot be combined with workers or serial")
         if not self.connect_timeout_s > 0:

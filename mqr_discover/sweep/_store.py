@@ -311,6 +311,7 @@ def open_sweep(
 def _create(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
     _as_input_error(check_output, out, input_paths=inputs)
     manifest = new_manifest(grid)
+    created = _missing_parents(out)
     with ExitStack() as stack:
         with atomic_directory(out, input_paths=inputs) as staging:
             _initialise(staging, manifest)
@@ -320,52 +321,80 @@ def _create(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
         try:
             yield sweep
         except BaseException as exc:
-            keep = bool(sweep.finished) and not isinstance(exc, InputError)
+            # the ledger, not this run's memory, says what is kept: an exception can arrive
+            # between a line reaching the file and the run noting it
+            keep = bool(_recorded(sweep, grid)) and not isinstance(exc, InputError)
             if keep:
                 exc.add_note(_kept(sweep, grid))
             else:
-                _remove_own(out, lock)
+                _remove_own(out, lock, created)
                 exc.add_note(f"no point was kept: {out} was removed")
             raise
 
 
-def _remove_own(out: Path, lock: int) -> None:
-    """Remove the directory this run created, if ``out`` is still that directory."""
+def _missing_parents(out: Path) -> list[Path]:
+    """The ancestors of ``out`` that do not exist yet, innermost first."""
+    missing = []
+    parent = Path(os.path.abspath(out)).parent
+    while not os.path.lexists(parent) and parent != parent.parent:
+        missing.append(parent)
+        parent = parent.parent
+    return missing
+
+
+def _remove_own(out: Path, lock: int, created: list[Path]) -> None:
+    """Remove the directory this run created, if ``out`` is still that directory, and the
+    parents it created for it (if nothing else was put in them)."""
     try:
         same = os.path.samestat(os.fstat(lock), os.stat(out))
     except OSError:
         return
     if same:
         shutil.rmtree(out, ignore_errors=True)
+    for parent in created:
+        try:
+            parent.rmdir()
+        except OSError:
+            break
+
+
+def _recorded(sweep: SweepDirectory, grid: SweepGrid) -> set[int]:
+    """The points the ledger records (the finished points, as the next run will find them)."""
+    return set(_ledger_entries(sweep.path / LEDGER, grid.n_points)[0])
 
 
 def _kept(sweep: SweepDirectory, grid: SweepGrid) -> str:
     return (
-        f"{len(sweep.finished)} of {grid.n_points} points are finished and kept in "
+        f"{len(_recorded(sweep, grid))} of {grid.n_points} points are finished and kept in "
         f"{sweep.out}; run the same command again to resume"
     )
 
 
 @contextmanager
 def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
-    manifest = read_manifest(out) if out.is_dir() and not out.is_symlink() else None
-    if manifest is None:
-        raise FileExistsError(
-            f"{out} exists and is not a sweep directory (use --force to replace an output of "
-            "mqr-discover, or choose another --out)"
-        )
-    if manifest.get("fingerprint") != grid.fingerprint:
-        if manifest.get("format") != FORMAT:
-            raise InputError(
-                f"{out} holds a sweep written by an earlier version of mqr-discover (without "
-                "partition checksums); use --force to run it again, or another --out"
-            )
-        raise InputError(
-            f"{out} holds a sweep of a different grid (use --force to replace it, or another --out)"
-        )
-    _as_input_error(check_output, out, force=True, input_paths=inputs)
+    if not out.is_dir() or out.is_symlink():
+        raise FileExistsError(f"{out} exists and is not a sweep directory; choose another --out")
+    # Locked before the manifest is read: a --force run locks a sweep before it replaces it,
+    # so what is read below stays the directory this run works in.
     lock = _lock(out, out)
     try:
+        manifest = read_manifest(out)
+        if manifest is None:
+            raise FileExistsError(
+                f"{out} exists and is not a sweep directory (use --force to replace an output "
+                "of mqr-discover, or choose another --out)"
+            )
+        if manifest.get("fingerprint") != grid.fingerprint:
+            if manifest.get("format") != FORMAT:
+                raise InputError(
+                    f"{out} holds a sweep written by an earlier version of mqr-discover "
+                    "(without partition checksums); use --force to run it again, or another --out"
+                )
+            raise InputError(
+                f"{out} holds a sweep of a different grid (use --force to replace it, or "
+                "another --out)"
+            )
+        _as_input_error(check_output, out, force=True, input_paths=inputs)
         remove_stale_staging(out)
         remove_stale_staging(out / POINTS)
         sweep = SweepDirectory(out=out, path=out, mode="resume", manifest=manifest)
@@ -408,15 +437,18 @@ def _replace(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDir
             raise
 
 
-def _ledger_entries(path: Path, n_points: int) -> tuple[dict[int, dict[str, Any]], int]:
-    """The last well-formed record of each point in a ledger, and the number of malformed
-    lines (a final line without its newline was torn by a crash and is not counted)."""
+def _ledger_entries(path: Path, n_points: int) -> tuple[dict[int, dict[str, Any]], str]:
+    """The last well-formed record of each point in a ledger, and what was wrong with the rest
+    (``""`` if nothing). A final line without its newline was torn by a crash: it is dropped
+    without comment."""
     limit = 2 * _LINE_BYTES * n_points + (1 << 20)
+    if not os.path.lexists(path):
+        return {}, ""
     try:
         input_file(path, what="sweep ledger", max_bytes=limit)
         data = path.read_bytes()
-    except (InputError, OSError):
-        return {}, 0
+    except (InputError, OSError) as exc:
+        return {}, f"{LEDGER} ignored ({exc})"
     lines = data.split(b"\n")
     entries: dict[int, dict[str, Any]] = {}
     bad = 0
@@ -437,7 +469,7 @@ def _ledger_entries(path: Path, n_points: int) -> tuple[dict[int, dict[str, Any]
             entries[point_id] = record
         else:
             bad += 1
-    return entries, bad
+    return entries, (f"{bad} unreadable line(s) of {LEDGER} ignored" if bad else "")
 
 
 def _check_partition(
@@ -480,7 +512,7 @@ def _check_partition(
 def _verify(sweep: SweepDirectory, grid: SweepGrid) -> None:
     """Find the finished points of a resumed sweep; warn about partitions that fail their
     check (they are recomputed), and rewrite the ledger with only the finished points."""
-    entries, bad = _ledger_entries(sweep.path / LEDGER, grid.n_points)
+    entries, problem = _ledger_entries(sweep.path / LEDGER, grid.n_points)
     points = grid.points()
     for point_id, entry in sorted(entries.items()):
         path = sweep.points_dir / partition_name(point_id)
@@ -489,19 +521,21 @@ def _verify(sweep: SweepDirectory, grid: SweepGrid) -> None:
             sweep.rejected.append((point_id, reason))
         else:
             sweep.finished[point_id] = partition
-    if sweep.rejected or bad:
+    if sweep.rejected or problem:
         shown = "; ".join(f"point {pid}: {why}" for pid, why in sweep.rejected[:3])
         more = f" (and {len(sweep.rejected) - 3} more)" if len(sweep.rejected) > 3 else ""
-        lines = f"; {bad} unreadable ledger line(s) ignored" if bad else ""
         warnings.warn(
             f"{sweep.out}: {len(sweep.rejected)} finished partition(s) failed their check and "
-            f"are recomputed: {shown}{more}{lines}",
+            f"are recomputed{': ' if shown else ''}{shown}{more}"
+            f"{'; ' if problem else ''}{problem}",
             PartitionWarning,
             stacklevel=4,
         )
-    text = "".join(p.ledger_line() + "\n" for _, p in sorted(sweep.finished.items()))
-    replace_file(sweep.path / LEDGER, text.encode())
-    sweep.ledger_size = len(text.encode())
+    text = "".join(p.ledger_line() + "\n" for _, p in sorted(sweep.finished.items())).encode()
+    path = sweep.path / LEDGER
+    if not path.is_file() or path.read_bytes() != text:  # torn, stale or repeated lines
+        replace_file(path, text)
+    sweep.ledger_size = len(text)
 
 
 def read_sweep_rollers(out: str | os.PathLike[str]) -> pd.DataFrame:
