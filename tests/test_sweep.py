@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
+from mqr_discover._io._atomic import _HOST
 from mqr_discover.campaign import PRESETS, generate
 from mqr_discover.sweep import (
     SweepGrid,
@@ -25,7 +26,6 @@ from mqr_discover.sweep import (
 )
 from mqr_discover.sweep._figure import pooled_fraction
 from reference_model import InitialConditions
-from reference_model._atomic import _HOST
 
 SERIAL = SweepSettings(serial=True)
 QUIET = SweepSettings(serial=True, figure=False)

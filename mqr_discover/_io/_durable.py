@@ -16,9 +16,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-# The staging name of reference_model's writer, so that stale files are recognised by the
-# same rule; it moves here with that writer.
-from reference_model._atomic import _staging_path
+# The staging name of the atomic writer, so that stale files are recognised by the same rule.
+from ._atomic import _staging_path
 
 
 def _sync_directory(directory: Path) -> None:

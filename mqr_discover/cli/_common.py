@@ -10,7 +10,9 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import UM_PER_M, RollerParameters, read_parameters
+from reference_model import UM_PER_M, RollerParameters
+
+from .._inputs import read_parameters
 
 EXIT_BAD_INPUT = 2
 
@@ -117,6 +119,8 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
             changes[name] = opts[option]
     if opts.get("radius_um") is not None:
         changes["radius_m"] = opts["radius_um"] / UM_PER_M
+        if changes["radius_m"] == 0:
+            raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
     return base.replace(**changes)
 
 
@@ -130,9 +134,16 @@ class Terminated(SystemExit):
     outcome: str = "partial output removed"
 
 
+def one_line(message: object) -> str:
+    """``message`` as one line: its whitespace runs (newlines included) become one space, and
+    characters the terminal cannot encode (a path that is not UTF-8) are escaped."""
+    text = " ".join(str(message).split())
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
-    click.echo(f"mqr-discover: error: {message}", err=True)
+    click.echo(f"mqr-discover: error: {one_line(message)}", err=True)
     sys.exit(EXIT_BAD_INPUT)
 
 

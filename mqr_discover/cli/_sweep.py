@@ -8,8 +8,6 @@ from typing import Any
 
 import click
 
-from reference_model import InputError
-
 from ..sweep._settings import SweepSettings
 from ._common import Terminated, command_line, fail, force_option, out_option
 
@@ -70,8 +68,6 @@ def sweep(**opts: Any) -> None:
             progress=not opts["quiet"],
             command=command_line(),
         )
-    except (InputError, FileExistsError) as exc:
-        fail(str(exc))
     except KeyboardInterrupt as exc:
         click.echo(f"mqr-discover: interrupted; {stop_note(getattr(exc, '__notes__', None))}",
                    err=True)  # fmt: skip

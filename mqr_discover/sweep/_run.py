@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from reference_model import LABEL_NAMES
 
+from .._io import utc_now
 from ._execute import dask_client, run_distributed, run_serial, warm_up, workers_share_directory
 from ._figure import phase_diagram, png_bytes
 from ._grid import SweepGrid, read_grid
@@ -23,7 +24,6 @@ from ._store import (
     SUMMARY,
     Partition,
     SweepDirectory,
-    now_utc,
     open_sweep,
     table_bytes,
 )
@@ -93,7 +93,7 @@ def run_sweep(
     assert isinstance(grid, SweepGrid)
     points = grid.points()
     check_steps(grid, points)
-    run_record: dict[str, Any] = {"started_utc": now_utc(), "command": command}
+    run_record: dict[str, Any] = {"started_utc": utc_now(), "command": command}
     with open_sweep(out, grid, force=force, input_paths=[source]) as sweep:
         todo = [p for p in points if p.point_id not in sweep.finished]
         skipped = len(points) - len(todo)
@@ -110,7 +110,7 @@ def run_sweep(
         if settings.figure:
             sweep.write_file(FIGURE, png_bytes(phase_diagram(table, grid)))
         run_record.update(
-            finished_utc=now_utc(),
+            finished_utc=utc_now(),
             executor=executor,
             points_computed=len(todo),
             points_skipped=skipped,

@@ -29,7 +29,6 @@ What is left when a run does not finish:
 
 from __future__ import annotations
 
-import datetime as _dt
 import errno
 import fcntl
 import hashlib
@@ -49,18 +48,22 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from reference_model import LABEL_NAMES, SCHEMA_VERSION, __version__, environment
+from reference_model import LABEL_NAMES, SCHEMA_VERSION
 
 from .._io import (
+    PACKAGE,
     InputError,
     append_line,
     atomic_directory,
     check_output,
     dumps_json,
+    environment,
     input_file,
+    package_version,
     read_json,
     remove_stale_staging,
     replace_file,
+    utc_now,
 )
 from ._grid import FORMAT, Point, SweepGrid, grid_from_mapping
 from ._points import POINT_COLUMN, point_coordinates
@@ -84,11 +87,6 @@ class PartitionWarning(UserWarning):
 def partition_name(point_id: int) -> str:
     """File name of a point's per-roller rows inside ``points/``."""
     return f"point-{point_id:06d}.parquet"
-
-
-def now_utc() -> str:
-    """The current time, ISO 8601 in UTC, to the second."""
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 @dataclass(frozen=True)
@@ -165,9 +163,9 @@ def new_manifest(grid: SweepGrid) -> dict[str, Any]:
         "kind": KIND,
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
-        "package": "mqr-discover",
-        "version": __version__,
-        "created_utc": now_utc(),
+        "package": PACKAGE,
+        "version": package_version(),
+        "created_utc": utc_now(),
         "environment": environment(),
         "fingerprint": grid.fingerprint,
         "grid": grid.to_dict(),
