@@ -146,6 +146,21 @@ def test_force_replaces_on_success_and_only_outputs_of_this_tool(finished, tmp_p
     assert "not written by mqr-discover" in line
 
 
+def test_force_replaces_a_sweep_of_an_earlier_version(tmp_path):
+    """Written before the marker and the ledger: its manifest names this package."""
+    old = tmp_path / "S"
+    (old / "points").mkdir(parents=True)
+    (old / "points" / "point-000000.parquet").write_bytes(b"old")
+    manifest = {"kind": "mqr-discover sweep", "package": "mqr-discover", "fingerprint": "0" * 64}
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    grid = toml(Q, tmp_path / "g.toml")
+    with pytest.raises(InputError, match="earlier version"):
+        run_sweep(grid, old, SERIAL)
+    assert run("sweep", "--grid", str(grid), "--out", str(old), "--force", "--serial",
+               "--quiet") == 0  # fmt: skip
+    assert len(read_sweep_rollers(old)) == 4 * Q["rollers_per_point"]
+
+
 def test_resume_without_force_after_an_interruption_still_works(tmp_path, monkeypatch, clean):
     out = tmp_path / "S"
     interrupt_after(monkeypatch, 2)

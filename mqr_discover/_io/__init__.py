@@ -32,7 +32,7 @@ from ._files import (
 )
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
 from ._provenance import PACKAGE, environment, package_version, utc_now
-from ._registry import inputs_read, reading_inputs, register_input
+from ._registry import inputs_read, own_files, reading_inputs, register_input
 
 __all__ = [
     "MARKER",
@@ -49,6 +49,7 @@ __all__ = [
     "environment",
     "input_file",
     "inputs_read",
+    "own_files",
     "package_version",
     "read_json",
     "read_table",

@@ -33,7 +33,7 @@ from typing import Any
 from reference_model import InputError
 
 from ._json import read_json
-from ._registry import inputs_read
+from ._registry import inputs_read, own_files
 
 #: File in every output directory: ``force=True`` replaces only directories that have it.
 MARKER = ".mqr-discover"
@@ -149,7 +149,8 @@ def written_here(directory: PathLike) -> bool:
     if (directory / MARKER).is_file() or not any(directory.iterdir()):
         return True
     try:
-        manifest = read_json(directory / "manifest.json", what="manifest")
+        with own_files():  # read to tell what wrote it, not an input of the command
+            manifest = read_json(directory / "manifest.json", what="manifest")
     except InputError:
         return False
     return isinstance(manifest, dict) and manifest.get("package") == "mqr-discover"

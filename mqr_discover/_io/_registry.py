@@ -38,3 +38,14 @@ def register_input(path: str | os.PathLike[str]) -> None:
 def inputs_read() -> frozenset[Path]:
     """The resolved paths noted by :func:`register_input` in the current operation."""
     return frozenset(_INPUTS.get() or ())
+
+
+@contextmanager
+def own_files() -> Iterator[None]:
+    """Reads in this block are not inputs: an output that is continued in place (a resumed
+    sweep reads its own manifest, ledger and partitions) may be written again."""
+    token = _INPUTS.set(None)
+    try:
+        yield
+    finally:
+        _INPUTS.reset(token)

@@ -59,6 +59,7 @@ from .._io import (
     dumps_json,
     environment,
     input_file,
+    own_files,
     package_version,
     read_json,
     remove_stale_staging,
@@ -238,16 +239,6 @@ class SweepDirectory:
         replace_file(self.path / MANIFEST, dumps_json(self.manifest).encode())
 
 
-def _as_input_error(call: Any, *args: Any, **kwargs: Any) -> Any:
-    """Call an output check; its refusals (``ValueError``) are the user's bad input."""
-    try:
-        return call(*args, **kwargs)
-    except InputError:
-        raise
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-
-
 def _lock(directory: Path, out: Path) -> int:
     """Hold an exclusive lock on ``directory`` (an open descriptor of it) so that one run at a
     time works in a sweep. File systems without locks (some network mounts) are used unlocked."""
@@ -307,7 +298,7 @@ def open_sweep(
 
 @contextmanager
 def _create(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
-    _as_input_error(check_output, out, input_paths=inputs)
+    check_output(out, input_paths=inputs)
     manifest = new_manifest(grid)
     created = _missing_parents(out)
     with ExitStack() as stack:
@@ -358,7 +349,8 @@ def _remove_own(out: Path, lock: int, created: list[Path]) -> None:
 
 def _recorded(sweep: SweepDirectory, grid: SweepGrid) -> set[int]:
     """The points the ledger records (the finished points, as the next run will find them)."""
-    return set(_ledger_entries(sweep.path / LEDGER, grid.n_points)[0])
+    with own_files():
+        return set(_ledger_entries(sweep.path / LEDGER, grid.n_points)[0])
 
 
 def _kept(sweep: SweepDirectory, grid: SweepGrid) -> str:
@@ -376,7 +368,8 @@ def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
     # so what is read below stays the directory this run works in.
     lock = _lock(out, out)
     try:
-        manifest = read_manifest(out)
+        with own_files():
+            manifest = read_manifest(out)
         if manifest is None:
             raise FileExistsError(
                 f"{out} exists and is not a sweep directory (use --force to replace an output "
@@ -392,11 +385,12 @@ def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
                 f"{out} holds a sweep of a different grid (use --force to replace it, or "
                 "another --out)"
             )
-        _as_input_error(check_output, out, force=True, input_paths=inputs)
+        check_output(out, force=True, input_paths=inputs)
         remove_stale_staging(out)
         remove_stale_staging(out / POINTS)
         sweep = SweepDirectory(out=out, path=out, mode="resume", manifest=manifest)
-        _verify(sweep, grid)
+        with own_files():
+            _verify(sweep, grid)
         try:
             yield sweep
         except InputError:
@@ -420,7 +414,7 @@ def _undo(sweep: SweepDirectory) -> None:
 
 @contextmanager
 def _replace(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
-    _as_input_error(check_output, out, force=True, input_paths=inputs)
+    check_output(out, force=True, input_paths=inputs)
     with ExitStack() as stack:
         if out.is_dir() and not out.is_symlink():
             stack.callback(os.close, _lock(out, out))  # no run resumes it meanwhile
