@@ -16,6 +16,9 @@
     python bench/sweep.py plan [--repeats R]
         time and memory to build and check grids of 5,000 to 100,000 points (medians): the
         bound MAX_POINTS and the claim that planning is linear.
+    python bench/sweep.py overhead [--rollers-per-point N] [--repeats R]
+        what the checksum ledger costs per point (SHA-256 of the partition, the ledger line
+        flushed to disk) beside the point's simulation and its Parquet encoding (medians).
     python bench/sweep.py memory [--repeats R]
         peak memory per roller of one point (simulated, encoded and hashed in one piece, as a
         worker does): the bound MAX_ROLLERS_PER_POINT.
@@ -337,6 +340,52 @@ def plan(args: argparse.Namespace) -> None:
               f"({1024 * (peak - base) / n:.2f} kB/point)")  # fmt: skip
 
 
+def overhead(args: argparse.Namespace) -> None:
+    """Per point: simulation, Parquet encoding, SHA-256, partition write, ledger line."""
+    import hashlib
+    import io
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mqr_discover._io import append_line, replace_file
+    from mqr_discover.sweep import simulate_point
+    from mqr_discover.sweep._execute import warm_up
+
+    grid = grid_from_mapping({"rollers_per_point": args.rollers_per_point, "seed": 0,
+                              "duration_s": args.duration, "axes": {"frequency_hz": [1.5]}})  # fmt: skip
+    point = grid.points()[0]
+    warm_up(grid.scheme)
+    parts: dict[str, list[float]] = {k: [] for k in ("simulate", "encode", "sha256", "write",
+                                                     "ledger")}  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.repeats):
+            t = [time.perf_counter()]
+            frame = simulate_point(grid, point)
+            t.append(time.perf_counter())
+            buffer = io.BytesIO()
+            pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), buffer)
+            data = buffer.getvalue()
+            t.append(time.perf_counter())
+            line = hashlib.sha256(data).hexdigest()
+            t.append(time.perf_counter())
+            replace_file(Path(tmp) / f"p{r}.parquet", data)
+            t.append(time.perf_counter())
+            append_line(Path(tmp) / "ledger.jsonl", line)
+            t.append(time.perf_counter())
+            for key, a, b in zip(parts, t, t[1:], strict=False):
+                parts[key].append(b - a)
+    med = {k: statistics.median(v) for k, v in parts.items()}
+    print(f"one point of {grid.rollers_per_point:,} rollers, {grid.duration_s:g} s, one thread, "
+          f"medians of {args.repeats}:")  # fmt: skip
+    for key, value in med.items():
+        print(f"  {key:<8} {1e3 * value:8.2f} ms ({100 * value / med['simulate']:.2f} % of the "
+              f"simulation)")  # fmt: skip
+    added = med["sha256"] + med["ledger"]
+    print(f"the checksum ledger adds {1e3 * added:.2f} ms per point, "
+          f"{100 * added / sum(med.values()):.2f} % of the point's time")  # fmt: skip
+
+
 def memory(args: argparse.Namespace) -> None:
     """Peak memory of one point of N rollers, as a worker simulates, encodes and hashes it."""
     print(f"MAX_ROLLERS_PER_POINT = {MAX_ROLLERS_PER_POINT:,}")
@@ -371,7 +420,8 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
     parser.add_argument(
-        "what", choices=("throughput", "scaling", "cluster", "kill", "plan", "memory")
+        "what",
+        choices=("throughput", "scaling", "cluster", "kill", "plan", "overhead", "memory"),
     )
     parser.add_argument("--rollers-per-point", type=int, default=10_000)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
@@ -379,7 +429,7 @@ def main() -> None:
     parser.add_argument("--after", type=int, default=30, help="kill: partitions before SIGKILL")
     args = parser.parse_args()
     commands = {"throughput": throughput, "scaling": scaling, "cluster": cluster, "kill": kill,
-                "plan": plan, "memory": memory}  # fmt: skip
+                "plan": plan, "overhead": overhead, "memory": memory}  # fmt: skip
     commands[args.what](args)
 
 

@@ -9,9 +9,9 @@ from reference_model import InputError
 from reference_model._initial import MAX_CAMPAIGN_ROLLERS
 
 #: Most points in one grid. Each point is a task, a partition file, a ledger line and a
-#: summary row; building, numbering and step-checking a grid take about 0.8 kB and 30 µs per
-#: point (``python bench/sweep.py plan``), so 10^5 points are planned in a few seconds and
-#: under 0.1 GB, before the first task starts.
+#: summary row; building, numbering and step-checking a grid take about 0.8 kB and 20 µs per
+#: point (``python bench/sweep.py plan``), so 10^5 points are planned in about 2 s and under
+#: 0.1 GB, before the first task starts.
 MAX_POINTS = 100_000
 #: Most rollers at one point. A point is simulated and encoded in one piece in one worker's
 #: memory, 0.4-0.5 kB per roller at its peak (``python bench/sweep.py memory``): 10^7
