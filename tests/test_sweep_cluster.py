@@ -64,7 +64,8 @@ def test_sigkill_part_way_then_rerun_equals_an_uninterrupted_run(serial, tmp_pat
     cmd = _cli("--grid", str(grid), "--out", str(out), "--workers", "2", "--quiet")
     proc = subprocess.Popen(cmd, env=_env(), start_new_session=True, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
-    while len(list((out / "points").glob("point-*.parquet"))) < 3:
+    ledger = out / "ledger.jsonl"  # a point is finished once recorded there
+    while not ledger.exists() or ledger.read_bytes().count(b"\n") < 3:
         assert time.monotonic() < deadline and proc.poll() is None, "sweep ended too early"
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)  # the CLI process and its cluster, started above
