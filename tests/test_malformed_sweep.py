@@ -319,12 +319,18 @@ def test_a_partition_linked_to_a_device_is_recomputed(finished, clean):
     same_as_clean(finished, clean)
 
 
-@pytest.mark.parametrize("damage", ["garbage lines", "huge"])
+@pytest.mark.parametrize("damage", ["garbage lines", "huge", "emptied", "line removed"])
 def test_a_damaged_ledger_is_said_and_its_points_recomputed(finished, clean, damage):
     ledger = finished / "ledger.jsonl"
     if damage == "huge":
         os.truncate(ledger, 1 << 31)  # sparse: no disk used
         expected, computed = "ledger.jsonl ignored", 4
+    elif damage == "emptied":
+        ledger.write_text("")
+        expected, computed = "4 point.s. missing from ledger.jsonl", 4
+    elif damage == "line removed":
+        ledger.write_text("".join(ledger.read_text().splitlines(keepends=True)[1:]))
+        expected, computed = "1 point.s. missing from ledger.jsonl", 1
     else:
         lines = ledger.read_text().splitlines()
         ledger.write_text("\n".join([lines[0], "{", '{"point_id": true}', *lines[2:]]) + "\n")

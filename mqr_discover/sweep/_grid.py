@@ -12,6 +12,7 @@ import itertools
 import json
 import math
 import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -444,6 +445,11 @@ def _axis_value(name: str, raw: Any, where: str) -> AxisValue:
     value = float(raw)
     if value < 0 or (value == 0 and name != "frequency_hz" and name != "field_mT"):
         raise InputError(f"{where}: values must be positive, got {raw!r}")
+    if name == "field_mT" and 0 < value < sys.float_info.min * MT_PER_T:
+        raise InputError(
+            f"{where}: a field of {value:g} mT is below what tesla can hold (the smallest normal "
+            "float); give 0 or a field of a physical size"
+        )
     return value
 
 

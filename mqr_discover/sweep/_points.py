@@ -91,7 +91,10 @@ def check_steps(grid: SweepGrid, points: list[Point]) -> None:
         if key in seen:
             continue
         seen.add(key)
-        params, settings = grid.parameters(point), grid.settings(point)
+        try:
+            params, settings = grid.parameters(point), grid.settings(point)
+        except InputError as exc:  # values valid one by one, not together (a, mu_r, mu_t)
+            raise InputError(f"grid {point.describe()}: {exc}") from None
         speed = point.get("speed_range_um_s") or CampaignDesign.speed_range_um_s
         moment = point.get("moment_range_Am2") or CampaignDesign.moment_range_Am2
         fastest = InitialConditions.from_arrays(

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from reference_model import LABEL_NAMES
 
-from .._io import utc_now
+from .._io import InputError, utc_now
 from ._execute import dask_client, run_distributed, run_serial, warm_up, workers_share_directory
 from ._figure import phase_diagram, png_bytes
 from ._grid import SweepGrid, read_grid
@@ -92,7 +92,10 @@ def run_sweep(
         grid = read_grid(source)
     assert isinstance(grid, SweepGrid)
     points = grid.points()
-    check_steps(grid, points)
+    try:
+        check_steps(grid, points)
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}" if source is not None else str(exc)) from None
     run_record: dict[str, Any] = {"started_utc": utc_now(), "command": command}
     with open_sweep(out, grid, force=force, input_paths=[source]) as sweep:
         todo = [p for p in points if p.point_id not in sweep.finished]

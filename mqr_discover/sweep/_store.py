@@ -362,7 +362,11 @@ def _kept(sweep: SweepDirectory, grid: SweepGrid) -> str:
 
 @contextmanager
 def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDirectory]:
-    if not out.is_dir() or out.is_symlink():
+    if out.is_symlink():
+        raise FileExistsError(
+            f"{out} is a symbolic link; give the sweep directory itself, or another --out"
+        )
+    if not out.is_dir():
         raise FileExistsError(f"{out} exists and is not a sweep directory; choose another --out")
     # Locked before the manifest is read: a --force run locks a sweep before it replaces it,
     # so what is read below stays the directory this run works in.
@@ -386,6 +390,7 @@ def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
                 "another --out)"
             )
         check_output(out, force=True, input_paths=inputs)
+        remove_stale_staging(out.parent)  # e.g. a --force run into out that was killed
         remove_stale_staging(out)
         remove_stale_staging(out / POINTS)
         sweep = SweepDirectory(out=out, path=out, mode="resume", manifest=manifest)
@@ -513,6 +518,12 @@ def _verify(sweep: SweepDirectory, grid: SweepGrid) -> None:
             sweep.rejected.append((point_id, reason))
         else:
             sweep.finished[point_id] = partition
+    unrecorded = grid.n_points - len(entries)
+    if sweep.manifest.get("status") == "complete" and unrecorded:
+        # a crash leaves a few points unrecorded, never in a sweep that finished
+        problem = "; ".join(
+            filter(None, [problem, f"{unrecorded} point(s) missing from {LEDGER} are recomputed"])
+        )
     if sweep.rejected or problem:
         shown = "; ".join(f"point {pid}: {why}" for pid, why in sweep.rejected[:3])
         more = f" (and {len(sweep.rejected) - 3} more)" if len(sweep.rejected) > 3 else ""
