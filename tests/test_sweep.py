@@ -6,6 +6,7 @@ import json
 import logging
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from helpers import run_cli as run
 from mqr_discover._io._atomic import _HOST
 from mqr_discover.campaign import PRESETS, generate
 from mqr_discover.sweep import (
+    PartitionWarning,
     SweepGrid,
     SweepSettings,
     grid_from_mapping,
@@ -179,9 +181,13 @@ def test_resume_after_a_crash_computes_only_the_missing_points(serial_sweep, cli
         points / f".point-000007.parquet.{_HOST}-{_dead_pid()}-0badc0de.partial"
     )
     (out / "summary.parquet").unlink()
+    manifest = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**manifest, "status": "running"}))
     with pytest.raises(ValueError, match="not a finished sweep"):
         read_sweep_rollers(out)
-    result = run_sweep(grid, out, client=client)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PartitionWarning)  # a crash is not damage
+        result = run_sweep(grid, out, client=client)
     # 4 and 7 unrecorded, the torn line's point too: recomputed without a warning
     assert (result.n_computed, result.n_skipped) == (4, 8) and result.rejected == ()
     assert not list(points.glob(".*"))
