@@ -539,6 +539,27 @@ def test_a_resume_whose_scheduler_does_not_answer_keeps_what_it_had(tmp_path, mo
     assert {k: v[0] for k, v in snapshot(out).items()} == before
 
 
+def test_a_failed_repair_leaves_the_sweep_byte_for_byte(finished):
+    """A finished sweep with a damaged partition, resumed on a scheduler that does not answer."""
+    flip_byte(finished / "points" / "point-000001.parquet", 500)
+    before = {p: p.read_bytes() for p in finished.rglob("*") if p.is_file()}
+    settings = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
+    with pytest.warns(PartitionWarning), pytest.raises(InputError, match="cannot connect"):
+        run_sweep(grid_from_mapping(Q), finished, settings)
+    assert {p: p.read_bytes() for p in finished.rglob("*") if p.is_file()} == before
+
+
+def test_the_manifest_of_the_largest_grid_is_read_back(tmp_path):
+    from mqr_discover._io import dumps_json
+    from mqr_discover.sweep._store import MANIFEST, new_manifest, read_manifest
+
+    axes = {"frequency_hz": {"start": 0.1, "stop": 3.0, "num": MAX_POINTS}}
+    grid = grid_from_mapping({"rollers_per_point": 1, "axes": axes})
+    (tmp_path / MANIFEST).write_text(dumps_json(new_manifest(grid)))
+    assert (tmp_path / MANIFEST).stat().st_size > (1 << 20)
+    assert read_manifest(tmp_path)["fingerprint"] == grid.fingerprint
+
+
 # messages: SIGTERM, FIFOs, devices -------------------------------------------------------
 
 

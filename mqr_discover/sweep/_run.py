@@ -100,11 +100,11 @@ def run_sweep(
     with open_sweep(out, grid, force=force, input_paths=[source]) as sweep:
         todo = [p for p in points if p.point_id not in sweep.finished]
         skipped = len(points) - len(todo)
-        if todo and sweep.manifest.get("status") != "running":
-            sweep.manifest["status"] = "running"
-            sweep.write_manifest()
         with ExitStack() as stack:
             executor, results = _executor(stack, sweep, grid, todo, settings, client)
+            if todo and sweep.manifest.get("status") != "running":  # being repaired
+                sweep.manifest["status"] = "running"
+                sweep.write_manifest()
             t0 = time.perf_counter()
             _record_all(sweep, grid, results, len(todo), skipped, progress=progress)
             compute = time.perf_counter() - t0

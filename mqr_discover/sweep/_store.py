@@ -36,6 +36,7 @@ import io
 import json
 import os
 import shutil
+import stat
 import warnings
 from collections.abc import Iterable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -78,6 +79,9 @@ KIND = "mqr-discover sweep"
 _FINGERPRINT_KEY = b"mqr_sweep_fingerprint"
 #: A ledger line is well under this many bytes.
 _LINE_BYTES = 512
+#: Largest manifest read back: it holds every value of the grid (about 30 bytes each, so
+#: 3 MB for the largest grid) and one record per run.
+_MANIFEST_BYTES = 64 << 20
 
 
 class PartitionWarning(UserWarning):
@@ -181,7 +185,7 @@ def new_manifest(grid: SweepGrid) -> dict[str, Any]:
 def read_manifest(out: Path) -> dict[str, Any] | None:
     """The sweep manifest in ``out``, or ``None`` if ``out`` holds no readable sweep manifest."""
     try:
-        payload = read_json(out / MANIFEST, what="sweep manifest")
+        payload = read_json(out / MANIFEST, what="sweep manifest", max_bytes=_MANIFEST_BYTES)
     except InputError:
         return None
     return payload if isinstance(payload, dict) and payload.get("kind") == KIND else None
@@ -216,7 +220,6 @@ class SweepDirectory:
     finished: dict[int, Partition] = field(default_factory=dict)
     rejected: list[tuple[int, str]] = field(default_factory=list)
     written: list[int] = field(default_factory=list)
-    ledger_size: int = 0
 
     @property
     def points_dir(self) -> Path:
@@ -394,12 +397,16 @@ def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
         remove_stale_staging(out)
         remove_stale_staging(out / POINTS)
         sweep = SweepDirectory(out=out, path=out, mode="resume", manifest=manifest)
+        before = {
+            MANIFEST: _bytes_or_none(out / MANIFEST, _MANIFEST_BYTES),
+            LEDGER: _bytes_or_none(out / LEDGER, _ledger_limit(grid.n_points)),
+        }
         with own_files():
             _verify(sweep, grid)
         try:
             yield sweep
         except InputError:
-            _undo(sweep)
+            _undo(sweep, before)
             raise
         except BaseException as exc:
             exc.add_note(_kept(sweep, grid))
@@ -408,13 +415,28 @@ def _resume(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDire
         os.close(lock)
 
 
-def _undo(sweep: SweepDirectory) -> None:
-    """Take back what a resumed run added: its partitions and their ledger lines."""
-    with open(sweep.path / LEDGER, "r+b") as handle:
-        handle.truncate(sweep.ledger_size)
-        os.fsync(handle.fileno())
+def _bytes_or_none(path: Path, max_bytes: int) -> bytes | None:
+    """The bytes of one of the sweep's own files, or ``None`` if it is missing, not a regular
+    file or larger than ``max_bytes`` (then it is not restored by :func:`_undo`)."""
+    try:
+        info = path.lstat()
+        if not stat.S_ISREG(info.st_mode) or info.st_size > max_bytes:
+            return None
+        return path.read_bytes()
+    except OSError:
+        return None
+
+
+def _undo(sweep: SweepDirectory, before: dict[str, bytes | None]) -> None:
+    """Take back what a resumed run changed: its partitions, and the ledger and manifest as
+    they were when it began (``before``: their bytes, ``None`` for a missing file)."""
     for point_id in sweep.written:
         (sweep.points_dir / partition_name(point_id)).unlink(missing_ok=True)
+    for name, data in before.items():
+        path = sweep.path / name
+        now = path.read_bytes() if path.is_file() else None
+        if data is not None and now != data:
+            replace_file(path, data)
 
 
 @contextmanager
@@ -434,11 +456,17 @@ def _replace(out: Path, grid: SweepGrid, inputs: list[Any]) -> Iterator[SweepDir
             raise
 
 
+def _ledger_limit(n_points: int) -> int:
+    """Largest ledger a sweep of ``n_points`` writes: a line per point, another per point
+    recomputed in one run, and room to spare [bytes]."""
+    return 2 * _LINE_BYTES * n_points + (1 << 20)
+
+
 def _ledger_entries(path: Path, n_points: int) -> tuple[dict[int, dict[str, Any]], str]:
     """The last well-formed record of each point in a ledger, and what was wrong with the rest
     (``""`` if nothing). A final line without its newline was torn by a crash: it is dropped
     without comment."""
-    limit = 2 * _LINE_BYTES * n_points + (1 << 20)
+    limit = _ledger_limit(n_points)
     if not os.path.lexists(path):
         return {}, ""
     try:
@@ -538,7 +566,6 @@ def _verify(sweep: SweepDirectory, grid: SweepGrid) -> None:
     path = sweep.path / LEDGER
     if not path.is_file() or path.read_bytes() != text:  # torn, stale or repeated lines
         replace_file(path, text)
-    sweep.ledger_size = len(text)
 
 
 def read_sweep_rollers(out: str | os.PathLike[str]) -> pd.DataFrame:
