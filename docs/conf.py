@@ -28,12 +28,18 @@ templates_path = ["_templates"]
 # must not depend on fetching other projects' inventories).
 nitpicky = True
 nitpick_ignore_regex = [
-    (r"py:.*", r"(numpy|np|pandas|pd|scipy|sklearn|pyarrow|pa|pq|matplotlib|click|dask|"
-     r"distributed|pysindy|ps|skops|numba|collections|typing|os|pathlib|datetime|enum|"
-     r"contextvars|concurrent)(\..*)?"),
-    (r"py:.*", r"(NDArray|ArrayLike|FloatArray|IntArray|BoolArray|Path|PathLike|DataFrame|"
-     r"Series|ndarray|Generator|Callable|Iterator|Iterable|Mapping|Sequence|Any|Self|"
-     r"Literal|ContextVar|OptimizeResult|Figure|Axes|T|F)"),
+    (
+        r"py:.*",
+        r"(numpy|np|pandas|pd|scipy|sklearn|pyarrow|pa|pq|matplotlib|click|dask|"
+        r"distributed|pysindy|ps|skops|numba|collections|typing|os|pathlib|datetime|enum|"
+        r"contextvars|concurrent)(\..*)?",
+    ),
+    (
+        r"py:.*",
+        r"(NDArray|ArrayLike|FloatArray|IntArray|BoolArray|Path|PathLike|DataFrame|"
+        r"Series|ndarray|Generator|Callable|Iterator|Iterable|Mapping|Sequence|Any|Self|"
+        r"Literal|ContextVar|OptimizeResult|Figure|Axes|T|F)",
+    ),
 ]
 
 autosummary_generate = True

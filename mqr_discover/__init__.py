@@ -7,88 +7,18 @@
 - :func:`train_anomaly_model` / :func:`predict_anomaly` learn which rollers go against the
   field and reproduce the paper's Fig. 4 (docs/anomaly.md); :func:`explain` says why, with
   dimensionless groups that transfer to other fields (docs/explain.md).
+- :func:`calibrate` fits the unknown mobilities to observed label statistics
+  (docs/calibrate.md).
 - :func:`analyze_tracks` labels tracked experimental rollers and infers their hidden moments
   (docs/tracks.md); :func:`run_sweep` runs parameter grids on Dask (docs/sweep.md).
 
-The heavy halves (pysindy, scikit-learn, dask) are imported only when first used.
+Every public name is imported on first use (SPEC 1 lazy loading, declared in
+``__init__.pyi``): ``import mqr_discover`` is instant, and a command loads only what it needs.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-from typing import Any
+from reference_model import __version__
 
-from ._dataset import Dataset, DatasetWriter, load_dataset, write_dataset
-from ._inputs import read_initial_conditions, read_parameters
-from ._io import InputError, package_version
-from .campaign import (
-    PRESETS,
-    GenerateSummary,
-    Preset,
-    format_counts,
-    generate,
-    select_examples,
-    simulate_campaign,
-)
-
-__version__ = package_version()
-
-# Public names of the heavy halves, imported on first access.
-_LAZY = {
-    "fit_sindy": ".sindy",
-    "load_sindy": ".sindy",
-    "SindyFit": ".sindy",
-    "SindySettings": ".sindy",
-    "MQRSindy": ".sindy",
-    "train_anomaly_model": ".anomaly",
-    "load_anomaly_model": ".anomaly",
-    "predict_anomaly": ".anomaly",
-    "AnomalyFit": ".anomaly",
-    "AnomalyModel": ".anomaly",
-    "AnomalySettings": ".anomaly",
-    "AnomalyClassifier": ".anomaly",
-    "analyze_tracks": ".tracks",
-    "TracksSettings": ".tracks",
-    "InferSettings": ".tracks",
-    "TracksResult": ".tracks",
-    "simulate_tracks": ".tracks",
-    "read_grid": ".sweep",
-    "run_sweep": ".sweep",
-    "SweepGrid": ".sweep",
-    "SweepResult": ".sweep",
-    "read_sweep_rollers": ".sweep",
-    "explain": ".explain",
-    "ExplainSettings": ".explain",
-    "ExplainResult": ".explain",
-    "GroupRule": ".explain",
-    "dimensionless_groups": ".explain",
-}
-
-__all__ = [
-    "PRESETS",
-    "Dataset",
-    "DatasetWriter",
-    "InputError",
-    "GenerateSummary",
-    "Preset",
-    "__version__",
-    "format_counts",
-    "generate",
-    "load_dataset",
-    "read_initial_conditions",
-    "read_parameters",
-    "select_examples",
-    "simulate_campaign",
-    "write_dataset",
-    *_LAZY,
-]
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+__all__ += ["__version__"]

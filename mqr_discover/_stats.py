@@ -11,9 +11,10 @@ ratio of fractions (a fold) gets the Katz log interval (:func:`ratio_interval`).
 
 from __future__ import annotations
 
+from statistics import NormalDist
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import norm
 
 FloatArray = NDArray[np.float64]
 
@@ -22,7 +23,7 @@ def z_value(confidence: float) -> float:
     """Two-sided standard-normal quantile of ``confidence`` (1.96 at 0.95)."""
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    return float(norm.ppf(0.5 + confidence / 2))
+    return NormalDist().inv_cdf(0.5 + confidence / 2)
 
 
 def fraction_interval(

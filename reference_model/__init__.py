@@ -12,110 +12,15 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 
 import importlib.metadata as _metadata
 
+import lazy_loader as _lazy
+
 try:
     #: Version of the ``mqr-discover`` distribution this package ships in (from pyproject.toml).
     __version__ = _metadata.version("mqr-discover")
 except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
     __version__ = "0+unknown"
 
-from ._errors import InputError
-from ._field import rotating_field
-from ._frames import (
-    count_labels,
-    initial_conditions_from_frame,
-    label_counts,
-    merge_label_counts,
-    rollers_frame,
-    trajectories_frame,
-)
-from ._initial import CampaignDesign, InitialConditions
-from ._labels import classify, mean_turning_angle
-from ._manifest import Manifest, Provenance
-from ._parameters import (
-    CALIBRATED_MOBILITY,
-    DEFAULT_DT_S,
-    DEFAULT_FIELD_T,
-    LABEL_NAMES,
-    SCHEMES,
-    Label,
-    RollerParameters,
-    Scheme,
-    SimulationSettings,
-)
-from ._robustness import label_flip_rate
-from ._schema import (
-    INITIAL_CONDITION_COLUMNS,
-    MT_PER_T,
-    PAM2_PER_AM2,
-    PARAMETER_SYMBOLS,
-    PARAMETER_UNITS,
-    ROLLER_COLUMNS,
-    SCHEMA_VERSION,
-    SUPPORTED_SCHEMA_VERSIONS,
-    TRAJECTORY_COLUMNS,
-    TRAJECTORY_FILE_COLUMNS,
-    UM_PER_M,
-    moment_angles,
-    wrap_degrees,
-)
-from ._simulate import (
-    SimulationResult,
-    Trajectories,
-    check_field,
-    check_step,
-    default_threads,
-    largest_stable_dt,
-    simulate,
-    simulate_trajectories,
-    stable_settings,
-)
-
-__all__ = [
-    "CALIBRATED_MOBILITY",
-    "DEFAULT_DT_S",
-    "DEFAULT_FIELD_T",
-    "INITIAL_CONDITION_COLUMNS",
-    "LABEL_NAMES",
-    "MT_PER_T",
-    "PAM2_PER_AM2",
-    "PARAMETER_SYMBOLS",
-    "PARAMETER_UNITS",
-    "ROLLER_COLUMNS",
-    "SCHEMA_VERSION",
-    "SCHEMES",
-    "SUPPORTED_SCHEMA_VERSIONS",
-    "TRAJECTORY_COLUMNS",
-    "TRAJECTORY_FILE_COLUMNS",
-    "UM_PER_M",
-    "CampaignDesign",
-    "InitialConditions",
-    "InputError",
-    "Label",
-    "Manifest",
-    "Provenance",
-    "RollerParameters",
-    "Scheme",
-    "SimulationResult",
-    "SimulationSettings",
-    "Trajectories",
-    "__version__",
-    "check_field",
-    "check_step",
-    "classify",
-    "count_labels",
-    "default_threads",
-    "initial_conditions_from_frame",
-    "label_counts",
-    "label_flip_rate",
-    "largest_stable_dt",
-    "mean_turning_angle",
-    "merge_label_counts",
-    "moment_angles",
-    "rollers_frame",
-    "rotating_field",
-    "simulate",
-    "simulate_trajectories",
-    "stable_settings",
-    "trajectories_frame",
-    "wrap_degrees",
-]
+# Public names are those of __init__.pyi, each imported on first use: the simulation kernels
+# (Numba) and the tables (pandas) load only when a caller needs them.
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+__all__ += ["__version__"]

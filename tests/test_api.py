@@ -180,3 +180,41 @@ def test_saving_a_result_never_replaces_its_input(small_paper_like, tmp_path):
     with pytest.raises(ValueError, match="input"):
         fit.save(path, force=True, figures=False)
     assert load_dataset(path).manifest.n_rollers == 3000
+
+
+LAZY_PACKAGES = [
+    "reference_model",
+    "mqr_discover",
+    "mqr_discover.calibrate",
+    "mqr_discover.campaign",
+]
+
+
+@pytest.mark.parametrize("name", LAZY_PACKAGES)
+def test_every_lazily_loaded_public_name_resolves(name):
+    """Each name a package's stub declares (``__init__.pyi``) is importable and documented."""
+    import importlib
+    import inspect
+
+    package = importlib.import_module(name)
+    for attr in package.__all__:
+        value = getattr(package, attr)
+        if inspect.isfunction(value) or inspect.isclass(value):
+            assert value.__doc__, f"{name}.{attr} has no docstring"
+
+
+def test_the_command_line_starts_without_the_heavy_libraries():
+    """``mqr-discover --help`` imports neither Numba, pandas, SciPy, scikit-learn, pysindy,
+    dask nor matplotlib (their import is most of a command's start-up)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from mqr_discover.cli import cli\n"
+        "heavy = {'numba', 'pandas', 'scipy', 'sklearn', 'pysindy', 'dask', 'matplotlib',"
+        " 'pyarrow'}\n"
+        "print(sorted(heavy & {m.split('.')[0] for m in sys.modules}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

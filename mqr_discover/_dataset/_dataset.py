@@ -22,7 +22,7 @@ from reference_model import (
 
 from .._io import atomic_directory
 from ._report import format_counts
-from ._write import ROLLERS_FILE, TRAJECTORIES_FILE, write_manifest
+from ._write import ROLLERS_FILE, TRAJECTORIES_FILE, parquet_options, write_manifest
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,8 +119,14 @@ class Dataset:
         with atomic_directory(out, force=force, input_paths=[self.path]) as staging:
             rollers = self.rollers.copy()
             rollers["label"] = pd.Categorical(rollers["label"], categories=list(LABEL_NAMES))
-            rollers.to_parquet(staging / ROLLERS_FILE, index=False)
+            rollers.to_parquet(
+                staging / ROLLERS_FILE, index=False, **parquet_options(list(rollers.columns))
+            )
             if self.trajectories is not None and len(self.trajectories):
-                self.trajectories.to_parquet(staging / TRAJECTORIES_FILE, index=False)
+                self.trajectories.to_parquet(
+                    staging / TRAJECTORIES_FILE,
+                    index=False,
+                    **parquet_options(list(self.trajectories.columns)),
+                )
             write_manifest(staging, self.manifest)
         return Path(out)

@@ -148,10 +148,20 @@ class DatasetWriter:
         return manifest
 
 
+#: Columns worth dictionary-encoding (few distinct values); encoding the float columns too
+#: costs five times the write time for a larger file.
+DICTIONARY_COLUMNS = ("label", "roller_id")
+
+
+def parquet_options(columns: list[str]) -> dict[str, Any]:
+    """Options of every Parquet file a dataset holds (see :data:`DICTIONARY_COLUMNS`)."""
+    return {"use_dictionary": [c for c in DICTIONARY_COLUMNS if c in columns]}
+
+
 def _append(writer: pq.ParquetWriter | None, path: Path, frame: pd.DataFrame) -> pq.ParquetWriter:
     table = pa.Table.from_pandas(frame, preserve_index=False)
     if writer is None:
-        writer = pq.ParquetWriter(path, table.schema)
+        writer = pq.ParquetWriter(path, table.schema, **parquet_options(table.column_names))
     # Row groups of ROW_GROUP rows: no single call runs long, so Ctrl-C and SIGTERM act at once.
     for start in range(0, max(table.num_rows, 1), ROW_GROUP):
         writer.write_table(table.slice(start, ROW_GROUP))

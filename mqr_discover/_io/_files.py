@@ -11,12 +11,14 @@ import os
 import stat
 from collections.abc import Sequence
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from reference_model import InputError
 
 from ._registry import register_input
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Largest parameter file, grid, manifest or other JSON/TOML input [bytes].
 MAX_CONFIG_BYTES = 1 << 20
@@ -121,6 +123,8 @@ def read_table(
         The file is not a bounded regular file, or not a readable table of its kind (a ragged
         CSV, a damaged Parquet file, a link to something else); one line that names it.
     """
+    import pandas as pd  # here: the command line starts without it
+
     kind = table_kind(path, what=what)
     try:
         if kind == "parquet":

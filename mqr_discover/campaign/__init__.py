@@ -1,16 +1,5 @@
 """Campaigns: named presets, ``generate`` (simulate and write a dataset) and the Fig. 3 figure."""
 
-from .._dataset import format_counts
-from ._presets import PRESETS, Preset
-from ._result import GenerateSummary
-from ._run import generate, select_examples, simulate_campaign
+import lazy_loader as _lazy
 
-__all__ = [
-    "PRESETS",
-    "GenerateSummary",
-    "Preset",
-    "format_counts",
-    "generate",
-    "select_examples",
-    "simulate_campaign",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -90,4 +90,4 @@ def plot_example_trajectories(
         ax.text(li * max_per_label + 0.02, 0.05, f"{label} ({'CW' if label == 'regular' else 'CCW'})",
                 fontsize=9, weight="bold", va="bottom")  # fmt: skip
     fig.suptitle("Simulated MQR trajectories in a CW rotating field (dot: start)", fontsize=10)
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, pil_kwargs={"compress_level": 1})  # fast: the PNG is a preview

@@ -7,9 +7,7 @@ from typing import Any
 
 import click
 
-from .._dataset import load_dataset
 from .._io import check_output
-from .._output import write_csv
 from ._common import fail, force_option, out_option, seed_option
 
 
@@ -47,6 +45,9 @@ def predict_anomaly(**opts: Any) -> None:
     predicting = opts["model"] is not None or opts["initial_conditions"] is not None
     if training == predicting:
         fail("give either --data and --out (train) or --model and --initial-conditions (predict)")
+    from .._dataset import load_dataset
+    from .._output import write_csv
+
     try:
         if training:
             if opts["out"] is None:

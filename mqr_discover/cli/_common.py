@@ -12,8 +12,6 @@ import click
 
 from reference_model import UM_PER_M, RollerParameters
 
-from .._inputs import read_parameters
-
 EXIT_BAD_INPUT = 2
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -102,6 +100,8 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     ValueError
         For an unreadable parameter file or a value out of range.
     """
+    from .._inputs import read_parameters
+
     base = (
         RollerParameters()
         if opts.get("parameters_file") is None

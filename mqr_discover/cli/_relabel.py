@@ -7,9 +7,7 @@ from typing import Any
 
 import click
 
-from .._dataset import load_dataset
 from .._io import check_output
-from ..campaign import format_counts
 from ._common import command_line, force_option, out_option
 
 
@@ -32,10 +30,12 @@ from ._common import command_line, force_option, out_option
 def relabel(**opts: Any) -> None:
     """Re-label a dataset at another threshold from its stored mean turning angles, without
     re-simulating: roller for roller the labels a fresh campaign with that threshold gives."""
+    from .._dataset import load_dataset
+
     check_output(opts["out"], force=opts["force"], input_paths=[opts["data"]])
     dataset = load_dataset(opts["data"]).relabel(
         opts["label_threshold_deg"], command=command_line()
     )
     dataset.save(opts["out"], force=opts["force"])
-    click.echo(format_counts(dataset.counts))
+    click.echo(dataset.summary())
     click.echo(f"{len(dataset.rollers)} rollers re-labelled -> {opts['out']}")

@@ -1,0 +1,80 @@
+"""Type stub of :mod:`mqr_discover`: its public names, loaded lazily (SPEC 1)."""
+
+from ._dataset import Dataset, DatasetWriter, format_counts, load_dataset, write_dataset
+from ._inputs import read_initial_conditions, read_parameters
+from ._io import InputError
+from ._result import Result
+from .anomaly import (
+    AnomalyClassifier,
+    AnomalyFit,
+    AnomalyModel,
+    AnomalySettings,
+    load_anomaly_model,
+    predict_anomaly,
+    train_anomaly_model,
+)
+from .calibrate import (
+    CalibrationResult,
+    CalibrationSettings,
+    calibrate,
+    load_calibration,
+    read_target,
+)
+from .campaign import PRESETS, GenerateSummary, Preset, generate, select_examples, simulate_campaign
+from .explain import ExplainResult, ExplainSettings, GroupRule, dimensionless_groups, explain
+from .sindy import MQRSindy, SindyFit, SindySettings, fit_sindy, load_sindy
+from .sweep import SweepGrid, SweepResult, read_grid, read_sweep_rollers, run_sweep
+from .tracks import InferSettings, TracksResult, TracksSettings, analyze_tracks, simulate_tracks
+
+__version__: str
+
+__all__ = [
+    "PRESETS",
+    "AnomalyClassifier",
+    "AnomalyFit",
+    "AnomalyModel",
+    "AnomalySettings",
+    "CalibrationResult",
+    "CalibrationSettings",
+    "Dataset",
+    "DatasetWriter",
+    "ExplainResult",
+    "ExplainSettings",
+    "GenerateSummary",
+    "GroupRule",
+    "InferSettings",
+    "InputError",
+    "MQRSindy",
+    "Preset",
+    "Result",
+    "SindyFit",
+    "SindySettings",
+    "SweepGrid",
+    "SweepResult",
+    "TracksResult",
+    "TracksSettings",
+    "__version__",
+    "analyze_tracks",
+    "calibrate",
+    "dimensionless_groups",
+    "explain",
+    "fit_sindy",
+    "format_counts",
+    "generate",
+    "load_anomaly_model",
+    "load_calibration",
+    "load_dataset",
+    "load_sindy",
+    "predict_anomaly",
+    "read_grid",
+    "read_initial_conditions",
+    "read_parameters",
+    "read_sweep_rollers",
+    "read_target",
+    "run_sweep",
+    "select_examples",
+    "simulate_campaign",
+    "simulate_tracks",
+    "train_anomaly_model",
+    "write_dataset",
+]
