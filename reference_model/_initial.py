@@ -10,7 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._errors import InputError
-from ._parameters import RollerParameters
+from ._parameters import DEFAULT_FIELD_T, RollerParameters
+from ._schema import MT_PER_T
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -172,7 +173,7 @@ class CampaignDesign:
 
     frequencies_hz: tuple[float, ...] = (0.2, 0.26, 0.46, 0.6, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
     n_per_frequency: int = 10_000
-    fields_mT: tuple[float, ...] = (11.2,)
+    fields_mT: tuple[float, ...] = (DEFAULT_FIELD_T * MT_PER_T,)
     speed_range_um_s: tuple[float, float] = (20.0, 200.0)
     moment_range_Am2: tuple[float, float] = (3e-13, 3e-11)
     log_uniform_moment: bool = False
