@@ -343,3 +343,14 @@ def test_a_new_sweep_interrupted_before_its_first_point_is_removed(tmp_path, mon
         run_sweep(grid_from_mapping(TINY), tmp_path / "a" / "s", QUIET)
     assert "no point was kept" in info.value.__notes__[-1]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_every_public_name_of_the_sweep_resolves_and_is_documented():
+    import inspect
+
+    import mqr_discover.sweep as package
+
+    for attr in package.__all__:
+        value = getattr(package, attr)
+        if inspect.isfunction(value) or inspect.isclass(value):
+            assert value.__doc__, attr
