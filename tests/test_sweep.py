@@ -175,7 +175,7 @@ def test_resume_after_a_crash_computes_only_the_missing_points(serial_sweep, cli
     # the crash: point 4 written by a worker but not yet recorded, point 7 caught mid-write
     # (a staging file of the dead process), and the ledger's last line torn
     lines = ledger.read_text().splitlines(keepends=True)
-    kept = [line for line in lines if '"point_id":4,' not in line and '"point_id":7,' not in line]
+    kept = [line for line in lines if json.loads(line)["point_id"] not in (4, 7)]
     ledger.write_text("".join(kept[:-2]) + kept[-2][: len(kept[-2]) // 2])
     (points / "point-000007.parquet").rename(
         points / f".point-000007.parquet.{_HOST}-{_dead_pid()}-0badc0de.partial"

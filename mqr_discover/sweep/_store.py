@@ -122,7 +122,7 @@ class Partition:
             "rows": self.rows,
             "sha256": self.sha256,
         }
-        return json.dumps(record, separators=(",", ":"))
+        return dumps_json(record, indent=None).rstrip("\n")
 
 
 def label_counts(labels: Any) -> dict[str, int]:
