@@ -133,7 +133,7 @@ class SweepGrid:
     radius_um : float
         Particle radius a [µm].
     log_uniform_moment : bool
-        Draw |m0| log-uniformly instead of uniformly.
+        Draw ‖m0‖ log-uniformly instead of uniformly.
     figure_axes : tuple of str
         The one or two axes of the phase diagram (x, then y).
 
