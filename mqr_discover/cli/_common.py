@@ -12,8 +12,6 @@ import click
 
 from reference_model import UM_PER_M, RollerParameters
 
-from .._inputs import read_parameters
-
 EXIT_BAD_INPUT = 2
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -102,6 +100,8 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     ValueError
         For an unreadable parameter file or a value out of range.
     """
+    from .._inputs import read_parameters
+
     base = (
         RollerParameters()
         if opts.get("parameters_file") is None
@@ -122,6 +122,16 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
         if changes["radius_m"] == 0:
             raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
     return base.replace(**changes)
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up.
+
+    ``outcome`` is what the message says was left; a command that keeps part of its work (a
+    sweep's finished points) sets it before the exception leaves it.
+    """
+
+    outcome: str = "partial output removed"
 
 
 def one_line(message: object) -> str:
