@@ -9,30 +9,11 @@ strong forms), ``_regression`` (sufficient statistics, STLSQ, cross-validation, 
 ``_model`` (the estimator), ``_diagnostics`` (collinearities), ``_truth`` (the true
 equations), ``_estimate`` (mobilities and the truth check), ``_metrics`` (scores),
 ``_rollout`` (rollouts).
+
+The names are loaded on first use (declared in ``__init__.pyi``), so that the command line can
+read :class:`SindySettings` without loading pysindy, pandas and scipy.
 """
 
-from ._data import add_noise, load_data
-from ._library import INPUTS, STATE, VARIABLES, monomial_name, parse_monomial
-from ._model import MQRSindy, initial_state
-from ._result import SindyFit, load_sindy
-from ._run import fit_sindy
-from ._settings import FitOptions, SindySettings
-from ._truth import true_equations
+import lazy_loader as _lazy
 
-__all__ = [
-    "INPUTS",
-    "STATE",
-    "VARIABLES",
-    "FitOptions",
-    "MQRSindy",
-    "SindyFit",
-    "SindySettings",
-    "add_noise",
-    "fit_sindy",
-    "initial_state",
-    "load_data",
-    "load_sindy",
-    "monomial_name",
-    "parse_monomial",
-    "true_equations",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
