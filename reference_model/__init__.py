@@ -28,7 +28,7 @@ from ._frames import (
     rollers_frame,
     trajectories_frame,
 )
-from ._initial import CampaignDesign, InitialConditions
+from ._initial import ORIENTATIONS, CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
 from ._manifest import Manifest, Provenance
 from ._parameters import (
@@ -77,6 +77,7 @@ __all__ = [
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
     "MT_PER_T",
+    "ORIENTATIONS",
     "PAM2_PER_AM2",
     "PARAMETER_SYMBOLS",
     "PARAMETER_UNITS",

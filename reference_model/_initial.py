@@ -144,6 +144,11 @@ class InitialConditions:
         )
 
 
+#: How a campaign draws the moment's direction (``CampaignDesign.orientation``): ``sphere``,
+#: uniform on the sphere (sin elevation uniform in [-1, 1]); ``angles``, azimuth and elevation
+#: angle each uniform (elevation in [-90°, 90°]), which puts more moments near the poles.
+ORIENTATIONS = ("sphere", "angles")
+
 #: Most rollers in one campaign: 10^9 rollers take hours and their table about 100 GB.
 MAX_CAMPAIGN_ROLLERS = 10**9
 
@@ -166,8 +171,12 @@ class CampaignDesign:
         ‖m0‖ is uniform (or log-uniform) in this range [A m²] (paper: 3e-13–3e-11).
     log_uniform_moment : bool
         Draw ‖m0‖ log-uniformly instead of uniformly.
+    orientation : str
+        How the moment's direction is drawn (:data:`ORIENTATIONS`): ``sphere`` (default),
+        uniform on the sphere; ``angles``, azimuth and elevation uniform in angle. The paper
+        says "a random orientation" and does not say which.
 
-    The moment direction is uniform on the sphere and ψ uniform in [0°, 360°).
+    The azimuth is uniform in both, and ψ uniform in [0°, 360°).
     """
 
     frequencies_hz: tuple[float, ...] = (0.2, 0.26, 0.46, 0.6, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
@@ -176,6 +185,7 @@ class CampaignDesign:
     speed_range_um_s: tuple[float, float] = (20.0, 200.0)
     moment_range_Am2: tuple[float, float] = (3e-13, 3e-11)
     log_uniform_moment: bool = False
+    orientation: str = "sphere"
 
     def __post_init__(self) -> None:
         if not self.frequencies_hz or any(f < 0 for f in self.frequencies_hz):
@@ -195,6 +205,10 @@ class CampaignDesign:
         lo, hi = self.moment_range_Am2
         if not 0 < lo <= hi:
             raise InputError("moment_range_Am2 must satisfy 0 < low <= high")
+        if self.orientation not in ORIENTATIONS:
+            raise InputError(
+                f"orientation must be one of {', '.join(ORIENTATIONS)}, not {self.orientation!r}"
+            )
 
     @property
     def n_rollers(self) -> int:
@@ -234,10 +248,13 @@ class CampaignDesign:
             norm = np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * u[:, 2])
         else:
             norm = lo + (hi - lo) * u[:, 2]
-        # Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
-        cos_theta = 2.0 * u[:, 3] - 1.0
+        if self.orientation == "angles":  # elevation uniform in [-90°, 90°]
+            elevation = np.pi * (u[:, 3] - 0.5)
+            cos_theta, sin_theta = np.sin(elevation), np.cos(elevation)
+        else:  # uniform on the sphere: z uniform in [-1, 1]
+            cos_theta = 2.0 * u[:, 3] - 1.0
+            sin_theta = np.sqrt(1.0 - cos_theta**2)
         azimuth = 2.0 * np.pi * u[:, 4]
-        sin_theta = np.sqrt(1.0 - cos_theta**2)
         m0 = norm[:, None] * np.column_stack(
             (sin_theta * np.cos(azimuth), sin_theta * np.sin(azimuth), cos_theta)
         )
