@@ -6,7 +6,8 @@
   (docs/sindy.md).
 - :func:`train_anomaly_model` / :func:`predict_anomaly` learn which rollers go against the
   field and reproduce the paper's Fig. 4 (docs/anomaly.md); :func:`explain` says why, with
-  dimensionless groups that transfer to other fields (docs/explain.md).
+  dimensionless groups that transfer to other fields (docs/explain.md); both use the features
+  of :mod:`mqr_discover.features`.
 - :func:`analyze_tracks` labels tracked experimental rollers and infers their hidden moments
   (docs/tracks.md); :func:`run_sweep` runs parameter grids on Dask (docs/sweep.md).
 
@@ -46,7 +47,9 @@ _LAZY = {
     "AnomalyFit": ".anomaly",
     "AnomalyModel": ".anomaly",
     "AnomalySettings": ".anomaly",
-    "AnomalyClassifier": ".anomaly",
+    "AnomalyForest": ".anomaly",
+    "compare": ".anomaly",
+    "load_paper_reported": ".anomaly",
     "analyze_tracks": ".tracks",
     "TracksSettings": ".tracks",
     "InferSettings": ".tracks",
@@ -61,7 +64,10 @@ _LAZY = {
     "ExplainSettings": ".explain",
     "ExplainResult": ".explain",
     "GroupRule": ".explain",
-    "dimensionless_groups": ".explain",
+    "dimensionless_groups": ".features",
+    "feature_names": ".features",
+    "features_from_rollers": ".features",
+    "features_from_initial": ".features",
 }
 
 __all__ = [

@@ -22,9 +22,10 @@ from mqr_discover import (
     train_anomaly_model,
 )
 from mqr_discover._dataset import new_manifest
-from mqr_discover.anomaly._eval import AnomalySettings, held_out_importance
+from mqr_discover.anomaly import AnomalyForest, AnomalySettings, youden_threshold
+from mqr_discover.anomaly._eval import held_out_importance
 from mqr_discover.anomaly._io import TRUSTED_TYPES, load_model
-from mqr_discover.anomaly._model import AnomalyClassifier
+from mqr_discover.features import features_from_rollers
 from reference_model import (
     ROLLER_COLUMNS,
     Provenance,
@@ -122,7 +123,7 @@ def test_classifier_finds_planted_dependence_and_ranks_noise_last():
     p_true = 0.003 + 0.25 * (X["signal"] > 7) * (0.4 + 0.06 * X["weak"])
     y = (rng.uniform(size=n) < p_true).astype(int)
     train, test = np.arange(n) < 6000, np.arange(n) >= 6000
-    clf = AnomalyClassifier(n_estimators=60, n_jobs=1, random_state=0).fit(X[train], y[train])
+    clf = AnomalyForest(n_estimators=60, n_jobs=1, random_state=0).fit(X[train], y[train])
     p = clf.predict_proba(X[test])[:, 1]
     assert roc_auc_score(y[test], p) > 0.85
     # Prior-corrected probabilities are rates: the mean matches the prevalence.
@@ -142,13 +143,16 @@ def test_threshold_is_chosen_without_the_test_set():
     rng = np.random.default_rng(1)
     X = rng.uniform(size=(3000, 2))
     y = (rng.uniform(size=3000) < 0.02 + 0.3 * (X[:, 0] > 0.8)).astype(int)
-    a = AnomalyClassifier(n_estimators=30, random_state=0).fit(X, y)
-    b = AnomalyClassifier(n_estimators=30, random_state=0).fit(X, y)
-    assert a.threshold_ == b.threshold_ and 0 < a.threshold_ < 1
-    assert a.oob_balanced_accuracy_ > 0.7
+    a = AnomalyForest(n_estimators=30, random_state=0).fit(X, y)
+    b = AnomalyForest(n_estimators=30, random_state=0).fit(X, y)
+    # Out-of-bag probabilities only: a row's own trees never score it.
+    assert np.isfinite(a.oob_proba_).mean() > 0.99
+    ta, ba = youden_threshold(y, a.oob_proba_)
+    assert (ta, ba) == youden_threshold(y, b.oob_proba_) and 0 < ta < 1
+    assert ba > 0.7
     assert set(a.predict(X)) <= {0, 1}
-    with pytest.raises(ValueError):
-        AnomalyClassifier().fit(X, np.zeros(3000))
+    with pytest.raises(ValueError, match="binary"):
+        AnomalyForest().fit(X, np.zeros(3000))
 
 
 # --- training on a planted campaign ------------------------------------------------------------
@@ -190,10 +194,13 @@ def test_figures_and_comparison_are_written(trained, trained_dir):
     for key in "abcdef":
         assert (out / f"fig4{key}.png").is_file()
     text = (out / "paper_comparison.md").read_text()
-    for statement in ("peak frequency", "all frequencies", "elevation", "speed", "velocity direction",
-                      "moment-magnitude"):  # fmt: skip
-        assert statement in text
-    assert "ROC AUC" in trained.summary()
+    entries = json.loads((out / "paper_comparison.json").read_text())
+    assert [e["statement"] for e in entries] == [s.key for s in trained.comparison.statements]
+    for entry in entries:
+        assert entry["status"] in ("agrees", "close", "partly", "differs", "no-statement")
+        assert entry["reason"] and entry["label"].replace("|", r"\|") in text
+        assert entry["classifier"]["status"] in ("agrees", "differs", "no-statement")
+    assert "ROC AUC" in trained.summary() and "paper comparison" in trained.summary()
 
 
 # --- the model file -------------------------------------------------------------------------
@@ -216,8 +223,6 @@ def test_save_load_predict_gives_identical_probabilities(trained_dir, planted_di
     )
     assert run("predict-anomaly", "--model", str(trained_dir / "model.skops"),
                "--initial-conditions", str(csv), "--out", str(tmp_path / "p.csv")) == 0  # fmt: skip
-    from mqr_discover.anomaly._features import features_from_rollers
-
     expected = bundle["estimator"].predict_proba(
         features_from_rollers(rollers, bundle["features"])
     )[:, 1]
@@ -355,10 +360,25 @@ def test_comparison_sets_other_models_beside_this_one(trained, tmp_path):
     trained.save(tmp_path / "out", compare_with=[load_dataset(data)])
     text = (tmp_path / "out" / "paper_comparison.md").read_text()
     section = text[text.index("## The simulation of each model beside the paper") :]
-    assert "this campaign" in section and "(other)" in section
+    assert "(data)" in section and "(other)" in section
     # The other campaign's own numbers, computed: 300 of 3,000 anomalous.
     assert "300 of 3,000" in section
-    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    compared = metrics["paper_comparison"]["other_models"]
-    (name,) = compared
-    assert compared[name]["overall"]["sim_n_anomalous"] == 300
+    entries = json.loads((tmp_path / "out" / "paper_comparison.json").read_text())
+    models = list(dict.fromkeys(e["model"] for e in entries))
+    assert len(models) == 2 and models[1].endswith("(other)")
+    (overall,) = [e for e in entries if e["model"] == models[1] and e["statement"] == "overall"]
+    assert overall["numbers"]["n_anomalous"] == 300 and overall["classifier"] is None
+    # 10 % against the paper's 3.2 %: beyond sampling noise and beyond a quarter
+    assert overall["status"] == "differs"
+
+
+def test_cli_defaults_are_the_settings_defaults():
+    from mqr_discover.cli._anomaly import predict_anomaly as command
+
+    defaults = {p.name: p.default for p in command.params}
+    assert defaults["features"] == AnomalySettings().features
+    # the estimator's defaults are the settings' too (one source)
+    params = AnomalyForest().get_params()
+    assert {k: params[k] for k in AnomalySettings().forest_parameters()} == (
+        AnomalySettings().forest_parameters()
+    )

@@ -1,22 +1,44 @@
-"""scikit-learn's own estimator checks on the anomaly classifier."""
+"""scikit-learn's own estimator checks on every fitted object of the package, with no
+expected failure, and the tuned threshold tested for what it is."""
 
 from __future__ import annotations
 
+import numpy as np
+from sklearn.model_selection import FixedThresholdClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from mqr_discover.anomaly._model import AnomalyClassifier
-
-
-def _expected_failures(estimator: AnomalyClassifier) -> dict[str, str]:
-    return {
-        "check_classifiers_train": "predict applies the decision threshold chosen on "
-        "out-of-bag predictions (threshold_), not argmax of predict_proba: the class is rare",
-    }
+from mqr_discover.anomaly import AnomalyForest, with_threshold, youden_threshold
+from mqr_discover.explain import GroupRule
 
 
 @parametrize_with_checks(
-    [AnomalyClassifier(n_estimators=10, n_jobs=1, random_state=0)],
-    expected_failed_checks=_expected_failures,
+    [
+        AnomalyForest(n_estimators=10, n_jobs=1, random_state=0),
+        # the wrapper the model file holds, around the forest (at its default threshold: the
+        # check that predict is the argmax of predict_proba holds only there, by design)
+        FixedThresholdClassifier(
+            AnomalyForest(n_estimators=10, n_jobs=1, random_state=0),
+            response_method="predict_proba",
+        ),
+        GroupRule(random_state=0),
+    ]
 )
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
+
+
+def test_the_tuned_threshold_flags_what_reaches_it_and_keeps_the_forest():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(size=(3000, 2))
+    y = (rng.uniform(size=3000) < 0.02 + 0.3 * (X[:, 0] > 0.8)).astype(int)
+    forest = AnomalyForest(n_estimators=30, n_jobs=1, random_state=0).fit(X, y)
+    threshold, balanced = youden_threshold(y, forest.oob_proba_)
+    decision = with_threshold(forest, X, y, threshold)
+    assert decision.estimator_.estimator is forest  # not refitted
+    p = forest.predict_proba(X)[:, 1]
+    np.testing.assert_array_equal(decision.predict(X), (p >= threshold).astype(int))
+    np.testing.assert_array_equal(decision.predict_proba(X), forest.predict_proba(X))
+    # a rare class: the tuned threshold sits far below 0.5 and flags more than the argmax does
+    assert 0 < threshold < 0.5
+    assert decision.predict(X).sum() > forest.predict(X).sum()
+    assert balanced > 0.7

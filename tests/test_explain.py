@@ -14,8 +14,8 @@ import pytest
 from helpers import run_cli as run
 
 from mqr_discover._dataset import Dataset, load_dataset, new_manifest
+from mqr_discover._io import to_jsonable
 from mqr_discover.anomaly import AnomalySettings, predict_anomaly, train_anomaly_model
-from mqr_discover.anomaly._features import dimensionless_groups
 from mqr_discover.anomaly._io import load_model
 from mqr_discover.explain import (
     ExplainSettings,
@@ -26,6 +26,7 @@ from mqr_discover.explain import (
     onset_threshold,
 )
 from mqr_discover.explain._groups import choose_mobility
+from mqr_discover.features import dimensionless_groups
 from reference_model import (
     ROLLER_COLUMNS,
     Manifest,
@@ -238,7 +239,7 @@ FAST = AnomalySettings(n_estimators=30, pd_rows=300, pd_grid=7, permutation_repe
 def test_groups_model_trains_and_predicts_from_training_parameters(tmp_path):
     params = RollerParameters(mu_r=4e13, mu_perp=6e13, mu_t=5e13)
     data = write(tmp_path / "d", synthetic_rollers(5000, 4, params=params), params)
-    settings = AnomalySettings(**{**FAST.as_dict(), "features": "groups"})
+    settings = AnomalySettings(**{**FAST.to_dict(), "features": "groups"})
     report = train_anomaly_model(data, seed=0, settings=settings)
     report.save(tmp_path / "m")
     assert report.metrics["features"] == ["pi_omega", "pi_v", "sin2_elevation"]
@@ -281,11 +282,12 @@ def test_explain_measures_planted_onset_and_transfer(campaigns, tmp_path):
     s = result.scores
     groups = s[(s["model"] == "forest (groups)") & (s["field_mT"] != 11.2)]
     assert set(groups["field_mT"]) == {6.0, 16.0} and (groups["roc_auc"] > 0.9).all()
-    files = result.save(tmp_path / "out")
-    text = files["report"].read_text()
+    out = result.save(tmp_path / "out")
+    text = (out / "explain.md").read_text()
     assert f"Π_ω* = {t.value:.3g}" in text and "bootstrap interval" in text
-    doc = json.loads(files["json"].read_text())
-    assert doc["threshold"]["value"] == t.value and files["figure"].stat().st_size > 1000
+    doc = json.loads((out / "explain.json").read_text())
+    assert doc == to_jsonable(result.to_dict())  # strict JSON: a NaN is written as null
+    assert doc["threshold"]["value"] == t.value and (out / "collapse.png").stat().st_size > 1000
     # Statements follow the numbers: the same data with a stricter rule target changes the verdict.
     strict = dataclasses.replace(result, settings=dataclasses.replace(settings, rule_auc_ratio=1.5))
     from mqr_discover.explain._report import report_markdown
@@ -333,3 +335,12 @@ def test_cli_predict_anomaly_with_group_features(tmp_path, capsys):
     args = ["predict-anomaly", "--model", model, "--initial-conditions", str(csv)]
     assert run(*args, "--features", "raw") == 2
     assert "training option" in capsys.readouterr().err
+
+
+def test_cli_defaults_are_the_settings_defaults():
+    from mqr_discover.cli._explain import explain as command
+
+    defaults = {p.name: p.default for p in command.params}
+    settings = ExplainSettings()
+    assert defaults["n_boot"] == settings.n_boot
+    assert defaults["train_field_mT"] == settings.train_field_mT

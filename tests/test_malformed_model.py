@@ -1,7 +1,8 @@
 """Hostile model files: crafted trees, a NaN threshold, a zip bomb, incomplete bundles.
 
-Each crafted file is built here from a valid tiny model (three trees over the six features),
-changing one thing, and saved with the normal writer, so that it holds only trusted types.
+Each crafted file is built here from a valid tiny model (three trees over the six features,
+thresholded as training does), changing one thing, and saved with the normal writer, so that
+it holds only trusted types.
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 from malformed import ROOT, assert_one_line_error, snapshot
+from sklearn.model_selection import FixedThresholdClassifier
 
 from mqr_discover._dataset import new_manifest
-from mqr_discover.anomaly._features import FEATURES
 from mqr_discover.anomaly._io import load_model, save_model
-from mqr_discover.anomaly._model import AnomalyClassifier
+from mqr_discover.anomaly._model import AnomalyForest, forest_of, with_threshold
+from mqr_discover.features import FEATURES
 from reference_model import RollerParameters, SimulationSettings
 
 NAMES = [f.name for f in FEATURES]
@@ -39,14 +41,15 @@ MANIFEST = new_manifest(
 
 
 @pytest.fixture(scope="module")
-def valid() -> AnomalyClassifier:
+def valid() -> FixedThresholdClassifier:
     rng = np.random.default_rng(0)
     X = pd.DataFrame(rng.uniform(0, 100, size=(400, 6)), columns=NAMES)
     y = (X["v0_um_s"] > 70).astype(int)
-    return AnomalyClassifier(n_estimators=3, random_state=0).fit(X, y)
+    forest = AnomalyForest(n_estimators=3, random_state=0).fit(X, y)
+    return with_threshold(forest, X, y, 0.4)
 
 
-def write_model(path: Path, estimator: AnomalyClassifier, **changes: Any) -> Path:
+def write_model(path: Path, estimator: FixedThresholdClassifier, **changes: Any) -> Path:
     bundle: dict[str, Any] = {
         "training_manifest": MANIFEST,
         "features": NAMES,
@@ -73,10 +76,10 @@ def rollers_csv(tmp_path_factory) -> Path:
     return path
 
 
-def crafted_tree(valid: AnomalyClassifier, change: str) -> AnomalyClassifier:
+def crafted_tree(valid: FixedThresholdClassifier, change: str) -> FixedThresholdClassifier:
     """A copy whose first tree has one node array entry changed (``change`` names which)."""
     est = copy.deepcopy(valid)
-    tree = est.forest_.estimators_[0].tree_
+    tree = forest_of(est).forest_.estimators_[0].tree_
     state = tree.__getstate__()
     nodes = state["nodes"].copy()
     values = state["values"].copy()
@@ -176,19 +179,21 @@ def test_trees_that_crashed_or_hung_the_process_are_refused(valid, rollers_csv, 
 
 
 @pytest.mark.parametrize(
-    ("attribute", "value", "message"),
+    ("owner", "attribute", "value", "message"),
     [
-        ("threshold_", math.nan, "decision threshold nan"),
-        ("threshold_", 7.0, "decision threshold 7.0"),
-        ("tree_weight_ratio_", np.array([1.0, math.nan, 1.0]), "tree_weight_ratio_"),
-        ("n_features_in_", 5, "6 features"),
+        ("decision", "threshold", math.nan, "decision threshold nan"),
+        ("decision", "threshold", 7.0, "decision threshold 7.0"),
+        ("decision", "response_method", "decision_function", "predict_proba"),
+        ("forest", "tree_weight_ratio_", np.array([1.0, math.nan, 1.0]), "tree_weight_ratio_"),
+        ("forest", "n_features_in_", 5, "6 features"),
+        ("forest", "classes_", np.array([0, 2]), "classes must be 0"),
     ],
 )
 def test_bad_decision_parameters_are_refused(
-    attribute, value, message, valid, rollers_csv, tmp_path, capsys
+    owner, attribute, value, message, valid, rollers_csv, tmp_path, capsys
 ):
     est = copy.deepcopy(valid)
-    setattr(est, attribute, value)
+    setattr(est if owner == "decision" else forest_of(est), attribute, value)
     model = write_model(tmp_path / "model.skops", est)
     assert predict(model, rollers_csv, tmp_path / "p.csv") == 2
     assert_one_line_error(capsys.readouterr().err, message)
@@ -313,3 +318,22 @@ def test_load_model_checks_before_returning(valid, tmp_path):
     path = write_model(tmp_path / "model.skops", crafted_tree(valid, "feature 10^6"))
     with pytest.raises(ValueError, match="splits on feature"):
         load_model(path)
+
+
+def test_an_unthresholded_forest_or_an_older_format_is_refused(
+    valid, rollers_csv, tmp_path, capsys
+):
+    import skops.io as sio
+
+    path = write_model(tmp_path / "model.skops", valid)
+    bundle = sio.load(path, trusted=sio.get_untrusted_types(file=path))
+    cases = [
+        ({**bundle, "estimator": forest_of(valid)}, "not an mqr-discover anomaly model"),
+        ({**bundle, "format_version": 1}, "model format version 1"),
+    ]
+    for k, (changed, message) in enumerate(cases):
+        model = tmp_path / f"m{k}.skops"
+        sio.dump(changed, model)
+        assert predict(model, rollers_csv, tmp_path / "p.csv") == 2
+        assert_one_line_error(capsys.readouterr().err, message)
+        assert not (tmp_path / "p.csv").exists()

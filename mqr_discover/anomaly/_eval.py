@@ -1,8 +1,8 @@
-"""Training design and evaluation of the anomaly classifier: split, metrics, importances, PD."""
+"""Evaluation of the anomaly classifier: split, metrics, importances, partial dependence."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,94 +16,25 @@ from sklearn.metrics import (
     recall_score,
     roc_auc_score,
 )
-from sklearn.model_selection import train_test_split
+from sklearn.model_selection import FixedThresholdClassifier, train_test_split
 
-from ._features import FEATURE_SETS, NEGATIVE, POSITIVE, STRAIGHT
-from ._model import THRESHOLD_RULE, AnomalyClassifier
+from reference_model import InputError
 
-
-@dataclass(frozen=True)
-class AnomalySettings:
-    """Settings of ``predict-anomaly`` training and evaluation.
-
-    Attributes
-    ----------
-    test_fraction : float
-        Fraction of the rollers held out for evaluation, stratified by label and frequency.
-    n_estimators : int
-        Trees in the forest.
-    max_samples : float
-        Fraction of training rows bootstrapped per tree.
-    min_samples_leaf : int
-        Minimum rows per leaf.
-    max_features : float
-        Fraction of the features tried at each split.
-    n_jobs : int
-        Parallel jobs (-1: all cores).
-    permutation_repeats : int
-        Shuffles per feature for the permutation importance on the held-out set.
-    permutation_scoring : str
-        Score whose drop measures importance (``average_precision``: a rare-class metric).
-    pd_rows : int
-        Held-out rows over which partial dependence is averaged (a seeded subsample).
-    pd_grid : int
-        Grid points per continuous feature (the frequency grid is the campaign's frequencies).
-    pd_grid_2d : int
-        Grid points per axis of the azimuth x elevation partial dependence.
-    min_per_class : int
-        Fewest anomalous (and regular) rollers to train on.
-    features : str
-        ``raw`` (the six features of Fig. 4) or ``groups`` (the three dimensionless groups).
-    """
-
-    test_fraction: float = 0.2
-    n_estimators: int = 160
-    max_samples: float = 0.5
-    min_samples_leaf: int = 5
-    max_features: float = 0.5
-    n_jobs: int = -1
-    permutation_repeats: int = 5
-    permutation_scoring: str = "average_precision"
-    pd_rows: int = 4000
-    pd_grid: int = 25
-    pd_grid_2d: int = 11
-    min_per_class: int = 10
-    features: str = "raw"
-
-    def __post_init__(self) -> None:
-        if self.features not in FEATURE_SETS:
-            raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}")
-        if not 0.0 < self.test_fraction < 1.0:
-            raise ValueError("test_fraction must be in (0, 1)")
-        if self.n_estimators < 1 or self.min_samples_leaf < 1 or self.permutation_repeats < 1:
-            raise ValueError("n_estimators, min_samples_leaf, permutation_repeats must be >= 1")
-
-    def estimator(self, seed: int) -> AnomalyClassifier:
-        """The unfitted classifier these settings describe."""
-        return AnomalyClassifier(
-            n_estimators=self.n_estimators,
-            max_samples=self.max_samples,
-            min_samples_leaf=self.min_samples_leaf,
-            max_features=self.max_features,
-            n_jobs=self.n_jobs,
-            random_state=seed,
-        )
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready copy."""
-        return asdict(self)
+from ..features import NEGATIVE, POSITIVE, STRAIGHT
+from ._model import THRESHOLD_RULE, AnomalyForest
+from ._settings import AnomalySettings
 
 
 def check_labels(rollers: pd.DataFrame, min_per_class: int) -> None:
-    """Raise ValueError unless labels are known and both classes have ``min_per_class`` rows."""
+    """Raise InputError unless labels are known and both classes have ``min_per_class`` rows."""
     labels = rollers["label"].astype(str)
     unknown = sorted(set(labels) - {POSITIVE, NEGATIVE, STRAIGHT})
     if unknown:
-        raise ValueError(f"unknown label(s) in rollers.parquet: {', '.join(unknown)}")
+        raise InputError(f"unknown label(s) in rollers.parquet: {', '.join(unknown)}")
     for name in (POSITIVE, NEGATIVE):
         n = int((labels == name).sum())
         if n < min_per_class:
-            raise ValueError(
+            raise InputError(
                 f"the dataset has {n} {name} roller(s); training needs at least {min_per_class} "
                 "(generate a larger campaign, e.g. --preset paper)"
             )
@@ -136,11 +67,15 @@ def stratified_split(
 
 
 def binary_metrics(
-    estimator: AnomalyClassifier, X: pd.DataFrame, y: NDArray[np.int_]
+    decision: FixedThresholdClassifier,
+    X: pd.DataFrame,
+    y: NDArray[np.int_],
+    oob_balanced_accuracy: float,
 ) -> dict[str, Any]:
-    """Rare-class metrics on held-out rows (``y`` 1 = anomalous)."""
-    p = estimator.predict_proba(X)[:, 1]
-    pred = (p >= estimator.threshold_).astype(int)
+    """Rare-class metrics on held-out rows (``y`` 1 = anomalous), of the forest's probabilities
+    and of the thresholded decision."""
+    p = decision.predict_proba(X)[:, 1]
+    pred = decision.predict(X).astype(int)
     return {
         "roc_auc": float(roc_auc_score(y, p)),
         "average_precision": float(average_precision_score(y, p)),
@@ -149,13 +84,13 @@ def binary_metrics(
         "recall_at_threshold": float(recall_score(y, pred, zero_division=0)),
         "prevalence": float(np.mean(y)),
         "mean_p_anomalous": float(np.mean(p)),
-        "threshold": {"value": estimator.threshold_, "rule": THRESHOLD_RULE},
-        "oob_balanced_accuracy": estimator.oob_balanced_accuracy_,
+        "threshold": {"value": float(decision.threshold), "rule": THRESHOLD_RULE},
+        "oob_balanced_accuracy": oob_balanced_accuracy,
     }
 
 
 def held_out_importance(
-    estimator: AnomalyClassifier,
+    estimator: AnomalyForest,
     X: pd.DataFrame,
     y: NDArray[np.int_],
     settings: AnomalySettings,
@@ -223,15 +158,21 @@ def pd_reference_rows(y: NDArray[np.int_], n: int, seed: int) -> NDArray[np.intp
     return np.sort(chosen)
 
 
-def pd_grids(X_train: pd.DataFrame, settings: AnomalySettings) -> dict[str, NDArray[np.float64]]:
-    """Grid of each feature: the campaign frequencies; elevation uniform in sin (so an
-    unweighted mean over it is a mean over the sphere); the others evenly over their range."""
+def pd_grids(
+    X_train: pd.DataFrame, settings: AnomalySettings, orientation: str = "sphere"
+) -> dict[str, NDArray[np.float64]]:
+    """Grid of each feature: the campaign frequencies; elevation spaced as the campaign drew it
+    (``orientation`` ``sphere``: uniform in sin, ``angles``: uniform in angle), so that an
+    unweighted mean over the grid is a mean over the campaign's orientations; the others evenly
+    over their range."""
     grids: dict[str, NDArray[np.float64]] = {}
     for name in X_train.columns:
         col = X_train[name].to_numpy()
         uniq = np.unique(col)
         if name in ("frequency_hz", "field_mT") and len(uniq) <= 40:
             grids[name] = uniq.astype(np.float64)
+        elif name == "m0_elevation_deg" and orientation == "angles":
+            grids[name] = np.linspace(-90.0, 90.0, settings.pd_grid)
         elif name == "m0_elevation_deg":
             grids[name] = np.degrees(np.arcsin(np.linspace(-1.0, 1.0, settings.pd_grid)))
         else:
@@ -240,7 +181,7 @@ def pd_grids(X_train: pd.DataFrame, settings: AnomalySettings) -> dict[str, NDAr
 
 
 def partial_dependences(
-    estimator: AnomalyClassifier,
+    estimator: AnomalyForest,
     X_ref: pd.DataFrame,
     grids: dict[str, NDArray[np.float64]],
     settings: AnomalySettings,

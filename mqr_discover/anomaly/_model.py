@@ -1,4 +1,15 @@
-"""The anomaly classifier: a class-weighted random forest with a recorded decision threshold."""
+"""The anomaly estimator: a class-weighted random forest whose probabilities are rates, and the
+decision threshold set on it with scikit-learn's own wrapper.
+
+- :class:`AnomalyForest` is a plain scikit-learn classifier (``predict`` is the argmax of
+  ``predict_proba``); it also keeps the prior-corrected out-of-bag probability of every
+  training row (``oob_proba_``).
+- :func:`youden_threshold` chooses the decision threshold on those out-of-bag probabilities.
+- :func:`with_threshold` wraps the fitted forest, unchanged, in
+  :class:`sklearn.model_selection.FixedThresholdClassifier` (through
+  :class:`sklearn.frozen.FrozenEstimator`, so that it is not refitted): its ``predict`` says
+  ``anomalous`` where ``p_anomalous`` reaches the threshold.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +20,13 @@ from joblib import Parallel, delayed, effective_n_jobs
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import RandomForestClassifier
+from sklearn.frozen import FrozenEstimator
 from sklearn.metrics import roc_curve
+from sklearn.model_selection import FixedThresholdClassifier
 from sklearn.utils.multiclass import check_classification_targets, type_of_target
 from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ._settings import DEFAULT_SETTINGS
 
 #: How the decision threshold is chosen (recorded in ``metrics.json``).
 THRESHOLD_RULE = (
@@ -19,28 +34,32 @@ THRESHOLD_RULE = (
     "out-of-bag probabilities of the training set; the test set is not used"
 )
 
+_D = DEFAULT_SETTINGS
 
-class AnomalyClassifier(ClassifierMixin, BaseEstimator):
+
+class AnomalyForest(ClassifierMixin, BaseEstimator):
     """Random forest for a rare positive class, with prior-corrected probabilities.
 
-    The forest is fitted with ``class_weight="balanced"`` so that the rare class shapes the
-    splits. Its leaf fractions are then class-weighted; :meth:`predict_proba` undoes the
-    weighting (odds times ``w_neg / w_pos``), so that ``predict_proba(X)[:, 1]`` estimates the
-    actual rate of the positive class and can be compared with simulated rates. The decision
-    threshold of :meth:`predict` is chosen by :data:`THRESHOLD_RULE` on out-of-bag predictions.
+    The forest is fitted with class weights so that the rare class shapes the splits; the
+    weighting inflates the leaf fractions, so ``predict_proba`` undoes it tree by tree and
+    gives rates: the mean of ``predict_proba(X)[:, 1]`` over a sample is close to its
+    positive fraction. ``predict`` is the argmax of ``predict_proba``; a tuned decision
+    threshold is applied around the fitted forest (:func:`with_threshold`).
+
+    The defaults are those of :class:`~mqr_discover.anomaly.AnomalySettings`.
 
     Parameters
     ----------
     n_estimators : int
-        Number of trees.
+        Trees.
     max_samples : float
-        Fraction of the training rows drawn (bootstrap) for each tree.
+        Fraction of the rows bootstrapped per tree.
     min_samples_leaf : int
-        Minimum rows in a leaf; also limits the size of the saved model.
+        Minimum rows per leaf.
     max_features : float, int, str or None
         Features considered per split, as for ``RandomForestClassifier``.
     n_jobs : int or None
-        Parallel jobs for fitting and predicting.
+        Parallel jobs for fitting and predicting (-1: all cores).
     random_state : int or None
         Seed of the bootstrap and of the feature draws.
 
@@ -55,10 +74,9 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
     tree_weight_ratio_ : ndarray of shape (n_estimators,)
         ``w_pos / w_neg`` each tree was grown with (its bootstrap's class balance), used to
         turn its weighted leaf fractions back into rates.
-    threshold_ : float
-        Decision threshold on the prior-corrected positive probability.
-    oob_balanced_accuracy_ : float
-        Balanced accuracy of the out-of-bag predictions at ``threshold_``.
+    oob_proba_ : ndarray of shape (n_samples,)
+        Prior-corrected out-of-bag probability of the positive class of each training row;
+        NaN for a row drawn into every tree's bootstrap.
     n_features_in_ : int
     feature_names_in_ : ndarray of str
         Only when fitted on a DataFrame.
@@ -66,11 +84,11 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(
         self,
-        n_estimators: int = 160,
-        max_samples: float = 0.5,
-        min_samples_leaf: int = 5,
-        max_features: float | int | str | None = 0.5,
-        n_jobs: int | None = None,
+        n_estimators: int = _D.n_estimators,
+        max_samples: float = _D.max_samples,
+        min_samples_leaf: int = _D.min_samples_leaf,
+        max_features: float | int | str | None = _D.max_features,
+        n_jobs: int | None = _D.n_jobs,
         random_state: int | None = None,
     ) -> None:
         self.n_estimators = n_estimators
@@ -85,8 +103,8 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         tags.classifier_tags.multi_class = False  # anomalous vs regular, nothing else
         return tags
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> AnomalyClassifier:
-        """Fit the forest and choose the decision threshold.
+    def fit(self, X: ArrayLike, y: ArrayLike) -> AnomalyForest:
+        """Fit the forest and its out-of-bag probabilities.
 
         Parameters
         ----------
@@ -106,7 +124,7 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         classes, codes = np.unique(y, return_inverse=True)
         if type_of_target(y) != "binary" or len(classes) != 2:
             raise ValueError(
-                "Only binary classification is supported: AnomalyClassifier needs exactly two "
+                "Only binary classification is supported: AnomalyForest needs exactly two "
                 f"classes in y, got {len(classes)} class(es)"
             )
         self.classes_ = classes
@@ -126,19 +144,14 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         )
         forest.fit(X_arr, codes)
         self.forest_ = forest
-        p_oob, seen = self._calibrate_oob(X_arr, codes)
-        fpr, tpr, thresholds = roc_curve(codes[seen], p_oob[seen])
-        best = int(np.argmax(tpr - fpr))
-        self.threshold_ = float(min(thresholds[best], 1.0))
-        self.oob_balanced_accuracy_ = float((tpr[best] + 1.0 - fpr[best]) / 2.0)
+        self.oob_proba_ = self._calibrate_oob(X_arr, codes)
         return self
 
     def _calibrate_oob(
         self, X: NDArray[np.float64], codes: NDArray[np.intp]
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    ) -> NDArray[np.float64]:
         """Set each tree's class-weight ratio and return the prior-corrected out-of-bag
-        probability of each training row, with which rows have one (a row drawn into every
-        tree's bootstrap has none)."""
+        probability of each training row (NaN where a row is in every bootstrap)."""
         X32 = np.asarray(X, dtype=np.float32)
         total = np.zeros(X.shape[0])
         count = np.zeros(X.shape[0])
@@ -155,11 +168,19 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
             total[out] += _unweight(q, ratios[-1])
             count[out] += 1
         self.tree_weight_ratio_ = np.asarray(ratios)
-        seen = count > 0
-        return np.divide(total, count, out=np.zeros_like(total), where=seen), seen
+        return np.divide(total, count, out=np.full_like(total, np.nan), where=count > 0)
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Class probabilities, prior-corrected; columns follow ``classes_``."""
+        """Class probabilities, prior-corrected; columns follow ``classes_``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_samples, 2)
+        """
         check_is_fitted(self)
         X32: NDArray[np.float32] = validate_data(self, X, dtype=np.float32, reset=False)
         # Correct each tree's leaf fractions before averaging: the correction is convex, so
@@ -174,9 +195,65 @@ class AnomalyClassifier(ClassifierMixin, BaseEstimator):
         return np.column_stack((1.0 - p, p))
 
     def predict(self, X: ArrayLike) -> NDArray[Any]:
-        """``classes_[1]`` where the positive probability reaches ``threshold_``."""
-        p = self.predict_proba(X)[:, 1]
-        return self.classes_[(p >= self.threshold_).astype(np.intp)]
+        """The class of the larger probability (use :func:`with_threshold` for a tuned one)."""
+        proba = self.predict_proba(X)
+        return self.classes_[np.argmax(proba, axis=1)]
+
+
+def youden_threshold(y: ArrayLike, p_oob: ArrayLike) -> tuple[float, float]:
+    """The decision threshold that maximises Youden's J over out-of-bag probabilities.
+
+    Parameters
+    ----------
+    y : array-like of shape (n_samples,)
+        Training labels, 1 (or True) for the positive class.
+    p_oob : array-like of shape (n_samples,)
+        Their out-of-bag positive probabilities (``AnomalyForest.oob_proba_``); NaN rows are
+        left out.
+
+    Returns
+    -------
+    threshold : float
+        In [0, 1]; predict positive where p >= threshold.
+    balanced_accuracy : float
+        Of the out-of-bag predictions at that threshold.
+    """
+    y_arr, p = np.asarray(y).astype(int), np.asarray(p_oob, dtype=np.float64)
+    seen = np.isfinite(p)
+    fpr, tpr, thresholds = roc_curve(y_arr[seen], p[seen])
+    best = int(np.argmax(tpr - fpr))
+    return float(min(thresholds[best], 1.0)), float((tpr[best] + 1.0 - fpr[best]) / 2.0)
+
+
+def with_threshold(
+    forest: AnomalyForest, X: ArrayLike, y: ArrayLike, threshold: float
+) -> FixedThresholdClassifier:
+    """The fitted ``forest``, unchanged, predicting positive where p >= ``threshold``.
+
+    Parameters
+    ----------
+    forest : AnomalyForest
+        Fitted.
+    X, y : array-like
+        Its training rows (scikit-learn's wrapper checks them; the forest is not refitted).
+    threshold : float
+        Decision threshold on the positive probability.
+
+    Returns
+    -------
+    FixedThresholdClassifier
+        Fitted; ``estimator_.estimator`` is ``forest``.
+    """
+    wrapper = FixedThresholdClassifier(
+        FrozenEstimator(forest), threshold=threshold, response_method="predict_proba"
+    )
+    return wrapper.fit(X, y)
+
+
+def forest_of(decision: FixedThresholdClassifier) -> AnomalyForest:
+    """The forest inside a :func:`with_threshold` classifier."""
+    forest: AnomalyForest = decision.estimator_.estimator
+    return forest
 
 
 def _unweight(q: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:

@@ -11,19 +11,21 @@ from typing import TypeAlias
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from sklearn.model_selection import FixedThresholdClassifier
 
 from reference_model import (
     MT_PER_T,
     InitialConditions,
+    InputError,
     Manifest,
     RollerParameters,
     initial_conditions_from_frame,
 )
 
 from .._inputs import read_initial_conditions
-from ._features import GROUP_FEATURES, NEGATIVE, POSITIVE, features_from_initial
+from ..features import GROUP_FEATURES, NEGATIVE, POSITIVE, features_from_initial
 from ._io import load_model
-from ._model import AnomalyClassifier
+from ._model import AnomalyForest, forest_of
 
 GROUP_NAMES = frozenset(f.name for f in GROUP_FEATURES)
 
@@ -36,8 +38,9 @@ class AnomalyModel:
 
     Attributes
     ----------
-    estimator : AnomalyClassifier
-        The fitted forest; takes the feature table of :attr:`features`.
+    estimator : FixedThresholdClassifier
+        The fitted forest with its decision threshold (scikit-learn's wrapper); takes the
+        feature table of :attr:`features`. :attr:`forest` is the forest inside it.
     features : list of str
         Its feature columns (natural units), in order.
     training_domain : dict of str to [float, float]
@@ -46,7 +49,7 @@ class AnomalyModel:
         The manifest of the dataset it was trained on (parameters, settings, design).
     """
 
-    estimator: AnomalyClassifier
+    estimator: FixedThresholdClassifier
     features: list[str]
     training_domain: dict[str, list[float]]
     training_manifest: Manifest
@@ -59,7 +62,12 @@ class AnomalyModel:
     @property
     def threshold(self) -> float:
         """Decision threshold on ``p_anomalous`` chosen at training."""
-        return float(self.estimator.threshold_)
+        return float(self.estimator.threshold)
+
+    @property
+    def forest(self) -> AnomalyForest:
+        """The fitted forest (its ``predict_proba`` gives the rates)."""
+        return forest_of(self.estimator)
 
     def initial_conditions(self, rollers: Rollers, *, where: str = "rollers") -> InitialConditions:
         """``rollers`` as validated initial conditions (field defaults to the training one)."""
@@ -98,8 +106,8 @@ class AnomalyModel:
 
     def predict(self, rollers: Rollers) -> NDArray[np.str_]:
         """``anomalous`` where ``p_anomalous`` reaches :attr:`threshold`, else ``regular``."""
-        p = self.predict_proba(rollers)[:, 1]
-        return np.where(p >= self.threshold, POSITIVE, NEGATIVE)
+        flagged = self.estimator.predict(self.feature_table(rollers)) == 1
+        return np.where(flagged, POSITIVE, NEGATIVE)
 
     def outside_domain(self, initial: InitialConditions) -> list[str]:
         """Human-readable notes on rollers outside the training campaign's range."""
@@ -134,7 +142,7 @@ def load_anomaly_model(path: str | os.PathLike[str]) -> AnomalyModel:
 
     Raises
     ------
-    ValueError
+    InputError
         Missing, damaged or foreign model file.
     """
     bundle = load_model(path)
@@ -149,7 +157,7 @@ def load_anomaly_model(path: str | os.PathLike[str]) -> AnomalyModel:
             training_manifest=manifest,
         )
     except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{path} is not a complete anomaly model: {exc}") from exc
+        raise InputError(f"{path} is not a complete anomaly model: {exc}") from exc
 
 
 def predict_anomaly(
@@ -175,7 +183,7 @@ def predict_anomaly(
 
     Raises
     ------
-    ValueError
+    InputError
         Unknown or damaged model file; missing columns, NaN or out-of-range values in the input.
 
     Warns
@@ -192,11 +200,12 @@ def predict_anomaly(
         initial = model.initial_conditions(rollers)
     for note in model.outside_domain(initial):
         warnings.warn(f"{where}: {note}", UserWarning, stacklevel=2)
-    p = model.predict_proba(initial)[:, 1]
+    X = model.feature_table(initial)
+    p = model.estimator.predict_proba(X)[:, 1]
     return pd.DataFrame(
         {
             "roller_id": initial.roller_id,
             "p_anomalous": p,
-            "predicted_label": np.where(p >= model.threshold, POSITIVE, NEGATIVE),
+            "predicted_label": np.where(model.estimator.predict(X) == 1, POSITIVE, NEGATIVE),
         }
     )

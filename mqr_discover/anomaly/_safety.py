@@ -17,10 +17,15 @@ from typing import Any
 
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier
+from sklearn.frozen import FrozenEstimator
+from sklearn.model_selection import FixedThresholdClassifier
 from sklearn.tree import DecisionTreeClassifier
 from sklearn.tree._tree import Tree
 
-from ._features import FEATURES, FIELD_FEATURE, GROUP_FEATURES
+from reference_model import InputError
+
+from ..features import FEATURES, FIELD_FEATURE, GROUP_FEATURES
+from ._model import AnomalyForest
 
 #: At most this many archive entries (a trained forest of 160 trees has about 800).
 MAX_ENTRIES = 100_000
@@ -44,7 +49,7 @@ def check_archive(path: str | os.PathLike[str]) -> None:
 
     Raises
     ------
-    ValueError
+    InputError
         Not a zip archive, more than :data:`MAX_ENTRIES` entries, or declared sizes over the
         budget (see :data:`MAX_EXPANSION`).
     """
@@ -53,16 +58,16 @@ def check_archive(path: str | os.PathLike[str]) -> None:
         with zipfile.ZipFile(path) as archive:
             entries = archive.infolist()
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise ValueError(f"{path} is not a skops model file ({exc})") from exc
+        raise InputError(f"{path} is not a skops model file ({exc})") from exc
     if len(entries) > MAX_ENTRIES:
-        raise ValueError(
+        raise InputError(
             f"{path} has {len(entries)} archive entries (at most {MAX_ENTRIES}); refusing to load it"
         )
     declared = sum(entry.file_size for entry in entries)
     size = path.stat().st_size
     budget = min(MAX_UNPACKED_BYTES, MIN_BUDGET_BYTES + MAX_EXPANSION * size)
     if declared > budget:
-        raise ValueError(
+        raise InputError(
             f"{path} would unpack to {declared / 2**20:.0f} MiB from {size / 2**20:.1f} MiB "
             f"(at most {budget / 2**20:.0f} MiB for a model file of this size); refusing to load it"
         )
@@ -73,13 +78,13 @@ def check_bundle(path: str | os.PathLike[str], bundle: dict[str, Any]) -> None:
 
     Raises
     ------
-    ValueError
+    InputError
         Naming the first inconsistency found.
     """
     keys = ("estimator", "features", "training_domain", "training_manifest")
     missing = [k for k in keys if k not in bundle]
     if missing:
-        raise ValueError(f"{path} is not a complete model: it lacks {', '.join(missing)}")
+        raise InputError(f"{path} is not a complete model: it lacks {', '.join(missing)}")
     features = bundle["features"]
     if (
         not isinstance(features, list)
@@ -87,22 +92,22 @@ def check_bundle(path: str | os.PathLike[str], bundle: dict[str, Any]) -> None:
         or not all(isinstance(f, str) for f in features)
         or len(set(features)) != len(features)
     ):
-        raise ValueError(f"{path}: 'features' must be a list of distinct names")
+        raise InputError(f"{path}: 'features' must be a list of distinct names")
     unknown = sorted(set(features) - KNOWN_FEATURES)
     if unknown:
-        raise ValueError(f"{path}: unknown feature(s) {', '.join(unknown)}")
+        raise InputError(f"{path}: unknown feature(s) {', '.join(unknown)}")
     _check_domain(path, bundle["training_domain"], [*features, FIELD_FEATURE.name])
     if not isinstance(bundle["training_manifest"], dict):
-        raise ValueError(f"{path}: 'training_manifest' must be an object")
+        raise InputError(f"{path}: 'training_manifest' must be an object")
     try:
         check_estimator(bundle["estimator"], features)
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}; refusing to use this model") from exc
+        raise InputError(f"{path}: {exc}; refusing to use this model") from exc
 
 
 def _check_domain(path: str | os.PathLike[str], domain: Any, names: list[str]) -> None:
     if not isinstance(domain, dict):
-        raise ValueError(f"{path}: 'training_domain' must be an object")
+        raise InputError(f"{path}: 'training_domain' must be an object")
     for name in names:
         bounds = domain.get(name)
         if (
@@ -111,7 +116,7 @@ def _check_domain(path: str | os.PathLike[str], domain: Any, names: list[str]) -
             or not all(_real(b) and math.isfinite(b) for b in bounds)
             or bounds[0] > bounds[1]
         ):
-            raise ValueError(f"{path}: training_domain[{name!r}] must be finite [min, max]")
+            raise InputError(f"{path}: training_domain[{name!r}] must be finite [min, max]")
 
 
 def _real(value: Any) -> bool:
@@ -120,17 +125,28 @@ def _real(value: Any) -> bool:
     )
 
 
-def check_estimator(estimator: Any, features: list[str]) -> None:
-    """Check a loaded :class:`AnomalyClassifier` against its feature list.
+def check_estimator(decision: Any, features: list[str]) -> None:
+    """Check a loaded thresholded classifier against its feature list.
 
-    The decision parameters must be finite (a NaN threshold would make every roller regular),
-    the forest must be a two-class, one-output forest over ``len(features)`` features, and every
-    tree must pass :func:`check_tree`.
+    It must be a ``FixedThresholdClassifier`` on ``predict_proba`` with a threshold in [0, 1]
+    (a NaN threshold would make every roller regular) around a ``FrozenEstimator`` of an
+    :class:`~mqr_discover.anomaly.AnomalyForest`, whose forest is a two-class, one-output
+    forest over ``len(features)`` features with every tree passing :func:`check_tree`.
     """
-    n_features = len(features)
-    threshold: Any = getattr(estimator, "threshold_", None)
+    if not isinstance(decision, FixedThresholdClassifier):
+        raise ValueError("the model is not a thresholded classifier")
+    threshold: Any = decision.threshold
     if not _real(threshold) or not 0.0 <= threshold <= 1.0:
         raise ValueError(f"decision threshold {threshold!r} is not a number in [0, 1]")
+    if decision.response_method != "predict_proba" or decision.pos_label is not None:
+        raise ValueError("the threshold must apply to predict_proba of the positive class")
+    frozen = getattr(decision, "estimator_", None)
+    if not isinstance(frozen, FrozenEstimator) or frozen is not decision.estimator:
+        raise ValueError("the thresholded classifier does not hold its fitted forest")
+    estimator = frozen.estimator
+    if not isinstance(estimator, AnomalyForest):
+        raise ValueError("the classifier holds no anomaly forest")
+    n_features = len(features)
     if getattr(estimator, "n_features_in_", None) != n_features:
         raise ValueError(f"the classifier does not have the {n_features} features of its file")
     names = getattr(estimator, "feature_names_in_", None)
@@ -140,6 +156,8 @@ def check_estimator(estimator: Any, features: list[str]) -> None:
     if n_jobs is not None and (not isinstance(n_jobs, int) or not 1 <= abs(n_jobs) <= 4096):
         raise ValueError(f"n_jobs {n_jobs!r} is not a valid job count")
     _check_vector(estimator, "classes_", 2, positive=False)
+    if list(np.asarray(estimator.classes_)) != [0, 1]:
+        raise ValueError("the classes must be 0 (regular) and 1 (anomalous)")
     _check_vector(estimator, "class_weight_", 2, positive=True)
     forest = getattr(estimator, "forest_", None)
     if not isinstance(forest, RandomForestClassifier):

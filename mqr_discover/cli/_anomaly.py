@@ -7,10 +7,19 @@ from typing import Any
 
 import click
 
-from .._dataset import load_dataset
-from .._io import check_output
-from .._output import write_csv
-from ._common import fail, force_option, out_option, seed_option
+from .._io import InputError, check_output
+from ..anomaly._settings import DEFAULT_SETTINGS
+from ..features import FEATURE_SETS
+from ._common import force_option, out_option, seed_option
+
+#: What training writes, in the order the command lists it.
+_TRAINING_FILES = (
+    "model.skops",
+    "metrics.json",
+    "paper_comparison.md",
+    "paper_comparison.json",
+    "fig4.png",
+)
 
 
 @click.command("predict-anomaly")
@@ -25,70 +34,80 @@ from ._common import fail, force_option, out_option, seed_option
 )
 @click.option(
     "--features",
-    type=click.Choice(["raw", "groups"]),
-    help="Training: raw (the six features of Fig. 4, default) or groups (the dimensionless "
-    "groups pi_omega, pi_v, sin2_elevation, computed from the dataset's parameters).",
+    type=click.Choice(FEATURE_SETS),
+    default=DEFAULT_SETTINGS.features,
+    show_default=True,
+    help="Training: raw (the six features of Fig. 4) or groups (the dimensionless groups "
+    "pi_omega, pi_v, sin2_elevation, computed from the dataset's parameters).",
 )
 @click.option(
     "--compare-with",
     type=click.Path(path_type=Path),
     multiple=True,
     help="Training: another dataset (e.g. simulated with --parameters "
-    "data/calibrated_parameters.json) whose simulation paper_comparison.md sets beside this "
-    "one's; repeatable.",
+    "data/calibrated_parameters.json, or with --orientation angles) whose simulation the paper "
+    "comparison sets beside this one's, statement by statement; repeatable.",
 )
 @seed_option("Seed of split and forest.")
 @force_option
 @out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
 def predict_anomaly(**opts: Any) -> None:
     """Train a random forest for anomalous motion (--data, --out), or predict with one
-    (--model, --initial-conditions [--out FILE.csv])."""
+    (--model, --initial-conditions [--out FILE.csv]).
+
+    Training writes model.skops, metrics.json, Fig. 4 (fig4.png and one PNG per panel) and the
+    paper's Fig. 4 statements against the campaign: paper_comparison.md and
+    paper_comparison.json (one entry per statement: status agrees | close | partly | differs |
+    no-statement, and the reason; docs/anomaly.md).
+    """
     training = opts["data"] is not None
     predicting = opts["model"] is not None or opts["initial_conditions"] is not None
     if training == predicting:
-        fail("give either --data and --out (train) or --model and --initial-conditions (predict)")
-    try:
-        if training:
-            if opts["out"] is None:
-                fail("training needs --out DIR")
-            from ..anomaly import AnomalySettings, train_anomaly_model
+        raise InputError(
+            "give either --data and --out (train) or --model and --initial-conditions (predict)"
+        )
+    if training:
+        _train(opts)
+    else:
+        _predict(opts)
 
-            settings = AnomalySettings(features=opts["features"] or "raw")
-            inputs = [opts["data"], *opts["compare_with"]]
-            check_output(opts["out"], force=opts["force"], input_paths=inputs)
-            others = [load_dataset(d) for d in opts["compare_with"]]
-            fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
-            files = fit.save(opts["out"], force=opts["force"], compare_with=others)
-            click.echo(fit.summary())
-            for name in ("model", "metrics", "fig4", "paper_comparison"):
-                if name in files:
-                    click.echo(f"{name:<17} {files[name]}")
-        else:
-            if opts["model"] is None or opts["initial_conditions"] is None:
-                fail("prediction needs both --model FILE and --initial-conditions FILE")
-            if opts["compare_with"]:
-                fail("--compare-with is a training option")
-            if opts["features"] is not None:
-                fail("--features is a training option (the model file records its features)")
-            from ..anomaly import predict_anomaly as run
 
-            if opts["out"] is not None:
-                check_output(
-                    opts["out"],
-                    force=opts["force"],
-                    input_paths=[opts["model"], opts["initial_conditions"]],
-                    directory=False,
-                )
-            table = run(opts["model"], opts["initial_conditions"])
-            if opts["out"] is None:
-                click.echo(table.to_csv(index=False), nl=False)
-            else:
-                write_csv(
-                    table,
-                    opts["out"],
-                    force=opts["force"],
-                    input_paths=[opts["model"], opts["initial_conditions"]],
-                )
-                click.echo(f"{len(table)} predictions -> {opts['out']}")
-    except (ValueError, FileExistsError) as exc:
-        fail(str(exc))
+def _train(opts: dict[str, Any]) -> None:
+    from .._dataset import load_dataset
+    from ..anomaly import AnomalySettings, train_anomaly_model
+
+    if opts["out"] is None:
+        raise InputError("training needs --out DIR")
+    settings = AnomalySettings(features=opts["features"])
+    check_output(
+        opts["out"], force=opts["force"], input_paths=[opts["data"], *opts["compare_with"]]
+    )
+    others = [load_dataset(d) for d in opts["compare_with"]]
+    fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
+    out = fit.save(opts["out"], force=opts["force"], compare_with=others)
+    click.echo(fit.summary())
+    for name in _TRAINING_FILES:
+        if (out / name).is_file():
+            click.echo(f"{name:<22} {out / name}")
+
+
+def _predict(opts: dict[str, Any]) -> None:
+    from .._output import write_csv
+    from ..anomaly import predict_anomaly as run
+
+    if opts["model"] is None or opts["initial_conditions"] is None:
+        raise InputError("prediction needs both --model FILE and --initial-conditions FILE")
+    if opts["compare_with"]:
+        raise InputError("--compare-with is a training option")
+    source = click.get_current_context().get_parameter_source("features")
+    if source is not None and source != click.core.ParameterSource.DEFAULT:
+        raise InputError("--features is a training option (the model file records its features)")
+    inputs = [opts["model"], opts["initial_conditions"]]
+    if opts["out"] is not None:
+        check_output(opts["out"], force=opts["force"], input_paths=inputs, directory=False)
+    table = run(opts["model"], opts["initial_conditions"])
+    if opts["out"] is None:
+        click.echo(table.to_csv(index=False), nl=False)
+    else:
+        write_csv(table, opts["out"], force=opts["force"], input_paths=inputs)
+        click.echo(f"{len(table)} predictions -> {opts['out']}")

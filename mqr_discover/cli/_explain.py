@@ -8,7 +8,10 @@ from typing import Any
 import click
 
 from .._io import check_output
-from ._common import fail, force_option, out_option, seed_option
+from ..explain._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
+from ._common import force_option, out_option, seed_option
+
+_DEFAULTS = ExplainSettings()
 
 
 @click.command("explain")
@@ -24,31 +27,28 @@ from ._common import fail, force_option, out_option, seed_option
     "--train-field-mT",
     "train_field_mT",
     type=click.FloatRange(min=0, min_open=True),
+    default=_DEFAULTS.train_field_mT,
     help="Field B0 [mT] of the first dataset to train on (default: its most common field).",
 )
 @click.option(
     "--n-boot",
     type=click.IntRange(min=1),
-    default=2000,
+    default=_DEFAULTS.n_boot,
     show_default=True,
     help="Bootstrap resamples of the onset threshold pi_omega*.",
 )
 @seed_option("Seed of the split, the models and the bootstrap.")
 @force_option
-@out_option("Output directory: explain.md, explain.json, collapse.png.", required=True)
+@out_option(f"Output directory: {REPORT_FILE}, {JSON_FILE}, {FIGURE_FILE}.", required=True)
 def explain(**opts: Any) -> None:
     """Why rollers go against the field: collapse of the anomalous rate onto the dimensionless
     groups, the onset pi_omega*, a short rule, and raw vs groups models across fields."""
-    from ..explain import ExplainSettings
     from ..explain import explain as run
 
-    try:
-        check_output(opts["out"], force=opts["force"], input_paths=list(opts["data"]))
-        settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])
-        result = run(list(opts["data"]), settings, seed=opts["seed"])
-        files = result.save(opts["out"], force=opts["force"])
-    except (ValueError, FileExistsError) as exc:
-        fail(str(exc))
+    check_output(opts["out"], force=opts["force"], input_paths=list(opts["data"]))
+    settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])
+    result = run(list(opts["data"]), settings, seed=opts["seed"])
+    out = result.save(opts["out"], force=opts["force"])
     click.echo(result.summary())
-    for name, path in files.items():
-        click.echo(f"{name:<8} {path}")
+    for name in (REPORT_FILE, JSON_FILE, FIGURE_FILE):
+        click.echo(f"{name:<13} {out / name}")

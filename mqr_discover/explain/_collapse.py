@@ -1,5 +1,5 @@
-"""Collapse of the anomalous rate onto one curve of Π_ω: rates per (block, Π_ω bin) with
-binomial intervals, and the spread between blocks measured against binomial noise."""
+"""Collapse of the anomalous rate onto one curve of Π_ω: rates per (block, Π_ω bin) with their
+Wilson intervals, and the spread between blocks measured against binomial noise."""
 
 from __future__ import annotations
 
@@ -9,6 +9,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 from scipy import stats
+
+from reference_model import InputError
+
+from .._stats import fraction_interval
 
 
 @dataclass(frozen=True)
@@ -37,19 +41,17 @@ class CollapseCurves:
             return np.where(self.n > 0, self.k / np.maximum(self.n, 1), np.nan)
 
     def interval(self, confidence: float = 0.68) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Clopper–Pearson binomial interval of each rate, (low, high), each (n_blocks, n_bins)."""
-        alpha = 1.0 - confidence
-        k, n = self.k, self.n
-        low = np.where(k > 0, stats.beta.ppf(alpha / 2, k, n - k + 1), 0.0)
-        high = np.where(k < n, stats.beta.ppf(1 - alpha / 2, k + 1, n - k), 1.0)
-        return np.where(n > 0, low, np.nan), np.where(n > 0, high, np.nan)
+        """Wilson score interval of each rate (:func:`mqr_discover._stats.fraction_interval`),
+        (low, high), each (n_blocks, n_bins); NaN where a block has no rollers in a bin."""
+        low, high = fraction_interval(self.k, self.n, confidence)
+        return np.where(self.n > 0, low, np.nan), np.where(self.n > 0, high, np.nan)
 
 
 def log_edges(x: NDArray[np.float64], n_bins: int) -> NDArray[np.float64]:
     """``n_bins`` log-spaced bins over the finite positive range of ``x``."""
     finite = x[np.isfinite(x) & (x > 0)]
     if finite.size == 0:
-        raise ValueError("no finite positive values to bin")
+        raise InputError("no finite positive values to bin")
     lo, hi = float(finite.min()), float(finite.max())
     if hi <= lo:
         hi = lo * (1.0 + 1e-9)

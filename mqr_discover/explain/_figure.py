@@ -7,12 +7,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..features import mobility_symbol
 from ._collapse import CollapseCurves
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from ._run import ExplainResult
+    from ._result import ExplainResult
 
 _MARKERS = "osD^v<>ph*"
 
@@ -36,11 +37,12 @@ def _draw(ax: Axes, curves: CollapseCurves, min_n: int, names: tuple[str, ...]) 
         marker = _MARKERS[combos.index((row["dataset"], row["field_mT"])) % len(_MARKERS)]
         r = 100 * rate[i, ok]
         ax.errorbar(
-            centres[ok], r, yerr=[r - 100 * low[i, ok], 100 * high[i, ok] - r],
+            # the Wilson interval holds the rate; clipping removes round-off below zero
+            centres[ok], r, yerr=np.clip([r - 100 * low[i, ok], 100 * high[i, ok] - r], 0, None),
             color=colour, marker=marker, ms=3, lw=0.6, elinewidth=0.5, alpha=0.7,
         )  # fmt: skip
     ax.set_xscale("log")
-    ax.set_ylabel("anomalous rate [%] (68 % binomial interval)")
+    ax.set_ylabel("anomalous rate [%] (68 % Wilson interval)")
     for k, (d, b0) in enumerate(combos):
         ax.plot(
             [], [], _MARKERS[k % len(_MARKERS)], color="grey", label=f"{names[int(d)]}, {b0:g} mT"
@@ -54,8 +56,6 @@ def plot_collapse(result: ExplainResult, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ._report import mobility_symbol
 
     c, s, t = result.collapse, result.settings, result.threshold
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True, constrained_layout=True)

@@ -1,8 +1,7 @@
 """The dimensionless groups of each roller and which mobility belongs in Π_ω.
 
-The groups themselves are computed by the anomaly stage's feature code
-(:func:`mqr_discover.anomaly._features.dimensionless_groups`), so that a model trained on them
-and this analysis use one definition.
+The groups themselves are :func:`mqr_discover.features.dimensionless_groups`, shared with the
+anomaly model, so that a model trained on them and this analysis use one definition.
 """
 
 from __future__ import annotations
@@ -13,8 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from reference_model import InputError
+
 from .._dataset import Dataset
-from ..anomaly._features import (
+from ..features import (
     MOBILITY_CANDIDATES,
     PI_OMEGA_MOBILITY,
     POSITIVE,
@@ -47,7 +48,7 @@ def binary_rollers(datasets: Sequence[Dataset], mobility: str = PI_OMEGA_MOBILIT
         parts.append(r.assign(dataset=i, anomalous=r["label"].astype(str) == POSITIVE).join(g))
     table = pd.concat(parts, ignore_index=True)
     if not np.isfinite(table["pi_omega"].to_numpy()).all():
-        raise ValueError("a roller with zero moment has no finite Π_ω; remove it")
+        raise InputError("a roller with zero moment has no finite Π_ω; remove it")
     return table
 
 

@@ -1,28 +1,19 @@
-"""``explain.md`` and ``explain.json``: every sentence's wording follows from the numbers through
-the tolerances of :class:`ExplainSettings`."""
+"""``explain.md``, ``explain.json`` and the terminal summary: pure functions of an
+:class:`~mqr_discover.explain.ExplainResult`; every sentence's wording follows from the numbers
+through the tolerances of :class:`~mqr_discover.explain.ExplainSettings`."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
+from ..features import mobility_symbol
+
 if TYPE_CHECKING:
-    from ._run import ExplainResult
-
-
-_SYMBOL = {"mu_r": "μ_r", "mu_perp": "μ_⊥", "mu_t": "μ_t"}
-
-
-def mobility_symbol(name: str) -> str:
-    """``sqrt(mu_r*mu_perp)`` -> ``√(μ_r μ_⊥)``, ``mu_t`` -> ``μ_t``."""
-    if name.startswith("sqrt("):
-        a, b = name[5:-1].split("*")
-        return f"√({_SYMBOL[a]} {_SYMBOL[b]})"
-    return _SYMBOL.get(name, name)
+    from ._result import ExplainResult
 
 
 def _cmp(a: float, b: float, tol: float, what: str = "") -> str:
@@ -261,14 +252,12 @@ def report_markdown(r: ExplainResult) -> str:
 
 
 def _spread(s: Any) -> dict[str, Any]:
-    return {
-        k: (None if isinstance(v, float) and not np.isfinite(v) else v)
-        for k, v in asdict(s).items()
-    }
+    return asdict(s)
 
 
-def report_json(r: ExplainResult) -> str:
-    """The text of ``explain.json`` (the same numbers, machine-readable)."""
+def report_dict(r: ExplainResult) -> dict[str, Any]:
+    """The content of ``explain.json`` (the same numbers, machine-readable; written with
+    :func:`mqr_discover._io.write_json`, so non-finite numbers become null)."""
     m = r.mobility
     doc = {
         "datasets": list(r.dataset_names),
@@ -294,13 +283,13 @@ def report_json(r: ExplainResult) -> str:
             "n_conditions": r.rule.n_conditions_,
             "depth": int(r.rule.tree_.get_depth()),
         },
-        "scores": r.scores.replace({np.nan: None}).to_dict(orient="records"),
+        "scores": r.scores.to_dict(orient="records"),
         "settings": asdict(r.settings),
     }
-    return json.dumps(doc, indent=2, default=float) + "\n"
+    return doc
 
 
-def summary_lines(r: ExplainResult) -> list[str]:
+def summary_text(r: ExplainResult) -> str:
     """A few lines for the terminal."""
     t = r.threshold
     held = r.scores["evaluation"].iloc[0]
@@ -319,4 +308,4 @@ def summary_lines(r: ExplainResult) -> list[str]:
             f"{ev}: forest groups AUC {g['roc_auc']:.4f} AP {g['average_precision']:.3f} | "
             f"raw AUC {raw['roc_auc']:.4f} AP {raw['average_precision']:.3f}"
         )
-    return lines
+    return "\n".join(lines)

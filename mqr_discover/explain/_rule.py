@@ -8,10 +8,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.tree import DecisionTreeClassifier
+from sklearn.utils.multiclass import check_classification_targets, type_of_target
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-#: How the groups are written in formulas.
-SYMBOLS = {"pi_omega": "Π_ω", "pi_v": "Π_v", "sin2_elevation": "sin²(el)"}
+from ..features import FEATURE_SYMBOLS
 
 
 class GroupRule(ClassifierMixin, BaseEstimator):
@@ -19,7 +19,8 @@ class GroupRule(ClassifierMixin, BaseEstimator):
 
     Grown best-first with balanced class weights (so the rare class shapes the splits); each
     leaf then scores its rollers with the leaf's actual anomalous rate in the training set, so
-    ``predict_proba`` is a rate that can be compared with simulated rates.
+    ``predict_proba`` is a rate that can be compared with simulated rates. ``predict`` is the
+    argmax of ``predict_proba``. Binary targets only.
 
     Parameters
     ----------
@@ -56,14 +57,34 @@ class GroupRule(ClassifierMixin, BaseEstimator):
         self.min_samples_leaf = min_samples_leaf
         self.random_state = random_state
 
+    def __sklearn_tags__(self) -> Any:
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False  # anomalous vs regular
+        return tags
+
     def fit(self, X: ArrayLike, y: ArrayLike) -> GroupRule:
-        """Grow the tree and record each leaf's rate; ``y`` two classes, positive the larger."""
-        X_arr, y_arr = validate_data(self, X, y, dtype=np.float64)
-        classes, codes = np.unique(y_arr, return_inverse=True)
-        if len(classes) != 2:
-            raise ValueError(f"GroupRule needs exactly two classes in y, got {len(classes)}")
+        """Grow the tree and record each leaf's rate.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : array-like of shape (n_samples,)
+            Two classes; the positive class is the larger label.
+
+        Returns
+        -------
+        self
+        """
         if self.max_conditions < 1 or self.max_depth < 1:
             raise ValueError("max_conditions and max_depth must be >= 1")
+        X_arr, y_arr = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y_arr)
+        classes, codes = np.unique(y_arr, return_inverse=True)
+        if type_of_target(y_arr) != "binary" or len(classes) != 2:
+            raise ValueError(
+                "Only binary classification is supported: GroupRule needs exactly two classes "
+                f"in y, got {len(classes)} class{'es' if len(classes) != 1 else ''}"
+            )
         self.classes_ = classes
         self.tree_ = DecisionTreeClassifier(
             max_leaf_nodes=self.max_conditions + 1,
@@ -81,16 +102,25 @@ class GroupRule(ClassifierMixin, BaseEstimator):
         return self
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
-        """The training rate of each row's leaf; columns follow ``classes_``."""
+        """The training rate of each row's leaf; columns follow ``classes_``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_samples, 2)
+        """
         check_is_fitted(self)
         X_arr = validate_data(self, X, dtype=np.float64, reset=False)
         p = self.leaf_rate_[self.tree_.apply(X_arr)]
         return np.column_stack((1.0 - p, p))
 
     def predict(self, X: ArrayLike) -> NDArray[Any]:
-        """``classes_[1]`` in the leaves whose rate exceeds the training rate overall."""
-        overall = float(np.sum(self.leaf_rate_[0]))  # the root's rate
-        return self.classes_[(self.predict_proba(X)[:, 1] > overall).astype(np.intp)]
+        """The class of the larger probability."""
+        proba = self.predict_proba(X)  # checks that the rule is fitted
+        return self.classes_[np.argmax(proba, axis=1)]
 
     @property
     def n_conditions_(self) -> int:
@@ -138,7 +168,7 @@ def _conditions(bounds: dict[int, tuple[float, float]], names: list[str]) -> str
     parts = []
     for f in sorted(bounds):
         lo, hi = bounds[f]
-        sym = SYMBOLS.get(names[f], names[f])
+        sym = FEATURE_SYMBOLS.get(names[f], names[f])
         if np.isfinite(lo) and np.isfinite(hi):
             parts.append(f"{lo:.3g} < {sym} ≤ {hi:.3g}")
         elif np.isfinite(lo):

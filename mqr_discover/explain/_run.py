@@ -4,197 +4,24 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from sklearn.model_selection import train_test_split
 
+from reference_model import PAM2_PER_AM2, InputError
+
 from .._dataset import Dataset, load_dataset
-from .._io import atomic_directory
-from ..anomaly._eval import AnomalySettings
-from ..anomaly._features import PAM2_PER_AM2, PI_OMEGA_MOBILITY
-from ._collapse import (
-    CollapseCurves,
-    CollapseSpread,
-    collapse_curves,
-    collapse_spread,
-    joint_curves,
-    log_edges,
-)
-from ._groups import BLOCK_KEYS, MobilityChoice, binary_rollers, choose_mobility
+from ..features import PI_OMEGA_MOBILITY
+from ._collapse import collapse_curves, collapse_spread, joint_curves, log_edges
+from ._groups import BLOCK_KEYS, binary_rollers, choose_mobility
+from ._result import Collapse, ExplainResult
 from ._rule import GroupRule
-from ._threshold import OnsetThreshold, fraction_below, onset_threshold
+from ._settings import ExplainSettings
+from ._threshold import fraction_below, onset_threshold
 from ._transfer import EvaluationSet, score_models
 
-
-@dataclass(frozen=True)
-class ExplainSettings:
-    """Settings of :func:`explain`, with the tolerances its report's wording follows.
-
-    Attributes
-    ----------
-    test_fraction : float
-        Held-out fraction of the training field's rollers (stratified by label and frequency).
-    train_field_mT : float or None
-        B0 [mT] to train on (default: the most common field of the first dataset).
-    n_bins : int
-        Log-spaced Π_ω bins of the collapse.
-    joint_bins : tuple of int
-        Bins of Π_ω (log), Π_v (log) and sin² elevation (even) of the joint collapse.
-    min_block_n : int
-        Fewest rollers of a block in a bin for it to enter the spread.
-    n_boot : int
-        Bootstrap replicates of Π_ω*.
-    confidence : float
-        Coverage of the Π_ω* interval.
-    rule_max_conditions, rule_max_depth, rule_min_samples_leaf : int
-        Size of the short rule (a decision tree on the groups).
-    forest : AnomalySettings
-        The random forest (the one ``predict-anomaly`` trains).
-    collapse_z : float
-        Tolerance: curves "collapse" when their dispersion is at most 1 + z sqrt(2 / dof).
-    auc_tolerance : float
-        Tolerance: two AUCs (or APs) "agree" when they differ by at most this.
-    rule_auc_ratio : float
-        Target: the rule "keeps up" when its held-out AUC is at least this times the forest's.
-    transfer_auc, transfer_ap : float
-        Targets: a model "transfers" to a field when it reaches both there.
-    boosting_threads : int
-        OpenMP threads of gradient boosting: on a shared machine more threads busy-wait and
-        slow it down many times over (``bench/explain.py`` times one and two).
-    """
-
-    test_fraction: float = 0.2
-    train_field_mT: float | None = None
-    n_bins: int = 16
-    joint_bins: tuple[int, int, int] = (16, 12, 3)
-    min_block_n: int = 30
-    n_boot: int = 2000
-    confidence: float = 0.95
-    rule_max_conditions: int = 3
-    rule_max_depth: int = 3
-    rule_min_samples_leaf: int = 50
-    forest: AnomalySettings = field(default_factory=AnomalySettings)
-    collapse_z: float = 3.0
-    auc_tolerance: float = 0.005
-    rule_auc_ratio: float = 0.95
-    transfer_auc: float = 0.98
-    transfer_ap: float = 0.8
-    boosting_threads: int = 1
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.test_fraction < 1.0 or not 0.0 < self.confidence < 1.0:
-            raise ValueError("test_fraction and confidence must be in (0, 1)")
-        if (
-            min(
-                self.n_bins,
-                self.min_block_n,
-                self.n_boot,
-                self.rule_max_conditions,
-                *self.joint_bins,
-            )
-            < 1
-        ):
-            raise ValueError(
-                "n_bins, joint_bins, min_block_n, n_boot, rule_max_conditions must be >= 1"
-            )
-        if self.rule_max_depth > 3:
-            raise ValueError("the short rule has depth <= 3")
-
-
-@dataclass(frozen=True)
-class Collapse:
-    """Rate curves of every (dataset, field, frequency) block.
-
-    Attributes
-    ----------
-    pi_omega : CollapseCurves
-        Against Π_ω.
-    moment : CollapseCurves
-        Against |m0| [pA m²] (the same rollers without the group's scaling): the baseline.
-    spread, spread_moment : CollapseSpread
-        Between-block spread of each.
-    spread_fields : CollapseSpread
-        Against Π_ω with one curve per (dataset, field), pooling frequencies.
-    joint, joint_fields : CollapseSpread
-        Blocks (and fields) compared cell by cell of a grid over all three groups.
-    """
-
-    pi_omega: CollapseCurves
-    moment: CollapseCurves
-    spread: CollapseSpread
-    spread_moment: CollapseSpread
-    spread_fields: CollapseSpread
-    joint: CollapseSpread
-    joint_fields: CollapseSpread
-
-
-@dataclass(frozen=True)
-class ExplainResult:
-    """What :func:`explain` measured (see :meth:`save` for the files).
-
-    Attributes
-    ----------
-    dataset_names : tuple of str
-    mobility : MobilityChoice
-        The collapse with each candidate mobility in Π_ω, on these datasets.
-    pi_omega_mobility : str
-        The mobility Π_ω is built with.
-    collapse : Collapse
-    threshold : OnsetThreshold
-        Π_ω*, measured on the training split.
-    below : DataFrame
-        Per evaluation set: ``evaluation, n_anomalous, n_anomalous_below, n, n_below``.
-    rule : GroupRule
-        The fitted short rule.
-    scores : DataFrame
-        Every model on every evaluation set (see ``score_models``).
-    train_field_mT : float
-    settings : ExplainSettings
-    seed : int
-    """
-
-    dataset_names: tuple[str, ...]
-    mobility: MobilityChoice
-    pi_omega_mobility: str
-    collapse: Collapse
-    threshold: OnsetThreshold
-    below: pd.DataFrame
-    rule: GroupRule
-    scores: pd.DataFrame
-    train_field_mT: float
-    settings: ExplainSettings
-    seed: int
-
-    def save(self, out: str | os.PathLike[str], *, force: bool = False) -> dict[str, Path]:
-        """Write ``explain.md``, ``explain.json``, ``collapse.png`` to ``out`` (atomically).
-
-        Returns
-        -------
-        dict
-            ``{"report", "json", "figure"}`` -> path.
-        """
-        from ._figure import plot_collapse
-        from ._report import report_json, report_markdown
-
-        out = Path(out)
-        with atomic_directory(out, force=force) as staging:
-            plot_collapse(self, staging / "collapse.png")
-            (staging / "explain.md").write_text(report_markdown(self))
-            (staging / "explain.json").write_text(report_json(self))
-        return {
-            "report": out / "explain.md",
-            "json": out / "explain.json",
-            "figure": out / "collapse.png",
-        }
-
-    def summary(self) -> str:
-        """The report's headline numbers, for the terminal."""
-        from ._report import summary_lines
-
-        return "\n".join(summary_lines(self))
+__all__ = ["explain"]
 
 
 def _collapse(table: pd.DataFrame, settings: ExplainSettings) -> Collapse:
@@ -261,12 +88,12 @@ def explain(
 
     Raises
     ------
-    ValueError
+    InputError
         For no dataset, a malformed one, or too few anomalous rollers at the training field.
     """
     settings = settings or ExplainSettings()
     if not datasets:
-        raise ValueError("explain needs at least one dataset")
+        raise InputError("explain needs at least one dataset")
     loaded = [d if isinstance(d, Dataset) else load_dataset(d) for d in datasets]
     names = tuple(d.name if d.path is None else d.path.name for d in loaded)
     if len(set(names)) < len(names):  # e.g. runs/a/data and runs/b/data
@@ -281,7 +108,7 @@ def explain(
         n_anom < settings.forest.min_per_class
         or len(at_b0) - n_anom < settings.forest.min_per_class
     ):
-        raise ValueError(
+        raise InputError(
             f"{names[0]} has {n_anom} anomalous of {len(at_b0)} non-straight rollers at {b0:g} mT; "
             f"explain needs at least {settings.forest.min_per_class} of each class there"
         )
@@ -321,6 +148,7 @@ def explain(
         train_field_mT=b0,
         settings=settings,
         seed=seed,
+        inputs=tuple(str(d.path) for d in loaded if d.path is not None),
     )
 
 

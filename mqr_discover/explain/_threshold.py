@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from reference_model import InputError
+
 
 @dataclass(frozen=True)
 class OnsetThreshold:
@@ -65,14 +67,14 @@ def onset_threshold(
 
     Raises
     ------
-    ValueError
+    InputError
         Without anomalous rollers.
     """
     x = np.sort(np.asarray(pi_omega, float)[np.asarray(anomalous, bool)])
     if x.size == 0:
-        raise ValueError("no anomalous roller: the onset of anomalous motion is not measurable")
+        raise InputError("no anomalous roller: the onset of anomalous motion is not measurable")
     if not 0.0 < confidence < 1.0 or n_boot < 1:
-        raise ValueError("confidence must be in (0, 1) and n_boot >= 1")
+        raise InputError("confidence must be in (0, 1) and n_boot >= 1")
     k = x.size
     # The minimum of a resample is x[j] for the smallest index drawn; draw it directly: the
     # smallest of k uniform indices, in chunks to bound memory.

@@ -13,8 +13,9 @@ from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.metrics import average_precision_score, roc_auc_score
 from threadpoolctl import threadpool_limits
 
-from ..anomaly._eval import AnomalySettings
-from ..anomaly._features import FEATURES, GROUP_FEATURES, features_from_rollers
+from ..anomaly._model import AnomalyForest
+from ..anomaly._settings import AnomalySettings
+from ..features import FEATURES, GROUP_FEATURES, features_from_rollers
 from ._rule import GroupRule
 
 RAW = [f.name for f in FEATURES]
@@ -65,7 +66,7 @@ MODELS = (
 
 def _estimator(spec: ModelSpec, forest: AnomalySettings, rule: GroupRule, seed: int) -> object:
     if spec.kind == "forest":
-        return forest.estimator(seed)
+        return AnomalyForest(**forest.forest_parameters(), random_state=seed)
     if spec.kind == "boosting":
         return HistGradientBoostingClassifier(random_state=seed)
     return rule

@@ -1,7 +1,15 @@
-"""Features of the anomaly classifier, in natural units (frequency, pA m², degrees, µm/s).
+"""Features of a roller, shared by the anomaly model and ``explain``: the six raw features of
+the paper's Fig. 4 in natural units, and three dimensionless groups.
 
-scikit-learn's tree splitters ignore feature differences below 1e-7, so a moment in A m² (about
-1e-11) would be a constant to them; every feature here is of order 0.1–1000 instead.
+Natural units (Hz, pA m², degrees, µm/s) matter for trees: scikit-learn's splitters ignore
+feature differences below 1e-7, so a moment in A m² (about 1e-11) would be a constant to them;
+every feature here is of order 0.1–1000 instead.
+
+- :data:`FEATURES` (``raw``): ``frequency_hz``, ``m0_norm_pAm2``, ``m0_elevation_deg``,
+  ``m0_azimuth_deg``, ``v0_um_s``, ``psi_deg``; plus :data:`FIELD_FEATURE` ``field_mT`` when a
+  campaign varies B0.
+- :data:`GROUP_FEATURES` (``groups``): Π_ω = ω / (√(μ_r μ_⊥) |m0| B0), Π_v = μ_r v0 / (μ_t a ω)
+  and sin² elevation (:func:`dimensionless_groups`).
 """
 
 from __future__ import annotations
@@ -14,17 +22,42 @@ import pandas as pd
 from reference_model import (
     MT_PER_T,
     PAM2_PER_AM2,
+    PARAMETER_SYMBOLS,
     UM_PER_M,
     InitialConditions,
+    InputError,
+    Label,
     RollerParameters,
     moment_angles,
     wrap_degrees,
 )
 
+__all__ = [
+    "FEATURES",
+    "FEATURE_LABELS",
+    "FEATURE_SETS",
+    "FEATURE_SYMBOLS",
+    "FIELD_FEATURE",
+    "GROUP_FEATURES",
+    "MOBILITY_CANDIDATES",
+    "MOBILITY_SYMBOLS",
+    "NEGATIVE",
+    "PI_OMEGA_MOBILITY",
+    "POSITIVE",
+    "STRAIGHT",
+    "Feature",
+    "dimensionless_groups",
+    "feature_names",
+    "features_from_initial",
+    "features_from_rollers",
+    "mobility_symbol",
+    "mobility_value",
+]
+
 
 @dataclass(frozen=True)
 class Feature:
-    """One input of the classifier.
+    """One input of a model.
 
     Attributes
     ----------
@@ -32,34 +65,46 @@ class Feature:
         Column name, with its unit suffix.
     label : str
         Axis label for figures, with the unit.
+    symbol : str
+        Short symbol for formulas (``Π_ω``), or the name.
     """
 
     name: str
     label: str
+    symbol: str = ""
 
 
 #: The six features of the paper's Fig. 4, in this order.
 FEATURES: tuple[Feature, ...] = (
-    Feature("frequency_hz", "field frequency f [Hz]"),
-    Feature("m0_norm_pAm2", "moment magnitude |m0| [pA m²]"),
-    Feature("m0_elevation_deg", "moment elevation [deg]"),
-    Feature("m0_azimuth_deg", "moment azimuth (from B at t = 0) [deg]"),
-    Feature("v0_um_s", "initial speed v0 [µm/s]"),
-    Feature("psi_deg", "initial velocity direction ψ [deg]"),
+    Feature("frequency_hz", "field frequency f [Hz]", "f"),
+    Feature("m0_norm_pAm2", "moment magnitude |m0| [pA m²]", "|m0|"),
+    Feature("m0_elevation_deg", "moment elevation [deg]", "el"),
+    Feature("m0_azimuth_deg", "moment azimuth (from B at t = 0) [deg]", "az"),
+    Feature("v0_um_s", "initial speed v0 [µm/s]", "v0"),
+    Feature("psi_deg", "initial velocity direction ψ [deg]", "ψ"),
 )
 #: Added when the training campaign varies the field magnitude B0.
-FIELD_FEATURE = Feature("field_mT", "field magnitude B0 [mT]")
+FIELD_FEATURE = Feature("field_mT", "field magnitude B0 [mT]", "B0")
 
 #: The three dimensionless groups (``--features groups``): the field frequency over the rate at
 #: which the moment can follow the field, the rolling rate over the field frequency, and
 #: sin² elevation.
 GROUP_FEATURES: tuple[Feature, ...] = (
-    Feature("pi_omega", "Π_ω = ω / (√(μ_r μ_⊥) |m0| B0)"),
-    Feature("pi_v", "Π_v = μ_r v0 / (μ_t a ω)"),
-    Feature("sin2_elevation", "sin² of the moment elevation"),
+    Feature("pi_omega", "Π_ω = ω / (√(μ_r μ_⊥) |m0| B0)", "Π_ω"),
+    Feature("pi_v", "Π_v = μ_r v0 / (μ_t a ω)", "Π_v"),
+    Feature("sin2_elevation", "sin² of the moment elevation", "sin²(el)"),
 )
 #: Feature sets of the anomaly model.
 FEATURE_SETS = ("raw", "groups")
+
+#: Every feature by name: its axis label and its symbol.
+FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES)}
+FEATURE_SYMBOLS = {f.name: f.symbol or f.name for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES)}
+
+#: How the three mobilities of :class:`~reference_model.RollerParameters` are written (from
+#: :data:`reference_model.PARAMETER_SYMBOLS`).
+MOBILITY_SYMBOLS = {k: PARAMETER_SYMBOLS[k] for k in ("mu_r", "mu_perp", "mu_t")}
+
 #: The mobilities Π_ω could be built with: each of RollerParameters' three, and the geometric
 #: mean of each pair.
 MOBILITY_CANDIDATES = (
@@ -74,21 +119,32 @@ MOBILITY_CANDIDATES = (
 #: unequal mobilities best (measured by ``bench/explain.py`` with ``mqr-discover explain``).
 PI_OMEGA_MOBILITY = "sqrt(mu_r*mu_perp)"
 
+#: Labels of the binary task; ``straight`` rollers are kept out of it.
+POSITIVE, NEGATIVE, STRAIGHT = Label.ANOMALOUS.text, Label.REGULAR.text, Label.STRAIGHT.text
+
 
 def mobility_value(params: RollerParameters, mobility: str) -> float:
-    """The value [1/(N m s)] of a :data:`MOBILITY_CANDIDATES` entry for ``params``."""
+    """The value [1/(N m s)] of a :data:`MOBILITY_CANDIDATES` entry for ``params``.
+
+    Raises
+    ------
+    InputError
+        For a name that is not a candidate.
+    """
     if mobility not in MOBILITY_CANDIDATES:
-        raise ValueError(f"mobility must be one of {', '.join(MOBILITY_CANDIDATES)}")
+        raise InputError(f"mobility must be one of {', '.join(MOBILITY_CANDIDATES)}")
     if mobility.startswith("sqrt("):
         a, b = mobility[5:-1].split("*")
         return float(np.sqrt(getattr(params, a) * getattr(params, b)))
     return float(getattr(params, mobility))
 
 
-FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES)}
-
-#: Labels of the binary task; ``straight`` rollers are kept out of it.
-POSITIVE, NEGATIVE, STRAIGHT = "anomalous", "regular", "straight"
+def mobility_symbol(mobility: str) -> str:
+    """``sqrt(mu_r*mu_perp)`` -> ``√(μ_r μ_⊥)``, ``mu_t`` -> ``μ_t``."""
+    if mobility.startswith("sqrt("):
+        a, b = mobility[5:-1].split("*")
+        return f"√({MOBILITY_SYMBOLS[a]} {MOBILITY_SYMBOLS[b]})"
+    return MOBILITY_SYMBOLS.get(mobility, mobility)
 
 
 def dimensionless_groups(
@@ -135,12 +191,18 @@ def dimensionless_groups(
 def feature_names(rollers: pd.DataFrame, features: str = "raw") -> list[str]:
     """The feature columns for a training campaign.
 
-    ``raw``: the six features of the paper's Fig. 4, plus ``field_mT`` when the campaign has more than
-    one B0 (a model trained at one B0 cannot know how B0 acts, and says so at prediction time
-    instead). ``groups``: the three dimensionless groups, which carry B0 through Π_ω.
+    ``raw``: the six features of the paper's Fig. 4, plus ``field_mT`` when the campaign has
+    more than one B0 (a model trained at one B0 cannot know how B0 acts, and says so at
+    prediction time instead). ``groups``: the three dimensionless groups, which carry B0
+    through Π_ω.
+
+    Raises
+    ------
+    InputError
+        For a feature set that is not one of :data:`FEATURE_SETS`.
     """
     if features not in FEATURE_SETS:
-        raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}, not {features!r}")
+        raise InputError(f"features must be one of {', '.join(FEATURE_SETS)}, not {features!r}")
     if features == "groups":
         return [f.name for f in GROUP_FEATURES]
     names = [f.name for f in FEATURES]

@@ -1,10 +1,12 @@
 """The paper's Fig. 4 from the simulation and from the classifier, side by side.
 
-Each panel is a pair of axes: on the left what the simulation gives (counts of anomalous
-rollers over the whole campaign, as in the paper; panel (d) the rate map), on the right the
-rate of anomalous motion among non-straight rollers — simulated (points, ±1 binomial standard
-error), the classifier's partial dependence (line) and its mean predicted probability on the
-held-out rollers of each bin (crosses).
+Each panel is a pair of axes: on the left what the paper draws, the count of anomalous rollers
+over the whole campaign in equal bins of the quantity; on the right the rate of anomalous motion
+among non-straight rollers — simulated (points with their 68 % Wilson interval), the
+classifier's partial dependence (line) and its mean predicted probability on the held-out
+rollers of each bin (crosses). Panel (d) has three maps over azimuth × elevation: anomalous
+counts in cells equal in angle (the paper's map), the simulated rate in equal-area cells, and
+the partial dependence.
 """
 
 from __future__ import annotations
@@ -18,8 +20,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from reference_model import PAM2_PER_AM2
+
+from .._stats import fraction_interval
+from ..features import FEATURE_LABELS, POSITIVE, STRAIGHT
 from ._eval import PartialDependence
-from ._features import FEATURE_LABELS, PAM2_PER_AM2, POSITIVE, STRAIGHT
 
 SIM_COLOUR, PD_COLOUR, HELD_COLOUR = "tab:red", "tab:blue", "tab:green"
 PANELS = "abcdef"
@@ -28,17 +33,18 @@ PANELS = "abcdef"
 def _binned_rates(
     x: NDArray[np.float64], rollers: pd.DataFrame, edges: NDArray[np.float64]
 ) -> dict[str, NDArray[np.float64]]:
-    """Per bin: anomalous count (all rollers), rate among non-straight rollers, its standard
-    error, and the held-out mean predicted probability if ``p_anomalous`` is present."""
+    """Per bin (the last one closed): anomalous count (all rollers), rate among non-straight
+    rollers with its 68 % Wilson interval, and the held-out mean predicted probability if
+    ``p_anomalous`` is present."""
     labels = rollers["label"].astype(str).to_numpy()
-    idx = np.clip(np.digitize(x, edges) - 1, 0, len(edges) - 2)
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
     nb = len(edges) - 1
-    anomalous = np.bincount(idx, weights=labels == POSITIVE, minlength=nb)
-    binary = np.bincount(idx, weights=labels != STRAIGHT, minlength=nb)
+    anomalous = np.bincount(idx, weights=labels == POSITIVE, minlength=nb).astype(np.float64)
+    binary = np.bincount(idx, weights=labels != STRAIGHT, minlength=nb).astype(np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
         rate = anomalous / binary
-        err = np.sqrt(rate * (1 - rate) / binary)
-    out = {"count": anomalous, "rate": rate, "err": err, "n": binary,
+    low, high = fraction_interval(anomalous, binary, 0.68)
+    out: dict[str, NDArray[np.float64]] = {"count": anomalous, "rate": rate, "low": low, "high": high, "n": binary,
            "n_all": np.bincount(idx, minlength=nb).astype(np.float64)}  # fmt: skip
     if "p_anomalous" in rollers:
         keep = labels != STRAIGHT
@@ -65,7 +71,7 @@ def _edges(name: str, rollers: pd.DataFrame) -> NDArray[np.float64]:
             else np.array([f[0] - 0.5, f[0] + 0.5])
         )
     n = {"m0_norm_pAm2": 15, "v0_um_s": 18, "psi_deg": 18}.get(name, 18)
-    return np.linspace(x.min(), x.max() + 1e-9, n + 1)
+    return np.linspace(x.min(), x.max(), n + 1)
 
 
 def _rate_axes(ax: Any, name: str, rollers: pd.DataFrame, held_out: pd.DataFrame,
@@ -77,7 +83,9 @@ def _rate_axes(ax: Any, name: str, rollers: pd.DataFrame, held_out: pd.DataFrame
         centres = np.unique(_column(rollers, name))
     sim = _binned_rates(_column(rollers, name), rollers, edges)
     held = _binned_rates(_column(held_out, name), held_out, edges)
-    ax.errorbar(centres, 100 * sim["rate"], yerr=100 * sim["err"], fmt="o", ms=3.5,
+    # the Wilson interval holds the rate; clipping removes round-off below zero
+    yerr = 100 * np.clip([sim["rate"] - sim["low"], sim["high"] - sim["rate"]], 0.0, None)
+    ax.errorbar(centres, 100 * sim["rate"], yerr=yerr, fmt="o", ms=3.5,
                 color=SIM_COLOUR, capsize=2, label="simulated rate")  # fmt: skip
     grid, p = pd_result.one_d[name]
     ax.plot(grid, 100 * p, "-", color=PD_COLOUR, lw=1.8, label="classifier: partial dependence")
@@ -127,7 +135,7 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
     hi_mag = max(float(th.max()), 10 * threshold_deg)
     edges = np.concatenate((
         -np.logspace(np.log10(lo_mag), np.log10(threshold_deg), 10),
-        np.logspace(np.log10(threshold_deg), np.log10(hi_mag) + 1e-9, 10),
+        np.logspace(np.log10(threshold_deg), np.log10(hi_mag), 10),
     ))  # fmt: skip
     edges = np.unique(edges)
     idx = np.clip(np.digitize(th, edges) - 1, 0, len(edges) - 2)
@@ -158,27 +166,32 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
     right.legend(fontsize=6, loc="upper left")
 
 
-def _panel_orientation(axes: tuple[Any, Any], rollers: pd.DataFrame,
+def _panel_orientation(axes: tuple[Any, ...], rollers: pd.DataFrame,
                        pd_result: PartialDependence, fig: Any) -> None:  # fmt: skip
-    """(d): colour maps over azimuth x elevation, simulated rate and partial dependence."""
-    left, right = axes
+    """(d): maps over azimuth x elevation: anomalous counts in equal-angle cells (the paper's
+    map), the simulated rate in equal-area cells, and the partial dependence."""
+    counts_ax, rate_ax, pd_ax = axes
     az_e = np.linspace(-180, 180, 13)
-    el_e = np.degrees(np.arcsin(np.linspace(-1, 1, 10)))  # equal-area cells: equal counts
     labels = rollers["label"].astype(str).to_numpy()
     az, el = rollers["m0_azimuth_deg"].to_numpy(), rollers["m0_elevation_deg"].to_numpy()
-    keep = labels != STRAIGHT
-    n, _, _ = np.histogram2d(az[keep], el[keep], bins=(az_e, el_e))
-    k, _, _ = np.histogram2d(az[labels == POSITIVE], el[labels == POSITIVE], bins=(az_e, el_e))
+    anom, keep = labels == POSITIVE, labels != STRAIGHT
+    angle_e = np.linspace(-90, 90, 10)
+    k_angle, _, _ = np.histogram2d(az[anom], el[anom], bins=(az_e, angle_e))
+    area_e = np.degrees(np.arcsin(np.linspace(-1, 1, 10)))  # equal-area cells
+    n, _, _ = np.histogram2d(az[keep], el[keep], bins=(az_e, area_e))
+    k, _, _ = np.histogram2d(az[anom], el[anom], bins=(az_e, area_e))
     with np.errstate(invalid="ignore", divide="ignore"):
         rate = 100 * k / n
     g_az, g_el, p = pd_result.two_d
     vmax = float(np.nanmax([np.nanmax(rate), 100 * np.max(p)]))
-    m1 = left.pcolormesh(az_e, el_e, rate.T, vmin=0, vmax=vmax, cmap="magma")
-    m2 = right.pcolormesh(g_az, g_el, 100 * np.asarray(p).T, vmin=0, vmax=vmax, cmap="magma",
+    m0 = counts_ax.pcolormesh(az_e, angle_e, k_angle.T, vmin=0, cmap="magma")
+    m1 = rate_ax.pcolormesh(az_e, area_e, rate.T, vmin=0, vmax=vmax, cmap="magma")
+    m2 = pd_ax.pcolormesh(g_az, g_el, 100 * np.asarray(p).T, vmin=0, vmax=vmax, cmap="magma",
                           shading="nearest")  # fmt: skip
     for ax, title in (
-        (left, "simulated rate (equal-area cells)"),
-        (right, "classifier: partial dependence"),
+        (counts_ax, "simulation: anomalous count (30° × 20° cells)"),
+        (rate_ax, "simulated rate (equal-area cells)"),
+        (pd_ax, "classifier: partial dependence"),
     ):
         ax.set_xlabel(FEATURE_LABELS["m0_azimuth_deg"])
         ax.set_ylabel(FEATURE_LABELS["m0_elevation_deg"])
@@ -187,8 +200,9 @@ def _panel_orientation(axes: tuple[Any, Any], rollers: pd.DataFrame,
         ax.set_xlim(-180, 180)
         ax.set_ylim(-90, 90)
         ax.set_title(title, fontsize=9)
-    fig.colorbar(m1, ax=left, label="anomalous [%]")
-    fig.colorbar(m2, ax=right, label="P(anomalous) [%]")
+    fig.colorbar(m0, ax=counts_ax, label="anomalous rollers [count]")
+    fig.colorbar(m1, ax=rate_ax, label="anomalous [%]")
+    fig.colorbar(m2, ax=pd_ax, label="P(anomalous) [%]")
 
 
 _PANEL_FEATURE = {"b": "frequency_hz", "c": "m0_norm_pAm2", "e": "v0_um_s", "f": "psi_deg"}
@@ -198,10 +212,10 @@ _PANEL_TITLE = {
 }  # fmt: skip
 
 
-def _draw(key: str, axes: tuple[Any, Any], fig: Any, rollers: pd.DataFrame,
+def _draw(key: str, axes: tuple[Any, ...], fig: Any, rollers: pd.DataFrame,
           held_out: pd.DataFrame, pd_result: PartialDependence, threshold_deg: float) -> None:  # fmt: skip
     if key == "a":
-        _panel_turning(axes, rollers, held_out, pd_result, threshold_deg)
+        _panel_turning((axes[0], axes[1]), rollers, held_out, pd_result, threshold_deg)
     elif key == "d":
         _panel_orientation(axes, rollers, pd_result, fig)
     else:
@@ -246,15 +260,15 @@ def plot_fig4(
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    draw: Callable[[str, tuple[Any, Any], Any], None] = lambda key, axes, fig: _draw(  # noqa: E731
+    draw: Callable[[str, tuple[Any, ...], Any], None] = lambda key, axes, fig: _draw(  # noqa: E731
         key, axes, fig, rollers, held_out, pd_result, threshold_deg
     )
     fig = plt.figure(figsize=(17, 12), layout="constrained")
     sub = fig.subfigures(3, 2, wspace=0.03, hspace=0.04)
     for key, sf in zip(PANELS, np.asarray(sub, dtype=object).ravel(), strict=True):
-        axes = sf.subplots(1, 2)
+        axes = sf.subplots(1, 3 if key == "d" else 2)
         sf.suptitle(_PANEL_TITLE[key], fontsize=11, fontweight="bold")
-        draw(key, (axes[0], axes[1]), sf)
+        draw(key, tuple(axes), sf)
     fig.suptitle(
         f"Fig. 4 reproduced: simulation ({len(rollers)} rollers) beside the random-forest "
         f"classifier ({len(held_out)} held-out rollers)",
@@ -264,9 +278,11 @@ def plot_fig4(
     plt.close(fig)
     panels = []
     for key in PANELS:
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
+        wide = key == "d"
+        fig, axes = plt.subplots(1, 3 if wide else 2, figsize=(13 if wide else 9, 3.8),
+                                 layout="constrained")  # fmt: skip
         fig.suptitle(_PANEL_TITLE[key], fontsize=11, fontweight="bold")
-        draw(key, (axes[0], axes[1]), fig)
+        draw(key, tuple(axes), fig)
         p = path.with_name(f"{path.stem}{key}{path.suffix}")
         fig.savefig(p, dpi=110)
         plt.close(fig)
