@@ -63,9 +63,10 @@ def _mobility(work: Path) -> None:
 
 
 def _boosting_threads(work: Path, repeats: int) -> None:
-    from mqr_discover.features import features_from_rollers
     from sklearn.ensemble import HistGradientBoostingClassifier
     from threadpoolctl import threadpool_limits
+
+    from mqr_discover.features import features_from_rollers
 
     r = load_dataset(work / "paper").rollers
     r = r[r["label"] != "straight"].iloc[:80_000]

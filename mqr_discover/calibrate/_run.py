@@ -110,6 +110,7 @@ def run_calibration(
         fields_mT=(settings.base.default_field_mT,),
         n_per_frequency=settings.n_per_frequency,
         log_uniform_moment=settings.log_uniform_moment,
+        orientation=settings.orientation,
     )
     check_box(space, design, settings)
     objective = CRNObjective(

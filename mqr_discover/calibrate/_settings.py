@@ -29,6 +29,9 @@ class CalibrationSettings:
         Radius, and the field when it is not fitted.
     log_uniform_moment : bool
         Draw ‖m0‖ log-uniformly instead of uniformly (the moment distribution of the campaign).
+    orientation : str
+        How the campaign draws the moment's direction (``sphere`` | ``angles``,
+        :class:`~reference_model.CampaignDesign`).
     n_per_frequency : int
         Simulated rollers per frequency in the fixed set of the search.
     n_sobol : int
@@ -77,6 +80,7 @@ class CalibrationSettings:
     field_bounds_T: tuple[float, float] = FIELD_BOUNDS_T
     base: RollerParameters = field(default_factory=RollerParameters)
     log_uniform_moment: bool = False
+    orientation: str = "sphere"
     n_per_frequency: int = 2000
     n_sobol: int = 64
     n_starts: int = 2

@@ -79,6 +79,7 @@ class Preset:
         fields_mT: tuple[float, ...] | None = None,
         n_per_frequency: int | None = None,
         log_uniform_moment: bool | None = None,
+        orientation: str | None = None,
         scheme: str | None = None,
         dt_s: float | None = None,
         duration_s: float | None = None,
@@ -97,6 +98,7 @@ class Preset:
                 "fields_mT": fields_mT,
                 "n_per_frequency": n_per_frequency,
                 "log_uniform_moment": log_uniform_moment,
+                "orientation": orientation,
             }.items()
             if v is not None
         }

@@ -16,7 +16,14 @@ from reference_model import (
 )
 
 from ..calibrate._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
-from ._common import FloatList, command_line, force_option, out_option, seed_option
+from ._common import (
+    FloatList,
+    command_line,
+    force_option,
+    orientation_option,
+    out_option,
+    seed_option,
+)
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
 _DEFAULTS = CalibrationSettings()
@@ -86,6 +93,7 @@ def _count_option(flag: str, name: str, minimum: int, text: str) -> Any:
 @click.option(
     "--log-uniform-moment", is_flag=True, help="Draw |m0| log-uniformly (default uniform)."
 )
+@orientation_option(_DEFAULTS.orientation, what="the calibration's campaign")
 @_count_option(
     "--n-per-frequency",
     "n_per_frequency",
@@ -167,6 +175,7 @@ def calibrate(**opts: Any) -> None:
         field_bounds_T=(field_bounds[0] / MT_PER_T, field_bounds[1] / MT_PER_T),
         base=base,
         log_uniform_moment=opts["log_uniform_moment"],
+        orientation=opts["orientation"],
         n_per_frequency=opts["n_per_frequency"],
         n_sobol=opts["n_sobol"],
         n_starts=opts["n_starts"],

@@ -10,7 +10,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import UM_PER_M, RollerParameters
+from reference_model import ORIENTATIONS, UM_PER_M, RollerParameters
 
 from .._inputs import read_parameters
 
@@ -40,6 +40,21 @@ def seed_option(help: str) -> Callable[[F], F]:
     """``--seed``: a non-negative integer, default 0."""
     return click.option(
         "--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help
+    )
+
+
+def orientation_option(default: str | None, *, what: str) -> Callable[[F], F]:
+    """``--orientation sphere|angles``: how the moment's direction is drawn
+    (:class:`~reference_model.CampaignDesign` ``orientation``)."""
+    return click.option(
+        "--orientation",
+        type=click.Choice(ORIENTATIONS),
+        default=default,
+        show_default=default is not None,
+        help=f"How {what} draws the moment's direction: sphere, uniform on the sphere (sin "
+        "elevation uniform); angles, azimuth and elevation each uniform in angle (more moments "
+        "near the poles). The paper says only 'a random orientation', which allows either; "
+        "docs/model.md.",
     )
 
 

@@ -14,6 +14,7 @@ from ._common import (
     FloatList,
     command_line,
     force_option,
+    orientation_option,
     out_option,
     physics_options,
     roller_parameters,
@@ -21,13 +22,20 @@ from ._common import (
 )
 
 _PAPER = PRESETS["paper"]
-_RANDOM_DESIGN_OPTIONS = ("frequencies", "n_per_frequency", "log_uniform_moment", "seed")
+_RANDOM_DESIGN_OPTIONS = (
+    "frequencies",
+    "n_per_frequency",
+    "log_uniform_moment",
+    "orientation",
+    "seed",
+)
 
 _EPILOG = f"""
 Random design (each option overrides the preset): per (field, frequency) block,
 n rollers with v0 uniform in {_PAPER.design.speed_range_um_s[0]:g}-{_PAPER.design.speed_range_um_s[1]:g}
 um/s; |m0| uniform (or log-uniform) in {_PAPER.design.moment_range_Am2[0]:g}-{_PAPER.design.moment_range_Am2[1]:g}
-A m^2; the moment direction uniform on the sphere; psi uniform in [0, 360) deg. psi is the
+A m^2; the moment direction uniform on the sphere (--orientation angles: azimuth and elevation
+uniform in angle); psi uniform in [0, 360) deg. psi is the
 initial direction of the electric (Quincke) velocity v_e, counter-clockwise from +x, the
 direction of the field at t = 0; the field B0 (cos 2 pi f t, -sin 2 pi f t) turns clockwise
 seen from above. Labels: mean turning angle over 0.01 s samples > +threshold anomalous,
@@ -89,6 +97,7 @@ formats: docs/file-format.md.
 )
 @physics_options
 @click.option("--log-uniform-moment", is_flag=True, default=None, help="Draw |m0| log-uniformly.")
+@orientation_option(None, what="the random design (default: the preset's, sphere)")
 @click.option(
     "--initial-conditions",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -132,6 +141,7 @@ def generate(**opts: Any) -> None:
         fields_mT=fields,
         n_per_frequency=opts["n_per_frequency"],
         log_uniform_moment=opts["log_uniform_moment"],
+        orientation=opts["orientation"],
         scheme=opts["scheme"],
         dt_s=opts["dt"],
         duration_s=opts["duration"],
