@@ -43,7 +43,8 @@ def model_name(dataset: Dataset) -> str:
     direction, and where it came from."""
     p, s = dataset.params, campaign_sampling(dataset)
     mobilities = ", ".join(
-        f"{MOBILITY_SYMBOLS[k]} {getattr(p, k):.3g}" for k in ("mu_r", "mu_perp", "mu_t")
+        f"{MOBILITY_SYMBOLS[k]} {getattr(p, k):.3g}".replace("e+", "e")
+        for k in ("mu_r", "mu_perp", "mu_t")
     )
     sampling = ""
     if s:
