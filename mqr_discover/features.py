@@ -15,9 +15,9 @@ every feature here is of order 0.1–1000 instead.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from reference_model import (
     MT_PER_T,
@@ -31,6 +31,9 @@ from reference_model import (
     moment_angles,
     wrap_degrees,
 )
+
+if TYPE_CHECKING:  # pandas loads when a table is built, not with the command line's settings
+    import pandas as pd
 
 __all__ = [
     "FEATURES",
@@ -168,6 +171,8 @@ def dimensionless_groups(
         rate per speed c = μ_r / (a μ_t) (v0 / (a ω) when μ_r = μ_t), and ``sin2_elevation``,
         with ω = 2π f; index as ``rollers``. A zero moment gives Π_ω = inf.
     """
+    import pandas as pd
+
     omega = 2.0 * np.pi * rollers["frequency_hz"].to_numpy(np.float64)
     c = params.mu_r / (params.radius_m * params.mu_t)  # rolling rate per speed [1/m]
     rate = (
@@ -233,6 +238,8 @@ def features_from_rollers(
     DataFrame
         float64 columns ``names``, index as ``rollers``.
     """
+    import pandas as pd
+
     table = pd.DataFrame(
         {
             "frequency_hz": rollers["frequency_hz"].to_numpy(np.float64),
@@ -258,6 +265,8 @@ def features_from_initial(
 ) -> pd.DataFrame:
     """Feature table of initial conditions, with the conventions of ``rollers.parquet``
     (:func:`reference_model.moment_angles`)."""
+    import pandas as pd
+
     norm, elevation, azimuth = moment_angles(initial.m0_Am2)
     rollers = pd.DataFrame(
         {

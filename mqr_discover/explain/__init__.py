@@ -9,61 +9,8 @@ mobility belongs in Π_ω), ``_collapse`` (rate curves and their spread), ``_thr
 :func:`mqr_discover.features.dimensionless_groups`.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from ..features import dimensionless_groups
-    from ._collapse import CollapseCurves, CollapseSpread, collapse_curves, collapse_spread
-    from ._groups import MobilityChoice
-    from ._result import Collapse, ExplainResult
-    from ._rule import GroupRule
-    from ._run import explain
-    from ._settings import ExplainSettings
-    from ._threshold import OnsetThreshold, onset_threshold
-
-# The stage's public names, imported on first access: the command line reads the settings
-# (``_settings``) without loading scikit-learn.
-_LAZY = {
-    "dimensionless_groups": "..features",
-    "CollapseCurves": "._collapse",
-    "CollapseSpread": "._collapse",
-    "collapse_curves": "._collapse",
-    "collapse_spread": "._collapse",
-    "MobilityChoice": "._groups",
-    "Collapse": "._result",
-    "ExplainResult": "._result",
-    "GroupRule": "._rule",
-    "explain": "._run",
-    "ExplainSettings": "._settings",
-    "OnsetThreshold": "._threshold",
-    "onset_threshold": "._threshold",
-}
-
-__all__ = [
-    "Collapse",
-    "CollapseCurves",
-    "CollapseSpread",
-    "ExplainResult",
-    "ExplainSettings",
-    "GroupRule",
-    "MobilityChoice",
-    "OnsetThreshold",
-    "collapse_curves",
-    "collapse_spread",
-    "dimensionless_groups",
-    "explain",
-    "onset_threshold",
-]
-
-
-def __dir__() -> list[str]:
-    return list(__all__)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# The public names of __init__.pyi, each imported on first use: the command line reads the
+# settings (``_settings``) without loading scikit-learn.
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
