@@ -99,3 +99,19 @@ def test_calibrate_simulates_under_the_orientation_it_is_given(monkeypatch):
                 read_target(PAPER_TARGET), CalibrationSettings(orientation=orientation)
             )
     assert [d.orientation for d in seen] == ["sphere", "angles"]
+
+
+def test_a_sweep_grid_draws_with_its_orientation():
+    from mqr_discover.sweep._grid import grid_from_mapping
+
+    base = {"rollers_per_point": 10, "axes": {"frequency_hz": [1.5]}}
+    default = grid_from_mapping(base)
+    angles = grid_from_mapping({**base, "orientation": "angles"})
+    (point,) = angles.points()
+    assert default.design(point).orientation == "sphere"
+    assert angles.design(point).orientation == "angles"
+    # a grid at the default keeps the description (and the fingerprint) it had before
+    assert "orientation" not in default.to_dict() and angles.to_dict()["orientation"] == "angles"
+    assert grid_from_mapping(angles.to_dict()) == angles
+    with pytest.raises(ValueError, match="orientation must be one of sphere, angles"):
+        grid_from_mapping({**base, "orientation": "cube"})

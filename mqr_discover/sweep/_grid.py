@@ -16,6 +16,7 @@ from typing import Any
 from reference_model import (
     DEFAULT_FIELD_T,
     MT_PER_T,
+    ORIENTATIONS,
     SCHEMES,
     UM_PER_M,
     CampaignDesign,
@@ -47,6 +48,7 @@ SETTINGS_KEYS = (
     "duration_s",
     "radius_um",
     "log_uniform_moment",
+    "orientation",
 )
 
 AxisValue = float | tuple[float, float]
@@ -113,6 +115,9 @@ class SweepGrid:
         Particle radius a [µm].
     log_uniform_moment : bool
         Draw |m0| log-uniformly instead of uniformly.
+    orientation : str
+        How the moment's direction is drawn: ``sphere`` (uniform on the sphere) or ``angles``
+        (azimuth and elevation uniform in angle); :class:`~reference_model.CampaignDesign`.
     figure_axes : tuple of str
         The one or two axes of the phase diagram (x, then y).
     """
@@ -125,6 +130,7 @@ class SweepGrid:
     duration_s: float = 10.0
     radius_um: float = 10.8
     log_uniform_moment: bool = False
+    orientation: str = "sphere"
     figure_axes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -186,6 +192,7 @@ class SweepGrid:
             speed_range_um_s=speed,  # type: ignore[arg-type]
             moment_range_Am2=moment,  # type: ignore[arg-type]
             log_uniform_moment=self.log_uniform_moment,
+            orientation=self.orientation,
         )
 
     def parameters(self, point: Point) -> RollerParameters:
@@ -219,6 +226,8 @@ class SweepGrid:
             "duration_s": self.duration_s,
             "radius_um": self.radius_um,
             "log_uniform_moment": self.log_uniform_moment,
+            # only when not the default, so that the fingerprint of an earlier grid holds
+            **({"orientation": self.orientation} if self.orientation != "sphere" else {}),
             "axes": {a.name: [_plain(v) for v in a.values] for a in self.axes},
             "fixed": {name: _plain(v) for name, v in self.fixed},
             "figure": dict(zip(("x", "y"), self.figure_axes, strict=False)),
@@ -290,6 +299,7 @@ def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
         ("duration_s", float),
         ("radius_um", float),
         ("log_uniform_moment", bool),
+        ("orientation", str),
     ):
         if key in data:
             settings[key] = _typed(key, data[key], kind)
@@ -378,6 +388,8 @@ def _validate(grid: SweepGrid) -> None:
         raise ValueError("seed must be >= 0")
     if grid.scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {grid.scheme!r}")
+    if grid.orientation not in ORIENTATIONS:
+        raise ValueError(f"orientation must be one of {', '.join(ORIENTATIONS)}")
     if not (math.isfinite(grid.duration_s) and grid.duration_s > 0):
         raise ValueError("duration_s must be positive")
     if not (math.isfinite(grid.radius_um) and grid.radius_um > 0):
