@@ -5,10 +5,10 @@ Natural units (Hz, pA m², degrees, µm/s) matter for trees: scikit-learn's spli
 feature differences below 1e-7, so a moment in A m² (about 1e-11) would be a constant to them;
 every feature here is of order 0.1–1000 instead.
 
-- :data:`FEATURES` (``raw``): ``frequency_hz``, ``m0_norm_pAm2``, ``m0_elevation_deg``,
-  ``m0_azimuth_deg``, ``v0_um_s``, ``psi_deg``; plus :data:`FIELD_FEATURE` ``field_mT`` when a
+- ``FEATURES`` (``raw``): ``frequency_hz``, ``m0_norm_pAm2``, ``m0_elevation_deg``,
+  ``m0_azimuth_deg``, ``v0_um_s``, ``psi_deg``; plus ``FIELD_FEATURE`` ``field_mT`` when a
   campaign varies B0.
-- :data:`GROUP_FEATURES` (``groups``): Π_ω = ω / (√(μ_r μ_⊥) |m0| B0), Π_v = μ_r v0 / (μ_t a ω)
+- ``GROUP_FEATURES`` (``groups``): Π_ω = ω / (√(μ_r μ_⊥) ‖m0‖ B0), Π_v = μ_r v0 / (μ_t a ω)
   and sin² elevation (:func:`dimensionless_groups`).
 """
 
@@ -105,7 +105,7 @@ FEATURE_LABELS = {f.name: f.label for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEA
 FEATURE_SYMBOLS = {f.name: f.symbol or f.name for f in (*FEATURES, FIELD_FEATURE, *GROUP_FEATURES)}
 
 #: How the three mobilities of :class:`~reference_model.RollerParameters` are written (from
-#: :data:`reference_model.PARAMETER_SYMBOLS`).
+#: ``PARAMETER_SYMBOLS``).
 MOBILITY_SYMBOLS = {k: PARAMETER_SYMBOLS[k] for k in ("mu_r", "mu_perp", "mu_t")}
 
 #: The mobilities Π_ω could be built with: each of RollerParameters' three, and the geometric
@@ -127,7 +127,7 @@ POSITIVE, NEGATIVE, STRAIGHT = Label.ANOMALOUS.text, Label.REGULAR.text, Label.S
 
 
 def mobility_value(params: RollerParameters, mobility: str) -> float:
-    """The value [1/(N m s)] of a :data:`MOBILITY_CANDIDATES` entry for ``params``.
+    """The value [1/(N m s)] of a ``MOBILITY_CANDIDATES`` entry for ``params``.
 
     Raises
     ------
@@ -162,12 +162,12 @@ def dimensionless_groups(
     params : RollerParameters
         Radius a [m] and mobilities [1/(N m s)].
     mobility : str
-        Which mobility goes into Π_ω (one of :data:`MOBILITY_CANDIDATES`).
+        Which mobility goes into Π_ω (one of ``MOBILITY_CANDIDATES``).
 
     Returns
     -------
     DataFrame
-        float64 columns ``pi_omega`` = ω / (μ |m0| B0), ``pi_v`` = c v0 / ω with the rolling
+        float64 columns ``pi_omega`` = ω / (μ ‖m0‖ B0), ``pi_v`` = c v0 / ω with the rolling
         rate per speed c = μ_r / (a μ_t) (v0 / (a ω) when μ_r = μ_t), and ``sin2_elevation``,
         with ω = 2π f; index as ``rollers``. A zero moment gives Π_ω = inf.
     """
@@ -204,7 +204,7 @@ def feature_names(rollers: pd.DataFrame, features: str = "raw") -> list[str]:
     Raises
     ------
     InputError
-        For a feature set that is not one of :data:`FEATURE_SETS`.
+        For a feature set that is not one of ``FEATURE_SETS``.
     """
     if features not in FEATURE_SETS:
         raise InputError(f"features must be one of {', '.join(FEATURE_SETS)}, not {features!r}")

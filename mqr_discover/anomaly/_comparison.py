@@ -76,9 +76,9 @@ class StatementResult:
     Attributes
     ----------
     key, label, paper, source : str
-        Its key (:data:`STATEMENTS`), row label, what the paper says and where.
+        Its key (``STATEMENTS``), row label, what the paper says and where.
     reading : str
-        The reading of :attr:`verdict` (``counts``).
+        The reading of ``verdict`` (``counts``).
     verdict : Verdict
         On that reading.
     other : Verdict
@@ -146,7 +146,7 @@ class Comparison:
         for rollers given as a file).
     n_rollers : int
     statements : tuple of StatementResult
-        In the order of :data:`STATEMENTS`.
+        In the order of ``STATEMENTS``.
     """
 
     model: str

@@ -70,7 +70,7 @@ def save_model(
 
 
 def load_model(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read a model file written by :func:`save_model`, trusting only :data:`TRUSTED_TYPES`.
+    """Read a model file written by :func:`save_model`, trusting only ``TRUSTED_TYPES``.
 
     Returns
     -------
@@ -81,7 +81,7 @@ def load_model(path: str | os.PathLike[str]) -> dict[str, Any]:
     ------
     InputError
         If the file is missing, is not a skops file, would unpack to far more than its size
-        (a zip bomb), holds types outside :data:`TRUSTED_TYPES`, is not an mqr-discover
+        (a zip bomb), holds types outside ``TRUSTED_TYPES``, is not an mqr-discover
         anomaly model, or holds a tree or decision parameter that is out of range
         (:func:`~mqr_discover.anomaly._safety.check_bundle`).
     """

@@ -5,7 +5,7 @@ decision threshold set on it with scikit-learn's own wrapper.
   ``predict_proba``); it also keeps the prior-corrected out-of-bag probability of every
   training row (``oob_proba_``).
 - :func:`youden_threshold` chooses the decision threshold on those out-of-bag probabilities.
-- :func:`with_threshold` wraps the fitted forest, unchanged, in
+- :func:`~mqr_discover.anomaly.with_threshold` wraps the fitted forest, unchanged, in
   :class:`sklearn.model_selection.FixedThresholdClassifier` (through
   :class:`sklearn.frozen.FrozenEstimator`, so that it is not refitted): its ``predict`` says
   ``anomalous`` where ``p_anomalous`` reaches the threshold.
@@ -44,7 +44,7 @@ class AnomalyForest(ClassifierMixin, BaseEstimator):
     weighting inflates the leaf fractions, so ``predict_proba`` undoes it tree by tree and
     gives rates: the mean of ``predict_proba(X)[:, 1]`` over a sample is close to its
     positive fraction. ``predict`` is the argmax of ``predict_proba``; a tuned decision
-    threshold is applied around the fitted forest (:func:`with_threshold`).
+    threshold is applied around the fitted forest (:func:`~mqr_discover.anomaly.with_threshold`).
 
     The defaults are those of :class:`~mqr_discover.anomaly.AnomalySettings`.
 
@@ -195,7 +195,7 @@ class AnomalyForest(ClassifierMixin, BaseEstimator):
         return np.column_stack((1.0 - p, p))
 
     def predict(self, X: ArrayLike) -> NDArray[Any]:
-        """The class of the larger probability (use :func:`with_threshold` for a tuned one)."""
+        """The class of the larger probability (use :func:`~mqr_discover.anomaly.with_threshold` for a tuned one)."""
         proba = self.predict_proba(X)
         return self.classes_[np.argmax(proba, axis=1)]
 
@@ -251,7 +251,7 @@ def with_threshold(
 
 
 def forest_of(decision: FixedThresholdClassifier) -> AnomalyForest:
-    """The forest inside a :func:`with_threshold` classifier."""
+    """The forest inside a :func:`~mqr_discover.anomaly.with_threshold` classifier."""
     forest: AnomalyForest = decision.estimator_.estimator
     return forest
 

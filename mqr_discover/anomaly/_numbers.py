@@ -3,7 +3,7 @@ show, read two ways, and what the classifier says.
 
 The paper's Fig. 4 draws **counts** of anomalous rollers in bins of each quantity; its words
 call them likelihoods. Counts in a bin are rates only where the campaign drew its rollers
-uniformly in the plotted quantity (its frequencies, v0, ψ and the azimuth always; |m0| unless
+uniformly in the plotted quantity (its frequencies, v0, ψ and the azimuth always; ‖m0‖ unless
 drawn log-uniformly; the elevation only when the orientation is drawn uniformly in angle). So
 each statement is measured both ways: ``counts`` (what the figure shows: anomalous rollers per
 bin of equal width in the plotted quantity) and ``rates`` (anomalous over simulated rollers).
@@ -178,7 +178,7 @@ def _cells(
     az: FloatArray, el: FloatArray, anom: BoolArray, tol: Tolerances, *, reading: str
 ) -> Numbers:
     """Max/min and p90/p10 between the cells of an orientation map, on the finest grid of
-    :data:`CELL_GRIDS` whose every cell holds ``min_anomalous_per_cell`` anomalous rollers.
+    ``CELL_GRIDS`` whose every cell holds ``min_anomalous_per_cell`` anomalous rollers.
 
     ``counts``: anomalous rollers in cells equal in azimuth and elevation angle (the map of
     Fig. 4(d)). ``rates``: the anomalous rate in cells equal in azimuth and sin(elevation)
@@ -233,7 +233,7 @@ def cell_ratios(
 
 
 def elevation(r: pd.DataFrame, paper: PaperReported, tol: Tolerances) -> Numbers:
-    """|elevation| above the paper's threshold against below it, in counts per degree and in
+    """the absolute elevation above the paper's threshold against below it, in counts per degree and in
     rates; the counts and rates in equal elevation bands; the map's cell ratios."""
     anom = anomalous_mask(r)
     el, az = r["m0_elevation_deg"].to_numpy(), r["m0_azimuth_deg"].to_numpy()
@@ -381,9 +381,9 @@ def relative_azimuth(r: pd.DataFrame, tol: Tolerances) -> Numbers:
 
 
 def moment(r: pd.DataFrame, paper: PaperReported, tol: Tolerances) -> Numbers:
-    """The central ``moment_mass`` of the |m0| of anomalous rollers (``counts``: their own
-    distribution; ``rates``: the anomalous rate as a density over |m0|, i.e. what a campaign
-    uniform in |m0| would count), and the rate in equal |m0| bins."""
+    """The central ``moment_mass`` of the ‖m0‖ of anomalous rollers (``counts``: their own
+    distribution; ``rates``: the anomalous rate as a density over ‖m0‖, i.e. what a campaign
+    uniform in ‖m0‖ would count), and the rate in equal ‖m0‖ bins."""
     anom = anomalous_mask(r)
     m = r["m0_norm_Am2"].to_numpy() * PAM2_PER_AM2
     tail = (1.0 - tol.moment_mass) / 2.0
@@ -424,7 +424,7 @@ def moment(r: pd.DataFrame, paper: PaperReported, tol: Tolerances) -> Numbers:
 def simulation_numbers(
     r: pd.DataFrame, paper: PaperReported, tol: Tolerances
 ) -> dict[str, Numbers]:
-    """Every statement's numbers for one campaign (keys of :data:`STATEMENT_KEYS`)."""
+    """Every statement's numbers for one campaign (keys of ``STATEMENT_KEYS``)."""
     if len(r) == 0:
         raise ValueError("the comparison needs at least one roller")
     return {

@@ -19,7 +19,7 @@ PAPER_FILE = "paper_reported.json"
 
 @dataclass(frozen=True)
 class PaperReported:
-    """What the paper reports of its simulation campaign (:data:`PAPER_FILE`).
+    """What the paper reports of its simulation campaign (``PAPER_FILE``).
 
     Attributes
     ----------
@@ -32,13 +32,13 @@ class PaperReported:
     frequency_range_hz : tuple of float
         Frequencies over which anomalies are reported [Hz].
     elevation_threshold_deg : float
-        |elevation| above which anomalies are likelier [deg].
+        the absolute elevation above which anomalies are likelier [deg].
     elevation_fold_range : tuple of float
         How many times likelier, depending on the orientation (read off the Fig. 4(d) map).
     speed_trend, direction_trend : str
         ``rises`` / ``flat``: the anomalous rate against v0 and against ψ.
     moment_range_pAm2 : tuple of float
-        |m0| range where anomalies are most likely [pA m²].
+        ‖m0‖ range where anomalies are most likely [pA m²].
     sources : dict
         Statement -> where the paper says it.
     """

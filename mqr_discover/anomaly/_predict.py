@@ -40,7 +40,7 @@ class AnomalyModel:
     ----------
     estimator : FixedThresholdClassifier
         The fitted forest with its decision threshold (scikit-learn's wrapper); takes the
-        feature table of :attr:`features`. :attr:`forest` is the forest inside it.
+        feature table of ``features``. ``forest`` is the forest inside it.
     features : list of str
         Its feature columns (natural units), in order.
     training_domain : dict of str to [float, float]
@@ -105,7 +105,7 @@ class AnomalyModel:
         return proba
 
     def predict(self, rollers: Rollers) -> NDArray[np.str_]:
-        """``anomalous`` where ``p_anomalous`` reaches :attr:`threshold`, else ``regular``."""
+        """``anomalous`` where ``p_anomalous`` reaches ``threshold``, else ``regular``."""
         flagged = self.estimator.predict(self.feature_table(rollers)) == 1
         return np.where(flagged, POSITIVE, NEGATIVE)
 

@@ -75,7 +75,7 @@ def _fmt(x: Any, spec: str = ".2f") -> str:
 
 
 def _cell(text: str) -> str:
-    """A Markdown table cell: pipes inside it (|m0|, |elevation|) are escaped."""
+    """A Markdown table cell: pipes inside it (‖m0‖, the absolute elevation) are escaped."""
     return text.replace("|", r"\|")
 
 

@@ -73,9 +73,9 @@ class AnomalyFit:
     wall_time_s : float
         Training and evaluation time [s].
     name : str
-        The training campaign's name in the paper comparison (:func:`model_name`).
+        The training campaign's name in the paper comparison (``model_name``).
     sampling : dict
-        How the training campaign drew its rollers (:func:`campaign_sampling`).
+        How the training campaign drew its rollers (``campaign_sampling``).
     inputs : tuple of str
         Paths of the datasets it was trained on (never replaced by :meth:`save`).
     """
@@ -100,7 +100,7 @@ class AnomalyFit:
         return compare(self.rollers, outputs, name=self.name, sampling=self.sampling)
 
     def comparisons(self, compare_with: Sequence[Dataset] = ()) -> list[Comparison]:
-        """:attr:`comparison`, then the simulation of each campaign in ``compare_with``."""
+        """``comparison``, then the simulation of each campaign in ``compare_with``."""
         if self.comparison is None:
             return []
         paper = load_paper_reported()

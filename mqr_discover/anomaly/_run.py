@@ -5,7 +5,7 @@ sets its decision threshold on out-of-bag training predictions and evaluates it 
 held-out set; :meth:`AnomalyFit.save` writes ``model.skops``, ``metrics.json``, the paper's
 Fig. 4 (simulation beside classifier) and the paper comparison.
 
-Straight rollers (|mean turning angle| <= the dataset's label threshold) are neither regular
+Straight rollers (abs(mean turning angle) <= the dataset's label threshold) are neither regular
 nor anomalous: they are kept out of the binary task, split like the others, and counted in
 ``metrics.json`` (with what the classifier says about the held-out ones).
 """

@@ -50,8 +50,8 @@ def check_archive(path: str | os.PathLike[str]) -> None:
     Raises
     ------
     InputError
-        Not a zip archive, more than :data:`MAX_ENTRIES` entries, or declared sizes over the
-        budget (see :data:`MAX_EXPANSION`).
+        Not a zip archive, more than ``MAX_ENTRIES`` entries, or declared sizes over the
+        budget (see ``MAX_EXPANSION``).
     """
     path = Path(path)
     try:

@@ -83,7 +83,7 @@ class AnomalySettings:
             raise InputError("max_samples and max_features must be in (0, 1]")
 
     def forest_parameters(self) -> dict[str, Any]:
-        """The estimator's parameters (:data:`FOREST_PARAMETERS`), without the seed."""
+        """The estimator's parameters (``FOREST_PARAMETERS``), without the seed."""
         return {name: getattr(self, name) for name in FOREST_PARAMETERS}
 
     def to_dict(self) -> dict[str, Any]:
@@ -110,8 +110,8 @@ class Tolerances:
     Attributes
     ----------
     z_noise : float
-        |z| of a score test up to which a difference is within sampling noise; intervals used
-        by verdicts have the matching two-sided confidence (:attr:`noise_confidence`).
+        abs(z) of a score test up to which a difference is within sampling noise; intervals used
+        by verdicts have the matching two-sided confidence (``noise_confidence``).
     relative_close : float
         Relative difference up to which a rate beyond sampling noise is still called close.
     alpha_flat : float
@@ -131,9 +131,9 @@ class Tolerances:
     speed_bins : int
         Equal bins of v0 for the binned rates and counts.
     moment_bins : int
-        Equal bins of |m0| for the rate curve, the peak bin and the counts.
+        Equal bins of ‖m0‖ for the rate curve, the peak bin and the counts.
     moment_mass : float
-        Central share of the anomalous |m0| distribution whose ends are compared with the
+        Central share of the anomalous ‖m0‖ distribution whose ends are compared with the
         paper's range.
     moment_factor : float
         Factor within which an end of that central share matches an end of the paper's range
@@ -142,13 +142,13 @@ class Tolerances:
         Equal bands of elevation angle for the counts of Fig. 4(d) (9: 20° bands; odd, so that
         one band is the equator).
     in_plane_deg : float
-        |elevation| [deg] below which a moment counts as in the plane, for the contrast
+        the absolute elevation [deg] below which a moment counts as in the plane, for the contrast
         "out of plane against in plane" beside the paper's threshold.
     min_anomalous_per_cell : int
         Fewest anomalous rollers every orientation-map cell must hold; the finest grid of
-        :data:`CELL_GRIDS` that has them is used (no empty cells, no infinite ratios).
+        ``CELL_GRIDS`` that has them is used (no empty cells, no infinite ratios).
     pd_share_small : float
-        Share of its peak below which the classifier's |m0| partial dependence counts as gone.
+        Share of its peak below which the classifier's ‖m0‖ partial dependence counts as gone.
     confidence : float
         Two-sided confidence of the intervals shown beside numbers (Wilson, Katz).
     """
@@ -181,7 +181,7 @@ class Tolerances:
 
     @property
     def noise_confidence(self) -> float:
-        """Two-sided confidence that matches :attr:`z_noise` (0.9973 at z = 3)."""
+        """Two-sided confidence that matches ``z_noise`` (0.9973 at z = 3)."""
         return math.erf(self.z_noise / math.sqrt(2.0))
 
     def describe(self) -> str:

@@ -5,12 +5,12 @@ of severity) or ``no-statement`` (the paper says nothing to compare) — and a `
 quotes the numbers. A statement with several parts (the peak's frequency and its rate; the
 elevation's increase and its fold) has the worst status of its parts.
 
-- ``agrees``: within sampling noise (|z| ≤ ``z_noise``), inside the paper's range, or the same
+- ``agrees``: within sampling noise (abs(z) ≤ ``z_noise``), inside the paper's range, or the same
   trend.
 - ``close``: beyond sampling noise but within ``relative_close`` of the paper's rate, or a peak
   beside the paper's within sampling noise of it, or a ratio outside the paper's range whose
   interval reaches into it.
-- ``partly``: one part of a range statement holds and the other does not (one end of the |m0|
+- ``partly``: one part of a range statement holds and the other does not (one end of the ‖m0‖
   range; a campaign that spans only part of the paper's frequencies).
 - ``differs``: anything else.
 
@@ -57,7 +57,7 @@ class Verdict:
     Attributes
     ----------
     status : str
-        One of :data:`STATUSES` or :data:`NO_STATEMENT`.
+        One of ``STATUSES`` or ``NO_STATEMENT``.
     reason : str
         The parts' reasons, joined.
     parts : tuple of Part
@@ -187,7 +187,7 @@ def all_frequencies(c: Numbers, paper: PaperReported, tol: Tolerances, reading: 
 
 
 def elevation(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Verdict:
-    """More anomalous rollers (or a higher rate) at |el| above the threshold, and the map's
+    """More anomalous rollers (or a higher rate) at abs(el) above the threshold, and the map's
     cell ratio against the paper's fold range."""
     thr: float = c["threshold_deg"]
     lo, hi = c["paper_fold_range"]
@@ -268,7 +268,7 @@ def relative_azimuth(c: Numbers, paper: PaperReported, tol: Tolerances, reading:
 
 
 def moment(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Verdict:
-    """The central ``moment_mass`` of anomalous |m0| against the paper's range, end by end."""
+    """The central ``moment_mass`` of anomalous ‖m0‖ against the paper's range, end by end."""
     lo, hi = c["paper_range_pAm2"]
     a, b, f = c[reading]["low_pAm2"], c[reading]["high_pAm2"], tol.moment_factor
     if a is None:

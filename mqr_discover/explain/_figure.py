@@ -1,4 +1,4 @@
-"""The collapse figure: anomalous rate per (field, frequency) block against |m0| and Π_ω."""
+"""The collapse figure: anomalous rate per (field, frequency) block against ‖m0‖ and Π_ω."""
 
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ class Collapse:
     pi_omega : CollapseCurves
         Against Π_ω.
     moment : CollapseCurves
-        Against |m0| [pA m²] (the same rollers without the group's scaling): the baseline.
+        Against ‖m0‖ [pA m²] (the same rollers without the group's scaling): the baseline.
     spread, spread_moment : CollapseSpread
         Between-block spread of each.
     spread_fields : CollapseSpread

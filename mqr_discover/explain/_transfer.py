@@ -82,7 +82,7 @@ def score_models(
     seed: int,
     boosting_threads: int = 1,
 ) -> tuple[pd.DataFrame, dict[str, object]]:
-    """Fit every model of :data:`MODELS` on ``train`` rows and score it on every set.
+    """Fit every model of ``MODELS`` on ``train`` rows and score it on every set.
 
     Parameters
     ----------
