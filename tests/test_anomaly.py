@@ -382,3 +382,18 @@ def test_cli_defaults_are_the_settings_defaults():
     assert {k: params[k] for k in AnomalySettings().forest_parameters()} == (
         AnomalySettings().forest_parameters()
     )
+
+
+def test_a_frequency_with_a_single_anomalous_roller_trains(tmp_path):
+    """The one anomalous roller of a frequency is a stratum of one: it joins another stratum of
+    its label instead of failing the stratified split."""
+    rollers = planted_rollers(3000, 6)
+    f, label = rollers["frequency_hz"].to_numpy(), rollers["label"].to_numpy().copy()
+    lone = np.flatnonzero((f == 0.46) & (label == "anomalous"))
+    label[lone[1:]] = "regular"
+    rollers = rollers.assign(label=label, mean_turning_deg=np.where(label == "anomalous", 0.3,
+                             np.where(label == "straight", 0.0, -1.0)))  # fmt: skip
+    fit = train_anomaly_model(write_dataset(tmp_path / "d", rollers), seed=0, settings=FAST)
+    assert fit.metrics["n_train_anomalous"] + fit.metrics["n_test_anomalous"] == int(
+        (label == "anomalous").sum()
+    )

@@ -46,8 +46,9 @@ def stratified_split(
     """Positions of the training and held-out rollers.
 
     Stratified by label (all three, so straight rollers are split too and can be reported)
-    crossed with frequency and field; strata with fewer than two rollers fall back to the label
-    alone.
+    crossed with frequency and field; a roller alone in its stratum (the one anomalous roller
+    of a frequency) joins the largest stratum of its label, or the largest of all if its label
+    has no other.
     """
     labels = rollers["label"].astype(str).to_numpy()
     strata = pd.Series(
@@ -57,8 +58,10 @@ def stratified_split(
         + "|"
         + rollers["field_mT"].map("{:.6g}".format).to_numpy()
     )
-    small = strata.map(strata.value_counts()) < 2
-    strata[small] = labels[small.to_numpy()]
+    counts = strata.value_counts()
+    for i in np.flatnonzero((strata.map(counts) < 2).to_numpy()):
+        same = counts[counts.index.str.startswith(labels[i] + "|") & (counts >= 2)]
+        strata.iloc[i] = same.idxmax() if len(same) else counts.idxmax()
     positions = np.arange(len(rollers))
     train, test = train_test_split(
         positions, test_size=test_fraction, stratify=strata.to_numpy(), random_state=seed

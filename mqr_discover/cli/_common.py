@@ -83,7 +83,7 @@ def physics_options(func: F) -> F:
             "--mobility",
             type=_POSITIVE,
             help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
-            "calibrated common value 5e13).",
+            "common mobility 5e13 of the model's defaults).",
         ),
         click.option(
             "--mobility-roll",
