@@ -280,18 +280,26 @@ def bomb(valid, tmp_path_factory) -> Path:
     return zip_bomb(tmp / "bomb.skops", write_model(tmp / "model.skops", valid))
 
 
-def test_zip_bomb_is_refused_fast_in_little_memory(bomb, rollers_csv, tmp_path):
+def test_zip_bomb_is_refused_before_anything_is_inflated(bomb, rollers_csv, tmp_path):
+    """Refused from the zip directory alone: no archive entry is opened (counted by wrapping
+    ``zipfile.ZipFile.open`` in a child process), and memory barely grows. How fast this is
+    depends on the machine; it is not asserted."""
     assert 1.4e6 < bomb.stat().st_size < 1.7e6
     code = (
-        "import resource, sys, time\n"
+        "import resource, sys, zipfile\n"
+        "opened = []\n"
+        "_open = zipfile.ZipFile.open\n"
+        "def counting_open(self, name, *args, **kwargs):\n"
+        "    opened.append(name)\n"
+        "    return _open(self, name, *args, **kwargs)\n"
+        "zipfile.ZipFile.open = counting_open\n"
         "from mqr_discover.anomaly._io import load_model\n"
         "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-        "start = time.perf_counter()\n"
         "try:\n"
         "    load_model(sys.argv[1])\n"
         "except ValueError as exc:\n"
         "    print(exc)\n"
-        "print(time.perf_counter() - start)\n"
+        "print(len(opened))\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)\n"
     )
     done = subprocess.run(
@@ -299,9 +307,9 @@ def test_zip_bomb_is_refused_fast_in_little_memory(bomb, rollers_csv, tmp_path):
         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
         capture_output=True, text=True, check=True, timeout=120,
     )  # fmt: skip
-    message, seconds, grown_kib = done.stdout.strip().splitlines()
+    message, n_opened, grown_kib = done.stdout.strip().splitlines()
     assert "would unpack to 1536 MiB" in message and "refusing" in message
-    assert float(seconds) < 1.0
+    assert int(n_opened) == 0
     assert int(grown_kib) < 200 * 1024
     assert predict(bomb, rollers_csv, tmp_path / "p.csv") == 2
     assert not (tmp_path / "p.csv").exists()
