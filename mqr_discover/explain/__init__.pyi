@@ -1,8 +1,8 @@
 """Type stub of :mod:`mqr_discover.explain`: its public names, loaded lazily (SPEC 1)."""
 
-from ._collapse import CollapseCurves, CollapseSpread, collapse_curves, collapse_spread
+from ._collapse import Collapse, CollapseCurves, CollapseSpread, collapse_curves, collapse_spread
 from ._groups import MobilityChoice, dimensionless_groups
-from ._result import Collapse, ExplainResult
+from ._result import ExplainResult
 from ._rule import GroupRule
 from ._run import explain
 from ._settings import ExplainSettings

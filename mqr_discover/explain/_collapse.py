@@ -201,3 +201,30 @@ def joint_curves(
     return collapse_curves(
         (code + 0.5).astype(np.float64), anomalous, blocks, np.arange(cells + 1, dtype=float)
     )
+
+
+@dataclass(frozen=True)
+class Collapse:
+    """Rate curves of every (dataset, field, frequency) block.
+
+    Attributes
+    ----------
+    pi_omega : CollapseCurves
+        Against Π_ω.
+    moment : CollapseCurves
+        Against ‖m0‖ [pA m²] (the same rollers without the group's scaling): the baseline.
+    spread, spread_moment : CollapseSpread
+        Between-block spread of each.
+    spread_fields : CollapseSpread
+        Against Π_ω with one curve per (dataset, field), pooling frequencies.
+    joint, joint_fields : CollapseSpread
+        Blocks (and fields) compared cell by cell of a grid over all three groups.
+    """
+
+    pi_omega: CollapseCurves
+    moment: CollapseCurves
+    spread: CollapseSpread
+    spread_moment: CollapseSpread
+    spread_fields: CollapseSpread
+    joint: CollapseSpread
+    joint_fields: CollapseSpread

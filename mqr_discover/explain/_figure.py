@@ -13,7 +13,7 @@ from ._collapse import CollapseCurves
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from ._result import ExplainResult
+    from ._report import ExplainData
 
 _MARKERS = "osD^v<>ph*"
 
@@ -50,7 +50,7 @@ def _draw(ax: Axes, curves: CollapseCurves, min_n: int, names: tuple[str, ...]) 
     ax.legend(fontsize=7, loc="upper left")
 
 
-def plot_collapse(result: ExplainResult, path: Path) -> None:
+def plot_collapse(result: ExplainData, path: Path) -> None:
     """Write the two-panel collapse figure to ``path``."""
     import matplotlib
 

@@ -5,15 +5,45 @@ through the tolerances of :class:`~mqr_discover.explain.ExplainSettings`."""
 from __future__ import annotations
 
 from dataclasses import asdict
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
 
 from ..features import mobility_symbol
+from ._collapse import Collapse
+from ._groups import MobilityChoice
+from ._rule import GroupRule
+from ._settings import ExplainSettings
+from ._threshold import OnsetThreshold
 
-if TYPE_CHECKING:
-    from ._result import ExplainResult
+
+class ExplainData(Protocol):
+    """What the rendering reads of :class:`~mqr_discover.explain.ExplainResult` (defined here
+    as a protocol so that the rendering does not import the result that calls it)."""
+
+    @property
+    def dataset_names(self) -> tuple[str, ...]: ...
+    @property
+    def mobility(self) -> MobilityChoice: ...
+    @property
+    def pi_omega_mobility(self) -> str: ...
+    @property
+    def collapse(self) -> Collapse: ...
+    @property
+    def threshold(self) -> OnsetThreshold: ...
+    @property
+    def below(self) -> pd.DataFrame: ...
+    @property
+    def rule(self) -> GroupRule: ...
+    @property
+    def scores(self) -> pd.DataFrame: ...
+    @property
+    def train_field_mT(self) -> float: ...
+    @property
+    def settings(self) -> ExplainSettings: ...
+    @property
+    def seed(self) -> int: ...
 
 
 def _cmp(a: float, b: float, tol: float, what: str = "") -> str:
@@ -24,12 +54,12 @@ def _cmp(a: float, b: float, tol: float, what: str = "") -> str:
     return f"is {'higher' if d > 0 else 'lower'} by {abs(d):.4f} than{what}"
 
 
-def _score(r: ExplainResult, model: str, evaluation: str) -> pd.Series:
+def _score(r: ExplainData, model: str, evaluation: str) -> pd.Series:
     s = r.scores
     return s[(s["model"] == model) & (s["evaluation"] == evaluation)].iloc[0]
 
 
-def _mobility(r: ExplainResult) -> list[str]:
+def _mobility(r: ExplainData) -> list[str]:
     m, z = r.mobility, r.settings.collapse_z
     values = ", ".join(
         f"{mobility_symbol(c)} {s.dispersion:.2f}"
@@ -70,7 +100,7 @@ def _mobility(r: ExplainResult) -> list[str]:
     ]
 
 
-def _collapse(r: ExplainResult) -> list[str]:
+def _collapse(r: ExplainData) -> list[str]:
     c, z = r.collapse, r.settings.collapse_z
     s, sm, sf = c.spread, c.spread_moment, c.spread_fields
     lines = []
@@ -111,7 +141,7 @@ def _collapse(r: ExplainResult) -> list[str]:
     return lines
 
 
-def _threshold(r: ExplainResult) -> list[str]:
+def _threshold(r: ExplainData) -> list[str]:
     t = r.threshold
     lines = [
         f"Π_ω* = {t.value:.3g} (the smallest Π_ω of the {t.n_anomalous} anomalous rollers of the "
@@ -128,7 +158,7 @@ def _threshold(r: ExplainResult) -> list[str]:
     return lines
 
 
-def _rule(r: ExplainResult) -> list[str]:
+def _rule(r: ExplainData) -> list[str]:
     held = r.scores["evaluation"].iloc[0]
     rule = _score(r, "rule (groups)", held)
     forest = _score(r, "forest (groups)", held)
@@ -149,7 +179,7 @@ def _rule(r: ExplainResult) -> list[str]:
     ]
 
 
-def _table(r: ExplainResult) -> list[str]:
+def _table(r: ExplainData) -> list[str]:
     s = r.scores
     models = list(dict.fromkeys(s["model"]))
     head = (
@@ -172,7 +202,7 @@ def _table(r: ExplainResult) -> list[str]:
     return lines
 
 
-def _transfer(r: ExplainResult) -> list[str]:
+def _transfer(r: ExplainData) -> list[str]:
     st, tol = r.settings, r.settings.auc_tolerance
     lines = []
     for ev in list(dict.fromkeys(r.scores["evaluation"]))[1:]:
@@ -188,7 +218,7 @@ def _transfer(r: ExplainResult) -> list[str]:
     return lines
 
 
-def _boosting(r: ExplainResult) -> list[str]:
+def _boosting(r: ExplainData) -> list[str]:
     tol = r.settings.auc_tolerance
     lines = []
     for feats in ("raw", "groups"):
@@ -206,7 +236,7 @@ def _boosting(r: ExplainResult) -> list[str]:
     return lines
 
 
-def report_markdown(r: ExplainResult) -> str:
+def report_markdown(r: ExplainData) -> str:
     """The text of ``explain.md``."""
     parts = [
         "# Why rollers go against the field",
@@ -255,7 +285,7 @@ def _spread(s: Any) -> dict[str, Any]:
     return asdict(s)
 
 
-def report_dict(r: ExplainResult) -> dict[str, Any]:
+def report_dict(r: ExplainData) -> dict[str, Any]:
     """The content of ``explain.json`` (the same numbers, machine-readable; written with
     :func:`mqr_discover._io.write_json`, so non-finite numbers become null)."""
     m = r.mobility
@@ -289,7 +319,7 @@ def report_dict(r: ExplainResult) -> dict[str, Any]:
     return doc
 
 
-def summary_text(r: ExplainResult) -> str:
+def summary_text(r: ExplainData) -> str:
     """A few lines for the terminal."""
     t = r.threshold
     held = r.scores["evaluation"].iloc[0]

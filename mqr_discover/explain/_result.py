@@ -10,40 +10,13 @@ from typing import Any
 import pandas as pd
 
 from .._io import atomic_directory, write_json
-from ._collapse import CollapseCurves, CollapseSpread
+from ._collapse import Collapse
 from ._figure import plot_collapse
 from ._groups import MobilityChoice
 from ._report import report_dict, report_markdown, summary_text
 from ._rule import GroupRule
 from ._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
 from ._threshold import OnsetThreshold
-
-
-@dataclass(frozen=True)
-class Collapse:
-    """Rate curves of every (dataset, field, frequency) block.
-
-    Attributes
-    ----------
-    pi_omega : CollapseCurves
-        Against Π_ω.
-    moment : CollapseCurves
-        Against ‖m0‖ [pA m²] (the same rollers without the group's scaling): the baseline.
-    spread, spread_moment : CollapseSpread
-        Between-block spread of each.
-    spread_fields : CollapseSpread
-        Against Π_ω with one curve per (dataset, field), pooling frequencies.
-    joint, joint_fields : CollapseSpread
-        Blocks (and fields) compared cell by cell of a grid over all three groups.
-    """
-
-    pi_omega: CollapseCurves
-    moment: CollapseCurves
-    spread: CollapseSpread
-    spread_moment: CollapseSpread
-    spread_fields: CollapseSpread
-    joint: CollapseSpread
-    joint_fields: CollapseSpread
 
 
 @dataclass(frozen=True)

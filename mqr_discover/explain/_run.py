@@ -13,9 +13,9 @@ from reference_model import PAM2_PER_AM2, InputError
 
 from .._dataset import Dataset, load_dataset
 from ..features import PI_OMEGA_MOBILITY
-from ._collapse import collapse_curves, collapse_spread, joint_curves, log_edges
+from ._collapse import Collapse, collapse_curves, collapse_spread, joint_curves, log_edges
 from ._groups import BLOCK_KEYS, binary_rollers, choose_mobility
-from ._result import Collapse, ExplainResult
+from ._result import ExplainResult
 from ._rule import GroupRule
 from ._settings import ExplainSettings
 from ._threshold import fraction_below, onset_threshold
