@@ -31,7 +31,14 @@ from .features import (
     features_from_rollers,
 )
 from .sindy import MQRSindy, SindyFit, SindySettings, fit_sindy, load_sindy
-from .sweep import SweepGrid, SweepResult, read_grid, read_sweep_rollers, run_sweep
+from .sweep import (
+    SweepGrid,
+    SweepResult,
+    SweepSettings,
+    read_grid,
+    read_sweep_rollers,
+    run_sweep,
+)
 from .tracks import InferSettings, TracksResult, TracksSettings, analyze_tracks, simulate_tracks
 
 __version__: str
@@ -59,6 +66,7 @@ __all__ = [
     "SindySettings",
     "SweepGrid",
     "SweepResult",
+    "SweepSettings",
     "TracksResult",
     "TracksSettings",
     "__version__",

@@ -6,6 +6,8 @@
 - :mod:`._atomic`: atomic outputs (:func:`atomic_directory`, :func:`atomic_file`,
   :func:`check_output`): built in a hidden staging sibling, flushed, published only when
   complete, replacing only what this tool wrote and never an input (:mod:`._registry`).
+- :mod:`._durable`: single files written durably into an output that grows while a command
+  runs (:func:`replace_file`, :func:`append_line`).
 - :mod:`._provenance`: the package version, time stamps and the environment of every output.
 """
 
@@ -19,6 +21,7 @@ from ._atomic import (
     remove_stale_staging,
     written_here,
 )
+from ._durable import append_line, replace_file
 from ._files import (
     MAX_CONFIG_BYTES,
     MAX_TABLE_BYTES,
@@ -29,7 +32,7 @@ from ._files import (
 )
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
 from ._provenance import PACKAGE, environment, package_version, utc_now
-from ._registry import inputs_read, reading_inputs, register_input
+from ._registry import inputs_read, own_files, reading_inputs, register_input
 
 __all__ = [
     "MARKER",
@@ -38,6 +41,7 @@ __all__ = [
     "MAX_TABLE_BYTES",
     "PACKAGE",
     "InputError",
+    "append_line",
     "atomic_directory",
     "atomic_file",
     "check_output",
@@ -45,6 +49,7 @@ __all__ = [
     "environment",
     "input_file",
     "inputs_read",
+    "own_files",
     "package_version",
     "read_json",
     "read_table",
@@ -53,6 +58,7 @@ __all__ = [
     "reading_inputs",
     "register_input",
     "remove_stale_staging",
+    "replace_file",
     "table_kind",
     "to_jsonable",
     "utc_now",

@@ -139,6 +139,16 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     return base.replace(**changes)
 
 
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up.
+
+    ``outcome`` is what the message says was left; a command that keeps part of its work (a
+    sweep's finished points) sets it before the exception leaves it.
+    """
+
+    outcome: str = "partial output removed"
+
+
 def one_line(message: object) -> str:
     """``message`` as one line: its whitespace runs (newlines included) become one space, and
     characters the terminal cannot encode (a path that is not UTF-8) are escaped."""
