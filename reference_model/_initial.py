@@ -173,7 +173,7 @@ class CampaignDesign:
     log_uniform_moment : bool
         Draw ‖m0‖ log-uniformly instead of uniformly.
     orientation : str
-        How the moment's direction is drawn (:data:`ORIENTATIONS`): ``sphere`` (default),
+        How the moment's direction is drawn (``ORIENTATIONS``): ``sphere`` (default),
         uniform on the sphere; ``angles``, azimuth and elevation uniform in angle. The paper
         says "a random orientation" and does not say which.
 

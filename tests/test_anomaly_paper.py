@@ -143,12 +143,12 @@ def test_labels_that_depend_on_psi_are_not_flat(campaign):
     assert c["direction"].status == "differs"
     assert c["direction"].numbers["counts"]["p_value"] < TOLERANCES.alpha_flat
     # the other angle statements are untouched by a plant in ψ alone
-    assert "flat over" in c["azimuth"].verdict.reason
+    assert c["azimuth"].numbers["counts"]["p_value"] >= TOLERANCES.alpha_flat
 
 
 def test_labels_that_depend_on_the_azimuth_are_not_flat(campaign):
     c = _replanted(campaign, lambda r: 1 + 0.9 * np.sin(np.radians(r["m0_azimuth_deg"].to_numpy())))
-    assert "depend on the azimuth" in c["azimuth"].verdict.reason
+    assert c["azimuth"].numbers["counts"]["p_value"] < TOLERANCES.alpha_flat
     assert c["azimuth"].status == "no-statement"
 
 
@@ -234,15 +234,18 @@ def test_on_the_sphere_a_higher_polar_rate_is_fewer_polar_counts(seed):
 def test_a_flat_speed_dependence_differs(campaign):
     speed = 2 * (campaign["v0_um_s"].to_numpy() - 20.0) / 180.0
     c = _replanted(campaign, lambda r: 1 / np.maximum(speed, 1e-3))
-    assert c["speed"].status == "differs" and c["speed"].verdict.reason.startswith("flat")
+    assert c["speed"].status == "differs"
+    assert abs(c["speed"].numbers["counts"]["z"]) <= TOLERANCES.z_noise  # flat, not falling
 
 
 def test_anomalies_confined_to_small_moments_are_narrower(campaign):
     small = campaign["m0_norm_Am2"].to_numpy() < 8e-12
     c = _replanted(campaign, lambda r: small.astype(float))
-    assert "narrower: anomalies need |m0| ≲" in c["moment"].verdict.reason
-    assert c["moment"].status in ("partly", "differs")
+    # the upper end (below 8) misses the paper's 30 by more than the factor 2; the lower one
+    # (0.3 + 5 % of 7.7 ≈ 0.7) is within a factor 2 of its 1: one end of two holds
     assert c["moment"].numbers["counts"]["high_pAm2"] < 8.0
+    assert 0.5 < c["moment"].numbers["counts"]["low_pAm2"] < 2.0
+    assert c["moment"].status == "partly"
 
 
 def test_log_uniform_moments_count_lower_than_their_rates():
@@ -263,7 +266,8 @@ def test_log_uniform_moments_count_lower_than_their_rates():
 def test_a_dependence_on_the_relative_azimuth_is_reported(campaign):
     rel = np.cos(np.radians(campaign["m0_azimuth_deg"] - campaign["psi_deg"])).to_numpy()
     c = _replanted(campaign, lambda r: 0.2 + 1.6 * rel**2)
-    assert c["relative_azimuth"].verdict.reason.startswith("a dependence")
+    assert c["relative_azimuth"].numbers["z"] > TOLERANCES.z_noise
+    assert c["relative_azimuth"].status == "no-statement"
     assert c["direction"].status == "agrees"  # ψ's marginal stays flat
 
 
