@@ -66,7 +66,7 @@ def _boosting_threads(work: Path, repeats: int) -> None:
     from sklearn.ensemble import HistGradientBoostingClassifier
     from threadpoolctl import threadpool_limits
 
-    from mqr_discover.anomaly._features import features_from_rollers
+    from mqr_discover.features import features_from_rollers
 
     r = load_dataset(work / "paper").rollers
     r = r[r["label"] != "straight"].iloc[:80_000]

@@ -6,7 +6,8 @@
   (docs/sindy.md).
 - :func:`train_anomaly_model` / :func:`predict_anomaly` learn which rollers go against the
   field and reproduce the paper's Fig. 4 (docs/anomaly.md); :func:`explain` says why, with
-  dimensionless groups that transfer to other fields (docs/explain.md).
+  dimensionless groups that transfer to other fields (docs/explain.md); both use the features
+  of :mod:`mqr_discover.features`.
 - :func:`calibrate` fits the unknown mobilities to observed label statistics
   (docs/calibrate.md).
 - :func:`analyze_tracks` labels tracked experimental rollers and infers their hidden moments

@@ -5,11 +5,13 @@ from ._inputs import read_initial_conditions, read_parameters
 from ._io import InputError
 from ._result import Result
 from .anomaly import (
-    AnomalyClassifier,
     AnomalyFit,
+    AnomalyForest,
     AnomalyModel,
     AnomalySettings,
+    compare,
     load_anomaly_model,
+    load_paper_reported,
     predict_anomaly,
     train_anomaly_model,
 )
@@ -21,7 +23,13 @@ from .calibrate import (
     read_target,
 )
 from .campaign import PRESETS, GenerateSummary, Preset, generate, select_examples, simulate_campaign
-from .explain import ExplainResult, ExplainSettings, GroupRule, dimensionless_groups, explain
+from .explain import ExplainResult, ExplainSettings, GroupRule, explain
+from .features import (
+    dimensionless_groups,
+    feature_names,
+    features_from_initial,
+    features_from_rollers,
+)
 from .sindy import MQRSindy, SindyFit, SindySettings, fit_sindy, load_sindy
 from .sweep import (
     SweepGrid,
@@ -37,8 +45,8 @@ __version__: str
 
 __all__ = [
     "PRESETS",
-    "AnomalyClassifier",
     "AnomalyFit",
+    "AnomalyForest",
     "AnomalyModel",
     "AnomalySettings",
     "CalibrationResult",
@@ -64,14 +72,19 @@ __all__ = [
     "__version__",
     "analyze_tracks",
     "calibrate",
+    "compare",
     "dimensionless_groups",
     "explain",
+    "feature_names",
+    "features_from_initial",
+    "features_from_rollers",
     "fit_sindy",
     "format_counts",
     "generate",
     "load_anomaly_model",
     "load_calibration",
     "load_dataset",
+    "load_paper_reported",
     "load_sindy",
     "predict_anomaly",
     "read_grid",

@@ -10,7 +10,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import UM_PER_M, RollerParameters
+from reference_model import ORIENTATIONS, UM_PER_M, RollerParameters
 
 EXIT_BAD_INPUT = 2
 
@@ -41,6 +41,21 @@ def seed_option(help: str) -> Callable[[F], F]:
     )
 
 
+def orientation_option(default: str | None, *, what: str) -> Callable[[F], F]:
+    """``--orientation sphere|angles``: how the moment's direction is drawn
+    (:class:`~reference_model.CampaignDesign` ``orientation``)."""
+    return click.option(
+        "--orientation",
+        type=click.Choice(ORIENTATIONS),
+        default=default,
+        show_default=default is not None,
+        help=f"How {what} draws the moment's direction: sphere, uniform on the sphere (sin "
+        "elevation uniform); angles, azimuth and elevation each uniform in angle (more moments "
+        "near the poles). The paper says only 'a random orientation', which allows either; "
+        "docs/model.md.",
+    )
+
+
 def out_option(help: str, *, required: bool = False) -> Callable[[F], F]:
     """``--out``: the output path."""
     return click.option("--out", type=click.Path(path_type=Path), required=required, help=help)
@@ -68,7 +83,7 @@ def physics_options(func: F) -> F:
             "--mobility",
             type=_POSITIVE,
             help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
-            "calibrated common value 5e13).",
+            "common mobility 5e13 of the model's defaults).",
         ),
         click.option(
             "--mobility-roll",

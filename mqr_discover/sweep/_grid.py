@@ -19,6 +19,7 @@ from typing import Any
 
 from reference_model import (
     MT_PER_T,
+    ORIENTATIONS,
     SCHEMES,
     UM_PER_M,
     CampaignDesign,
@@ -55,6 +56,7 @@ SETTINGS_KEYS = (
     "duration_s",
     "radius_um",
     "log_uniform_moment",
+    "orientation",
 )
 
 #: Version of the point numbering and of the fingerprint; a sweep written under another one
@@ -134,6 +136,9 @@ class SweepGrid:
         Particle radius a [µm].
     log_uniform_moment : bool
         Draw ‖m0‖ log-uniformly instead of uniformly.
+    orientation : str
+        How the moment's direction is drawn: ``sphere`` (uniform on the sphere) or ``angles``
+        (azimuth and elevation uniform in angle); :class:`~reference_model.CampaignDesign`.
     figure_axes : tuple of str
         The one or two axes of the phase diagram (x, then y).
 
@@ -151,6 +156,7 @@ class SweepGrid:
     duration_s: float = SimulationSettings.duration_s
     radius_um: float = RollerParameters.radius_m * UM_PER_M
     log_uniform_moment: bool = CampaignDesign.log_uniform_moment
+    orientation: str = CampaignDesign.orientation
     figure_axes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -223,6 +229,7 @@ class SweepGrid:
             speed_range_um_s=speed,  # type: ignore[arg-type]
             moment_range_Am2=moment,  # type: ignore[arg-type]
             log_uniform_moment=self.log_uniform_moment,
+            orientation=self.orientation,
         )
 
     def parameters(self, point: Point) -> RollerParameters:
@@ -256,6 +263,12 @@ class SweepGrid:
             "duration_s": self.duration_s,
             "radius_um": self.radius_um,
             "log_uniform_moment": self.log_uniform_moment,
+            # only when not the default, so that the fingerprint of an earlier grid holds
+            **(
+                {"orientation": self.orientation}
+                if self.orientation != CampaignDesign.orientation
+                else {}
+            ),
             "axes": {a.name: [_plain(v) for v in a.values] for a in self.axes},
             "fixed": {name: _plain(v) for name, v in self.fixed},
             "figure": dict(zip(("x", "y"), self.figure_axes, strict=False)),
@@ -348,6 +361,7 @@ def grid_from_mapping(data: Mapping[str, Any]) -> SweepGrid:
         ("duration_s", float),
         ("radius_um", float),
         ("log_uniform_moment", bool),
+        ("orientation", str),
     ):
         if key in data:
             settings[key] = _typed(key, data[key], kind)
@@ -486,6 +500,8 @@ def _validate(grid: SweepGrid) -> None:
         raise InputError(f"seed must be a whole number from 0 to 2^63 - 1, got {grid.seed!r}")
     if grid.scheme not in SCHEMES:
         raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {grid.scheme!r}")
+    if grid.orientation not in ORIENTATIONS:
+        raise InputError(f"orientation must be one of {', '.join(ORIENTATIONS)}")
     for key in ("duration_s", "radius_um"):
         value = getattr(grid, key)
         if not (_is_number(value) and math.isfinite(value) and value > 0):
