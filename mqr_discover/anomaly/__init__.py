@@ -1,23 +1,17 @@
 """Anomaly prediction: a random forest learns which rollers go against the field and
-reproduces the paper's Fig. 4.
+reproduces the paper's Fig. 4, and the paper's statements are checked against the campaign.
 
-Modules: ``_features`` (natural-unit features), ``_model`` (the estimator), ``_eval`` (split,
-metrics, importance, partial dependence), ``_io`` (the skops model file), ``_fig4``,
-``_paper`` (comparison with the paper), ``_train`` (training and evaluation), ``_predict``
-(the loaded model and prediction).
+Modules, in the shape of every stage: ``_settings`` (:class:`AnomalySettings`, the verdict
+:class:`Tolerances`), ``_run`` (:func:`train_anomaly_model`), ``_result`` (:class:`AnomalyFit`),
+``_report`` (text and JSON), ``_figure`` (Fig. 4); and the stage's own: ``_model`` (the
+estimator and its threshold), ``_eval`` (split, metrics, importance, partial dependence),
+``_predict`` (the loaded model), ``_io`` and ``_safety`` (the model file), ``_paper`` (the
+paper's figures), ``_numbers``, ``_verdicts`` and ``_comparison`` (the paper comparison).
+The features are :mod:`mqr_discover.features`.
 """
 
-from ._eval import AnomalySettings
-from ._model import AnomalyClassifier
-from ._predict import AnomalyModel, load_anomaly_model, predict_anomaly
-from ._train import AnomalyFit, train_anomaly_model
+import lazy_loader as _lazy
 
-__all__ = [
-    "AnomalyClassifier",
-    "AnomalyFit",
-    "AnomalyModel",
-    "AnomalySettings",
-    "load_anomaly_model",
-    "predict_anomaly",
-    "train_anomaly_model",
-]
+# The public names of __init__.pyi, each imported on first use: the command line reads the
+# settings (``_settings``) without loading scikit-learn.
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

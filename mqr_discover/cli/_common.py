@@ -10,9 +10,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import UM_PER_M, RollerParameters
-
-from .._inputs import read_parameters
+from reference_model import ORIENTATIONS, UM_PER_M, RollerParameters
 
 EXIT_BAD_INPUT = 2
 
@@ -43,6 +41,21 @@ def seed_option(help: str) -> Callable[[F], F]:
     )
 
 
+def orientation_option(default: str | None, *, what: str) -> Callable[[F], F]:
+    """``--orientation sphere|angles``: how the moment's direction is drawn
+    (:class:`~reference_model.CampaignDesign` ``orientation``)."""
+    return click.option(
+        "--orientation",
+        type=click.Choice(ORIENTATIONS),
+        default=default,
+        show_default=default is not None,
+        help=f"How {what} draws the moment's direction: sphere, uniform on the sphere (sin "
+        "elevation uniform); angles, azimuth and elevation each uniform in angle (more moments "
+        "near the poles). The paper says only 'a random orientation', which allows either; "
+        "docs/model.md.",
+    )
+
+
 def out_option(help: str, *, required: bool = False) -> Callable[[F], F]:
     """``--out``: the output path."""
     return click.option("--out", type=click.Path(path_type=Path), required=required, help=help)
@@ -70,7 +83,7 @@ def physics_options(func: F) -> F:
             "--mobility",
             type=_POSITIVE,
             help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
-            "calibrated common value 5e13).",
+            "common mobility 5e13 of the model's defaults).",
         ),
         click.option(
             "--mobility-roll",
@@ -102,6 +115,8 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
     ValueError
         For an unreadable parameter file or a value out of range.
     """
+    from .._inputs import read_parameters
+
     base = (
         RollerParameters()
         if opts.get("parameters_file") is None
@@ -122,6 +137,16 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
         if changes["radius_m"] == 0:
             raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
     return base.replace(**changes)
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that partial outputs are cleaned up.
+
+    ``outcome`` is what the message says was left; a command that keeps part of its work (a
+    sweep's finished points) sets it before the exception leaves it.
+    """
+
+    outcome: str = "partial output removed"
 
 
 def one_line(message: object) -> str:

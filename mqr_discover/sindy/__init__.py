@@ -1,28 +1,19 @@
-"""Equation discovery: SINDy recovers the velocity and moment equations and is scored against
-the truth computed from the model's parameters.
+"""Equation discovery: SINDy recovers the velocity and moment equations, estimates the
+mobilities from the coefficients, and checks (and scores against) a claimed truth.
 
-Modules: ``_library`` (monomials without exact collinearities), ``_truth`` (true equations),
-``_model`` (the estimator), ``_diagnostics`` (collinear groups), ``_metrics`` (scores),
-``_rollout`` (held-out rollouts), ``_report`` (files and figures), ``_fit`` (the pipeline).
+Modules: ``_settings`` (settings), ``_run`` (:func:`fit_sindy`), ``_result``
+(:class:`SindyFit`, :func:`load_sindy`), ``_report`` (text and JSON), ``_figure`` (figures);
+the computations: ``_data`` and ``_checks`` (the trajectories and what they can check),
+``_library`` (monomials), ``_symmetry`` (rotation-covariant candidates), ``_rows`` (weak and
+strong forms), ``_regression`` (sufficient statistics, STLSQ, cross-validation, bootstrap),
+``_model`` (the estimator), ``_diagnostics`` (collinearities), ``_truth`` (the true
+equations), ``_estimate`` (mobilities and the truth check), ``_metrics`` (scores),
+``_rollout`` (rollouts).
+
+The names are loaded on first use (declared in ``__init__.pyi``), so that the command line can
+read :class:`SindySettings` without loading pysindy, pandas and scipy.
 """
 
-from ._fit import SindyFit, add_noise, fit_sindy, load_scaled_trajectories, load_sindy
-from ._library import INPUTS, STATE, VARIABLES, monomial_name, parse_monomial
-from ._model import MQRSindy, SindySettings
-from ._truth import true_equations
+import lazy_loader as _lazy
 
-__all__ = [
-    "INPUTS",
-    "STATE",
-    "VARIABLES",
-    "MQRSindy",
-    "SindyFit",
-    "SindySettings",
-    "add_noise",
-    "fit_sindy",
-    "load_scaled_trajectories",
-    "load_sindy",
-    "monomial_name",
-    "parse_monomial",
-    "true_equations",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
