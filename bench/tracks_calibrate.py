@@ -58,6 +58,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=424242)
     parser.add_argument("--out", help="keep the directories here (default: a temporary one)")
     parser.add_argument(
+        "--window-fraction", type=float, default=TracksCalibrationSettings().window_fraction,
+        help="fraction of the tracks' fitting window that calibrate --tracks fits",
+    )  # fmt: skip
+    parser.add_argument(
         "--reuse", action="store_true",
         help="reuse the tracks --infer outputs (default-*) already in --out (same arguments)",
     )  # fmt: skip
@@ -91,11 +95,13 @@ def main() -> None:
     report("default mobilities", before, truth, t_before)
     start = time.perf_counter()
     cal = calibrate_from_tracks(
-        [str(d) for d in dirs], TracksCalibrationSettings(seed=args.seed),
+        [str(d) for d in dirs],
+        TracksCalibrationSettings(seed=args.seed, window_fraction=args.window_fraction),
         progress=lambda m: print("   ", m, flush=True),
     )  # fmt: skip
     t_cal = time.perf_counter() - start
-    cal.save(root / "calibration", force=args.reuse)
+    cal_dir = root / f"calibration-{args.window_fraction:g}"
+    cal.save(cal_dir, force=args.reuse)
     print(cal.summary())
     print(f"calibrate --tracks: {t_cal:.1f} s wall for {cal.n_particles} particles")
     true_ratio = {"mu_perp/mu_r": TRUTH.mu_perp / TRUTH.mu_r, "mu_t/mu_r": TRUTH.mu_t / TRUTH.mu_r}
@@ -103,7 +109,7 @@ def main() -> None:
         err = r.value / true_ratio[r.name] - 1
         print(f"  {r.name}: {r.value:.4g} vs truth {true_ratio[r.name]:.4g} ({100 * err:+.2f} %), "
               f"interval [{r.low:.4g}, {r.high:.4g}] covers truth: {r.low <= true_ratio[r.name] <= r.high}")  # fmt: skip
-    params = read_parameters(root / "calibration" / "calibration.json")
+    params = read_parameters(cal_dir / "calibration.json")
     _, after, t_after = _run_tracks(tables, params, root, "calibrated", dt, px, force=args.reuse)
     report("calibrated mobilities", after, truth, t_after)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
