@@ -58,6 +58,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=424242)
     parser.add_argument("--out", help="keep the directories here (default: a temporary one)")
     parser.add_argument(
+        "--n-windows",
+        type=int,
+        default=TracksCalibrationSettings().n_windows,
+        help="continuation windows of calibrate --tracks, doubling up to --window-fraction",
+    )
+    parser.add_argument(
         "--window-fraction", type=float, default=TracksCalibrationSettings().window_fraction,
         help="fraction of the tracks' fitting window that calibrate --tracks fits",
     )  # fmt: skip
@@ -96,7 +102,9 @@ def main() -> None:
     start = time.perf_counter()
     cal = calibrate_from_tracks(
         [str(d) for d in dirs],
-        TracksCalibrationSettings(seed=args.seed, window_fraction=args.window_fraction),
+        TracksCalibrationSettings(
+            seed=args.seed, window_fraction=args.window_fraction, n_windows=args.n_windows
+        ),
         progress=lambda m: print("   ", m, flush=True),
     )  # fmt: skip
     t_cal = time.perf_counter() - start

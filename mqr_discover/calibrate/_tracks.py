@@ -85,7 +85,7 @@ class TracksCalibrationSettings:
         fitting window (default a half: 1.5 s of the default 3 s). Over longer windows the
         likelihood of the chaotic particles becomes rugged (a 0.3 % change of a ratio can throw
         a particle out of its basin), which pins the ratios to the basins found: measured on
-        180 rollers (bench/tracks_calibrate.py), μ_⊥/μ_r came out 0.25 % high over 3 s, outside
+        180 rollers (bench/tracks_calibrate.py), μ_⊥/μ_r came out 0.2 % high over 3 s, outside
         its interval, and within it over 1.5 s
     n_windows : int — continuation windows, doubling up to ``window_fraction``
     n_starts : int — random starts when a particle is fitted again at new ratios
