@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mqr_discover.calibrate import CalibrationSettings, calibrate, load_calibration, read_target
+from mqr_discover.calibration import CalibrationSettings, calibrate, load_calibration, read_target
 from reference_model import CampaignDesign, Label, RollerParameters, simulate
 
 PAPER_OVERALL_PCT, OVERALL_TOLERANCE_PCT = 3.22, 0.30

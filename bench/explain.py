@@ -25,8 +25,8 @@ from pathlib import Path
 
 from mqr_discover._dataset import load_dataset
 from mqr_discover.cli import main as cli
-from mqr_discover.explain import explain
-from mqr_discover.explain._groups import choose_mobility
+from mqr_discover.explanation import explain
+from mqr_discover.explanation._groups import choose_mobility
 
 MOBILITY_CAMPAIGNS = (
     ("mob-equal", 21, ()),

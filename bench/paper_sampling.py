@@ -32,8 +32,8 @@ import pandas as pd
 
 from mqr_discover.anomaly import compare, load_paper_reported
 from mqr_discover.anomaly._settings import TOLERANCES
-from mqr_discover.calibrate import MOBILITY_BOUNDS
-from mqr_discover.calibrate._target import read_target
+from mqr_discover.calibration import MOBILITY_BOUNDS
+from mqr_discover.calibration._target import read_target
 from reference_model import (
     CampaignDesign,
     RollerParameters,

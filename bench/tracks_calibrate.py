@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from mqr_discover._inputs import read_parameters
-from mqr_discover.calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
+from mqr_discover.calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
 from reference_model import CampaignDesign, RollerParameters, simulate
 

@@ -15,15 +15,18 @@ from .anomaly import (
     predict_anomaly,
     train_anomaly_model,
 )
-from .calibrate import (
+from .calibration import (
     CalibrationResult,
     CalibrationSettings,
+    TracksCalibrationResult,
+    TracksCalibrationSettings,
     calibrate,
+    calibrate_from_tracks,
     load_calibration,
     read_target,
 )
 from .campaign import PRESETS, GenerateSummary, Preset, generate, select_examples, simulate_campaign
-from .explain import ExplainResult, ExplainSettings, GroupRule, explain
+from .explanation import ExplainResult, ExplainSettings, GroupRule, explain
 from .features import (
     dimensionless_groups,
     feature_names,
@@ -67,11 +70,14 @@ __all__ = [
     "SweepGrid",
     "SweepResult",
     "SweepSettings",
+    "TracksCalibrationResult",
+    "TracksCalibrationSettings",
     "TracksResult",
     "TracksSettings",
     "__version__",
     "analyze_tracks",
     "calibrate",
+    "calibrate_from_tracks",
     "compare",
     "dimensionless_groups",
     "explain",

@@ -25,7 +25,6 @@ from reference_model import (
     simulate,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_every_public_name_resolves():
@@ -182,12 +181,15 @@ def test_saving_a_result_never_replaces_its_input(small_paper_like, tmp_path):
     assert load_dataset(path).manifest.n_rollers == 3000
 
 
-LAZY_PACKAGES = [
-    "reference_model",
-    "mqr_discover",
-    "mqr_discover.calibrate",
-    "mqr_discover.campaign",
-]
+ROOT = Path(__file__).resolve().parents[1]
+#: Every package that declares its public names in a stub and loads them lazily.
+LAZY_PACKAGES = sorted(
+    ".".join(p.parent.relative_to(ROOT).parts)
+    for p in (
+        *ROOT.glob("reference_model/__init__.pyi"),
+        *ROOT.glob("mqr_discover/**/__init__.pyi"),
+    )
+)
 
 
 @pytest.mark.parametrize("name", LAZY_PACKAGES)

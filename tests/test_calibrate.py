@@ -12,7 +12,7 @@ from helpers import run_cli
 from scipy.stats import binom
 
 from mqr_discover import read_parameters
-from mqr_discover.calibrate import (
+from mqr_discover.calibration import (
     PAPER_TARGET,
     CalibrationSettings,
     ParameterSpace,
@@ -22,8 +22,8 @@ from mqr_discover.calibrate import (
     read_target,
     run_calibration,
 )
-from mqr_discover.calibrate._objective import deviance, label_fractions, peak_penalty
-from mqr_discover.calibrate._profile import (
+from mqr_discover.calibration._objective import deviance, label_fractions, peak_penalty
+from mqr_discover.calibration._profile import (
     combination_name,
     directions,
     fisher_information,

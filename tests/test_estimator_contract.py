@@ -8,7 +8,7 @@ from sklearn.model_selection import FixedThresholdClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from mqr_discover.anomaly import AnomalyForest, with_threshold, youden_threshold
-from mqr_discover.explain import GroupRule
+from mqr_discover.explanation import GroupRule
 
 
 @parametrize_with_checks(

@@ -17,7 +17,7 @@ from mqr_discover._dataset import Dataset, load_dataset, new_manifest
 from mqr_discover._io import to_jsonable
 from mqr_discover.anomaly import AnomalySettings, predict_anomaly, train_anomaly_model
 from mqr_discover.anomaly._io import load_model
-from mqr_discover.explain import (
+from mqr_discover.explanation import (
     ExplainSettings,
     GroupRule,
     collapse_curves,
@@ -25,7 +25,7 @@ from mqr_discover.explain import (
     explain,
     onset_threshold,
 )
-from mqr_discover.explain._groups import choose_mobility
+from mqr_discover.explanation._groups import choose_mobility
 from mqr_discover.features import dimensionless_groups
 from reference_model import (
     ROLLER_COLUMNS,
@@ -290,7 +290,7 @@ def test_explain_measures_planted_onset_and_transfer(campaigns, tmp_path):
     assert doc["threshold"]["value"] == t.value and (out / "collapse.png").stat().st_size > 1000
     # Statements follow the numbers: the same data with a stricter rule target changes the verdict.
     strict = dataclasses.replace(result, settings=dataclasses.replace(settings, rule_auc_ratio=1.5))
-    from mqr_discover.explain._report import report_markdown
+    from mqr_discover.explanation._report import report_markdown
 
     assert "which reaches the target 0.95" in text  # the planted rule is exact
     strict_text = report_markdown(strict)

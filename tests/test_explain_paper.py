@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from mqr_discover import PRESETS, generate
-from mqr_discover.explain import explain
+from mqr_discover.explanation import explain
 
 
 @pytest.mark.slow

@@ -75,14 +75,14 @@ def test_generate_records_the_orientation_in_the_manifest(tmp_path, capsys):
 def test_calibrate_simulates_under_the_orientation_it_is_given(monkeypatch):
     import importlib
 
-    from mqr_discover.calibrate import PAPER_TARGET, CalibrationSettings, read_target
+    from mqr_discover.calibration import PAPER_TARGET, CalibrationSettings, read_target
     from mqr_discover.cli._calibrate import calibrate as command
 
     assert {p.name: p.default for p in command.params}["orientation"] == (
         CalibrationSettings().orientation
     )
-    # the module, not the function mqr_discover.calibrate that shares its package's name
-    calibrate_run = importlib.import_module("mqr_discover.calibrate._run")
+    # the module, not the function mqr_discover.calibration that shares its package's name
+    calibrate_run = importlib.import_module("mqr_discover.calibration._run")
     seen = []
 
     class StopError(Exception):

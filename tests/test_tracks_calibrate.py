@@ -11,7 +11,7 @@ import pytest
 from helpers import run_cli as run
 
 from mqr_discover._inputs import read_parameters
-from mqr_discover.calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
+from mqr_discover.calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
 from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, simulate_tracks
 from mqr_discover.tracks._model import Drive, trajectory
 from reference_model import CampaignDesign, RollerParameters

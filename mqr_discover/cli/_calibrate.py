@@ -17,7 +17,7 @@ from reference_model import (
     SimulationSettings,
 )
 
-from ..calibrate._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
+from ..calibration._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
 from ._common import (
     FloatList,
     command_line,
@@ -174,8 +174,8 @@ def calibrate(**opts: Any) -> None:
         return
     if opts["target"] is None:
         raise InputError("give --target (label statistics) or --tracks (tracks --infer outputs)")
-    from ..calibrate import calibrate as run
-    from ..calibrate import read_target
+    from ..calibration import calibrate as run
+    from ..calibration import read_target
 
     base = _PARAMETERS
     if opts["radius_um"] is not None:
@@ -221,7 +221,7 @@ def calibrate(**opts: Any) -> None:
 
 def _calibrate_tracks(opts: dict[str, Any]) -> None:
     """``calibrate --tracks``: one library call (:func:`calibrate_from_tracks`)."""
-    from ..calibrate._tracks import TracksCalibrationSettings, calibrate_from_tracks
+    from ..calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
 
     if opts["target"] is not None:
         raise InputError("--tracks and --target are two calibrations: give one")

@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from .._io import check_output
-from ..explain._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
+from ..explanation._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
 from ._common import force_option, out_option, seed_option
 
 _DEFAULTS = ExplainSettings()
@@ -43,7 +43,7 @@ _DEFAULTS = ExplainSettings()
 def explain(**opts: Any) -> None:
     """Why rollers go against the field: collapse of the anomalous rate onto the dimensionless
     groups, the onset pi_omega*, a short rule, and raw vs groups models across fields."""
-    from ..explain import explain as run
+    from ..explanation import explain as run
 
     check_output(opts["out"], force=opts["force"], input_paths=list(opts["data"]))
     settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])

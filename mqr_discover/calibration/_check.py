@@ -43,7 +43,7 @@ class RowCheck:
     low, high : float
         95 % interval of the observed fraction if the model were true: the Wilson interval of
         the predicted fraction at the effective size of the observed and simulated rollers
-        together (:func:`~mqr_discover.calibrate._objective.effective_size`).
+        together (:func:`~mqr_discover.calibration._objective.effective_size`).
     consistent : bool
         The observed fraction lies in [low, high].
     """

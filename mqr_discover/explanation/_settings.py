@@ -1,4 +1,4 @@
-"""Settings of :func:`~mqr_discover.explain.explain`, with the tolerances its report's wording
+"""Settings of :func:`~mqr_discover.explanation.explain`, with the tolerances its report's wording
 follows. Light: the command line reads its defaults from here."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from reference_model import InputError
 
 from ..anomaly._settings import AnomalySettings
 
-#: The files :meth:`~mqr_discover.explain.ExplainResult.save` writes.
+#: The files :meth:`~mqr_discover.explanation.ExplainResult.save` writes.
 REPORT_FILE, JSON_FILE, FIGURE_FILE = "explain.md", "explain.json", "collapse.png"
 
 

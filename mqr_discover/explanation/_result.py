@@ -1,4 +1,4 @@
-""":class:`ExplainResult`: what :func:`~mqr_discover.explain.explain` measured, and its files."""
+""":class:`ExplainResult`: what :func:`~mqr_discover.explanation.explain` measured, and its files."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Type stub of :mod:`mqr_discover.calibrate`: its public names, loaded lazily."""
+"""Type stub of :mod:`mqr_discover.calibration`: its public names, loaded lazily."""
 
 from ._check import CONVERGENCE_TOLERANCE, CheckResult, RowCheck, check
 from ._objective import PARAMETER_NAMES, CRNObjective, Evaluation, ParameterSpace
@@ -8,6 +8,7 @@ from ._result import CALIBRATION_FILE, CalibrationResult
 from ._run import calibrate, parameter_space, run_calibration
 from ._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
 from ._target import PAPER_TARGET, STATISTICS, Target, TargetGroup, TargetRow, read_target
+from ._tracks import TracksCalibrationResult, TracksCalibrationSettings, calibrate_from_tracks
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -31,7 +32,10 @@ __all__ = [
     "Target",
     "TargetGroup",
     "TargetRow",
+    "TracksCalibrationResult",
+    "TracksCalibrationSettings",
     "calibrate",
+    "calibrate_from_tracks",
     "check",
     "load_calibration",
     "parameter_space",

@@ -1,6 +1,6 @@
 """``explain.md``, ``explain.json`` and the terminal summary: pure functions of an
-:class:`~mqr_discover.explain.ExplainResult`; every sentence's wording follows from the numbers
-through the tolerances of :class:`~mqr_discover.explain.ExplainSettings`."""
+:class:`~mqr_discover.explanation.ExplainResult`; every sentence's wording follows from the numbers
+through the tolerances of :class:`~mqr_discover.explanation.ExplainSettings`."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from ._threshold import OnsetThreshold
 
 
 class ExplainData(Protocol):
-    """What the rendering reads of :class:`~mqr_discover.explain.ExplainResult` (defined here
+    """What the rendering reads of :class:`~mqr_discover.explanation.ExplainResult` (defined here
     as a protocol so that the rendering does not import the result that calls it)."""
 
     @property

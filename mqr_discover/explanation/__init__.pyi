@@ -1,4 +1,4 @@
-"""Type stub of :mod:`mqr_discover.explain`: its public names, loaded lazily (SPEC 1)."""
+"""Type stub of :mod:`mqr_discover.explanation`: its public names, loaded lazily (SPEC 1)."""
 
 from ._collapse import Collapse, CollapseCurves, CollapseSpread, collapse_curves, collapse_spread
 from ._groups import MobilityChoice, dimensionless_groups

@@ -1,0 +1,24 @@
+"""Type stub of :mod:`mqr_discover.tracks`: its public names, loaded lazily."""
+
+from ._example import Example
+from ._orient import Orientation
+from ._read import TRACK_COLUMNS, Skipped, Track, read_tracks_table, split_tracks
+from ._result import TracksResult
+from ._run import analyze_tracks
+from ._settings import InferSettings, TracksSettings
+from ._synthetic import simulate_tracks
+
+__all__ = [
+    "TRACK_COLUMNS",
+    "Example",
+    "InferSettings",
+    "Orientation",
+    "Skipped",
+    "Track",
+    "TracksResult",
+    "TracksSettings",
+    "analyze_tracks",
+    "read_tracks_table",
+    "simulate_tracks",
+    "split_tracks",
+]
