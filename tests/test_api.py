@@ -26,7 +26,6 @@ from reference_model import (
 )
 
 
-
 def test_every_public_name_resolves():
     for module in (mqr_discover, reference_model):
         for name in module.__all__:
