@@ -53,4 +53,18 @@ myst_heading_anchors = 3
 suppress_warnings = ["myst.header"]
 
 html_theme = "alabaster"
+
+
+def _skip_inherited_sklearn_api(app, what, name, obj, skip, options):
+    """scikit-learn's generated ``set_*_request`` methods document its own metadata routing,
+    with references into its documentation: they are not this package's API."""
+    if name.startswith("set_") and name.endswith("_request"):
+        return True
+    return None
+
+
+def setup(app):
+    app.connect("autodoc-skip-member", _skip_inherited_sklearn_api)
+
+
 html_title = "mqr-discover"

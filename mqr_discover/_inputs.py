@@ -29,7 +29,7 @@ def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
     Raises
     ------
     InputError
-        For a missing, unreadable or unbounded file (see :func:`mqr_discover._io.read_json`),
+        For a missing, unreadable or unbounded file (see ``mqr_discover._io.read_json``),
         no ``parameters`` object, an unknown field or a value out of range.
     """
     payload = read_json(path, what="parameter file")
@@ -62,7 +62,7 @@ def read_initial_conditions(
     """Read rollers to simulate from a CSV or Parquet file.
 
     Required columns are :data:`reference_model.INITIAL_CONDITION_COLUMNS`; ``roller_id``
-    (default 0 … N-1) and ``field_mT`` (default :attr:`RollerParameters.default_field_mT`) are
+    (default 0 … N-1) and ``field_mT`` (default :attr:`~reference_model.RollerParameters.default_field_mT`) are
     optional. Extra columns are ignored, so a ``rollers.parquet`` can be re-simulated as it is.
 
     Raises

@@ -9,7 +9,7 @@ from typing import Any, Protocol, runtime_checkable
 
 @runtime_checkable
 class Result(Protocol):
-    """What every stage returns (:class:`~mqr_discover.SindyFit`, :class:`~mqr_discover.AnomalyFit`,
+    """What every stage returns (:class:`~mqr_discover.sindy.SindyFit`, :class:`~mqr_discover.anomaly.AnomalyFit`,
     ...): a typed, in-memory result that can describe itself and be written.
 
     - ``summary()`` — the lines the command line prints.

@@ -19,7 +19,7 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True, eq=False)
 class InitialConditions:
-    """Initial state of N independent rollers, in the units of the file contract (:mod:`reference_model._schema`).
+    """Initial state of N independent rollers, in the units of the file contract (``reference_model._schema``).
 
     These values are canonical: files store them as they are and the simulation converts them to
     SI, so a batch written to ``rollers.parquet`` and read back simulates bit for bit the same.
@@ -35,7 +35,7 @@ class InitialConditions:
     m0_Am2 : ndarray, shape (N, 3)
         Initial permanent magnetic moment [A m²].
     v0_um_s : ndarray, shape (N,)
-        Initial speed of the electric (Quincke) velocity |v_e| [µm/s], conserved.
+        Initial speed of the electric (Quincke) velocity ‖v_e‖ [µm/s], conserved.
     psi_deg : ndarray, shape (N,)
         Initial direction of v_e, counter-clockwise from +x [deg].
     """

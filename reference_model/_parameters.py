@@ -40,7 +40,7 @@ class Label(enum.IntEnum):
     ANOMALOUS = 1
     """Counter-clockwise turning, against the field (mean turning angle > +threshold)."""
     STRAIGHT = 2
-    """|mean turning angle| <= threshold."""
+    """The absolute mean turning angle is at most the threshold."""
 
     @property
     def text(self) -> str:
@@ -142,7 +142,7 @@ class SimulationSettings:
     sample_interval_s : float
         Interval Δt_s of the velocity samples that define the label [s]; a multiple of dt.
     label_threshold_deg : float
-        A trajectory is straight if |mean turning angle| <= this [deg].
+        A trajectory is straight if its absolute mean turning angle is at most this [deg].
     """
 
     scheme: Scheme = "rk4"

@@ -49,7 +49,7 @@ class Trajectories:
         velocity [m/s], moment [A m²], field [T] and its time derivative [T/s].
     mean_turning_deg : ndarray, shape (K,), or None
         θ̄ of each roller as the recording kernel computed it [deg] (the same arithmetic as
-        :attr:`SimulationResult.mean_turning_deg`, so equal to it bit for bit).
+        the ``mean_turning_deg`` of :class:`~reference_model.SimulationResult`, so equal to it bit for bit).
     mean_speed_m_s : ndarray, shape (K,), or None
         Mean speed over the label samples, as the recording kernel computed it [m/s].
     """
@@ -305,7 +305,7 @@ def check_step(
     name: str | None = None,
 ) -> None:
     """Refuse a step that turns some roller by more than the scheme's bound
-    (:data:`RK4_MAX_ROTATION`, :data:`PAPER_MAX_ROTATION`), naming the largest step that
+    (``RK4_MAX_ROTATION``, ``PAPER_MAX_ROTATION``), naming the largest step that
     would do, or rollers whose rotation rate is not even finite. :func:`simulate` calls it;
     call it first to check a campaign before simulating (``name`` replaces "roller N" in the
     message).

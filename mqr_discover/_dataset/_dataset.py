@@ -37,7 +37,7 @@ class Dataset:
         One row per roller, the columns of :data:`reference_model.ROLLER_COLUMNS` (file units;
         ``label`` as strings).
     trajectories : DataFrame or None
-        Long-format time series of the kept rollers (:data:`TRAJECTORY_FILE_COLUMNS`), if any.
+        Long-format time series of the kept rollers (:data:`~reference_model.TRAJECTORY_FILE_COLUMNS`), if any.
     path : Path or None
         Directory it was read from or saved to.
     """

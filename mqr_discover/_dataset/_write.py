@@ -69,7 +69,7 @@ class DatasetWriter:
 
     Rows go to ``rollers.parquet`` and ``trajectories.parquet`` one row group per batch, so
     memory stays bounded by the batch, whatever the campaign size. Use inside
-    :func:`atomic_directory`, then :meth:`close` and write the manifest with
+    ``atomic_directory``, then :meth:`close` and write the manifest with
     :meth:`manifest`.
 
     Parameters
@@ -89,7 +89,7 @@ class DatasetWriter:
     def add(self, result: SimulationResult) -> pd.DataFrame:
         """Write one batch: its rollers and, if any, its kept trajectories.
 
-        Returns the batch's ``rollers.parquet`` rows (:func:`rollers_frame`).
+        Returns the batch's ``rollers.parquet`` rows (:func:`~reference_model.rollers_frame`).
         """
         rollers = rollers_frame(result)
         self._rollers = _append(self._rollers, self.directory / ROLLERS_FILE, rollers)

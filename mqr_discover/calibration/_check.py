@@ -43,7 +43,7 @@ class RowCheck:
     low, high : float
         95 % interval of the observed fraction if the model were true: the Wilson interval of
         the predicted fraction at the effective size of the observed and simulated rollers
-        together (:func:`~mqr_discover.calibration._objective.effective_size`).
+        together (``mqr_discover.calibration._objective.effective_size``).
     consistent : bool
         The observed fraction lies in [low, high].
     """
@@ -71,7 +71,7 @@ class CheckResult:
         Anomalous fraction per frequency at dt and at the fine dt.
     straight, straight_fine : ndarray, shape (F,)
     relative_change : ndarray, shape (F,)
-        |anomalous_fine - anomalous| / anomalous (nan where no roller is anomalous).
+        abs(anomalous_fine - anomalous) / anomalous (nan where no roller is anomalous).
     label_changes : ndarray of int, shape (F,)
         Rollers whose label differs between the two time steps.
     deviance : float

@@ -44,7 +44,7 @@ class Direction:
     nearest : str
         The simple product or ratio closest to it, e.g. ``μ_r/μ_t``.
     nearest_cos : float
-        |cos| of the angle between the two (1 = the same direction).
+        Absolute cosine of the angle between the two (1 = the same direction).
     """
 
     exponents: tuple[float, ...]
@@ -80,7 +80,7 @@ class Profile:
         ln-range where the objective is within :data:`PROFILE_THRESHOLD` of the best.
     window : float
         Half-width [ln units] of the window in which any evaluated point may lower a profile
-        value (:func:`rescore`); 0 for slices.
+        value (``rescore``); 0 for slices.
     bounded : bool
         The objective rises above the threshold on both sides inside the scanned range.
     """
@@ -142,7 +142,7 @@ def combination_name(names: tuple[str, ...], v: FloatArray) -> str:
 
 def nearest_simple(names: tuple[str, ...], v: FloatArray) -> tuple[str, float]:
     """The product or ratio of parameters (exponents -1, 0, 1) closest in angle to ``v``, and
-    |cos| of that angle."""
+    absolute cosine of that angle."""
     best, best_cos = "", 0.0
     for code in itertools.product((-1, 0, 1), repeat=len(names)):
         w = np.array(code, dtype=float)

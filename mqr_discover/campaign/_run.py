@@ -215,9 +215,9 @@ def simulate_campaign(
     n_threads: int | None = None,
 ) -> Dataset:
     """Simulate a campaign in memory: the same rollers, labels and trajectories as
-    :func:`generate` writes, as a :class:`~mqr_discover.Dataset` (``save`` writes it).
+    :func:`~mqr_discover.campaign.generate` writes, as a :class:`~mqr_discover.Dataset` (``save`` writes it).
 
-    Parameters are those of :func:`generate`; meant for campaigns that fit in memory.
+    Parameters are those of :func:`~mqr_discover.campaign.generate`; meant for campaigns that fit in memory.
     """
     params = params or RollerParameters()
     settings = preset.settings
@@ -268,7 +268,7 @@ def generate(
 ) -> GenerateSummary:
     """Simulate a campaign and write its dataset directory atomically.
 
-    The campaign is simulated and written in batches of about :data:`BATCH_ROLLERS` rollers
+    The campaign is simulated and written in batches of about ``BATCH_ROLLERS`` rollers
     (small (field, frequency) blocks grouped, large ones split), so memory does not grow with
     the number of rollers.
 
@@ -277,7 +277,7 @@ def generate(
     out : path
         Dataset directory to create.
     preset : Preset
-        Design, settings and trajectories to keep (see :data:`~mqr_discover.PRESETS`).
+        Design, settings and trajectories to keep (see :data:`~mqr_discover.campaign.PRESETS`).
     params : RollerParameters, optional
         Model parameters; defaults to the calibrated ones.
     initial_conditions : path or InitialConditions, optional

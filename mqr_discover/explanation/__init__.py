@@ -2,7 +2,7 @@
 Π_ω, the onset Π_ω*, a short rule, and models trained at one field and scored at others.
 
 Modules, in the shape of every stage: ``_settings`` (:class:`ExplainSettings`), ``_run``
-(:func:`explain`), ``_result`` (:class:`ExplainResult`), ``_report`` (``explain.md``,
+(:func:`~mqr_discover.explanation.explain`), ``_result`` (:class:`ExplainResult`), ``_report`` (``explain.md``,
 ``explain.json``), ``_figure`` (``collapse.png``); and the stage's own: ``_groups`` (which
 mobility belongs in Π_ω), ``_collapse`` (rate curves and their spread), ``_threshold`` (Π_ω*),
 ``_rule`` (the short rule), ``_transfer`` (models scored across fields). The groups are

@@ -41,7 +41,7 @@ class CollapseCurves:
             return np.where(self.n > 0, self.k / np.maximum(self.n, 1), np.nan)
 
     def interval(self, confidence: float = 0.68) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Wilson score interval of each rate (:func:`mqr_discover._stats.fraction_interval`),
+        """Wilson score interval of each rate (``mqr_discover._stats.fraction_interval``),
         (low, high), each (n_blocks, n_bins); NaN where a block has no rollers in a bin."""
         low, high = fraction_interval(self.k, self.n, confidence)
         return np.where(self.n > 0, low, np.nan), np.where(self.n > 0, high, np.nan)

@@ -21,7 +21,7 @@ from ._threshold import OnsetThreshold
 
 @dataclass(frozen=True)
 class ExplainResult:
-    """What :func:`explain` measured (see :meth:`save` for the files).
+    """What :func:`~mqr_discover.explanation.explain` measured (see ``save`` for the files).
 
     Attributes
     ----------
@@ -43,7 +43,7 @@ class ExplainResult:
     settings : ExplainSettings
     seed : int
     inputs : tuple of str
-        Paths of the datasets it was given (never replaced by :meth:`save`).
+        Paths of the datasets it was given (never replaced by ``save``).
     """
 
     dataset_names: tuple[str, ...]

@@ -15,7 +15,7 @@ REPORT_FILE, JSON_FILE, FIGURE_FILE = "explain.md", "explain.json", "collapse.pn
 
 @dataclass(frozen=True)
 class ExplainSettings:
-    """Settings of :func:`explain`, with the tolerances its report's wording follows.
+    """Settings of :func:`~mqr_discover.explanation.explain`, with the tolerances its report's wording follows.
 
     Attributes
     ----------

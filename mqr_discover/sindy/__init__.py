@@ -1,7 +1,7 @@
 """Equation discovery: SINDy recovers the velocity and moment equations, estimates the
 mobilities from the coefficients, and checks (and scores against) a claimed truth.
 
-Modules: ``_settings`` (settings), ``_run`` (:func:`fit_sindy`), ``_result``
+Modules: ``_settings`` (settings), ``_run`` (:func:`~mqr_discover.sindy.fit_sindy`), ``_result``
 (:class:`SindyFit`, :func:`load_sindy`), ``_report`` (text and JSON), ``_figure`` (figures);
 the computations: ``_data`` and ``_checks`` (the trajectories and what they can check),
 ``_library`` (monomials), ``_symmetry`` (rotation-covariant candidates), ``_rows`` (weak and

@@ -94,7 +94,7 @@ class SindyData:
 
 
 def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
-    """Read and check the trajectories of a dataset (see :mod:`._checks`).
+    """Read and check the trajectories of a dataset (the checks of ``sindy._checks``).
 
     Raises
     ------

@@ -62,7 +62,7 @@ def initial_state(
     Parameters
     ----------
     v0_um_s, psi_deg : array_like, shape (N,) or scalar
-        Initial speed |v_e| [µm/s] and direction of v_e, counter-clockwise from +x [deg].
+        Initial speed ‖v_e‖ [µm/s] and direction of v_e, counter-clockwise from +x [deg].
     m0_Am2 : array_like, shape (N, 3) or (3,)
         Initial moment [A m²] (the units of ``rollers.parquet``).
     frequency_hz, field_mT : array_like
@@ -141,7 +141,7 @@ class MQRSindy:
     dependent_inputs_ : list of dict
         Input monomials dropped as exact combinations of others (with the relation).
     diagnostics_ : dict
-        :func:`~mqr_discover.sindy._diagnostics.gram_diagnostics` of the monomials in use,
+        ``mqr_discover.sindy._diagnostics.gram_diagnostics`` of the monomials in use,
         plus ``condition_number_naive`` of the full tensor library, ``dependent_inputs`` and
         ``n_parameters`` of the regression.
     state_scale_ : ndarray, shape (5,)

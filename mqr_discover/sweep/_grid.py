@@ -164,7 +164,7 @@ class SweepGrid:
 
     @property
     def shape(self) -> tuple[int, ...]:
-        """Number of values of each axis, in :attr:`axes` (file) order."""
+        """Number of values of each axis, in ``axes`` (file) order."""
         return tuple(len(a.values) for a in self.axes)
 
     @property

@@ -18,7 +18,7 @@ from ._store import FIGURE, LEDGER, MANIFEST, POINTS, SUMMARY
 @dataclass(frozen=True)
 class SweepResult:
     """What :func:`~mqr_discover.sweep.run_sweep` did; the sweep itself is the directory
-    :attr:`path`.
+    ``path``.
 
     Attributes
     ----------
@@ -100,7 +100,7 @@ class SweepResult:
             ``out`` exists and ``force`` is not set.
         ValueError
             ``out`` is the sweep's parent or inside it, or not replaceable (see
-            :func:`~mqr_discover._io.check_output`).
+            ``mqr_discover._io.check_output``).
         """
         if Path(os.path.realpath(out)) == Path(os.path.realpath(self.path)):
             return self.path

@@ -1,4 +1,4 @@
-"""Run a sweep (:func:`run_sweep`): serially, on an embedded Dask ``LocalCluster`` or on an
+"""Run a sweep (:func:`~mqr_discover.sweep.run_sweep`): serially, on an embedded Dask ``LocalCluster`` or on an
 existing cluster; resumable, and the same whatever the scheduling."""
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def run_sweep(
     written whole to ``out/points/point-NNNNNN.parquet`` as soon as it finishes and recorded,
     with their checksum, in ``out/ledger.jsonl``; rerunning after a crash, SIGKILL or Ctrl-C
     checks the finished points and simulates only the others. What a run that does not finish
-    leaves is said in :mod:`mqr_discover.sweep._store` (and in the exception's note).
+    leaves is said in ``mqr_discover.sweep._store`` (and in the exception's note).
 
     Parameters
     ----------

@@ -1,5 +1,5 @@
 """The table of ``summary.parquet``: label counts per point and the anomalous fraction with
-its interval (:func:`mqr_discover._stats.fraction_interval`, the package's one method)."""
+its interval (``mqr_discover._stats.fraction_interval``, the package's one method)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def summary_frame(grid: SweepGrid, partitions: Mapping[int, Partition]) -> pd.Da
         Columns ``point_id``, ``block``, one column per parameter the points set (ranges as
         ``_low``/``_high``), ``n_rollers``, ``n_regular``, ``n_anomalous``, ``n_straight``,
         ``anomalous_fraction`` and its Wilson score interval ``anomalous_low`` /
-        ``anomalous_high`` (coverage :data:`CONFIDENCE`), and ``file`` (the point's partition,
+        ``anomalous_high`` (coverage ``CONFIDENCE``), and ``file`` (the point's partition,
         relative to the sweep directory).
     """
     records = []
