@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
+from helpers import forbidden_kernels
 
 from reference_model import (
     CampaignDesign,
@@ -49,12 +52,7 @@ def small_trajectories() -> tuple[list[np.ndarray], list[np.ndarray]]:
 
 
 @pytest.fixture
-def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+def no_simulation() -> Iterator[None]:
     """Any simulation fails the test: for inputs that must be refused before computing."""
-    import reference_model._kernels as kernels
-
-    def forbidden(*args: object, **kwargs: object) -> None:
-        raise AssertionError("simulated although the input should have been refused first")
-
-    for name in ("labels", "record"):
-        monkeypatch.setattr(kernels, name, forbidden)
+    with forbidden_kernels():
+        yield

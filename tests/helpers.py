@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import unittest.mock
+from collections.abc import Iterator
+
 import numpy as np
 
 from mqr_discover.cli import main
@@ -28,3 +32,18 @@ def truth_rows(model: MQRSindy) -> np.ndarray:
         for term, value in truth[eq].items():
             out[i, model.feature_names_.index(term)] = value
     return out
+
+
+@contextlib.contextmanager
+def forbidden_kernels() -> Iterator[None]:
+    """Within the block any simulation raises: for inputs that must be refused first."""
+    import reference_model._kernels as kernels
+
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated although the input should have been refused first")
+
+    with (
+        unittest.mock.patch.object(kernels, "labels", forbidden),
+        unittest.mock.patch.object(kernels, "record", forbidden),
+    ):
+        yield

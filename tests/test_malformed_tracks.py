@@ -6,12 +6,12 @@ Each case is tried as reported and in a variant."""
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import forbidden_kernels
 from helpers import run_cli as run
 from malformed import assert_one_line_error, snapshot
 
@@ -31,11 +31,10 @@ def good(tmp_path_factory) -> pd.DataFrame:
 
 
 def refused(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) -> str:
-    """``tracks ARGS`` exits 2 within seconds with one error line, writing nothing."""
+    """``tracks ARGS`` exits 2 before any simulation with one error line, writing nothing."""
     before = snapshot(tmp_path)
-    start = time.perf_counter()
-    assert run("tracks", *args, "--quiet", "--out", str(tmp_path / "never")) == 2
-    assert time.perf_counter() - start < 30.0  # refused before the work
+    with forbidden_kernels():  # refused before the work
+        assert run("tracks", *args, "--quiet", "--out", str(tmp_path / "never")) == 2
     line = assert_one_line_error(capsys.readouterr().err, *expected)
     assert snapshot(tmp_path) == before
     return line
