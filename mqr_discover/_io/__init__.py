@@ -19,6 +19,7 @@ from ._atomic import (
     atomic_file,
     check_output,
     remove_stale_staging,
+    write_csv,
     written_here,
 )
 from ._durable import append_line, replace_file
@@ -62,6 +63,7 @@ __all__ = [
     "table_kind",
     "to_jsonable",
     "utc_now",
+    "write_csv",
     "write_json",
     "written_here",
 ]

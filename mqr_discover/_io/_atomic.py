@@ -28,12 +28,15 @@ import socket
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from reference_model import InputError
 
 from ._json import read_json
 from ._registry import inputs_read, own_files
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: File in every output directory: ``force=True`` replaces only directories that have it.
 MARKER = ".mqr-discover"
@@ -370,3 +373,16 @@ def atomic_file(
         staging.unlink(missing_ok=True)
         _remove_dirs(created)
         raise
+
+
+def write_csv(
+    table: pd.DataFrame,
+    out: PathLike,
+    *,
+    force: bool = False,
+    input_paths: Iterable[PathLike | None] = (),
+) -> Path:
+    """Write ``table`` to the CSV file ``out`` atomically (:func:`atomic_file`)."""
+    with atomic_file(out, force=force, input_paths=input_paths) as staging:
+        table.to_csv(staging, index=False)
+    return Path(out)

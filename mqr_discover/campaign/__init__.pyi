@@ -1,8 +1,8 @@
 """Type stub of :mod:`mqr_discover.campaign`: its public names, loaded lazily."""
 
-from ._presets import PRESETS, Preset
 from ._result import GenerateSummary
 from ._run import generate, select_examples, simulate_campaign
+from ._settings import PRESETS, Preset
 
 __all__ = [
     "PRESETS",

@@ -38,8 +38,8 @@ from reference_model import (
 from .._dataset import Dataset, DatasetWriter, new_manifest
 from .._inputs import read_initial_conditions
 from .._io import atomic_directory, check_output
-from ._presets import Preset
 from ._result import GenerateSummary
+from ._settings import Preset
 
 
 def select_examples(result: SimulationResult, per_block: int) -> np.ndarray:

@@ -92,7 +92,7 @@ def _train(opts: dict[str, Any]) -> None:
 
 
 def _predict(opts: dict[str, Any]) -> None:
-    from .._output import write_csv
+    from .._io import write_csv
     from ..anomaly import predict_anomaly as run
 
     if opts["model"] is None or opts["initial_conditions"] is None:
