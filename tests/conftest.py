@@ -2,8 +2,20 @@
 
 from __future__ import annotations
 
+import functools
+import os
+from pathlib import Path
+
+# Two test workers share two cores: OpenBLAS's own threads on top of them oversubscribe the
+# cores, and its threads spin while they wait (the weak-form SINDy fit took 8 s alone with one
+# thread, 15 s with two, and over 15 minutes beside a second worker). The variable reaches the
+# xdist workers and the command-line subprocesses; threadpoolctl covers a BLAS already loaded.
+# Numba's threads are left alone: tests ask for them explicitly (n_threads, --threads).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from reference_model import (
     CampaignDesign,
@@ -12,6 +24,8 @@ from reference_model import (
     SimulationSettings,
     simulate_trajectories,
 )
+
+threadpool_limits(int(os.environ["OPENBLAS_NUM_THREADS"]), user_api="blas")
 
 #: File units of ``vx vy mx my mz Bx By dBx dBy`` (SI in Trajectories.data) to the scaled units.
 TO_SCALED = np.array([1e6, 1e6, 1e12, 1e12, 1e12, 1e3, 1e3, 1e3, 1e3])
@@ -58,3 +72,31 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
 
     for name in ("labels", "record"):
         monkeypatch.setattr(kernels, name, forbidden)
+
+
+@pytest.fixture(scope="session")
+def tiny_sindy_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A SINDy dataset on disk: 12 rollers (3 frequencies x 2 fields x 2), 1 s."""
+    from mqr_discover import PRESETS, generate
+
+    out = tmp_path_factory.mktemp("sindy") / "data"
+    preset = PRESETS["sindy"].with_overrides(
+        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 16.0), n_per_frequency=2,
+        keep_per_frequency=2, duration_s=1.0,
+    )  # fmt: skip
+    generate(out, preset, seed=3)
+    return out
+
+
+@pytest.fixture
+def few_resamples(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``fit-sindy`` on the command line bootstraps ``FEW_RESAMPLES`` times: for tests of the
+    command, not of the bootstrap. The options it passes (formulation, library) still reach the
+    settings, and everything else keeps its default."""
+    from helpers import FEW_RESAMPLES
+
+    import mqr_discover.cli._sindy as command
+    from mqr_discover.sindy._settings import SindySettings
+
+    few = functools.partial(SindySettings, n_bootstrap=FEW_RESAMPLES)
+    monkeypatch.setattr(command, "SindySettings", few)

@@ -10,6 +10,11 @@ from mqr_discover.sindy._model import MQRSindy
 from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters
 
+#: Bootstrap resamples of the SINDy fits of tests whose subject is not the bootstrap. The
+#: default (``SindySettings.n_bootstrap``, 100) is half of such a fit's time; the selected
+#: model (``coef_``) does not depend on it, the bootstrap being seeded apart from the folds.
+FEW_RESAMPLES = 5
+
 
 def run_cli(*args: str) -> int:
     """Run ``mqr-discover ARGS`` in-process; return its exit code."""

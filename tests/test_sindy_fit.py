@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import FEW_RESAMPLES, truth_rows
 from helpers import run_cli as run
-from helpers import truth_rows
 
-from mqr_discover import PRESETS, generate
 from mqr_discover.sindy._data import add_noise
 from mqr_discover.sindy._library import STATE
 from mqr_discover.sindy._model import IntegrationError, MQRSindy
@@ -23,7 +21,8 @@ from mqr_discover.sindy._settings import SindySettings
 @pytest.mark.filterwarnings("error")  # the strong fit on clean data warns about nothing
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
     z, t = small_trajectories
-    model = MQRSindy(SindySettings(formulation="strong"), random_state=0).fit(z, t)
+    st = SindySettings(formulation="strong", n_bootstrap=FEW_RESAMPLES)
+    model = MQRSindy(st, random_state=0).fit(z, t)
     truth = truth_rows(model)
     assert model.differentiation_ == "finite_difference"
     assert [d["term"] for d in model.dependent_inputs_] == ["By dBy"]
@@ -45,7 +44,8 @@ def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(smal
     z, t = small_trajectories
     noisy = add_noise(z, 0.01, np.random.default_rng(0))
     assert np.array_equal(noisy[0][:, 5:], z[0][:, 5:])  # the field stays exact
-    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3, formulation="strong")
+    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3, formulation="strong",
+                          n_bootstrap=FEW_RESAMPLES)  # fmt: skip
     model = MQRSindy(quick, random_state=0).fit(noisy, t)
     assert model.differentiation_ == "savgol"
     np.testing.assert_allclose(model.noise_estimate_, 0.01, rtol=0.3)
@@ -65,18 +65,8 @@ def test_bad_trajectories_are_rejected(small_trajectories):
         MQRSindy().fit(z, [ti**2 for ti in t])
 
 
-@pytest.fixture(scope="module")
-def tiny_sindy_dataset(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("sindy") / "data"
-    preset = PRESETS["sindy"].with_overrides(
-        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 16.0), n_per_frequency=2,
-        keep_per_frequency=2, duration_s=1.0,
-    )  # fmt: skip
-    generate(out, preset, seed=3)
-    return out
-
-
-def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, capsys):
+def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, capsys,
+                                                  few_resamples):  # fmt: skip
     out = tmp_path / "fit"
     code = run("fit-sindy", "--data", str(tiny_sindy_dataset), "--noise-sweep", "0",
                "--out", str(out))  # fmt: skip
@@ -109,6 +99,7 @@ def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, c
     cond = report["diagnostics"]["condition_number"]
     assert cond is None or cond > 1e6
     assert report["settings"]["formulation"] == "weak"
+    assert report["settings"]["n_bootstrap"] == FEW_RESAMPLES
     assert isinstance(report["diagnostics"]["collinear_groups"], list)
     assert report["diagnostics"]["dependent_inputs"][0]["term"] == "By dBy"
     assert report["settings"]["noise"] == 0.0

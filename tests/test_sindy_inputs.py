@@ -11,28 +11,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import run_cli
+from helpers import FEW_RESAMPLES, run_cli
 from sindy_independent import write_independent_dataset
 
 from mqr_discover import PRESETS, generate
-from mqr_discover.sindy import fit_sindy
+from mqr_discover.sindy import SindySettings, fit_sindy
 from mqr_discover.sindy._metrics import support_scores
 from mqr_discover.sindy._run import truth_matrix
 from mqr_discover.sindy._truth import true_equations
 from reference_model import InputError, RollerParameters
 
 UNEQUAL = {"mu_r": 3e13, "mu_perp": 8e13, "mu_t": 4e13}
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("sindy") / "data"
-    preset = PRESETS["sindy"].with_overrides(
-        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 16.0), n_per_frequency=2,
-        keep_per_frequency=2, duration_s=1.0,
-    )  # fmt: skip
-    generate(out, preset, seed=3)
-    return out
+#: The fits here are about the inputs, the claim and the warnings, not about the bootstrap.
+FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
 
 
 def _corrupt(src: Path, dst: Path, table: str, change) -> Path:
@@ -97,9 +88,9 @@ def _missing_roller(f: pd.DataFrame) -> pd.DataFrame:
     ],
 )
 def test_inputs_that_were_fitted_silently_and_wrongly_are_refused_in_one_line(
-    tiny, tmp_path, capsys, table, change, words
+    tiny_sindy_dataset, tmp_path, capsys, table, change, words
 ):
-    data = _corrupt(tiny, tmp_path / "bad", table, change)
+    data = _corrupt(tiny_sindy_dataset, tmp_path / "bad", table, change)
     out = tmp_path / "fit"
     assert run_cli("fit-sindy", "--data", str(data), "--out", str(out)) == 2
     err = capsys.readouterr().err.strip()
@@ -109,8 +100,8 @@ def test_inputs_that_were_fitted_silently_and_wrongly_are_refused_in_one_line(
     assert not out.exists()
 
 
-def test_the_untouched_data_pass_every_check(tiny, tmp_path):
-    fit = fit_sindy(tiny)  # the control of the test above
+def test_the_untouched_data_pass_every_check(tiny_sindy_dataset):
+    fit = fit_sindy(tiny_sindy_dataset, settings=FEW)  # the control of the test above
     assert fit.metrics["support_f1"] == 1.0
 
 
@@ -165,7 +156,7 @@ def test_a_wrong_claim_is_inconsistent_and_a_right_one_consistent(independent, t
         shutil.copytree(independent, d)
         manifest["parameters"].update(claim)
         (d / "manifest.json").write_text(json.dumps(manifest))
-        fit = fit_sindy(d)
+        fit = fit_sindy(d, settings=FEW)
         assert fit.truth_check is not None
         verdicts[label] = fit.truth_check["consistent"]
         if label == "wrong":
@@ -173,7 +164,7 @@ def test_a_wrong_claim_is_inconsistent_and_a_right_one_consistent(independent, t
             # The good fit is said to be good for the data: its own estimate is right.
             assert fit.estimated.value["mu_perp"] == pytest.approx(8e13, rel=1e-3)
     assert verdicts == {"right": True, "wrong": False}
-    fit = fit_sindy(tmp_path / "wrong", truth="none")  # --truth none ignores the claim
+    fit = fit_sindy(tmp_path / "wrong", truth="none", settings=FEW)  # ignores the claim
     assert fit.truth_check is None and fit.truth is None
 
 
@@ -193,7 +184,7 @@ def test_one_roller_per_block_and_coarse_sampling_are_warned_about(tmp_path):
         n_per_frequency=1, keep_per_frequency=1, duration_s=1.0, trajectory_interval_s=0.05
     )
     generate(tmp_path / "d", preset, seed=5)
-    fit = fit_sindy(tmp_path / "d")
+    fit = fit_sindy(tmp_path / "d", settings=FEW)
     text = " ".join(fit.warnings)
     assert "fewer than 2 trajectories" in text
     assert "samples per period" in text  # 2.75 Hz at 50 ms: 7.3 samples per period

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import truth_rows
+from helpers import FEW_RESAMPLES, truth_rows
 
 from mqr_discover.sindy._data import add_noise
 from mqr_discover.sindy._library import STATE
@@ -22,14 +22,15 @@ def _rel(model: MQRSindy, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> float:
 @pytest.mark.filterwarnings("error")  # pysindy's expected AxesWarning is filtered by the fit
 def test_weak_form_recovers_every_equation_from_noise_free_data(small_trajectories):
     z, t = small_trajectories
-    model = MQRSindy(SindySettings(formulation="weak"), random_state=0).fit(z, t)
+    st = SindySettings(formulation="weak", n_bootstrap=FEW_RESAMPLES)
+    model = MQRSindy(st, random_state=0).fit(z, t)
     assert model.differentiation_ == "weak"
     truth = truth_rows(model)
     assert np.array_equal(model.coef_ != 0, truth != 0)
     assert _rel(model) < 1e-4
     # Same seed, same windows; and the caller's generator state is left alone.
     np.random.seed(5)  # noqa: NPY002
-    again = MQRSindy(SindySettings(formulation="weak"), random_state=0).fit(z, t)
+    again = MQRSindy(st, random_state=0).fit(z, t)
     assert np.random.randint(1000) == np.random.RandomState(5).randint(1000)  # noqa: NPY002
     np.testing.assert_array_equal(again.coef_, model.coef_)
 
