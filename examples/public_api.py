@@ -36,7 +36,9 @@ from reference_model import (
 
 def sindy_tour(workdir: Path) -> float:
     """Fit, save, reload, and roll out a held-out roller; returns the relative error."""
-    data = simulate_campaign(PRESETS["sindy"], seed=1)  # 5 f x 3 B0 x 8 rollers, 2 s
+    # The SINDy preset's design with fewer and shorter trajectories: 5 f x 3 B0 x 3 rollers, 1 s
+    preset = PRESETS["sindy"].with_overrides(n_per_frequency=3, keep_per_frequency=3, duration_s=1.0)
+    data = simulate_campaign(preset, seed=1)
     fit = fit_sindy(data, seed=0)
     print(fit.summary().splitlines()[0])
     fit.save(workdir / "sindy")
@@ -64,7 +66,9 @@ def anomaly_tour(workdir: Path) -> np.ndarray:
     fit.save(workdir / "anomaly", figures=False)
     model = load_anomaly_model(workdir / "anomaly" / "model.skops")
     fresh = simulate_campaign(preset.with_overrides(n_per_frequency=50), seed=3).rollers
-    table = predict_anomaly(model, fresh)  # any DataFrame with the initial-condition columns
+    # Any DataFrame with the initial-condition columns; rollers outside the ranges the model was
+    # trained on are predicted too, with a UserWarning naming the column and the range.
+    table = predict_anomaly(model, fresh)
     assert np.array_equal(table["p_anomalous"], model.predict_proba(fresh)[:, 1])
     print(table.head(3).to_string(index=False))
     return table["p_anomalous"].to_numpy()

@@ -36,7 +36,9 @@ def test_public_api_tour(tmp_path):
     tour = runpy.run_path(str(ROOT / "examples" / "public_api.py"))
     error = tour["sindy_tour"](tmp_path)
     assert error <= 1e-3  # noise-free recovery integrates like the simulator
-    p = tour["anomaly_tour"](tmp_path)
+    # A few of the 100 fresh rollers lie outside the moments the 3,000 training rollers span.
+    with pytest.warns(UserWarning, match="outside the training range"):
+        p = tour["anomaly_tour"](tmp_path)
     assert p.shape == (100,) and np.all((p >= 0) & (p <= 1))
 
 

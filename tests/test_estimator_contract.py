@@ -4,6 +4,7 @@ expected failure, and the tuned threshold tested for what it is."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from sklearn.model_selection import FixedThresholdClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
@@ -23,6 +24,11 @@ from mqr_discover.explanation import GroupRule
         GroupRule(random_state=0),
     ]
 )
+# scikit-learn's checks fit on 10-15 samples, where half of them (the forest's max_samples)
+# is a small bootstrap, and feed NaN labels, which its FixedThresholdClassifier casts before
+# refusing them (it warns so around any estimator): both warnings are about the checks' data.
+@pytest.mark.filterwarnings("ignore:Using the fractional value max_samples:UserWarning:sklearn")
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast:RuntimeWarning:sklearn")
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
 
