@@ -137,12 +137,12 @@ def initial_conditions_from_frame(
     numeric = [*INITIAL_CONDITION_COLUMNS, *(c for c in ("field_mT",) if c in df.columns)]
     values = {}
     for c in numeric:
-        if pd.api.types.is_bool_dtype(df[c]):
-            raise InputError(f"{where}: column {c} holds true/false values, not numbers")
-        col = pd.to_numeric(df[c], errors="coerce").to_numpy(np.float64)
+        col = numeric_values(df[c], c, where)
         bad = ~np.isfinite(col)
         if bad.any():
-            raise InputError(f"{where}: column {c} has {bad.sum()} missing or non-numeric value(s)")
+            raise InputError(
+                f"{where}: column {c} has {bad.sum()} missing, non-numeric or non-finite value(s)"
+            )
         values[c] = col
     roller_id = _roller_ids(df["roller_id"], where) if "roller_id" in df.columns else None
     try:
@@ -159,6 +159,37 @@ def initial_conditions_from_frame(
         raise InputError(f"{where}: {exc}") from exc
 
 
+def numeric_values(column: pd.Series, name: str, where: str) -> NDArray[np.float64]:
+    """A column of a table as float64, NaN where a value is missing or not a number.
+
+    True/false values, dates and durations are refused (pandas would make them 0/1 or
+    nanoseconds), and an integer too large for a float (a 400-digit id in a CSV) becomes ±inf
+    instead of an ``OverflowError``.
+
+    Raises
+    ------
+    InputError
+        Naming ``where`` and the column ``name``.
+    """
+    if pd.api.types.is_bool_dtype(column):
+        raise InputError(f"{where}: column {name} holds true/false values, not numbers")
+    if pd.api.types.is_datetime64_any_dtype(column) or pd.api.types.is_timedelta64_dtype(column):
+        raise InputError(f"{where}: column {name} holds dates or durations, not numbers")
+    try:
+        return pd.to_numeric(column, errors="coerce").to_numpy(np.float64)
+    except OverflowError:  # pandas does not coerce integers beyond float64
+        return np.array([_float_or_nan(v) for v in column], dtype=np.float64)
+
+
+def _float_or_nan(value: Any) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond float64
+        return float("inf") if value > 0 else float("-inf")
+    except (TypeError, ValueError):
+        return float("nan")
+
+
 #: Roller ids read from a file must be integers of at most this size: larger ones do not
 #: survive a float column exactly (2^53).
 MAX_ROLLER_ID = 2**53
@@ -170,9 +201,9 @@ def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:
         raise InputError(f"{path}: roller_id holds true/false values, not numbers")
     if pd.api.types.is_integer_dtype(column):
         ids = column.to_numpy()
-        big = np.abs(ids.astype(np.float64)) > MAX_ROLLER_ID
+        big = (ids > MAX_ROLLER_ID) | (ids < -MAX_ROLLER_ID)  # exact, as integers
     else:
-        floats = pd.to_numeric(column, errors="coerce").to_numpy(np.float64)
+        floats = numeric_values(column, "roller_id", path)
         with np.errstate(invalid="ignore"):
             big = ~np.isfinite(floats) | (np.abs(floats) > MAX_ROLLER_ID)
             big |= floats != np.round(floats)
@@ -180,6 +211,6 @@ def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:
     if big.any():
         raise InputError(
             f"{path}: roller_id must be whole numbers within ±2^53, e.g. not "
-            f"{column.to_numpy()[np.flatnonzero(big)[0]]!s}"
+            f"{str(column.to_numpy()[np.flatnonzero(big)[0]])[:25]}"
         )
     return ids.astype(np.int64)

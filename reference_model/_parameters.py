@@ -181,6 +181,8 @@ class SimulationSettings:
 
 def _whole_ratio(numerator: float, denominator: float, what: str) -> int:
     ratio = numerator / denominator
+    if not math.isfinite(ratio):  # a subnormal step (5e-324) makes the ratio overflow
+        raise InputError(f"{what} (ratio {ratio:.6g})")
     k = round(ratio)
     if k < 1 or abs(ratio - k) > 1e-6 * max(1.0, ratio):
         raise InputError(f"{what} (ratio {ratio:.6g})")
@@ -191,15 +193,15 @@ def steps_per_sample(interval_s: float, dt_s: float) -> int:
     """Number of steps of size ``dt_s`` in ``interval_s``; raises if not a whole number."""
     if not (math.isfinite(interval_s) and interval_s > 0):
         raise InputError(f"sample interval must be positive, got {interval_s!r}")
-    k = _whole_ratio(
-        interval_s, dt_s, f"the interval {interval_s:g} s must be a whole multiple of dt {dt_s:g} s"
-    )
-    if k > MAX_STEPS_PER_SAMPLE:
+    ratio = interval_s / dt_s
+    if ratio > MAX_STEPS_PER_SAMPLE + 0.5:  # also inf, from a subnormal step
         raise InputError(
-            f"dt {dt_s:g} s is too small: {k:.3g} steps per {interval_s:g} s sample interval "
+            f"dt {dt_s:g} s is too small: {ratio:.3g} steps per {interval_s:g} s sample interval "
             f"(at most {MAX_STEPS_PER_SAMPLE})"
         )
-    return k
+    return _whole_ratio(
+        interval_s, dt_s, f"the interval {interval_s:g} s must be a whole multiple of dt {dt_s:g} s"
+    )
 
 
 def n_intervals(duration_s: float, interval_s: float) -> int:

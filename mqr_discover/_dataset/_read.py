@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow.parquet as pq
 
 from reference_model import (
     LABEL_NAMES,
@@ -27,7 +26,7 @@ from reference_model import (
     moment_angles,
 )
 
-from .._io import MAX_TABLE_BYTES, input_file, read_json
+from .._io import parquet_columns, read_json, read_table
 from ._dataset import Dataset
 from ._write import MANIFEST_FILE, ROLLERS_FILE, TRAJECTORIES_FILE
 
@@ -53,18 +52,11 @@ def read_parquet(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     """A Parquet file of a dataset with at least ``columns`` (one line when it is not)."""
     if not path.exists():
         raise InputError(f"{path.parent} is not a dataset: no {path.name}")
-    input_file(path, what="dataset file", max_bytes=MAX_TABLE_BYTES)
-    try:
-        present = pq.read_schema(path).names
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    present = parquet_columns(path, what="dataset file")
     missing = [c for c in columns if c not in present]
     if missing:
         raise InputError(f"{path} lacks column(s) {', '.join(missing)}")
-    try:
-        return pd.read_parquet(path)
-    except Exception as exc:
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    return read_table(path, what="dataset file")
 
 
 def check_rollers(rollers: pd.DataFrame, manifest: Manifest, where: str) -> pd.DataFrame:

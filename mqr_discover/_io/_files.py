@@ -11,7 +11,7 @@ import os
 import stat
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 from reference_model import InputError
 
@@ -100,6 +100,27 @@ def table_kind(path: str | os.PathLike[str], *, what: str = "table") -> str:
     raise InputError(f"{what} {path}: unknown table format {suffix!r}; give a .csv or .parquet")
 
 
+def parquet_columns(path: str | os.PathLike[str], *, what: str = "table") -> list[str]:
+    """The column names of a Parquet input, from its schema alone (see :func:`input_file`).
+
+    Raises
+    ------
+    InputError
+        The file is not a bounded regular file or not a readable Parquet file.
+    """
+    import pyarrow.parquet as pq  # here: the command line starts without it
+
+    path = input_file(path, what=what, max_bytes=MAX_TABLE_BYTES)
+    try:
+        with open(path, "rb") as handle:  # pyarrow cannot open a path that is not UTF-8
+            return list(pq.read_schema(handle).names)
+    except MemoryError:
+        raise
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{what} {path} is not a readable Parquet file: {reason}") from exc
+
+
 def read_table(
     path: str | os.PathLike[str],
     *,
@@ -127,11 +148,47 @@ def read_table(
 
     kind = table_kind(path, what=what)
     try:
-        if kind == "parquet":
-            return pd.read_parquet(path, columns=None if columns is None else list(columns))
-        return pd.read_csv(path)
+        # through a Python file object: pyarrow cannot open a path that is not UTF-8
+        with open(path, "rb") as handle:
+            if kind == "parquet":
+                return pd.read_parquet(handle, columns=None if columns is None else list(columns))
+            header = _csv_header(handle)
+            handle.seek(0)
+            frame = pd.read_csv(handle)
     except MemoryError:
         raise
+    except InputError as exc:
+        raise InputError(f"{what} {path}: {exc}") from None
     except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"{what} {path} is not a readable {kind.upper()} table: {reason}") from exc
+    if not isinstance(frame.index, pd.RangeIndex):
+        # pandas takes the first column(s) as an index when rows have more fields than the
+        # header, shifting every value one column to the right
+        raise InputError(
+            f"{what} {path}: its rows have more fields than its header ({len(header)} names); "
+            "every row must have one field per column name"
+        )
+    return frame
+
+
+def _csv_header(handle: BinaryIO) -> list[str]:
+    """The column names of a CSV file (its first non-empty line); refuses repeated names,
+    which pandas would silently rename (``x``, ``x.1``)."""
+    import csv
+    import io
+
+    text = io.TextIOWrapper(handle, encoding="utf-8-sig", newline="")
+    try:
+        for row in csv.reader(text):
+            if any(cell.strip() for cell in row):
+                repeated = sorted({name for name in row if name and row.count(name) > 1})
+                if repeated:
+                    raise InputError(
+                        f"the column name(s) {', '.join(repeated)} appear more than once in its "
+                        "header; give each column once"
+                    )
+                return row
+        return []
+    finally:
+        text.detach()  # leave the binary handle open for pandas

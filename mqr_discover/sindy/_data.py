@@ -26,7 +26,7 @@ from reference_model import (
 )
 
 from .._dataset import Dataset
-from .._io import MAX_TABLE_BYTES, input_file, read_json
+from .._io import parquet_columns, read_json, read_table
 from ._checks import check_trajectories
 from ._library import STATE
 
@@ -192,18 +192,12 @@ def _without_unstated_mobilities(raw: Any, where: str) -> tuple[Any, dict[str, f
 def _read_table(
     path: Path, columns: Sequence[str], *, positions_hint: bool = False
 ) -> pd.DataFrame:
-    import pyarrow.parquet as pq
-
-    input_file(path, what="table", max_bytes=MAX_TABLE_BYTES)
-    try:
-        present = pq.read_schema(path).names
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    present = parquet_columns(path)
     missing = [c for c in columns if c not in present]
     if missing:
         hint = f"; {_POSITIONS_ONLY}" if positions_hint and "mx_Am2" in missing else ""
         raise InputError(f"{path} lacks column(s) {', '.join(missing)}{hint}")
-    frame = pd.read_parquet(path)
+    frame = read_table(path)
     for c in columns:
         if c != "label" and not pd.api.types.is_numeric_dtype(frame[c]):
             raise InputError(f"{path}: column {c} must be numeric, got {frame[c].dtype}")
