@@ -17,6 +17,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+#: Largest |psi| accepted [deg]: float64 holds such an angle to 1e-10 deg, far finer than
+#: anything it changes (1e300 deg has no direction left at all).
+MAX_ANGLE_DEG = 1e6
+
+
 @dataclass(frozen=True, eq=False)
 class InitialConditions:
     """Initial state of N independent rollers, in the units of the file contract (``reference_model._schema``).
@@ -63,6 +68,12 @@ class InitialConditions:
             raise InputError("field_mT must be >= 0")
         if np.any(self.v0_um_s <= 0):
             raise InputError("v0_um_s must be > 0 (it sets the direction of the polarization)")
+        if np.any(np.abs(self.psi_deg) > MAX_ANGLE_DEG):
+            worst = self.psi_deg[np.argmax(np.abs(self.psi_deg))]
+            raise InputError(
+                f"psi_deg must be within ±{MAX_ANGLE_DEG:.0e} deg, got {worst:g} (beyond, "
+                "float64 cannot tell the direction: 1e17 deg is known to within 16 deg)"
+            )
         if len(np.unique(self.roller_id)) != n:
             raise InputError("roller_id values must be unique")
 
@@ -193,6 +204,16 @@ class CampaignDesign:
             raise InputError("frequencies_hz must be a non-empty list of values >= 0")
         if not self.fields_mT or any(b < 0 for b in self.fields_mT):
             raise InputError("fields_mT must be a non-empty list of values >= 0")
+        for name, values, more in (
+            ("frequencies_hz", self.frequencies_hz, "n_per_frequency"),
+            ("fields_mT", self.fields_mT, "n_per_frequency"),
+        ):
+            twice = sorted({v for v in values if values.count(v) > 1})
+            if twice:  # one block drawn twice: its counts would be listed twice
+                raise InputError(
+                    f"{name} lists {', '.join(f'{v:g}' for v in twice)} more than once: give "
+                    f"each value once (for more rollers per block, raise {more})"
+                )
         if self.n_per_frequency < 1:
             raise InputError("n_per_frequency must be >= 1")
         if self.n_rollers > MAX_CAMPAIGN_ROLLERS:

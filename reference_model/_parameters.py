@@ -158,8 +158,11 @@ class SimulationSettings:
             raise InputError(f"dt_s must be positive, got {self.dt_s!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise InputError(f"duration_s must be positive, got {self.duration_s!r}")
-        if not (self.label_threshold_deg >= 0):
-            raise InputError("label_threshold_deg must be >= 0")
+        if not (math.isfinite(self.label_threshold_deg) and self.label_threshold_deg >= 0):
+            raise InputError(
+                f"label_threshold_deg must be a finite number >= 0 [deg], got "
+                f"{self.label_threshold_deg!r}"
+            )
         steps_per_sample(self.sample_interval_s, self.dt)
         n_intervals(self.duration_s, self.sample_interval_s)
 

@@ -111,3 +111,203 @@ def test_a_table_whose_name_is_not_utf8_is_read(suffix, tmp_path):
     ic = read_initial_conditions(path)
     np.testing.assert_array_equal(ic.roller_id, table["roller_id"])
     np.testing.assert_array_equal(ic.v0_um_s, table["v0_um_s"])
+
+
+# --- outputs: paths too long, earlier-version look-alikes ----------------------------------------
+
+
+def test_an_output_path_too_long_is_refused_before_any_directory_is_made(tmp_path, capsys):
+    deep = tmp_path.joinpath(*["p" * 200] * 25)  # 5,000 bytes: beyond PATH_MAX
+    refused_out = [*QUICK, "--out", str(deep)]
+    with forbidden_kernels():
+        assert run(*refused_out) == 2
+    assert_one_line_error(capsys.readouterr().err, "too long")
+    assert list(tmp_path.iterdir()) == []  # it made 20 directories before failing
+
+
+def test_parents_made_for_an_output_are_removed_when_one_cannot_be_made(tmp_path, monkeypatch):
+    from mqr_discover._io import _atomic
+
+    made = []
+    real_mkdir = Path.mkdir
+
+    def mkdir(self, *args, **kwargs):
+        if len(made) == 2:
+            raise OSError(28, "No space left on device", str(self))
+        made.append(self)
+        real_mkdir(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    with pytest.raises(OSError, match="No space"):
+        _atomic._make_parents(tmp_path / "a" / "b" / "c" / "d")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "d"
+    assert run(*QUICK, "--seed", str(2**63 - 1), "--out", str(out)) == 0
+    return out
+
+
+def test_a_copied_manifest_does_not_make_a_directory_of_ones_own_replaceable(
+    tiny, tmp_path, capsys
+):
+    """A directory with a ``manifest.json`` naming this package counted as an output of an
+    earlier version, and ``--force`` deleted the user's files beside it."""
+    mine = tmp_path / "notes"
+    mine.mkdir()
+    (mine / "manifest.json").write_bytes((tiny / "manifest.json").read_bytes())
+    (mine / "thesis.tex").write_text("my own work")
+    before = snapshot(tmp_path)
+    with forbidden_kernels():
+        assert run(*QUICK, "--force", "--out", str(mine)) == 2
+    assert_one_line_error(capsys.readouterr().err, "not written by mqr-discover")
+    assert snapshot(tmp_path) == before
+    # A dataset of an earlier version (no marker, only its own files) is still replaced.
+    old = tmp_path / "old"
+    old.mkdir()
+    for name in ("manifest.json", "rollers.parquet"):
+        (old / name).write_bytes((tiny / name).read_bytes())
+    assert run(*QUICK, "--force", "--out", str(old)) == 0
+    assert (old / ".mqr-discover").is_file()
+
+
+# --- values an output records and could not read back --------------------------------------------
+
+
+def test_the_largest_seed_round_trips(tiny, tmp_path):
+    assert run("relabel", "--data", str(tiny), "--label-threshold-deg", "0.1",
+               "--out", str(tmp_path / "r")) == 0  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        [*QUICK, "--seed", str(2**63)],
+        [*QUICK, "--seed", "9" * 40],
+        [*QUICK, "--keep-trajectories", "1" + "0" * 25],
+        ["calibrate", "--target", "paper", "--check-seed", str(2**64)],
+        ["explain", "--data", "x", "--seed", str(2**63)],
+        ["fit-sindy", "--data", "x", "--seed", str(2**70)],
+    ],
+)
+def test_values_a_manifest_could_not_hold_are_refused(args, tmp_path, capsys):
+    """A 40-digit seed was written into a manifest that the 20-digit reader then refused."""
+    refused(tmp_path, capsys, *args)
+
+
+def test_the_library_refuses_such_a_seed_too(tmp_path):
+    from mqr_discover import PRESETS, InputError, generate
+
+    with forbidden_kernels(), pytest.raises(InputError, match="seed"):
+        generate(tmp_path / "o", PRESETS["quick"], seed=2**64)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["inf", "1e400"])
+def test_an_infinite_threshold_is_refused(value, tiny, tmp_path, capsys):
+    """It was written as null, and the dataset could not be read back."""
+    refused(tmp_path, capsys, *QUICK, "--label-threshold-deg", value, expected=("finite",))
+    refused(tmp_path, capsys, "relabel", "--data", str(tiny), "--label-threshold-deg", value,
+            expected=("finite",))  # fmt: skip
+
+
+# --- trajectories: their memory and their interval, before any work ------------------------------
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--keep-trajectories", "4", "--trajectory-interval", "0.0001", "--dt", "0.0001",
+         "--duration", "100000"],
+        ["--keep-trajectories", "400", "--n-per-frequency", "400", "--duration", "1000000"],
+    ],
+)  # fmt: skip
+def test_trajectories_too_large_for_memory_are_refused_first(args, tmp_path, capsys):
+    line = refused(tmp_path, capsys, "generate", "--preset", "quick", "--quiet", *args,
+                   expected=("--keep-trajectories", "GiB"))  # fmt: skip
+    assert "at most" in line
+
+
+@pytest.mark.parametrize("interval", ["0.03", "0.07"])
+def test_a_trajectory_interval_that_does_not_divide_the_duration_is_refused_first(
+    interval, tmp_path, capsys
+):
+    """It was found only after every roller had been simulated."""
+    refused(tmp_path, capsys, "generate", "--preset", "quick", "--quiet", "--duration", "10",
+            "--keep-trajectories", "2", "--trajectory-interval", interval,
+            expected=("--trajectory-interval", "whole multiple"))  # fmt: skip
+
+
+# --- repeated keys, angles beyond float64, repeated blocks ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text", ['{"parameters": {"mu_r": 1e13, "mu_r": 9e13}}', '{"parameters": {}, "parameters": {}}']
+)
+def test_a_key_given_twice_is_refused(text, tmp_path, capsys):
+    """Python's reader kept the last value without a word."""
+    path = _write(tmp_path, "p.json", text)
+    refused(tmp_path, capsys, *QUICK, "--parameters", path, expected=("more than once", "p.json"))
+
+
+def test_a_manifest_with_a_key_twice_is_refused(tiny, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "d"
+    shutil.copytree(tiny, copy)
+    text = (copy / "manifest.json").read_text()
+    (copy / "manifest.json").write_text(text.replace('"seed":', '"seed": 1, "seed":', 1))
+    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
+            expected=("'seed'", "more than once"))  # fmt: skip
+
+
+@pytest.mark.parametrize("psi", [1e17, -1e7])
+def test_an_angle_beyond_what_float64_resolves_is_refused(psi, tmp_path, capsys):
+    table = read_initial_conditions_frame()
+    table.loc[3, "psi_deg"] = psi
+    table.to_csv(tmp_path / "ic.csv", index=False)
+    refused(tmp_path, capsys, *IC, "--initial-conditions", str(tmp_path / "ic.csv"),
+            expected=("psi_deg", "1e+06"))  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--frequencies", "1,1,1"), ("--frequencies", "0.46,1.5,1.5"),
+                          ("--field-mT", "11.2,6,11.2")]
+)  # fmt: skip
+def test_a_block_listed_twice_is_refused(option, value, tmp_path, capsys):
+    """Each was drawn as a block of its own: counts listed twice for one frequency."""
+    refused(tmp_path, capsys, *QUICK, option, value, expected=("more than once",))
+
+
+# --- tampered manifests: totals and the design's blocks ------------------------------------------
+
+
+def _edited(tiny: Path, tmp_path: Path, edit) -> Path:
+    import json
+    import shutil
+
+    copy = tmp_path / "d"
+    shutil.copytree(tiny, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    edit(manifest)
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    return copy
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda m: m["counts"].update(regular=-m["counts"]["regular"]), "the manifest's counts"),
+        (lambda m: m["counts"].update(straight=m["counts"]["straight"] + 1), "the manifest's counts"),
+        (lambda m: m["design"].update(frequencies_hz=[*m["design"]["frequencies_hz"], 3.0]),
+         "draws 4 per block"),
+        (lambda m: m["design"].update(n_per_frequency=5), "draws 5 per block"),
+    ],
+)  # fmt: skip
+def test_a_manifest_that_disagrees_with_its_rollers_is_refused(edit, expected, tiny, tmp_path,
+                                                                capsys):  # fmt: skip
+    copy = _edited(tiny, tmp_path, edit)
+    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
+            expected=(expected,))  # fmt: skip

@@ -158,6 +158,23 @@ def _check_blocks(rollers: pd.DataFrame, labels: pd.Series, manifest: Manifest, 
                     f"{where}: {int(row[name])} {name} rollers at {block}, the manifest says "
                     f"{int(row[f'{name}_m'])}"
                 )
+    for name in LABEL_NAMES:
+        if int((labels == name).sum()) != manifest.counts[name]:
+            raise InputError(
+                f"{where}: {int((labels == name).sum())} {name} rollers, the manifest's counts "
+                f"say {manifest.counts[name]}"
+            )
+    design = manifest.design
+    if design is not None:  # every block of the design, each with its n rollers
+        sizes = table.set_index(["field_mT", "frequency_hz"])[list(LABEL_NAMES)].sum(axis=1)
+        for field in design.fields_mT:
+            for frequency in design.frequencies_hz:
+                n = int(sizes.get((field, frequency), 0))
+                if n != design.n_per_frequency:
+                    raise InputError(
+                        f"{where}: {n} rollers at {frequency:g} Hz / {field:g} mT, the manifest's "
+                        f"design draws {design.n_per_frequency} per block"
+                    )
 
 
 def _check_design(rollers: pd.DataFrame, manifest: Manifest, where: str) -> None:

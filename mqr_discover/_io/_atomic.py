@@ -47,6 +47,10 @@ _STAGING = re.compile(r"^\..*\.([0-9a-f]{6})-(\d+)-[0-9a-f]{8}\.(partial|old)$")
 _HOST = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:6]
 _PREFIX_CHARS = 40
 _NAME_MAX = 255
+#: Longest path the system opens (Linux PATH_MAX, with its terminating NUL).
+_PATH_MAX = 4096
+#: Room for the staging name beside the output and the files written into it.
+_STAGING_EXTRA = 128
 
 _RENAME_NOREPLACE = 1
 _RENAME_EXCHANGE = 2
@@ -122,6 +126,13 @@ def check_output(
             f"output name {out.name[:20]}... is {len(os.fsencode(out.name))} bytes long; "
             f"file names can have at most {_NAME_MAX}"
         )
+    longest = max((len(os.fsencode(part)) for part in out.parts), default=0)
+    if len(os.fsencode(out)) + _STAGING_EXTRA >= _PATH_MAX or longest > _NAME_MAX:
+        raise InputError(
+            f"the output path {str(shown)[:40]}... is too long ({len(os.fsencode(out))} bytes, "
+            f"a directory name of {longest}); paths can have at most "
+            f"{_PATH_MAX - _STAGING_EXTRA - 1} bytes and names {_NAME_MAX}"
+        )
     _check_inputs(shown, out, input_paths)
     if os.path.lexists(out):
         if not force:
@@ -145,12 +156,47 @@ def _check_replaceable(out: Path, directory: bool) -> None:
         )
 
 
+#: What earlier versions (before the marker) wrote into a dataset or a sweep directory.
+_EARLIER_FILES = frozenset(
+    {
+        "manifest.json",
+        "rollers.parquet",
+        "trajectories.parquet",
+        "trajectories.png",
+        "summary.parquet",
+        "phase_diagram.png",
+        "ledger.jsonl",
+        "points",
+    }
+)
+_EARLIER_POINT = re.compile(r"^point-\d+\.parquet$")
+
+
+def _only_earlier_files(directory: Path) -> bool:
+    """Every entry of ``directory`` is one an earlier version wrote (so nothing else is lost)."""
+    for entry in directory.iterdir():
+        if entry.name not in _EARLIER_FILES:
+            return False
+        if entry.name == "points":
+            if entry.is_symlink() or not entry.is_dir():
+                return False
+            if not all(_EARLIER_POINT.match(p.name) for p in entry.iterdir()):
+                return False
+        elif entry.is_symlink() or not entry.is_file():
+            return False
+    return True
+
+
 def written_here(directory: PathLike) -> bool:
     """Whether ``force=True`` may replace ``directory``: it has the :data:`MARKER` file, is
-    empty, or is a dataset whose ``manifest.json`` names this package (earlier versions)."""
+    empty, or is a dataset or sweep of an earlier version: its ``manifest.json`` names this
+    package and it holds only the files those versions wrote (a manifest copied into a
+    directory of one's own does not make it replaceable)."""
     directory = Path(directory)
     if (directory / MARKER).is_file() or not any(directory.iterdir()):
         return True
+    if not _only_earlier_files(directory):
+        return False
     try:
         with own_files():  # read to tell what wrote it, not an input of the command
             manifest = read_json(directory / "manifest.json", what="manifest")
@@ -215,14 +261,21 @@ def remove_stale_staging(parent: PathLike) -> list[Path]:
 
 
 def _make_parents(parent: Path) -> list[Path]:
-    """Create the missing ancestors of an output; return them, outermost first."""
+    """Create the missing ancestors of an output; return them, outermost first. If one
+    cannot be made, those made before it are removed again."""
     missing = []
     while not os.path.lexists(parent):
         missing.append(parent)
         parent = parent.parent
-    for path in reversed(missing):
-        path.mkdir()
-    return list(reversed(missing))
+    created: list[Path] = []
+    try:
+        for path in reversed(missing):
+            path.mkdir()
+            created.append(path)
+    except BaseException:
+        _remove_dirs(created)
+        raise
+    return created
 
 
 def _remove_dirs(created: list[Path]) -> None:

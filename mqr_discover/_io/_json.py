@@ -4,8 +4,9 @@ JSON or TOML file it is given.
 Written files are strict JSON (RFC 8259): a non-finite number is written as ``null``, never as
 ``NaN`` or ``Infinity``, so that any JSON reader can load them. Read files are bounded: a
 regular file of at most :data:`MAX_CONFIG_BYTES`, nesting at most :data:`MAX_DEPTH` deep,
-integers of at most :data:`MAX_INT_DIGITS` digits and no ``NaN`` / ``Infinity`` literals; anything
-else is an :class:`~reference_model.InputError` that names the file.
+integers of at most :data:`MAX_INT_DIGITS` digits, no ``NaN`` / ``Infinity`` literals and no key
+twice in one object; anything else is an :class:`~reference_model.InputError` that names the
+file.
 """
 
 from __future__ import annotations
@@ -106,6 +107,17 @@ def _integer(text: str, where: str) -> int:
     return int(text)
 
 
+def _unique_keys(pairs: list[tuple[str, Any]], where: str) -> dict[str, Any]:
+    """An object whose keys are all different (Python's reader keeps the last of a repeated
+    key without a word, so ``{"mu_r": 1e13, "mu_r": 9e13}`` would silently mean 9e13)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise InputError(f"{where}: the key {key!r} appears more than once in one object")
+        out[key] = value
+    return out
+
+
 def _check_integers(value: Any, where: str) -> None:
     """TOML has no hook for integer literals: check the parsed values instead (the message
     names the key, ``axes.frequency_hz.num``)."""
@@ -151,6 +163,7 @@ def read_json(
             text,
             parse_constant=lambda name: _refuse_constant(name, where),
             parse_int=lambda digits: _integer(digits, where),
+            object_pairs_hook=lambda pairs: _unique_keys(pairs, where),
         )
     except json.JSONDecodeError as exc:
         raise InputError(f"{where} is not valid JSON: {exc}") from exc

@@ -19,6 +19,7 @@ from reference_model import (
     LABEL_NAMES,
     CampaignDesign,
     InitialConditions,
+    InputError,
     Label,
     Provenance,
     RollerParameters,
@@ -38,6 +39,7 @@ from reference_model import (
 from .._dataset import Dataset, DatasetWriter, new_manifest
 from .._inputs import read_initial_conditions
 from .._io import atomic_directory, check_output
+from .._resources import check_memory
 from ._result import GenerateSummary
 from ._settings import Preset
 
@@ -121,6 +123,10 @@ def _initial_of(rows: pd.DataFrame) -> InitialConditions:
     )
 
 
+#: Largest seed: manifests are read back with integers of at most 20 digits, and grids (TOML)
+#: hold int64.
+MAX_SEED = 2**63 - 1
+
 #: Rollers simulated and written per batch: bounds memory whatever the campaign size.
 BATCH_ROLLERS = 250_000
 
@@ -143,8 +149,14 @@ def _plan(
 ) -> _Plan:
     """The batches to simulate, checked against the step guard before any work starts."""
     settings = preset.settings
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise InputError(f"the seed must be a whole number from 0 to 2^63 - 1, got {seed!r:.25}")
     if initial_conditions is None:
         design = preset.for_parameters(params).design
+        kept = len(design.frequencies_hz) * len(design.fields_mT)
+        _check_trajectory_memory(
+            preset, kept * min(preset.keep_per_frequency, design.n_per_frequency)
+        )
         check_step(_fastest(design), params, settings, name="the design's fastest-turning roller")
         return _Plan(design.n_rollers, _campaign_batches(design, seed), design, seed)
     given = (
@@ -152,10 +164,33 @@ def _plan(
         if isinstance(initial_conditions, InitialConditions)
         else read_initial_conditions(initial_conditions, params)
     )
+    if preset.keep_per_frequency:
+        block = (
+            pd.Series(given.frequency_hz).astype(str) + "/" + pd.Series(given.field_mT).astype(str)
+        )
+        sizes = block.value_counts().to_numpy()
+        _check_trajectory_memory(preset, int(np.minimum(sizes, preset.keep_per_frequency).sum()))
     check_field(given, params)
     check_step(given, params, settings)
     batches = (given.take(slice(i, i + BATCH_ROLLERS)) for i in range(0, len(given), BATCH_ROLLERS))
     return _Plan(len(given), batches, None, None)
+
+
+#: Memory one kept trajectory row takes [bytes]: the simulated array, its table and the
+#: Parquet writer's buffers (the 13 float64 columns of ``trajectories.parquet`` each).
+BYTES_PER_TRAJECTORY_ROW = 3 * 13 * 8
+
+
+def _check_trajectory_memory(preset: Preset, n_kept: int) -> None:
+    """The kept trajectories are simulated in one array: refuse them before any work when
+    they would not fit (a long duration at a short interval)."""
+    if n_kept:
+        check_memory(
+            float(n_kept) * preset.trajectory_rows(),
+            BYTES_PER_TRAJECTORY_ROW,
+            what=f"trajectory rows ({n_kept} trajectories of {preset.trajectory_rows():,} rows)",
+            option="--keep-trajectories / --trajectory-interval / --duration",
+        )
 
 
 def _example_trajectories(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +14,11 @@ from reference_model import (
     RollerParameters,
     SimulationSettings,
 )
+from reference_model._initial import MAX_CAMPAIGN_ROLLERS
+from reference_model._parameters import steps_per_sample
+
+#: Most trajectories kept per (field, frequency) block (never more than a campaign's rollers).
+MAX_KEEP = MAX_CAMPAIGN_ROLLERS
 
 
 @dataclass(frozen=True)
@@ -47,6 +53,35 @@ class Preset:
     keep_per_frequency: int = 4
     trajectory_interval_s: float | None = None
     field_from_parameters: bool = True
+
+    def __post_init__(self) -> None:
+        keep = self.keep_per_frequency
+        if isinstance(keep, bool) or not isinstance(keep, int) or not 0 <= keep <= MAX_KEEP:
+            raise InputError(
+                f"keep_per_frequency (--keep-trajectories) must be a whole number from 0 to "
+                f"{MAX_KEEP:.0e}, got {str(keep)[:25]}"
+            )
+        interval = self.trajectory_interval_s
+        if interval is not None:
+            if not (math.isfinite(interval) and interval > 0):
+                raise InputError(
+                    f"the trajectory interval (--trajectory-interval) must be a positive number "
+                    f"of seconds, got {interval!r}"
+                )
+            if keep > 0:  # checked here, not after the whole campaign has run
+                record_every = steps_per_sample(interval, self.settings.dt)
+                n_steps = (self.settings.n_samples - 1) * self.settings.steps_per_sample
+                if n_steps % record_every:
+                    raise InputError(
+                        f"the duration {self.settings.duration_s:g} s must be a whole multiple "
+                        f"of the trajectory interval {interval:g} s (--trajectory-interval)"
+                    )
+
+    def trajectory_rows(self) -> int:
+        """Rows of one kept trajectory (t = 0 included)."""
+        interval = self.trajectory_interval_s or self.settings.sample_interval_s
+        record_every = steps_per_sample(interval, self.settings.dt)
+        return (self.settings.n_samples - 1) * self.settings.steps_per_sample // record_every + 1
 
     def for_parameters(self, params: RollerParameters) -> Preset:
         """This preset with the field that ``params`` fixes, if any (see

@@ -19,6 +19,7 @@ from reference_model import (
 
 from ..calibration._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
 from ._common import (
+    SEED,
     FloatList,
     command_line,
     force_option,
@@ -161,7 +162,7 @@ def _count_option(flag: str, name: str, minimum: int, text: str) -> Any:
 @seed_option("Seed of the search's rollers and of the Sobol design.")
 @click.option(
     "--check-seed",
-    type=click.IntRange(min=0),
+    type=SEED,
     help="Seed of the check's fresh rollers (default: seed + 1).",
 )
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")

@@ -34,11 +34,14 @@ class FloatList(click.ParamType):
         return items
 
 
+#: Seeds are recorded in the outputs, whose JSON is read back with integers of at most 20
+#: digits (and grids hold int64): 0 to 2^63 - 1.
+SEED = click.IntRange(min=0, max=2**63 - 1)
+
+
 def seed_option(help: str) -> Callable[[F], F]:
-    """``--seed``: a non-negative integer, default 0."""
-    return click.option(
-        "--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help
-    )
+    """``--seed``: an integer from 0 to 2^63 - 1, default 0."""
+    return click.option("--seed", type=SEED, default=0, show_default=True, help=help)
 
 
 def orientation_option(default: str | None, *, what: str) -> Callable[[F], F]:
