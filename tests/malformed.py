@@ -6,6 +6,7 @@ Every refused input must give exit code 2, exactly one line on stderr starting w
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -46,3 +47,14 @@ def cli_process(*args: str, **kwargs: object) -> subprocess.Popen[str]:
         text=True,
         **kwargs,
     )
+
+
+def without_digests(directory: Path) -> Path:
+    """Drop the files' digests from a dataset's manifest, as in a dataset written by an earlier
+    version or by another tool: its tables are then checked on their content alone (with the
+    digests, any change to a table is refused before those checks)."""
+    path = directory / "manifest.json"
+    manifest = json.loads(path.read_text())
+    manifest.pop("files", None)
+    path.write_text(json.dumps(manifest))
+    return directory

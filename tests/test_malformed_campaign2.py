@@ -311,3 +311,37 @@ def test_a_manifest_that_disagrees_with_its_rollers_is_refused(edit, expected, t
     copy = _edited(tiny, tmp_path, edit)
     refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
             expected=(expected,))  # fmt: skip
+
+
+# --- a table whose bytes changed decodes to other numbers: the manifest's digests ---------------
+
+
+@pytest.mark.parametrize("table", ["rollers.parquet", "trajectories.parquet"])
+@pytest.mark.parametrize("where", [0.35, 0.5, 0.65])
+def test_a_table_with_flipped_bytes_is_refused_by_its_digest(table, where, tmp_path, capsys):
+    """Bytes flipped in the middle of rollers.parquet decoded to a psi 149 deg off, or another
+    mean speed, and every command used it."""
+    import shutil
+
+    source = tmp_path / "src"
+    assert run(*QUICK[:-1], "2", "--out", str(source)) == 0
+    copy = tmp_path / "d"
+    shutil.copytree(source, copy)
+    data = bytearray((copy / table).read_bytes())
+    i = int(len(data) * where)
+    data[i : i + 8] = bytes(b ^ 0x5A for b in data[i : i + 8])
+    (copy / table).write_bytes(bytes(data))
+    for command in (["relabel", "--label-threshold-deg", "0.1"], ["explain"],
+                    ["predict-anomaly"], ["fit-sindy"]):  # fmt: skip
+        refused(tmp_path, capsys, command[0], "--data", str(copy), *command[1:],
+                expected=(table, "changed or damaged"))  # fmt: skip
+
+
+def test_a_table_added_after_the_dataset_was_written_is_refused(tiny, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "d"
+    shutil.copytree(tiny, copy)
+    shutil.copy(copy / "rollers.parquet", copy / "trajectories.parquet")
+    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
+            expected=("trajectories.parquet", "not recorded"))  # fmt: skip

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import run_cli as run
-from malformed import assert_one_line_error, snapshot
+from malformed import assert_one_line_error, snapshot, without_digests
 
 from mqr_discover import load_dataset, read_parameters
 
@@ -40,7 +40,7 @@ def _tampered(
     shutil.copytree(dataset, copy)
     rollers = pd.read_parquet(copy / "rollers.parquet")
     change(rollers).to_parquet(copy / "rollers.parquet", index=False)
-    return copy
+    return without_digests(copy)  # else the digest refuses any change first
 
 
 def _first_anomalous_or_regular(r: pd.DataFrame, label: str) -> int:
@@ -135,6 +135,7 @@ def test_tampered_trajectories_and_manifest_are_refused(dataset, tmp_path, capsy
     shutil.copytree(dataset, copy)
     traj = pd.read_parquet(copy / "trajectories.parquet")
     traj.assign(roller_id=traj["roller_id"] + 10**6).to_parquet(copy / "trajectories.parquet")
+    without_digests(copy)
     with pytest.raises(ValueError, match="has a trajectory but no row"):
         load_dataset(copy)
     manifest = json.loads((dataset / "manifest.json").read_text())

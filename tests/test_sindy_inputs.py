@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import run_cli
+from malformed import without_digests
 from sindy_independent import write_independent_dataset
 
 from mqr_discover import PRESETS, generate
@@ -40,7 +41,7 @@ def _corrupt(src: Path, dst: Path, table: str, change) -> Path:
     frame = pd.read_parquet(dst / table)
     frame = change(frame)
     frame.to_parquet(dst / table, index=False)
-    return dst
+    return without_digests(dst)  # data from elsewhere: checked on its content
 
 
 def _first(frame: pd.DataFrame) -> pd.Series:

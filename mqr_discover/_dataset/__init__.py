@@ -2,7 +2,7 @@
 its manifest), :class:`DatasetWriter` / :func:`write_dataset` (atomic)."""
 
 from ._dataset import Dataset
-from ._read import check_rollers, check_trajectories, load_dataset, read_manifest
+from ._read import check_files, check_rollers, check_trajectories, load_dataset, read_manifest
 from ._report import format_counts
 from ._write import (
     MANIFEST_FILE,
@@ -20,6 +20,7 @@ __all__ = [
     "TRAJECTORIES_FILE",
     "Dataset",
     "DatasetWriter",
+    "check_files",
     "check_rollers",
     "check_trajectories",
     "format_counts",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -26,7 +27,14 @@ from reference_model import (
     moment_angles,
 )
 
-from .._io import parquet_columns, read_json, read_table
+from .._io import (
+    MAX_TABLE_BYTES,
+    file_digest,
+    input_file,
+    parquet_columns,
+    read_json,
+    read_table,
+)
 from ._dataset import Dataset
 from ._write import MANIFEST_FILE, ROLLERS_FILE, TRAJECTORIES_FILE
 
@@ -40,12 +48,64 @@ _ANGLE_ATOL_DEG = 1e-6
 def read_manifest(directory: str | os.PathLike[str]) -> Manifest:
     """Read and check ``manifest.json`` of a dataset directory (bounded JSON, typed)."""
     path = Path(directory) / MANIFEST_FILE
+    return Manifest.from_dict(_raw_manifest(directory), str(path))
+
+
+def _raw_manifest(directory: str | os.PathLike[str]) -> Any:
+    path = Path(directory) / MANIFEST_FILE
     if not path.is_file():
         hint = ""
         if (Path(directory) / "tracks.parquet").is_file():
             hint = " (it is a tracks output: positions only)"
         raise InputError(f"{directory} is not a dataset: no {MANIFEST_FILE}{hint}")
-    return Manifest.from_dict(read_json(path, what="manifest"), str(path))
+    return read_json(path, what="manifest")
+
+
+def check_files(directory: str | os.PathLike[str], raw: Any) -> None:
+    """The dataset's Parquet files are those its manifest records (size and SHA-256).
+
+    Manifests written before the digests, or by other tools, record none: nothing to check.
+
+    Raises
+    ------
+    InputError
+        A recorded file is missing, of another size or content, or a Parquet file is there
+        that the manifest does not record.
+    """
+    directory = Path(directory)
+    where = directory / MANIFEST_FILE
+    if not isinstance(raw, dict) or "files" not in raw:
+        return
+    files = raw["files"]
+    names = (ROLLERS_FILE, TRAJECTORIES_FILE)
+    if not isinstance(files, dict) or not set(files) <= set(names):
+        raise InputError(f"{where}: 'files' must map {' and/or '.join(names)} to their digests")
+    for name in names:
+        path = directory / name
+        if name not in files:
+            if path.exists():
+                raise InputError(
+                    f"{path} is not recorded in {where}: it was added after the dataset was written"
+                )
+            continue
+        entry = files[name]
+        if not (
+            isinstance(entry, dict)
+            and isinstance(entry.get("bytes"), int)
+            and isinstance(entry.get("sha256"), str)
+        ):
+            raise InputError(f"{where}: files.{name} must give its bytes and sha256")
+        if not path.exists():
+            raise InputError(f"{directory} is not a dataset: no {name}")
+        input_file(path, what="dataset file", max_bytes=MAX_TABLE_BYTES)
+        actual = file_digest(path)
+        if actual != {"bytes": entry["bytes"], "sha256": entry["sha256"]}:
+            raise InputError(
+                f"{path} is not the file its manifest records ({actual['bytes']:,} bytes, "
+                f"sha256 {str(actual['sha256'])[:12]}..., recorded {entry['bytes']:,} bytes, "
+                f"{str(entry['sha256'])[:12]}...): it was changed or damaged after it was written (a "
+                "table of your own: remove 'files' from the manifest)"
+            )
 
 
 def read_parquet(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
@@ -249,7 +309,9 @@ def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = Fals
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"dataset directory {path} does not exist")
-    manifest = read_manifest(path)
+    raw = _raw_manifest(path)
+    manifest = Manifest.from_dict(raw, str(path / MANIFEST_FILE))
+    check_files(path, raw)
     rollers_path = path / ROLLERS_FILE
     rollers = check_rollers(
         read_parquet(rollers_path, tuple(ROLLER_COLUMNS)), manifest, str(rollers_path)

@@ -28,7 +28,14 @@ from reference_model import (
     trajectories_frame,
 )
 
-from .._io import atomic_directory, environment, package_version, utc_now, write_json
+from .._io import (
+    atomic_directory,
+    environment,
+    file_digest,
+    package_version,
+    utc_now,
+    write_json,
+)
 
 #: File names of the dataset directory.
 MANIFEST_FILE = "manifest.json"
@@ -60,8 +67,19 @@ def new_manifest(
 
 
 def write_manifest(directory: str | os.PathLike[str], manifest: Manifest) -> Path:
-    """Write ``manifest.json`` (strict JSON) into ``directory``; returns its path."""
-    return write_json(Path(directory) / MANIFEST_FILE, manifest.to_dict())
+    """Write ``manifest.json`` (strict JSON) into ``directory``; returns its path.
+
+    The manifest also records the size and SHA-256 of the dataset's Parquet files
+    (``files``), which :func:`~mqr_discover.load_dataset` checks: a file damaged or changed
+    after it was written is refused, whatever values it decodes to.
+    """
+    directory = Path(directory)
+    files = {
+        name: file_digest(directory / name)
+        for name in (ROLLERS_FILE, TRAJECTORIES_FILE)
+        if (directory / name).is_file()
+    }
+    return write_json(directory / MANIFEST_FILE, {**manifest.to_dict(), "files": files})
 
 
 class DatasetWriter:

@@ -26,6 +26,7 @@ from ._durable import append_line, replace_file
 from ._files import (
     MAX_CONFIG_BYTES,
     MAX_TABLE_BYTES,
+    file_digest,
     input_file,
     parquet_columns,
     read_table,
@@ -49,6 +50,7 @@ __all__ = [
     "check_output",
     "dumps_json",
     "environment",
+    "file_digest",
     "input_file",
     "inputs_read",
     "own_files",

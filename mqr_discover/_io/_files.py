@@ -71,6 +71,19 @@ def input_file(
     return path
 
 
+def file_digest(path: str | os.PathLike[str]) -> dict[str, int | str]:
+    """Size [bytes] and SHA-256 of a file, as an output's manifest records them."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as handle:
+        while chunk := handle.read(1 << 20):
+            digest.update(chunk)
+            size += len(chunk)
+    return {"bytes": size, "sha256": digest.hexdigest()}
+
+
 def read_text(
     path: str | os.PathLike[str], *, what: str = "file", max_bytes: int = MAX_CONFIG_BYTES
 ) -> str:

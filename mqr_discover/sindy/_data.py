@@ -25,7 +25,7 @@ from reference_model import (
     RollerParameters,
 )
 
-from .._dataset import Dataset
+from .._dataset import Dataset, check_files
 from .._io import parquet_columns, read_json, read_table
 from ._checks import check_trajectories
 from ._library import STATE
@@ -144,6 +144,7 @@ def _read_dataset(path: Path) -> tuple[Dataset, RollerParameters | None]:
         raise InputError(f"{path} is a `tracks` output (positions only): {_POSITIONS_ONLY}")
     if raw is None:
         raise InputError(f"{path} is not a dataset: no manifest.json")
+    check_files(path, raw)
     raw, claimed_values = _without_unstated_mobilities(raw, str(manifest_path))
     try:
         manifest = Manifest.from_dict(raw, str(manifest_path))
