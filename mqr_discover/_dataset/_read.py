@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
-import pyarrow.parquet as pq
 
 from reference_model import (
     LABEL_NAMES,
@@ -27,7 +27,14 @@ from reference_model import (
     moment_angles,
 )
 
-from .._io import MAX_TABLE_BYTES, input_file, read_json
+from .._io import (
+    MAX_TABLE_BYTES,
+    file_digest,
+    input_file,
+    parquet_columns,
+    read_json,
+    read_table,
+)
 from ._dataset import Dataset
 from ._write import MANIFEST_FILE, ROLLERS_FILE, TRAJECTORIES_FILE
 
@@ -41,30 +48,75 @@ _ANGLE_ATOL_DEG = 1e-6
 def read_manifest(directory: str | os.PathLike[str]) -> Manifest:
     """Read and check ``manifest.json`` of a dataset directory (bounded JSON, typed)."""
     path = Path(directory) / MANIFEST_FILE
+    return Manifest.from_dict(_raw_manifest(directory), str(path))
+
+
+def _raw_manifest(directory: str | os.PathLike[str]) -> Any:
+    path = Path(directory) / MANIFEST_FILE
     if not path.is_file():
         hint = ""
         if (Path(directory) / "tracks.parquet").is_file():
             hint = " (it is a tracks output: positions only)"
         raise InputError(f"{directory} is not a dataset: no {MANIFEST_FILE}{hint}")
-    return Manifest.from_dict(read_json(path, what="manifest"), str(path))
+    return read_json(path, what="manifest")
+
+
+def check_files(directory: str | os.PathLike[str], raw: Any) -> None:
+    """The dataset's Parquet files are those its manifest records (size and SHA-256).
+
+    Manifests written before the digests, or by other tools, record none: nothing to check.
+
+    Raises
+    ------
+    InputError
+        A recorded file is missing, of another size or content, or a Parquet file is there
+        that the manifest does not record.
+    """
+    directory = Path(directory)
+    where = directory / MANIFEST_FILE
+    if not isinstance(raw, dict) or "files" not in raw:
+        return
+    files = raw["files"]
+    names = (ROLLERS_FILE, TRAJECTORIES_FILE)
+    if not isinstance(files, dict) or not set(files) <= set(names):
+        raise InputError(f"{where}: 'files' must map {' and/or '.join(names)} to their digests")
+    for name in names:
+        path = directory / name
+        if name not in files:
+            if path.exists():
+                raise InputError(
+                    f"{path} is not recorded in {where}: it was added after the dataset was written"
+                )
+            continue
+        entry = files[name]
+        if not (
+            isinstance(entry, dict)
+            and isinstance(entry.get("bytes"), int)
+            and isinstance(entry.get("sha256"), str)
+        ):
+            raise InputError(f"{where}: files.{name} must give its bytes and sha256")
+        if not path.exists():
+            raise InputError(f"{directory} is not a dataset: no {name}")
+        input_file(path, what="dataset file", max_bytes=MAX_TABLE_BYTES)
+        actual = file_digest(path)
+        if actual != {"bytes": entry["bytes"], "sha256": entry["sha256"]}:
+            raise InputError(
+                f"{path} is not the file its manifest records ({actual['bytes']:,} bytes, "
+                f"sha256 {str(actual['sha256'])[:12]}..., recorded {entry['bytes']:,} bytes, "
+                f"{str(entry['sha256'])[:12]}...): it was changed or damaged after it was written (a "
+                "table of your own: remove 'files' from the manifest)"
+            )
 
 
 def read_parquet(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     """A Parquet file of a dataset with at least ``columns`` (one line when it is not)."""
     if not path.exists():
         raise InputError(f"{path.parent} is not a dataset: no {path.name}")
-    input_file(path, what="dataset file", max_bytes=MAX_TABLE_BYTES)
-    try:
-        present = pq.read_schema(path).names
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    present = parquet_columns(path, what="dataset file")
     missing = [c for c in columns if c not in present]
     if missing:
         raise InputError(f"{path} lacks column(s) {', '.join(missing)}")
-    try:
-        return pd.read_parquet(path)
-    except Exception as exc:
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    return read_table(path, what="dataset file")
 
 
 def check_rollers(rollers: pd.DataFrame, manifest: Manifest, where: str) -> pd.DataFrame:
@@ -166,6 +218,23 @@ def _check_blocks(rollers: pd.DataFrame, labels: pd.Series, manifest: Manifest, 
                     f"{where}: {int(row[name])} {name} rollers at {block}, the manifest says "
                     f"{int(row[f'{name}_m'])}"
                 )
+    for name in LABEL_NAMES:
+        if int((labels == name).sum()) != manifest.counts[name]:
+            raise InputError(
+                f"{where}: {int((labels == name).sum())} {name} rollers, the manifest's counts "
+                f"say {manifest.counts[name]}"
+            )
+    design = manifest.design
+    if design is not None:  # every block of the design, each with its n rollers
+        sizes = table.set_index(["field_mT", "frequency_hz"])[list(LABEL_NAMES)].sum(axis=1)
+        for field in design.fields_mT:
+            for frequency in design.frequencies_hz:
+                n = int(sizes.get((field, frequency), 0))
+                if n != design.n_per_frequency:
+                    raise InputError(
+                        f"{where}: {n} rollers at {frequency:g} Hz / {field:g} mT, the manifest's "
+                        f"design draws {design.n_per_frequency} per block"
+                    )
 
 
 def _check_design(rollers: pd.DataFrame, manifest: Manifest, where: str) -> None:
@@ -240,7 +309,9 @@ def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = Fals
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"dataset directory {path} does not exist")
-    manifest = read_manifest(path)
+    raw = _raw_manifest(path)
+    manifest = Manifest.from_dict(raw, str(path / MANIFEST_FILE))
+    check_files(path, raw)
     rollers_path = path / ROLLERS_FILE
     rollers = check_rollers(
         read_parquet(rollers_path, tuple(ROLLER_COLUMNS)), manifest, str(rollers_path)

@@ -25,8 +25,8 @@ from reference_model import (
     RollerParameters,
 )
 
-from .._dataset import Dataset
-from .._io import MAX_TABLE_BYTES, input_file, read_json
+from .._dataset import Dataset, check_files
+from .._io import parquet_columns, read_json, read_table
 from ._checks import check_trajectories
 from ._library import STATE
 
@@ -144,6 +144,7 @@ def _read_dataset(path: Path) -> tuple[Dataset, RollerParameters | None]:
         raise InputError(f"{path} is a `tracks` output (positions only): {_POSITIONS_ONLY}")
     if raw is None:
         raise InputError(f"{path} is not a dataset: no manifest.json")
+    check_files(path, raw)
     raw, claimed_values = _without_unstated_mobilities(raw, str(manifest_path))
     try:
         manifest = Manifest.from_dict(raw, str(manifest_path))
@@ -192,18 +193,12 @@ def _without_unstated_mobilities(raw: Any, where: str) -> tuple[Any, dict[str, f
 def _read_table(
     path: Path, columns: Sequence[str], *, positions_hint: bool = False
 ) -> pd.DataFrame:
-    import pyarrow.parquet as pq
-
-    input_file(path, what="table", max_bytes=MAX_TABLE_BYTES)
-    try:
-        present = pq.read_schema(path).names
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    present = parquet_columns(path)
     missing = [c for c in columns if c not in present]
     if missing:
         hint = f"; {_POSITIONS_ONLY}" if positions_hint and "mx_Am2" in missing else ""
         raise InputError(f"{path} lacks column(s) {', '.join(missing)}{hint}")
-    frame = pd.read_parquet(path)
+    frame = read_table(path)
     for c in columns:
         if c != "label" and not pd.api.types.is_numeric_dtype(frame[c]):
             raise InputError(f"{path}: column {c} must be numeric, got {frame[c].dtype}")
