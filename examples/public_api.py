@@ -37,7 +37,9 @@ from reference_model import (
 def sindy_tour(workdir: Path) -> float:
     """Fit, save, reload, and roll out a held-out roller; returns the relative error."""
     # The SINDy preset's design with fewer and shorter trajectories: 5 f x 3 B0 x 3 rollers, 1 s
-    preset = PRESETS["sindy"].with_overrides(n_per_frequency=3, keep_per_frequency=3, duration_s=1.0)
+    preset = PRESETS["sindy"].with_overrides(
+        n_per_frequency=3, keep_per_frequency=3, duration_s=1.0
+    )
     data = simulate_campaign(preset, seed=1)
     fit = fit_sindy(data, seed=0)
     print(fit.summary().splitlines()[0])
