@@ -7,6 +7,7 @@ from ._frames import (
     initial_conditions_from_frame,
     label_counts,
     merge_label_counts,
+    numeric_values,
     rollers_frame,
     trajectories_frame,
 )
@@ -96,6 +97,7 @@ __all__ = [
     "mean_turning_angle",
     "merge_label_counts",
     "moment_angles",
+    "numeric_values",
     "rollers_frame",
     "rotating_field",
     "simulate",

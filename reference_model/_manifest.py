@@ -177,15 +177,24 @@ class Manifest:
         counts = d.mapping("counts")
         if set(counts) != set(LABEL_NAMES) or not all(_is_int(v) for v in counts.values()):
             raise InputError(f"{where}: 'counts' must give an integer for each of {LABEL_NAMES}")
+        blocks = d.get("counts_per_frequency") or []
+        if not isinstance(blocks, list) or not all(
+            isinstance(b, dict) and all(_is_number(b.get(k)) for k in ("frequency_hz", "field_mT"))
+            for b in blocks
+        ):
+            raise InputError(
+                f"{where}: 'counts_per_frequency' must be a list of blocks, each with its "
+                "frequency_hz and field_mT"
+            )
         provenance = Provenance(
             **{f.name: d.get(f.name) for f in dataclasses.fields(Provenance)}  # type: ignore[arg-type]
         )
-        return cls(
+        manifest = cls(
             params=params,
             settings=settings,
             n_rollers=d.integer("n_rollers"),
             counts={k: int(v) for k, v in counts.items()},
-            counts_per_frequency=tuple(d.get("counts_per_frequency") or ()),
+            counts_per_frequency=tuple(blocks),
             seed=d.optional_integer("seed"),
             design=design,
             trajectory_interval_s=d.optional_number("trajectory_interval_s"),
@@ -197,6 +206,14 @@ class Manifest:
             version=str(d.get("version") or ""),
             schema_version=version,
         )
+        for key in ("frequencies_hz", "fields_mT"):  # written for readers; they follow the blocks
+            listed = d.get(key)
+            if listed is not None and listed != getattr(manifest, key):
+                raise InputError(
+                    f"{where}: '{key}' lists {listed} but the blocks of 'counts_per_frequency' "
+                    f"hold {getattr(manifest, key)}"
+                )
+        return manifest
 
 
 def _is_int(value: Any) -> bool:

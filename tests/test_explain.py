@@ -344,3 +344,21 @@ def test_cli_defaults_are_the_settings_defaults():
     settings = ExplainSettings()
     assert defaults["n_boot"] == settings.n_boot
     assert defaults["train_field_mT"] == settings.train_field_mT
+
+
+def test_a_small_dataset_is_split_by_label_alone_and_a_tiny_one_refused():
+    """Eight held-out rollers cannot cover nine label x frequency strata (sklearn raised a
+    ValueError, an internal error): the split then keeps both labels on either side."""
+    from mqr_discover.explanation._run import _split
+    from reference_model import InputError
+
+    frequencies = np.repeat([0.5, 1.0, 1.5, 2.0, 2.5], 6)
+    anomalous = np.tile([True, False, False, False, True, False], 5)
+    rollers = pd.DataFrame({"frequency_hz": frequencies, "anomalous": anomalous})
+    train, test = _split(rollers, 0.2, seed=0)  # 6 held out, 10 strata
+    assert len(test) == 6 and len(np.intersect1d(train, test)) == 0
+    assert len(train) + len(test) == len(rollers)
+    for part in (train, test):
+        assert set(anomalous[part]) == {True, False}
+    with pytest.raises(InputError, match="too few to hold"):
+        _split(rollers.iloc[:3], 0.2, seed=0)

@@ -89,6 +89,22 @@ TAMPERS: dict[str, tuple[Callable[[pd.DataFrame], pd.DataFrame], str]] = {
         lambda r: r.assign(v0_um_s=np.r_[-50.0, r["v0_um_s"].iloc[1:]]),
         "outside the manifest's design",
     ),
+    "a missing label": (
+        lambda r: r.assign(label=pd.Series([None] * len(r), dtype=object)),
+        "label is missing",
+    ),
+    "a direction outside the design": (
+        lambda r: r.assign(psi_deg=np.r_[1e300, r["psi_deg"].iloc[1:]]),
+        "psi_deg",
+    ),
+    "a moment component beyond float64's square": (  # overflowed with a warning line
+        lambda r: r.assign(m0_x_Am2=np.r_[1e300, r["m0_x_Am2"].iloc[1:]]),
+        "m0_norm_Am2 is not |m0|",
+    ),
+    "a negative mean speed": (
+        lambda r: r.assign(mean_speed_um_s=-r["mean_speed_um_s"]),
+        "mean_speed_um_s is negative",
+    ),
     "labels and counts moved together": (
         lambda r: r.assign(
             mean_turning_deg=np.r_[-r["mean_turning_deg"].iloc[0], r["mean_turning_deg"].iloc[1:]],
@@ -143,6 +159,9 @@ def test_tampered_trajectories_and_manifest_are_refused(dataset, tmp_path, capsy
         ("n_rollers", "120", "'n_rollers' must be an integer"),
         ("schema_version", 99, "schema_version 99 is not supported"),
         ("counts", {}, "'counts' must give an integer"),
+        ("frequencies_hz", manifest["frequencies_hz"][:-1], "'frequencies_hz' lists"),
+        ("fields_mT", [*manifest["fields_mT"], 6.0], "'fields_mT' lists"),
+        ("counts_per_frequency", [1, 2], "'counts_per_frequency' must be a list of blocks"),
     ):
         shutil.copytree(dataset, copy, dirs_exist_ok=True)
         (copy / "manifest.json").write_text(json.dumps({**manifest, key: value}))
@@ -241,3 +260,15 @@ def test_non_utf8_output_path_is_refused(tmp_path, capsys, no_simulation):
     assert run(*GENERATE, "--out", name) == 2
     assert_one_line_error(capsys.readouterr().err, "not valid UTF-8")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_explain_says_when_nothing_is_left_to_explain(dataset, tmp_path, capsys):
+    """All rollers straight (a huge label threshold) was an IndexError."""
+    straight = tmp_path / "straight"
+    assert run("relabel", "--data", str(dataset), "--label-threshold-deg", "1e6",
+               "--out", str(straight)) == 0  # fmt: skip
+    capsys.readouterr()
+    before = snapshot(tmp_path)
+    assert run("explain", "--data", str(straight), "--out", str(tmp_path / "out")) == 2
+    assert_one_line_error(capsys.readouterr().err, "no regular or anomalous rollers")
+    assert snapshot(tmp_path) == before

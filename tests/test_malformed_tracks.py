@@ -152,6 +152,43 @@ def test_frame_numbers_out_of_range_are_refused(frame, good, tmp_path, capsys):
     )
 
 
+def test_an_integer_beyond_float64_in_a_position_is_that_particles_error(good, tmp_path, capsys):
+    """A 400-digit x in a CSV was an OverflowError (an internal error) for the whole run."""
+    lines = tmp_path / "t.csv"
+    good.to_csv(lines, index=False)
+    text = lines.read_text().splitlines()
+    header = text[0].split(",")
+    row = text[3].split(",")
+    row[header.index("x")] = "9" * 400
+    lines.write_text("\n".join([*text[:3], ",".join(row), *text[4:]]) + "\n")
+    only = lines.with_name("one.csv")  # the same, for a table of that particle alone
+    first = good["particle"].iloc[0]
+    pd.read_csv(lines, dtype=str)[lambda t: t["particle"] == str(first)].to_csv(only, index=False)
+    refused(tmp_path, capsys, "--tracks", str(only), *BASE,
+            expected=("no particle can be analysed", "beyond", "inf"))  # fmt: skip
+
+
+@pytest.mark.parametrize("column", ["frame", "particle"])
+def test_a_missing_value_in_a_nullable_integer_column_is_refused(column, good, tmp_path, capsys):
+    """pandas' nullable Int64 with one missing frame was an internal error."""
+    table = good.astype({column: "Int64"})
+    table.loc[4, column] = pd.NA
+    path = tmp_path / "t.parquet"
+    table.to_parquet(path, index=False)
+    refused(
+        tmp_path, capsys, "--tracks", str(path), *BASE, expected=(f"column {column}", "missing")
+    )
+
+
+def test_a_table_whose_columns_are_not_plain_names_is_refused(good, tmp_path, capsys):
+    """A Parquet file with MultiIndex columns was an internal error (AttributeError)."""
+    table = good.copy()
+    table.columns = pd.MultiIndex.from_product([list(good.columns), ["a"]])
+    path = tmp_path / "t.parquet"
+    table.to_parquet(path)
+    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=("plain names", "frame"))
+
+
 @pytest.mark.parametrize("scale", [1e300, 1e20])
 def test_huge_coordinates_are_that_particles_error(scale, good, tmp_path, capsys):
     table = good.copy()

@@ -76,6 +76,10 @@ def _missing_roller(f: pd.DataFrame) -> pd.DataFrame:
     return f[~_first(f)]
 
 
+def _huge_field(f: pd.DataFrame) -> pd.DataFrame:  # overflowed with a warning line first
+    return f.assign(Bx_mT=f["Bx_mT"] * 1e300, By_mT=f["By_mT"] * 1e300)
+
+
 @pytest.mark.parametrize(
     ("table", "change", "words"),
     [
@@ -86,6 +90,7 @@ def _missing_roller(f: pd.DataFrame) -> pd.DataFrame:
         ("trajectories.parquet", _metres_per_second, ["vx_um_s", "um/s"]),
         ("rollers.parquet", _other_frequency, ["frequency_hz", "turn at"]),
         ("rollers.parquet", _missing_roller, ["has no row in rollers.parquet"]),
+        ("trajectories.parquet", _huge_field, ["Bx_mT, By_mT have magnitude inf"]),
     ],
 )
 def test_inputs_that_were_fitted_silently_and_wrongly_are_refused_in_one_line(
@@ -192,3 +197,16 @@ def test_one_roller_per_block_and_coarse_sampling_are_warned_about(tmp_path):
     assert fit.model.window_ is not None and fit.model.window_.samples_per_window >= 9
     assert fit.to_dict()["warnings"] == fit.warnings
     assert "warning:" in fit.summary()
+
+
+@pytest.mark.parametrize(
+    "option", [["--noise", "1e300"], ["--noise", "10.5"], ["--noise-sweep", "0,1e300"]]
+)
+def test_a_noise_beyond_the_bound_is_refused_before_fitting(tiny_sindy_dataset, tmp_path, capsys,
+                                                             option):  # fmt: skip
+    """--noise 1e300 overflowed the library into a LinAlgError (an internal error)."""
+    out = tmp_path / "fit"
+    assert run_cli("fit-sindy", "--data", str(tiny_sindy_dataset), *option, "--out", str(out)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "[0, 10]" in err, err
+    assert not out.exists()

@@ -24,6 +24,7 @@ from reference_model import (
     Manifest,
     classify,
     count_labels,
+    initial_conditions_from_frame,
     moment_angles,
 )
 
@@ -151,13 +152,22 @@ def check_rollers(rollers: pd.DataFrame, manifest: Manifest, where: str) -> pd.D
                 f"{where}: column {column} has {int(bad.sum())} non-finite value(s), e.g. at "
                 f"roller_id {ids.to_numpy()[bad][0]}"
             )
+    missing = rollers["label"].isna().to_numpy()
+    if missing.any():
+        raise InputError(f"{where}: label is missing for {_first(ids, missing)}")
     labels = rollers["label"].astype(str)
     unknown = sorted(set(labels) - set(LABEL_NAMES))
     if unknown:
-        raise InputError(f"{where} has unknown labels: {', '.join(unknown)}")
-    _check_derived(rollers, where)
+        raise InputError(f"{where} has unknown labels: {', '.join(map(repr, unknown))}")
+    negative = rollers["mean_speed_um_s"].to_numpy(np.float64) < 0
+    if negative.any():
+        raise InputError(f"{where}: mean_speed_um_s is negative for {_first(ids, negative)}")
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge component fails the check below
+        _check_derived(rollers, where)
     _check_labels(rollers, labels, manifest, where)
     _check_design(rollers, manifest, where)
+    # the rules every initial condition obeys, whichever way it came in (speeds > 0, |psi|, ...)
+    initial_conditions_from_frame(rollers, where=where)
     _check_blocks(rollers, labels, manifest, where)
     return rollers.assign(label=labels)
 
@@ -248,6 +258,7 @@ def _check_design(rollers: pd.DataFrame, manifest: Manifest, where: str) -> None
         ("field_mT", ~np.isin(rollers["field_mT"], design.fields_mT), "a field"),
         ("v0_um_s", _outside(rollers["v0_um_s"], design.speed_range_um_s), "a speed"),
         ("m0_norm_Am2", _outside(rollers["m0_norm_Am2"], design.moment_range_Am2), "a moment"),
+        ("psi_deg", _outside(rollers["psi_deg"], (0.0, 360.0)), "a direction"),
     )
     for column, bad, what in checks:
         if bad.any():

@@ -41,7 +41,7 @@ _EST = SindySettings()
     type=click.FloatRange(min=0),
     default=_RUN.noise,
     show_default=True,
-    help="Gaussian noise added before fitting, as a fraction of each variable's std.",
+    help="Gaussian noise added before fitting, as a fraction of each variable's std (0 to 10).",
 )
 @click.option(
     "--noise-sweep",

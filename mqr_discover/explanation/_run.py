@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 
@@ -100,6 +101,11 @@ def explain(
         names = tuple(f"{i}:{n}" for i, n in enumerate(names))
     table = binary_rollers(loaded)
     first = table[table["dataset"] == 0]
+    if first.empty:
+        raise InputError(
+            f"{names[0]} has no regular or anomalous rollers (all are straight at its label "
+            "threshold): nothing to explain"
+        )
     b0 = settings.train_field_mT
     b0 = float(first["field_mT"].mode().iloc[0]) if b0 is None else float(b0)
     at_b0 = first[np.isclose(first["field_mT"], b0)]
@@ -162,6 +168,14 @@ def _split(rollers: pd.DataFrame, test_fraction: float, seed: int) -> tuple[np.n
         same = counts[counts.index.str.startswith(label[i] + "|") & (counts >= 2)]
         if len(same):
             strata.iloc[i] = same.idxmax()
+    n_test = math.ceil(test_fraction * len(rollers))
+    if min(n_test, len(rollers) - n_test) < strata.nunique():
+        strata = pd.Series(label)  # too few rollers for every frequency: by label alone
+    if min(n_test, len(rollers) - n_test) < strata.nunique() or strata.value_counts().min() < 2:
+        raise InputError(
+            f"{len(rollers)} rollers are too few to hold {test_fraction:.0%} out with both labels "
+            "on either side; use a larger dataset"
+        )
     positions = np.arange(len(rollers))
     train, test = train_test_split(
         positions, test_size=test_fraction, stratify=strata.to_numpy(), random_state=seed

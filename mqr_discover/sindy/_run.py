@@ -11,7 +11,6 @@ reference simulator; always, rollouts against the data's own trajectories.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -32,7 +31,7 @@ from ._metrics import coef_rel_error, per_equation_errors, support_scores
 from ._model import MQRSindy
 from ._result import SindyFit
 from ._rollout import DataRollouts, HeldOut, data_rollouts, held_out_rollers, rollout_errors
-from ._settings import FitOptions, SindySettings, Truth
+from ._settings import FitOptions, SindySettings, Truth, check_noise
 from ._truth import true_equations
 
 FloatArray = NDArray[np.float64]
@@ -121,9 +120,8 @@ def _check_options(noise_sweep: Sequence[float] | None) -> None:
     if noise_sweep is not None:
         if len(noise_sweep) == 0:
             raise InputError("--noise-sweep is empty")
-        bad = [v for v in noise_sweep if not (math.isfinite(v) and v >= 0)]
-        if bad:
-            raise InputError(f"--noise-sweep values must be finite fractions >= 0, got {bad}")
+        for value in noise_sweep:
+            check_noise(value, "--noise-sweep values")
 
 
 def fit_sindy(

@@ -178,6 +178,22 @@ class SindySettings:
         return asdict(self)
 
 
+#: Largest noise fraction accepted: at 10 (1000 % of each variable's std) the states are 99 %
+#: noise by variance, and beyond the noisy states overflow the library's cubic terms.
+MAX_NOISE = 10.0
+
+
+def check_noise(value: object, option: str) -> None:
+    """A noise fraction is a finite number in [0, :data:`MAX_NOISE`] (``option`` names it)."""
+    if isinstance(value, bool) or not (
+        isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= MAX_NOISE
+    ):
+        raise InputError(
+            f"{option} must be a fraction of each variable's std in [0, {MAX_NOISE:g}], "
+            f"got {value!r}"
+        )
+
+
 @dataclass(frozen=True)
 class FitOptions:
     """What ``fit-sindy`` does with the data, besides the estimator's settings.
@@ -202,8 +218,6 @@ class FitOptions:
     def __post_init__(self) -> None:
         if self.truth not in TRUTHS:
             raise InputError(f"--truth must be one of {', '.join(TRUTHS)}, got {self.truth!r}")
-        if not (isinstance(self.noise, int | float) and math.isfinite(self.noise)
-                and self.noise >= 0):  # fmt: skip
-            raise InputError(f"--noise must be a finite fraction >= 0, got {self.noise!r}")
+        check_noise(self.noise, "--noise")
         if isinstance(self.seed, bool) or not (isinstance(self.seed, int) and self.seed >= 0):
             raise InputError(f"--seed must be an integer >= 0, got {self.seed!r}")

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import InputError
+from reference_model import InputError, numeric_values
 
 from .._io import read_table
 from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
@@ -115,20 +115,25 @@ def read_tracks_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     InputError
         For a missing, unreadable or malformed file, on one line naming it.
     """
-    return read_table(path, what="tracks table")
+    table = read_table(path, what="tracks table")
+    if not all(isinstance(c, str) for c in table.columns):  # a MultiIndex, numbers as names
+        raise InputError(
+            f"{path}: the tracks table's columns must be plain names (frame, particle, x, y), "
+            f"got {list(table.columns)[:4]}"
+        )
+    return table
 
 
 def _numbers(column: pd.Series, name: str) -> FloatArray:
-    if column.dtype == bool:
-        raise InputError(f"column {name} of the tracks table holds booleans; give numbers")
-    values = pd.to_numeric(column, errors="coerce")
-    text = column.notna() & values.isna()
+    """A column as float64, NaN where a value is missing (an integer beyond float64: ±inf)."""
+    values = numeric_values(column, name, "the tracks table")
+    text = column.notna().to_numpy() & np.isnan(values)
     if text.any():
         raise InputError(
             f"column {name} of the tracks table has non-numeric value(s), e.g. "
             f"{column[text].iloc[0]!r}"
         )
-    return values.to_numpy(np.float64)
+    return values
 
 
 def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArray:
@@ -136,6 +141,8 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
     what = f"column {name} of the tracks table"
     if column.dtype == bool:
         raise InputError(f"{what} holds booleans; give whole numbers")
+    if pd.api.types.is_integer_dtype(column.dtype) and column.hasnans:
+        raise InputError(f"{what} has {int(column.isna().sum())} missing value(s)")
     if pd.api.types.is_integer_dtype(column.dtype):
         if column.dtype == np.uint64 and len(column) and int(column.max()) > high:
             raise InputError(
