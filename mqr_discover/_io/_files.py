@@ -188,6 +188,7 @@ def read_table(
 def _csv_header(handle: BinaryIO) -> list[str]:
     """The column names of a CSV file (its first non-empty line); refuses repeated names,
     which pandas would silently rename (``x``, ``x.1``)."""
+    import collections
     import csv
     import io
 
@@ -195,7 +196,8 @@ def _csv_header(handle: BinaryIO) -> list[str]:
     try:
         for row in csv.reader(text):
             if any(cell.strip() for cell in row):
-                repeated = sorted({name for name in row if name and row.count(name) > 1})
+                counts = collections.Counter(name for name in row if name)
+                repeated = sorted(name for name, n in counts.items() if n > 1)
                 if repeated:
                     raise InputError(
                         f"the column name(s) {', '.join(repeated)} appear more than once in its "
