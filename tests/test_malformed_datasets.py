@@ -89,6 +89,10 @@ TAMPERS: dict[str, tuple[Callable[[pd.DataFrame], pd.DataFrame], str]] = {
         lambda r: r.assign(v0_um_s=np.r_[-50.0, r["v0_um_s"].iloc[1:]]),
         "outside the manifest's design",
     ),
+    "a missing roller_id (nullable integers)": (
+        lambda r: r.assign(roller_id=pd.array([None, *r["roller_id"].iloc[1:]], dtype="Int64")),
+        "roller_id is missing",
+    ),
     "a missing label": (
         lambda r: r.assign(label=pd.Series([None] * len(r), dtype=object)),
         "label is missing",

@@ -138,6 +138,8 @@ def check_rollers(rollers: pd.DataFrame, manifest: Manifest, where: str) -> pd.D
     ids = rollers["roller_id"]
     if not pd.api.types.is_integer_dtype(ids):
         raise InputError(f"{where}: roller_id must be integers, found {ids.dtype}")
+    if ids.hasnans:  # a nullable integer column
+        raise InputError(f"{where}: roller_id is missing in {int(ids.isna().sum())} row(s)")
     duplicated = ids[ids.duplicated()]
     if len(duplicated):
         raise InputError(f"{where}: roller_id {duplicated.iloc[0]} appears more than once")
@@ -282,8 +284,8 @@ def check_trajectories(
         values = trajectories[column]
         if not pd.api.types.is_numeric_dtype(values) or pd.api.types.is_bool_dtype(values):
             raise InputError(f"{where}: column {column} must be numbers, found {values.dtype}")
-        if column != "roller_id" and not np.isfinite(values.to_numpy(np.float64)).all():
-            raise InputError(f"{where}: column {column} has non-finite values")
+        if values.hasnans or not np.isfinite(values.to_numpy(np.float64)).all():
+            raise InputError(f"{where}: column {column} has missing or non-finite values")
     kept = pd.unique(trajectories["roller_id"])
     stray = np.setdiff1d(kept, rollers["roller_id"].to_numpy())
     if len(stray):
