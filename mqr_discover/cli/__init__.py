@@ -13,6 +13,7 @@ them, so that ``generate`` starts fast.
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -84,6 +85,17 @@ def _internal_error(exc: BaseException) -> None:
 
 #: Exit code of an internal error (a bug).
 EXIT_INTERNAL_ERROR = 1
+
+
+def entry_point() -> None:
+    """The ``mqr-discover`` executable: :func:`main` in a process that ends with it."""
+    try:
+        main()
+    finally:
+        # Everything still alive dies with the process: exempting it from the interpreter's
+        # last garbage collection saves 0.2-0.4 s a command once the compiled kernels are
+        # loaded (bench/startup.py). Outputs are closed and flushed by then.
+        gc.freeze()
 
 
 def main(argv: list[str] | None = None) -> None:
