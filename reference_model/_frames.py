@@ -199,6 +199,8 @@ def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:
     """Whole numbers within ±:data:`MAX_ROLLER_ID` as int64, or a ValueError."""
     if pd.api.types.is_bool_dtype(column):
         raise InputError(f"{path}: roller_id holds true/false values, not numbers")
+    if pd.api.types.is_integer_dtype(column) and column.hasnans:  # nullable integers
+        raise InputError(f"{path}: roller_id is missing in {int(column.isna().sum())} row(s)")
     if pd.api.types.is_integer_dtype(column):
         ids = column.to_numpy()
         big = (ids > MAX_ROLLER_ID) | (ids < -MAX_ROLLER_ID)  # exact, as integers

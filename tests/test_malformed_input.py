@@ -138,6 +138,28 @@ def test_roller_ids_that_do_not_fit_are_refused(ids, message, tmp_path, capsys, 
     refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic), expected=(message,))
 
 
+_IC = pd.DataFrame({"frequency_hz": [1.5, 1.5], "m0_x_Am2": [1e-11, 2e-11], "m0_y_Am2": 0.0,
+                    "m0_z_Am2": 0.0, "v0_um_s": [50.0, 80.0], "psi_deg": [0.0, 10.0]})  # fmt: skip
+
+
+def test_nullable_roller_ids_with_a_gap_are_refused(tmp_path, capsys, refused_cli):
+    """A missing id in pandas' nullable Int64 was cast to an arbitrary id, with a warning."""
+    ic = tmp_path / "ic.parquet"
+    _IC.assign(roller_id=pd.array([1, None], dtype="Int64")).to_parquet(ic, index=False)
+    refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic),
+                expected=("roller_id is missing in 1 row",))  # fmt: skip
+
+
+def test_a_table_whose_columns_are_not_plain_names_is_refused(tmp_path, capsys, refused_cli):
+    """MultiIndex columns in a Parquet file were an internal error (TypeError)."""
+    ic = tmp_path / "ic.parquet"
+    table = _IC.copy()
+    table.columns = pd.MultiIndex.from_product([list(_IC.columns), ["a"]])
+    table.to_parquet(ic)
+    refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic),
+                expected=("its columns must be plain names",))  # fmt: skip
+
+
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_boolean_columns_are_not_numbers(suffix, tmp_path):
     frame = pd.DataFrame(

@@ -164,10 +164,13 @@ def read_table(
         # through a Python file object: pyarrow cannot open a path that is not UTF-8
         with open(path, "rb") as handle:
             if kind == "parquet":
-                return pd.read_parquet(handle, columns=None if columns is None else list(columns))
-            header = _csv_header(handle)
-            handle.seek(0)
-            frame = pd.read_csv(handle)
+                frame = pd.read_parquet(
+                    handle, columns=None if columns is None else list(columns)
+                )
+            else:
+                header = _csv_header(handle)
+                handle.seek(0)
+                frame = pd.read_csv(handle)
     except MemoryError:
         raise
     except InputError as exc:
@@ -175,7 +178,11 @@ def read_table(
     except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"{what} {path} is not a readable {kind.upper()} table: {reason}") from exc
-    if not isinstance(frame.index, pd.RangeIndex):
+    if not all(isinstance(c, str) for c in frame.columns):  # a MultiIndex, numbers as names
+        raise InputError(
+            f"{what} {path}: its columns must be plain names, got {list(frame.columns)[:4]}"
+        )
+    if kind == "csv" and not isinstance(frame.index, pd.RangeIndex):
         # pandas takes the first column(s) as an index when rows have more fields than the
         # header, shifting every value one column to the right
         raise InputError(

@@ -115,13 +115,7 @@ def read_tracks_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     InputError
         For a missing, unreadable or malformed file, on one line naming it.
     """
-    table = read_table(path, what="tracks table")
-    if not all(isinstance(c, str) for c in table.columns):  # a MultiIndex, numbers as names
-        raise InputError(
-            f"{path}: the tracks table's columns must be plain names (frame, particle, x, y), "
-            f"got {list(table.columns)[:4]}"
-        )
-    return table
+    return read_table(path, what="tracks table")
 
 
 def _numbers(column: pd.Series, name: str) -> FloatArray:
