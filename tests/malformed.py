@@ -58,3 +58,16 @@ def without_digests(directory: Path) -> Path:
     manifest.pop("files", None)
     path.write_text(json.dumps(manifest))
     return directory
+
+
+def not_a_regular_file(kind: str, path: Path) -> tuple[Path, str]:
+    """An input that is no regular file: ``fifo`` or ``directory`` made at ``path``, or
+    ``device`` (``/dev/zero``, endless); with the words its refusal must contain."""
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "device":
+        return Path("/dev/zero"), "is not a regular file"
+    else:
+        path.mkdir()
+        return path, "is a directory"
+    return path, "is not a regular file"

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import run_cli as run
-from malformed import assert_one_line_error, snapshot, without_digests
+from malformed import assert_one_line_error, not_a_regular_file, snapshot, without_digests
 
 from mqr_discover import load_dataset, read_parameters
 
@@ -208,19 +208,11 @@ def test_hostile_parameter_files_are_one_line(tmp_path, capsys, no_simulation, t
         read_parameters(path)
 
 
-@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "directory"])
+@pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
 def test_inputs_that_are_not_regular_files_are_refused_at_once(
     tmp_path, capsys, no_simulation, kind
 ):
-    if kind == "fifo":
-        path = tmp_path / "fifo"
-        os.mkfifo(path)
-    elif kind == "dev-zero":
-        path = Path("/dev/zero")
-    else:
-        path = tmp_path / "dir.json"
-        path.mkdir()
-    expected = "is a directory" if kind == "directory" else "is not a regular file"
+    path, expected = not_a_regular_file(kind, tmp_path / "input.json")
     for args in (
         [*GENERATE, "--parameters", str(path)],
         ["generate", "--initial-conditions", str(path), "--quiet"],

@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from helpers import run_cli as run
-from malformed import assert_one_line_error, cli_process, snapshot
+from malformed import assert_one_line_error, cli_process, not_a_regular_file, snapshot
 
 from mqr_discover.sweep import (
     MAX_POINTS,
@@ -261,12 +261,18 @@ def test_a_partition_with_flipped_bytes_is_recomputed_and_refused_by_readers(
     same_as_clean(finished, clean)
 
 
-def test_swapped_partitions_are_recomputed(finished, clean):
-    points = finished / "points"
-    a, b = points / "point-000001.parquet", points / "point-000003.parquet"
-    a.rename(points / "tmp")
+def _swap(a: Path, b: Path) -> None:
+    """Exchange two files' contents (their names stay)."""
+    spare = a.with_name("spare")
+    a.rename(spare)
     b.rename(a)
-    (points / "tmp").rename(b)
+    spare.rename(b)
+
+
+def test_swapped_partitions_are_recomputed(finished, clean):
+    _swap(
+        finished / "points" / "point-000001.parquet", finished / "points" / "point-000003.parquet"
+    )
     with pytest.warns(PartitionWarning, match="2 finished partition"):
         result = run_sweep(grid_from_mapping(Q), finished, SERIAL)
     assert sorted(pid for pid, _ in result.rejected) == [1, 3]
@@ -275,11 +281,9 @@ def test_swapped_partitions_are_recomputed(finished, clean):
 
 def test_swapped_partitions_with_their_ledger_lines_swapped_too_are_caught(finished, clean):
     """The checksums then match: the rows inside the files name the other point."""
-    points = finished / "points"
-    a, b = points / "point-000001.parquet", points / "point-000003.parquet"
-    a.rename(points / "tmp")
-    b.rename(a)
-    (points / "tmp").rename(b)
+    _swap(
+        finished / "points" / "point-000001.parquet", finished / "points" / "point-000003.parquet"
+    )
     ledger = finished / "ledger.jsonl"
     records = [json.loads(line) for line in ledger.read_text().splitlines()]
     by_id = {r["point_id"]: r for r in records}
@@ -587,14 +591,7 @@ def test_sigterm_says_what_it_kept_and_how_to_resume(tmp_path, clean):
 
 @pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
 def test_a_grid_that_is_not_a_regular_file_is_refused_at_once(kind, tmp_path, capsys):
-    if kind == "fifo":
-        grid = tmp_path / "grid.fifo"
-        os.mkfifo(grid)
-    elif kind == "device":
-        grid = Path("/dev/zero")
-    else:
-        grid = tmp_path / "dir.toml"
-        grid.mkdir()
+    grid, _ = not_a_regular_file(kind, tmp_path / "grid.toml")
     err = refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"),
                   root=tmp_path)  # fmt: skip
     assert str(grid) in err or "directory" in err

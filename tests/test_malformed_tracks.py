@@ -5,7 +5,6 @@ Each case is tried as reported and in a variant."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,7 @@ import pandas as pd
 import pytest
 from helpers import forbidden_kernels
 from helpers import run_cli as run
-from malformed import assert_one_line_error, snapshot
+from malformed import assert_one_line_error, not_a_regular_file, snapshot
 
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
 from reference_model import CampaignDesign
@@ -40,6 +39,14 @@ def refused(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) 
     return line
 
 
+def analysed(tmp_path: Path, table: str) -> Path:
+    """``tracks`` on a table whose bad particles are only theirs to fail: exit 0; the output."""
+    out = tmp_path / "out"
+    assert run("tracks", "--tracks", table, *BASE, "--bootstrap", "0", "--quiet",
+               "--out", str(out)) == 0  # fmt: skip
+    return out
+
+
 def _csv(tmp_path: Path, table: pd.DataFrame, name: str = "t.csv") -> str:
     path = tmp_path / name
     table.to_csv(path, index=False)
@@ -51,14 +58,8 @@ def _csv(tmp_path: Path, table: pd.DataFrame, name: str = "t.csv") -> str:
 
 @pytest.mark.parametrize("kind", ["fifo", "directory"])
 def test_a_table_that_is_not_a_regular_file(kind, tmp_path, capsys):
-    path = tmp_path / "t.csv"
-    if kind == "fifo":
-        os.mkfifo(path)
-        expected = ("not a regular file",)
-    else:
-        path.mkdir()
-        expected = ("is a directory",)
-    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=(str(path), *expected))
+    path, expected = not_a_regular_file(kind, tmp_path / "t.csv")
+    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=(str(path), expected))
 
 
 @pytest.mark.parametrize("extra", [",5", ",5,6,7"])
@@ -103,21 +104,7 @@ def test_particle_ids_beyond_two_to_the_53_stay_exact(good, tmp_path, capsys):
     table = good.copy()
     ids = sorted(table["particle"].unique())
     table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big + 1})
-    out = tmp_path / "out"
-    assert (
-        run(
-            "tracks",
-            "--tracks",
-            _csv(tmp_path, table),
-            *BASE,
-            "--bootstrap",
-            "0",
-            "--quiet",
-            "--out",
-            str(out),
-        )
-        == 0
-    )
+    out = analysed(tmp_path, _csv(tmp_path, table))
     capsys.readouterr()
     assert sorted(pd.read_parquet(out / "tracks.parquet")["particle"]) == [big, big + 1]
 
@@ -154,17 +141,13 @@ def test_frame_numbers_out_of_range_are_refused(frame, good, tmp_path, capsys):
 
 def test_an_integer_beyond_float64_in_a_position_is_that_particles_error(good, tmp_path, capsys):
     """A 400-digit x in a CSV was an OverflowError (an internal error) for the whole run."""
-    lines = tmp_path / "t.csv"
-    good.to_csv(lines, index=False)
-    text = lines.read_text().splitlines()
-    header = text[0].split(",")
-    row = text[3].split(",")
-    row[header.index("x")] = "9" * 400
-    lines.write_text("\n".join([*text[:3], ",".join(row), *text[4:]]) + "\n")
-    only = lines.with_name("one.csv")  # the same, for a table of that particle alone
-    first = good["particle"].iloc[0]
-    pd.read_csv(lines, dtype=str)[lambda t: t["particle"] == str(first)].to_csv(only, index=False)
-    refused(tmp_path, capsys, "--tracks", str(only), *BASE,
+    table = good.astype(str)  # written as it stands: a CSV holds any number of digits
+    victim = table["particle"] == table["particle"].iloc[0]
+    table.loc[table.index[victim][3], "x"] = "9" * 400
+    out = analysed(tmp_path, _csv(tmp_path, table))
+    assert "beyond" in capsys.readouterr().out
+    assert len(pd.read_parquet(out / "tracks.parquet")) == 1
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, table[victim], "one.csv"), *BASE,
             expected=("no particle can be analysed", "beyond", "inf"))  # fmt: skip
 
 
@@ -186,7 +169,14 @@ def test_a_table_whose_columns_are_not_plain_names_is_refused(good, tmp_path, ca
     table.columns = pd.MultiIndex.from_product([list(good.columns), ["a"]])
     path = tmp_path / "t.parquet"
     table.to_parquet(path)
-    refused(tmp_path, capsys, "--tracks", str(path), *BASE, expected=("plain names", "frame"))
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        str(path),
+        *BASE,
+        expected=("its columns must be plain names", "frame"),
+    )
 
 
 @pytest.mark.parametrize("scale", [1e300, 1e20])
@@ -194,21 +184,7 @@ def test_huge_coordinates_are_that_particles_error(scale, good, tmp_path, capsys
     table = good.copy()
     victim = table["particle"] == table["particle"].iloc[0]
     table.loc[victim, ["x", "y"]] *= scale
-    out = tmp_path / "out"
-    assert (
-        run(
-            "tracks",
-            "--tracks",
-            _csv(tmp_path, table),
-            *BASE,
-            "--bootstrap",
-            "0",
-            "--quiet",
-            "--out",
-            str(out),
-        )
-        == 0
-    )
+    out = analysed(tmp_path, _csv(tmp_path, table))
     printed = capsys.readouterr().out
     assert "beyond" in printed and "--pixel-size-um" in printed
     assert len(pd.read_parquet(out / "tracks.parquet")) == 1
