@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -208,7 +209,7 @@ class CampaignDesign:
             ("frequencies_hz", self.frequencies_hz, "n_per_frequency"),
             ("fields_mT", self.fields_mT, "n_per_frequency"),
         ):
-            twice = sorted({v for v in values if values.count(v) > 1})
+            twice = sorted(v for v, n in collections.Counter(values).items() if n > 1)
             if twice:  # one block drawn twice: its counts would be listed twice
                 raise InputError(
                     f"{name} lists {', '.join(f'{v:g}' for v in twice)} more than once: give "
