@@ -164,9 +164,7 @@ def read_table(
         # through a Python file object: pyarrow cannot open a path that is not UTF-8
         with open(path, "rb") as handle:
             if kind == "parquet":
-                frame = pd.read_parquet(
-                    handle, columns=None if columns is None else list(columns)
-                )
+                frame = pd.read_parquet(handle, columns=None if columns is None else list(columns))
             else:
                 header = _csv_header(handle)
                 handle.seek(0)
