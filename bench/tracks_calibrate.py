@@ -29,8 +29,13 @@ import numpy as np
 import pandas as pd
 
 from mqr_discover._inputs import read_parameters
-from mqr_discover.calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
-from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
+from mqr_discover.tracks import (
+    TracksCalibrationSettings,
+    TracksSettings,
+    analyze_tracks,
+    calibrate_from_tracks,
+    simulate_tracks,
+)
 from reference_model import CampaignDesign, RollerParameters, simulate
 
 TRUTH = RollerParameters(mu_r=5e13, mu_perp=8e13, mu_t=3.5e13)

@@ -18,10 +18,7 @@ from .anomaly import (
 from .calibration import (
     CalibrationResult,
     CalibrationSettings,
-    TracksCalibrationResult,
-    TracksCalibrationSettings,
     calibrate,
-    calibrate_from_tracks,
     load_calibration,
     read_target,
 )
@@ -42,7 +39,16 @@ from .sweep import (
     read_sweep_rollers,
     run_sweep,
 )
-from .tracks import InferSettings, TracksResult, TracksSettings, analyze_tracks, simulate_tracks
+from .tracks import (
+    InferSettings,
+    TracksCalibrationResult,
+    TracksCalibrationSettings,
+    TracksResult,
+    TracksSettings,
+    analyze_tracks,
+    calibrate_from_tracks,
+    simulate_tracks,
+)
 
 __version__: str
 

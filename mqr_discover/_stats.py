@@ -18,6 +18,9 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+#: Coverage of every interval the toolkit reports.
+CONFIDENCE = 0.95
+
 
 def z_value(confidence: float) -> float:
     """Two-sided standard-normal quantile of ``confidence`` (1.96 at 0.95)."""

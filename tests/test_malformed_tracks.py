@@ -5,6 +5,7 @@ Each case is tried as reported and in a variant."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -85,18 +86,21 @@ def test_a_symlink_to_a_non_table_is_one_line(target, tmp_path, capsys):
 # --- values in the table -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("ep", [-1.0, -1e-9])
-def test_a_negative_ep_is_refused(ep, good, tmp_path, capsys):
+@pytest.mark.parametrize("ep", [-1.0, -1e-9, -4272.0, np.nan])
+def test_a_negative_or_missing_ep_is_unknown_and_counted(ep, good, tmp_path, capsys):
+    """trackpy writes a negative ep where its background estimate exceeds the signal: that
+    localisation's uncertainty is unknown, the table is trackpy's own and is analysed."""
     table = good.assign(ep=0.1)
-    table.loc[5, "ep"] = ep
-    refused(
-        tmp_path,
-        capsys,
-        "--tracks",
-        _csv(tmp_path, table),
-        *BASE,
-        expected=("column ep", "negative"),
-    )
+    table.loc[[5, 6, 40], "ep"] = ep
+    out = analysed(tmp_path, _csv(tmp_path, table))
+    printed = capsys.readouterr().out
+    assert "ep unknown" in printed and "for 3 of" in printed
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["n_ep_unknown"] == 3
+    result = pd.read_parquet(out / "tracks.parquet")
+    assert int(result["n_ep_unknown"].sum()) == 3
+    # the known ep still sets the noise where it agrees with the track's own estimate
+    assert np.all(result["noise_ep_um"] > 0)
 
 
 def test_particle_ids_beyond_two_to_the_53_stay_exact(good, tmp_path, capsys):

@@ -11,8 +11,14 @@ import pytest
 from helpers import run_cli as run
 
 from mqr_discover._inputs import read_parameters
-from mqr_discover.calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
-from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks, simulate_tracks
+from mqr_discover.tracks import (
+    InferSettings,
+    TracksCalibrationSettings,
+    TracksSettings,
+    analyze_tracks,
+    calibrate_from_tracks,
+    simulate_tracks,
+)
 from mqr_discover.tracks._model import Drive, trajectory
 from reference_model import CampaignDesign, RollerParameters
 
@@ -111,3 +117,66 @@ def test_a_directory_that_is_not_a_tracks_output_is_one_line(
     assert run("calibrate", "--tracks", str(bad), "--quiet", "--out", str(tmp_path / "never")) == 2
     assert_one_line_error(capsys.readouterr().err, expected)
     assert not (tmp_path / "never").exists()
+
+
+def _monotone_each_side(values, deltas) -> bool:
+    d = np.asarray(deltas)[np.argsort(values)]
+    i0 = int(np.argmin(d))
+    return bool(np.all(np.diff(d[: i0 + 1]) <= 0) and np.all(np.diff(d[i0:]) >= 0))
+
+
+def test_the_stored_profiles_are_monotone_each_side_and_rise_past_the_threshold(
+    tracks_dirs, tmp_path
+):
+    result = calibrate_from_tracks(tracks_dirs, TracksCalibrationSettings(seed=1, n_starts=32))
+    out = result.save(tmp_path / "cal")
+    payload = json.loads((out / "calibration.json").read_text())
+    threshold = payload["fit"]["threshold_delta_chi2"]
+    for name, ratio in payload["ratios"].items():
+        values, deltas = ratio["profile"]["values"], ratio["profile"]["delta_chi2"]
+        assert _monotone_each_side(values, deltas), (name, values, deltas)
+        # both sides reach the threshold, so the interval ends are crossings, not the walk's end
+        order = np.argsort(values)
+        assert deltas[order[0]] > threshold and deltas[order[-1]] > threshold
+        low, high = ratio["interval"]
+        assert low < ratio["value"] < high
+        # the reported interval holds the profile's and the bootstrap's
+        assert low <= ratio["profile_interval"][0] and high >= ratio["profile_interval"][1]
+    assert (out / "calibration.png").stat().st_size > 0
+    # every particle has its outcome: informing, or a reason why not
+    assert all(p["informs"] or p["reason"] for p in payload["particles"])
+    assert payload["rounds"] and payload["rounds"][-1]["ratios"]
+
+
+def test_a_particles_errors_include_the_ratios_uncertainty(tracks_dirs):
+    """The state's covariance is the joint one: larger than the particle's own block alone."""
+    result = calibrate_from_tracks(tracks_dirs, TracksCalibrationSettings(seed=1, n_starts=32))
+    informing = [p for p in result.particles if p.informs]
+    assert informing and all(p.state["m0_norm_err_Am2"] > 0 for p in informing)
+    assert np.all(np.isfinite([p.state["m0_elevation_err_deg"] for p in informing]))
+
+
+def test_one_recording_given_twice_is_refused_naming_both(tracks_dirs, tmp_path, capsys):
+    """By content: a copy under another name counts the same particles twice."""
+    import shutil
+
+    from malformed import assert_one_line_error
+
+    copy = tmp_path / "copy"
+    shutil.copytree(tracks_dirs[0], copy)
+    for again in (str(tracks_dirs[0]) + "/", str(copy)):
+        assert run("calibrate", "--tracks", str(tracks_dirs[0]), "--tracks", again, "--quiet",
+                   "--out", str(tmp_path / "never")) == 2  # fmt: skip
+        line = assert_one_line_error(capsys.readouterr().err, "same positions")
+        assert str(tracks_dirs[0]) in line
+    assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.parametrize("option", [("--orientation", "angles"), ("--n-per-frequency", "5"),
+                                    ("--fit-field",)])  # fmt: skip
+def test_options_that_do_not_apply_to_tracks_are_refused(option, tracks_dirs, tmp_path, capsys):
+    from malformed import assert_one_line_error
+
+    assert run("calibrate", "--tracks", str(tracks_dirs[0]), *option, "--quiet",
+               "--out", str(tmp_path / "never")) == 2  # fmt: skip
+    assert_one_line_error(capsys.readouterr().err, option[0], "does not apply")

@@ -8,7 +8,6 @@ from ._result import CALIBRATION_FILE, CalibrationResult
 from ._run import calibrate, parameter_space, run_calibration
 from ._settings import FIELD_BOUNDS_T, MOBILITY_BOUNDS, CalibrationSettings
 from ._target import PAPER_TARGET, STATISTICS, Target, TargetGroup, TargetRow, read_target
-from ._tracks import TracksCalibrationResult, TracksCalibrationSettings, calibrate_from_tracks
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -32,10 +31,7 @@ __all__ = [
     "Target",
     "TargetGroup",
     "TargetRow",
-    "TracksCalibrationResult",
-    "TracksCalibrationSettings",
     "calibrate",
-    "calibrate_from_tracks",
     "check",
     "load_calibration",
     "parameter_space",

@@ -13,11 +13,10 @@ from scipy.stats import chi2
 
 from reference_model import PARAMETER_SYMBOLS
 
+from .._stats import CONFIDENCE
 from ._objective import CRNObjective, FloatArray, effective_size, group_fraction
 from ._search import XATOL_FRACTION, nelder_mead
 
-#: Confidence level of the profile intervals and of the Fisher half-widths.
-CONFIDENCE = 0.95
 #: Rise of the deviance that bounds a 95 % profile interval (chi-square, 1 degree of freedom).
 PROFILE_THRESHOLD = float(chi2.ppf(CONFIDENCE, 1))
 

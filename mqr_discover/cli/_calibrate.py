@@ -220,12 +220,29 @@ def calibrate(**opts: Any) -> None:
     click.echo(f"-> {opts['out']}/calibration.json, calibration.png")
 
 
+#: The options that apply to ``calibrate --tracks``; any other given with it is refused.
+_TRACKS_OPTIONS = frozenset({"tracks_dirs", "out", "force", "seed", "quiet", "threads"})
+
+
 def _calibrate_tracks(opts: dict[str, Any]) -> None:
     """``calibrate --tracks``: one library call (:func:`calibrate_from_tracks`)."""
-    from ..calibration._tracks import TracksCalibrationSettings, calibrate_from_tracks
+    from ..tracks import TracksCalibrationSettings, calibrate_from_tracks
 
     if opts["target"] is not None:
         raise InputError("--tracks and --target are two calibrations: give one")
+    ctx = click.get_current_context()
+    given = sorted(
+        param.opts[0]
+        for param in ctx.command.params
+        if param.name not in _TRACKS_OPTIONS
+        and param.name is not None
+        and ctx.get_parameter_source(param.name) is click.core.ParameterSource.COMMANDLINE
+    )
+    if given:
+        raise InputError(
+            f"{', '.join(given)} does not apply to calibrate --tracks (it takes --tracks, "
+            "--out, --force, --seed and --quiet)"
+        )
     result = calibrate_from_tracks(
         opts["tracks_dirs"],
         TracksCalibrationSettings(seed=opts["seed"]),
@@ -234,4 +251,4 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
     )
     out = result.save(opts["out"], force=opts["force"])
     click.echo(result.summary())
-    click.echo(f"-> {out}/calibration.json")
+    click.echo(f"-> {out}/calibration.json, calibration.png")

@@ -9,13 +9,10 @@ import pandas as pd
 
 from reference_model import LABEL_NAMES
 
-from .._stats import fraction_interval
+from .._stats import CONFIDENCE, fraction_interval
 from ._grid import SweepGrid
 from ._points import flat_value
 from ._store import POINTS, Partition, partition_name
-
-#: Coverage of the interval on the anomalous fraction.
-CONFIDENCE = 0.95
 
 
 def summary_frame(grid: SweepGrid, partitions: Mapping[int, Partition]) -> pd.DataFrame:

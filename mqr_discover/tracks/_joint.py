@@ -1,13 +1,17 @@
-"""The mobility ratios fitted jointly with every tracked particle's initial state.
+"""The shared unknowns of tracked rollers fitted jointly with every particle's initial state.
 
 The model has an exact symmetry: (m0, μ_r, μ_⊥, μ̃_t) → (m0/k, k μ_r, k μ_⊥, k μ̃_t) leaves every
 trajectory unchanged (c = μ_r/(a μ̃_t), g m_z = a μ̃_t m_z and μ_⊥ m × B are invariant), so tracks
-determine μ_⊥/μ_r and μ̃_t/μ_r and not the scale, which a convention fixes (μ_r held). The
-unknowns are q = (ln μ_⊥/μ_r, ln μ̃_t/μ_r) and five state coordinates per particle; each
-particle's residuals depend on its own state and on q only, so a Levenberg–Marquardt step
-solves the per-particle 5 x 5 blocks and a Schur complement for q (as in bundle adjustment).
-The residuals are weighted by each particle's noise, so the cost is a χ²; only particles that
-the model fits (rms <= a factor x noise) inform q.
+determine μ_⊥/μ_r and μ̃_t/μ_r and not the scale, which a convention fixes (μ_r held).
+
+The shared unknowns are ``q = (ln μ_⊥/μ_r, ln μ̃_t/μ_r, δφ_1, …, δφ_G)``: the two log ratios and,
+per recording (group), a correction δφ [deg] to the field phase its particles were analysed
+with (a recording's phase is common to its particles; a fitted one carries the error of the
+mobilities it was fitted with). Each particle has five state coordinates. A particle's residuals
+depend on its own state and on q only, so a Levenberg–Marquardt step solves the per-particle
+5 × 5 blocks and a Schur complement for the free shared unknowns (as in bundle adjustment). The
+residuals are weighted by each particle's noise, so the cost is a χ²; only the ``inliers``
+inform q, the other particles' states follow it.
 """
 
 from __future__ import annotations
@@ -25,13 +29,20 @@ from ._model import Drive, fit_step, positions
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 #: The free ratios, in the order of q.
 RATIO_NAMES = ("mu_perp/mu_r", "mu_t/mu_r")
-#: Relative step of the forward differences in q (a step in ln ratio).
+#: Shared unknowns that are ratios (the first of q); the others are phase corrections [deg].
+N_RATIOS = 2
+#: Step of the forward differences in a log ratio, and in a phase correction [deg].
 Q_STEP = 1e-5
+PHASE_STEP_DEG = 1e-4
 #: Bounds of each ratio while fitting.
 RATIO_BOUNDS = (1.0 / 64.0, 64.0)
+#: Coordinates of a particle's state, and its start position profiled out with it.
+STATE_DIM = 5
+PROFILED_DIM = 2
 
 
 @dataclass(eq=False)
@@ -45,7 +56,8 @@ class JointParticle:
     index : ndarray (n,) — their frames from the first
     span : int — frames of the window (gaps included)
     noise_um : float
-    phase_deg : float — field phase at the first frame [deg]
+    phase_deg : float — field phase at the first frame the particle was analysed with [deg]
+        (the recording's correction δφ is added to it)
     theta : ndarray (5,) — state in the track's frame (updated by the fit)
     v_bound_um_s : float — bound of v_e's components [µm/s]
     """
@@ -60,17 +72,22 @@ class JointParticle:
     v_bound_um_s: float
 
     def window(self, span: int) -> JointParticle:
-        """The same particle over its first ``span`` frames."""
+        """The same particle over its first ``span`` frames (its state shared, not copied)."""
         keep = self.index < span
         return JointParticle(
             self.key, self.data[keep], self.index[keep], min(span, self.span), self.noise_um,
             self.phase_deg, self.theta, self.v_bound_um_s,
         )  # fmt: skip
 
+    @property
+    def n_residuals(self) -> int:
+        """Residuals of the particle (two per position)."""
+        return int(self.data.size)
+
 
 @dataclass(eq=False)
 class Group:
-    """Particles recorded with one field and frame interval."""
+    """Particles recorded with one field, frame interval and phase."""
 
     drive: Drive
     particles: list[JointParticle] = field(default_factory=list)
@@ -83,11 +100,19 @@ def ratio_params(base: RollerParameters, q: FloatArray) -> RollerParameters:
     )
 
 
+def shared_start(base: RollerParameters, n_groups: int) -> FloatArray:
+    """q at ``base``'s ratios with no phase correction."""
+    return np.concatenate(
+        (np.log([base.mu_perp / base.mu_r, base.mu_t / base.mu_r]), np.zeros(n_groups))
+    )
+
+
 def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
     """Residuals (K, 2n) of model positions (K, span, 2), start profiled out, over the noise."""
-    diff = p.data[None] - model[:, p.index]
-    diff -= diff.mean(axis=1, keepdims=True)
-    out = diff.reshape(diff.shape[0], -1) / p.noise_um
+    with np.errstate(invalid="ignore", over="ignore"):  # a candidate that diverged: inf
+        diff = p.data[None] - model[:, p.index]
+        diff -= diff.mean(axis=1, keepdims=True)
+        out = diff.reshape(diff.shape[0], -1) / p.noise_um
     out[~np.isfinite(out).all(axis=1)] = np.inf
     return out  # type: ignore[no-any-return]
 
@@ -127,13 +152,24 @@ def _simulate(
         return out
 
 
+def _phases(group: Group, q: FloatArray, g: int) -> FloatArray:
+    return np.array([p.phase_deg for p in group.particles]) + float(q[N_RATIOS + g])
+
+
 @dataclass(frozen=True, eq=False)
 class Linearised:
-    """Residuals and Jacobians of every particle at one point."""
+    """Residuals and Jacobians of every particle at one point.
 
-    r: list[FloatArray]  # (2n,)
-    a: list[FloatArray]  # (2n, 5)
-    b: list[FloatArray]  # (2n, len(free))
+    Attributes
+    ----------
+    r : list of ndarray (2n,) — weighted residuals
+    a : list of ndarray (2n, 5) — their derivatives in the particle's state
+    b : list of ndarray (2n, len(free)) — in the free shared unknowns
+    """
+
+    r: list[FloatArray]
+    a: list[FloatArray]
+    b: list[FloatArray]
 
 
 def residuals(
@@ -144,10 +180,9 @@ def residuals(
     params = ratio_params(base, q)
     steps = steps or [group_step(g, params) for g in groups]
     out: list[FloatArray] = []
-    for g, dt_s in zip(groups, steps, strict=True):
+    for gi, (g, dt_s) in enumerate(zip(groups, steps, strict=True)):
         thetas = np.array([p.theta for p in g.particles])
-        phases = np.array([p.phase_deg for p in g.particles])
-        model = _simulate(g, thetas, phases, params, dt_s)
+        model = _simulate(g, thetas, _phases(g, q, gi), params, dt_s)
         out.extend(_weighted(p, model[i : i + 1])[0] for i, p in enumerate(g.particles))
     return out
 
@@ -159,36 +194,47 @@ def linearise(
     free: tuple[int, ...],
     steps: list[float],
 ) -> Linearised:
-    """Residuals and forward-difference Jacobians in the states and the free ratios, at one
-    integration step per group."""
+    """Residuals and forward-difference Jacobians in the states and the free shared unknowns,
+    at one integration step per group."""
     params = ratio_params(base, q)
     rs, as_, bs = [], [], []
-    for g, dt_s in zip(groups, steps, strict=True):
+    for gi, (g, dt_s) in enumerate(zip(groups, steps, strict=True)):
         k = len(g.particles)
         thetas = np.array([p.theta for p in g.particles])
-        phases = np.array([p.phase_deg for p in g.particles])
-        h = 1e-6 * np.maximum(np.abs(thetas), SCALE[:5])
+        phases = _phases(g, q, gi)
+        h = 1e-6 * np.maximum(np.abs(thetas), SCALE[:STATE_DIM])
         batch = np.concatenate(
-            [thetas[:, None, :], thetas[:, None, :] + h[:, :, None] * np.eye(5)[None]], axis=1
+            [thetas[:, None, :], thetas[:, None, :] + h[:, :, None] * np.eye(STATE_DIM)[None]],
+            axis=1,
         )
-        model = _simulate(g, batch.reshape(-1, 5), np.repeat(phases, 6), params, dt_s)
+        model = _simulate(g, batch.reshape(-1, STATE_DIM), np.repeat(phases, 6), params, dt_s)
         model = model.reshape(k, 6, -1, 2)
-        shifted = []
+        shifted: list[tuple[FloatArray | None, float]] = []
         for j in free:
-            dq = np.array(q, dtype=np.float64)
-            dq[j] += Q_STEP
-            shifted.append(_simulate(g, thetas, phases, ratio_params(base, dq), dt_s))
+            if j < N_RATIOS:
+                dq = np.array(q, dtype=np.float64)
+                dq[j] += Q_STEP
+                shifted.append((_simulate(g, thetas, phases, ratio_params(base, dq), dt_s), Q_STEP))
+            elif j == N_RATIOS + gi:
+                shifted.append((_simulate(g, thetas, phases + PHASE_STEP_DEG, params, dt_s),
+                                PHASE_STEP_DEG))  # fmt: skip
+            else:  # another recording's phase
+                shifted.append((None, 1.0))
         for i, p in enumerate(g.particles):
             r6 = _weighted(p, model[i])
             r0 = r6[0]
             rs.append(r0)
             as_.append(((r6[1:] - r0) / h[i][:, None]).T)
-            cols = [(_weighted(p, s[i : i + 1])[0] - r0) / Q_STEP for s in shifted]
+            cols = [
+                np.zeros_like(r0) if s is None else (_weighted(p, s[i : i + 1])[0] - r0) / d
+                for s, d in shifted
+            ]
             bs.append(np.column_stack(cols) if cols else np.zeros((len(r0), 0)))
     return Linearised(rs, as_, bs)
 
 
-def _particles(groups: list[Group]) -> list[JointParticle]:
+def particles_of(groups: list[Group]) -> list[JointParticle]:
+    """Every particle, in group order."""
     return [p for g in groups for p in g.particles]
 
 
@@ -199,38 +245,81 @@ def chi2_per_particle(
     return np.array([float(np.sum(r * r)) for r in residuals(groups, base, q, steps)])
 
 
+@dataclass(frozen=True, eq=False)
+class Blocks:
+    """Per particle, the normal equations' blocks at one point (Gauss–Newton, no damping).
+
+    Attributes
+    ----------
+    h : list of ndarray (5, 5) or None — AᵀA (None where the residuals are not finite)
+    c : list of ndarray (5, nf) or None — AᵀB
+    s : ndarray (K, nf, nf) — each particle's Schur term BᵀB − Cᵀ H⁻¹ C
+    t : ndarray (K, nf) — each particle's reduced gradient Bᵀr − Cᵀ H⁻¹ Aᵀr
+    """
+
+    h: list[FloatArray | None]
+    c: list[FloatArray | None]
+    s: FloatArray
+    t: FloatArray
+
+
+def blocks(lin: Linearised) -> Blocks:
+    """The per-particle Schur terms of a linearisation: summed over a set of particles (or
+    weighted, for a bootstrap) they give that set's normal equations in the shared unknowns."""
+    nf = lin.b[0].shape[1] if lin.b else 0
+    hs: list[FloatArray | None] = []
+    cs: list[FloatArray | None] = []
+    s = np.zeros((len(lin.r), nf, nf))
+    t = np.zeros((len(lin.r), nf))
+    for i, (a, b, r) in enumerate(zip(lin.a, lin.b, lin.r, strict=True)):
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(r)) and np.all(np.isfinite(b))):
+            hs.append(None)
+            cs.append(None)
+            continue
+        h = a.T @ a + 1e-12 * np.eye(STATE_DIM)
+        c = a.T @ b
+        hinv_c = np.linalg.solve(h, c)
+        s[i] = b.T @ b - c.T @ hinv_c
+        t[i] = b.T @ r - hinv_c.T @ (a.T @ r)
+        hs.append(h)
+        cs.append(c)
+    return Blocks(hs, cs, s, t)
+
+
 def lm(
     groups: list[Group],
     base: RollerParameters,
     q: FloatArray,
     free: tuple[int, ...],
-    inliers: NDArray[np.bool_],
+    inliers: BoolArray,
     *,
     max_iter: int = 40,
     tol: float = 1e-3,
     deadline: Callable[[], bool] | None = None,
     steps: list[float] | None = None,
 ) -> tuple[FloatArray, float, int]:
-    """Levenberg–Marquardt on the free ratios and every state, the ratios informed by the
-    ``inliers`` only (outliers' states follow the ratios but do not move them).
+    """Levenberg–Marquardt on the free shared unknowns and every state, the shared unknowns
+    informed by the ``inliers`` only (outliers' states follow q but do not move it).
 
     ``tol`` is the smallest improvement of χ² (absolute) that continues; ``steps`` fixes the
     integration step of each group for the whole run (else it follows the ratios).
 
     Returns
     -------
-    q : ndarray — the ratios (logs) at the end
+    q : ndarray — the shared unknowns at the end
     chi2 : float — χ² of the inliers there
     n_iter : int
     """
     q = np.array(q, dtype=np.float64)
-    particles = _particles(groups)
+    particles = particles_of(groups)
     lower, upper = [], []
     for p in particles:
         lo, hi = bounds(p.v_bound_um_s, False)
         lower.append(lo)
         upper.append(hi)
-    q_lo, q_hi = np.log(RATIO_BOUNDS[0]), np.log(RATIO_BOUNDS[1])
+    q_lo = np.full(len(q), -np.inf)
+    q_hi = np.full(len(q), np.inf)
+    q_lo[:N_RATIOS], q_hi[:N_RATIOS] = np.log(RATIO_BOUNDS[0]), np.log(RATIO_BOUNDS[1])
     lam = 1e-3
     fixed = steps is not None
     steps = list(steps) if steps is not None else margin_steps(groups, base, q)
@@ -238,10 +327,10 @@ def lm(
     chi = np.array([float(np.sum(r * r)) for r in lin.r])
     current = float(np.sum(chi[inliers]))
     n_iter = 0
+    nf = len(free)
     for n_iter in range(1, max_iter + 1):  # noqa: B007
         if deadline is not None and deadline():
             break
-        nf = len(free)
         hs: list[FloatArray | None] = []
         gs: list[FloatArray | None] = []
         cs: list[FloatArray | None] = []
@@ -255,7 +344,7 @@ def lm(
                 cs.append(None)
                 continue
             h = a.T @ a
-            h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(5)
+            h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(STATE_DIM)
             g = a.T @ r
             c = a.T @ b
             hs.append(h)
@@ -269,8 +358,7 @@ def lm(
                 t += b.T @ r - c.T @ hinv_g
         dq = np.zeros(len(q))
         if nf:
-            dq_free = -np.linalg.solve(s + 1e-12 * np.eye(nf), t)
-            dq[list(free)] = dq_free
+            dq[list(free)] = -np.linalg.solve(s + 1e-12 * np.eye(nf), t)
         trial_q = np.clip(q + dq, q_lo, q_hi)
         old = [p.theta.copy() for p in particles]
         for i, p in enumerate(particles):
@@ -278,8 +366,7 @@ def lm(
             if h_i is None or g_i is None or c_i is None:
                 continue
             rhs = g_i + (c_i @ dq[list(free)] if nf else 0.0)
-            step = -np.linalg.solve(h_i, rhs)
-            p.theta = np.clip(p.theta + step, lower[i], upper[i])
+            p.theta = np.clip(p.theta - np.linalg.solve(h_i, rhs), lower[i], upper[i])
         trial_chi = chi2_per_particle(groups, base, trial_q, steps)
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
@@ -304,50 +391,3 @@ def lm(
             if lam > 1e8:
                 break
     return q, current, n_iter
-
-
-def refine_states(
-    groups: list[Group],
-    base: RollerParameters,
-    q: FloatArray,
-    steps: list[float],
-    *,
-    max_nfev: int = 60,
-) -> FloatArray:
-    """Every particle's state fitted on its own at the ratios ``q`` (trust-region reflective
-    from its current state, inside its bounds); returns each particle's χ².
-
-    At given ratios the particles are independent, so each converges at its own pace: this is
-    the exact profiled χ² that the joint steps only approach.
-    """
-    from scipy.optimize import least_squares
-
-    from ._infer import Problem
-
-    params = ratio_params(base, q)
-    out = []
-    for g, dt_s in zip(groups, steps, strict=True):
-        for p in g.particles:
-            problem = Problem(p.data, p.index, g.drive, p.phase_deg, params)
-            problem.dt_s = dt_s
-            lo, hi = bounds(p.v_bound_um_s, False)
-            start = np.clip(p.theta, lo, hi)
-            r0 = problem.fun(start)
-            if not np.all(np.isfinite(r0)):
-                out.append(np.inf)
-                continue
-            try:
-                sol = least_squares(
-                    problem.fun, start, jac=problem.jac, bounds=(lo, hi), method="trf",
-                    x_scale=SCALE[:5], max_nfev=max_nfev,
-                )  # fmt: skip
-            except (ValueError, np.linalg.LinAlgError):
-                out.append(float(np.sum(r0**2)) / p.noise_um**2)
-                continue
-            cost = float(np.sum(sol.fun**2))
-            if np.isfinite(cost) and cost <= float(np.sum(r0**2)):
-                p.theta = sol.x
-            else:
-                cost = float(np.sum(r0**2))
-            out.append(cost / p.noise_um**2)
-    return np.array(out)

@@ -48,7 +48,11 @@ class Track:
     xy_um : ndarray, shape (n, 2)
         Positions [µm] at t = frames × Δt.
     ep_um : float or None
-        Median localisation uncertainty from the table's ``ep`` column [µm], if there is one.
+        Median localisation uncertainty from the table's known ``ep`` values [µm], if there
+        are any.
+    n_ep_unknown : int
+        Positions whose ``ep`` is negative or missing: trackpy writes a negative ``ep`` where
+        its background estimate exceeds the spot's signal, i.e. the uncertainty is unknown.
     """
 
     particle: int
@@ -56,6 +60,7 @@ class Track:
     frames: IntArray
     xy_um: FloatArray
     ep_um: float | None
+    n_ep_unknown: int = 0
 
     @property
     def n_frames(self) -> int:
@@ -210,7 +215,8 @@ def split_tracks(
     ------
     InputError
         For a missing column, non-numeric values, ids or frames that cannot be held exactly,
-        a negative ``ep``, or an empty table.
+        or an empty table. A negative or missing ``ep`` is that position's uncertainty unknown
+        (counted in the track's ``n_ep_unknown``), never an error.
     """
     missing = [c for c in TRACK_COLUMNS if c not in table.columns]
     if missing:
@@ -229,14 +235,11 @@ def split_tracks(
         xy[:, 1] = -xy[:, 1]
     ep = None
     if "ep" in table.columns:
+        # trackpy's own table, as it writes it: a negative ep (background estimate above the
+        # signal) or a missing one says "unknown" for that localisation
         ep_px = _numbers(table["ep"], "ep")
-        if np.any(ep_px < 0):
-            raise InputError(
-                f"column ep of the tracks table has negative value(s), e.g. "
-                f"{ep_px[ep_px < 0][0]:g}: trackpy's ep is a localisation uncertainty >= 0 "
-                "[pixels] (leave it empty or drop the column to estimate the noise)"
-            )
-        ep = ep_px * float(pixel_size_um)
+        with np.errstate(over="ignore", invalid="ignore"):
+            ep = np.where(ep_px >= 0, ep_px * float(pixel_size_um), np.nan)
     tracks: list[Track] = []
     skipped: list[Skipped] = []
     order = np.lexsort((frame, particle))
@@ -246,11 +249,14 @@ def split_tracks(
         if reason is not None:
             skipped.append(Skipped(int(pid), len(rows), reason))
             continue
-        ep_um = None
-        if ep is not None and np.isfinite(ep[rows]).any():
-            ep_um = float(np.nanmedian(ep[rows]))
+        ep_um, n_unknown = None, 0
+        if ep is not None:
+            known = np.isfinite(ep[rows])
+            n_unknown = int((~known).sum())
+            if known.any():
+                ep_um = float(np.median(ep[rows][known]))
         first = int(frame[rows[0]])
-        tracks.append(Track(int(pid), first, frame[rows] - first, xy[rows], ep_um))
+        tracks.append(Track(int(pid), first, frame[rows] - first, xy[rows], ep_um, n_unknown))
     return tracks, skipped
 
 

@@ -62,6 +62,13 @@ def summary_lines(
         + ", ".join(f"{k} for {int(v)}" for k, v in sources.items())
         + f" (median {float(np.median(t['noise_um'])):.3g} um)"
     )
+    unknown = int(t["n_ep_unknown"].sum()) if "n_ep_unknown" in t else 0
+    if unknown:
+        lines.append(
+            f"ep unknown (negative or missing: trackpy's background above the signal) for "
+            f"{unknown} of {int(t['n_frames'].sum())} positions of the particles analysed; "
+            "their noise is the median of the known ep, or the track's own estimate"
+        )
     lines.append(orientation_line(orientation))
     if "converged" in t:
         ok = t["converged"].to_numpy(bool)
@@ -105,6 +112,7 @@ def manifest(
         "skipped": [dataclasses.asdict(s) for s in skipped],
         "label_counts": {n: int((t["label"] == n).sum()) for n in LABEL_NAMES},
         "n_uncertain": int(t["label_uncertain"].sum()),
+        "n_ep_unknown": int(t["n_ep_unknown"].sum()) if "n_ep_unknown" in t else 0,
         "noise_sources": {str(k): int(v) for k, v in t["noise_source"].value_counts().items()},
         "warnings": list(warnings),
         "wall_time_s": wall_time_s,

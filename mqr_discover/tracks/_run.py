@@ -159,6 +159,7 @@ def _analyze_one(
         "noise_um": p.noise_um,
         "noise_source": p.noise_source,
         "noise_ep_um": math.nan if track.ep_um is None else track.ep_um,
+        "n_ep_unknown": track.n_ep_unknown,
         "noise_estimated_um": p.noise_estimated_um,
         "noise_estimated_err_um": p.noise_estimated_err_um,
         "smoothing_window": p.smoothed.window,

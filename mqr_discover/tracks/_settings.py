@@ -41,14 +41,14 @@ MAX_FIGURE_PARTICLES = 12
 MAX_ORIENTATION_PARTICLES = 200
 
 
-def _check_range(value: float, low: float, high: float, name: str, flag: str, unit: str) -> None:
+def check_range(value: float, low: float, high: float, name: str, flag: str, unit: str) -> None:
     if not (isinstance(value, int | float) and math.isfinite(value) and low <= value <= high):
         raise InputError(
             f"{name} ({flag}) must be a number from {low:g} to {high:g} {unit}, got {value!r}"
         )
 
 
-def _check_count(value: int, low: int, high: int, name: str, flag: str) -> None:
+def check_count(value: int, low: int, high: int, name: str, flag: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise InputError(
             f"{name} ({flag}) must be a whole number from {low} to {high}, got {value!r}"
@@ -92,12 +92,12 @@ class InferSettings:
                 f"fit_window_s (--fit-window-s) must be positive and at most 1e6 s (and cover "
                 f"at least {MIN_FIT_FRAMES} frames), got {self.fit_window_s!r}"
             )
-        _check_count(self.n_starts, 1, 1 << 40, "n_starts", "--starts")
-        _check_count(self.n_refine, 1, 64, "n_refine", "n_refine")
-        _check_count(self.max_rounds, 1, MAX_ROUNDS, "max_rounds", "max_rounds")
-        _check_count(self.n_stages, 1, MAX_STAGES, "n_stages", "n_stages")
-        _check_range(self.converged_factor, 1.0, 100.0, "converged_factor", "converged_factor", "")
-        _check_range(self.max_seconds, 0.0, 1e6, "max_seconds", "--fit-budget-s", "s")
+        check_count(self.n_starts, 1, 1 << 40, "n_starts", "--starts")
+        check_count(self.n_refine, 1, 64, "n_refine", "n_refine")
+        check_count(self.max_rounds, 1, MAX_ROUNDS, "max_rounds", "max_rounds")
+        check_count(self.n_stages, 1, MAX_STAGES, "n_stages", "n_stages")
+        check_range(self.converged_factor, 1.0, 100.0, "converged_factor", "converged_factor", "")
+        check_range(self.max_seconds, 0.0, 1e6, "max_seconds", "--fit-budget-s", "s")
 
     def largest_batch(self) -> int:
         """Starts evaluated together in the last round."""
@@ -167,18 +167,18 @@ class TracksSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _check_range(
+        check_range(
             self.frame_interval_s, *FRAME_INTERVAL_RANGE_S, "frame_interval_s",
             "--frame-interval-s", "s",
         )  # fmt: skip
-        _check_range(
+        check_range(
             self.pixel_size_um, *PIXEL_SIZE_RANGE_UM, "pixel_size_um", "--pixel-size-um", "um"
         )
-        _check_range(self.frequency_hz, *FREQUENCY_RANGE_HZ, "frequency_hz", "--frequency-hz", "Hz")
+        check_range(self.frequency_hz, *FREQUENCY_RANGE_HZ, "frequency_hz", "--frequency-hz", "Hz")
         if self.field_mT is not None:
-            _check_range(self.field_mT, *FIELD_RANGE_MT, "field_mT", "--field-mT", "mT")
+            check_range(self.field_mT, *FIELD_RANGE_MT, "field_mT", "--field-mT", "mT")
         if self.field_phase_deg != "auto":
-            _check_range(
+            check_range(
                 self.field_phase_deg, -1e6, 1e6, "field_phase_deg", "--field-phase-deg",
                 "deg (or 'auto')",
             )  # fmt: skip
@@ -186,12 +186,12 @@ class TracksSettings:
             raise InputError(
                 f"y_axis (--y-axis) must be one of up, down, auto, got {self.y_axis!r}"
             )
-        _check_count(self.n_bootstrap, 0, 1 << 40, "n_bootstrap", "--bootstrap")
-        _check_range(self.confidence, 0.5, 0.9999, "confidence", "confidence", "")
-        _check_range(self.label_threshold_deg, 0.0, 180.0, "label_threshold_deg", "--label-threshold-deg", "deg")  # fmt: skip
-        _check_count(self.min_frames, MIN_FRAMES, 1 << 30, "min_frames", "--min-frames")
-        _check_count(self.max_gap_frames, 0, 1000, "max_gap_frames", "--max-gap-frames")
-        _check_count(
+        check_count(self.n_bootstrap, 0, 1 << 40, "n_bootstrap", "--bootstrap")
+        check_range(self.confidence, 0.5, 0.9999, "confidence", "confidence", "")
+        check_range(self.label_threshold_deg, 0.0, 180.0, "label_threshold_deg", "--label-threshold-deg", "deg")  # fmt: skip
+        check_count(self.min_frames, MIN_FRAMES, 1 << 30, "min_frames", "--min-frames")
+        check_count(self.max_gap_frames, 0, 1000, "max_gap_frames", "--max-gap-frames")
+        check_count(
             self.orientation_particles, 1, MAX_ORIENTATION_PARTICLES, "orientation_particles",
             "--orientation-particles",
         )  # fmt: skip
@@ -206,7 +206,7 @@ class TracksSettings:
                     raise InputError(
                         f"figure_particles (--figure-particles) takes whole particle ids, got {p!r}"
                     )
-        _check_count(self.seed, 0, 2**63 - 1, "seed", "--seed")
+        check_count(self.seed, 0, 2**63 - 1, "seed", "--seed")
         window_frames = self.fit.fit_window_s / self.frame_interval_s + 1
         if self.infer and window_frames < MIN_FIT_FRAMES:
             raise InputError(
