@@ -231,15 +231,15 @@ def test_a_field_phase_is_inferred_in_the_field_frame():
     the inferred state, given in the field's frame, is the same either way."""
     initial = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=1).sample(seed=777)
     dt = 0.04
-    base = simulate_tracks(initial, frame_interval_s=dt, n_frames=51, noise_um=0.2, seed=9)
+    base = simulate_tracks(
+        initial, frame_interval_s=dt, n_frames=51, noise_um=0.2, seed=9, y_axis="up"
+    )
     c, s = np.cos(np.radians(-50.0)), np.sin(np.radians(-50.0))
     turned = base.assign(x=c * base.x - s * base.y, y=s * base.x + c * base.y)
     fit = InferSettings(fit_window_s=2.0)
-    plain = analyze_tracks(base, TracksSettings(dt, 1.0, 1.0, infer=True, n_bootstrap=0, fit=fit))
-    phased = analyze_tracks(
-        turned,
-        TracksSettings(dt, 1.0, 1.0, field_phase_deg=50.0, infer=True, n_bootstrap=0, fit=fit),
-    )
+    common = {"infer": True, "n_bootstrap": 0, "fit": fit, "y_axis": "up"}
+    plain = analyze_tracks(base, TracksSettings(dt, 1.0, 1.0, **common))
+    phased = analyze_tracks(turned, TracksSettings(dt, 1.0, 1.0, field_phase_deg=50.0, **common))
     a, b = plain.table.iloc[0], phased.table.iloc[0]
     for col in ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2"):
         assert b[col] == pytest.approx(a[col], abs=3 * a[col.replace("_Am2", "_err_Am2")] + 1e-15)
@@ -365,7 +365,7 @@ def test_most_particles_fragments_warns_with_the_search_range_the_data_need():
 def test_a_mirrored_recording_says_which_options_to_check():
     initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=1618)
     table = simulate_tracks(
-        initial, frame_interval_s=0.04, n_frames=76, noise_um=0.3, seed=2, y_axis="down"
+        initial, frame_interval_s=0.04, n_frames=76, noise_um=0.3, seed=2, y_axis="up"
     )
     settings = TracksSettings(
         0.04, 1.0, 1.5, infer=True, n_bootstrap=0, fit=InferSettings(fit_window_s=2.0, max_rounds=1)
@@ -373,5 +373,5 @@ def test_a_mirrored_recording_says_which_options_to_check():
     result = analyze_tracks(table, settings)
     assert any("most fits did not converge" in w and "--y-axis" in w for w in result.warnings)
     assert "warning: most fits did not converge" in result.summary()
-    fixed = analyze_tracks(table, dataclasses.replace(settings, y_axis="down"))
+    fixed = analyze_tracks(table, dataclasses.replace(settings, y_axis="up"))
     assert not fixed.warnings and fixed.table["converged"].all()

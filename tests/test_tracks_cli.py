@@ -108,7 +108,7 @@ def test_every_default_of_tracks_is_the_librarys():
     defaults = {p.name: p.default for p in tracks.params}
     for name, value in expected.items():
         assert defaults[name] == value, name
-    assert defaults["y_axis"] is None and library.y_axis == "up"  # None: --mirror-y may set it
+    assert defaults["y_axis"] is None and library.y_axis == "down"  # None: --mirror-y may set it
 
 
 def test_mirror_y_is_y_axis_down(tracks_csv, tmp_path, capsys):
@@ -130,6 +130,8 @@ def test_mirror_y_is_y_axis_down(tracks_csv, tmp_path, capsys):
             "--tracks",
             str(tracks_csv),
             *BASE,
+            "--y-axis",
+            "up",
             "--bootstrap",
             "0",
             "--quiet",
@@ -145,3 +147,48 @@ def test_mirror_y_is_y_axis_down(tracks_csv, tmp_path, capsys):
         manifest["orientation"]["y_axis"] == "down"
         and manifest["orientation"]["y_axis_source"] == "given"
     )
+
+
+def test_fps_is_the_frame_interval_and_is_given_once(tracks_csv, tmp_path, capsys):
+    outs = {}
+    for name, rate in (("interval", ["--frame-interval-s", "0.04"]), ("fps", ["--fps", "25"])):
+        out = tmp_path / name
+        args = ["tracks", "--tracks", str(tracks_csv), *rate, *BASE[2:], "--bootstrap", "0"]
+        assert run(*args, "--quiet", "--out", str(out)) == 0
+        outs[name] = pd.read_parquet(out / "tracks.parquet")
+    pd.testing.assert_frame_equal(outs["interval"], outs["fps"])
+    capsys.readouterr()
+    for rate in ([], ["--fps", "25", "--frame-interval-s", "0.04"]):
+        assert run("tracks", "--tracks", str(tracks_csv), *rate, *BASE[2:], "--quiet",
+                   "--out", str(tmp_path / "never")) == 2  # fmt: skip
+        assert "--fps" in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
+
+
+# pandas' notice, raised inside trackpy's own put, about a default that will change
+@pytest.mark.filterwarnings("ignore:The default value of 'track_times':DeprecationWarning")
+def test_trackpys_hdf5_store_is_read_as_its_table(tracks_csv, tmp_path, capsys):
+    """trackpy's PandasHDFStore (one node per frame) and a one-table store give the CSV's
+    result."""
+    tp = pytest.importorskip("trackpy")
+    table = pd.read_csv(tracks_csv)
+    framewise = tmp_path / "framewise.h5"
+    with tp.PandasHDFStore(str(framewise), mode="w") as store:
+        for _, frame in table.groupby("frame"):
+            store.put(frame)
+    single = tmp_path / "single.h5"
+    table.to_hdf(single, key="linked", format="table")
+    outs = {}
+    for name, path in (("csv", tracks_csv), ("framewise", framewise), ("single", single)):
+        out = tmp_path / name
+        args = ["tracks", "--tracks", str(path), *BASE, "--bootstrap", "0", "--quiet"]
+        assert run(*args, "--out", str(out)) == 0
+        outs[name] = pd.read_parquet(out / "tracks.parquet")
+    capsys.readouterr()
+    pd.testing.assert_frame_equal(outs["csv"], outs["framewise"])
+    pd.testing.assert_frame_equal(outs["csv"], outs["single"])
+    two = tmp_path / "two.h5"
+    table.to_hdf(two, key="a", format="table")
+    table.to_hdf(two, key="b", format="table")
+    assert run("tracks", "--tracks", str(two), *BASE, "--quiet", "--out", str(tmp_path / "no")) == 2
+    assert "2 tables" in capsys.readouterr().err

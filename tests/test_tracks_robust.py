@@ -72,9 +72,9 @@ def test_a_failed_fit_is_that_particles_outcome(table, monkeypatch):
     victim = int(table["particle"].iloc[0])
 
     def failing(xy, frames, *args, **kwargs):  # type: ignore[no-untyped-def]
-        if len(xy) == N and np.allclose(
-            xy[0], table[table.particle == victim][["x", "y"]].iloc[0] * PIXEL
-        ):
+        # the table's y is image rows (the default --y-axis down): the fit sees it negated
+        first = table[table.particle == victim][["x", "y"]].iloc[0].to_numpy() * [PIXEL, -PIXEL]
+        if len(xy) == N and np.allclose(xy[0], first):
             raise FitFailedError("planted failure")
         return real(xy, frames, *args, **kwargs)
 

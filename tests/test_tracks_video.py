@@ -63,7 +63,7 @@ def video_tracks():
     # against the coils, in image rows (y down)
     table = simulate_tracks(
         initial, frame_interval_s=DT, n_frames=N_FRAMES, noise_um=0.0, pixel_size_um=PIXEL_UM,
-        seed=5, field_phase_deg=FIELD_PHASE_DEG, max_first_frame=0,
+        seed=5, field_phase_deg=FIELD_PHASE_DEG, max_first_frame=0, y_axis="up",
     )  # fmt: skip
     c, s = np.cos(np.radians(-CAMERA_ROTATION_DEG)), np.sin(np.radians(-CAMERA_ROTATION_DEG))
     table["x"], table["y"] = c * table.x - s * table.y, -(s * table.x + c * table.y)

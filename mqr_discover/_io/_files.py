@@ -102,15 +102,48 @@ def read_text(
         raise InputError(f"{what} {path} is not UTF-8 text (byte {exc.start})") from exc
 
 
+#: Suffixes of an HDF5 table (a pandas HDFStore, as trackpy's ``PandasHDFStore`` writes).
+HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
+
+
 def table_kind(path: str | os.PathLike[str], *, what: str = "table") -> str:
-    """``"parquet"`` or ``"csv"`` from the suffix of a checked table input."""
+    """``"parquet"``, ``"hdf5"`` or ``"csv"`` from the suffix of a checked table input."""
     path = input_file(path, what=what, max_bytes=MAX_TABLE_BYTES)
     suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
         return "parquet"
+    if suffix in HDF5_SUFFIXES:
+        return "hdf5"
     if suffix in (".csv", ".txt", ".tsv", ""):
         return "csv"
-    raise InputError(f"{what} {path}: unknown table format {suffix!r}; give a .csv or .parquet")
+    raise InputError(
+        f"{what} {path}: unknown table format {suffix!r}; give a .csv, .parquet or .h5"
+    )
+
+
+def _read_hdf5(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """An HDF5 table: trackpy's ``PandasHDFStore`` (one node ``Frame_<n>`` per frame, joined
+    in frame order) or a store holding one table (``PandasHDFStoreBig``, ``DataFrame.to_hdf``)."""
+    import pandas as pd
+
+    with pd.HDFStore(os.fspath(path), mode="r") as store:
+        names = list(store.root._v_children)
+        frames = sorted(
+            (n for n in names if n.startswith("Frame_") and n[6:].isdigit()),
+            key=lambda n: int(n[6:]),
+        )
+        if frames:
+            return pd.concat([store.get(n) for n in frames], ignore_index=True)
+        keys = store.keys()
+        if len(keys) != 1:
+            raise InputError(
+                f"holds {len(keys)} tables ({', '.join(keys[:4]) or 'none'}); give a store with "
+                "one table or trackpy's PandasHDFStore (one Frame_<n> node per frame)"
+            )
+        frame = store.get(keys[0])
+    if not isinstance(frame, pd.DataFrame):
+        raise InputError(f"holds a {type(frame).__name__}, not a table")
+    return frame.reset_index(drop=True)
 
 
 def parquet_columns(path: str | os.PathLike[str], *, what: str = "table") -> list[str]:
@@ -140,12 +173,13 @@ def read_table(
     what: str = "table",
     columns: Sequence[str] | None = None,
 ) -> pd.DataFrame:
-    """Read a CSV or Parquet input (see :func:`table_kind`) into a DataFrame.
+    """Read a CSV, Parquet or HDF5 input (see :func:`table_kind`) into a DataFrame.
 
     Parameters
     ----------
     path : path
-        The file: ``.parquet`` / ``.pq`` is Parquet, anything else CSV.
+        The file: ``.parquet`` / ``.pq`` is Parquet, ``.h5`` / ``.hdf5`` / ``.hdf`` an HDF5
+        store (trackpy's ``PandasHDFStore`` or a store of one table), anything else CSV.
     what : str
         What the file is, for messages.
     columns : sequence of str, optional
@@ -161,14 +195,21 @@ def read_table(
 
     kind = table_kind(path, what=what)
     try:
-        # through a Python file object: pyarrow cannot open a path that is not UTF-8
-        with open(path, "rb") as handle:
-            if kind == "parquet":
-                frame = pd.read_parquet(handle, columns=None if columns is None else list(columns))
-            else:
-                header = _csv_header(handle)
-                handle.seek(0)
-                frame = pd.read_csv(handle)
+        if kind == "hdf5":  # PyTables opens paths only
+            frame = _read_hdf5(path)
+            if columns is not None:
+                frame = frame[[c for c in columns if c in frame.columns]]
+        else:
+            # through a Python file object: pyarrow cannot open a path that is not UTF-8
+            with open(path, "rb") as handle:
+                if kind == "parquet":
+                    frame = pd.read_parquet(
+                        handle, columns=None if columns is None else list(columns)
+                    )
+                else:
+                    header = _csv_header(handle)
+                    handle.seek(0)
+                    frame = pd.read_csv(handle)
     except MemoryError:
         raise
     except InputError as exc:
@@ -176,16 +217,21 @@ def read_table(
     except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"{what} {path} is not a readable {kind.upper()} table: {reason}") from exc
-    if not all(isinstance(c, str) for c in frame.columns):  # a MultiIndex, numbers as names
-        raise InputError(
-            f"{what} {path}: its columns must be plain names, got {list(frame.columns)[:4]}"
-        )
+    frame = _checked_columns(frame, path, what)
     if kind == "csv" and not isinstance(frame.index, pd.RangeIndex):
         # pandas takes the first column(s) as an index when rows have more fields than the
         # header, shifting every value one column to the right
         raise InputError(
             f"{what} {path}: its rows have more fields than its header ({len(header)} names); "
             "every row must have one field per column name"
+        )
+    return frame
+
+
+def _checked_columns(frame: pd.DataFrame, path: str | os.PathLike[str], what: str) -> pd.DataFrame:
+    if not all(isinstance(c, str) for c in frame.columns):  # a MultiIndex, numbers as names
+        raise InputError(
+            f"{what} {path}: its columns must be plain names, got {list(frame.columns)[:4]}"
         )
     return frame
 

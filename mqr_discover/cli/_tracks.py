@@ -71,7 +71,14 @@ class Phase(click.ParamType):
     "ep [pixels] is taken as the localisation noise unless the track's own estimate disagrees; "
     "other columns are ignored.",
 )
-@click.option("--frame-interval-s", type=_POSITIVE, required=True, help="Time between frames [s].")
+@click.option(
+    "--frame-interval-s",
+    type=_POSITIVE,
+    help="Time between frames [s] (or give --fps).",
+)
+@click.option(
+    "--fps", type=_POSITIVE, help="Frame rate [frames/s]: the same as --frame-interval-s 1/FPS."
+)
 @click.option("--pixel-size-um", type=_POSITIVE, required=True, help="Pixel size [um].")
 @click.option(
     "--frequency-hz",
@@ -96,9 +103,11 @@ class Phase(click.ParamType):
     "--y-axis",
     type=click.Choice(["up", "down", "auto"]),
     default=None,
-    help=f"Direction of the table's y axis seen from +z (default {_TRACKS.y_axis}): 'down' for "
-    "image rows (y is negated so that x, y, z-up is right-handed; a mirror swaps regular and "
-    "anomalous), 'auto' fits it.",
+    help=f"Direction of the table's y axis seen from +z (default {_TRACKS.y_axis}): 'down' is "
+    "trackpy's convention, y the image row counted down from the top (negated here so that "
+    "x, y, z-up is right-handed); 'up' for a right-handed table or an image the optics mirror "
+    "(a mirror swaps regular and anomalous); 'auto' fits it (and warns when the probes decide "
+    "weakly).",
 )
 @click.option("--mirror-y", is_flag=True, help="The same as --y-axis down.")
 @click.option(
@@ -176,10 +185,16 @@ def tracks(**opts: Any) -> None:
         if y_axis not in (None, "down"):
             raise InputError(f"--mirror-y means --y-axis down; it contradicts --y-axis {y_axis}")
         y_axis = "down"
+    interval, fps = opts["frame_interval_s"], opts["fps"]
+    if (interval is None) == (fps is None):
+        raise InputError(
+            "give the frame rate once: --frame-interval-s SECONDS or --fps FRAMES_PER_SECOND"
+            + (f" (given both: {interval:g} s and {fps:g} /s)" if interval is not None else "")
+        )
     check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
     params = roller_parameters(opts)
     settings = TracksSettings(
-        frame_interval_s=opts["frame_interval_s"],
+        frame_interval_s=interval if interval is not None else 1.0 / fps,
         pixel_size_um=opts["pixel_size_um"],
         frequency_hz=opts["frequency_hz"],
         field_mT=opts["field_mT"],

@@ -73,6 +73,7 @@ from ._joint import (
 )
 from ._recording import Recording, read_recordings
 from ._settings import InferSettings, check_count, check_range
+from ._streams import CALIBRATION_BOOTSTRAP, RECALIBRATION, stream
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -200,7 +201,6 @@ class _Fitter:
             N_RATIOS + g for g, r in enumerate(recordings) if r.phase_fitted and settings.fit_phases
         )
         self.clock = _Clock(settings.max_seconds)
-        self.rng = np.random.default_rng(np.random.SeedSequence(settings.seed, spawn_key=(1,)))
         self.rounds: list[Round] = []
         self.refitted_at: dict[tuple[int, int], FloatArray] = {}
         self.stopped: str | None = None
@@ -235,7 +235,8 @@ class _Fitter:
             try:
                 fit = fit_track(
                     p.data, p.index, p.span, _v_start(p, g.drive.frame_interval_s),
-                    p.v_bound_um_s, p.noise_um, g.drive, phase, fit_settings, self.rng,
+                    p.v_bound_um_s, p.noise_um, g.drive, phase, fit_settings,
+                    stream(self.settings.seed, RECALIBRATION, *p.key, len(self.rounds)),
                     params=params, n_starts=self.settings.n_starts,
                 )  # fmt: skip
             except FitFailedError:
@@ -506,7 +507,10 @@ def calibrate_from_tracks(
     info = np.einsum("k,kij->ij", inliers.astype(float), bl.s)
     cov_shared = np.linalg.pinv(info) * scale
     boot = (
-        _bootstrap(bl.s, bl.t, inliers, settings.n_bootstrap, fitter.rng) + q[list(fitter.free)]
+        _bootstrap(
+            bl.s, bl.t, inliers, settings.n_bootstrap, stream(settings.seed, CALIBRATION_BOOTSTRAP)
+        )
+        + q[list(fitter.free)]
         if settings.n_bootstrap
         else None
     )

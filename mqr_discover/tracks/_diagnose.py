@@ -96,15 +96,21 @@ def labels(n_anomalous: int, n_turning: int, y_axis: str) -> str | None:
     )
 
 
-def orientation(determined: bool, y_axis_fitted: bool, phase_fitted: bool) -> str | None:
-    """Warn when an ``auto`` orientation or phase could not be determined."""
+def orientation(
+    determined: bool, y_axis_fitted: bool, phase_fitted: bool, converged: dict[str, int],
+    n_probes: int,
+) -> str | None:  # fmt: skip
+    """Warn when an ``auto`` orientation or phase was decided weakly or not at all: too few
+    probes converged, or nearly as many in the other handedness."""
     if determined or not (y_axis_fitted or phase_fitted):
         return None
     what = " and ".join(
         w for w, on in (("the y axis", y_axis_fitted), ("the field phase", phase_fitted)) if on
     )
+    counts = ", ".join(f"{k} {v}" for k, v in converged.items())
     return (
-        f"{what} could not be determined: no probe particle's fit converged clearly better in one "
-        "choice; the values used are a guess: check --frequency-hz, --field-mT, the mobilities, "
-        "or give --y-axis and --field-phase-deg"
+        f"{what} decided weakly: of {n_probes} probe particle(s) fitted, converged {counts} "
+        "(a decision needs 3, and 3 times as many as the other handedness); the values used may "
+        "be wrong: give more --orientation-particles, check --frequency-hz, --field-mT and the "
+        "mobilities, or give --y-axis and --field-phase-deg"
     )

@@ -86,6 +86,13 @@ class Fit:
     n_starts: int
     status: str
 
+    def chi2_per_dof(self, noise_um: float) -> float:
+        """χ² per degree of freedom of the fit at a noise [µm]: 2n residuals less the state
+        (5, or 6 with a fitted phase) and the two profiled start coordinates."""
+        n = 2 * self.n_frames
+        dof = max(n - self.theta.size - (0 if self.phase_err_deg == 0.0 else 1) - 2, 1)
+        return float(self.rms_um**2 * n / noise_um**2 / dof) if noise_um > 0 else float("inf")
+
 
 def _residuals(data: FloatArray, model: FloatArray) -> FloatArray:
     """(K, 2 n) residuals with the start position profiled out."""

@@ -21,8 +21,14 @@ from numpy.typing import NDArray
 from ._infer import FitFailedError, fit_track, speed_bound
 from ._model import Drive
 from ._settings import TracksSettings
+from ._streams import ORIENTATION, stream
 
 FloatArray = NDArray[np.float64]
+
+#: Fewest converged probes that decide the y axis or the phase; the other handedness may have
+#: at most a third as many (a nearly straight roller can converge in both).
+MIN_DECISIVE_PROBES = 3
+DECISIVE_FACTOR = 3
 
 #: What the reports say about the phase's ambiguity.
 AMBIGUITY = (
@@ -143,9 +149,7 @@ def determine(
     for axis in axes:
         flip = np.array([1.0, -1.0 if axis == "down" else 1.0])
         for p in chosen:
-            rng = np.random.default_rng(
-                np.random.SeedSequence(seed, spawn_key=(p.particle & (2**64 - 1), 7))
-            )
+            rng = stream(seed, ORIENTATION, p.particle)
             start_phase = None if fit_phase else drive.start_phase_deg(given_phase, p.first_frame)
             try:
                 fit = fit_track(
@@ -176,12 +180,16 @@ def determine(
         return converged[axis], -float(np.median(ratios)) if ratios else -np.inf
 
     best = max(axes, key=score)
-    determined = converged[best] > 0 and (
-        len(axes) == 1 or converged[best] > max(converged[a] for a in axes if a != best)
+    # a decision needs several probes, and far fewer converging the other way
+    determined = converged[best] >= min(MIN_DECISIVE_PROBES, len(chosen)) and (
+        len(axes) == 1
+        or converged[best] >= DECISIVE_FACTOR * max(converged[a] for a in axes if a != best)
     )
     phase, phase_err = given_phase, 0.0
     if fit_phase:
         good = [r.phase_deg for r in results if r.y_axis == best and r.converged]
+        if len(good) < min(MIN_DECISIVE_PROBES, len(chosen)):
+            determined = False
         if not good:
             good = [r.phase_deg for r in results if r.y_axis == best and np.isfinite(r.phase_deg)]
             determined = False

@@ -73,7 +73,7 @@ def summary_lines(
     if "converged" in t:
         ok = t["converged"].to_numpy(bool)
         agree = (t["predicted_label"] == t["label"]).to_numpy(bool)
-        budget = int((t["fit_status"] != "ok").sum())
+        budget = int(t["fit_over_budget"].sum())
         lines.append(
             f"inference: {int(ok.sum())}/{len(t)} converged (rms <= "
             f"{settings.fit.converged_factor:g} x noise), median rms "
@@ -120,5 +120,5 @@ def manifest(
     if "converged" in t:
         out["n_converged"] = int(t["converged"].sum())
         out["median_rms_um"] = float(np.median(t["rms_um"]))
-        out["n_time_budget"] = int((t["fit_status"] != "ok").sum())
+        out["n_time_budget"] = int(t["fit_over_budget"].sum())
     return out

@@ -45,7 +45,7 @@ class TracksResult:
         The y axis and field phase used, given or fitted.
     warnings : list of str
         What the outcome says about the options (broken linking, most fits failing, most
-        labels anomalous, an orientation that could not be determined).
+        labels anomalous, an orientation decided weakly or not at all).
     positions : DataFrame or None
         With inference, the positions analysed (``particle, frame, x_um, y_um`` in the
         right-handed frame), for ``calibrate --tracks``.

@@ -32,13 +32,14 @@ from ._diagnose import fragments as fragments_warning
 from ._diagnose import labels as labels_warning
 from ._diagnose import orientation as orientation_warning
 from ._example import Example
-from ._infer import Fit, FitFailedError, fit_track, speed_bound, state_columns
+from ._infer import STATUS_OK, Fit, FitFailedError, fit_track, speed_bound, state_columns
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
 from ._orient import Orientation, ProbeData, determine
 from ._read import Skipped, Track, read_tracks_table, split_tracks
 from ._result import TracksResult
 from ._settings import TracksSettings
+from ._streams import BOOTSTRAP, STARTS, stream
 from ._velocity import Smoothed, noise_estimate, smooth
 
 FloatArray = NDArray[np.float64]
@@ -63,11 +64,6 @@ class _Prepared:
     noise_estimated_um: float
     noise_estimated_err_um: float
     speed: FloatArray
-
-
-def _seed_sequence(seed: int, particle: int) -> np.random.SeedSequence:
-    """The random stream of one particle: depends on the seed and its id only."""
-    return np.random.SeedSequence(seed, spawn_key=(int(particle) & 0xFFFF_FFFF_FFFF_FFFF,))
 
 
 def _prepare(track: Track, dt: float) -> _Prepared:
@@ -134,14 +130,13 @@ def _analyze_one(
         When the fit could not evaluate any candidate (the caller skips the particle).
     """
     track = p.track
-    boot, starts = _seed_sequence(settings.seed, track.particle).spawn(2)
     dt = settings.frame_interval_s
     xy, _, position, velocity = _mirrored(p, orientation.y_axis)
     noise_for_labels = max(p.noise_um, p.smoothed.noise_um)
     lab = label_track(
         position, velocity, p.smoothed.window, noise_for_labels, dt,
         threshold_deg=settings.label_threshold_deg, n_bootstrap=settings.n_bootstrap,
-        confidence=settings.confidence, rng=np.random.default_rng(boot),
+        confidence=settings.confidence, rng=stream(settings.seed, BOOTSTRAP, track.particle),
     )  # fmt: skip
     start_phase = drive.start_phase_deg(orientation.field_phase_deg, track.first_frame)
     row: dict[str, Any] = {
@@ -174,17 +169,28 @@ def _analyze_one(
         raise FitFailedError("the label's turning angle or speed is not a finite number")
     fit = None
     if settings.infer:
-        rng = np.random.default_rng(starts)
+        rng = stream(settings.seed, STARTS, track.particle)
         window = settings.fit_frames(track.span)
         fit = fit_track(
             xy, track.frames, window, velocity[0], speed_bound(p.speed, drive), p.noise_um,
             drive, start_phase, settings.fit, rng,
         )  # fmt: skip
         row.update(state_columns(fit))
+        bound = settings.fit.converged_factor
+        converged = bool(fit.rms_um <= bound * p.noise_um)
+        over_budget = fit.status != STATUS_OK
+        status = fit.status
+        if not over_budget and not converged:
+            status = (
+                f"poor fit: rms {fit.rms_um:.3g} um is {fit.rms_um / p.noise_um:.3g} x the noise "
+                f"(bound {bound:g} x)"
+            )
         row.update(
             rms_um=fit.rms_um,
-            converged=bool(fit.rms_um <= settings.fit.converged_factor * p.noise_um),
-            fit_status=fit.status,
+            chi2_per_dof=fit.chi2_per_dof(p.noise_um),
+            converged=converged,
+            fit_status=status,
+            fit_over_budget=over_budget,
             fit_frames=fit.n_frames,
             fit_window_frames=int(window),
             n_starts=fit.n_starts,
@@ -345,7 +351,7 @@ def analyze_tracks(
         max_gap_frames=settings.max_gap_frames,
     )  # fmt: skip
     warnings: list[str] = []
-    n_short = sum(s.reason.startswith("only ") for s in skipped)
+    n_short = sum(s.n_frames < settings.min_frames for s in skipped)
     frame, particle, xy = _frame_columns(table, settings)
     fragment_warning = fragments_warning(
         frame, particle, xy, n_short, min_frames=settings.min_frames,
@@ -436,7 +442,8 @@ def _outcome_warnings(
     out = [
         orientation_warning(
             orientation.determined, orientation.y_axis_source == "fitted",
-            orientation.phase_source == "fitted",
+            orientation.phase_source == "fitted", orientation.converged,
+            len({p.particle for p in orientation.probes}),
         ),
         labels_warning(
             int((table["label"] == "anomalous").sum()), int((table["label"] != "straight").sum()),

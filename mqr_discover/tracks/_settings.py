@@ -124,8 +124,10 @@ class TracksSettings:
         field at phase ω k Δt + φ. ``"auto"`` fits φ over the recording's particles (known only
         modulo 180°: the model is unchanged by (m, B) → (−m, −B)).
     y_axis : {"up", "down", "auto"}
-        Direction of the table's y axis seen from +z (the electric field, up): ``"down"`` for
-        image rows (negated, so that x, y, z is right-handed); ``"auto"`` fits it.
+        Direction of the table's y axis seen from +z (the electric field, up): ``"down"`` (the
+        default) is trackpy's convention, y the image row counted down from the top (negated
+        here, so that x, y, z is right-handed); ``"up"`` for a table already right-handed, or
+        an image that the optics mirror (some inverted microscopes); ``"auto"`` fits it.
     infer : bool
         Also infer each particle's initial state.
     fit : InferSettings
@@ -154,7 +156,7 @@ class TracksSettings:
     frequency_hz: float
     field_mT: float | None = None
     field_phase_deg: float | Literal["auto"] = 0.0
-    y_axis: YAxis = "up"
+    y_axis: YAxis = "down"
     infer: bool = False
     fit: InferSettings = field(default_factory=InferSettings)
     n_bootstrap: int = 200

@@ -35,7 +35,7 @@ def simulate_tracks(
     seed: int = 0,
     scheme: Scheme = "rk4",
     field_phase_deg: float = 0.0,
-    y_axis: str = "up",
+    y_axis: str = "down",
     max_first_frame: int = 49,
 ) -> pd.DataFrame:
     """A trackpy-style table of simulated rollers: ``frame, particle, x, y`` in pixels.
@@ -69,7 +69,8 @@ def simulate_tracks(
     field_phase_deg : float
         Phase φ of the field at frame 0 [deg].
     y_axis : {"up", "down"}
-        ``"down"`` writes y as image rows do (negated).
+        ``"down"`` (the default) writes y as image rows and trackpy do (negated); ``"up"``
+        writes the right-handed y.
     max_first_frame : int
         Largest first frame.
     """
