@@ -41,6 +41,7 @@ from ._schema import (
     moment_angles,
     wrap_degrees,
 )
+from ._shooting import Shooter
 from ._simulate import (
     SimulationResult,
     Trajectories,
@@ -81,6 +82,7 @@ __all__ = [
     "Provenance",
     "RollerParameters",
     "Scheme",
+    "Shooter",
     "SimulationResult",
     "SimulationSettings",
     "Trajectories",

@@ -149,8 +149,9 @@ class Problem:
         try:
             with np.errstate(all="ignore"):
                 pos = positions(
-                    theta[:, :5], self.span, self.drive, self._phase(theta), self.params
-                )
+                    theta[:, :5], self.span, self.drive, self._phase(theta), self.params,
+                    self.dt_s,
+                )  # fmt: skip
             out = _residuals(self.data, pos[:, self.index])
         except ValueError:
             if len(theta) == 1:

@@ -26,6 +26,7 @@ from reference_model import (
     UM_PER_M,
     InitialConditions,
     RollerParameters,
+    Shooter,
     SimulationSettings,
     simulate_trajectories,
     stable_settings,
@@ -78,11 +79,12 @@ def rotation(angle_deg: float | FloatArray) -> FloatArray:
 
 def turn(vectors: FloatArray, angle_deg: float | FloatArray) -> FloatArray:
     """Row vectors (K, ..., 2) turned counter-clockwise by one angle or one angle per row."""
-    rot = rotation(angle_deg)
-    if rot.ndim == 2:
-        return vectors @ rot.T  # type: ignore[no-any-return]
-    rot = rot.reshape(rot.shape[0], *([1] * (vectors.ndim - 2)), 2, 2)
-    return np.einsum("...ij,...j->...i", rot, vectors)  # type: ignore[no-any-return]
+    a = np.radians(np.asarray(angle_deg, dtype=np.float64))
+    if a.ndim:
+        a = a.reshape(a.shape[0], *([1] * (vectors.ndim - 2)))
+    c, s = np.cos(a), np.sin(a)
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack((c * x - s * y, s * x + c * y), axis=-1)
 
 
 def to_field_frame(theta: FloatArray, phase_deg: float | FloatArray) -> FloatArray:
@@ -172,8 +174,19 @@ def positions(
     dt_s: float | None = None,
 ) -> FloatArray:
     """Model positions [µm] of candidates (K, 5) at the frames, (K, n_frames, 2), from (0, 0)
-    (see :func:`trajectory`)."""
-    return trajectory(theta, n_frames, drive, phase_deg, params, dt_s)[0]
+    (see :func:`trajectory`). At a given step, through the simulator's
+    :class:`~reference_model.Shooter` (the same kernel, checked once): a candidate the step
+    cannot integrate has ``inf`` positions instead of raising."""
+    if dt_s is None:
+        return trajectory(theta, n_frames, drive, phase_deg, params, dt_s)[0]
+    shooter = Shooter(
+        drive.frequency_hz, drive.field_mT, params or drive.params, dt_s,
+        drive.frame_interval_s, n_frames,
+    )  # fmt: skip
+    field_frame = to_field_frame(theta, phase_deg)
+    pos = shooter.positions(field_frame[:, 0:3] * MOMENT_UNIT_AM2, field_frame[:, 3:5])
+    with np.errstate(invalid="ignore"):
+        return turn(pos, -np.asarray(phase_deg, dtype=np.float64))
 
 
 def fit_step(drive: Drive, params: RollerParameters, moment_bound: float, v_bound: float) -> float:
