@@ -375,3 +375,17 @@ def test_a_mirrored_recording_says_which_options_to_check():
     assert "warning: most fits did not converge" in result.summary()
     fixed = analyze_tracks(table, dataclasses.replace(settings, y_axis="up"))
     assert not fixed.warnings and fixed.table["converged"].all()
+
+
+def test_the_fits_do_not_depend_on_the_number_of_processes():
+    """Each particle's fit draws from its own stream: one process or two, the same table."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=8).sample(seed=4242)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=40, noise_um=0.3, seed=3)
+    fit = InferSettings(fit_window_s=1.0, n_starts=16, max_rounds=1, n_stages=1)
+    results = [
+        analyze_tracks(
+            table, TracksSettings(0.04, 1.0, 1.5, infer=True, n_bootstrap=0, fit=fit, n_workers=n)
+        ).table
+        for n in (1, 2)
+    ]
+    pd.testing.assert_frame_equal(results[0], results[1])

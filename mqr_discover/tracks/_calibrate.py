@@ -71,6 +71,8 @@ from ._joint import (
     ratio_params,
     shared_start,
 )
+from ._model import Drive
+from ._parallel import map_particles
 from ._recording import Recording, read_recordings
 from ._settings import InferSettings, check_count, check_range
 from ._streams import CALIBRATION_BOOTSTRAP, RECALIBRATION, stream
@@ -118,6 +120,8 @@ class TracksCalibrationSettings:
     max_particles : int — particles used at most (the longest first)
     seed : int — seeds the starts and the bootstrap
     max_seconds : float — time budget [s]: past it the fit stops where it is and says so
+    n_workers : int or None — processes that fit particles again at once (None: the cores
+        this process may use); the result does not depend on it
     """
 
     inlier_factor: float = 1.5
@@ -131,8 +135,11 @@ class TracksCalibrationSettings:
     max_particles: int = 2000
     seed: int = 0
     max_seconds: float = 3600.0
+    n_workers: int | None = None
 
     def __post_init__(self) -> None:
+        if self.n_workers is not None:
+            check_count(self.n_workers, 1, 1024, "n_workers", "--threads")
         check_range(self.window_fraction, 0.05, 1.0, "window_fraction", "window_fraction", "")
         check_range(self.inlier_factor, 1.0, 100.0, "inlier_factor", "inlier_factor", "")
         check_range(self.ratio_tolerance, 1e-8, 0.1, "ratio_tolerance", "ratio_tolerance", "")
@@ -145,6 +152,39 @@ class TracksCalibrationSettings:
         check_count(self.seed, 0, 2**63 - 1, "seed", "--seed")
         if not isinstance(self.fit_phases, bool):
             raise InputError(f"fit_phases must be True or False, got {self.fit_phases!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class _Refit:
+    """One particle to fit again from random starts at new ratios (picklable, for a worker)."""
+
+    particle: JointParticle
+    drive: Drive
+    params: RollerParameters
+    phase_deg: float
+    n_starts: int
+    seed: int
+    round: int
+
+
+#: A particle fitted again: one round of starts over two continuation stages, the best two
+#: refined, within 30 s.
+_REFIT = InferSettings(n_stages=2, max_rounds=1, n_refine=2, max_seconds=30.0)
+
+
+def _refit_one(job: _Refit) -> FloatArray | None:
+    """The state a particle's fit from random starts finds, or None."""
+    p = job.particle
+    try:
+        fit = fit_track(
+            p.data, p.index, p.span, _v_start(p, job.drive.frame_interval_s), p.v_bound_um_s,
+            p.noise_um, job.drive, job.phase_deg, _REFIT,
+            stream(job.seed, RECALIBRATION, *p.key, job.round), params=job.params,
+            n_starts=job.n_starts,
+        )  # fmt: skip
+    except FitFailedError:
+        return None
+    return fit.theta
 
 
 class _Clock:
@@ -218,34 +258,38 @@ class _Fitter:
         state where it fits better. A particle already fitted again at (nearly) these shared
         unknowns is not fitted again."""
         params = ratio_params(self.base, self.q)
-        fit_settings = InferSettings(n_stages=2, max_rounds=1, n_refine=2, max_seconds=30.0)
         flat = particles_of(groups)
         owner = [gi for gi, g in enumerate(groups) for _ in g.particles]
-        improved = 0
+        jobs: list[tuple[int, _Refit]] = []
         for i in bad:
-            if self._check_clock():
-                break
             p, gi = flat[i], owner[i]
             last = self.refitted_at.get(p.key)
             if last is not None and np.max(np.abs(last - self.q)) < self.settings.ratio_tolerance:
                 continue
             self.refitted_at[p.key] = self.q.copy()
-            g = groups[gi]
-            phase = p.phase_deg + float(self.q[N_RATIOS + gi])
-            try:
-                fit = fit_track(
-                    p.data, p.index, p.span, _v_start(p, g.drive.frame_interval_s),
-                    p.v_bound_um_s, p.noise_um, g.drive, phase, fit_settings,
-                    stream(self.settings.seed, RECALIBRATION, *p.key, len(self.rounds)),
-                    params=params, n_starts=self.settings.n_starts,
-                )  # fmt: skip
-            except FitFailedError:
+            drive = groups[gi].drive
+            jobs.append(
+                (
+                    i,
+                    _Refit(
+                        p, drive, params, p.phase_deg + float(self.q[N_RATIOS + gi]),
+                        self.settings.n_starts, self.settings.seed, len(self.rounds),
+                    ),
+                )
+            )  # fmt: skip
+        thetas = map_particles(
+            _refit_one, [job for _, job in jobs], workers=self.settings.n_workers
+        )
+        improved = 0
+        for (i, _), theta in zip(jobs, thetas, strict=True):
+            if theta is None:
                 continue
-            before = float(chi2_per_particle([Group(g.drive, [p])], self.base, self._one(gi))[0])
+            p, gi = flat[i], owner[i]
+            one = [Group(groups[gi].drive, [p])]
+            before = float(chi2_per_particle(one, self.base, self._one(gi))[0])
             old = p.theta.copy()
-            p.theta[:] = fit.theta
-            after = float(chi2_per_particle([Group(g.drive, [p])], self.base, self._one(gi))[0])
-            if after < before:
+            p.theta[:] = theta
+            if float(chi2_per_particle(one, self.base, self._one(gi))[0]) < before:
                 improved += 1
             else:
                 p.theta[:] = old

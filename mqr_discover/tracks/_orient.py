@@ -12,6 +12,7 @@ reported in [0°, 180°) (the moments then have the sign that goes with that cho
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 
 from ._infer import FitFailedError, fit_track, speed_bound
 from ._model import Drive
+from ._parallel import map_particles
 from ._settings import TracksSettings
 from ._streams import ORIENTATION, stream
 
@@ -124,6 +126,34 @@ def circular_mean_180(phases_deg: FloatArray) -> tuple[float, float]:
     return mean, float(spread / np.sqrt(len(phases_deg)))
 
 
+def _probe(job: tuple[str, ProbeData], settings: TracksSettings, drive: Drive, seed: int) -> Probe:
+    """One probe particle fitted in one handedness (one round of starts: a probe in the wrong
+    handedness never converges, and more rounds would only make it cost more; a probe that
+    does not converge is simply not counted)."""
+    axis, p = job
+    fit_phase = settings.phase_is_fitted
+    given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)  # type: ignore[arg-type]
+    flip = np.array([1.0, -1.0 if axis == "down" else 1.0])
+    start_phase = None if fit_phase else drive.start_phase_deg(given_phase, p.first_frame)
+    try:
+        fit = fit_track(
+            p.xy_um * flip, p.frames, settings.fit_frames(p.span), p.v_start_um_s * flip,
+            speed_bound(p.speed_um_s, drive), p.noise_um, drive, start_phase,
+            dataclasses.replace(settings.fit, max_rounds=1), stream(seed, ORIENTATION, p.particle),
+            n_starts=settings.fit.n_starts * (2 if fit_phase else 1),
+        )  # fmt: skip
+    except FitFailedError:
+        return Probe(p.particle, axis, np.inf, False, np.nan)
+    ratio = fit.rms_um / p.noise_um if p.noise_um > 0 else np.inf
+    recording = np.nan
+    if fit_phase:
+        recording = (fit.phase_deg - drive.start_phase_deg(0.0, p.first_frame)) % 360.0
+    return Probe(
+        p.particle, axis, float(ratio), bool(ratio <= settings.fit.converged_factor),
+        float(recording),
+    )  # fmt: skip
+
+
 def determine(
     probes: list[ProbeData], settings: TracksSettings, drive: Drive, seed: int
 ) -> Orientation:
@@ -142,37 +172,11 @@ def determine(
     fit_phase = settings.phase_is_fitted
     given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)  # type: ignore[arg-type]
     chosen = sorted(probes, key=lambda p: -p.priority)[: settings.orientation_particles]
-    # one round of starts per probe: a probe in the wrong handedness never converges, and more
-    # rounds would only make it cost more; a probe that does not converge is simply not counted
-    probe_fit = dataclasses.replace(settings.fit, max_rounds=1)
-    results: list[Probe] = []
-    for axis in axes:
-        flip = np.array([1.0, -1.0 if axis == "down" else 1.0])
-        for p in chosen:
-            rng = stream(seed, ORIENTATION, p.particle)
-            start_phase = None if fit_phase else drive.start_phase_deg(given_phase, p.first_frame)
-            try:
-                fit = fit_track(
-                    p.xy_um * flip, p.frames, settings.fit_frames(p.span), p.v_start_um_s * flip,
-                    speed_bound(p.speed_um_s, drive), p.noise_um, drive, start_phase, probe_fit,
-                    rng, n_starts=settings.fit.n_starts * (2 if fit_phase else 1),
-                )  # fmt: skip
-            except FitFailedError:
-                results.append(Probe(p.particle, axis, np.inf, False, np.nan))
-                continue
-            ratio = fit.rms_um / p.noise_um if p.noise_um > 0 else np.inf
-            recording = np.nan
-            if fit_phase:
-                recording = (fit.phase_deg - drive.start_phase_deg(0.0, p.first_frame)) % 360.0
-            results.append(
-                Probe(
-                    p.particle,
-                    axis,
-                    float(ratio),
-                    bool(ratio <= settings.fit.converged_factor),
-                    float(recording),
-                )
-            )
+    jobs = [(axis, p) for axis in axes for p in chosen]
+    results: list[Probe] = map_particles(
+        functools.partial(_probe, settings=settings, drive=drive, seed=seed), jobs,
+        workers=settings.n_workers,
+    )  # fmt: skip
     converged = {a: sum(r.converged for r in results if r.y_axis == a) for a in axes}
 
     def score(axis: str) -> tuple[int, float]:

@@ -7,6 +7,7 @@ reason); a fit stopped by its time budget keeps its best state and says so (``fi
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -36,6 +37,7 @@ from ._infer import STATUS_OK, Fit, FitFailedError, fit_track, speed_bound, stat
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
 from ._orient import Orientation, ProbeData, determine
+from ._parallel import map_particles
 from ._read import Skipped, Track, read_tracks_table, split_tracks
 from ._result import TracksResult
 from ._settings import TracksSettings
@@ -196,6 +198,17 @@ def _analyze_one(
             n_starts=fit.n_starts,
         )
     return row, fit
+
+
+def _analyze_or_fail(
+    p: _Prepared, settings: TracksSettings, drive: Drive, orientation: Orientation
+) -> tuple[dict[str, Any] | None, Fit | None, str | None]:
+    """:func:`_analyze_one`, with a failed fit returned as its reason (for a worker)."""
+    try:
+        row, fit = _analyze_one(p, settings, drive, orientation)
+    except FitFailedError as exc:
+        return None, None, str(exc)
+    return row, fit, None
 
 
 def _predict_labels(
@@ -368,7 +381,6 @@ def analyze_tracks(
     if field_mT is None:
         field_mT = params.default_field_mT
     drive = Drive(settings.frequency_hz, field_mT, settings.frame_interval_s, params)
-    from tqdm.auto import tqdm
 
     prepared: list[_Prepared] = []
     for track in usable:
@@ -380,11 +392,13 @@ def analyze_tracks(
             skipped.append(Skipped(track.particle, track.n_frames, reason))
     orientation = _orientation(prepared, settings, drive)
     rows, fits, kept = [], [], []
-    for p in tqdm(prepared, desc="tracks", unit="particle", disable=not progress):
-        try:
-            row, fit = _analyze_one(p, settings, drive, orientation)
-        except FitFailedError as exc:
-            skipped.append(Skipped(p.track.particle, p.track.n_frames, f"fit failed: {exc}"))
+    outcomes = map_particles(
+        functools.partial(_analyze_or_fail, settings=settings, drive=drive, orientation=orientation),
+        prepared, workers=settings.n_workers if settings.infer else 1, progress=progress,
+    )  # fmt: skip
+    for p, (row, fit, failure) in zip(prepared, outcomes, strict=True):
+        if failure is not None:
+            skipped.append(Skipped(p.track.particle, p.track.n_frames, f"fit failed: {failure}"))
             continue
         rows.append(row)
         fits.append(fit)

@@ -149,6 +149,9 @@ class TracksSettings:
         Particles drawn; None picks up to three.
     seed : int
         Seeds the bootstrap and the starts.
+    n_workers : int or None
+        Processes that fit particles at once (None: the cores this process may use); the
+        results do not depend on it.
     """
 
     frame_interval_s: float
@@ -167,8 +170,11 @@ class TracksSettings:
     orientation_particles: int = 12
     figure_particles: tuple[int, ...] | None = None
     seed: int = 0
+    n_workers: int | None = None
 
     def __post_init__(self) -> None:
+        if self.n_workers is not None:
+            check_count(self.n_workers, 1, 1024, "n_workers", "--threads")
         check_range(
             self.frame_interval_s, *FRAME_INTERVAL_RANGE_S, "frame_interval_s",
             "--frame-interval-s", "s",
