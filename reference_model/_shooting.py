@@ -66,7 +66,9 @@ class Shooter:
                     f"got {value!r}"
                 )
         if not isinstance(self.n_frames, int) or self.n_frames < 2:
-            raise InputError(f"Shooter: n_frames must be a whole number >= 2, got {self.n_frames!r}")
+            raise InputError(
+                f"Shooter: n_frames must be a whole number >= 2, got {self.n_frames!r}"
+            )
         steps = self.frame_interval_s / self.dt_s
         if abs(steps - round(steps)) > 1e-9 * steps:
             raise InputError(

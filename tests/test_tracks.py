@@ -22,7 +22,7 @@ from mqr_discover.tracks import (
 from mqr_discover.tracks._label import label_track, normalised_turning
 from mqr_discover.tracks._model import Drive, trajectory
 from mqr_discover.tracks._velocity import estimate_noise, smooth
-from reference_model import CampaignDesign, RollerParameters, simulate
+from reference_model import CampaignDesign, InputError, RollerParameters, simulate
 
 PARAMS = RollerParameters()
 
@@ -389,3 +389,20 @@ def test_the_fits_do_not_depend_on_the_number_of_processes():
         for n in (1, 2)
     ]
     pd.testing.assert_frame_equal(results[0], results[1])
+
+
+def test_the_ratios_uncertainty_widens_each_states_errors_as_propagated():
+    """A state's covariance carries the ratios' covariance through G = -(JᵀJ)⁻¹ Jᵀ ∂r/∂q: a
+    known covariance widens every error, the estimates stay where they are."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=3).sample(seed=2718)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=8)
+    fit = InferSettings(fit_window_s=2.0, n_starts=64, max_rounds=2)
+    plain = TracksSettings(0.04, 1.0, 1.5, infer=True, n_bootstrap=0, fit=fit)
+    a = analyze_tracks(table, plain).table
+    covariance = ((0.02**2, 0.0), (0.0, 0.01**2))
+    b = analyze_tracks(table, dataclasses.replace(plain, ratio_covariance=covariance)).table
+    np.testing.assert_allclose(b["m0_norm_Am2"], a["m0_norm_Am2"], rtol=1e-12)
+    for col in ("m0_norm_err_Am2", "m0_elevation_err_deg", "v0_err_um_s"):
+        assert np.all(b[col] >= a[col] * (1 - 1e-9)) and np.any(b[col] > 1.01 * a[col]), col
+    with pytest.raises(InputError):
+        dataclasses.replace(plain, ratio_covariance=((1.0, 2.0), (2.0, 1.0)))

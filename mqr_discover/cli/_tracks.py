@@ -193,6 +193,11 @@ def tracks(**opts: Any) -> None:
         )
     check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
     params = roller_parameters(opts)
+    covariance = None
+    if opts["parameters_file"] is not None:
+        from ..tracks._calibrate_result import read_ratio_covariance
+
+        covariance = read_ratio_covariance(opts["parameters_file"])
     settings = TracksSettings(
         frame_interval_s=interval if interval is not None else 1.0 / fps,
         pixel_size_um=opts["pixel_size_um"],
@@ -212,6 +217,7 @@ def tracks(**opts: Any) -> None:
         orientation_particles=opts["orientation_particles"],
         figure_particles=opts["figure_particles"],
         seed=opts["seed"],
+        ratio_covariance=covariance,
     )
     result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
     result.save(opts["out"], force=opts["force"])

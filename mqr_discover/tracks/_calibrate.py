@@ -599,6 +599,13 @@ def calibrate_from_tracks(
                 f"{RATIO_NAMES[j]}: the profile stays below the threshold at the end of its "
                 "walk: the interval is wider than reported (the tracks hardly constrain it)"
             )
+    if boot is not None:
+        # the bootstrap wider than the curvature says: the shared unknowns' covariance that
+        # the states carry is widened by as much (the correlations kept)
+        spread = np.var(boot, axis=0, ddof=1)
+        cov_shared = cov_shared * max(
+            1.0, float(np.max(spread / np.maximum(np.diag(cov_shared), 1e-300)))
+        )
     phases = _phase_estimates(recordings, fitter, q, cov_shared)
     outcomes_final = _outcomes(groups, base, q, steps, inliers, bl, cov_shared, outcomes)
     if fitter.stopped:

@@ -295,3 +295,34 @@ class TracksCalibrationResult:
             write_json(staging / CALIBRATION_FILE, self.to_dict())
             plot_calibration(self, staging / FIGURE_FILE)
         return Path(out)
+
+
+def read_ratio_covariance(
+    path: str | os.PathLike[str],
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The covariance of (ln μ_⊥/μ_r, ln μ̃_t/μ_r) in a ``calibrate --tracks``
+    ``calibration.json``, or None for any other parameter file.
+
+    Raises
+    ------
+    InputError
+        For a ``calibrate --tracks`` file whose covariance is missing or malformed.
+    """
+    from reference_model import InputError
+
+    from .._io import read_json
+
+    payload = read_json(path, what="parameter file")
+    if not isinstance(payload, dict) or payload.get("kind") != "mqr-discover calibrate --tracks":
+        return None
+    try:
+        block = payload["shared_covariance"]
+        names, matrix = block["names"], block["matrix"]
+        if names[:2] != ["ln mu_perp/mu_r", "ln mu_t/mu_r"]:
+            raise ValueError(f"names {names[:2]}")
+        c = [[float(matrix[i][j]) for j in range(2)] for i in range(2)]
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise InputError(
+            f"{path}: its shared_covariance of the ratios is missing or malformed ({exc})"
+        ) from None
+    return ((c[0][0], c[0][1]), (c[1][0], c[1][1]))

@@ -49,6 +49,27 @@ MIN_STAGE_FRAMES = 12
 STATUS_OK = "ok"
 
 
+@dataclass(frozen=True)
+class SharedUncertainty:
+    """Uncertainty of what a track's fit holds fixed, carried into its state's errors.
+
+    Attributes
+    ----------
+    ratio_covariance : tuple of tuple of float, or None
+        Covariance (2, 2) of (ln μ_⊥/μ_r, ln μ̃_t/μ_r), e.g. from ``calibrate --tracks``.
+    phase_sd_deg : float
+        Standard error of the field phase given to the fit [deg] (a fitted recording phase).
+    """
+
+    ratio_covariance: tuple[tuple[float, float], tuple[float, float]] | None = None
+    phase_sd_deg: float = 0.0
+
+    @property
+    def any(self) -> bool:
+        """Whether there is anything to carry."""
+        return self.ratio_covariance is not None or self.phase_sd_deg > 0
+
+
 class FitFailedError(Exception):
     """No candidate of a particle could be evaluated (the particle's outcome, with a reason)."""
 
@@ -64,7 +85,10 @@ class Fit:
     phase_deg : float
         Field phase at the track's first frame used (given) or fitted [deg].
     covariance : ndarray, shape (5, 5)
-        Covariance of ``theta`` from the Jacobian, s² (JᵀJ)⁻¹ with s² the residual variance.
+        Covariance of ``theta`` from the Jacobian, s² (JᵀJ)⁻¹ with s² the residual variance
+        (at least the noise's), plus the propagated uncertainty of the mobility ratios and the
+        field phase the fit held fixed (:class:`SharedUncertainty`), G Σ Gᵀ with
+        G = −(JᵀJ)⁻¹ Jᵀ ∂r/∂(shared).
     phase_err_deg : float
         Standard error of a fitted phase [deg] (0 when the phase was given).
     rms_um : float
@@ -263,6 +287,7 @@ def fit_track(
     *,
     params: RollerParameters | None = None,
     n_starts: int | None = None,
+    shared: SharedUncertainty | None = None,
 ) -> Fit:
     """Fit a track's first ``window_frames`` frames with the model.
 
@@ -294,6 +319,8 @@ def fit_track(
         In place of ``drive.params``.
     n_starts : int, optional
         In place of ``settings.n_starts``.
+    shared : SharedUncertainty, optional
+        Uncertainty of the ratios and the phase held fixed, carried into the covariance.
 
     Raises
     ------
@@ -346,7 +373,7 @@ def fit_track(
         raise FitFailedError(
             f"no candidate state could be simulated over the fitting window ({n_tried} starts)"
         )
-    covariance = _covariance(final, best, best_cost)
+    covariance = _covariance(final, best, best_cost, noise_um, shared)
     fitted_phase = phase_deg is None
     phase = float(best[5] % 360.0) if fitted_phase else float(phase_deg)  # type: ignore[arg-type]
     phase_err = float(np.sqrt(max(covariance[5, 5], 0.0))) if fitted_phase else 0.0
@@ -360,14 +387,62 @@ def _rms(cost: float, n_frames: int) -> float:
     return float(np.sqrt(cost / (2 * n_frames)))
 
 
-def _covariance(problem: Problem, theta: FloatArray, cost: float) -> FloatArray:
-    """s² (JᵀJ)⁻¹, s² = cost / (2n - p - 2): p parameters and the two profiled start
-    coordinates."""
+def _covariance(
+    problem: Problem,
+    theta: FloatArray,
+    cost: float,
+    noise_um: float,
+    shared: SharedUncertainty | None = None,
+) -> FloatArray:
+    """s² (JᵀJ)⁻¹ + G Σ Gᵀ: s² = max(cost / (2n - p - 2), noise²) (p parameters and the two
+    profiled start coordinates; a fit better than the noise is luck, not precision), and the
+    shared unknowns' covariance Σ carried through G = −(JᵀJ)⁻¹ Jᵀ ∂r/∂(shared)."""
     jac = problem.jac(theta)
     if not np.all(np.isfinite(jac)):
         return np.full((problem.dim, problem.dim), np.nan)
     dof = max(jac.shape[0] - problem.dim - 2, 1)
-    return np.linalg.pinv(jac.T @ jac) * (cost / dof)  # type: ignore[no-any-return]
+    normal_inv = np.linalg.pinv(jac.T @ jac)
+    cov = normal_inv * max(cost / dof, noise_um**2)
+    if shared is None or not shared.any:
+        return cov  # type: ignore[no-any-return]
+    columns, variances = _shared_columns(problem, theta, shared)
+    if columns:
+        b = np.column_stack(columns)
+        g = -normal_inv @ (jac.T @ b)
+        if np.all(np.isfinite(g)):
+            cov = cov + g @ variances @ g.T
+    return cov  # type: ignore[no-any-return]
+
+
+def _shared_columns(
+    problem: Problem, theta: FloatArray, shared: SharedUncertainty
+) -> tuple[list[FloatArray], FloatArray]:
+    """Forward differences of the residuals in the shared unknowns, and their covariance."""
+    r0 = problem.fun(theta)
+    params = problem.params or problem.drive.params
+    columns: list[FloatArray] = []
+    blocks: list[FloatArray] = []
+    if shared.ratio_covariance is not None:
+        h = 1e-5
+        for shifted in (
+            params.replace(mu_perp=params.mu_perp * np.exp(h)),
+            params.replace(mu_t=params.mu_t * np.exp(h)),
+        ):
+            other = Problem(problem.data, problem.index, problem.drive, problem.phase_deg, shifted)
+            other.dt_s = problem.dt_s
+            columns.append((other.fun(theta) - r0) / h)
+        blocks.append(np.asarray(shared.ratio_covariance, dtype=np.float64))
+    if shared.phase_sd_deg > 0 and problem.phase_deg is not None:
+        h = 1e-4
+        other = Problem(
+            problem.data, problem.index, problem.drive, problem.phase_deg + h, problem.params
+        )
+        other.dt_s = problem.dt_s
+        columns.append((other.fun(theta) - r0) / h)
+        blocks.append(np.array([[shared.phase_sd_deg**2]]))
+    from scipy.linalg import block_diag
+
+    return columns, (block_diag(*blocks) if blocks else np.zeros((0, 0)))
 
 
 def state_columns(fit: Fit) -> dict[str, float]:

@@ -33,7 +33,15 @@ from ._diagnose import fragments as fragments_warning
 from ._diagnose import labels as labels_warning
 from ._diagnose import orientation as orientation_warning
 from ._example import Example
-from ._infer import STATUS_OK, Fit, FitFailedError, fit_track, speed_bound, state_columns
+from ._infer import (
+    STATUS_OK,
+    Fit,
+    FitFailedError,
+    SharedUncertainty,
+    fit_track,
+    speed_bound,
+    state_columns,
+)
 from ._label import LABEL_INTERVAL_S, label_track
 from ._model import Drive, initial_conditions, to_field_frame, trajectory
 from ._orient import Orientation, ProbeData, determine
@@ -173,9 +181,13 @@ def _analyze_one(
     if settings.infer:
         rng = stream(settings.seed, STARTS, track.particle)
         window = settings.fit_frames(track.span)
+        shared = SharedUncertainty(
+            settings.ratio_covariance,
+            orientation.phase_err_deg if orientation.phase_source == "fitted" else 0.0,
+        )
         fit = fit_track(
             xy, track.frames, window, velocity[0], speed_bound(p.speed, drive), p.noise_um,
-            drive, start_phase, settings.fit, rng,
+            drive, start_phase, settings.fit, rng, shared=shared,
         )  # fmt: skip
         row.update(state_columns(fit))
         bound = settings.fit.converged_factor

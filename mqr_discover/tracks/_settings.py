@@ -152,6 +152,10 @@ class TracksSettings:
     n_workers : int or None
         Processes that fit particles at once (None: the cores this process may use); the
         results do not depend on it.
+    ratio_covariance : tuple of tuple of float, or None
+        Covariance (2, 2) of (ln μ_⊥/μ_r, ln μ̃_t/μ_r) of the parameters used (from
+        ``calibrate --tracks``, read by ``--parameters calibration.json``): carried into each
+        state's standard errors, as a fitted field phase's error is.
     """
 
     frame_interval_s: float
@@ -171,8 +175,22 @@ class TracksSettings:
     figure_particles: tuple[int, ...] | None = None
     seed: int = 0
     n_workers: int | None = None
+    ratio_covariance: tuple[tuple[float, float], tuple[float, float]] | None = None
 
     def __post_init__(self) -> None:
+        if self.ratio_covariance is not None:
+            c = self.ratio_covariance
+            ok = (
+                len(c) == 2 and all(len(row) == 2 for row in c)
+                and all(math.isfinite(v) for row in c for v in row)
+                and c[0][0] >= 0 and c[1][1] >= 0 and c[0][1] == c[1][0]
+                and c[0][1] ** 2 <= c[0][0] * c[1][1] * (1 + 1e-9)
+            )  # fmt: skip
+            if not ok:
+                raise InputError(
+                    f"ratio_covariance must be a finite symmetric positive semi-definite 2 x 2 "
+                    f"matrix, got {c!r}"
+                )
         if self.n_workers is not None:
             check_count(self.n_workers, 1, 1024, "n_workers", "--threads")
         check_range(
