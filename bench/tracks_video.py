@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from mqr_discover._inputs import read_parameters
 from mqr_discover.tracks import (
     TracksCalibrationSettings,
     TracksSettings,
@@ -44,7 +45,6 @@ from mqr_discover.tracks import (
     calibrate_from_tracks,
 )
 from mqr_discover.tracks._calibrate_result import read_ratio_covariance
-from mqr_discover._inputs import read_parameters
 from reference_model import (
     UM_PER_M,
     CampaignDesign,
