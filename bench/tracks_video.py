@@ -130,7 +130,7 @@ def _link(frames: np.ndarray) -> pd.DataFrame:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=FutureWarning)
         warnings.simplefilter("ignore", category=UserWarning)
-        spots = tp.batch(list(frames), diameter=11, minmass=1500, processes=1)
+        spots = tp.batch(list(frames), diameter=9, minmass=500, processes=1)
         return tp.link(spots, search_range=6, memory=3)
 
 
