@@ -1,6 +1,6 @@
 """Coverage study of ``calibrate --tracks``: how often its 95 % intervals hold the truth.
 
-    python bench/tracks_coverage.py                     # 20 seeds, 4 recordings x 6 rollers
+    python bench/tracks_coverage.py                     # 20 seeds, 4 recordings x 5 rollers
     python bench/tracks_coverage.py --seeds 40 --n-per-frequency 8 --jsonl coverage.jsonl
 
 Each seed is one synthetic experiment that no test uses: rollers of the paper campaign's
@@ -76,7 +76,7 @@ def one_seed(seed: int, n_per: int, duration_s: float, root: Path) -> dict[str, 
         table = _blink(table, rng)
         settings = TracksSettings(
             DT, PIXEL_UM, f, infer=True, n_bootstrap=0, y_axis="auto", field_phase_deg="auto",
-            seed=seed,
+            seed=seed, orientation_particles=n_per,
         )  # fmt: skip
         out = root / f"seed{seed}-{f:g}"
         analyze_tracks(table, settings).save(out, force=True)
@@ -152,8 +152,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--first-seed", type=int, default=9100)
-    parser.add_argument("--n-per-frequency", type=int, default=6)
-    parser.add_argument("--duration-s", type=float, default=4.0)
+    parser.add_argument("--n-per-frequency", type=int, default=5)
+    parser.add_argument("--duration-s", type=float, default=3.0)
     parser.add_argument("--jsonl", help="append one JSON line per seed to this file")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="tracks-coverage-"))

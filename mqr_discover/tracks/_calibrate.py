@@ -94,6 +94,10 @@ PROFILE_END = 2.0
 #: Levenberg–Marquardt iterations at a profile point, and in a round.
 PROFILE_ITERATIONS = 30
 ROUND_ITERATIONS = 100
+#: Offsets [deg] at which each fitted phase is tried after a window's rounds.
+PHASE_SCAN_DEG = (-16.0, -8.0, -4.0, 4.0, 8.0, 16.0)
+#: Times the final fit starts again from a profile point that fits better than its minimum.
+MAX_RESTARTS = 2
 #: Fewest particles that inform the shared unknowns.
 MIN_INFORMING = 3
 
@@ -347,6 +351,51 @@ class _Fitter:
             previous = after
         _write_back(self.recordings, groups)
 
+    def _phase_cost(
+        self, g: Group, start: list[FloatArray], j: int, n: FloatArray, offset: float
+    ) -> tuple[float, list[FloatArray]]:
+        """Robust cost of a recording (``g``, shared unknown ``j``) at its phase + ``offset``,
+        its states re-fitted from ``start``; and those states."""
+        for p, theta in zip(g.particles, start, strict=True):
+            p.theta = theta.copy()
+        q1 = np.concatenate((self.q[:N_RATIOS], [self.q[j] + offset]))
+        lm([g], self.base, q1, (), np.ones(len(n), bool), max_iter=20)
+        chi = chi2_per_particle([g], self.base, q1)
+        capped = np.minimum(chi, self.settings.inlier_factor**2 * n)
+        return float(np.sum(capped)), [p.theta.copy() for p in g.particles]
+
+    def scan_phases(self, fraction: float) -> bool:
+        """Try each fitted phase a few degrees either side (:data:`PHASE_SCAN_DEG`), its
+        recording's states re-fitted there: the joint fit can hold a recording at a wrong
+        phase whose states compensate it. A phase moves where the recording's robust cost
+        (each particle's χ², capped at the inlier bound) is lower; returns whether one moved."""
+        groups = _windowed(self.recordings, fraction)
+        moved = False
+        for gi, g in enumerate(groups):
+            j = N_RATIOS + gi
+            if j not in self.free or self._check_clock():
+                continue
+            n = np.array([p.n_residuals for p in g.particles], dtype=np.float64)
+            start = [p.theta.copy() for p in g.particles]
+
+            best, best_states = self._phase_cost(g, start, j, n, 0.0)
+            best_offset = 0.0
+            for offset in PHASE_SCAN_DEG:
+                value, states = self._phase_cost(g, start, j, n, offset)
+                if value < best - 1.0:
+                    best, best_states, best_offset = value, states, offset
+            for p, theta in zip(g.particles, best_states, strict=True):
+                p.theta = theta
+            if best_offset:
+                self.q[j] += best_offset
+                moved = True
+                self.say(
+                    f"phase of {self.recordings[gi].path} moved by {best_offset:+g} deg (its "
+                    "particles fit better there); the rounds go on"
+                )
+        _write_back(self.recordings, groups)
+        return moved
+
 
 class _Profile:
     """The profile likelihood of one shared unknown on a fixed set of particles and steps."""
@@ -363,6 +412,13 @@ class _Profile:
         self.groups, self.base, self.free = groups, base, free
         self.inliers, self.steps, self.clock = inliers, steps, clock
         self.particles = particles_of(groups)
+        #: (χ², q, states) of a profile point that fits better than the minimum, if any
+        self.better: tuple[float, FloatArray, list[FloatArray]] | None = None
+        self.tolerance = 0.0
+
+    def _note(self, chi: float, q: FloatArray, best: float) -> None:
+        if chi < best - self.tolerance and (self.better is None or chi < self.better[0]):
+            self.better = (chi, q.copy(), self.states())
 
     def states(self) -> list[FloatArray]:
         return [p.theta.copy() for p in self.particles]
@@ -399,6 +455,7 @@ class _Profile:
                 target = q.copy()
                 target[j] = (side[-1][0] if side else q_best[j]) + sign * step
                 chi, q = self.point(target, j)
+                self._note(chi, q, best)
                 side.append((float(q[j]), chi, self.states(), q.copy()))
                 delta = chi - best
                 if delta > PROFILE_END * threshold:
@@ -416,7 +473,8 @@ class _Profile:
                     break
                 q = side[k + 1][3].copy()
                 q[j] = side[k][0]
-                chi, _ = self.point(q, j)
+                chi, q = self.point(q, j)
+                self._note(chi, q, best)
                 chis[k] = min(chis[k], chi)
             values.extend(s[0] for s in side)
             deltas.extend(c - best for c in chis)
@@ -427,6 +485,116 @@ class _Profile:
             [deltas[i] for i in order],
             not reached,
         )
+
+
+@dataclass(frozen=True, eq=False)
+class _Final:
+    """The final fit: shared unknowns, informing particles, χ², covariance, bootstrap."""
+
+    q: FloatArray
+    chi2: float
+    inliers: BoolArray
+    dof: int
+    scale: float
+    threshold: float
+    cov: FloatArray
+    blocks: Blocks
+    boot: FloatArray | None
+    free: tuple[int, ...]
+
+
+def _final_fit(
+    groups: list[Group],
+    base: RollerParameters,
+    q: FloatArray,
+    fitter: _Fitter,
+    steps: list[float],
+    say: Callable[[str], object],
+) -> _Final:
+    """The particles whose χ² is below its :data:`FINAL_QUANTILE` quantile inform the final
+    fit (a particle fitted in a wrong basin biases the ratios); the noise scale, the shared
+    unknowns' covariance and the bootstrap at its minimum."""
+    settings = fitter.settings
+    flat = particles_of(groups)
+    n = np.array([p.n_residuals for p in flat], dtype=np.float64)
+    chi = chi2_per_particle(groups, base, q, steps)
+    informing = _consistent(chi, n, settings.inlier_factor)
+    if informing.sum() < MIN_INFORMING:
+        informing = chi / n <= np.sort(chi / n)[min(len(chi), 2 * MIN_INFORMING) - 1]
+    q, _, _ = lm(groups, base, q, fitter.free, informing, max_iter=ROUND_ITERATIONS,
+                 deadline=fitter.clock, steps=steps)  # fmt: skip
+    chi = chi2_per_particle(groups, base, q, steps)
+    dof_each = np.maximum(n - STATE_DIM - PROFILED_DIM, 1)
+    inliers = chi <= chi2_dist.ppf(FINAL_QUANTILE, dof_each)
+    if inliers.sum() < MIN_INFORMING:
+        raise InputError(
+            f"only {int(inliers.sum())} particle(s) of {len(flat)} are fitted within their noise "
+            "at the best ratios: the model does not reproduce these tracks (check each "
+            "recording's --frequency-hz, --field-mT, --frame-interval-s, --pixel-size-um and "
+            "--y-axis)"
+        )
+    q, best, _ = lm(groups, base, q, fitter.free, inliers, max_iter=ROUND_ITERATIONS,
+                    deadline=fitter.clock, steps=steps)  # fmt: skip
+    dof = int(np.sum(n[inliers]) - (STATE_DIM + PROFILED_DIM) * inliers.sum() - len(fitter.free))
+    scale = max(1.0, best / max(dof, 1))
+    say(f"final fit: {int(inliers.sum())} particles, chi2/dof {best / max(dof, 1):.4g}")
+    bl = blocks(linearise(groups, base, q, fitter.free, steps))
+    info = np.einsum("k,kij->ij", inliers.astype(float), bl.s)
+    boot = None
+    if settings.n_bootstrap:
+        rng = stream(settings.seed, CALIBRATION_BOOTSTRAP)
+        boot = _bootstrap(bl.s, bl.t, inliers, settings.n_bootstrap, rng) + q[list(fitter.free)]
+    return _Final(
+        q, best, inliers, dof, scale, float(chi2_dist.ppf(CONFIDENCE, 1)) * scale,
+        np.linalg.pinv(info) * scale, bl, boot, fitter.free,
+    )  # fmt: skip
+
+
+def _intervals(
+    profile: _Profile, final: _Final, say: Callable[[str], object]
+) -> tuple[list[RatioEstimate], list[str]]:
+    """Each ratio's profile interval, widened to the bootstrap's where that is wider."""
+    estimates, warnings = [], []
+    q, boot, threshold = final.q, final.boot, final.threshold
+    for j in range(N_RATIOS):
+        sd = math.sqrt(max(final.cov[j, j], 1e-16))
+        say(f"profile of {RATIO_NAMES[j]} (standard error {100 * sd:.3g} %)")
+        values, deltas, unbounded = profile.walk(q, final.chi2, j, 0.5 * sd, threshold)
+        v, d = np.array(values), np.array(deltas)
+        d = d - float(d.min())  # a point below the minimum: the profile's own minimum is the best
+        low, high = _crossings(v, d, threshold)
+        b_low = b_high = math.nan
+        if boot is not None:
+            b_low, b_high = np.quantile(boot[:, j], [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
+            if (b_high - b_low) > BOOTSTRAP_WARNING * (high - low):
+                warnings.append(
+                    f"{RATIO_NAMES[j]}: the bootstrap over particles gives an interval "
+                    f"{(b_high - b_low) / (high - low):.3g} x wider than the profile's: the "
+                    "particles scatter more than their noise says (a model error or noise "
+                    "misjudged); the wider interval is reported"
+                )
+        estimates.append(
+            RatioEstimate(
+                name=RATIO_NAMES[j],
+                value=float(np.exp(q[j])),
+                low=float(np.exp(np.nanmin([low, b_low, q[j]]))),
+                high=float(np.exp(np.nanmax([high, b_high, q[j]]))),
+                profile_low=float(np.exp(low)),
+                profile_high=float(np.exp(high)),
+                bootstrap_low=float(np.exp(b_low)),
+                bootstrap_high=float(np.exp(b_high)),
+                standard_error=sd,
+                profile_values=[float(np.exp(x)) for x in v],
+                profile_delta_chi2=[float(x) for x in d],
+                bounded=unbounded,
+            )
+        )
+        if unbounded:
+            warnings.append(
+                f"{RATIO_NAMES[j]}: the profile stays below the threshold at the end of its "
+                "walk: the interval is wider than reported (the tracks hardly constrain it)"
+            )
+    return estimates, warnings
 
 
 def _crossings(values: FloatArray, deltas: FloatArray, threshold: float) -> tuple[float, float]:
@@ -514,91 +682,30 @@ def calibrate_from_tracks(
         if fitter._check_clock():
             break
         fitter.rounds_at(stage, fraction, len(fractions))
+        if stage == len(fractions) - 1 and fitter.scan_phases(fraction):
+            fitter.rounds_at(stage, fraction, len(fractions))
     base = fitter.base
     groups = _windowed(recordings, settings.window_fraction)
-    flat = particles_of(groups)
-    n = np.array([p.n_residuals for p in flat], dtype=np.float64)
     # one integration step per recording for the final fit and every profile point, so that
     # their χ² compare
     steps = margin_steps(groups, base, fitter.q)
-    chi = chi2_per_particle(groups, base, fitter.q, steps)
-    informing = _consistent(chi, n, settings.inlier_factor)
-    if informing.sum() < MIN_INFORMING:
-        informing = chi / n <= np.sort(chi / n)[min(len(chi), 2 * MIN_INFORMING) - 1]
-    q, _, _ = lm(groups, base, fitter.q, fitter.free, informing, max_iter=ROUND_ITERATIONS,
-                 deadline=fitter.clock, steps=steps)  # fmt: skip
-    # the final fit: the particles whose χ² is below its quantile for their residuals; a
-    # particle fitted in a wrong basin biases the ratios
-    chi = chi2_per_particle(groups, base, q, steps)
-    dof_each = np.maximum(n - STATE_DIM - PROFILED_DIM, 1)
-    inliers = chi <= chi2_dist.ppf(FINAL_QUANTILE, dof_each)
-    if inliers.sum() < MIN_INFORMING:
-        raise InputError(
-            f"only {int(inliers.sum())} particle(s) of {len(flat)} are fitted within their noise "
-            "at the best ratios: the model does not reproduce these tracks (check each "
-            "recording's --frequency-hz, --field-mT, --frame-interval-s, --pixel-size-um and "
-            "--y-axis)"
+    q = fitter.q
+    for attempt in range(MAX_RESTARTS + 1):
+        final = _final_fit(groups, base, q, fitter, steps, say)
+        profile = _Profile(groups, base, fitter.free, final.inliers, steps, fitter.clock)
+        profile.tolerance = max(1.0, 0.1 * final.threshold)
+        estimates, warnings = _intervals(profile, final, say)
+        if profile.better is None or attempt == MAX_RESTARTS or fitter._check_clock():
+            break
+        chi_better, q, states = profile.better
+        profile.restore(states)
+        say(
+            f"a profile point fits better than the minimum (chi2 {chi_better:.7g} < "
+            f"{final.chi2:.7g}): the final fit starts again from there"
         )
-    q, best, _ = lm(groups, base, q, fitter.free, inliers, max_iter=ROUND_ITERATIONS,
-                    deadline=fitter.clock, steps=steps)  # fmt: skip
-    dof = int(np.sum(n[inliers]) - (STATE_DIM + PROFILED_DIM) * inliers.sum() - len(fitter.free))
-    scale = max(1.0, best / max(dof, 1))
-    threshold = float(chi2_dist.ppf(CONFIDENCE, 1)) * scale
-    say(f"final fit: {int(inliers.sum())} particles, chi2/dof {best / max(dof, 1):.4g}")
-    # the shared unknowns' covariance and the per-particle blocks at the minimum
-    lin = linearise(groups, base, q, fitter.free, steps)
-    bl = blocks(lin)
-    info = np.einsum("k,kij->ij", inliers.astype(float), bl.s)
-    cov_shared = np.linalg.pinv(info) * scale
-    boot = (
-        _bootstrap(
-            bl.s, bl.t, inliers, settings.n_bootstrap, stream(settings.seed, CALIBRATION_BOOTSTRAP)
-        )
-        + q[list(fitter.free)]
-        if settings.n_bootstrap
-        else None
-    )
-    profile = _Profile(groups, base, fitter.free, inliers, steps, fitter.clock)
-    estimates, warnings = [], []
-    for j in range(N_RATIOS):
-        sd = math.sqrt(max(cov_shared[j, j], 1e-16))
-        say(f"profile of {RATIO_NAMES[j]} (standard error {100 * sd:.3g} %)")
-        values, deltas, unbounded = profile.walk(q, best, j, 0.5 * sd, threshold)
-        v, d = np.array(values), np.array(deltas)
-        best_here = float(d.min())
-        d = d - best_here  # a point below the minimum: the profile's own minimum is the best
-        low, high = _crossings(v, d, threshold)
-        b_low = b_high = math.nan
-        if boot is not None:
-            b_low, b_high = np.quantile(boot[:, j], [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
-            if (b_high - b_low) > BOOTSTRAP_WARNING * (high - low):
-                warnings.append(
-                    f"{RATIO_NAMES[j]}: the bootstrap over particles gives an interval "
-                    f"{(b_high - b_low) / (high - low):.3g} x wider than the profile's: the "
-                    "particles scatter more than their noise says (a model error or noise "
-                    "misjudged); the wider interval is reported"
-                )
-        estimates.append(
-            RatioEstimate(
-                name=RATIO_NAMES[j],
-                value=float(np.exp(q[j])),
-                low=float(np.exp(np.nanmin([low, b_low]))),
-                high=float(np.exp(np.nanmax([high, b_high]))),
-                profile_low=float(np.exp(low)),
-                profile_high=float(np.exp(high)),
-                bootstrap_low=float(np.exp(b_low)),
-                bootstrap_high=float(np.exp(b_high)),
-                standard_error=sd,
-                profile_values=[float(np.exp(x)) for x in v],
-                profile_delta_chi2=[float(x) for x in d],
-                bounded=unbounded,
-            )
-        )
-        if unbounded:
-            warnings.append(
-                f"{RATIO_NAMES[j]}: the profile stays below the threshold at the end of its "
-                "walk: the interval is wider than reported (the tracks hardly constrain it)"
-            )
+    q, best, inliers, boot, cov_shared = final.q, final.chi2, final.inliers, final.boot, final.cov
+    dof, scale, bl = final.dof, final.scale, final.blocks
+    threshold = final.threshold
     if boot is not None:
         # the bootstrap wider than the curvature says: the shared unknowns' covariance that
         # the states carry is widened by as much (the correlations kept)
@@ -613,7 +720,7 @@ def calibrate_from_tracks(
     return TracksCalibrationResult(
         parameters=ratio_params(base, q), start=base, ratios=estimates, phases=phases,
         chi2=best, dof=dof, scale=scale, threshold=threshold, rounds=fitter.rounds,
-        particles=outcomes_final, n_particles=len(flat) + len(outcomes),
+        particles=outcomes_final, n_particles=len(particles_of(groups)) + len(outcomes),
         n_inliers=int(inliers.sum()), sources=[r.path for r in recordings], settings=settings,
         warnings=warnings, wall_time_s=time.perf_counter() - start_time, command=command,
         shared_names=[_shared_name(i, recordings) for i in fitter.free],

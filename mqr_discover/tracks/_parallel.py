@@ -2,8 +2,10 @@
 
 Each particle's fit depends on its own data and random stream only (:mod:`._streams`), so the
 results are the same on one process or many, in the same order. The fits spend most of their
-time in Python around small kernel calls, which threads cannot share, hence processes
-(started fresh, "spawn": no state copied from a parent that may hold threads).
+time in Python around small kernel calls, which threads cannot share, hence processes. They are
+forked where the system can (a script needs no ``if __name__ == "__main__"`` guard, and no
+import is repeated); the workers run only the single-threaded kernels, and hold their
+numerical libraries to one thread. Elsewhere they are spawned.
 """
 
 from __future__ import annotations
@@ -55,9 +57,9 @@ def map_particles(
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        executor = ProcessPoolExecutor(
-            n, mp_context=multiprocessing.get_context("spawn"), initializer=_one_thread
-        )
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        executor = ProcessPoolExecutor(n, mp_context=context, initializer=_one_thread)
         try:
             futures = [executor.submit(fn, item) for item in items]
             results = []
