@@ -406,3 +406,20 @@ def test_the_ratios_uncertainty_widens_each_states_errors_as_propagated():
         assert np.all(b[col] >= a[col] * (1 - 1e-9)) and np.any(b[col] > 1.01 * a[col]), col
     with pytest.raises(InputError):
         dataclasses.replace(plain, ratio_covariance=((1.0, 2.0), (2.0, 1.0)))
+
+
+def test_a_weak_orientation_decision_is_a_warning_with_the_counts():
+    """At a wrong frequency few probes converge in either handedness: the y axis chosen is a
+    guess, and the summary says so with the counts (it used to decide on one probe)."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
+    settings = TracksSettings(
+        0.04, 1.0, 4.0, y_axis="auto", n_bootstrap=0, orientation_particles=4,
+        fit=InferSettings(fit_window_s=2.0, n_starts=32),
+    )  # fmt: skip
+    result = analyze_tracks(table, settings)
+    assert not result.orientation.determined
+    assert any("decided weakly" in w and "converged" in w for w in result.warnings)
+    right = analyze_tracks(table, dataclasses.replace(settings, frequency_hz=1.5))
+    assert right.orientation.determined and right.orientation.y_axis == "down"
+    assert not any("decided weakly" in w for w in right.warnings)
