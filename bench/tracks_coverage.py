@@ -12,7 +12,9 @@ pointing down and a random field phase at frame 0 per recording; 40 % of the rol
 out for 1–3 frames. Then the documented flow from the default (equal) mobilities, orientation
 and phase unknown:
 
-1. ``tracks --infer --y-axis auto --field-phase-deg auto`` on each recording;
+1. ``tracks --infer --y-axis auto --field-phase-deg auto`` on each recording (with
+   ``--starts 64`` and two rounds of starts by default, to keep 20 seeds within an hour on two
+   cores: ``calibrate --tracks`` fits again every particle these leave unconverged);
 2. ``calibrate --tracks`` on the four.
 
 Counted per seed: whether each ratio's interval covers the truth, its error, and per particle
@@ -33,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from mqr_discover.tracks import (
+    InferSettings,
     TracksCalibrationSettings,
     TracksSettings,
     analyze_tracks,
@@ -56,7 +59,9 @@ def _blink(table: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
     return table.drop(index=drop)
 
 
-def one_seed(seed: int, n_per: int, duration_s: float, root: Path) -> dict[str, object]:
+def one_seed(
+    seed: int, n_per: int, duration_s: float, root: Path, fit: InferSettings
+) -> dict[str, object]:
     rng = np.random.default_rng(seed)
     r_perp = float(np.exp(rng.uniform(np.log(1.5), np.log(4.0))))
     r_t = float(rng.uniform(0.5, 0.9))
@@ -76,7 +81,7 @@ def one_seed(seed: int, n_per: int, duration_s: float, root: Path) -> dict[str, 
         table = _blink(table, rng)
         settings = TracksSettings(
             DT, PIXEL_UM, f, infer=True, n_bootstrap=0, y_axis="auto", field_phase_deg="auto",
-            seed=seed, orientation_particles=n_per,
+            seed=seed, orientation_particles=n_per, fit=fit,
         )  # fmt: skip
         out = root / f"seed{seed}-{f:g}"
         analyze_tracks(table, settings).save(out, force=True)
@@ -154,12 +159,17 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=9100)
     parser.add_argument("--n-per-frequency", type=int, default=5)
     parser.add_argument("--duration-s", type=float, default=3.0)
+    parser.add_argument(
+        "--starts", type=int, default=64, help="tracks --starts of step 1 (its default: 256)"
+    )
+    parser.add_argument("--max-rounds", type=int, default=2, help="rounds of starts of step 1")
     parser.add_argument("--jsonl", help="append one JSON line per seed to this file")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="tracks-coverage-"))
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
-        row = one_seed(seed, args.n_per_frequency, args.duration_s, root)
+        fit = InferSettings(n_starts=args.starts, max_rounds=args.max_rounds)
+        row = one_seed(seed, args.n_per_frequency, args.duration_s, root, fit)
         rows.append(row)
         if args.jsonl:
             with open(args.jsonl, "a", encoding="utf-8") as fh:
