@@ -17,7 +17,10 @@ moments rescaled.
 
 and the rounds go on until the ratios move by less than ``ratio_tolerance``, the phases by
 less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes.
-Each round is reported; each particle's reason for being left out is recorded.
+Each round is reported; each particle's reason for being left out is recorded. After the last
+window's rounds, each fitted phase is tried :data:`PHASE_SCAN_DEG` either side with its
+recording's states re-fitted (a joint fit can hold a recording at a wrong phase that its
+states compensate), and the rounds go on where a phase moved.
 
 **Final fit and intervals.** At the full window, with one integration step per recording for
 every evaluation, the particles whose χ² is below its :data:`FINAL_QUANTILE` quantile inform
@@ -29,7 +32,9 @@ estimated from the data (``scale = max(1, χ²/dof)``); the interval is where th
 within χ²₁(confidence) × scale of its minimum. A bootstrap over particles (of the linearised
 normal equations at the minimum, so that a particle with a larger spread than its noise
 says) is the check: an interval narrower than the bootstrap's is widened to it, and a
-bootstrap more than :data:`BOOTSTRAP_WARNING` × wider is a warning.
+bootstrap more than :data:`BOOTSTRAP_WARNING` × wider is a warning. A profile point that fits
+better than the minimum means the minimum was not found: the final fit starts again from that
+point (:data:`MAX_RESTARTS` times at most).
 """
 
 from __future__ import annotations
