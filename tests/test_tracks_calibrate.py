@@ -180,3 +180,25 @@ def test_options_that_do_not_apply_to_tracks_are_refused(option, tracks_dirs, tm
     assert run("calibrate", "--tracks", str(tracks_dirs[0]), *option, "--quiet",
                "--out", str(tmp_path / "never")) == 2  # fmt: skip
     assert_one_line_error(capsys.readouterr().err, option[0], "does not apply")
+
+
+@pytest.mark.parametrize("table", ["positions.parquet", "tracks.parquet"])
+def test_a_tracks_table_changed_after_it_was_written_is_refused(
+    table, tracks_dirs, tmp_path, capsys
+):
+    """A tracks output vouches for its tables: positions doubled after the run (same columns,
+    plausible values) would give other ratios; the recorded digest refuses them."""
+    import shutil
+
+    from malformed import assert_one_line_error
+
+    copy = tmp_path / "edited"
+    shutil.copytree(tracks_dirs[0], copy)
+    frame = pd.read_parquet(copy / table)
+    column = "x_um" if table == "positions.parquet" else "noise_um"
+    frame[column] = 2 * frame[column]
+    frame.to_parquet(copy / table, index=False)
+    assert run("calibrate", "--tracks", str(copy), "--tracks", str(tracks_dirs[1]), "--quiet",
+               "--out", str(tmp_path / "never")) == 2  # fmt: skip
+    assert_one_line_error(capsys.readouterr().err, table, "changed or damaged")
+    assert not (tmp_path / "never").exists()

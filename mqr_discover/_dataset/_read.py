@@ -29,12 +29,10 @@ from reference_model import (
 )
 
 from .._io import (
-    MAX_TABLE_BYTES,
-    file_digest,
-    input_file,
     parquet_columns,
     read_json,
     read_table,
+    verify_files,
 )
 from ._dataset import Dataset
 from ._write import MANIFEST_FILE, ROLLERS_FILE, TRAJECTORIES_FILE
@@ -63,7 +61,8 @@ def _raw_manifest(directory: str | os.PathLike[str]) -> Any:
 
 
 def check_files(directory: str | os.PathLike[str], raw: Any) -> None:
-    """The dataset's Parquet files are those its manifest records (size and SHA-256).
+    """The dataset's Parquet files are those its manifest records (size and SHA-256; see
+    :func:`~mqr_discover._io.verify_files`).
 
     Manifests written before the digests, or by other tools, record none: nothing to check.
 
@@ -73,40 +72,7 @@ def check_files(directory: str | os.PathLike[str], raw: Any) -> None:
         A recorded file is missing, of another size or content, or a Parquet file is there
         that the manifest does not record.
     """
-    directory = Path(directory)
-    where = directory / MANIFEST_FILE
-    if not isinstance(raw, dict) or "files" not in raw:
-        return
-    files = raw["files"]
-    names = (ROLLERS_FILE, TRAJECTORIES_FILE)
-    if not isinstance(files, dict) or not set(files) <= set(names):
-        raise InputError(f"{where}: 'files' must map {' and/or '.join(names)} to their digests")
-    for name in names:
-        path = directory / name
-        if name not in files:
-            if path.exists():
-                raise InputError(
-                    f"{path} is not recorded in {where}: it was added after the dataset was written"
-                )
-            continue
-        entry = files[name]
-        if not (
-            isinstance(entry, dict)
-            and isinstance(entry.get("bytes"), int)
-            and isinstance(entry.get("sha256"), str)
-        ):
-            raise InputError(f"{where}: files.{name} must give its bytes and sha256")
-        if not path.exists():
-            raise InputError(f"{directory} is not a dataset: no {name}")
-        input_file(path, what="dataset file", max_bytes=MAX_TABLE_BYTES)
-        actual = file_digest(path)
-        if actual != {"bytes": entry["bytes"], "sha256": entry["sha256"]}:
-            raise InputError(
-                f"{path} is not the file its manifest records ({actual['bytes']:,} bytes, "
-                f"sha256 {str(actual['sha256'])[:12]}..., recorded {entry['bytes']:,} bytes, "
-                f"{str(entry['sha256'])[:12]}...): it was changed or damaged after it was written (a "
-                "table of your own: remove 'files' from the manifest)"
-            )
+    verify_files(directory, raw, (ROLLERS_FILE, TRAJECTORIES_FILE), what="dataset")
 
 
 def read_parquet(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:

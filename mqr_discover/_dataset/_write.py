@@ -31,8 +31,8 @@ from reference_model import (
 from .._io import (
     atomic_directory,
     environment,
-    file_digest,
     package_version,
+    record_files,
     utc_now,
     write_json,
 )
@@ -74,11 +74,7 @@ def write_manifest(directory: str | os.PathLike[str], manifest: Manifest) -> Pat
     after it was written is refused, whatever values it decodes to.
     """
     directory = Path(directory)
-    files = {
-        name: file_digest(directory / name)
-        for name in (ROLLERS_FILE, TRAJECTORIES_FILE)
-        if (directory / name).is_file()
-    }
+    files = record_files(directory, (ROLLERS_FILE, TRAJECTORIES_FILE))
     return write_json(directory / MANIFEST_FILE, {**manifest.to_dict(), "files": files})
 
 

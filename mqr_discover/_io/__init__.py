@@ -1,6 +1,8 @@
 """The package's one way to read inputs and write outputs.
 
-- :mod:`._files`: every input is a bounded regular file (:func:`input_file`, :func:`read_text`).
+- :mod:`._files`: every input is a bounded regular file (:func:`input_file`, :func:`read_text`);
+  an output's tables are recorded in its manifest and checked when it is read
+  (:func:`record_files`, :func:`verify_files`).
 - :mod:`._json`: strict JSON out (:func:`write_json`), bounded JSON and TOML in
   (:func:`read_json`, :func:`read_toml`).
 - :mod:`._atomic`: atomic outputs (:func:`atomic_directory`, :func:`atomic_file`,
@@ -31,7 +33,9 @@ from ._files import (
     parquet_columns,
     read_table,
     read_text,
+    record_files,
     table_kind,
+    verify_files,
 )
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
 from ._provenance import PACKAGE, environment, package_version, utc_now
@@ -61,12 +65,14 @@ __all__ = [
     "read_text",
     "read_toml",
     "reading_inputs",
+    "record_files",
     "register_input",
     "remove_stale_staging",
     "replace_file",
     "table_kind",
     "to_jsonable",
     "utc_now",
+    "verify_files",
     "write_csv",
     "write_json",
     "written_here",

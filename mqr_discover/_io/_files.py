@@ -11,7 +11,7 @@ import os
 import stat
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from reference_model import InputError
 
@@ -82,6 +82,73 @@ def file_digest(path: str | os.PathLike[str]) -> dict[str, int | str]:
             digest.update(chunk)
             size += len(chunk)
     return {"bytes": size, "sha256": digest.hexdigest()}
+
+
+def record_files(directory: str | os.PathLike[str], names: Sequence[str]) -> dict[str, Any]:
+    """The size and SHA-256 of each of ``names`` present in ``directory``, for its manifest's
+    ``files`` (:func:`verify_files` checks them when the directory is read)."""
+    base = Path(directory)
+    return {name: file_digest(base / name) for name in names if (base / name).is_file()}
+
+
+def verify_files(
+    directory: str | os.PathLike[str], raw: Any, names: Sequence[str], *, what: str
+) -> None:
+    """The tables of an output directory are those its manifest records (size and SHA-256).
+
+    A manifest that records none (``files`` absent: older versions, other tools) is not
+    checked; one that does must record exactly the tables of ``names`` that are there.
+
+    Parameters
+    ----------
+    directory : path
+        The directory (a dataset, a tracks output).
+    raw : object
+        Its manifest as read (a dict).
+    names : sequence of str
+        The table files it may hold.
+    what : str
+        What the directory is, for messages (``"dataset"``).
+
+    Raises
+    ------
+    InputError
+        A recorded file is missing, of another size or content, or a table is there that the
+        manifest does not record.
+    """
+    directory = Path(directory)
+    where = directory / "manifest.json"
+    if not isinstance(raw, dict) or "files" not in raw:
+        return
+    files = raw["files"]
+    if not isinstance(files, dict) or not set(files) <= set(names):
+        raise InputError(f"{where}: 'files' must map {' and/or '.join(names)} to their digests")
+    for name in names:
+        path = directory / name
+        if name not in files:
+            if path.exists():
+                raise InputError(
+                    f"{path} is not recorded in {where}: it was added after the {what} was written"
+                )
+            continue
+        entry = files[name]
+        if not (
+            isinstance(entry, dict)
+            and isinstance(entry.get("bytes"), int)
+            and isinstance(entry.get("sha256"), str)
+        ):
+            raise InputError(f"{where}: files.{name} must give its bytes and sha256")
+        if not path.exists():
+            raise InputError(f"{directory} is not a {what}: no {name}")
+        input_file(path, what=f"{what} file", max_bytes=MAX_TABLE_BYTES)
+        actual = file_digest(path)
+        if actual != {"bytes": entry["bytes"], "sha256": entry["sha256"]}:
+            raise InputError(
+                f"{path} is not the file its manifest records ({actual['bytes']:,} bytes, "
+                f"sha256 {str(actual['sha256'])[:12]}..., recorded {entry['bytes']:,} bytes, "
+                f"{str(entry['sha256'])[:12]}...): it was changed or damaged after it was written (a "
+                "table of your own: remove 'files' from the manifest)"
+            )
 
 
 def read_text(

@@ -14,11 +14,11 @@ import pandas as pd
 from reference_model import PAM2_PER_AM2, InputError, RollerParameters
 
 from .._inputs import read_parameters
-from .._io import read_json, read_table
+from .._io import read_json, read_table, verify_files
 from ._infer import MOMENT_BOUND_PAM2, speed_bound
 from ._joint import JointParticle
 from ._model import Drive, rotation
-from ._result import MANIFEST_FILE, POSITIONS_FILE, TRACKS_FILE
+from ._result import MANIFEST_FILE, POSITIONS_FILE, TABLE_FILES, TRACKS_FILE
 
 #: Fewest positions of a particle in the joint fit.
 MIN_POSITIONS = 8
@@ -100,6 +100,7 @@ def read_recording(path: str | os.PathLike[str], index: int) -> Recording:
         phase = float(orientation["field_phase_deg"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: manifest.json lacks the tracks settings ({exc})") from exc
+    verify_files(base, manifest, TABLE_FILES, what="tracks output")
     if not (base / POSITIONS_FILE).exists():
         raise InputError(f"{where} has no {POSITIONS_FILE}: run tracks with --infer (this version)")
     table = read_table(base / TRACKS_FILE, what="tracks table")

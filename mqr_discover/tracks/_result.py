@@ -12,7 +12,7 @@ import pandas as pd
 
 from reference_model import RollerParameters
 
-from .._io import atomic_directory, write_json
+from .._io import atomic_directory, record_files, write_json
 from ._example import Example
 from ._orient import Orientation
 from ._read import Skipped
@@ -24,6 +24,8 @@ SKIPPED_FILE = "skipped.csv"
 MANIFEST_FILE = "manifest.json"
 FIGURE_FILE = "tracks.png"
 POSITIONS_FILE = "positions.parquet"
+#: The tables of a tracks output, recorded with their digests in its manifest.
+TABLE_FILES = (TRACKS_FILE, SKIPPED_FILE, POSITIONS_FILE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +107,8 @@ class TracksResult:
             skipped.to_csv(staging / SKIPPED_FILE, index=False)
             if self.positions is not None:
                 self.positions.to_parquet(staging / POSITIONS_FILE, index=False)
-            write_json(staging / MANIFEST_FILE, self.to_dict())
+            # the tables' sizes and digests: calibrate --tracks refuses a table changed later
+            files = record_files(staging, TABLE_FILES)
+            write_json(staging / MANIFEST_FILE, {**self.to_dict(), "files": files})
             plot_examples(self.examples, self.table, staging / FIGURE_FILE)
         return Path(out)
