@@ -27,6 +27,7 @@ from ._parameters import (
 )
 from ._robustness import label_flip_rate
 from ._schema import (
+    EXTRA_ROLLER_COLUMNS,
     INITIAL_CONDITION_COLUMNS,
     MT_PER_T,
     PAM2_PER_AM2,
@@ -48,6 +49,7 @@ from ._simulate import (
     check_step,
     default_threads,
     largest_stable_dt,
+    prealign,
     simulate,
     simulate_trajectories,
     stable_settings,
@@ -59,6 +61,7 @@ __all__ = [
     "CALIBRATED_MOBILITY",
     "DEFAULT_DT_S",
     "DEFAULT_FIELD_T",
+    "EXTRA_ROLLER_COLUMNS",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
     "MT_PER_T",
@@ -98,6 +101,7 @@ __all__ = [
     "merge_label_counts",
     "moment_angles",
     "numeric_values",
+    "prealign",
     "rollers_frame",
     "rotating_field",
     "simulate",

@@ -18,9 +18,11 @@ from ._simulate import SimulationResult, Trajectories
 
 
 def rollers_frame(result: SimulationResult) -> pd.DataFrame:
-    """One row per roller with the columns of ``rollers.parquet`` (:data:`ROLLER_COLUMNS`)."""
+    """One row per roller with the columns of ``rollers.parquet`` (:data:`ROLLER_COLUMNS`,
+    then the moment at the electric field's start of ``EXTRA_ROLLER_COLUMNS``)."""
     ic = result.initial
     m = ic.m0_Am2
+    m_on = result.moment_on_Am2
     norm, elevation, azimuth = moment_angles(m)
     return pd.DataFrame(
         {
@@ -38,6 +40,9 @@ def rollers_frame(result: SimulationResult) -> pd.DataFrame:
             "mean_turning_deg": result.mean_turning_deg,
             "label": pd.Categorical.from_codes(result.label, categories=list(LABEL_NAMES)),
             "mean_speed_um_s": result.mean_speed_m_s * UM_PER_M,
+            "m_on_x_Am2": m_on[:, 0],
+            "m_on_y_Am2": m_on[:, 1],
+            "m_on_z_Am2": m_on[:, 2],
         }
     )
 

@@ -159,6 +159,48 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
                        speed_out, i)  # fmt: skip
 
 
+@_jit
+def prealign(paper, m, field, cw0, sw0, ca, sa, h, n_steps, c, g, mu_perp):  # type: ignore[no-untyped-def]
+    """Relax a chunk's moments in place under the field alone (no electric field, v_e = 0).
+
+    The same steps as :func:`labels` with v0 = 0: Ω = (μ_r T_m,x, μ_r T_m,y, μ_⊥ T_m,z),
+    dm/dt = Ω × m, from the field phase (cw0, sw0) = (cos ωt0, sin ωt0) at the start t0 = -T.
+
+    Parameters
+    ----------
+    paper : bool
+    m : (n, 3) moments [A m²], overwritten by the moments at the end;
+    field : (n,) B0 [T];  cw0, sw0 : (n,) the field's phase at the start;
+    ca, sa : (n,) cos and sin of its rotation per half step (RK4) or step (paper);
+    h : step [s];  n_steps : steps;  c, g, mu_perp : as in :func:`labels`.
+    """
+    n = m.shape[0]
+    nu = np.uint64(n)
+    mx = m[:, 0].copy()
+    my = m[:, 1].copy()
+    mz = m[:, 2].copy()
+    ux = np.ones(n)
+    uy = np.zeros(n)
+    mnorm = np.sqrt(mx * mx + my * my + mz * mz)
+    cw = cw0.copy()
+    sw = sw0.copy()
+    for _ in range(n_steps):
+        for i in range(nu):
+            r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], 0.0, field[i], cw[i], sw[i],
+                      ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+            mx[i] = r[0]
+            my[i] = r[1]
+            mz[i] = r[2]
+            ux[i] = r[3]
+            uy[i] = r[4]
+            cw[i] = r[5]
+            sw[i] = r[6]
+    for i in range(n):
+        m[i, 0] = mx[i]
+        m[i, 1] = my[i]
+        m[i, 2] = mz[i]
+
+
 @_inline
 def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: ignore[no-untyped-def]
     row = traj[i, k]

@@ -123,6 +123,7 @@ class Manifest:
             "sample_interval_s": s.sample_interval_s,
             "duration_s": s.duration_s,
             "label_threshold_deg": s.label_threshold_deg,
+            "prealign_s": s.prealign_s,
             "seed": self.seed,
             "frequencies_hz": self.frequencies_hz,
             "fields_mT": self.fields_mT,
@@ -165,6 +166,8 @@ class Manifest:
                 "duration_s": d.number("duration_s"),
                 "sample_interval_s": d.number("sample_interval_s"),
                 "label_threshold_deg": d.number("label_threshold_deg"),
+                # absent from manifests written before the pre-alignment existed
+                "prealign_s": d.optional_number("prealign_s") or 0.0,
             },
         )
         design = None

@@ -143,6 +143,13 @@ class SimulationSettings:
         Interval Δt_s of the velocity samples that define the label [s]; a multiple of dt.
     label_threshold_deg : float
         A trajectory is straight if its absolute mean turning angle is at most this [deg].
+    prealign_s : float
+        Pre-alignment time T_pre [s]: the field turns for this long before the electric field
+        is switched on, over t in [-T_pre, 0] (the field keeps its phase convention, so it
+        points along +x at t = 0, when the electric field comes on). Meanwhile there is no
+        Quincke rolling (v_e = 0) and the moment relaxes under the magnetic torque alone;
+        the simulation then starts from that moment. 0 (default) switches both fields on
+        together.
     """
 
     scheme: Scheme = "rk4"
@@ -150,6 +157,7 @@ class SimulationSettings:
     duration_s: float = 10.0
     sample_interval_s: float = 0.01
     label_threshold_deg: float = 0.01
+    prealign_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -165,6 +173,18 @@ class SimulationSettings:
             )
         steps_per_sample(self.sample_interval_s, self.dt)
         n_intervals(self.duration_s, self.sample_interval_s)
+        pre = self.prealign_s
+        if (
+            isinstance(pre, bool)
+            or not isinstance(pre, int | float)
+            or not (math.isfinite(pre) and pre >= 0)
+        ):
+            raise InputError(f"prealign_s must be a finite number >= 0 [s], got {pre!r}")
+        if pre / self.dt > MAX_SAMPLE_INTERVALS:
+            raise InputError(
+                f"the pre-alignment {pre:g} s is {pre / self.dt:.3g} steps of {self.dt:g} s "
+                f"(at most {MAX_SAMPLE_INTERVALS})"
+            )
 
     @property
     def dt(self) -> float:
@@ -175,6 +195,13 @@ class SimulationSettings:
     def steps_per_sample(self) -> int:
         """Integration steps per label sample interval."""
         return steps_per_sample(self.sample_interval_s, self.dt)
+
+    @property
+    def prealign_steps(self) -> int:
+        """Integration steps of the pre-alignment: the fewest of at most dt (0 without one)."""
+        if self.prealign_s == 0:
+            return 0
+        return max(1, math.ceil(self.prealign_s / self.dt * (1.0 - 1e-12)))
 
     @property
     def n_samples(self) -> int:

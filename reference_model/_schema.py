@@ -53,6 +53,14 @@ ROLLER_COLUMNS: dict[str, str] = {
     "mean_speed_um_s": "mean speed over the label samples [um/s]",
 }
 
+#: Further columns of ``rollers.parquet`` that ``generate`` writes (readers do not require
+#: them: datasets written before them stay readable).
+EXTRA_ROLLER_COLUMNS: dict[str, str] = {
+    "m_on_x_Am2": "moment when the electric field comes on (after the pre-alignment), x [A m^2]",
+    "m_on_y_Am2": "moment when the electric field comes on, y [A m^2]",
+    "m_on_z_Am2": "moment when the electric field comes on, z [A m^2]",
+}
+
 #: Per-sample quantities of a recorded trajectory: (file column, SI name, factor SI -> file).
 #: The SI names are the last axis of :attr:`reference_model.Trajectories.data`, in this order.
 TRAJECTORY_QUANTITIES: tuple[tuple[str, str, float], ...] = (

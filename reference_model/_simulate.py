@@ -105,6 +105,10 @@ class SimulationResult:
         Mean speed over the label samples [m/s].
     trajectories : Trajectories or None
         Time series of the rollers asked for with ``keep``.
+    m_on_Am2 : ndarray, shape (N, 3), or None
+        The moment when the electric field comes on (t = 0) [A m²]: the drawn one relaxed by
+        the pre-alignment (``SimulationSettings.prealign_s``); ``None`` without one, where it
+        is ``initial.m0_Am2`` (see :attr:`moment_on_Am2`).
     """
 
     initial: InitialConditions
@@ -112,6 +116,12 @@ class SimulationResult:
     label: NDArray[np.int8]
     mean_speed_m_s: FloatArray
     trajectories: Trajectories | None
+    m_on_Am2: FloatArray | None = None
+
+    @property
+    def moment_on_Am2(self) -> FloatArray:
+        """The moment when the electric field comes on [A m²], shape (N, 3)."""
+        return self.initial.m0_Am2 if self.m_on_Am2 is None else self.m_on_Am2
 
     @property
     def label_names(self) -> NDArray[np.str_]:
@@ -177,12 +187,21 @@ def simulate(
     n_samples = settings.n_samples
 
     paper = settings.scheme == "paper"
-    m0, u0, v0, field, _, ca, sa = _prepare(initial, params, settings)
+    m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
     theta = np.empty(n)
     speed = np.empty(n)
     coeffs = (params.c, params.g, params.mu_perp)
+    pre = settings.prealign_steps
+    if pre:
+        m0 = m0.copy()  # becomes the moment at t = 0, chunk by chunk
+        cw0, sw0, pca, psa, pre_h = _prealign_inputs(omega, settings)
 
     def run(sl: slice) -> int:
+        if pre:
+            _kernels.prealign(
+                paper, m0[sl], field[sl], cw0[sl], sw0[sl], pca[sl], psa[sl], pre_h, pre,
+                *coeffs,
+            )  # fmt: skip
         _kernels.labels(
             paper, m0[sl], u0[sl], v0[sl], field[sl], ca[sl], sa[sl], h, sps, n_samples,
             *coeffs, theta[sl], speed[sl],
@@ -213,7 +232,48 @@ def simulate(
         label=classify(theta, settings.label_threshold_deg),
         mean_speed_m_s=speed,
         trajectories=trajectories,
+        m_on_Am2=m0 if pre else None,
     )
+
+
+def _prealign_inputs(
+    omega: FloatArray, settings: SimulationSettings
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    """The pre-alignment's kernel inputs: the field's phase (cos, sin) at t = -T_pre, the
+    cos and sin of its rotation per kernel sub-step, and the step h = T_pre / n [s]."""
+    t = settings.prealign_s
+    h = t / settings.prealign_steps
+    phase = omega * (h if settings.scheme == "paper" else 0.5 * h)
+    # B(t) = B0 (cos ωt, -sin ωt) at t = -T_pre: (cos ωt, sin ωt) = (cos ωT, -sin ωT)
+    return np.cos(omega * t), -np.sin(omega * t), np.cos(phase), np.sin(phase), h
+
+
+def prealign(
+    initial: InitialConditions,
+    params: RollerParameters | None = None,
+    settings: SimulationSettings | None = None,
+) -> FloatArray:
+    """The moments when the electric field comes on, after ``settings.prealign_s`` of the
+    field alone (:class:`SimulationSettings`), shape (N, 3) [A m²].
+
+    Over t in [-T_pre, 0] there is no Quincke rolling (v_e = 0): Ω = (μ_r T_m,x, μ_r T_m,y,
+    μ_⊥ T_m,z) with T_m = m × B and dm/dt = Ω × m, integrated with the scheme of ``settings``
+    in the fewest equal steps of at most dt. For μ_r = μ_⊥ = μ this is dm/dt = μ (m × B) × m,
+    a relaxation of m towards the turning field on the time scale 1 / (μ ‖m‖ B0). The same
+    arithmetic as :func:`simulate`, so its ``m_on_Am2`` equals this bit for bit.
+    """
+    params = params or RollerParameters()
+    settings = settings or SimulationSettings()
+    check_field(initial, params)
+    m0, _, _, field, omega, _, _ = _prepare(initial, params, settings)
+    m = m0.copy()
+    if settings.prealign_steps:
+        cw, sw, ca, sa, h = _prealign_inputs(omega, settings)
+        _kernels.prealign(
+            settings.scheme == "paper", m, field, cw, sw, ca, sa, h, settings.prealign_steps,
+            params.c, params.g, params.mu_perp,
+        )  # fmt: skip
+    return m
 
 
 def check_field(initial: InitialConditions, params: RollerParameters) -> None:
@@ -420,6 +480,8 @@ def simulate_trajectories(
     n_rows = n_steps // record_every + 1
     k = len(initial)
     m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
+    if settings.prealign_steps:
+        m0 = prealign(initial, params, settings)
     traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
     theta = np.empty(k)
     speed = np.empty(k)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli as run
 
-from reference_model import ROLLER_COLUMNS
+from reference_model import EXTRA_ROLLER_COLUMNS, ROLLER_COLUMNS
 from reference_model import TRAJECTORY_FILE_COLUMNS as TRAJECTORY_COLUMNS
 
 TINY = ["--preset", "quick", "--n-per-frequency", "30", "--duration", "2", "--quiet"]
@@ -25,7 +25,7 @@ def tiny_dataset(tmp_path_factory) -> Path:
 
 def test_generate_writes_the_file_contract(tiny_dataset, capsys):
     rollers = pd.read_parquet(tiny_dataset / "rollers.parquet")
-    assert list(rollers.columns) == list(ROLLER_COLUMNS)
+    assert list(rollers.columns) == [*ROLLER_COLUMNS, *EXTRA_ROLLER_COLUMNS]
     assert rollers["roller_id"].dtype == np.int64 and len(rollers) == 90
     assert set(rollers["label"].astype(str)) <= {"regular", "anomalous", "straight"}
     traj = pd.read_parquet(tiny_dataset / "trajectories.parquet")

@@ -119,6 +119,7 @@ class Preset:
         dt_s: float | None = None,
         duration_s: float | None = None,
         label_threshold_deg: float | None = None,
+        prealign_s: float | None = None,
         keep_per_frequency: int | None = None,
         trajectory_interval_s: float | None = None,
     ) -> Preset:
@@ -146,6 +147,8 @@ class Preset:
             settings_changes["duration_s"] = duration_s
         if label_threshold_deg is not None:
             settings_changes["label_threshold_deg"] = label_threshold_deg
+        if prealign_s is not None:
+            settings_changes["prealign_s"] = prealign_s
         return dataclasses.replace(
             self,
             design=dataclasses.replace(self.design, **design_changes),

@@ -95,6 +95,13 @@ formats: docs/file-format.md.
     help=f"Straightness threshold of the label [deg] (default "
     f"{_PAPER.settings.label_threshold_deg:g}); see also mqr-discover relabel.",
 )
+@click.option(
+    "--prealign-s",
+    type=click.FloatRange(min=0),
+    help="Pre-alignment [s]: the field turns alone for this long before the electric field "
+    "is switched on at t = 0 (no rolling meanwhile; the moment relaxes under the magnetic "
+    "torque). Default 0: both fields on together.",
+)
 @physics_options
 @click.option("--log-uniform-moment", is_flag=True, default=None, help="Draw |m0| log-uniformly.")
 @orientation_option(None, what="the random design (default: the preset's, sphere)")
@@ -145,6 +152,7 @@ def generate(**opts: Any) -> None:
         dt_s=opts["dt"],
         duration_s=opts["duration"],
         label_threshold_deg=opts["label_threshold_deg"],
+        prealign_s=opts["prealign_s"],
         keep_per_frequency=opts["keep_trajectories"],
         trajectory_interval_s=opts["trajectory_interval"],
     )

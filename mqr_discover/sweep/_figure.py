@@ -27,6 +27,7 @@ _LABELS = {
     "mu_perp": "sliding mobility mu_perp [1/(N m s)]",
     "mu_t": "tangential mobility mu_t [1/(N m s)]",
     "dt_s": "time step dt [s]",
+    "prealign_s": "pre-alignment T_pre [s]",
 }
 
 

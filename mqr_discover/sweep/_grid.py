@@ -43,6 +43,7 @@ AXES: dict[str, str] = {
     "moment_range_Am2": "range [low, high] of the initial moment magnitude |m0| [A m^2]",
     "speed_range_um_s": "range [low, high] of the initial speed v0 [um/s]",
     "dt_s": "time step [s]",
+    "prealign_s": "pre-alignment: the field turns alone for this long before E is on [s]",
 }
 
 #: Axes whose values are ranges ``[low, high]``; the others are numbers.
@@ -248,10 +249,12 @@ class SweepGrid:
     def settings(self, point: Point) -> SimulationSettings:
         """Numerical settings at ``point``."""
         dt = point.get("dt_s")
+        pre = point.get("prealign_s")
         return SimulationSettings(
             scheme=self.scheme,  # type: ignore[arg-type]
             dt_s=None if dt is None else float(dt),  # type: ignore[arg-type]
             duration_s=self.duration_s,
+            prealign_s=0.0 if pre is None else float(pre),  # type: ignore[arg-type]
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -457,7 +460,7 @@ def _axis_value(name: str, raw: Any, where: str) -> AxisValue:
     if not _is_number(raw) or not math.isfinite(raw):
         raise InputError(f"{where}: values must be finite numbers, got {raw!r}"[:200])
     value = float(raw)
-    if value < 0 or (value == 0 and name != "frequency_hz" and name != "field_mT"):
+    if value < 0 or (value == 0 and name not in ("frequency_hz", "field_mT", "prealign_s")):
         raise InputError(f"{where}: values must be positive, got {raw!r}")
     if name == "field_mT" and 0 < value < sys.float_info.min * MT_PER_T:
         raise InputError(
