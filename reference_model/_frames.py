@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._errors import InputError
 from ._initial import InitialConditions
+from ._modes import MODE_NAMES
 from ._parameters import LABEL_NAMES, RollerParameters
 from ._schema import INITIAL_CONDITION_COLUMNS, TRAJECTORY_QUANTITIES, UM_PER_M, moment_angles
 from ._simulate import SimulationResult, Trajectories
@@ -43,8 +44,37 @@ def rollers_frame(result: SimulationResult) -> pd.DataFrame:
             "m_on_x_Am2": m_on[:, 0],
             "m_on_y_Am2": m_on[:, 1],
             "m_on_z_Am2": m_on[:, 2],
+            **_shape_columns(result),
         }
     )
+
+
+def _shape_columns(result: SimulationResult) -> dict[str, Any]:
+    """The mode and shape columns of ``rollers.parquet`` (``EXTRA_ROLLER_COLUMNS``)."""
+    n = len(result.initial)
+    feat = result.features
+    settings = result.settings
+    if feat is None or result.mode is None or settings is None:
+        nan = np.full(n, np.nan)
+        return {
+            "mode": pd.Categorical([None] * n, categories=list(MODE_NAMES)),
+            "total_turning_deg": nan, "drift_fraction": nan, "reversals_per_period": nan,
+            "speed_minima": np.zeros(n, np.int64), "stops": np.zeros(n, np.int64),
+            "sharp_turns": np.zeros(n, np.int64),
+        }  # fmt: skip
+    periods = np.maximum(result.initial.frequency_hz * settings.duration_s, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        drift = np.hypot(feat[:, 0], feat[:, 1]) / feat[:, 2]
+    n_intervals = settings.n_samples - 1
+    return {
+        "mode": pd.Categorical.from_codes(result.mode, categories=list(MODE_NAMES)),
+        "total_turning_deg": result.mean_turning_deg * n_intervals,
+        "drift_fraction": np.where(feat[:, 2] > 0, drift, 0.0),
+        "reversals_per_period": feat[:, 3] / periods,
+        "speed_minima": feat[:, 4].astype(np.int64),
+        "stops": feat[:, 5].astype(np.int64),
+        "sharp_turns": feat[:, 6].astype(np.int64),
+    }
 
 
 def trajectories_frame(traj: Trajectories) -> pd.DataFrame:

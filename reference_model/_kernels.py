@@ -17,6 +17,13 @@ the short arc between consecutive samples crosses the branch cut of atan2 (the n
 All kernels use the same floating-point operations per roller, without fast-math contraction,
 so a roller's result does not depend on the chunk it is in or on SIMD lanes.
 
+The same pass streams the trajectory's shape features (docs/modes.md): per label sample, the
+changes of sign of the curvature (the sign of the cross product of consecutive velocities,
+outside a dead band), the local minima of the speed that it rises from again by at least an
+amplitude and those of them below a stop speed, turns of more than 90° between samples, and
+the displacement and path over the whole field periods. Columns of the
+feature rows: :data:`FEATURE_COLUMNS`.
+
 Trajectory rows hold, per sample: x, y, v_x, v_y, m_x, m_y, m_z, B_x, B_y, dB_x/dt, dB_y/dt.
 """
 
@@ -24,8 +31,16 @@ from __future__ import annotations
 
 import math
 
+import llvmlite.binding as _llvm
 import numba as nb
 import numpy as np
+
+# LLVM cannot tell Numba's arrays apart, so it vectorizes a loop only behind run-time checks
+# that its arrays do not overlap, and gives up beyond a few of them (8 by default). The sample
+# loop updates some twenty arrays: allow the checks it needs (one pass before the loop, not
+# per element). Without this the loop runs scalar, at about twice the campaign's time.
+for _option in ("-runtime-memory-check-threshold=2048", "-vectorize-memory-check-threshold=2048"):
+    _llvm.set_option("", _option)
 
 _jit = nb.njit(nogil=True, cache=True, error_model="numpy")
 # Helpers are inlined at Numba-IR level: LLVM would leave the large RK4 step as a call, which
@@ -33,6 +48,111 @@ _jit = nb.njit(nogil=True, cache=True, error_model="numpy")
 _inline = nb.njit(nogil=True, cache=True, error_model="numpy", inline="always")
 
 N_TRAJECTORY_COLUMNS = 11
+
+#: Columns of the streamed feature rows (SI): displacement over the whole field periods x, y
+#: [m], path over them [m], changes of sign of the curvature, speed minima, stops, turns of
+#: more than 90° between consecutive samples.
+FEATURE_COLUMNS = (
+    "drift_x_m",
+    "drift_y_m",
+    "path_whole_m",
+    "turn_reversals",
+    "speed_minima",
+    "stops",
+    "sharp_turns",
+)
+N_FEATURES = len(FEATURE_COLUMNS)
+
+
+@_inline
+def _minima(s, ext, d, s0, amp):  # type: ignore[no-untyped-def]
+    """One step of a detector of the minima of ``s`` with hysteresis ``amp``.
+
+    ``d`` is +1 while rising (``ext`` the largest value since the last minimum), -1 while
+    falling (``ext`` the smallest since the last maximum), 0 before the first move by ``amp``
+    (``ext`` the smallest so far; ``s0`` the first value). A minimum is confirmed when ``s``
+    has risen by ``amp`` above the smallest value of a fall. Returns (ext, d, minimum, low):
+    ``minimum`` 1.0 when one is confirmed, ``low`` its value. Selects only, no branches (the
+    sample loop vectorizes).
+    """
+    rising = d > 0.0
+    hi = s if s > ext else ext
+    lo = s if s < ext else ext
+    ext = hi if rising else lo
+    down = rising & (ext - s >= amp)
+    up = (not rising) & (s - ext >= amp)
+    minimum = 1.0 if up & (d < 0.0) else 0.0
+    low = ext
+    fall = down | ((d == 0.0) & (s0 - ext >= amp) & (not up))
+    d = 1.0 if up else (-1.0 if fall else d)
+    ext = s if down | up else ext
+    return ext, d, minimum, low
+
+
+@_inline
+def _feature_step(pvx, pvy, ps, vx, vy, s, w, s0, tsign, nrev, sext, sdir, nmin, nstop, nsharp,
+                  sx, sy, path, bend, speed_amp, stop_speed):  # type: ignore[no-untyped-def]  # fmt: skip
+    """The shape features after one more velocity sample (v, speed s; the previous one pv,
+    ps; ``s0`` the first speed); ``w`` is 1 inside the whole field periods, else 0.
+
+    The sign of the curvature is that of the cross product pv × v once the turn between the
+    samples exceeds ``bend`` (|sin| of the turn, a dead band); a reversal is a change of that
+    sign. Returns the new state in the order of the arguments from ``tsign``.
+    """
+    cross = pvx * vy - pvy * vx
+    band = bend * ps * s
+    up = cross > band
+    dn = cross < -band
+    nrev += 1.0 if (up & (tsign < 0.0)) | (dn & (tsign > 0.0)) else 0.0
+    tsign = 1.0 if up else (-1.0 if dn else tsign)
+    nsharp += 1.0 if pvx * vx + pvy * vy < 0.0 else 0.0
+    sext, sdir, minimum, low = _minima(s, sext, sdir, s0, speed_amp)
+    nmin += minimum
+    nstop += minimum if low < stop_speed else 0.0
+    sx += w * 0.5 * (pvx + vx)
+    sy += w * 0.5 * (pvy + vy)
+    path += w * 0.5 * (ps + s)
+    return tsign, nrev, sext, sdir, nmin, nstop, nsharp, sx, sy, path
+
+
+@_jit
+def series_features(vx, vy, n_whole, interval, bend, speed_amp, stop_speed, out):  # type: ignore[no-untyped-def]
+    """The streamed shape features of one sampled velocity series, as the kernels compute
+    them for a simulated roller.
+
+    Parameters
+    ----------
+    vx, vy : (S,) velocity samples [m/s] (or any unit, with the speeds below in it);
+    n_whole : sample intervals inside the whole field periods (1..S-1);
+    interval : sample interval [s];  bend : dead band of the curvature's sign, |sin| of the
+    turn between samples;  speed_amp, stop_speed : speed-minimum amplitude and stop speed;
+    out : (N_FEATURES,) output, :data:`FEATURE_COLUMNS`.
+    """
+    pvx, pvy = vx[0], vy[0]
+    ps = math.sqrt(pvx * pvx + pvy * pvy)
+    s0 = ps
+    st = (0.0, 0.0, ps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(1, vx.shape[0]):
+        s = math.sqrt(vx[k] * vx[k] + vy[k] * vy[k])
+        w = 1.0 if k <= n_whole else 0.0
+        st = _feature_step(
+            pvx, pvy, ps, vx[k], vy[k], s, w, s0, st[0], st[1], st[2], st[3], st[4], st[5],
+            st[6], st[7], st[8], st[9], bend, speed_amp, stop_speed,
+        )  # fmt: skip
+        pvx, pvy, ps = vx[k], vy[k], s
+    _store_features(out, st[7] * interval, st[8] * interval, st[9] * interval, st[1], st[4],
+                    st[5], st[6])  # fmt: skip
+
+
+@_inline
+def _store_features(out, sx, sy, path, nrev, nmin, nstop, nsharp):  # type: ignore[no-untyped-def]
+    out[0] = sx
+    out[1] = sy
+    out[2] = path
+    out[3] = nrev
+    out[4] = nmin
+    out[5] = nstop
+    out[6] = nsharp
 
 
 @_inline
@@ -105,7 +225,7 @@ def _step(paper, mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, m
 
 @_jit
 def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, g, mu_perp,
-           theta_out, speed_out):  # type: ignore[no-untyped-def]  # fmt: skip
+           theta_out, speed_out, n_whole, interval, bend, speed_amp, stop_speed, feat_out):  # type: ignore[no-untyped-def]  # fmt: skip
     """Label statistics of a chunk; the roller loop is call-free and vectorizes.
 
     Parameters
@@ -117,7 +237,11 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
     ca, sa : (n,) cos and sin of the field's rotation per half step (RK4) or step (paper);
     h : time step [s];  steps_per_sample, n_samples : label sampling;
     c [1/m], g [m/(s A m² T)], mu_perp [1/(N m s)] : model coefficients;
-    theta_out, speed_out : (n,) outputs, mean turning angle [deg] and mean speed [m/s].
+    theta_out, speed_out : (n,) outputs, mean turning angle [deg] and mean speed [m/s];
+    n_whole : (n,) int, sample intervals inside the whole field periods;  interval : Δt_s [s];
+    bend : (n,) the curvature's dead band of each roller, as in :func:`series_features`;
+    speed_amp [m/s], stop_speed [m/s] : as in :func:`series_features`;
+    feat_out : (n, N_FEATURES) output, :data:`FEATURE_COLUMNS`.
     """
     n = v0.shape[0]
     nu = np.uint64(n)  # unsigned index: no wraparound branch, so the loops vectorize
@@ -135,8 +259,25 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
     theta0 = np.arctan2(pvy, pvx)
     speed = np.sqrt(pvx * pvx + pvy * pvy)
     wind = np.zeros(n)
-    for _ in range(n_samples - 1):
-        for _ in range(steps_per_sample):
+    # The sample loop reads no argument array: LLVM knows the arrays allocated here apart, so
+    # it vectorizes without run-time alias checks (an argument would need one per array).
+    vs = v0.copy()
+    whole = n_whole.astype(np.float64)
+    band = bend.copy()
+    ps = speed.copy()
+    s0 = speed.copy()
+    tsign = np.zeros(n)
+    nrev = np.zeros(n)
+    sext = speed.copy()
+    sdir = np.zeros(n)
+    nmin = np.zeros(n)
+    nstop = np.zeros(n)
+    nsharp = np.zeros(n)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    path = np.zeros(n)
+    for k in range(1, n_samples):
+        for _ in range(steps_per_sample - 1):
             for i in range(nu):
                 r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], v0[i], field[i], cw[i],
                           sw[i], ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
@@ -147,16 +288,45 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
                 uy[i] = r[4]
                 cw[i] = r[5]
                 sw[i] = r[6]
-        for i in range(nu):
-            vx = v0[i] * ux[i] + gb[i] * mz[i] * cw[i]
-            vy = v0[i] * uy[i] - gb[i] * mz[i] * sw[i]
+        for i in range(nu):  # the sample's last step, fused with the sample (one pass)
+            r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], vs[i], field[i], cw[i],
+                      sw[i], ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+            mx[i] = r[0]
+            my[i] = r[1]
+            mz[i] = r[2]
+            ux[i] = r[3]
+            uy[i] = r[4]
+            cw[i] = r[5]
+            sw[i] = r[6]
+            vx = vs[i] * r[3] + gb[i] * r[2] * r[5]
+            vy = vs[i] * r[4] - gb[i] * r[2] * r[6]
             wind[i] += _winding(pvx[i], pvy[i], vx, vy)
-            speed[i] += math.sqrt(vx * vx + vy * vy)
+            sp = math.sqrt(vx * vx + vy * vy)
+            speed[i] += sp
+            w = 1.0 if k <= whole[i] else 0.0
+            r = _feature_step(
+                pvx[i], pvy[i], ps[i], vx, vy, sp, w, s0[i], tsign[i], nrev[i], sext[i],
+                sdir[i], nmin[i], nstop[i], nsharp[i], sx[i], sy[i], path[i], band[i],
+                speed_amp, stop_speed,
+            )  # fmt: skip
+            tsign[i] = r[0]
+            nrev[i] = r[1]
+            sext[i] = r[2]
+            sdir[i] = r[3]
+            nmin[i] = r[4]
+            nstop[i] = r[5]
+            nsharp[i] = r[6]
+            sx[i] = r[7]
+            sy[i] = r[8]
+            path[i] = r[9]
             pvx[i] = vx
             pvy[i] = vy
+            ps[i] = sp
     for i in range(n):
         _finish_labels(theta0[i], pvx[i], pvy[i], wind[i], n_samples, speed[i], theta_out,
                        speed_out, i)  # fmt: skip
+        _store_features(feat_out[i], sx[i] * interval, sy[i] * interval, path[i] * interval,
+                        nrev[i], nmin[i], nstop[i], nsharp[i])  # fmt: skip
 
 
 @_jit
@@ -219,13 +389,15 @@ def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: i
 
 @_jit
 def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_samples, record_every,
-           c, g, mu_perp, theta_out, speed_out, traj):  # type: ignore[no-untyped-def]  # fmt: skip
+           c, g, mu_perp, theta_out, speed_out, traj, n_whole, interval, bend, speed_amp,
+           stop_speed, feat_out):  # type: ignore[no-untyped-def]  # fmt: skip
     """As :func:`labels`, one roller at a time, also writing trajectories.
 
     ``omega`` : (n,) angular frequency ω [rad/s], for dB/dt; ``record_every`` : steps per row;
 
     ``traj`` : (n, n_steps // record_every + 1, 11) output rows (module docstring), SI units;
-    positions start at 0 (integrated with the RK4 weights of the velocity, or by r += v dt).
+    positions start at 0 (integrated with the RK4 weights of the velocity, or by r += v dt);
+    ``n_whole`` … ``feat_out`` : the shape features, as in :func:`labels`.
     """
     n = v0.shape[0]
     n_steps = (n_samples - 1) * steps_per_sample
@@ -241,6 +413,9 @@ def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_sampl
         theta0 = math.atan2(pvy, pvx)
         speed = math.sqrt(pvx * pvx + pvy * pvy)
         wind = 0.0
+        ps = speed
+        s0 = speed
+        st = (0.0, 0.0, ps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         _record(traj, i, 0, x, y, pvx, pvy, mx, my, mz, field[i], cw, sw, omega[i])
         for step in range(1, n_steps + 1):
             mx, my, mz, ux, uy, cw, sw, dx, dy = _step(
@@ -253,12 +428,20 @@ def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_sampl
             vy = v0[i] * uy - gb * mz * sw
             if step % steps_per_sample == 0:
                 wind += _winding(pvx, pvy, vx, vy)
-                speed += math.sqrt(vx * vx + vy * vy)
-                pvx, pvy = vx, vy
+                sp = math.sqrt(vx * vx + vy * vy)
+                speed += sp
+                w = 1.0 if step // steps_per_sample <= n_whole[i] else 0.0
+                st = _feature_step(
+                    pvx, pvy, ps, vx, vy, sp, w, s0, st[0], st[1], st[2], st[3], st[4], st[5],
+                    st[6], st[7], st[8], st[9], bend[i], speed_amp, stop_speed,
+                )  # fmt: skip
+                pvx, pvy, ps = vx, vy, sp
             if step % record_every == 0:
                 _record(traj, i, step // record_every, x, y, vx, vy, mx, my, mz, field[i], cw,
                         sw, omega[i])  # fmt: skip
         _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)
+        _store_features(feat_out[i], st[7] * interval, st[8] * interval, st[9] * interval,
+                        st[1], st[4], st[5], st[6])  # fmt: skip
 
 
 @_inline

@@ -59,6 +59,14 @@ EXTRA_ROLLER_COLUMNS: dict[str, str] = {
     "m_on_x_Am2": "moment when the electric field comes on (after the pre-alignment), x [A m^2]",
     "m_on_y_Am2": "moment when the electric field comes on, y [A m^2]",
     "m_on_z_Am2": "moment when the electric field comes on, z [A m^2]",
+    "mode": "circular | helical | helical-wavy (regular), loop | open-loop | wavy (anomalous), "
+    "straight (docs/modes.md)",
+    "total_turning_deg": "total signed turning of the velocity, mean_turning_deg x intervals [deg]",
+    "drift_fraction": "displacement over the whole field periods / path over them",
+    "reversals_per_period": "changes of sign of the curvature per field period",
+    "speed_minima": "local minima of the speed (rising again by the stated amplitude)",
+    "stops": "speed minima below the stop speed",
+    "sharp_turns": "turns of more than 90 deg between consecutive label samples",
 }
 
 #: Per-sample quantities of a recorded trajectory: (file column, SI name, factor SI -> file).

@@ -16,6 +16,7 @@ from . import _kernels
 from ._errors import InputError
 from ._initial import FloatArray, InitialConditions, IntArray
 from ._labels import classify
+from ._modes import SPEED_AMPLITUDE_UM_S, STOP_SPEED_UM_S, classify_modes, dead_band
 from ._parameters import (
     LABEL_NAMES,
     MAX_STEPS_PER_SAMPLE,
@@ -52,6 +53,9 @@ class Trajectories:
         the ``mean_turning_deg`` of :class:`~reference_model.SimulationResult`, so equal to it bit for bit).
     mean_speed_m_s : ndarray, shape (K,), or None
         Mean speed over the label samples, as the recording kernel computed it [m/s].
+    features : ndarray, shape (K, 7), or None
+        The streamed shape features (:data:`~reference_model.FEATURE_COLUMNS`, SI), as the
+        recording kernel computed them (equal to :class:`SimulationResult`'s bit for bit).
     """
 
     roller_id: IntArray
@@ -59,6 +63,7 @@ class Trajectories:
     data: FloatArray
     mean_turning_deg: FloatArray | None = None
     mean_speed_m_s: FloatArray | None = None
+    features: FloatArray | None = None
 
     def column(self, name: str) -> FloatArray:
         """One column of :data:`TRAJECTORY_COLUMNS`, shape (K, S)."""
@@ -109,6 +114,14 @@ class SimulationResult:
         The moment when the electric field comes on (t = 0) [A m²]: the drawn one relaxed by
         the pre-alignment (``SimulationSettings.prealign_s``); ``None`` without one, where it
         is ``initial.m0_Am2`` (see :attr:`moment_on_Am2`).
+    features : ndarray, shape (N, 7), or None
+        The shape features streamed over the label samples
+        (:data:`~reference_model.FEATURE_COLUMNS`, SI; docs/modes.md).
+    mode : ndarray of int8, shape (N,), or None
+        Mode codes (:data:`~reference_model.MODE_NAMES`) that
+        :func:`~reference_model.classify_modes` gives them.
+    settings : SimulationSettings or None
+        The settings simulated (the field periods of the features are f T).
     """
 
     initial: InitialConditions
@@ -117,6 +130,9 @@ class SimulationResult:
     mean_speed_m_s: FloatArray
     trajectories: Trajectories | None
     m_on_Am2: FloatArray | None = None
+    features: FloatArray | None = None
+    mode: NDArray[np.int8] | None = None
+    settings: SimulationSettings | None = None
 
     @property
     def moment_on_Am2(self) -> FloatArray:
@@ -190,6 +206,10 @@ def simulate(
     m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
     theta = np.empty(n)
     speed = np.empty(n)
+    features = np.empty((n, _kernels.N_FEATURES))
+    n_whole = whole_period_intervals(initial.frequency_hz, settings)
+    interval, speed_amp, stop_speed = _shape_arguments(settings)
+    bend = dead_band(initial.frequency_hz, interval)
     coeffs = (params.c, params.g, params.mu_perp)
     pre = settings.prealign_steps
     if pre:
@@ -204,7 +224,8 @@ def simulate(
             )  # fmt: skip
         _kernels.labels(
             paper, m0[sl], u0[sl], v0[sl], field[sl], ca[sl], sa[sl], h, sps, n_samples,
-            *coeffs, theta[sl], speed[sl],
+            *coeffs, theta[sl], speed[sl], n_whole[sl], interval, bend[sl], speed_amp,
+            stop_speed, features[sl],
         )  # fmt: skip
         return sl.stop - sl.start
 
@@ -220,6 +241,10 @@ def simulate(
             raise
 
     _check_finite(initial, theta, speed)
+    label = classify(theta, settings.label_threshold_deg)
+    mode = classify_modes(
+        features, theta, label, initial.frequency_hz, settings.duration_s, n_samples - 1
+    )
     trajectories = None
     if keep is not None:
         idx = _positions(initial.roller_id, np.asarray(keep, np.int64).reshape(-1))
@@ -229,10 +254,38 @@ def simulate(
     return SimulationResult(
         initial=initial,
         mean_turning_deg=theta,
-        label=classify(theta, settings.label_threshold_deg),
+        label=label,
         mean_speed_m_s=speed,
         trajectories=trajectories,
         m_on_Am2=m0 if pre else None,
+        features=features,
+        mode=mode,
+        settings=settings,
+    )
+
+
+def whole_period_intervals(frequency_hz: ArrayLike, settings: SimulationSettings) -> IntArray:
+    """Label sample intervals inside the whole field periods of each roller, shape (N,).
+
+    The largest whole number of periods 1/f in the duration, in sample intervals (rounded);
+    all of them where the duration holds no whole period (or f = 0).
+    """
+    f = np.asarray(frequency_hz, dtype=np.float64)
+    total = settings.n_samples - 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        periods = np.floor(f * settings.duration_s * (1.0 + 1e-12))
+        whole = np.rint(periods / f / settings.sample_interval_s)
+    whole = np.where((periods >= 1) & np.isfinite(whole), whole, total)
+    return np.clip(whole, 1, total).astype(np.int64)  # type: ignore[no-any-return]
+
+
+def _shape_arguments(settings: SimulationSettings) -> tuple[float, float, float]:
+    """The kernels' shape-feature constants in SI: Δt_s [s], the speed-minimum amplitude and
+    the stop speed [m/s]."""
+    return (
+        settings.sample_interval_s,
+        SPEED_AMPLITUDE_UM_S / UM_PER_M,
+        STOP_SPEED_UM_S / UM_PER_M,
     )
 
 
@@ -485,9 +538,13 @@ def simulate_trajectories(
     traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
     theta = np.empty(k)
     speed = np.empty(k)
+    features = np.empty((k, _kernels.N_FEATURES))
+    n_whole = whole_period_intervals(initial.frequency_hz, settings)
+    interval, speed_amp, stop_speed = _shape_arguments(settings)
     _kernels.record(
         settings.scheme == "paper", m0, u0, v0, field, omega, ca, sa, h, sps, n_samples,
-        record_every, params.c, params.g, params.mu_perp, theta, speed, traj,
+        record_every, params.c, params.g, params.mu_perp, theta, speed, traj, n_whole,
+        interval, dead_band(initial.frequency_hz, interval), speed_amp, stop_speed, features,
     )  # fmt: skip
     t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
     return Trajectories(
@@ -496,4 +553,5 @@ def simulate_trajectories(
         data=traj,
         mean_turning_deg=theta,
         mean_speed_m_s=speed,
+        features=features,
     )

@@ -360,6 +360,9 @@ def generate(
         if trajectories is not None:
             writer.add_trajectories(trajectories)
         writer.close()
+        from ..modes._report import write_mode_outputs
+
+        write_mode_outputs(staging, params, settings, model=_model_name(params))
         figure = None
         if writer.n_trajectories:
             warm_up.join()
@@ -386,6 +389,11 @@ def generate(
         wall_time_s=wall,
         figure=None if figure is None else out / figure.name,
     )
+
+
+def _model_name(params: RollerParameters) -> str:
+    """A campaign's name in ``modes_comparison.json``: its mobilities."""
+    return f"mu_r {params.mu_r:.3g}, mu_perp {params.mu_perp:.3g}, mu_t {params.mu_t:.3g}"
 
 
 def _campaign_batches(design: CampaignDesign, seed: int) -> Iterator[InitialConditions]:

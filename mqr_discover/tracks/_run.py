@@ -27,6 +27,7 @@ from reference_model import (
     stable_settings,
 )
 
+from ..modes._tracks import track_mode_columns
 from ._diagnose import fits as fits_warning
 from ._diagnose import fragments as fragments_warning
 from ._diagnose import labels as labels_warning
@@ -169,6 +170,7 @@ def _analyze_one(
         "label": LABEL_NAMES[lab.label],
         "label_uncertain": lab.uncertain,
     }
+    row.update(track_mode_columns(velocity, dt, drive.frequency_hz, row["label"]))  # docs/modes.md
     if not all(math.isfinite(row[k]) for k in ("mean_turning_deg", "mean_speed_um_s")):
         raise FitFailedError("the label's turning angle or speed is not a finite number")
     fit = None
