@@ -7,7 +7,7 @@ that quotes its numbers, so that each statement can come out either way:
 
 - an example trajectory of the paper (one roller at one frequency) *agrees* when its mode is
   the commonest of the simulated rollers of that label at that frequency, *partly* when the
-  mode occurs (Wilson lower bound above 0) without being the commonest, *differs* when it
+  mode occurs without being the commonest, *differs* when it
   does not occur; a frequency the campaign does not simulate has no statement;
 - a trend across frequency bands *agrees* when each step is beyond sampling noise (two-sample
   score z above ``z_noise``) in the paper's direction, *partly* when one is, *differs* else;
@@ -120,12 +120,11 @@ def _example(rollers: pd.DataFrame, f: float, label: str, mode: str, name: str) 
     counts = of["mode"].astype(str).value_counts()
     k = int(counts.get(mode, 0))
     commonest = str(counts.index[0])
-    low, _ = fraction_interval(k, len(of))
     shares = ", ".join(f"{m} {int(c)}" for m, c in counts.items())
     head = f"{label} rollers at {f:g} Hz: {shares} (of {len(of)})"
     if commonest == mode:
         return Part(name, "agrees", f"{head}: {mode} is the commonest")
-    if float(low) > 0:
+    if k > 0:
         return Part(name, "partly", f"{head}: {mode} occurs, {commonest} is commoner")
     return Part(name, "differs", f"{head}: no {mode}")
 
@@ -168,9 +167,8 @@ def _regular_circular(r: pd.DataFrame) -> Verdict:
     counts = r[r["label"].astype(str) == "regular"]["mode"].astype(str).value_counts()
     if n == 0:
         return Verdict.of(Part("circular", "differs", "no regular roller"))
-    low, _ = fraction_interval(k, n)
     text = f"circular: {_pct(k, n)} of regular rollers"
-    status = "agrees" if counts.index[0] == "circular" else ("partly" if low > 0 else "differs")
+    status = "agrees" if counts.index[0] == "circular" else ("partly" if k > 0 else "differs")
     return Verdict.of(
         Part("circular", status, f"{text} (commonest: {counts.index[0]})"),
         Part("polygon", NO_STATEMENT, "polygon-like anomalous paths are not measured"),
@@ -208,8 +206,7 @@ def _wavy_all_ranges(r: pd.DataFrame) -> Verdict:
         if n == 0:
             parts.append(Part(name, NO_STATEMENT, f"no rollers at {band[0]:g}–{band[1]:g} Hz"))
             continue
-        low, _ = fraction_interval(k, n)
-        status = "agrees" if float(low) > 0 else "differs"
+        status = "agrees" if k > 0 else "differs"
         parts.append(Part(name, status, f"{band[0]:g}–{band[1]:g} Hz: wavy {_pct(k, n)}"))
     return Verdict.of(*parts)
 
@@ -251,8 +248,7 @@ def _fig2_stops(r: pd.DataFrame) -> Verdict:
     head = (f"anomalous rollers at 0.86 Hz (n = {len(rows)}): median {np.median(minima):g} speed "
             f"minima, {anyone} with a stop (speed < {STOP_SPEED_UM_S:g} µm/s at a minimum), "
             f"{most} stopping at most of their minima")  # fmt: skip
-    low, _ = fraction_interval(most, len(rows))
-    if float(low) > 0:
+    if most > 0:
         return Verdict.of(Part("stops", "agrees", head))
     return Verdict.of(Part("stops", "partly" if anyone else "differs", head))
 
