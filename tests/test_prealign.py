@@ -155,3 +155,30 @@ def test_cli_refuses_a_negative_prealignment(tmp_path: object) -> None:
     )
     assert result.exit_code == 2
     assert "--prealign-s" in result.output
+
+
+def _curve(k0: int, k1: int, n: int = 10_000) -> pd.DataFrame:
+    return pd.DataFrame({
+        "prealign_s": [0.0, 2.0], "n": [n, n], "anomalous": [k0, k1],
+        "anomalous_pct": [100 * k0 / n, 100 * k1 / n], "anomalous_low_pct": [0.0, 0.0],
+        "anomalous_high_pct": [1.0, 1.0], "mean_abs_elevation_on_deg": [33.0, 10.0],
+    })  # fmt: skip
+
+
+def test_the_discussions_verdict_comes_out_either_way() -> None:
+    from mqr_discover.modes import prealign_verdict
+
+    assert prealign_verdict(_curve(300, 100))["status"] == "agrees"
+    assert prealign_verdict(_curve(300, 200))["status"] == "partly"
+    assert prealign_verdict(_curve(300, 290))["status"] == "differs"
+    assert prealign_verdict(_curve(300, 400))["status"] == "differs"
+
+
+def test_the_curve_draws_the_same_rollers_for_every_time() -> None:
+    from mqr_discover.modes import prealign_curve
+
+    design = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=200)
+    curve = prealign_curve([0.0, 0.5], design, seed=4, n_threads=1)
+    plain = simulate(design.sample(seed=4), n_threads=1)
+    assert curve["anomalous"].iloc[0] == int(np.sum(plain.label == 1))
+    assert curve["mean_abs_elevation_on_deg"].iloc[1] < curve["mean_abs_elevation_on_deg"].iloc[0]

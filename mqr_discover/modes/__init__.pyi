@@ -3,6 +3,7 @@
 from ._comparison import STATEMENTS, compare_modes
 from ._figure import plot_modes
 from ._planted import PLANTED_MODES, planted_path
+from ._prealign import plot_prealign, prealign_curve, prealign_verdict
 from ._report import pick_mode_examples, write_mode_outputs
 from ._table import format_mode_table, mode_table
 from ._tracks import track_mode_columns
@@ -16,6 +17,9 @@ __all__ = [
     "pick_mode_examples",
     "planted_path",
     "plot_modes",
+    "plot_prealign",
+    "prealign_curve",
+    "prealign_verdict",
     "track_mode_columns",
     "write_mode_outputs",
 ]
