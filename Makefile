@@ -24,8 +24,13 @@ demo: setup
 	$(BIN)/mqr-discover generate --preset sindy --out $(OUT)/sindy-data --force --quiet
 	$(BIN)/mqr-discover fit-sindy --data $(OUT)/sindy-data --out $(OUT)/sindy --force
 	@echo
+	@echo "The paper's mode and speed statements (default mobilities, then calibrated):"
+	@cat $(OUT)/paper/modes_comparison.md
+	@cat $(OUT)/paper-calibrated/modes_comparison.md
+	@echo
 	@echo "Outputs:"
-	@echo "  $(OUT)/paper/       rollers.parquet, trajectories.parquet, trajectories.png, manifest.json"
+	@echo "  $(OUT)/paper/       rollers.parquet, trajectories.parquet, trajectories.png, manifest.json,"
+	@echo "                      modes.csv, modes.png, modes_comparison.md/.json (docs/modes.md)"
 	@echo "  $(OUT)/paper-calibrated/  the same campaign with the calibrated mobilities (data/calibrated_parameters.json)"
 	@echo "  $(OUT)/anomaly/     fig4.png (+ one PNG per panel), paper_comparison.md (both models), metrics.json, model.skops"
 	@echo "  $(OUT)/sindy/       equations.txt (recovered beside true), sindy.json, rollout.png"

@@ -33,6 +33,21 @@ from .features import (
     features_from_initial,
     features_from_rollers,
 )
+from .modes import (
+    MODE_STATEMENTS,
+    PLANTED_MODES,
+    compare_modes,
+    format_mode_table,
+    mode_table,
+    pick_mode_examples,
+    planted_path,
+    plot_modes,
+    plot_prealign,
+    prealign_curve,
+    prealign_verdict,
+    track_mode_columns,
+    write_mode_outputs,
+)
 from .sindy import MQRSindy, SindyFit, SindySettings, fit_sindy, load_sindy
 from .sweep import (
     SweepGrid,
@@ -47,6 +62,8 @@ from .tracks import InferSettings, TracksResult, TracksSettings, analyze_tracks,
 __version__: str
 
 __all__ = [
+    "MODE_STATEMENTS",
+    "PLANTED_MODES",
     "PRESETS",
     "AnomalyFit",
     "AnomalyForest",
@@ -79,6 +96,7 @@ __all__ = [
     "calibrate",
     "calibrate_from_tracks",
     "compare",
+    "compare_modes",
     "dimensionless_groups",
     "explain",
     "feature_names",
@@ -86,12 +104,20 @@ __all__ = [
     "features_from_rollers",
     "fit_sindy",
     "format_counts",
+    "format_mode_table",
     "generate",
     "load_anomaly_model",
     "load_calibration",
     "load_dataset",
     "load_paper_reported",
     "load_sindy",
+    "mode_table",
+    "pick_mode_examples",
+    "planted_path",
+    "plot_modes",
+    "plot_prealign",
+    "prealign_curve",
+    "prealign_verdict",
     "predict_anomaly",
     "read_grid",
     "read_initial_conditions",
@@ -102,6 +128,8 @@ __all__ = [
     "select_examples",
     "simulate_campaign",
     "simulate_tracks",
+    "track_mode_columns",
     "train_anomaly_model",
     "write_dataset",
+    "write_mode_outputs",
 ]

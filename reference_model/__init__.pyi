@@ -25,6 +25,7 @@ from ._modes import (
     WAVE_AMPLITUDE_DEG,
     WAVY_REVERSALS_PER_PERIOD,
     classify_modes,
+    mode_codes,
     mode_names,
     series_features,
 )
@@ -123,6 +124,7 @@ __all__ = [
     "largest_stable_dt",
     "mean_turning_angle",
     "merge_label_counts",
+    "mode_codes",
     "mode_names",
     "moment_angles",
     "numeric_values",

@@ -65,7 +65,8 @@ def _shape_columns(result: SimulationResult) -> dict[str, Any]:
     periods = np.maximum(result.initial.frequency_hz * settings.duration_s, 1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         drift = np.hypot(feat[:, 0], feat[:, 1]) / feat[:, 2]
-    n_intervals = settings.n_samples - 1
+    n_intervals = settings.n_samples - 1  # the arithmetic of classify_modes, so that
+    # mode_codes on these columns gives the mode again (relabel)
     return {
         "mode": pd.Categorical.from_codes(result.mode, categories=list(MODE_NAMES)),
         "total_turning_deg": result.mean_turning_deg * n_intervals,

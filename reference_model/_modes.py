@@ -108,14 +108,41 @@ def classify_modes(
     feat = np.atleast_2d(np.asarray(features, dtype=np.float64))
     if feat.shape[-1] != len(FEATURE_COLUMNS):
         raise InputError(f"features must have {len(FEATURE_COLUMNS)} columns, got {feat.shape}")
-    label = np.asarray(label)
     periods = np.maximum(np.asarray(frequency_hz, dtype=np.float64) * duration_s, 1.0)
-    total_turn = np.abs(np.asarray(mean_turning_deg, dtype=np.float64)) * n_intervals
-    wavy = feat[:, 3] / periods >= WAVY_REVERSALS_PER_PERIOD
     with np.errstate(invalid="ignore", divide="ignore"):
         drift = np.hypot(feat[:, 0], feat[:, 1]) / feat[:, 2]
-    circular = ~(drift > CIRCULAR_DRIFT)  # a path of length 0 does not drift
-    loop = total_turn >= LOOP_TURN_DEG
+    return mode_codes(
+        label,
+        feat[:, 3] / periods,
+        np.where(feat[:, 2] > 0, drift, 0.0),
+        np.asarray(mean_turning_deg, dtype=np.float64) * n_intervals,
+    )
+
+
+def mode_codes(
+    label: ArrayLike,
+    reversals_per_period: ArrayLike,
+    drift_fraction: ArrayLike,
+    total_turning_deg: ArrayLike,
+) -> NDArray[np.int8]:
+    """Mode codes from the columns of ``rollers.parquet`` (the rule of the module docstring).
+
+    Parameters
+    ----------
+    label : array_like, shape (N,)
+        :class:`~reference_model.Label` codes.
+    reversals_per_period, drift_fraction, total_turning_deg : array_like, shape (N,)
+        As in ``EXTRA_ROLLER_COLUMNS`` (drift over path over the whole periods; total turning
+        [deg]).
+
+    Returns
+    -------
+    ndarray of int8, shape (N,)
+    """
+    label = np.asarray(label)
+    wavy = np.asarray(reversals_per_period, dtype=np.float64) >= WAVY_REVERSALS_PER_PERIOD
+    circular = ~(np.asarray(drift_fraction, dtype=np.float64) > CIRCULAR_DRIFT)
+    loop = np.abs(np.asarray(total_turning_deg, dtype=np.float64)) >= LOOP_TURN_DEG
     code = np.full(label.shape, MODE_NAMES.index("straight"), dtype=np.int8)
     regular = label == Label.REGULAR
     anomalous = label == Label.ANOMALOUS

@@ -13,7 +13,7 @@ from scipy.stats import binom
 
 from mqr_discover import TracksSettings, analyze_tracks
 from mqr_discover.campaign import PRESETS, generate
-from mqr_discover.modes import PLANTED_MODES, STATEMENTS, mode_table, planted_path
+from mqr_discover.modes import MODE_STATEMENTS, PLANTED_MODES, mode_table, planted_path
 from mqr_discover.modes._comparison import compare_modes
 from reference_model import (
     MODE_NAMES,
@@ -156,7 +156,7 @@ def test_generate_writes_the_mode_outputs(tmp_path) -> None:  # type: ignore[no-
     rollers = pd.read_parquet(out / "rollers.parquet")
     assert set(rollers["mode"].astype(str)) <= set(MODE_NAMES)
     entries = json.loads((out / "modes_comparison.json").read_text())
-    assert [e["statement"] for e in entries] == list(STATEMENTS)
+    assert [e["statement"] for e in entries] == list(MODE_STATEMENTS)
     keys = {"model", "statement", "label", "paper", "status", "reason", "parts", "source"}
     assert all(keys <= set(e) for e in entries)
     assert all(e["status"] in ("agrees", "close", "partly", "differs", "no-statement")

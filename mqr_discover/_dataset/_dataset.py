@@ -8,16 +8,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from reference_model import (
     LABEL_NAMES,
+    MODE_NAMES,
     CampaignDesign,
     Manifest,
     RollerParameters,
     SimulationSettings,
     classify,
     count_labels,
+    mode_codes,
 )
 
 from .._io import atomic_directory
@@ -101,6 +104,10 @@ class Dataset:
         rollers["label"] = pd.Categorical.from_codes(codes, categories=list(LABEL_NAMES)).astype(
             str
         )
+        if {"mode", "reversals_per_period", "drift_fraction", "total_turning_deg"} <= set(rollers):
+            modes = mode_codes(codes, *(rollers[c].to_numpy(np.float64) for c in (
+                "reversals_per_period", "drift_fraction", "total_turning_deg")))  # fmt: skip
+            rollers["mode"] = pd.Categorical.from_codes(modes, categories=list(MODE_NAMES))
         table = count_labels(rollers["field_mT"], rollers["frequency_hz"], codes)
         manifest = dataclasses.replace(
             self.manifest,

@@ -1,6 +1,6 @@
 """Type stub of :mod:`mqr_discover.modes`: its public names, loaded lazily."""
 
-from ._comparison import STATEMENTS, compare_modes
+from ._comparison import MODE_STATEMENTS, compare_modes
 from ._figure import plot_modes
 from ._planted import PLANTED_MODES, planted_path
 from ._prealign import plot_prealign, prealign_curve, prealign_verdict
@@ -9,8 +9,8 @@ from ._table import format_mode_table, mode_table
 from ._tracks import track_mode_columns
 
 __all__ = [
+    "MODE_STATEMENTS",
     "PLANTED_MODES",
-    "STATEMENTS",
     "compare_modes",
     "format_mode_table",
     "mode_table",

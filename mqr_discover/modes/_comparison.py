@@ -46,7 +46,7 @@ FIG2_MINIMA, FIG2_STOPS = 12, 10
 SOURCE = "Cenev, Havu & Timonen, Sec. III–IV, Figs. 1–3, S1–S4"
 
 #: Statement key -> (row label, what the paper says).
-STATEMENTS: dict[str, tuple[str, str]] = {
+MODE_STATEMENTS: dict[str, tuple[str, str]] = {
     "helical_common": (
         "regular motion is mostly helical",
         "regular motion: helical (CW loops that translate), very common",
@@ -289,7 +289,7 @@ def compare_modes(
         The entries of ``modes_comparison.json``, the schema of ``paper_comparison.json``.
     """
     entries = []
-    for key, (label, paper) in STATEMENTS.items():
+    for key, (label, paper) in MODE_STATEMENTS.items():
         verdict = RULES[key](rollers)
         entries.append({
             "model": model, "statement": key, "label": label, "paper": paper,
