@@ -59,7 +59,7 @@ def prealign_curve(
     DataFrame
         One row per T: ``prealign_s, n, anomalous, anomalous_pct, anomalous_low_pct,
         anomalous_high_pct`` (Wilson 95 %), ``mean_abs_elevation_on_deg``,
-        ``median_abs_elevation_on_deg``, ``in_plane_pct`` (|elevation| < 10° at E-on).
+        ``median_abs_elevation_on_deg``, ``in_plane_pct`` (absolute elevation below 10° at E-on).
     """
     initial = design.sample(seed=seed)
     settings = settings or SimulationSettings()
@@ -120,7 +120,7 @@ def prealign_verdict(curve: pd.DataFrame, *, model: str = "this model") -> dict[
 
 
 def plot_prealign(curve: pd.DataFrame, path: str | os.PathLike[str]) -> None:
-    """The anomalous fraction (Wilson 95 % intervals) and the mean |elevation| at E-on
+    """The anomalous fraction (Wilson 95 % intervals) and the mean absolute elevation at E-on
     against the pre-alignment time."""
     import matplotlib
 
