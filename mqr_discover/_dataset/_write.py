@@ -168,7 +168,7 @@ class DatasetWriter:
 
 #: Columns worth dictionary-encoding (few distinct values); encoding the float columns too
 #: costs five times the write time for a larger file.
-DICTIONARY_COLUMNS = ("label", "roller_id")
+DICTIONARY_COLUMNS = ("label", "roller_id", "mode")
 
 
 def parquet_options(columns: list[str]) -> dict[str, Any]:
