@@ -8,10 +8,13 @@ integration (SciPy's ``solve_ivp`` of the same equations with a rotating field) 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from helpers import run_cli
 from scipy.integrate import solve_ivp
 
 from mqr_discover.campaign import PRESETS, simulate_campaign
@@ -182,3 +185,22 @@ def test_the_curve_draws_the_same_rollers_for_every_time() -> None:
     plain = simulate(design.sample(seed=4), n_threads=1)
     assert curve["anomalous"].iloc[0] == int(np.sum(plain.label == 1))
     assert curve["mean_abs_elevation_on_deg"].iloc[1] < curve["mean_abs_elevation_on_deg"].iloc[0]
+
+
+def test_sweep_axis_prealign_s() -> None:
+    from mqr_discover.sweep._grid import grid_from_mapping
+
+    grid = grid_from_mapping({"rollers_per_point": 10, "axes": {"prealign_s": [0.0, 0.5]},
+                              "fixed": {"frequency_hz": 1.5}})  # fmt: skip
+    points = list(grid.points())
+    assert [grid.settings(p).prealign_s for p in points] == [0.0, 0.5]
+    with pytest.raises(InputError, match="prealign_s"):
+        grid_from_mapping({"rollers_per_point": 10, "axes": {"prealign_s": [-1.0]},
+                           "fixed": {"frequency_hz": 1.5}})  # fmt: skip
+
+
+def test_cli_refuses_a_nan_prealignment(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    assert run_cli("generate", "--preset", "quick", "--prealign-s", "nan", "--out", str(out)) == 2
+    assert "prealign_s" in capsys.readouterr().err
+    assert not out.exists()
