@@ -164,3 +164,21 @@ def test_generate_writes_the_mode_outputs(tmp_path) -> None:  # type: ignore[no-
     assert (out / "modes.png").stat().st_size > 0
     table = pd.read_csv(out / "modes.csv")
     assert table["total"].sum() == len(rollers)
+
+
+def test_fig2_statements_against_a_tracks_output() -> None:
+    """Simulated anomalous rollers at 0.86 Hz, tracked at 25 frames/s: the tracks table
+    carries the speed events, and the Fig. 2 statements are decided on it as on a campaign."""
+    from mqr_discover import simulate_tracks
+
+    initial = CampaignDesign(frequencies_hz=(0.86,), n_per_frequency=3000).sample(seed=86)
+    result = simulate(initial)
+    anomalous = initial.take(np.flatnonzero(result.label == 1)[:12])
+    table = simulate_tracks(anomalous, frame_interval_s=0.04, n_frames=251, noise_um=0.3, seed=1)
+    res = analyze_tracks(table, TracksSettings(0.04, 1.0, 0.86, n_bootstrap=0))
+    rows = res.table
+    assert {"mode", "speed_minima", "stops"} <= set(rows.columns)
+    got = {e["statement"]: e for e in compare_modes(rows, model="tracks")}
+    assert got["fig2_stops"]["status"] in ("agrees", "partly", "differs")
+    assert "0.86 Hz" in got["fig2_speeds"]["reason"]
+    assert got["anomalous_0.2"]["status"] == "no-statement"
