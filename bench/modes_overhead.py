@@ -1,13 +1,13 @@
 """What the trajectory modes cost: ``generate`` with them (this tree) against a revision
 without them, side by side.
 
-The revision (default ``main``) is exported with ``git archive`` into a temporary directory and
+The revision (default: where this branch left ``main``, ``git merge-base HEAD main``) is exported with ``git archive`` into a temporary directory and
 run from there with the same interpreter; the runs alternate (base, this tree, base, ...) so
 that a change in the machine's load falls on both. Reported: the median wall time of the whole
 command and the median simulation time that the manifest records (``wall_time_s``), and their
 ratios. The issue's bar is a ratio of at most 1.15.
 
-    python bench/modes_overhead.py [--preset paper] [--repeats 3] [--base main] [--threads N]
+    python bench/modes_overhead.py [--preset paper] [--repeats 3] [--base REV] [--threads N]
 """
 
 from __future__ import annotations
@@ -54,9 +54,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--base", default="main", help="revision without the modes")
+    parser.add_argument("--base", default=None, help="revision without the modes")
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args()
+    if args.base is None:
+        args.base = subprocess.run(
+            ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
+            check=True, capture_output=True, text=True,
+        ).stdout.strip()  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         tmpdir = Path(tmp)
         base = _export(args.base, tmpdir)

@@ -38,7 +38,7 @@ import numpy as np
 # LLVM cannot tell Numba's arrays apart, so it vectorizes a loop only behind run-time checks
 # that its arrays do not overlap, and gives up beyond a few of them (8 by default). The sample
 # loop updates some twenty arrays: allow the checks it needs (one pass before the loop, not
-# per element). Without this the loop runs scalar, at about twice the campaign's time.
+# per element). Without this the sample loop does not vectorize.
 for _option in ("-runtime-memory-check-threshold=2048", "-vectorize-memory-check-threshold=2048"):
     _llvm.set_option("", _option)
 
