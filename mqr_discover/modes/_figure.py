@@ -51,7 +51,7 @@ def plot_modes(
     freqs = sorted(table["frequency_hz"].unique())
     n_cols = len(freqs)
     cell = 1.15
-    fig = Figure(figsize=(1.4 + cell * n_cols, 2.6 + cell * len(MODE_NAMES)))
+    fig = Figure(figsize=(1.4 + cell * n_cols, 3.2 + cell * len(MODE_NAMES)))
     height = fig.get_size_inches()[1]
     bars = fig.add_axes((0.12, 1 - 2.2 / height, 0.85, 1.8 / height))
     grouped = table.groupby("frequency_hz")[[f"{m}_pct" for m in MODE_NAMES]].mean()
