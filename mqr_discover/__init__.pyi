@@ -30,6 +30,21 @@ from .features import (
     features_from_initial,
     features_from_rollers,
 )
+from .modes import (
+    MODE_STATEMENTS,
+    PLANTED_MODES,
+    compare_modes,
+    format_mode_table,
+    mode_table,
+    pick_mode_examples,
+    planted_path,
+    plot_modes,
+    plot_prealign,
+    prealign_curve,
+    prealign_verdict,
+    track_mode_columns,
+    write_mode_outputs,
+)
 from .sindy import MQRSindy, SindyFit, SindySettings, fit_sindy, load_sindy
 from .sweep import (
     SweepGrid,
@@ -53,6 +68,8 @@ from .tracks import (
 __version__: str
 
 __all__ = [
+    "MODE_STATEMENTS",
+    "PLANTED_MODES",
     "PRESETS",
     "AnomalyFit",
     "AnomalyForest",
@@ -85,6 +102,7 @@ __all__ = [
     "calibrate",
     "calibrate_from_tracks",
     "compare",
+    "compare_modes",
     "dimensionless_groups",
     "explain",
     "feature_names",
@@ -92,12 +110,20 @@ __all__ = [
     "features_from_rollers",
     "fit_sindy",
     "format_counts",
+    "format_mode_table",
     "generate",
     "load_anomaly_model",
     "load_calibration",
     "load_dataset",
     "load_paper_reported",
     "load_sindy",
+    "mode_table",
+    "pick_mode_examples",
+    "planted_path",
+    "plot_modes",
+    "plot_prealign",
+    "prealign_curve",
+    "prealign_verdict",
     "predict_anomaly",
     "read_grid",
     "read_initial_conditions",
@@ -108,6 +134,8 @@ __all__ = [
     "select_examples",
     "simulate_campaign",
     "simulate_tracks",
+    "track_mode_columns",
     "train_anomaly_model",
     "write_dataset",
+    "write_mode_outputs",
 ]

@@ -14,6 +14,21 @@ from ._frames import (
 from ._initial import ORIENTATIONS, CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
 from ._manifest import Manifest, Provenance
+from ._modes import (
+    CIRCULAR_DRIFT,
+    FEATURE_COLUMNS,
+    LOOP_TURN_DEG,
+    MODE_NAMES,
+    MODES_OF_LABEL,
+    SPEED_AMPLITUDE_UM_S,
+    STOP_SPEED_UM_S,
+    WAVE_AMPLITUDE_DEG,
+    WAVY_REVERSALS_PER_PERIOD,
+    classify_modes,
+    mode_codes,
+    mode_names,
+    series_features,
+)
 from ._parameters import (
     CALIBRATED_MOBILITY,
     DEFAULT_DT_S,
@@ -27,6 +42,7 @@ from ._parameters import (
 )
 from ._robustness import label_flip_rate
 from ._schema import (
+    EXTRA_ROLLER_COLUMNS,
     INITIAL_CONDITION_COLUMNS,
     MT_PER_T,
     PAM2_PER_AM2,
@@ -49,6 +65,7 @@ from ._simulate import (
     check_step,
     default_threads,
     largest_stable_dt,
+    prealign,
     simulate,
     simulate_trajectories,
     stable_settings,
@@ -58,10 +75,16 @@ __version__: str
 
 __all__ = [
     "CALIBRATED_MOBILITY",
+    "CIRCULAR_DRIFT",
     "DEFAULT_DT_S",
     "DEFAULT_FIELD_T",
+    "EXTRA_ROLLER_COLUMNS",
+    "FEATURE_COLUMNS",
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
+    "LOOP_TURN_DEG",
+    "MODES_OF_LABEL",
+    "MODE_NAMES",
     "MT_PER_T",
     "ORIENTATIONS",
     "PAM2_PER_AM2",
@@ -70,10 +93,14 @@ __all__ = [
     "ROLLER_COLUMNS",
     "SCHEMA_VERSION",
     "SCHEMES",
+    "SPEED_AMPLITUDE_UM_S",
+    "STOP_SPEED_UM_S",
     "SUPPORTED_SCHEMA_VERSIONS",
     "TRAJECTORY_COLUMNS",
     "TRAJECTORY_FILE_COLUMNS",
     "UM_PER_M",
+    "WAVE_AMPLITUDE_DEG",
+    "WAVY_REVERSALS_PER_PERIOD",
     "CampaignDesign",
     "InitialConditions",
     "InputError",
@@ -90,6 +117,7 @@ __all__ = [
     "check_field",
     "check_step",
     "classify",
+    "classify_modes",
     "count_labels",
     "default_threads",
     "initial_conditions_from_frame",
@@ -98,10 +126,14 @@ __all__ = [
     "largest_stable_dt",
     "mean_turning_angle",
     "merge_label_counts",
+    "mode_codes",
+    "mode_names",
     "moment_angles",
     "numeric_values",
+    "prealign",
     "rollers_frame",
     "rotating_field",
+    "series_features",
     "simulate",
     "simulate_trajectories",
     "stable_settings",

@@ -16,6 +16,7 @@ from . import _kernels
 from ._errors import InputError
 from ._initial import FloatArray, InitialConditions, IntArray
 from ._labels import classify
+from ._modes import SPEED_AMPLITUDE_UM_S, STOP_SPEED_UM_S, classify_modes, dead_band
 from ._parameters import (
     LABEL_NAMES,
     MAX_STEPS_PER_SAMPLE,
@@ -52,6 +53,9 @@ class Trajectories:
         the ``mean_turning_deg`` of :class:`~reference_model.SimulationResult`, so equal to it bit for bit).
     mean_speed_m_s : ndarray, shape (K,), or None
         Mean speed over the label samples, as the recording kernel computed it [m/s].
+    features : ndarray, shape (K, 7), or None
+        The streamed shape features (:data:`~reference_model.FEATURE_COLUMNS`, SI), as the
+        recording kernel computed them (equal to :class:`SimulationResult`'s bit for bit).
     """
 
     roller_id: IntArray
@@ -59,6 +63,7 @@ class Trajectories:
     data: FloatArray
     mean_turning_deg: FloatArray | None = None
     mean_speed_m_s: FloatArray | None = None
+    features: FloatArray | None = None
 
     def column(self, name: str) -> FloatArray:
         """One column of :data:`TRAJECTORY_COLUMNS`, shape (K, S)."""
@@ -105,6 +110,18 @@ class SimulationResult:
         Mean speed over the label samples [m/s].
     trajectories : Trajectories or None
         Time series of the rollers asked for with ``keep``.
+    m_on_Am2 : ndarray, shape (N, 3), or None
+        The moment when the electric field comes on (t = 0) [A m²]: the drawn one relaxed by
+        the pre-alignment (``SimulationSettings.prealign_s``); ``None`` without one, where it
+        is ``initial.m0_Am2`` (see :attr:`moment_on_Am2`).
+    features : ndarray, shape (N, 7), or None
+        The shape features streamed over the label samples
+        (:data:`~reference_model.FEATURE_COLUMNS`, SI; docs/modes.md).
+    mode : ndarray of int8, shape (N,), or None
+        Mode codes (:data:`~reference_model.MODE_NAMES`) that
+        :func:`~reference_model.classify_modes` gives them.
+    settings : SimulationSettings or None
+        The settings simulated (the field periods of the features are f T).
     """
 
     initial: InitialConditions
@@ -112,6 +129,15 @@ class SimulationResult:
     label: NDArray[np.int8]
     mean_speed_m_s: FloatArray
     trajectories: Trajectories | None
+    m_on_Am2: FloatArray | None = None
+    features: FloatArray | None = None
+    mode: NDArray[np.int8] | None = None
+    settings: SimulationSettings | None = None
+
+    @property
+    def moment_on_Am2(self) -> FloatArray:
+        """The moment when the electric field comes on [A m²], shape (N, 3)."""
+        return self.initial.m0_Am2 if self.m_on_Am2 is None else self.m_on_Am2
 
     @property
     def label_names(self) -> NDArray[np.str_]:
@@ -177,15 +203,29 @@ def simulate(
     n_samples = settings.n_samples
 
     paper = settings.scheme == "paper"
-    m0, u0, v0, field, _, ca, sa = _prepare(initial, params, settings)
+    m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
     theta = np.empty(n)
     speed = np.empty(n)
+    features = np.empty((n, _kernels.N_FEATURES))
+    n_whole = whole_period_intervals(initial.frequency_hz, settings)
+    interval, speed_amp, stop_speed = _shape_arguments(settings)
+    bend = dead_band(initial.frequency_hz, interval)
     coeffs = (params.c, params.g, params.mu_perp)
+    pre = settings.prealign_steps
+    if pre:
+        m0 = m0.copy()  # becomes the moment at t = 0, chunk by chunk
+        cw0, sw0, pca, psa, pre_h = _prealign_inputs(omega, settings)
 
     def run(sl: slice) -> int:
+        if pre:
+            _kernels.prealign(
+                paper, m0[sl], field[sl], cw0[sl], sw0[sl], pca[sl], psa[sl], pre_h, pre,
+                *coeffs,
+            )  # fmt: skip
         _kernels.labels(
             paper, m0[sl], u0[sl], v0[sl], field[sl], ca[sl], sa[sl], h, sps, n_samples,
-            *coeffs, theta[sl], speed[sl],
+            *coeffs, theta[sl], speed[sl], n_whole[sl], interval, bend[sl], speed_amp,
+            stop_speed, features[sl],
         )  # fmt: skip
         return sl.stop - sl.start
 
@@ -201,6 +241,10 @@ def simulate(
             raise
 
     _check_finite(initial, theta, speed)
+    label = classify(theta, settings.label_threshold_deg)
+    mode = classify_modes(
+        features, theta, label, initial.frequency_hz, settings.duration_s, n_samples - 1
+    )
     trajectories = None
     if keep is not None:
         idx = _positions(initial.roller_id, np.asarray(keep, np.int64).reshape(-1))
@@ -210,10 +254,79 @@ def simulate(
     return SimulationResult(
         initial=initial,
         mean_turning_deg=theta,
-        label=classify(theta, settings.label_threshold_deg),
+        label=label,
         mean_speed_m_s=speed,
         trajectories=trajectories,
+        m_on_Am2=m0 if pre else None,
+        features=features,
+        mode=mode,
+        settings=settings,
     )
+
+
+def whole_period_intervals(frequency_hz: ArrayLike, settings: SimulationSettings) -> IntArray:
+    """Label sample intervals inside the whole field periods of each roller, shape (N,).
+
+    The largest whole number of periods 1/f in the duration, in sample intervals (rounded);
+    all of them where the duration holds no whole period (or f = 0).
+    """
+    f = np.asarray(frequency_hz, dtype=np.float64)
+    total = settings.n_samples - 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        periods = np.floor(f * settings.duration_s * (1.0 + 1e-12))
+        whole = np.rint(periods / f / settings.sample_interval_s)
+    whole = np.where((periods >= 1) & np.isfinite(whole), whole, total)
+    return np.clip(whole, 1, total).astype(np.int64)  # type: ignore[no-any-return]
+
+
+def _shape_arguments(settings: SimulationSettings) -> tuple[float, float, float]:
+    """The kernels' shape-feature constants in SI: Δt_s [s], the speed-minimum amplitude and
+    the stop speed [m/s]."""
+    return (
+        settings.sample_interval_s,
+        SPEED_AMPLITUDE_UM_S / UM_PER_M,
+        STOP_SPEED_UM_S / UM_PER_M,
+    )
+
+
+def _prealign_inputs(
+    omega: FloatArray, settings: SimulationSettings
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    """The pre-alignment's kernel inputs: the field's phase (cos, sin) at t = -T_pre, the
+    cos and sin of its rotation per kernel sub-step, and the step h = T_pre / n [s]."""
+    t = settings.prealign_s
+    h = t / settings.prealign_steps
+    phase = omega * (h if settings.scheme == "paper" else 0.5 * h)
+    # B(t) = B0 (cos ωt, -sin ωt) at t = -T_pre: (cos ωt, sin ωt) = (cos ωT, -sin ωT)
+    return np.cos(omega * t), -np.sin(omega * t), np.cos(phase), np.sin(phase), h
+
+
+def prealign(
+    initial: InitialConditions,
+    params: RollerParameters | None = None,
+    settings: SimulationSettings | None = None,
+) -> FloatArray:
+    """The moments when the electric field comes on, after ``settings.prealign_s`` of the
+    field alone (:class:`SimulationSettings`), shape (N, 3) [A m²].
+
+    Over t in [-T_pre, 0] there is no Quincke rolling (v_e = 0): Ω = (μ_r T_m,x, μ_r T_m,y,
+    μ_⊥ T_m,z) with T_m = m × B and dm/dt = Ω × m, integrated with the scheme of ``settings``
+    in the fewest equal steps of at most dt. For μ_r = μ_⊥ = μ this is dm/dt = μ (m × B) × m,
+    a relaxation of m towards the turning field on the time scale 1 / (μ ‖m‖ B0). The same
+    arithmetic as :func:`simulate`, so its ``m_on_Am2`` equals this bit for bit.
+    """
+    params = params or RollerParameters()
+    settings = settings or SimulationSettings()
+    check_field(initial, params)
+    m0, _, _, field, omega, _, _ = _prepare(initial, params, settings)
+    m = m0.copy()
+    if settings.prealign_steps:
+        cw, sw, ca, sa, h = _prealign_inputs(omega, settings)
+        _kernels.prealign(
+            settings.scheme == "paper", m, field, cw, sw, ca, sa, h, settings.prealign_steps,
+            params.c, params.g, params.mu_perp,
+        )  # fmt: skip
+    return m
 
 
 def check_field(initial: InitialConditions, params: RollerParameters) -> None:
@@ -420,12 +533,18 @@ def simulate_trajectories(
     n_rows = n_steps // record_every + 1
     k = len(initial)
     m0, u0, v0, field, omega, ca, sa = _prepare(initial, params, settings)
+    if settings.prealign_steps:
+        m0 = prealign(initial, params, settings)
     traj = np.empty((k, n_rows, _kernels.N_TRAJECTORY_COLUMNS))
     theta = np.empty(k)
     speed = np.empty(k)
+    features = np.empty((k, _kernels.N_FEATURES))
+    n_whole = whole_period_intervals(initial.frequency_hz, settings)
+    interval, speed_amp, stop_speed = _shape_arguments(settings)
     _kernels.record(
         settings.scheme == "paper", m0, u0, v0, field, omega, ca, sa, h, sps, n_samples,
-        record_every, params.c, params.g, params.mu_perp, theta, speed, traj,
+        record_every, params.c, params.g, params.mu_perp, theta, speed, traj, n_whole,
+        interval, dead_band(initial.frequency_hz, interval), speed_amp, stop_speed, features,
     )  # fmt: skip
     t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
     return Trajectories(
@@ -434,4 +553,5 @@ def simulate_trajectories(
         data=traj,
         mean_turning_deg=theta,
         mean_speed_m_s=speed,
+        features=features,
     )
