@@ -126,11 +126,14 @@ class Shooter:
         traj = np.full((k, self.n_frames, _kernels.N_TRAJECTORY_COLUMNS), np.inf)
         idx = np.flatnonzero(good)
         if len(idx):
-            part = np.empty((len(idx), self.n_frames, _kernels.N_TRAJECTORY_COLUMNS))
+            m = len(idx)
+            part = np.empty((m, self.n_frames, _kernels.N_TRAJECTORY_COLUMNS))
+            # the shape features are not wanted: every sample weighted 0, into a scratch array
             _kernels.record(
                 False, m0[idx], np.ascontiguousarray(u0[idx]), v0[idx], field[idx], omega[idx],
                 np.cos(half[idx]), np.sin(half[idx]), self.dt_s, sps, self.n_frames, sps, p.c,
-                p.g, p.mu_perp, np.empty(len(idx)), np.empty(len(idx)), part,
+                p.g, p.mu_perp, np.empty(m), np.empty(m), part, np.zeros(m, dtype=np.int64),
+                self.frame_interval_s, np.zeros(m), 0.0, 0.0, np.empty((m, _kernels.N_FEATURES)),
             )  # fmt: skip
             traj[idx] = part
         return traj[:, :, 0:2] * UM_PER_M  # type: ignore[no-any-return]
