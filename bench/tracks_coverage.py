@@ -2,6 +2,7 @@
 
     python bench/tracks_coverage.py                     # 20 seeds, 4 recordings x 5 rollers
     python bench/tracks_coverage.py --seeds 40 --n-per-frequency 8 --jsonl coverage.jsonl
+    python bench/tracks_coverage.py --summarise coverage.jsonl    # the table of those seeds
 
 Each seed is one synthetic experiment that no test uses: rollers of the paper campaign's
 distribution at 1.0, 1.5, 2.0 and 2.5 Hz (11.2 mT) with unequal mobilities drawn per seed
@@ -164,7 +165,14 @@ def main() -> None:
     )
     parser.add_argument("--max-rounds", type=int, default=2, help="rounds of starts of step 1")
     parser.add_argument("--jsonl", help="append one JSON line per seed to this file")
+    parser.add_argument(
+        "--summarise", metavar="JSONL", help="only print the table of the seeds in this file"
+    )
     args = parser.parse_args()
+    if args.summarise:
+        with open(args.summarise, encoding="utf-8") as fh:
+            summarise([json.loads(line) for line in fh if line.strip()])
+        return
     root = Path(tempfile.mkdtemp(prefix="tracks-coverage-"))
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
