@@ -149,6 +149,21 @@ def test_verdicts_come_out_either_way() -> None:
     assert got["fig2_stops"] == "differs" and got["fig2_speeds"] == "differs"
 
 
+def _polygon_status(anomalous_sharp: list[int], regular_sharp: list[int]) -> str:
+    frame = pd.concat([
+        _rows(1.0, "anomalous", ["wavy"] * len(anomalous_sharp)).assign(sharp_turns=anomalous_sharp),
+        _rows(1.0, "regular", ["circular"] * len(regular_sharp)).assign(sharp_turns=regular_sharp),
+    ])  # fmt: skip
+    entry = {e["statement"]: e for e in compare_modes(frame)}["regular_circular"]
+    return next(p["status"] for p in entry["parts"] if p["part"] == "polygon")
+
+
+def test_the_polygon_statement_is_decided_on_the_corners_either_way() -> None:
+    assert _polygon_status([2] * 30 + [0] * 5, [0] * 60 + [1] * 2) == "agrees"
+    assert _polygon_status([1] * 12 + [0] * 28, [0] * 80) == "partly"
+    assert _polygon_status([0] * 30 + [1], [0] * 60 + [1] * 2) == "differs"
+
+
 def test_generate_writes_the_mode_outputs(tmp_path) -> None:  # type: ignore[no-untyped-def]
     preset = PRESETS["quick"].with_overrides(n_per_frequency=40, keep_per_frequency=1)
     out = tmp_path / "run"

@@ -58,7 +58,8 @@ MODE_STATEMENTS: dict[str, tuple[str, str]] = {
     "regular_circular": (
         "regular motion often purely circular",
         "the regular motion is often purely circular, whereas the anomalous motion resembles a "
-        "polygon (polygons are not measured here)",
+        "polygon (a sharp turn, > 90° between 10 ms samples, in most anomalous rollers and "
+        "more often than in regular ones)",
     ),
     "helical_with_frequency": (
         "helical nature grows with frequency",
@@ -170,9 +171,32 @@ def _regular_circular(r: pd.DataFrame) -> Verdict:
     text = f"circular: {_pct(k, n)} of regular rollers"
     status = "agrees" if counts.index[0] == "circular" else ("partly" if k > 0 else "differs")
     return Verdict.of(
-        Part("circular", status, f"{text} (commonest: {counts.index[0]})"),
-        Part("polygon", NO_STATEMENT, "polygon-like anomalous paths are not measured"),
+        Part("circular", status, f"{text} (commonest: {counts.index[0]})"), _polygon(r)
     )
+
+
+def _polygon(r: pd.DataFrame) -> Part:
+    """ "The anomalous motion resembles a polygon": curvature in corners, measured as at least
+    one sharp turn (more than 90° between 10 ms samples), more often than regular rollers."""
+    if "sharp_turns" not in r:
+        return Part("polygon", NO_STATEMENT, "this table holds no sharp-turn counts")
+    label = r["label"].astype(str)
+    sharp = r["sharp_turns"].to_numpy(np.float64) >= 1
+    ka, na = int(sharp[label == "anomalous"].sum()), int((label == "anomalous").sum())
+    kr, nr = int(sharp[label == "regular"].sum()), int((label == "regular").sum())
+    if na == 0 or nr == 0:
+        return Part("polygon", NO_STATEMENT, "no anomalous or no regular roller to compare")
+    z = float(two_sample_z(ka, na, kr, nr))
+    text = (
+        f"a sharp turn (> 90° in 10 ms, a corner) in {_pct(ka, na)} of anomalous and "
+        f"{_pct(kr, nr)} of regular rollers (z = {z:.3g})"
+    )
+    low, _ = fraction_interval(ka, na)
+    if z > 1.96 and float(low) > 0.5:
+        return Part("polygon", "agrees", f"{text}: most anomalous paths have corners")
+    if z > 1.96:
+        return Part("polygon", "partly", f"{text}: commoner among anomalous, not most of them")
+    return Part("polygon", "differs", f"{text}: anomalous paths have no more corners")
 
 
 def _bands(r: pd.DataFrame, modes: tuple[str, ...]) -> list[tuple[str, int, int]]:
