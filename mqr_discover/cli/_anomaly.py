@@ -10,7 +10,7 @@ import click
 from .._io import InputError, check_output
 from ..anomaly._settings import DEFAULT_SETTINGS
 from ..features import FEATURE_SETS
-from ._common import force_option, out_option, seed_option
+from ._common import force_option, out_option, seed_option, threads_option
 
 #: What training writes, in the order the command lists it.
 _TRAINING_FILES = (
@@ -49,6 +49,7 @@ _TRAINING_FILES = (
     "comparison sets beside this one's, statement by statement; repeatable.",
 )
 @seed_option("Seed of split and forest.")
+@threads_option()
 @force_option
 @out_option("Training: output directory (required). Prediction: CSV file (default: stdout).")
 def predict_anomaly(**opts: Any) -> None:

@@ -26,6 +26,7 @@ from ._common import (
     orientation_option,
     out_option,
     seed_option,
+    threads_option,
 )
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
@@ -165,7 +166,7 @@ def _count_option(flag: str, name: str, minimum: int, text: str) -> Any:
     type=SEED,
     help="Seed of the check's fresh rollers (default: seed + 1).",
 )
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@threads_option(pass_value=True)
 @force_option
 @click.option("--quiet", is_flag=True, help="No stage messages on stderr.")
 def calibrate(**opts: Any) -> None:

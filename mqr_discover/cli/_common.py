@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import os
 import shlex
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NoReturn, TypeVar
 
@@ -42,6 +45,91 @@ SEED = click.IntRange(min=0, max=2**63 - 1)
 def seed_option(help: str) -> Callable[[F], F]:
     """``--seed``: an integer from 0 to 2^63 - 1, default 0."""
     return click.option("--seed", type=SEED, default=0, show_default=True, help=help)
+
+
+#: Environment variables that set the thread pools of BLAS and OpenMP libraries when they load.
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+)  # fmt: skip
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; all cores where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - platforms without sched_getaffinity
+        return os.cpu_count() or 1
+
+
+def _env_cap(name: str, n: int) -> str:
+    """``n``, or a lower cap the environment already sets."""
+    try:
+        current = int(os.environ[name])
+    except (KeyError, ValueError):
+        return str(n)
+    return str(min(n, current)) if current >= 1 else str(n)
+
+
+@contextlib.contextmanager
+def thread_cap(n: int) -> Iterator[None]:
+    """Hold every BLAS and OpenMP thread pool to at most ``n`` threads inside the block.
+
+    Libraries already loaded are capped with threadpoolctl (never raised: a pool already
+    smaller stays so); libraries loaded inside the block read the environment variables of
+    :data:`THREAD_VARIABLES`, set to the cap (or a lower one already set) and restored after.
+
+    Parameters
+    ----------
+    n : int
+        Largest number of threads per pool, >= 1.
+    """
+    from threadpoolctl import ThreadpoolController
+
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    for name in THREAD_VARIABLES:
+        os.environ[name] = _env_cap(name, n)
+    controller = ThreadpoolController()
+    limits = {lib.filepath: min(n, lib.num_threads) for lib in controller.lib_controllers}
+    try:
+        with controller.limit(limits=limits):
+            yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def threads_option(*, pass_value: bool = False) -> Callable[[F], F]:
+    """``--threads N``: the command runs with its BLAS and OpenMP thread pools capped at N
+    (:func:`thread_cap`); default, the cores this process may use (:func:`usable_cores`).
+
+    Parameters
+    ----------
+    pass_value : bool
+        Also pass ``threads`` to the command (which then sizes its own workers with it);
+        otherwise the option is consumed here.
+    """
+
+    def decorate(func: F) -> F:
+        @functools.wraps(func)
+        def run(*args: Any, **kwargs: Any) -> Any:
+            n = kwargs["threads"] if pass_value else kwargs.pop("threads")
+            with thread_cap(n):
+                return func(*args, **kwargs)
+
+        option = click.option(
+            "--threads",
+            type=click.IntRange(min=1),
+            default=usable_cores,
+            show_default="the cores this process may use",
+            help="Threads of the BLAS and OpenMP libraries (and of the command's own workers, "
+            "where it has them); at most N each.",
+        )
+        return option(run)  # type: ignore[return-value]
+
+    return decorate
 
 
 def orientation_option(default: str | None, *, what: str) -> Callable[[F], F]:

@@ -9,7 +9,7 @@ import click
 
 from .._io import check_output
 from ..explanation._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
-from ._common import force_option, out_option, seed_option
+from ._common import force_option, out_option, seed_option, threads_option
 
 _DEFAULTS = ExplainSettings()
 
@@ -38,6 +38,7 @@ _DEFAULTS = ExplainSettings()
     help="Bootstrap resamples of the onset threshold pi_omega*.",
 )
 @seed_option("Seed of the split, the models and the bootstrap.")
+@threads_option()
 @force_option
 @out_option(f"Output directory: {REPORT_FILE}, {JSON_FILE}, {FIGURE_FILE}.", required=True)
 def explain(**opts: Any) -> None:

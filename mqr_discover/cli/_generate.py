@@ -19,6 +19,7 @@ from ._common import (
     physics_options,
     roller_parameters,
     seed_option,
+    threads_option,
 )
 
 _PAPER = PRESETS["paper"]
@@ -116,7 +117,7 @@ formats: docs/file-format.md.
     type=click.FloatRange(min=0, min_open=True),
     help="Interval of kept trajectories [s] (default: the 0.01 s label interval; sindy 0.005).",
 )
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@threads_option(pass_value=True)
 @force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @out_option("Dataset directory to write.", required=True)

@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from .._io import check_output
-from ._common import command_line, force_option, out_option
+from ._common import command_line, force_option, out_option, threads_option
 
 
 @click.command()
@@ -25,6 +25,7 @@ from ._common import command_line, force_option, out_option
     help="New straightness threshold [deg]: anomalous if the stored mean turning angle is "
     "above it, regular if below minus it, else straight.",
 )
+@threads_option()
 @force_option
 @out_option("Dataset directory to write (the input is never replaced).", required=True)
 def relabel(**opts: Any) -> None:

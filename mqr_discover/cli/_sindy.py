@@ -13,7 +13,7 @@ from .._io import check_output
 
 # Light modules (no pysindy): the defaults come from the settings, never typed twice.
 from ..sindy._settings import FORMULATIONS, LIBRARIES, TRUTHS, FitOptions, SindySettings
-from ._common import SEED, FloatList, fail, force_option, out_option
+from ._common import SEED, FloatList, fail, force_option, out_option, threads_option
 
 _RUN = FitOptions()
 _EST = SindySettings()
@@ -72,6 +72,7 @@ _EST = SindySettings()
     show_default=True,
     help="Seed of the noise, the folds, the bootstrap and the held-out rollers.",
 )
+@threads_option()
 @force_option
 @out_option("Output directory.", required=True)
 def fit_sindy(**opts: Any) -> None:

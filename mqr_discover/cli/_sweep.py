@@ -9,7 +9,7 @@ from typing import Any
 import click
 
 from ..sweep._settings import SweepSettings
-from ._common import Terminated, command_line, fail, force_option, out_option
+from ._common import Terminated, command_line, fail, force_option, out_option, threads_option
 
 _DEFAULTS = SweepSettings()
 
@@ -44,6 +44,7 @@ _DEFAULTS = SweepSettings()
     default=_DEFAULTS.serial,
     help="No Dask: simulate the points one by one here.",
 )
+@threads_option()
 @force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sweep(**opts: Any) -> None:

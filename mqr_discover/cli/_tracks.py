@@ -11,7 +11,14 @@ from reference_model import InputError
 
 from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
-from ._common import force_option, out_option, physics_options, roller_parameters, seed_option
+from ._common import (
+    force_option,
+    out_option,
+    physics_options,
+    roller_parameters,
+    seed_option,
+    threads_option,
+)
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
 _TRACKS = TracksSettings(frame_interval_s=1.0, pixel_size_um=1.0, frequency_hz=1.0)
@@ -162,6 +169,7 @@ class Phase(click.ParamType):
 )
 @physics_options
 @seed_option("Seed of the bootstrap and of the fit's starts.")
+@threads_option()
 @force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @out_option("Output directory to write.", required=True)

@@ -8,7 +8,9 @@ names the roller and the column, input that would otherwise be fitted silently a
   ``field_mT`` and ``frequency_hz``;
 - ``dBx_mT_s, dBy_mT_s`` integrate to the change of B between samples;
 - ‖m‖ is conserved along each trajectory and agrees with ``m0_norm_Am2``;
-- moments and speeds are of the size of the design's ranges (within a factor 10 or 100).
+- moments and speeds are of the size of the design's ranges (within a factor 10 or 100);
+- no state variable is constant along every trajectory, and no trajectory has a constant
+  state (the model turns every moment and velocity: a constant signal identifies nothing).
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ RATE_RTOL = 0.05
 NORM_DRIFT = 0.05
 #: Largest mismatch of ‖m‖ with ``m0_norm_Am2`` (fraction).
 NORM_RTOL = 0.1
+#: A signal whose range along a trajectory is at most this fraction of its largest magnitude
+#: is constant (rounding of a written constant, not motion).
+CONSTANT_RTOL = 1e-9
+#: The state columns, in the order of the fit's variables.
+STATE_COLUMNS = ("vx_um_s", "vy_um_s", "mx_Am2", "my_Am2", "mz_Am2")
 #: Factors by which moments (10) and speeds (100) may leave the design's ranges.
 MOMENT_FACTOR = 10.0
 SPEED_FACTOR = 100.0
@@ -76,8 +83,10 @@ def check_trajectories(
             f"({len(missing)} such roller(s)); every trajectory needs its roller's frequency_hz "
             "and field_mT"
         )
+    constant = np.ones(len(STATE_COLUMNS), dtype=bool)
     for rid, g in frame.groupby("roller_id", sort=True):
         row = table.loc[rid]
+        constant &= _constant_columns(int(rid), g, where)  # type: ignore[call-overload]
         _check_one(
             int(rid),  # type: ignore[call-overload]
             g,
@@ -89,6 +98,37 @@ def check_trajectories(
             moment_range=moment_range_Am2,
             speed_range=speed_range_um_s,
         )
+    _refuse_constant(frame, constant, where)
+
+
+def _constant_columns(rid: int, g: pd.DataFrame, where: str) -> NDArray[np.bool_]:
+    """Which state columns are constant along this trajectory; refuses one whose whole state
+    is."""
+    x = g[list(STATE_COLUMNS)].to_numpy(dtype=np.float64)
+    span = np.ptp(x, axis=0) if len(x) else np.zeros(len(STATE_COLUMNS))
+    size = np.max(np.abs(x), axis=0) if len(x) else np.zeros(len(STATE_COLUMNS))
+    constant: NDArray[np.bool_] = span <= CONSTANT_RTOL * size
+    if len(x) >= 3 and constant.all():
+        raise InputError(
+            f"{where}/trajectories.parquet: roller {rid}: vx_um_s ... mz_Am2 are all constant "
+            f"over its {len(x)} samples; the equations cannot be identified from a state that "
+            "does not move (the model turns every moving roller's moment)"
+        )
+    return constant
+
+
+def _refuse_constant(frame: pd.DataFrame, constant: NDArray[np.bool_], where: str) -> None:
+    if not constant.any():
+        return
+    names = [c for c, k in zip(STATE_COLUMNS, constant, strict=True) if k]
+    first = frame.iloc[0]
+    values = ", ".join(f"{c} = {float(first[c]):.6g}" for c in names)
+    raise InputError(
+        f"{where}/trajectories.parquet: {', '.join(names)} constant along every trajectory "
+        f"(roller {int(first['roller_id'])}: {values}); the equations cannot be identified "
+        "from a signal that does not change (the model turns every moving roller's velocity "
+        "and moment)"
+    )
 
 
 def _check_one(
