@@ -5,9 +5,14 @@
 mobilities are fitted to the recovered coefficients in the metric of the candidates' Gram
 matrix — the inverse covariance of least-squares coefficients, so that a well-determined term
 weighs more than a poorly determined one — each equation normalised by its rates' sum of
-squares. Intervals: the same fit on each bootstrap resample of the trajectories (percentiles).
+squares. With noise in the states (weak form), the statistics are corrected for the bias it
+puts into the candidate terms (errors in variables: :mod:`._noise`). Intervals: the same fit
+on each bootstrap resample of the trajectories (percentiles); the noise being independent
+between trajectories, its spread is in theirs once its bias is removed.
 
-**Check.** A claimed model is compared with the data's own model on trajectories neither was
+**Check.** Each claimed mobility is compared with its estimate: outside the estimated 95 %
+interval (noise included, widened by ``check_rtol`` for the quadrature's own error), the claim
+is inconsistent. Besides, a claimed model is compared with the data's own model on trajectories neither was
 fitted to: for each trajectory the residual of the claimed coefficients against that of the fit
 made without the trajectory's cross-validation fold. A true claim does not predict held-out
 trajectories worse than an estimate does; a one-sided test over the (independent) trajectories
@@ -18,13 +23,13 @@ by more than ``check_margin`` of the rates' variance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from reference_model import RollerParameters
+from reference_model import CALIBRATED_MOBILITY, RollerParameters
 
 from ._library import STATE
 from ._model import MQRSindy
@@ -38,8 +43,15 @@ MOBILITY_NAMES = ("mu_r", "mu_perp", "mu_t")
 UNIT = "1/(N m s)"
 
 
+#: Bounds of the fitted mobilities [1/(N m s)] (far outside any roller's): an estimate that
+#: reaches one has diverged (the coefficients hold no finite mobility) and is reported so.
+MOBILITY_BOUNDS = (1e3, 1e30)
+_LOG_BOUNDS = (math.log(MOBILITY_BOUNDS[0]), math.log(MOBILITY_BOUNDS[1]))
+
+
 def _constants(log_mu: FloatArray, radius_m: float) -> FloatArray:
-    mu_r, mu_perp, mu_t = np.exp(log_mu)
+    """The structural constants :data:`~._truth.STRUCTURE` (scaled units) of ``log μ``."""
+    mu_r, mu_perp, mu_t = np.exp(np.clip(log_mu, *_LOG_BOUNDS))
     k = scaled_constants(RollerParameters(radius_m=radius_m, mu_r=mu_r, mu_perp=mu_perp, mu_t=mu_t))
     return np.array([k["c"], k["mu_perp"], k["mu_perp"] * k["g"], k["mu_r"], k["g"]])
 
@@ -67,7 +79,13 @@ def fit_mobilities(
     scale: FloatArray,
     radius_m: float,
 ) -> FloatArray:
-    """μ_r, μ_⊥, μ̃_t [1/(N m s)] fitted to ``coef`` (5, F) in the metric ``gram`` (F, F)."""
+    """μ_r, μ_⊥, μ̃_t [1/(N m s)] fitted to ``coef`` (5, F) in the metric ``gram`` (F, F).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        NaN for a mobility that diverged (reached :data:`MOBILITY_BOUNDS`) or a failed fit.
+    """
     from scipy.optimize import least_squares
 
     m, v = _normal_equations(coef, gram, squares, basis, scale)
@@ -77,41 +95,70 @@ def fit_mobilities(
     target = np.linalg.solve(root, v)
     kappa = np.linalg.lstsq(m, v, rcond=None)[0]  # the five constants, unconstrained
     torque = scaled_constants(RollerParameters(radius_m=radius_m, mu_r=1.0, mu_perp=1.0, mu_t=1.0))
+    lo, hi = _LOG_BOUNDS
     start = []
     for value, unit in ((kappa[3], torque["mu_r"]), (kappa[1], torque["mu_perp"]),
                         (kappa[4] / torque["g"], 1.0)):  # fmt: skip
         guess = value / unit
-        start.append(math.log(guess) if np.isfinite(guess) and guess > 0 else math.log(5e13))
+        ok = np.isfinite(guess) and guess > 0 and lo < math.log(guess) < hi
+        start.append(math.log(guess) if ok else math.log(CALIBRATED_MOBILITY))
     sol = least_squares(
-        lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="lm",
-        xtol=1e-14, ftol=1e-14,
+        lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="trf",
+        bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14, x_scale=1.0,
     )  # fmt: skip
-    return np.exp(sol.x)  # type: ignore[no-any-return]
+    out = np.exp(sol.x)
+    # a mobility at a bound, or a failed fit, is no estimate
+    diverged = (sol.status <= 0) | (sol.x <= lo + 1e-6) | (sol.x >= hi - 1e-6)
+    return np.where(diverged | ~np.isfinite(out), np.nan, out)  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """The mobilities and their bootstrap intervals (95 %), [1/(N m s)]."""
+    """The mobilities and their 95 % intervals [1/(N m s)].
+
+    Attributes
+    ----------
+    value : dict of str to float
+        μ_r, μ_⊥, μ̃_t (``mu_r mu_perp mu_t``); NaN where the estimate diverged.
+    interval : dict of str to (float, float)
+        95 % percentile intervals over the bootstrap resamples (NaN where none).
+    radius_m : float
+    n_bootstrap : int
+        Bootstrap resamples of the trajectories that gave finite mobilities.
+    noise_corrected : bool
+        Whether the regression was corrected for the noise in the states (errors in
+        variables), so that the intervals include it.
+    warnings : list of str
+        Parts of the estimate that diverged or could not be formed.
+    """
 
     value: dict[str, float]
     interval: dict[str, tuple[float, float]]
     radius_m: float
     n_bootstrap: int
+    noise_corrected: bool = False
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            name: {
-                "value": self.value[name],
-                "interval_95": list(self.interval[name]),
-                "unit": UNIT,
-            }
+        corrected = (
+            ", on statistics corrected for the noise in the states (errors in variables)"
+            if self.noise_corrected
+            else ""
+        )
+        out: dict[str, Any] = {
+            name: {"value": self.value[name], "interval_95": list(self.interval[name]),
+                   "unit": UNIT}
             for name in MOBILITY_NAMES
-        } | {
-            "radius_m": self.radius_m,
-            "method": "the truth's structure fitted to the recovered coefficients in the "
-            "metric of the candidates' Gram matrix; intervals: percentiles over "
-            f"{self.n_bootstrap} bootstrap resamples of the trajectories",
-        }
+        }  # fmt: skip
+        out["radius_m"] = self.radius_m
+        out["method"] = (
+            "the truth's structure fitted to the recovered coefficients in the metric of the "
+            f"candidates' Gram matrix{corrected}; intervals: percentiles over "
+            f"{self.n_bootstrap} bootstrap resamples of the trajectories"
+        )
+        out["noise_corrected"] = self.noise_corrected
+        out["warnings"] = list(self.warnings)
+        return out
 
 
 def structure(model: MQRSindy) -> FloatArray:
@@ -122,10 +169,19 @@ def structure(model: MQRSindy) -> FloatArray:
 
 
 def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
-    """μ_r, μ_⊥ and μ̃_t from a fitted model (see the module docstring)."""
+    """μ_r, μ_⊥ and μ̃_t from a fitted model (see the module docstring); a mobility that
+    diverges is NaN with a warning, and resamples that diverge are left out of the intervals.
+
+    Parameters
+    ----------
+    model : MQRSindy
+    radius_m : float
+        Particle radius [m].
+    """
     stats: Statistics = model.statistics_
     basis = structure(model)
     squares = stats.squares.sum(0)
+    notes: list[str] = []
     value = fit_mobilities(
         model.coef_, stats.gram.sum(0), squares, basis, stats.col_scale, radius_m
     )
@@ -135,12 +191,31 @@ def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
         sq = w @ stats.squares
         boots.append(fit_mobilities(coef, gram, sq, basis, stats.col_scale, radius_m))
     b = np.array(boots)
-    lo, hi = np.percentile(b, [2.5, 97.5], axis=0)
+    finite = np.all(np.isfinite(b), axis=1)
+    n_boot = int(finite.sum())
+    if n_boot < len(b):
+        notes.append(
+            f"the mobilities diverged in {len(b) - n_boot} of {len(b)} bootstrap resamples of "
+            "the trajectories (left out of the intervals)"
+        )
+    for i, name in enumerate(MOBILITY_NAMES):
+        if not np.isfinite(value[i]):
+            notes.append(
+                f"{name} diverged (no finite mobility fits the recovered coefficients): "
+                "reported as null; the equations and the other mobilities stand"
+            )
+    if n_boot >= 2:
+        lo, hi = np.percentile(b[finite], [2.5, 97.5], axis=0)
+    else:
+        lo = hi = np.full(3, np.nan)
+        notes.append("fewer than 2 bootstrap resamples gave finite mobilities: no intervals")
     return Estimate(
         value=dict(zip(MOBILITY_NAMES, value.tolist(), strict=True)),
         interval={n: (float(lo[i]), float(hi[i])) for i, n in enumerate(MOBILITY_NAMES)},
         radius_m=radius_m,
-        n_bootstrap=len(b),
+        n_bootstrap=n_boot,
+        noise_corrected=bool(getattr(model, "noise_corrected_", False)),
+        warnings=notes,
     )
 
 
@@ -172,6 +247,22 @@ def check_claim(
     z = np.where(se > 0, excess / np.where(se > 0, se, 1.0), np.inf * np.sign(excess))
     critical = float(norm.ppf(1 - st.check_alpha / len(STATE)))
     worse = (z > critical) & (excess > st.check_margin)
+    claimed_mu = {"mu_r": claimed.mu_r, "mu_perp": claimed.mu_perp, "mu_t": claimed.mu_t}
+    per_mu = {}
+    for name in MOBILITY_NAMES:
+        lo, hi = estimate.interval[name]
+        value = estimate.value[name]
+        checked = bool(np.isfinite(lo) and np.isfinite(hi) and np.isfinite(value))
+        lo_t, hi_t = lo * (1 - st.check_rtol), hi * (1 + st.check_rtol)
+        outside = checked and not lo_t <= claimed_mu[name] <= hi_t
+        per_mu[name] = {
+            "claimed": claimed_mu[name],
+            "estimated": value,
+            "interval_95": [lo, hi],
+            "checked": checked,
+            "inconsistent": bool(outside),
+        }
+    outside_any = any(v["inconsistent"] for v in per_mu.values())
     per_eq = {
         eq: {
             "excess_error": float(excess[i]),
@@ -182,16 +273,18 @@ def check_claim(
         }
         for i, eq in enumerate(STATE)
     }
-    claimed_mu = {"mu_r": claimed.mu_r, "mu_perp": claimed.mu_perp, "mu_t": claimed.mu_t}
     return {
-        "consistent": not bool(worse.any()),
+        "consistent": not (bool(worse.any()) or outside_any),
         "claimed_parameters": claimed_mu,
         "estimated_parameters": estimate.to_dict(),
+        "per_mobility": per_mu,
         "per_equation": per_eq,
         "rule": (
-            "per equation, the claimed model's error on held-out trajectories minus that of "
-            "the fit made without them, as a fraction of the rates' sum of squares "
-            f"(excess_error); inconsistent if z > {critical:.3g} (one-sided, level "
+            "inconsistent if a claimed mobility lies outside its estimated 95 % interval "
+            f"(noise included), widened by {st.check_rtol:g} of itself on each side "
+            "(per_mobility); or if, per equation, the claimed model's error on held-out "
+            "trajectories minus that of the fit made without them, as a fraction of the rates' "
+            f"sum of squares (excess_error), has z > {critical:.3g} (one-sided, level "
             f"{st.check_alpha:g} over {len(STATE)} equations, over {k} trajectories) and "
             f"excess_error > {st.check_margin:g}"
         ),

@@ -20,6 +20,7 @@ from reference_model import PAM2_PER_AM2, rotating_field
 
 from ._diagnostics import dependent_input_monomials, drop_input_factors, gram_diagnostics
 from ._library import STATE, MonomialLibrary, evaluate_monomials, tensor_exponents
+from ._noise import corrected_statistics
 from ._regression import (
     Problem,
     Selection,
@@ -94,6 +95,33 @@ def initial_state(
     return out[0] if single else out  # type: ignore[no-any-return]
 
 
+#: Fewest samples per period of the fastest field for the noise to be estimated from the data:
+#: below, the 4th differences hold as much signal as noise.
+MIN_SAMPLES_NOISE = 16
+
+
+def measurable_noise(
+    z: Sequence[FloatArray],
+    t: Sequence[FloatArray],
+    estimate: FloatArray,
+) -> FloatArray:
+    """The noise ``estimate`` [µm/s, pAm2] (5,) where the sampling lets 4th differences
+    measure it, zero where it does not (fewer than :data:`MIN_SAMPLES_NOISE` samples per
+    period of the fastest field, found from ``|dB/dt| / |B|`` in ``z``)."""
+    worst = np.inf
+    for zi, ti in zip(z, t, strict=True):
+        b = np.hypot(zi[:, 5], zi[:, 6])
+        db = np.hypot(zi[:, 7], zi[:, 8])
+        ok = b > 0
+        if ok.any() and len(ti) > 1:
+            omega = float(np.max(db[ok] / b[ok]))
+            if omega > 0:
+                worst = min(worst, 2 * np.pi / (omega * float(ti[1] - ti[0])))
+    if worst < MIN_SAMPLES_NOISE:
+        return np.zeros_like(estimate)
+    return np.asarray(estimate, dtype=np.float64).copy()
+
+
 class MQRSindy:
     """Sparse identification of the MQR velocity and moment equations from trajectories.
 
@@ -149,6 +177,21 @@ class MQRSindy:
     n_samples_ : int
         Rows per equation in the regression (test-function windows for the weak form).
     n_trajectories_ : int
+    weak_operators_ : list of (ndarray, ndarray) or None
+        Weak form: per trajectory the library's integrals as matrices ``W``, ``D``, each
+        (weak_subdomains, n_samples_k): rows ``W @ Θ(x)`` and rates ``D @ x``
+        (``mqr_discover.sindy._rows.weak_operators``). None for the strong form.
+    full_exponents_ : ndarray of int, shape (n_full, 9)
+        The whole tensor library.
+    keep_cols_ : ndarray of int, shape (n_features,)
+        Positions of the kept monomials in the whole library.
+    groups_ : list of Group
+        The regressions (a symmetric group, or one monomial equation, each).
+    noise_std_ : ndarray, shape (5,)
+        The noise of each state variable [µm/s, pAm2] the fit took the data to carry
+        (given, or :func:`measurable_noise`).
+    noise_corrected_ : bool
+        Whether the statistics were corrected for that noise (:mod:`._noise`).
     """
 
     def __init__(
@@ -161,7 +204,12 @@ class MQRSindy:
 
     # -- fitting ------------------------------------------------------------------------
 
-    def fit(self, z: Sequence[FloatArray], t: Sequence[FloatArray]) -> MQRSindy:
+    def fit(
+        self,
+        z: Sequence[FloatArray],
+        t: Sequence[FloatArray],
+        noise_std: ArrayLike | None = None,
+    ) -> MQRSindy:
         """Fit on trajectories.
 
         Parameters
@@ -172,6 +220,10 @@ class MQRSindy:
             ``vx vy`` is the total velocity.
         t : sequence of ndarray, each (n_samples_k,)
             Sample times [s], increasing and evenly spaced.
+        noise_std : array_like, shape (5,), optional
+            The noise of ``vx vy mx my mz`` in ``z`` [µm/s, pAm2], for the errors-in-variables
+            correction of the weak form (``noise_correction``); default: estimated from the
+            data (:func:`measurable_noise`).
 
         Returns
         -------
@@ -192,32 +244,55 @@ class MQRSindy:
         library = MonomialLibrary(full).fit(z[0])
         full_names = library.get_feature_names()
         self.window_: WeakWindow | None = None
+        self.weak_operators_: list[tuple[FloatArray, FloatArray]] | None = None
+        self.full_exponents_ = full
+        self.keep_cols_ = keep_cols
         if st.formulation == "weak":
             self.differentiation_ = "weak"
             self.window_ = weak_window(t, st)
-            thetas, rows_y = weak_rows(full, z, t, st, self.window_, self.random_state)
+            thetas, rows_y, self.weak_operators_ = weak_rows(
+                full, z, t, st, self.window_, self.random_state
+            )
         else:
             self.differentiation_, rows_x, rows_y = strong_rows(z, t, st, self.noise_estimate_)
             thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
-        stats = Statistics.of(thetas, rows_y, keep_cols)
+        stats = raw = Statistics.of(thetas, rows_y, keep_cols)
+        cv_seed, boot_seed = np.random.SeedSequence(_entropy(self.random_state)).spawn(2)
+        sigma = (
+            measurable_noise(z, t, self.noise_estimate_ * self.state_scale_)
+            if noise_std is None
+            else np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (n_state,)).copy()
+        )
+        self.noise_std_ = sigma
+        self.noise_corrected_ = bool(
+            st.noise_correction
+            and self.weak_operators_ is not None
+            and np.max(sigma / np.where(self.state_scale_ > 0, self.state_scale_, 1.0))
+            > st.auto_noise_level
+        )
+        if self.noise_corrected_:
+            assert self.weak_operators_ is not None
+            stats = corrected_statistics(stats, self.weak_operators_, z, full, keep_cols, sigma)
         self.statistics_ = stats
         self.exponents_ = full[keep_cols]
         self.feature_names_ = [full_names[i] for i in keep_cols]
         self.full_feature_names_ = full_names
         self.reduction_ = reduction_matrix(full, keep_cols, self.dependent_inputs_)
-        if st.library == "symmetric":
+        identity = st.library != "symmetric"
+        if identity:
+            groups = monomial_groups(len(keep_cols))
+        else:
             groups = symmetric_groups(full, st.state_degree, st.input_degree)
             groups = reduce_groups(groups, self.reduction_)
-            problems = [Problem.of(g, thetas, rows_y, stats, keep_cols, identity=False)
-                        for g in groups]  # fmt: skip
-        else:
-            groups = monomial_groups(len(keep_cols))
-            problems = [Problem.of(g, thetas, rows_y, stats, keep_cols, identity=True)
-                        for g in groups]  # fmt: skip
-        self._diagnose(stats, full_names, problems)
+        problems = [Problem.of(g, stats, identity=identity) for g in groups]
+        self.groups_ = groups
+        # the conditioning is the design's: of the candidates as sampled, before any correction
+        raw_problems = (
+            problems if raw is stats else [Problem.of(g, raw, identity=identity) for g in groups]
+        )
+        self._diagnose(raw, full_names, raw_problems)
         self.n_samples_ = stats.n_total
         lams = np.asarray(st.thresholds, dtype=np.float64)
-        cv_seed, boot_seed = np.random.SeedSequence(_entropy(self.random_state)).spawn(2)
         folds = folds_by_trajectory(len(z), st.cv_folds, np.random.default_rng(cv_seed))
         selections = [select(p, lams, st, folds) for p in problems]
         self._store_selection(problems, selections, lams)
@@ -404,10 +479,13 @@ class MQRSindy:
             return float(np.min(limit - np.abs(x)))
 
         escaped.terminal = True  # type: ignore[attr-defined]
-        sol = solve_ivp(
-            rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=rtol,
-            atol=1e-9 * self.state_scale_, events=escaped,
-        )  # fmt: skip
+        # A diverging model overflows before the blow-up event sees it: the solver then stops
+        # (an IntegrationError), rather than a floating-point warning per step.
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = solve_ivp(
+                rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=rtol,
+                atol=1e-9 * self.state_scale_, events=escaped,
+            )  # fmt: skip
         if sol.status < 0:  # 0: reached t[-1]; 1: stopped by the blow-up event
             raise IntegrationError(
                 f"integrating the recovered equations failed at t = {sol.t[-1]:.6g} s "

@@ -119,6 +119,8 @@ class Statistics:
     col_scale : ndarray, shape (F,)
     full_gram : ndarray, shape (F_full, F_full)
         Of the whole tensor library (diagnostics), pre-scaled the same way.
+    full_scale : ndarray, shape (F_full,)
+        The pre-scaling of the whole library's columns.
     """
 
     gram: FloatArray
@@ -127,6 +129,7 @@ class Statistics:
     counts: IntArray
     col_scale: FloatArray
     full_gram: FloatArray
+    full_scale: FloatArray
 
     @property
     def n_total(self) -> int:
@@ -134,11 +137,21 @@ class Statistics:
 
     @classmethod
     def of(
-        cls, thetas: Sequence[FloatArray], rows_y: Sequence[FloatArray], keep_cols: IntArray
+        cls,
+        thetas: Sequence[FloatArray],
+        rows_y: Sequence[FloatArray],
+        keep_cols: IntArray,
+        scale: FloatArray | None = None,
     ) -> Statistics:
+        """The statistics of rows ``thetas`` (each (n_rows_k, F_full)) and rates ``rows_y``
+        (each (n_rows_k, 5)); ``scale`` (F_full,) pre-scales the columns (default: to unit
+        RMS)."""
         n_rows = sum(len(y) for y in rows_y)
-        full_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
-        full_scale[full_scale == 0] = 1.0
+        if scale is None:
+            full_scale = np.sqrt(sum(np.sum(np.square(th), axis=0) for th in thetas) / n_rows)
+            full_scale[full_scale == 0] = 1.0
+        else:
+            full_scale = np.asarray(scale, dtype=np.float64)
         grams, cross, squares = [], [], []
         full_gram = np.zeros((len(full_scale), len(full_scale)))
         for th, y in zip(thetas, rows_y, strict=True):
@@ -151,7 +164,7 @@ class Statistics:
         return cls(
             gram=np.stack(grams), cross=np.stack(cross), squares=np.stack(squares),
             counts=np.array([len(y) for y in rows_y], dtype=np.int64),
-            col_scale=full_scale[keep_cols], full_gram=full_gram,
+            col_scale=full_scale[keep_cols], full_gram=full_gram, full_scale=full_scale,
         )  # fmt: skip
 
     def residuals(self, coef: FloatArray) -> FloatArray:
@@ -191,35 +204,30 @@ class Problem:
     rows: FloatArray | None
 
     @classmethod
-    def of(
-        cls,
-        group: Group,
-        thetas: Sequence[FloatArray],
-        rows_y: Sequence[FloatArray],
-        stats: Statistics,
-        keep_cols: IntArray,
-        identity: bool,
-    ) -> Problem:
+    def of(cls, group: Group, stats: Statistics, identity: bool) -> Problem:
+        """The group's regression from the per-trajectory statistics of the kept monomials
+        (the rows of a group's equations are stacked: its Gram matrix is the sum over its
+        equations of ``Pₑᵀ G Pₑ``, ``Pₑ`` the map of its parameters onto the equation's
+        monomials)."""
         s = stats.col_scale
         pre = [group.maps[e] * s[:, None] for e in range(len(group.equations))]
         grams, cross, squares = [], [], []
-        for k, (th, y) in enumerate(zip(thetas, rows_y, strict=True)):
+        for k in range(len(stats.counts)):
             if identity:  # a monomial group: the statistics are already there
                 e = group.equations[0]
                 grams.append(stats.gram[k])
                 cross.append(stats.cross[k, :, e])
                 squares.append(stats.squares[k, e])
                 continue
-            a = th[:, keep_cols] / s
             g = np.zeros((group.n_params, group.n_params))
             b = np.zeros(group.n_params)
             for e, eq in enumerate(group.equations):
-                d = a @ pre[e]
-                g += d.T @ d
-                b += d.T @ y[:, eq]
+                # pre-scaled columns a = Θ / s: (a Pₑ)ᵀ(a Pₑ) = Pₑᵀ (aᵀa) Pₑ, (a Pₑ)ᵀ y = Pₑᵀ aᵀy
+                g += pre[e].T @ stats.gram[k] @ pre[e]
+                b += pre[e].T @ stats.cross[k, :, eq]
             grams.append(g)
             cross.append(b)
-            squares.append(float(np.sum(np.square(y[:, list(group.equations)]))))
+            squares.append(float(np.sum(stats.squares[k, list(group.equations)])))
         gram = np.stack(grams)
         counts = stats.counts * len(group.equations)
         n = counts.sum()
@@ -263,6 +271,16 @@ class Problem:
         b = self.cross[trajectories].sum(0)
         c = self.squares[trajectories].sum()
         return float((p @ g @ p - 2 * p @ b + c) / self.counts[trajectories].sum())
+
+
+def psd(gram: FloatArray) -> FloatArray:
+    """``gram`` itself when positive semi-definite, else its nearest such matrix (negative
+    eigenvalues set to zero): a Gram matrix corrected for noise (:mod:`._noise`) can lose a
+    little of its definiteness along directions the data do not determine."""
+    w, u = np.linalg.eigh(0.5 * (gram + gram.T))
+    if w[0] >= 0:
+        return gram
+    return (u * np.maximum(w, 0.0)) @ u.T  # type: ignore[no-any-return]
 
 
 def stlsq(
@@ -421,10 +439,11 @@ def select(
     fold_paths = []
     for f, val in enumerate(folds):
         train = np.setdiff1d(np.arange(k), val)
-        p = path(problem.gram[train].sum(0), problem.cross[train].sum(0), lams, st, problem.rows)
+        p = path(psd(problem.gram[train].sum(0)), problem.cross[train].sum(0), lams, st,
+                 problem.rows)  # fmt: skip
         fold_paths.append(p)
         cv[f] = [problem.mse(p[li], val) for li in range(len(lams))]
-    full = path(problem.gram.sum(0), problem.cross.sum(0), lams, st, problem.rows)
+    full = path(psd(problem.gram.sum(0)), problem.cross.sum(0), lams, st, problem.rows)
     mse, se = cv.mean(0), cv.std(0, ddof=1) / np.sqrt(len(folds))
     best = int(np.argmin(mse))
     chosen = (
@@ -463,7 +482,7 @@ def bootstrap_fits(
     fits = np.zeros((st.n_bootstrap, len(STATE), n_feat))
     for b, w in enumerate(weights):
         for prob, c in zip(problems, chosen, strict=True):
-            g = np.einsum("k,kpq->pq", w, prob.gram)
+            g = psd(np.einsum("k,kpq->pq", w, prob.gram))
             v = np.einsum("k,kp->p", w, prob.cross)
             if st.optimizer == "sr3" and prob.rows is None:
                 p = path(g, v, lams[c : c + 1], st)[0]

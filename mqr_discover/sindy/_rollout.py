@@ -22,7 +22,7 @@ from reference_model import (
 
 from .._dataset import Dataset
 from ._metrics import trajectory_rel_error
-from ._model import MQRSindy
+from ._model import IntegrationError, MQRSindy
 
 if TYPE_CHECKING:
     from ._data import SindyData
@@ -86,6 +86,32 @@ def held_out_rollers(
     return HeldOut(initial=initial, t_s=traj.t_s, states=states)
 
 
+def safe_simulate(
+    model: MQRSindy, x0: FloatArray, t: FloatArray, *, frequency_hz: float, field_mT: float
+) -> FloatArray:
+    """:meth:`MQRSindy.simulate`, with a failed integration (a diverging model) as NaN rows
+    from the start: its error is then ``inf``, reported as a diverged rollout, and the rest
+    of the fit stands."""
+    try:
+        return model.simulate(x0, t, frequency_hz=frequency_hz, field_mT=field_mT)
+    except IntegrationError:
+        out = np.full((len(t), len(x0)), np.nan)
+        out[0] = x0
+        return out
+
+
+def diverged_note(errors: FloatArray, what: str) -> str | None:
+    """A warning when rollouts diverged (error ``inf``), else None."""
+    bad = int(np.sum(~np.isfinite(errors)))
+    if bad == 0:
+        return None
+    return (
+        f"{bad} of {len(errors)} rollouts of the recovered equations ({what}) diverged (blew "
+        "up or could not be integrated): their errors are infinite (null in sindy.json); the "
+        "equations and the estimates stand"
+    )
+
+
 def rollout_errors(
     model: MQRSindy, held_out: HeldOut, coef: FloatArray | None = None
 ) -> tuple[FloatArray, FloatArray]:
@@ -113,7 +139,8 @@ def rollout_errors(
     preds = np.empty_like(held_out.states)
     errors = np.empty(len(ic))
     for k in range(len(ic)):
-        preds[k] = model.simulate(
+        preds[k] = safe_simulate(
+            model,
             held_out.states[k, 0],
             held_out.t_s,
             frequency_hz=float(ic.frequency_hz[k]),
@@ -163,8 +190,8 @@ def data_rollouts(
         t = data.t[k]
         keep = t <= t[0] + duration_s + 1e-9
         tk, ref = t[keep], data.z[k][keep, :5]
-        pred = model.simulate(ref[0], tk, frequency_hz=float(data.frequency_hz[k]),
-                              field_mT=float(data.field_mT[k]))  # fmt: skip
+        pred = safe_simulate(model, ref[0], tk, frequency_hz=float(data.frequency_hz[k]),
+                             field_mT=float(data.field_mT[k]))  # fmt: skip
         ids.append(data.roller_ids[k])
         ts.append(tk)
         states.append(ref)

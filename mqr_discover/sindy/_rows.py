@@ -112,11 +112,12 @@ def weak_rows(
     st: SindySettings,
     window: WeakWindow,
     random_state: int | np.random.SeedSequence,
-) -> tuple[list[FloatArray], list[FloatArray]]:
+) -> tuple[list[FloatArray], list[FloatArray], list[tuple[FloatArray, FloatArray]]]:
     """Weak-form rows of each trajectory with pysindy's ``WeakPDELibrary``.
 
     Returns, per trajectory, the integrals of every monomial against the test functions
-    (``weak_subdomains`` rows) and the rates integrated by parts, ``-∫ φ' x dt``. One library
+    (``weak_subdomains`` rows), the rates integrated by parts, ``-∫ φ' x dt``, and the
+    library as matrices (:func:`weak_operators`, shared by trajectories of one grid). One library
     (one set of windows, drawn from numpy's global generator, seeded here and restored) serves
     every trajectory with the same time grid.
     """
@@ -129,6 +130,8 @@ def weak_rows(
     child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0x3EA6))
     seed_int = int(child.generate_state(1)[0] % 2**31)
     libs: dict[tuple[int, float], Any] = {}
+    operators: dict[tuple[int, float], tuple[FloatArray, FloatArray]] = {}
+    ops: list[tuple[FloatArray, FloatArray]] = []
     saved = np.random.get_state()  # noqa: NPY002  (pysindy draws from the global generator)
     thetas, rates = [], []
     try:
@@ -146,9 +149,27 @@ def weak_rows(
                 lib = libs[key]
                 thetas.append(np.asarray(lib.transform([x])[0]))
                 rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :n_state])))
+                if key not in operators:
+                    operators[key] = weak_operators(lib, len(ti))
+                ops.append(operators[key])
     finally:
         np.random.set_state(saved)  # noqa: NPY002
-    return thetas, rates
+    return thetas, rates, ops
+
+
+def weak_operators(lib: Any, n_samples: int) -> tuple[FloatArray, FloatArray]:
+    """The fitted ``WeakPDELibrary`` of one time grid as two matrices, shape (K, n_samples):
+    ``W`` with ``W @ f`` the integrals of sampled functions ``f`` against the test functions
+    (the library's rows), and ``D`` with ``D @ x`` the rates integrated by parts, ``-∫ φ' x dt``
+    (the library is linear in the sampled values: both are exact)."""
+    k = lib.K
+    w = np.zeros((k, n_samples))
+    d = np.zeros((k, n_samples))
+    for i in range(k):
+        (idx,) = lib.inds_k[i]
+        w[i, idx] = np.asarray(lib.fullweights0[i])
+        d[i, idx] = -np.asarray(lib.fulltweights[i])
+    return w, d
 
 
 def strong_rows(

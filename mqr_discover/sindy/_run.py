@@ -28,9 +28,17 @@ from ._data import SindyData, add_noise, load_data
 from ._estimate import Estimate, check_claim, estimate_mobilities
 from ._library import STATE
 from ._metrics import coef_rel_error, per_equation_errors, support_scores
-from ._model import MQRSindy
+from ._model import MQRSindy, measurable_noise
 from ._result import SindyFit
-from ._rollout import DataRollouts, HeldOut, data_rollouts, held_out_rollers, rollout_errors
+from ._rollout import (
+    DataRollouts,
+    HeldOut,
+    data_rollouts,
+    diverged_note,
+    held_out_rollers,
+    rollout_errors,
+)
+from ._rows import estimate_noise
 from ._settings import FitOptions, SindySettings, Truth, check_noise
 from ._truth import true_equations
 
@@ -82,7 +90,7 @@ def _fit_and_score(
 ) -> _Fit:
     noise_seed, cv_seed, roll_seed = seeds
     zn = add_noise(data.z, noise, np.random.default_rng(noise_seed))
-    model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t)
+    model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t, data_noise(data, noise))
     n_feat = len(model.feature_names_)
     mine = data_rollouts(model, data, np.random.default_rng(roll_seed))
     metrics: dict[str, Any] = {
@@ -94,7 +102,8 @@ def _fit_and_score(
     }
     if claimed is None:
         coef = model.coef_.copy()
-        return _Fit(noise, model, list(model.feature_names_), coef, None, metrics, None, None, mine)
+        names = list(model.feature_names_)
+        return _Fit(noise, model, names, coef, None, metrics, None, None, mine)
     names, truth = truth_matrix(true_equations(claimed), model.feature_names_)
     coef = np.zeros_like(truth)
     coef[:, :n_feat] = model.coef_
@@ -114,6 +123,16 @@ def _fit_and_score(
             rollout_n_rollers=len(errors),
         )
     return _Fit(noise, model, names, coef, truth, metrics, preds, errors, mine)
+
+
+def data_noise(data: SindyData, added: float) -> FloatArray:
+    """The noise of ``vx vy mx my mz`` [µm/s, pAm2] in the data as fitted: the data's own,
+    where the sampling lets it be measured (``mqr_discover.sindy._model.measurable_noise``),
+    and the noise ``fit-sindy`` adds, ``added`` times each variable's standard deviation."""
+    states = [zi[:, : len(STATE)] for zi in data.z]
+    std = np.concatenate(states).std(axis=0)
+    own = measurable_noise(data.z, data.t, estimate_noise(states) * std)
+    return np.sqrt(own**2 + (added * std) ** 2)  # type: ignore[no-any-return]
 
 
 def _check_options(noise_sweep: Sequence[float] | None) -> None:
@@ -205,7 +224,8 @@ def fit_sindy(
         wall_time_s=time.perf_counter() - start, diagnostics=model.diagnostics_,
         held_out=held, predictions=fit.predictions, rollout=fit.rollout,
         data_rollouts=fit.data_rollouts, estimated=estimate, truth_check=check,
-        truth_mode=options.truth, claimed=claimed, warnings=data_warnings(d, model, settings),
+        truth_mode=options.truth, claimed=claimed,
+        warnings=data_warnings(d, model, settings) + fit_warnings(fit, estimate),
         settings=settings, seed=options.seed, data=d.name,
     )  # fmt: skip
 
@@ -224,6 +244,18 @@ def _sweep_row(s: _Fit) -> dict[str, Any]:
         "n_terms": m["n_recovered_terms"],
         "differentiation": s.model.differentiation_,
     }
+
+
+def fit_warnings(fit: _Fit, estimate: Estimate) -> list[str]:
+    """What went wrong in parts of the fit that do not stop it: diverged rollouts or
+    estimates."""
+    out = list(estimate.warnings)
+    for errors, what in ((fit.data_rollouts.errors, "against the data's own trajectories"),
+                         (fit.rollout, "on held-out rollers")):  # fmt: skip
+        note = None if errors is None else diverged_note(errors, what)
+        if note is not None:
+            out.append(note)
+    return out
 
 
 def data_warnings(data: SindyData, model: MQRSindy, st: SindySettings) -> list[str]:

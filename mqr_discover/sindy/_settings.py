@@ -100,6 +100,9 @@ class SindySettings:
         Warn when a (field, frequency) block has fewer trajectories than this, when there are
         fewer than 3 frequencies or 2 field magnitudes (the input terms of degree 2 are then
         exact or near aliases), or fewer trajectories than twice ``cv_folds``.
+    noise_correction : bool
+        Weak form: correct the regression's statistics for the noise in the states (errors in
+        variables, docs/sindy.md) when it exceeds ``auto_noise_level``.
     check_alpha : float
         Level of the one-sided test of a claimed truth (docs/sindy.md, "Checking a claim").
     check_margin : float
@@ -107,6 +110,10 @@ class SindySettings:
         model by more than this fraction of the rates' variance as well as significantly:
         the size below which a difference is not worth a verdict (errors in variables and
         the integrator's own error make a true model lose by less).
+    check_rtol : float
+        A claimed mobility is inconsistent when it lies outside its estimated 95 % interval
+        widened by this fraction of each end (the weak form's quadrature error, which no
+        interval measures).
     """
 
     state_degree: int = 2
@@ -134,8 +141,10 @@ class SindySettings:
     min_window_samples: int = 9
     max_condition_number: float = 1e4
     min_per_block: int = 2
+    noise_correction: bool = True
     check_alpha: float = 0.01
     check_margin: float = 0.01
+    check_rtol: float = 0.02
 
     def __post_init__(self) -> None:
         def need(ok: bool, message: str) -> None:
@@ -172,6 +181,7 @@ class SindySettings:
         need(self.max_condition_number > 1, "max_condition_number must be > 1")
         need(0 < self.check_alpha < 0.5, "check_alpha must be in (0, 0.5)")
         need(self.check_margin >= 0, "check_margin must be >= 0")
+        need(0 <= self.check_rtol < 1, "check_rtol must be in [0, 1)")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready copy."""
