@@ -39,6 +39,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+#: Evaluations of the recovered equations per output sample after which a rollout stops as
+#: diverged (a recovered model of the rollers needs 1-6 at the default tolerance).
+MAX_RHS_CALLS_PER_SAMPLE = 40
+
+
 class IntegrationError(ValueError):
     """The recovered equations could not be integrated (the integrator itself failed)."""
 
@@ -450,7 +455,9 @@ class MQRSindy:
             Relative tolerance of the DOP853 integrator.
         blow_up : float
             Stop (and fill with NaN) once a variable exceeds this many training standard
-            deviations.
+            deviations, or once the integrator has evaluated the equations
+            :data:`MAX_RHS_CALLS_PER_SAMPLE` times per output sample (a model so stiff or
+            diverging that it would take minutes).
 
         Returns
         -------
@@ -466,16 +473,22 @@ class MQRSindy:
         from scipy.integrate import solve_ivp
 
         active = np.flatnonzero(np.any(self.coef_ != 0, axis=0))
-        exps = self.exponents_[active]
+        fexps = self.exponents_[active].astype(np.float64)
         coef = self.coef_[:, active]
         limit = blow_up * self.state_scale_
 
+        calls = [0]
+        max_calls = MAX_RHS_CALLS_PER_SAMPLE * len(t)
+
         def rhs(time: float, x: FloatArray) -> FloatArray:
+            calls[0] += 1
             b, db = rotating_field(time, frequency_hz, field_mT)
-            zrow = np.concatenate([x, b, db])[None, :]
-            return coef @ evaluate_monomials(exps, zrow)[0]  # type: ignore[no-any-return]
+            zrow = np.concatenate([x, b, db])
+            return coef @ np.prod(zrow**fexps, axis=1)  # type: ignore[no-any-return]
 
         def escaped(time: float, x: FloatArray) -> float:
+            if calls[0] > max_calls:  # a stiff or diverging model: stop as at a blow-up
+                return -1.0
             return float(np.min(limit - np.abs(x)))
 
         escaped.terminal = True  # type: ignore[attr-defined]

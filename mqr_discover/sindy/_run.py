@@ -258,9 +258,45 @@ def fit_warnings(fit: _Fit, estimate: Estimate) -> list[str]:
     return out
 
 
+def support_warning(model: MQRSindy, st: SindySettings) -> str | None:
+    """A warning when the support found is not the one most bootstrap resamples of the
+    trajectories find: a recovered term that fewer than ``stable_inclusion`` of them keep,
+    or a term left out that at least that many keep (None when they agree)."""
+    inc, kept = model.inclusion_probability_, model.coef_ != 0
+    weak = kept & (inc < st.stable_inclusion)
+    strong = ~kept & (inc >= st.stable_inclusion)
+    if not (weak.any() or strong.any()):
+        return None
+    names = model.feature_names_
+    parts = []
+    if weak.any():
+        i, j = np.unravel_index(np.argmin(np.where(weak, inc, np.inf)), inc.shape)
+        parts.append(
+            f"{int(weak.sum())} recovered term(s) are kept by fewer than "
+            f"{st.stable_inclusion:g} of the resamples (lowest: {names[j]!r} in "
+            f"d{STATE[i]}/dt, {inc[i, j]:.2f})"
+        )
+    if strong.any():
+        i, j = np.unravel_index(np.argmax(np.where(strong, inc, -np.inf)), inc.shape)
+        parts.append(
+            f"{int(strong.sum())} term(s) left out are kept by at least "
+            f"{st.stable_inclusion:g} of them (highest: {names[j]!r} in d{STATE[i]}/dt, "
+            f"{inc[i, j]:.2f})"
+        )
+    return (
+        "the support is not stable across bootstrap resamples of the trajectories: "
+        + "; ".join(parts)
+        + "; the data do not determine which terms the equations hold: treat the support "
+        "as uncertain (more rollers, less noise or finer sampling)"
+    )
+
+
 def data_warnings(data: SindyData, model: MQRSindy, st: SindySettings) -> list[str]:
     """What the data cannot support, in words (also in ``sindy.json`` → ``warnings``)."""
     out = []
+    unstable = support_warning(model, st)
+    if unstable is not None:
+        out.append(unstable)
     window = model.window_
     if window is not None and window.samples_per_window < st.min_window_samples:
         out.append(

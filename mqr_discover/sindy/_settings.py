@@ -103,6 +103,9 @@ class SindySettings:
     noise_correction : bool
         Weak form: correct the regression's statistics for the noise in the states (errors in
         variables, docs/sindy.md) when it exceeds ``auto_noise_level``.
+    stable_inclusion : float
+        The support is warned about as unstable when a recovered term's inclusion
+        probability is below this, or a term left out has at least this, in (0, 1).
     check_alpha : float
         Level of the one-sided test of a claimed truth (docs/sindy.md, "Checking a claim").
     check_margin : float
@@ -142,6 +145,7 @@ class SindySettings:
     max_condition_number: float = 1e4
     min_per_block: int = 2
     noise_correction: bool = True
+    stable_inclusion: float = 0.5
     check_alpha: float = 0.01
     check_margin: float = 0.01
     check_rtol: float = 0.02
@@ -179,6 +183,7 @@ class SindySettings:
         need(self.min_window_samples >= 1 and self.min_per_block >= 1,
              "min_window_samples and min_per_block must be >= 1")  # fmt: skip
         need(self.max_condition_number > 1, "max_condition_number must be > 1")
+        need(0 < self.stable_inclusion < 1, "stable_inclusion must be in (0, 1)")
         need(0 < self.check_alpha < 0.5, "check_alpha must be in (0, 0.5)")
         need(self.check_margin >= 0, "check_margin must be >= 0")
         need(0 <= self.check_rtol < 1, "check_rtol must be in [0, 1)")

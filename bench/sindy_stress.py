@@ -1,0 +1,213 @@
+"""``fit-sindy --truth none`` across mobility ratios, noise levels and sampling intervals, on data
+from an independent integrator (scipy solve_ivp, DOP853, rtol 1e-10: tests/sindy_independent.py)
+whose manifests state no mobilities; beside plain pysindy (its weak form and default STLSQ over
+the same monomials) on the same noisy data.
+
+Per fit: support F1 against the truth the data were made with, the coefficient error, whether
+each mobility's 95 % interval covers the truth, whether the fit warned that its support is
+unstable (and whether it warned at all), the claim check of the right mobilities and of claims
+10 % off in one mobility (both ways), and the wall time. Per cell (ratio × noise × sampling),
+the means and counts; the last lines, the rates the issue asks for.
+
+.venv/bin/python bench/sindy_stress.py                                   # the default grid
+.venv/bin/python bench/sindy_stress.py --ratios 40 --noise 0.1,0.3 --seeds 20 --per-block 1
+.venv/bin/python bench/sindy_stress.py --csv /tmp/stress.csv             # every fit, raw
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from sindy_independent import write_independent_dataset
+
+from mqr_discover.sindy import fit_sindy
+from mqr_discover.sindy._data import add_noise, load_data
+from mqr_discover.sindy._estimate import check_claim
+from mqr_discover.sindy._library import MonomialLibrary, tensor_exponents
+from mqr_discover.sindy._metrics import coef_rel_error, support_scores
+from mqr_discover.sindy._rows import WEAK_EXPECTED, weak_window
+from mqr_discover.sindy._run import truth_matrix
+from mqr_discover.sindy._settings import SindySettings
+from reference_model import RollerParameters
+
+#: μ_r, μ_⊥, μ̃_t [1/(N m s)] by ratio μ_⊥/μ_r (μ̃_t/μ_r in brackets): 40 (1.9), 1/40 (1/6.4),
+#: near equal.
+MOBILITIES = {
+    "40": {"mu_r": 8e12, "mu_perp": 3.2e14, "mu_t": 1.5e13},
+    "1/40": {"mu_r": 3.2e14, "mu_perp": 8e12, "mu_t": 5e13},
+    "1": {"mu_r": 4e13, "mu_perp": 4.3e13, "mu_t": 3.8e13},
+    "t40": {"mu_r": 1e13, "mu_perp": 2e13, "mu_t": 4e14},
+    "t1/40": {"mu_r": 2e14, "mu_perp": 1e14, "mu_t": 5e12},
+}
+NAMES = ("mu_r", "mu_perp", "mu_t")
+
+
+def plain_pysindy(data_dir: Path, noise: float, seed: int, truth: dict[str, Any]) -> float:
+    """F1 of pysindy's weak form (``WeakPDELibrary`` over the same monomials, the default
+    ``STLSQ`` with normalised columns) on the same noisy data (``fit_sindy``'s noise draw)."""
+    import pysindy as ps
+    from pysindy.utils import AxesArray
+
+    from mqr_discover.sindy._regression import expected_warnings
+
+    d = load_data(data_dir)
+    noise_seed = np.random.SeedSequence(seed).spawn(4)[0]
+    z = add_noise(d.z, noise, np.random.default_rng(noise_seed))
+    full = tensor_exponents(2, 2)
+    st = SindySettings()
+    window = weak_window(d.t, st)
+    np.random.seed(seed)  # noqa: NPY002  (pysindy draws its windows from the global generator)
+    thetas, rates = [], []
+    lib = None
+    for zi, ti in zip(z, d.t, strict=True):
+        x = AxesArray(zi, {"ax_sample": 0, "ax_coord": 1})
+        with expected_warnings(WEAK_EXPECTED):
+            if lib is None:
+                lib = ps.WeakPDELibrary(
+                    function_library=MonomialLibrary(full), spatiotemporal_grid=ti - ti[0],
+                    K=st.weak_subdomains, H_xt=window.half_width_s, p=st.weak_p,
+                ).fit([x])  # fmt: skip
+            thetas.append(np.asarray(lib.transform([x])[0]))
+            rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :5])))
+    opt = ps.STLSQ(normalize_columns=True)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=UserWarning, message=".*Sparsity parameter")
+        opt.fit(np.concatenate(thetas), np.concatenate(rates))
+    names = MonomialLibrary(full).fit(z[0]).get_feature_names()
+    _names, tmat = truth_matrix(truth, names)
+    coef = np.zeros_like(tmat)
+    coef[:, : len(names)] = opt.coef_
+    return float(support_scores(coef, tmat)["support_f1"])
+
+
+def one_fit(
+    ratio: str, noise: float, interval: float, seed: int, per_block: int, duration: float,
+    plain: bool,
+) -> dict[str, Any]:  # fmt: skip
+    true = MOBILITIES[ratio]
+    params = RollerParameters(**true)
+    from mqr_discover.sindy._truth import true_equations
+
+    truth_terms = true_equations(params)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = write_independent_dataset(
+            Path(tmp) / "ind", seed=1000 + seed, n_per_block=per_block, duration_s=duration,
+            interval_s=interval, **true,
+        )  # fmt: skip
+        start = time.perf_counter()
+        fit = fit_sindy(data, noise=noise, seed=seed, truth="none")
+        wall = time.perf_counter() - start
+        plain_f1 = plain_pysindy(data, noise, seed, truth_terms) if plain else np.nan
+    _names, tmat = truth_matrix(truth_terms, fit.feature_names)
+    coef = np.zeros_like(tmat)
+    coef[:, : fit.coefficients.shape[1]] = fit.coefficients
+    scores = support_scores(coef, tmat)
+    row: dict[str, Any] = {
+        "ratio": ratio, "noise": noise, "interval_s": interval, "seed": seed,
+        "f1": scores["support_f1"], "coef_error": coef_rel_error(coef, tmat),
+        "unstable_warned": any("support is not stable" in w for w in fit.warnings),
+        "any_warning": bool(fit.warnings), "wall_s": wall, "plain_f1": plain_f1,
+    }  # fmt: skip
+    for k in NAMES:
+        lo, hi = fit.estimated.interval[k]
+        row[f"{k}_error"] = fit.estimated.value[k] / true[k] - 1
+        row[f"{k}_covered"] = bool(lo <= true[k] <= hi)
+    st = fit.settings
+    right = check_claim(fit.model, params, fit.estimated, st)
+    row["right_claim_flagged"] = not right["consistent"]
+    missed = 0
+    for k in NAMES:
+        for factor in (0.9, 1.1):
+            wrong = params.replace(**{k: true[k] * factor})
+            missed += check_claim(fit.model, wrong, fit.estimated, st)["consistent"]
+    row["wrong_claims_missed"] = missed
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    ap.add_argument("--ratios", default="40,1/40,1")
+    ap.add_argument("--noise", default="0,0.1,0.3")
+    ap.add_argument("--intervals", default="0.005,0.05")
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--per-block", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--no-plain", action="store_true", help="Skip plain pysindy.")
+    ap.add_argument("--csv", type=Path, help="Write every fit's row here.")
+    args = ap.parse_args()
+    rows = []
+    print(
+        f"independent data: {args.per_block} rollers per block x 3 fields x 5 frequencies, "
+        f"{args.duration:g} s; seeds 0..{args.seeds - 1}; manifests state no mobilities",
+        flush=True,
+    )
+    for interval in (float(v) for v in args.intervals.split(",")):
+        for ratio in args.ratios.split(","):
+            for noise in (float(v) for v in args.noise.split(",")):
+                for seed in range(args.seeds):
+                    row = one_fit(ratio, noise, interval, seed, args.per_block, args.duration,
+                                  not args.no_plain)  # fmt: skip
+                    rows.append(row)
+                    print(
+                        f"  ratio {ratio} noise {noise:g} dt {interval:g} seed {seed}: F1 "
+                        f"{row['f1']:.3f} (plain {row['plain_f1']:.3f}), warned "
+                        f"{row['unstable_warned']}, covered "
+                        f"{[row[f'{k}_covered'] for k in NAMES]}, {row['wall_s']:.0f} s",
+                        flush=True,
+                    )
+    table = pd.DataFrame(rows)
+    if args.csv:
+        table.to_csv(args.csv, index=False)
+    report(table)
+
+
+def report(table: pd.DataFrame) -> None:
+    """The tables: per cell, then the rates over the whole grid."""
+    cells = table.groupby(["interval_s", "ratio", "noise"], sort=False)
+    print(
+        "\n| dt [s] | mu_perp/mu_r | noise | fits | F1 mean (min) | plain pysindy F1 | coef. "
+        "error | covered mu_r / mu_perp / mu_t | support warned | right claim flagged | "
+        "10 % claims missed | wall max [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (dt, ratio, noise), g in cells:
+        cover = " / ".join(f"{int(g[f'{k}_covered'].sum())}" for k in NAMES)
+        print(
+            f"| {dt:g} | {ratio} | {100 * noise:g} % | {len(g)} | {g['f1'].mean():.3f} "
+            f"({g['f1'].min():.3f}) | {g['plain_f1'].mean():.3f} | "
+            f"{g['coef_error'].median():.2e} | {cover} | {int(g['unstable_warned'].sum())} | "
+            f"{int(g['right_claim_flagged'].sum())} | {int(g['wrong_claims_missed'].sum())} of "
+            f"{6 * len(g)} | {g['wall_s'].max():.0f} |"
+        )
+    bad = table[table["f1"] < 0.95]
+    good = table[table["f1"] == 1.0]
+    print(
+        f"\nfits with F1 < 0.95: {len(bad)}, warned (support unstable) {int(bad['unstable_warned'].sum())}, "
+        f"warned at all {int(bad['any_warning'].sum())}"
+    )
+    print(
+        f"fits with F1 = 1: {len(good)}, warned (support unstable) {int(good['unstable_warned'].sum())}, "
+        f"warned at all {int(good['any_warning'].sum())}"
+    )
+    cov = {k: float(table[f"{k}_covered"].mean()) for k in NAMES}
+    print("interval coverage over all fits: " + ", ".join(f"{k} {v:.2f}" for k, v in cov.items()))
+    print(
+        f"claim check: right claims flagged {int(table['right_claim_flagged'].sum())} of "
+        f"{len(table)}; claims 10 % off missed {int(table['wrong_claims_missed'].sum())} of "
+        f"{6 * len(table)}"
+    )
+
+
+if __name__ == "__main__":
+    main()
