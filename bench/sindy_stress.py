@@ -1,7 +1,8 @@
 """``fit-sindy --truth none`` across mobility ratios, noise levels and sampling intervals, on data
 from an independent integrator (scipy solve_ivp, DOP853, rtol 1e-10: tests/sindy_independent.py)
 whose manifests state no mobilities; beside plain pysindy (its weak form and default STLSQ over
-the same monomials) on the same noisy data.
+the same monomials, at the threshold of its STLSQ that scores best against the truth) on the
+same noisy data.
 
 Per fit: support F1 against the truth the data were made with, the coefficient error, whether
 each mobility's 95 % interval covers the truth, whether the fit warned that its support is
@@ -51,11 +52,15 @@ MOBILITIES = {
     "t1/40": {"mu_r": 2e14, "mu_perp": 1e14, "mu_t": 5e12},
 }
 NAMES = ("mu_r", "mu_perp", "mu_t")
+#: Thresholds of plain pysindy's STLSQ (normalised columns); the best F1 against the truth is
+#: reported (its best case: the truth is not known in practice).
+PLAIN_THRESHOLDS = (0.1, 1.0, 10.0, 100.0, 1000.0)
 
 
 def plain_pysindy(data_dir: Path, noise: float, seed: int, truth: dict[str, Any]) -> float:
-    """F1 of pysindy's weak form (``WeakPDELibrary`` over the same monomials, the default
-    ``STLSQ`` with normalised columns) on the same noisy data (``fit_sindy``'s noise draw)."""
+    """Best F1 over :data:`PLAIN_THRESHOLDS` of pysindy's weak form (``WeakPDELibrary`` over
+    the same monomials, ``STLSQ`` with normalised columns) on the same noisy data
+    (``fit_sindy``'s noise draw)."""
     import pysindy as ps
     from pysindy.utils import AxesArray
 
@@ -80,15 +85,18 @@ def plain_pysindy(data_dir: Path, noise: float, seed: int, truth: dict[str, Any]
                 ).fit([x])  # fmt: skip
             thetas.append(np.asarray(lib.transform([x])[0]))
             rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :5])))
-    opt = ps.STLSQ(normalize_columns=True)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=UserWarning, message=".*Sparsity parameter")
-        opt.fit(np.concatenate(thetas), np.concatenate(rates))
     names = MonomialLibrary(full).fit(z[0]).get_feature_names()
     _names, tmat = truth_matrix(truth, names)
-    coef = np.zeros_like(tmat)
-    coef[:, : len(names)] = opt.coef_
-    return float(support_scores(coef, tmat)["support_f1"])
+    best = 0.0
+    for threshold in PLAIN_THRESHOLDS:
+        opt = ps.STLSQ(threshold=threshold, normalize_columns=True)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=UserWarning, message=".*Sparsity param")
+            opt.fit(np.concatenate(thetas), np.concatenate(rates))
+        coef = np.zeros_like(tmat)
+        coef[:, : len(names)] = opt.coef_
+        best = max(best, float(support_scores(coef, tmat)["support_f1"]))
+    return best
 
 
 def one_fit(

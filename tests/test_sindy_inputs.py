@@ -76,6 +76,18 @@ def _missing_roller(f: pd.DataFrame) -> pd.DataFrame:
     return f[~_first(f)]
 
 
+def _constant_velocity(f: pd.DataFrame) -> pd.DataFrame:  # passed every check, ran a full fit
+    return f.assign(vx_um_s=50.0, vy_um_s=50.0)
+
+
+def _frozen_roller(f: pd.DataFrame) -> pd.DataFrame:
+    first = f["roller_id"] == f["roller_id"].iloc[0]
+    cols = ["vx_um_s", "vy_um_s", "mx_Am2", "my_Am2", "mz_Am2"]
+    out = f.copy()
+    out.loc[first, cols] = f.loc[first, cols].iloc[0].to_numpy()
+    return out
+
+
 def _huge_field(f: pd.DataFrame) -> pd.DataFrame:  # overflowed with a warning line first
     return f.assign(Bx_mT=f["Bx_mT"] * 1e300, By_mT=f["By_mT"] * 1e300)
 
@@ -91,6 +103,8 @@ def _huge_field(f: pd.DataFrame) -> pd.DataFrame:  # overflowed with a warning l
         ("rollers.parquet", _other_frequency, ["frequency_hz", "turn at"]),
         ("rollers.parquet", _missing_roller, ["has no row in rollers.parquet"]),
         ("trajectories.parquet", _huge_field, ["Bx_mT, By_mT have magnitude inf"]),
+        ("trajectories.parquet", _constant_velocity, ["vx_um_s, vy_um_s constant", "50"]),
+        ("trajectories.parquet", _frozen_roller, ["are all constant"]),
     ],
 )
 def test_inputs_that_were_fitted_silently_and_wrongly_are_refused_in_one_line(

@@ -43,9 +43,10 @@ MOBILITY_NAMES = ("mu_r", "mu_perp", "mu_t")
 UNIT = "1/(N m s)"
 
 
-#: Bounds of the fitted mobilities [1/(N m s)] (far outside any roller's): an estimate that
-#: reaches one has diverged (the coefficients hold no finite mobility) and is reported so.
-MOBILITY_BOUNDS = (1e3, 1e30)
+#: Bounds of the fitted mobilities [1/(N m s)], far outside any roller's (the bulk Stokes
+#: mobility is 2.3e16): a mobility that reaches one has diverged (the coefficients hold no
+#: finite mobility) and is reported so.
+MOBILITY_BOUNDS = (1e5, 1e22)
 _LOG_BOUNDS = (math.log(MOBILITY_BOUNDS[0]), math.log(MOBILITY_BOUNDS[1]))
 
 
@@ -100,8 +101,11 @@ def fit_mobilities(
     for value, unit in ((kappa[3], torque["mu_r"]), (kappa[1], torque["mu_perp"]),
                         (kappa[4] / torque["g"], 1.0)):  # fmt: skip
         guess = value / unit
-        ok = np.isfinite(guess) and guess > 0 and lo < math.log(guess) < hi
-        start.append(math.log(guess) if ok else math.log(CALIBRATED_MOBILITY))
+        # a guess beyond the bounds starts just inside them (and ends at one: diverged)
+        ok = bool(np.isfinite(guess) and guess > 0)
+        start.append(
+            min(max(math.log(guess), lo + 1), hi - 1) if ok else math.log(CALIBRATED_MOBILITY)
+        )
     sol = least_squares(
         lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="trf",
         bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14, x_scale=1.0,
@@ -121,7 +125,8 @@ class Estimate:
     value : dict of str to float
         μ_r, μ_⊥, μ̃_t (``mu_r mu_perp mu_t``); NaN where the estimate diverged.
     interval : dict of str to (float, float)
-        95 % percentile intervals over the bootstrap resamples (NaN where none).
+        95 % percentile intervals over the bootstrap resamples, at least ``interval_rtol``
+        of the value on each side (NaN where none).
     radius_m : float
     n_bootstrap : int
         Bootstrap resamples of the trajectories that gave finite mobilities.
@@ -168,7 +173,7 @@ def structure(model: MQRSindy) -> FloatArray:
     return np.einsum("kf,efc->ekc", model.reduction_, full)  # type: ignore[no-any-return]
 
 
-def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
+def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) -> Estimate:
     """μ_r, μ_⊥ and μ̃_t from a fitted model (see the module docstring); a mobility that
     diverges is NaN with a warning, and resamples that diverge are left out of the intervals.
 
@@ -177,6 +182,9 @@ def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
     model : MQRSindy
     radius_m : float
         Particle radius [m].
+    rtol : float
+        Each interval reaches at least this fraction of the value on either side (the weak
+        form's quadrature error, which resampling cannot see).
     """
     stats: Statistics = model.statistics_
     basis = structure(model)
@@ -206,6 +214,7 @@ def estimate_mobilities(model: MQRSindy, radius_m: float) -> Estimate:
             )
     if n_boot >= 2:
         lo, hi = np.percentile(b[finite], [2.5, 97.5], axis=0)
+        lo, hi = np.minimum(lo, value * (1 - rtol)), np.maximum(hi, value * (1 + rtol))
     else:
         lo = hi = np.full(3, np.nan)
         notes.append("fewer than 2 bootstrap resamples gave finite mobilities: no intervals")

@@ -486,10 +486,14 @@ class MQRSindy:
             zrow = np.concatenate([x, b, db])
             return coef @ np.prod(zrow**fexps, axis=1)  # type: ignore[no-any-return]
 
+        stop_at: list[float] = []
+
         def escaped(time: float, x: FloatArray) -> float:
-            if calls[0] > max_calls:  # a stiff or diverging model: stop as at a blow-up
-                return -1.0
-            return float(np.min(limit - np.abs(x)))
+            if calls[0] > max_calls and not stop_at:  # stiff or diverging: stop here
+                stop_at.append(time)
+            margin = float(np.min(limit - np.abs(x)))
+            # continuous in time (the solver locates the event by root finding)
+            return min(margin, stop_at[0] - time) if stop_at else margin
 
         escaped.terminal = True  # type: ignore[attr-defined]
         # A diverging model overflows before the blow-up event sees it: the solver then stops

@@ -98,11 +98,14 @@ def _mobility_lines(fit: Any) -> list[str]:
     est = fit.estimated
     claimed = None if fit.claimed is None else {
         "mu_r": fit.claimed.mu_r, "mu_perp": fit.claimed.mu_perp, "mu_t": fit.claimed.mu_t}  # fmt: skip
-    lines = [f"mobilities from the coefficients [1/(N m s)], 95 % bootstrap intervals "
-             f"({est.n_bootstrap} resamples of the trajectories):"]  # fmt: skip
+    corrected = ", noise-corrected" if est.noise_corrected else ""
+    lines = [f"mobilities from the coefficients [1/(N m s)]{corrected}, 95 % bootstrap "
+             f"intervals ({est.n_bootstrap} resamples of the trajectories):"]  # fmt: skip
     for name, label in (("mu_r", "mu_r   "), ("mu_perp", "mu_perp"), ("mu_t", "mu_t   ")):
         lo, hi = est.interval[name]
-        text = f"  {label} {est.value[name]:.4g}  [{lo:.4g}, {hi:.4g}]"
+        value = est.value[name]
+        shown = f"{value:.4g}" if np.isfinite(value) else "diverged"
+        text = f"  {label} {shown}  [{lo:.4g}, {hi:.4g}]"
         if claimed is not None:
             text += f"   claimed {claimed[name]:.4g}"
         lines.append(text)
@@ -114,17 +117,31 @@ def _check_lines(check: dict[str, Any]) -> list[str]:
     eq, w = worst
     if check["consistent"]:
         return [
-            "truth check: the claimed mobilities are consistent with the data (largest excess "
-            f"held-out error of the claimed model over the data's own: {w['excess_error']:.2g} "
-            f"of the rates' variance, d{eq}/dt, z = {w['z']:.2g})"
+            "truth check: the claimed mobilities are consistent with the data (each inside "
+            "its estimated 95 % interval; largest excess held-out error of the claimed model "
+            f"over the data's own: {w['excess_error']:.2g} of the rates' variance, d{eq}/dt, "
+            f"z = {w['z']:.2g})"
         ]
+    reasons = []
+    for name, m in check.get("per_mobility", {}).items():
+        if m["inconsistent"]:
+            lo, hi = m["interval_95"]
+            reasons.append(
+                f"{name} claimed {m['claimed']:.4g} but estimated {m['estimated']:.4g} "
+                f"[{lo:.4g}, {hi:.4g}]"
+            )
     bad = [e for e, v in check["per_equation"].items() if v["inconsistent"]]
+    if bad:
+        reasons.append(
+            "the claimed model predicts held-out trajectories worse than the data's own model "
+            f"in {', '.join('d' + e + '/dt' for e in bad)} (d{eq}/dt: excess "
+            f"{w['excess_error']:.3g} of the rates' variance, z = {w['z']:.3g})"
+        )
     return [
-        "truth check: THE CLAIMED MOBILITIES ARE INCONSISTENT WITH THE DATA: the claimed model "
-        f"predicts held-out trajectories worse than the data's own model in "
-        f"{', '.join('d' + e + '/dt' for e in bad)} (d{eq}/dt: excess {w['excess_error']:.3g} of "
-        f"the rates' variance, z = {w['z']:.3g}); the scores below are against a claim the "
-        "data reject — compare the estimated mobilities"
+        "truth check: THE CLAIMED MOBILITIES ARE INCONSISTENT WITH THE DATA: "
+        + "; ".join(reasons)
+        + "; the scores below are against a claim the data reject — compare the estimated "
+        "mobilities"
     ]
 
 

@@ -201,7 +201,7 @@ def fit_sindy(
     seeds = (noise_seed, cv_seed, roll_seed)
     fit = _fit_and_score(d, claimed, held, settings, options.noise, seeds)
     model = fit.model
-    estimate = estimate_mobilities(model, d.radius_m)
+    estimate = estimate_mobilities(model, d.radius_m, rtol=settings.interval_rtol)
     check = check_claim(model, claimed, estimate, settings) if claimed is not None else None
     if fit.truth is not None and held is not None and not fit.metrics["true_terms_outside_library"]:
         # The error floor: the claimed equations integrated the same way (scoring only).

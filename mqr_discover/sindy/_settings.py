@@ -103,6 +103,10 @@ class SindySettings:
     noise_correction : bool
         Weak form: correct the regression's statistics for the noise in the states (errors in
         variables, docs/sindy.md) when it exceeds ``auto_noise_level``.
+    interval_rtol : float
+        Least half-width of a mobility's 95 % interval, as a fraction of its value: the weak
+        form's quadrature error, which resampling the trajectories does not see (measured
+        noise-free: bench/sindy_stress.py).
     stable_inclusion : float
         The support is warned about as unstable when a recovered term's inclusion
         probability is below this, or a term left out has at least this, in (0, 1).
@@ -145,6 +149,7 @@ class SindySettings:
     max_condition_number: float = 1e4
     min_per_block: int = 2
     noise_correction: bool = True
+    interval_rtol: float = 1e-3
     stable_inclusion: float = 0.5
     check_alpha: float = 0.01
     check_margin: float = 0.01
@@ -183,6 +188,7 @@ class SindySettings:
         need(self.min_window_samples >= 1 and self.min_per_block >= 1,
              "min_window_samples and min_per_block must be >= 1")  # fmt: skip
         need(self.max_condition_number > 1, "max_condition_number must be > 1")
+        need(0 <= self.interval_rtol < 1, "interval_rtol must be in [0, 1)")
         need(0 < self.stable_inclusion < 1, "stable_inclusion must be in (0, 1)")
         need(0 < self.check_alpha < 0.5, "check_alpha must be in (0, 0.5)")
         need(self.check_margin >= 0, "check_margin must be >= 0")

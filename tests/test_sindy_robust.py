@@ -1,0 +1,259 @@
+"""``fit-sindy`` where it used to fail silently or exit: the noise correction of the weak form,
+the unstable-support warning, diverging estimates and rollouts, the claim check against the
+estimated intervals, and ``--threads`` on every command."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import click
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from helpers import FEW_RESAMPLES
+from sindy_independent import write_independent_dataset
+from threadpoolctl import threadpool_info
+
+from mqr_discover.cli import cli
+from mqr_discover.cli._common import THREAD_VARIABLES, threads_option, usable_cores
+from mqr_discover.sindy import SindySettings, fit_sindy
+from mqr_discover.sindy._estimate import check_claim, fit_mobilities, structure
+from mqr_discover.sindy._library import STATE, tensor_exponents
+from mqr_discover.sindy._metrics import support_scores
+from mqr_discover.sindy._model import MQRSindy
+from mqr_discover.sindy._noise import corrected_statistics, hermite_powers
+from mqr_discover.sindy._regression import Statistics
+from mqr_discover.sindy._rollout import diverged_note, safe_simulate
+from mqr_discover.sindy._run import support_warning, truth_matrix
+from mqr_discover.sindy._truth import true_equations
+from reference_model import RollerParameters
+
+UNEQUAL = {"mu_r": 3e13, "mu_perp": 8e13, "mu_t": 4e13}
+FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
+
+
+# -- the noise correction ------------------------------------------------------------------
+
+
+def test_hermite_powers_are_unbiased_for_the_powers_of_the_clean_value():
+    rng = np.random.default_rng(0)
+    n = 200_000
+    x, sigma = 0.7, 0.5
+    h = hermite_powers(x + sigma * rng.standard_normal((n, 1)), np.array([sigma]), 4)
+    for k in range(5):
+        est = h[k, :, 0]
+        se = est.std() / math.sqrt(n)
+        assert abs(est.mean() - x**k) < 5 * se + 1e-12, k
+
+
+def _weak_problem(rng: np.random.Generator, n_traj: int = 4, n: int = 60, k: int = 12):
+    """Random smooth trajectories and banded weak-form operators (test functions over windows)."""
+    t = np.linspace(0, 1, n)
+    z, ops = [], []
+    for _ in range(n_traj):
+        phase = rng.uniform(0, 2 * np.pi, 9)
+        zi = np.cos(2 * np.pi * (1 + np.arange(9))[None, :] * t[:, None] / 3 + phase)
+        zi[:, :5] *= rng.uniform(0.5, 2.0, 5)
+        z.append(zi)
+        w = np.zeros((k, n))
+        d = np.zeros((k, n))
+        for row in range(k):
+            lo = rng.integers(0, n - 15)
+            s = np.linspace(-1, 1, 15)
+            w[row, lo : lo + 15] = (1 - s**2) ** 4 / 15
+            d[row, lo : lo + 15] = 8 * s * (1 - s**2) ** 3 / 15
+        ops.append((w, d))
+    return z, ops
+
+
+def test_corrected_statistics_are_unbiased_for_the_clean_ones_and_the_raw_ones_are_not():
+    rng = np.random.default_rng(1)
+    z, ops = _weak_problem(rng)
+    exps = tensor_exponents(2, 1)
+    keep = np.arange(len(exps))
+
+    def stats_of(zs):
+        from mqr_discover.sindy._library import evaluate_monomials
+
+        th = [w @ evaluate_monomials(exps, zi) for zi, (w, _) in zip(zs, ops, strict=True)]
+        y = [d @ zi[:, :5] for zi, (_, d) in zip(zs, ops, strict=True)]
+        return th, y
+
+    clean = Statistics.of(*stats_of(z), keep)
+    sigma = np.full(5, 0.3)
+    raws, fixed = [], []
+    draws = 400
+    for _ in range(draws):
+        zn = [zi.copy() for zi in z]
+        for zi in zn:
+            zi[:, :5] += sigma * rng.standard_normal((len(zi), 5))
+        raw = Statistics.of(*stats_of(zn), keep, scale=clean.full_scale)
+        raws.append(raw.gram.sum(0))
+        fixed.append(corrected_statistics(raw, ops, zn, exps, keep, sigma).gram.sum(0))
+    target = clean.gram.sum(0)
+    for label, arr, should_match in (("corrected", fixed, True), ("raw", raws, False)):
+        a = np.array(arr)
+        dev = np.abs(a.mean(0) - target) / (a.std(0, ddof=1) / math.sqrt(draws) + 1e-12)
+        # 5.5 standard errors over ~2e3 entries: a false failure once in ~10^4 runs
+        assert (dev.max() < 5.5) == should_match, (label, dev.max())
+
+
+# -- the warning on an unstable support ----------------------------------------------------
+
+
+def _fake(inclusion: np.ndarray, coef: np.ndarray) -> SimpleNamespace:
+    return SimpleNamespace(
+        inclusion_probability_=inclusion, coef_=coef,
+        feature_names_=[f"t{j}" for j in range(coef.shape[1])],
+    )  # fmt: skip
+
+
+def test_an_unstable_support_is_warned_about_and_a_stable_one_is_not():
+    st = SindySettings()
+    coef = np.zeros((5, 4))
+    coef[:, 0] = 1.0
+    stable = np.zeros((5, 4))
+    stable[:, 0] = 0.97
+    stable[:, 1] = 0.3
+    assert support_warning(_fake(stable, coef), st) is None  # type: ignore[arg-type]
+    weak = stable.copy()
+    weak[2, 0] = 0.2  # kept, but by few resamples
+    text = support_warning(_fake(weak, coef), st)  # type: ignore[arg-type]
+    assert text is not None and "'t0' in dmx/dt, 0.20" in text and "not stable" in text
+    strong = stable.copy()
+    strong[4, 3] = 0.8  # left out, but kept by most resamples
+    text = support_warning(_fake(strong, coef), st)  # type: ignore[arg-type]
+    assert text is not None and "'t3' in dmz/dt, 0.80" in text
+
+
+# -- diverging parts ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def independent(tmp_path_factory) -> Path:
+    """Small noise-free independent data (solve_ivp), unequal mobilities, none stated."""
+    out = tmp_path_factory.mktemp("robust") / "data"
+    return write_independent_dataset(
+        out, seed=11, n_per_block=2, duration_s=1.0, frequencies_hz=(0.86, 1.5, 2.75),
+        fields_mT=(6.0, 11.2, 16.0), **UNEQUAL,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def fitted(independent):
+    return fit_sindy(independent, truth="none", settings=FEW)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # no "overflow in exp" on the way
+def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
+    model = fitted.model
+    stats = model.statistics_
+    args = (stats.gram.sum(0), stats.squares.sum(0), structure(model), stats.col_scale,
+            fitted.estimated.radius_m)  # fmt: skip
+    # coefficients 1e20 times too large hold mobilities beyond any float's exp: "inf" exited
+    from mqr_discover.sindy._estimate import MOBILITY_BOUNDS
+
+    for coef in (model.coef_ * 1e20, np.zeros_like(model.coef_)):  # too large; none at all
+        mu = fit_mobilities(coef, *args)
+        assert np.isnan(mu).any()
+        finite = mu[np.isfinite(mu)]
+        assert np.all((finite > MOBILITY_BOUNDS[0]) & (finite < MOBILITY_BOUNDS[1]))
+    assert np.allclose(fit_mobilities(model.coef_, *args), list(UNEQUAL.values()), rtol=1e-4)
+
+
+def test_a_diverging_rollout_is_nan_and_counted_not_an_error(fitted):
+    model = fitted.model
+    coef = np.zeros_like(model.coef_)
+    coef[0, model.feature_names_.index("vx^2")] = 1e3  # dvx/dt = 1000 vx^2: blows up at once
+    bad = MQRSindy.from_coefficients(
+        model.feature_names_, model.exponents_, coef, model.state_scale_
+    )
+    x0 = np.array([50.0, 0.0, 1.0, 0.0, 1.0])
+    out = safe_simulate(bad, x0, np.linspace(0, 1, 201), frequency_hz=1.0, field_mT=6.0)
+    assert out.shape == (201, 5) and np.isnan(out[-1]).all()
+    note = diverged_note(np.array([0.01, np.inf, np.inf]), "on held-out rollers")
+    assert note is not None and note.startswith("2 of 3 rollouts")
+    assert diverged_note(np.array([0.01, 0.02]), "x") is None
+
+
+# -- the claim check ---------------------------------------------------------------------
+
+
+def test_the_noise_free_fit_is_exact_and_its_intervals_cover(fitted):
+    _names, truth = truth_matrix(true_equations(RollerParameters(**UNEQUAL)), fitted.feature_names)
+    coef = np.zeros_like(truth)
+    coef[:, : fitted.coefficients.shape[1]] = fitted.coefficients
+    assert support_scores(coef, truth)["support_f1"] == 1.0
+    assert not fitted.model.noise_corrected_  # no noise to correct for
+    for name, value in UNEQUAL.items():
+        assert fitted.estimated.value[name] == pytest.approx(value, rel=1e-4), name
+
+
+@pytest.mark.parametrize("name", ["mu_r", "mu_perp", "mu_t"])
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_a_noise_free_claim_ten_percent_off_is_inconsistent_with_both_numbers(fitted, name, factor):
+    st = fitted.settings
+    right = check_claim(fitted.model, RollerParameters(**UNEQUAL), fitted.estimated, st)
+    assert right["consistent"], right["per_mobility"]
+    wrong = RollerParameters(**(UNEQUAL | {name: UNEQUAL[name] * factor}))
+    check = check_claim(fitted.model, wrong, fitted.estimated, st)
+    assert not check["consistent"]
+    assert [k for k, v in check["per_mobility"].items() if v["inconsistent"]] == [name]
+    from mqr_discover.sindy._report import _check_lines
+
+    (line,) = _check_lines(check)
+    assert f"{name} claimed {UNEQUAL[name] * factor:.4g} but estimated" in line
+
+
+# -- threads ---------------------------------------------------------------------------
+
+
+def test_threads_caps_the_blas_and_openmp_pools_inside_the_command_and_restores_them():
+    seen = {}
+
+    @click.command()
+    @threads_option()
+    def probe() -> None:
+        seen["env"] = {v: os.environ.get(v) for v in THREAD_VARIABLES}
+        seen["pools"] = [lib["num_threads"] for lib in threadpool_info()]
+
+    before = {v: os.environ.get(v) for v in THREAD_VARIABLES}
+    result = CliRunner().invoke(probe, ["--threads", "1"])
+    assert result.exit_code == 0, result.output
+    assert all(v == "1" for v in seen["env"].values()), seen
+    assert seen["pools"] and all(n == 1 for n in seen["pools"]), seen
+    assert {v: os.environ.get(v) for v in THREAD_VARIABLES} == before
+    assert CliRunner().invoke(probe, ["--threads", "0"]).exit_code == 2
+
+
+def test_every_command_takes_threads_defaulting_to_the_usable_cores():
+    assert usable_cores() == len(os.sched_getaffinity(0))
+    for name, command in cli.commands.items():
+        options = {p.name: p for p in command.params}
+        assert "threads" in options, name
+        default = options["threads"].default
+        assert (default() if callable(default) else default) == usable_cores(), name
+
+
+# -- the recovery at an extreme mobility ratio under noise (slow) ---------------------------
+
+
+@pytest.mark.slow
+def test_an_extreme_mobility_ratio_under_ten_percent_noise_is_recovered_and_covered(tmp_path):
+    true = {"mu_r": 8e12, "mu_perp": 3.2e14, "mu_t": 1.5e13}  # mu_perp / mu_r = 40
+    data = write_independent_dataset(tmp_path / "d", seed=1, n_per_block=3, duration_s=2.0,
+                                     **true)  # fmt: skip
+    fit = fit_sindy(data, noise=0.1, seed=0, truth="none")
+    _names, truth = truth_matrix(true_equations(RollerParameters(**true)), fit.feature_names)
+    coef = np.zeros_like(truth)
+    coef[:, : fit.coefficients.shape[1]] = fit.coefficients
+    assert support_scores(coef, truth)["support_f1"] == 1.0
+    assert fit.model.noise_corrected_
+    for name, value in true.items():
+        lo, hi = fit.estimated.interval[name]
+        assert lo <= value <= hi, (name, lo, value, hi)
+    assert not any("not stable" in w for w in fit.warnings), fit.warnings
+    assert len(STATE) == 5
