@@ -27,7 +27,7 @@ from mqr_discover.sindy._model import MQRSindy
 from mqr_discover.sindy._noise import corrected_statistics, hermite_powers
 from mqr_discover.sindy._regression import Statistics
 from mqr_discover.sindy._rollout import diverged_note, safe_simulate
-from mqr_discover.sindy._run import support_warning, truth_matrix
+from mqr_discover.sindy._run import structure_warning, support_warning, truth_matrix
 from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters
 
@@ -124,9 +124,11 @@ def test_an_unstable_support_is_warned_about_and_a_stable_one_is_not():
     text = support_warning(_fake(weak, coef), st)  # type: ignore[arg-type]
     assert text is not None and "'t0' in dmx/dt, 0.20" in text and "not stable" in text
     strong = stable.copy()
-    strong[4, 3] = 0.8  # left out, but kept by most resamples
+    strong[4, 3] = 0.8  # left out, kept by most resamples: they refit from every candidate
+    assert support_warning(_fake(strong, coef), st) is None  # type: ignore[arg-type]
+    strong[4, 3] = 0.95  # left out, kept by nearly all
     text = support_warning(_fake(strong, coef), st)  # type: ignore[arg-type]
-    assert text is not None and "'t3' in dmz/dt, 0.80" in text
+    assert text is not None and "'t3' in dmz/dt, 0.95" in text
 
 
 # -- diverging parts ---------------------------------------------------------------------
@@ -177,6 +179,24 @@ def test_a_diverging_rollout_is_nan_and_counted_not_an_error(fitted):
     note = diverged_note(np.array([0.01, np.inf, np.inf]), "on held-out rollers")
     assert note is not None and note.startswith("2 of 3 rollouts")
     assert diverged_note(np.array([0.01, 0.02]), "x") is None
+
+
+def test_a_support_that_is_not_the_roller_models_is_warned_about_and_the_right_one_is_not(fitted):
+    import copy
+
+    model, st = fitted.model, fitted.settings
+    assert structure_warning(model, fitted.estimated, st) is None
+    names = model.feature_names_
+    spurious = copy.copy(model)
+    spurious.coef_ = model.coef_.copy()
+    spurious.coef_[4, names.index("mz Bx dBx")] = 1e-3  # no rotation of the model has it
+    text = structure_warning(spurious, fitted.estimated, st)
+    assert text is not None and "1 recovered term(s) the roller model does not have" in text
+    missed = copy.copy(model)
+    missed.coef_ = model.coef_.copy()
+    missed.coef_[0, names.index("vx mx Bx")] = 0.0  # the rolling term -mu_r (v.m) Bx
+    text = structure_warning(missed, fitted.estimated, st)
+    assert text is not None and "'vx mx Bx' in dvx/dt" in text
 
 
 # -- the claim check ---------------------------------------------------------------------
@@ -255,5 +275,5 @@ def test_an_extreme_mobility_ratio_under_ten_percent_noise_is_recovered_and_cove
     for name, value in true.items():
         lo, hi = fit.estimated.interval[name]
         assert lo <= value <= hi, (name, lo, value, hi)
-    assert not any("not stable" in w for w in fit.warnings), fit.warnings
+    assert not any("not stable" in w or "roller model" in w for w in fit.warnings), fit.warnings
     assert len(STATE) == 5

@@ -25,7 +25,13 @@ from reference_model import InputError, RollerParameters
 
 from .._dataset import Dataset
 from ._data import SindyData, add_noise, load_data
-from ._estimate import Estimate, check_claim, estimate_mobilities
+from ._estimate import (
+    Estimate,
+    check_claim,
+    claimed_coefficients,
+    estimate_mobilities,
+    structure,
+)
 from ._library import STATE
 from ._metrics import coef_rel_error, per_equation_errors, support_scores
 from ._model import MQRSindy, measurable_noise
@@ -225,7 +231,7 @@ def fit_sindy(
         held_out=held, predictions=fit.predictions, rollout=fit.rollout,
         data_rollouts=fit.data_rollouts, estimated=estimate, truth_check=check,
         truth_mode=options.truth, claimed=claimed,
-        warnings=data_warnings(d, model, settings) + fit_warnings(fit, estimate),
+        warnings=data_warnings(d, model, settings) + fit_warnings(fit, estimate, settings),
         settings=settings, seed=options.seed, data=d.name,
     )  # fmt: skip
 
@@ -246,10 +252,14 @@ def _sweep_row(s: _Fit) -> dict[str, Any]:
     }
 
 
-def fit_warnings(fit: _Fit, estimate: Estimate) -> list[str]:
-    """What went wrong in parts of the fit that do not stop it: diverged rollouts or
-    estimates."""
-    out = list(estimate.warnings)
+def fit_warnings(fit: _Fit, estimate: Estimate, st: SindySettings) -> list[str]:
+    """What went wrong in parts of the fit that do not stop it: a support inconsistent with
+    the roller model, diverged rollouts or estimates."""
+    out = []
+    inconsistent = structure_warning(fit.model, estimate, st)
+    if inconsistent is not None:
+        out.append(inconsistent)
+    out += estimate.warnings
     for errors, what in ((fit.data_rollouts.errors, "against the data's own trajectories"),
                          (fit.rollout, "on held-out rollers")):  # fmt: skip
         note = None if errors is None else diverged_note(errors, what)
@@ -258,13 +268,62 @@ def fit_warnings(fit: _Fit, estimate: Estimate) -> list[str]:
     return out
 
 
+def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) -> str | None:
+    """A warning when the recovered equations are not the roller model's at the estimated
+    mobilities: a recovered term the model never has, or a term it needs at a size above the
+    smallest threshold (a fraction of its equation's typical rate) left out (None otherwise).
+
+    Sizes are a term's typical contribution over its equation's typical rate, as the
+    thresholds read them."""
+    stats = model.statistics_
+    basis = structure(model)  # (5, F, 5): zero rows are terms the model never has
+    kept = model.coef_ != 0
+    y_rms = np.sqrt(stats.squares.sum(0) / stats.n_total)
+    size = lambda c: np.abs(c) * stats.col_scale[None, :] / np.where(y_rms > 0, y_rms, 1.0)[:, None]  # noqa: E731
+    outside = kept & ~np.any(basis != 0, axis=2)
+    missing = np.zeros_like(kept)
+    mu = [estimate.value[k] for k in ("mu_r", "mu_perp", "mu_t")]
+    predicted = None
+    if all(np.isfinite(mu)):
+        params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1],
+                                  mu_t=mu[2])  # fmt: skip
+        predicted = size(claimed_coefficients(model, params))
+        missing = ~kept & (predicted >= min(st.thresholds))
+    if not (outside.any() or missing.any()):
+        return None
+    names = model.feature_names_
+    parts = []
+    if outside.any():
+        got = np.where(outside, size(model.coef_), -np.inf)
+        i, j = np.unravel_index(np.argmax(got), got.shape)
+        parts.append(
+            f"{int(outside.sum())} recovered term(s) the roller model does not have (largest: "
+            f"{names[j]!r} in d{STATE[i]}/dt, size {got[i, j]:.2g})"
+        )
+    if missing.any() and predicted is not None:
+        need = np.where(missing, predicted, -np.inf)
+        i, j = np.unravel_index(np.argmax(need), need.shape)
+        parts.append(
+            f"{int(missing.sum())} term(s) it needs at the estimated mobilities left out "
+            f"(largest: {names[j]!r} in d{STATE[i]}/dt, size {need[i, j]:.2g})"
+        )
+    return (
+        "the recovered equations are not the roller model's at the estimated mobilities: "
+        + "; ".join(parts)
+        + " (sizes: typical contribution over the equation's typical rate); the support is "
+        "likely wrong (noise, too few rollers or coarse sampling) or the data follow another "
+        "model"
+    )
+
+
 def support_warning(model: MQRSindy, st: SindySettings) -> str | None:
     """A warning when the support found is not the one most bootstrap resamples of the
     trajectories find: a recovered term that fewer than ``stable_inclusion`` of them keep,
     or a term left out that at least that many keep (None when they agree)."""
     inc, kept = model.inclusion_probability_, model.coef_ != 0
     weak = kept & (inc < st.stable_inclusion)
-    strong = ~kept & (inc >= st.stable_inclusion)
+    # the resamples refit from every candidate, not along the path: they keep a few more
+    strong = ~kept & (inc >= 1 - st.stable_inclusion / 5)
     if not (weak.any() or strong.any()):
         return None
     names = model.feature_names_
@@ -280,8 +339,8 @@ def support_warning(model: MQRSindy, st: SindySettings) -> str | None:
         i, j = np.unravel_index(np.argmax(np.where(strong, inc, -np.inf)), inc.shape)
         parts.append(
             f"{int(strong.sum())} term(s) left out are kept by at least "
-            f"{st.stable_inclusion:g} of them (highest: {names[j]!r} in d{STATE[i]}/dt, "
-            f"{inc[i, j]:.2f})"
+            f"{1 - st.stable_inclusion / 5:g} of them (highest: {names[j]!r} in "
+            f"d{STATE[i]}/dt, {inc[i, j]:.2f})"
         )
     return (
         "the support is not stable across bootstrap resamples of the trajectories: "

@@ -109,7 +109,9 @@ class SindySettings:
         noise-free: bench/sindy_stress.py).
     stable_inclusion : float
         The support is warned about as unstable when a recovered term's inclusion
-        probability is below this, or a term left out has at least this, in (0, 1).
+        probability is below this, or a term left out has at least 1 - this / 5 (the
+        resamples refit from every candidate and keep a few more terms than the path), in
+        (0, 1).
     check_alpha : float
         Level of the one-sided test of a claimed truth (docs/sindy.md, "Checking a claim").
     check_margin : float
