@@ -13,6 +13,7 @@ the means and counts; the last lines, the rates the issue asks for.
 .venv/bin/python bench/sindy_stress.py                                   # the default grid
 .venv/bin/python bench/sindy_stress.py --ratios 40 --noise 0.1,0.3 --seeds 20 --per-block 1
 .venv/bin/python bench/sindy_stress.py --csv /tmp/stress.csv             # every fit, raw
+.venv/bin/python bench/sindy_stress.py --report /tmp/stress.csv          # the tables again
 """
 
 from __future__ import annotations
@@ -153,7 +154,11 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--no-plain", action="store_true", help="Skip plain pysindy.")
     ap.add_argument("--csv", type=Path, help="Write every fit's row here.")
+    ap.add_argument("--report", type=Path, help="Only print the tables of a --csv file.")
     args = ap.parse_args()
+    if args.report:
+        report(pd.read_csv(args.report))
+        return
     rows = []
     print(
         f"independent data: {args.per_block} rollers per block x 3 fields x 5 frequencies, "
@@ -167,6 +172,8 @@ def main() -> None:
                     row = one_fit(ratio, noise, interval, seed, args.per_block, args.duration,
                                   not args.no_plain)  # fmt: skip
                     rows.append(row)
+                    if args.csv:  # after every fit: a stopped run keeps what it measured
+                        pd.DataFrame(rows).to_csv(args.csv, index=False)
                     print(
                         f"  ratio {ratio} noise {noise:g} dt {interval:g} seed {seed}: F1 "
                         f"{row['f1']:.3f} (plain {row['plain_f1']:.3f}), warned "
@@ -174,10 +181,7 @@ def main() -> None:
                         f"{[row[f'{k}_covered'] for k in NAMES]}, {row['wall_s']:.0f} s",
                         flush=True,
                     )
-    table = pd.DataFrame(rows)
-    if args.csv:
-        table.to_csv(args.csv, index=False)
-    report(table)
+    report(pd.DataFrame(rows))
 
 
 def report(table: pd.DataFrame) -> None:

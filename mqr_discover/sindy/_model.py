@@ -194,9 +194,9 @@ class MQRSindy:
         The regressions (a symmetric group, or one monomial equation, each).
     noise_std_ : ndarray, shape (5,)
         The noise of each state variable [µm/s, pAm2] the fit took the data to carry
-        (given, or :func:`measurable_noise`).
+        (given, or ``mqr_discover.sindy._model.measurable_noise``).
     noise_corrected_ : bool
-        Whether the statistics were corrected for that noise (:mod:`._noise`).
+        Whether the statistics were corrected for that noise (``mqr_discover.sindy._noise``).
     """
 
     def __init__(
@@ -228,7 +228,7 @@ class MQRSindy:
         noise_std : array_like, shape (5,), optional
             The noise of ``vx vy mx my mz`` in ``z`` [µm/s, pAm2], for the errors-in-variables
             correction of the weak form (``noise_correction``); default: estimated from the
-            data (:func:`measurable_noise`).
+            data (``mqr_discover.sindy._model.measurable_noise``).
 
         Returns
         -------
@@ -456,7 +456,7 @@ class MQRSindy:
         blow_up : float
             Stop (and fill with NaN) once a variable exceeds this many training standard
             deviations, or once the integrator has evaluated the equations
-            :data:`MAX_RHS_CALLS_PER_SAMPLE` times per output sample (a model so stiff or
+            ``MAX_RHS_CALLS_PER_SAMPLE`` (40) times per output sample (a model so stiff or
             diverging that it would take minutes).
 
         Returns
