@@ -254,8 +254,16 @@ def test_every_command_takes_threads_defaulting_to_the_usable_cores():
     for name, command in cli.commands.items():
         options = {p.name: p for p in command.params}
         assert "threads" in options, name
-        default = options["threads"].default
-        assert (default() if callable(default) else default) == usable_cores(), name
+        assert options["threads"].default is None, name  # resolved when the command runs
+    seen = {}
+
+    @click.command()
+    @threads_option(pass_value=True)
+    def probe(threads: int) -> None:
+        seen["threads"] = threads
+
+    assert CliRunner().invoke(probe, []).exit_code == 0
+    assert seen["threads"] == usable_cores()
 
 
 # -- the recovery at an extreme mobility ratio under noise (slow) ---------------------------

@@ -116,13 +116,17 @@ def threads_option(*, pass_value: bool = False) -> Callable[[F], F]:
         @functools.wraps(func)
         def run(*args: Any, **kwargs: Any) -> Any:
             n = kwargs["threads"] if pass_value else kwargs.pop("threads")
+            if n is None:  # the default, resolved when the command runs
+                n = usable_cores()
+                if pass_value:
+                    kwargs["threads"] = n
             with thread_cap(n):
                 return func(*args, **kwargs)
 
         option = click.option(
             "--threads",
             type=click.IntRange(min=1),
-            default=usable_cores,
+            default=None,
             show_default="the cores this process may use",
             help="Threads of the BLAS and OpenMP libraries (and of the command's own workers, "
             "where it has them); at most N each.",
