@@ -122,12 +122,19 @@ def one_fit(
     coef = np.zeros_like(tmat)
     coef[:, : fit.coefficients.shape[1]] = fit.coefficients
     scores = support_scores(coef, tmat)
+    support_rules = ("support is not stable", "not the roller model's")
     row: dict[str, Any] = {
-        "ratio": ratio, "noise": noise, "interval_s": interval, "seed": seed,
-        "f1": scores["support_f1"], "coef_error": coef_rel_error(coef, tmat),
-        "unstable_warned": any("support is not stable" in w for w in fit.warnings),
-        "any_warning": bool(fit.warnings), "wall_s": wall, "plain_f1": plain_f1,
-    }  # fmt: skip
+        "ratio": ratio,
+        "noise": noise,
+        "interval_s": interval,
+        "seed": seed,
+        "f1": scores["support_f1"],
+        "coef_error": coef_rel_error(coef, tmat),
+        "support_warned": any(r in w for w in fit.warnings for r in support_rules),
+        "any_warning": bool(fit.warnings),
+        "wall_s": wall,
+        "plain_f1": plain_f1,
+    }
     for k in NAMES:
         lo, hi = fit.estimated.interval[k]
         row[f"{k}_error"] = fit.estimated.value[k] / true[k] - 1
@@ -177,7 +184,7 @@ def main() -> None:
                     print(
                         f"  ratio {ratio} noise {noise:g} dt {interval:g} seed {seed}: F1 "
                         f"{row['f1']:.3f} (plain {row['plain_f1']:.3f}), warned "
-                        f"{row['unstable_warned']}, covered "
+                        f"{row['any_warning']}, covered "
                         f"{[row[f'{k}_covered'] for k in NAMES]}, {row['wall_s']:.0f} s",
                         flush=True,
                     )
@@ -185,11 +192,13 @@ def main() -> None:
 
 
 def report(table: pd.DataFrame) -> None:
-    """The tables: per cell, then the rates over the whole grid."""
+    """The tables: per cell, then the rates over the whole grid ("warned": any warning)."""
+    if "support_warned" not in table:  # a CSV of the first version of this script
+        table = table.assign(support_warned=table["unstable_warned"])
     cells = table.groupby(["interval_s", "ratio", "noise"], sort=False)
     print(
         "\n| dt [s] | mu_perp/mu_r | noise | fits | F1 mean (min) | plain pysindy F1 | coef. "
-        "error | covered mu_r / mu_perp / mu_t | support warned | right claim flagged | "
+        "error | covered mu_r / mu_perp / mu_t | warned | right claim flagged | "
         "10 % claims missed | wall max [s] |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -198,19 +207,19 @@ def report(table: pd.DataFrame) -> None:
         print(
             f"| {dt:g} | {ratio} | {100 * noise:g} % | {len(g)} | {g['f1'].mean():.3f} "
             f"({g['f1'].min():.3f}) | {g['plain_f1'].mean():.3f} | "
-            f"{g['coef_error'].median():.2e} | {cover} | {int(g['unstable_warned'].sum())} | "
+            f"{g['coef_error'].median():.2e} | {cover} | {int(g['any_warning'].sum())} | "
             f"{int(g['right_claim_flagged'].sum())} | {int(g['wrong_claims_missed'].sum())} of "
             f"{6 * len(g)} | {g['wall_s'].max():.0f} |"
         )
     bad = table[table["f1"] < 0.95]
     good = table[table["f1"] == 1.0]
     print(
-        f"\nfits with F1 < 0.95: {len(bad)}, warned (support unstable) {int(bad['unstable_warned'].sum())}, "
-        f"warned at all {int(bad['any_warning'].sum())}"
+        f"\nfits with F1 < 0.95: {len(bad)}, warned {int(bad['any_warning'].sum())} (by a "
+        f"support rule {int(bad['support_warned'].sum())})"
     )
     print(
-        f"fits with F1 = 1: {len(good)}, warned (support unstable) {int(good['unstable_warned'].sum())}, "
-        f"warned at all {int(good['any_warning'].sum())}"
+        f"fits with F1 = 1: {len(good)}, warned {int(good['any_warning'].sum())} (by a support "
+        f"rule {int(good['support_warned'].sum())})"
     )
     cov = {k: float(table[f"{k}_covered"].mean()) for k in NAMES}
     print("interval coverage over all fits: " + ", ".join(f"{k} {v:.2f}" for k, v in cov.items()))

@@ -135,6 +135,8 @@ class Estimate:
         variables), so that the intervals include it.
     warnings : list of str
         Parts of the estimate that diverged or could not be formed.
+    resamples : ndarray, shape (n_bootstrap, 3), or None
+        μ_r, μ_⊥, μ̃_t of each bootstrap resample that gave finite ones.
     """
 
     value: dict[str, float]
@@ -143,6 +145,7 @@ class Estimate:
     n_bootstrap: int
     noise_corrected: bool = False
     warnings: list[str] = field(default_factory=list)
+    resamples: FloatArray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         corrected = (
@@ -225,6 +228,7 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
         n_bootstrap=n_boot,
         noise_corrected=bool(getattr(model, "noise_corrected_", False)),
         warnings=notes,
+        resamples=b[finite],
     )
 
 

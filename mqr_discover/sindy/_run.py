@@ -270,8 +270,9 @@ def fit_warnings(fit: _Fit, estimate: Estimate, st: SindySettings) -> list[str]:
 
 def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) -> str | None:
     """A warning when the recovered equations are not the roller model's at the estimated
-    mobilities: a recovered term the model never has, or a term it needs at a size above the
-    smallest threshold (a fraction of its equation's typical rate) left out (None otherwise).
+    mobilities: a recovered term the model never has, or a term it needs left out — at a size
+    above a quarter of the smallest threshold (a fraction of its equation's typical rate), of
+    one sign at the mobilities of 97.5 % of the bootstrap resamples (None otherwise).
 
     Sizes are a term's typical contribution over its equation's typical rate, as the
     thresholds read them."""
@@ -287,8 +288,19 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
     if all(np.isfinite(mu)):
         params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1],
                                   mu_t=mu[2])  # fmt: skip
-        predicted = size(claimed_coefficients(model, params))
-        missing = ~kept & (predicted >= min(st.thresholds))
+        coef = claimed_coefficients(model, params)
+        predicted = size(coef)
+        # needed: above a quarter of the smallest threshold, and of one sign at the mobilities
+        # of nearly every resample (a term that vanishes at equal mobilities is not needed)
+        same = np.ones_like(kept)
+        if estimate.resamples is not None and len(estimate.resamples) >= 2:
+            agree = np.zeros(coef.shape)
+            for mu_b in estimate.resamples:
+                p_b = RollerParameters(radius_m=estimate.radius_m, mu_r=mu_b[0],
+                                       mu_perp=mu_b[1], mu_t=mu_b[2])  # fmt: skip
+                agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
+            same = agree >= 0.975 * len(estimate.resamples)
+        missing = ~kept & same & (predicted >= 0.25 * min(st.thresholds))
     if not (outside.any() or missing.any()):
         return None
     names = model.feature_names_
