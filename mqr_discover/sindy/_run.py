@@ -25,12 +25,26 @@ from reference_model import InputError, RollerParameters
 
 from .._dataset import Dataset
 from ._data import SindyData, add_noise, load_data
-from ._estimate import Estimate, check_claim, estimate_mobilities
+from ._estimate import (
+    Estimate,
+    check_claim,
+    claimed_coefficients,
+    estimate_mobilities,
+    structure,
+)
 from ._library import STATE
 from ._metrics import coef_rel_error, per_equation_errors, support_scores
-from ._model import MQRSindy
+from ._model import MQRSindy, measurable_noise
 from ._result import SindyFit
-from ._rollout import DataRollouts, HeldOut, data_rollouts, held_out_rollers, rollout_errors
+from ._rollout import (
+    DataRollouts,
+    HeldOut,
+    data_rollouts,
+    diverged_note,
+    held_out_rollers,
+    rollout_errors,
+)
+from ._rows import estimate_noise
 from ._settings import FitOptions, SindySettings, Truth, check_noise
 from ._truth import true_equations
 
@@ -82,7 +96,7 @@ def _fit_and_score(
 ) -> _Fit:
     noise_seed, cv_seed, roll_seed = seeds
     zn = add_noise(data.z, noise, np.random.default_rng(noise_seed))
-    model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t)
+    model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t, data_noise(data, noise))
     n_feat = len(model.feature_names_)
     mine = data_rollouts(model, data, np.random.default_rng(roll_seed))
     metrics: dict[str, Any] = {
@@ -94,7 +108,8 @@ def _fit_and_score(
     }
     if claimed is None:
         coef = model.coef_.copy()
-        return _Fit(noise, model, list(model.feature_names_), coef, None, metrics, None, None, mine)
+        names = list(model.feature_names_)
+        return _Fit(noise, model, names, coef, None, metrics, None, None, mine)
     names, truth = truth_matrix(true_equations(claimed), model.feature_names_)
     coef = np.zeros_like(truth)
     coef[:, :n_feat] = model.coef_
@@ -114,6 +129,16 @@ def _fit_and_score(
             rollout_n_rollers=len(errors),
         )
     return _Fit(noise, model, names, coef, truth, metrics, preds, errors, mine)
+
+
+def data_noise(data: SindyData, added: float) -> FloatArray:
+    """The noise of ``vx vy mx my mz`` [µm/s, pAm2] in the data as fitted: the data's own,
+    where the sampling lets it be measured (``mqr_discover.sindy._model.measurable_noise``),
+    and the noise ``fit-sindy`` adds, ``added`` times each variable's standard deviation."""
+    states = [zi[:, : len(STATE)] for zi in data.z]
+    std = np.concatenate(states).std(axis=0)
+    own = measurable_noise(data.z, data.t, estimate_noise(states) * std)
+    return np.sqrt(own**2 + (added * std) ** 2)  # type: ignore[no-any-return]
 
 
 def _check_options(noise_sweep: Sequence[float] | None) -> None:
@@ -182,7 +207,7 @@ def fit_sindy(
     seeds = (noise_seed, cv_seed, roll_seed)
     fit = _fit_and_score(d, claimed, held, settings, options.noise, seeds)
     model = fit.model
-    estimate = estimate_mobilities(model, d.radius_m)
+    estimate = estimate_mobilities(model, d.radius_m, rtol=settings.interval_rtol)
     check = check_claim(model, claimed, estimate, settings) if claimed is not None else None
     if fit.truth is not None and held is not None and not fit.metrics["true_terms_outside_library"]:
         # The error floor: the claimed equations integrated the same way (scoring only).
@@ -205,7 +230,8 @@ def fit_sindy(
         wall_time_s=time.perf_counter() - start, diagnostics=model.diagnostics_,
         held_out=held, predictions=fit.predictions, rollout=fit.rollout,
         data_rollouts=fit.data_rollouts, estimated=estimate, truth_check=check,
-        truth_mode=options.truth, claimed=claimed, warnings=data_warnings(d, model, settings),
+        truth_mode=options.truth, claimed=claimed,
+        warnings=data_warnings(d, model, settings) + fit_warnings(fit, estimate, settings),
         settings=settings, seed=options.seed, data=d.name,
     )  # fmt: skip
 
@@ -226,9 +252,122 @@ def _sweep_row(s: _Fit) -> dict[str, Any]:
     }
 
 
+def fit_warnings(fit: _Fit, estimate: Estimate, st: SindySettings) -> list[str]:
+    """What went wrong in parts of the fit that do not stop it: a support inconsistent with
+    the roller model, diverged rollouts or estimates."""
+    out = []
+    inconsistent = structure_warning(fit.model, estimate, st)
+    if inconsistent is not None:
+        out.append(inconsistent)
+    out += estimate.warnings
+    for errors, what in ((fit.data_rollouts.errors, "against the data's own trajectories"),
+                         (fit.rollout, "on held-out rollers")):  # fmt: skip
+        note = None if errors is None else diverged_note(errors, what)
+        if note is not None:
+            out.append(note)
+    return out
+
+
+def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) -> str | None:
+    """A warning when the recovered equations are not the roller model's at the estimated
+    mobilities: a recovered term the model never has, or a term it needs left out — at a size
+    above a quarter of the smallest threshold (a fraction of its equation's typical rate), of
+    one sign at the mobilities of 97.5 % of the bootstrap resamples (None otherwise).
+
+    Sizes are a term's typical contribution over its equation's typical rate, as the
+    thresholds read them."""
+    stats = model.statistics_
+    basis = structure(model)  # (5, F, 5): zero rows are terms the model never has
+    kept = model.coef_ != 0
+    y_rms = np.sqrt(stats.squares.sum(0) / stats.n_total)
+    size = lambda c: np.abs(c) * stats.col_scale[None, :] / np.where(y_rms > 0, y_rms, 1.0)[:, None]  # noqa: E731
+    outside = kept & ~np.any(basis != 0, axis=2)
+    missing = np.zeros_like(kept)
+    mu = [estimate.value[k] for k in ("mu_r", "mu_perp", "mu_t")]
+    predicted = None
+    if all(np.isfinite(mu)):
+        params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1],
+                                  mu_t=mu[2])  # fmt: skip
+        coef = claimed_coefficients(model, params)
+        predicted = size(coef)
+        # needed: above a quarter of the smallest threshold, and of one sign at the mobilities
+        # of nearly every resample (a term that vanishes at equal mobilities is not needed)
+        same = np.ones_like(kept)
+        if estimate.resamples is not None and len(estimate.resamples) >= 2:
+            agree = np.zeros(coef.shape)
+            for mu_b in estimate.resamples:
+                p_b = RollerParameters(radius_m=estimate.radius_m, mu_r=mu_b[0],
+                                       mu_perp=mu_b[1], mu_t=mu_b[2])  # fmt: skip
+                agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
+            same = agree >= 0.975 * len(estimate.resamples)
+        missing = ~kept & same & (predicted >= 0.25 * min(st.thresholds))
+    if not (outside.any() or missing.any()):
+        return None
+    names = model.feature_names_
+    parts = []
+    if outside.any():
+        got = np.where(outside, size(model.coef_), -np.inf)
+        i, j = np.unravel_index(np.argmax(got), got.shape)
+        parts.append(
+            f"{int(outside.sum())} recovered term(s) the roller model does not have (largest: "
+            f"{names[j]!r} in d{STATE[i]}/dt, size {got[i, j]:.2g})"
+        )
+    if missing.any() and predicted is not None:
+        need = np.where(missing, predicted, -np.inf)
+        i, j = np.unravel_index(np.argmax(need), need.shape)
+        parts.append(
+            f"{int(missing.sum())} term(s) it needs at the estimated mobilities left out "
+            f"(largest: {names[j]!r} in d{STATE[i]}/dt, size {need[i, j]:.2g})"
+        )
+    return (
+        "the recovered equations are not the roller model's at the estimated mobilities: "
+        + "; ".join(parts)
+        + " (sizes: typical contribution over the equation's typical rate); the support is "
+        "likely wrong (noise, too few rollers or coarse sampling) or the data follow another "
+        "model"
+    )
+
+
+def support_warning(model: MQRSindy, st: SindySettings) -> str | None:
+    """A warning when the support found is not the one most bootstrap resamples of the
+    trajectories find: a recovered term that fewer than ``stable_inclusion`` of them keep,
+    or a term left out that at least that many keep (None when they agree)."""
+    inc, kept = model.inclusion_probability_, model.coef_ != 0
+    weak = kept & (inc < st.stable_inclusion)
+    # the resamples refit from every candidate, not along the path: they keep a few more
+    strong = ~kept & (inc >= 1 - st.stable_inclusion / 5)
+    if not (weak.any() or strong.any()):
+        return None
+    names = model.feature_names_
+    parts = []
+    if weak.any():
+        i, j = np.unravel_index(np.argmin(np.where(weak, inc, np.inf)), inc.shape)
+        parts.append(
+            f"{int(weak.sum())} recovered term(s) are kept by fewer than "
+            f"{st.stable_inclusion:g} of the resamples (lowest: {names[j]!r} in "
+            f"d{STATE[i]}/dt, {inc[i, j]:.2f})"
+        )
+    if strong.any():
+        i, j = np.unravel_index(np.argmax(np.where(strong, inc, -np.inf)), inc.shape)
+        parts.append(
+            f"{int(strong.sum())} term(s) left out are kept by at least "
+            f"{1 - st.stable_inclusion / 5:g} of them (highest: {names[j]!r} in "
+            f"d{STATE[i]}/dt, {inc[i, j]:.2f})"
+        )
+    return (
+        "the support is not stable across bootstrap resamples of the trajectories: "
+        + "; ".join(parts)
+        + "; the data do not determine which terms the equations hold: treat the support "
+        "as uncertain (more rollers, less noise or finer sampling)"
+    )
+
+
 def data_warnings(data: SindyData, model: MQRSindy, st: SindySettings) -> list[str]:
     """What the data cannot support, in words (also in ``sindy.json`` → ``warnings``)."""
     out = []
+    unstable = support_warning(model, st)
+    if unstable is not None:
+        out.append(unstable)
     window = model.window_
     if window is not None and window.samples_per_window < st.min_window_samples:
         out.append(
