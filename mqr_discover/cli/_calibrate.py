@@ -242,11 +242,11 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
     if given:
         raise InputError(
             f"{', '.join(given)} does not apply to calibrate --tracks (it takes --tracks, "
-            "--out, --force, --seed and --quiet)"
+            "--out, --force, --seed, --threads and --quiet)"
         )
     result = calibrate_from_tracks(
         opts["tracks_dirs"],
-        TracksCalibrationSettings(seed=opts["seed"]),
+        TracksCalibrationSettings(seed=opts["seed"], n_workers=opts["threads"]),
         progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
         command=command_line(),
     )

@@ -178,7 +178,7 @@ class Phase(click.ParamType):
 )
 @physics_options
 @seed_option("Seed of the bootstrap and of the fit's starts.")
-@threads_option()
+@threads_option(pass_value=True)
 @force_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @out_option("Output directory to write.", required=True)
@@ -226,6 +226,7 @@ def tracks(**opts: Any) -> None:
         figure_particles=opts["figure_particles"],
         seed=opts["seed"],
         ratio_covariance=covariance,
+        n_workers=opts["threads"],
     )
     result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
     result.save(opts["out"], force=opts["force"])
