@@ -208,6 +208,14 @@ def summarise(rows: list[dict[str, object]]) -> None:
             f"profile alone {profile}/{n}); |error| median {100 * np.median(err):.2f} %, "
             f"max {100 * err.max():.2f} %"
         )
+    missed = [row for row in rows if not all(x["covers"] for x in row["ratios"].values())]  # type: ignore[attr-defined]
+    warned = [row for row in missed if row["warnings"]]
+    quiet = [row for row in rows if not row["warnings"]]
+    quiet_cover = sum(all(x["covers"] for x in row["ratios"].values()) for row in quiet)  # type: ignore[attr-defined]
+    print(
+        f"  seeds with a ratio missed: {len(missed)}, of which warned {len(warned)}; seeds "
+        f"without a warning: {len(quiet)}, both ratios covered in {quiet_cover}"
+    )
     states = np.array([row["n_states"] for row in rows], dtype=float)
     for key, what in (("norm_coverage", "|m0|"), ("elevation_coverage", "elevation")):
         cov = np.array([row[key] for row in rows], dtype=float)

@@ -103,6 +103,8 @@ ROUND_ITERATIONS = 100
 PHASE_SCAN_DEG = (-16.0, -8.0, -4.0, 4.0, 8.0, 16.0)
 #: Times the final fit starts again from a profile point that fits better than its minimum.
 MAX_RESTARTS = 2
+#: Fewer informing particles than this fraction of all is a warning.
+MIN_INFORMING_FRACTION = 0.5
 #: Fewest particles that inform the shared unknowns.
 MIN_INFORMING = 3
 
@@ -720,6 +722,14 @@ def calibrate_from_tracks(
         )
     phases = _phase_estimates(recordings, fitter, q, cov_shared)
     outcomes_final = _outcomes(groups, base, q, steps, inliers, bl, cov_shared, outcomes)
+    n_all = len(particles_of(groups))
+    if int(inliers.sum()) < MIN_INFORMING_FRACTION * n_all:
+        warnings.append(
+            f"only {int(inliers.sum())} of {n_all} particles are fitted within their noise at the "
+            "calibrated ratios: the ratios rest on a few particles and the fit may sit in a wrong "
+            "basin; check each recording's phase (calibration.png, 'phases'), give "
+            "--field-phase-deg where it is known, or add longer tracks"
+        )
     if fitter.stopped:
         warnings.append(fitter.stopped)
     return TracksCalibrationResult(
