@@ -263,3 +263,16 @@ def test_figure_particles_not_in_the_table(good, tmp_path, capsys):
 def test_mirror_y_contradicting_y_axis(good, tmp_path, capsys):
     refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--mirror-y", "--y-axis", "up",
             expected=("--mirror-y", "--y-axis"))  # fmt: skip
+
+
+@pytest.mark.parametrize("fps", ["nan", "inf", "1e-300", "0"])
+def test_a_frame_rate_out_of_range_is_one_line(fps, good, tmp_path, capsys):
+    rest = BASE[2:]  # all but the frame interval
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), "--fps", fps, *rest,
+            expected=("--fps",))  # fmt: skip
+
+
+def test_a_file_that_is_not_hdf5_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "linked.h5"
+    bad.write_text("frame,particle,x,y\n")
+    refused(tmp_path, capsys, "--tracks", str(bad), *BASE, expected=(str(bad), "HDF5"))

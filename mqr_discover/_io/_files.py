@@ -283,6 +283,8 @@ def read_table(
         raise InputError(f"{what} {path}: {exc}") from None
     except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
         reason = " ".join(str(exc).split()) or type(exc).__name__
+        # PyTables puts HDF5's whole back trace first: its last sentence says what is wrong
+        reason = reason.split("End of HDF5 error back trace")[-1].strip() or reason
         raise InputError(f"{what} {path} is not a readable {kind.upper()} table: {reason}") from exc
     frame = _checked_columns(frame, path, what)
     if kind == "csv" and not isinstance(frame.index, pd.RangeIndex):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -199,6 +200,8 @@ def tracks(**opts: Any) -> None:
             "give the frame rate once: --frame-interval-s SECONDS or --fps FRAMES_PER_SECOND"
             + (f" (given both: {interval:g} s and {fps:g} /s)" if interval is not None else "")
         )
+    if fps is not None and not (math.isfinite(fps) and 1.0 / 60.0 <= fps <= 1e6):
+        raise InputError(f"--fps must be a frame rate from 1/60 to 1e6 frames/s, got {fps!r}")
     check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
     params = roller_parameters(opts)
     covariance = None
