@@ -234,6 +234,15 @@ def _consistent(chi: FloatArray, n: FloatArray, factor: float) -> BoolArray:
     return chi <= factor**2 * n  # type: ignore[no-any-return]
 
 
+def _informing(chi: FloatArray, n: FloatArray, factor: float) -> BoolArray:
+    """The particles that inform the shared unknowns: those fitted within ``factor`` × their
+    noise, or, when fewer than :data:`MIN_INFORMING` are, the best-fitting few."""
+    informing = _consistent(chi, n, factor)
+    if informing.sum() < MIN_INFORMING:
+        informing = chi / n <= np.sort(chi / n)[min(len(chi), 2 * MIN_INFORMING) - 1]
+    return informing
+
+
 class _Fitter:
     """The state of a calibration: recordings, shared unknowns and what happened."""
 
@@ -318,9 +327,7 @@ class _Fitter:
         previous: BoolArray | None = None
         for k in range(self.settings.max_rounds):
             chi = chi2_per_particle(groups, self.base, self.q)
-            informing = _consistent(chi, n, factor)
-            if informing.sum() < MIN_INFORMING:
-                informing = chi / n <= np.sort(chi / n)[min(len(chi), 2 * MIN_INFORMING) - 1]
+            informing = _informing(chi, n, factor)
             before = self.q.copy()
             self.q, _, n_iter = lm(
                 groups, self.base, self.q, self.free, informing, max_iter=ROUND_ITERATIONS,
@@ -525,9 +532,7 @@ def _final_fit(
     flat = particles_of(groups)
     n = np.array([p.n_residuals for p in flat], dtype=np.float64)
     chi = chi2_per_particle(groups, base, q, steps)
-    informing = _consistent(chi, n, settings.inlier_factor)
-    if informing.sum() < MIN_INFORMING:
-        informing = chi / n <= np.sort(chi / n)[min(len(chi), 2 * MIN_INFORMING) - 1]
+    informing = _informing(chi, n, settings.inlier_factor)
     q, _, _ = lm(groups, base, q, fitter.free, informing, max_iter=ROUND_ITERATIONS,
                  deadline=fitter.clock, steps=steps)  # fmt: skip
     chi = chi2_per_particle(groups, base, q, steps)
