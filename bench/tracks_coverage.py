@@ -61,7 +61,7 @@ def _blink(table: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
 
 
 def one_seed(
-    seed: int, n_per: int, duration_s: float, root: Path, fit: InferSettings
+    seed: int, n_per: int, duration_s: float, root: Path, fit: InferSettings, reuse: bool = False
 ) -> dict[str, object]:
     rng = np.random.default_rng(seed)
     r_perp = float(np.exp(rng.uniform(np.log(1.5), np.log(4.0))))
@@ -84,8 +84,10 @@ def one_seed(
             DT, PIXEL_UM, f, infer=True, n_bootstrap=0, y_axis="auto", field_phase_deg="auto",
             seed=seed, orientation_particles=n_per, fit=fit,
         )  # fmt: skip
-        out = root / f"seed{seed}-{f:g}"
-        analyze_tracks(table, settings).save(out, force=True)
+        # the step's settings in the name, so that a reused output is one made with them
+        out = root / f"seed{seed}-n{n_per}-{duration_s:g}s-{fit.n_starts}x{fit.max_rounds}-{f:g}Hz"
+        if not (reuse and (out / "manifest.json").is_file()):
+            analyze_tracks(table, settings).save(out, force=True)
         dirs.append(out)
         true_phase[str(out)] = phase
         m = sel.m0_Am2
@@ -166,6 +168,11 @@ def main() -> None:
     parser.add_argument("--max-rounds", type=int, default=2, help="rounds of starts of step 1")
     parser.add_argument("--jsonl", help="append one JSON line per seed to this file")
     parser.add_argument(
+        "--work-dir",
+        help="keep step 1's tracks outputs here and reuse those already there (to rerun step 2 "
+        "alone after a change of calibrate; delete the directory when step 1 changes)",
+    )
+    parser.add_argument(
         "--summarise", metavar="JSONL", help="only print the table of the seeds in this file"
     )
     args = parser.parse_args()
@@ -173,11 +180,15 @@ def main() -> None:
         with open(args.summarise, encoding="utf-8") as fh:
             summarise([json.loads(line) for line in fh if line.strip()])
         return
-    root = Path(tempfile.mkdtemp(prefix="tracks-coverage-"))
+    if args.work_dir:
+        root = Path(args.work_dir)
+        root.mkdir(parents=True, exist_ok=True)
+    else:
+        root = Path(tempfile.mkdtemp(prefix="tracks-coverage-"))
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         fit = InferSettings(n_starts=args.starts, max_rounds=args.max_rounds)
-        row = one_seed(seed, args.n_per_frequency, args.duration_s, root, fit)
+        row = one_seed(seed, args.n_per_frequency, args.duration_s, root, fit, bool(args.work_dir))
         rows.append(row)
         if args.jsonl:
             with open(args.jsonl, "a", encoding="utf-8") as fh:

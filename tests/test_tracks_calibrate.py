@@ -202,3 +202,78 @@ def test_a_tracks_table_changed_after_it_was_written_is_refused(
                "--out", str(tmp_path / "never")) == 2  # fmt: skip
     assert_one_line_error(capsys.readouterr().err, table, "changed or damaged")
     assert not (tmp_path / "never").exists()
+
+
+def _linear_blocks(info: np.ndarray, rng: np.random.Generator):
+    """Schur terms of independent linear-Gaussian particles (unit noise): particle k informs the
+    two ratios with information ``info[k]`` (2 x 2), its gradient drawn with that covariance."""
+    from mqr_discover.tracks._joint import Blocks
+
+    t = np.array([rng.multivariate_normal(np.zeros(2), s) for s in info])
+    return Blocks([None] * len(info), [None] * len(info), info, t)
+
+
+def test_the_robust_variance_is_the_curvatures_for_a_right_model_and_counts_particles():
+    """Planted: equal linear particles, each gradient drawn from its own information, give the
+    sandwich variance S⁻¹ within its sampling error, and as many effective particles as there
+    are; one particle that carries nearly all the information counts as about one."""
+    from mqr_discover.tracks._calibrate import _robust
+
+    rng = np.random.default_rng(5)
+    n, reps = 40, 200
+    info = np.tile(np.array([[4.0, 1.0], [1.0, 2.0]]), (n, 1, 1))
+    s_inv = np.linalg.inv(info.sum(axis=0))
+    ratios = []
+    for _ in range(reps):
+        var, n_eff = _robust(_linear_blocks(info, rng), np.ones(n, dtype=bool), scale=0.0)
+        ratios.append(var / np.diag(s_inv))
+        assert np.allclose(n_eff, n)
+    # the mean of a variance estimated from n particles: relative sd sqrt(2/(n-1)) per fit
+    tolerance = 4.0 * np.sqrt(2.0 / (n - 1)) / np.sqrt(reps)
+    assert np.allclose(np.mean(ratios, axis=0), 1.0, atol=tolerance)
+    heavy = info.copy()
+    heavy[0] *= 1000.0
+    _, n_eff = _robust(_linear_blocks(heavy, rng), np.ones(n, dtype=bool), scale=0.0)
+    assert np.all(n_eff < 1.2)
+
+
+def test_a_particle_that_pulls_the_ratios_its_own_way_widens_the_interval():
+    """Planted heterogeneity: gradients 3x larger than the particles' information says (each
+    particle's preferred ratios scatter 3x its noise) give a sandwich variance about 9x the
+    curvature's; the curvature's (scale x S⁻¹) is the floor."""
+    from mqr_discover.tracks._calibrate import _robust
+
+    rng = np.random.default_rng(6)
+    n = 400
+    info = np.tile(np.eye(2), (n, 1, 1))
+    blocks = _linear_blocks(info, rng)
+    blocks.t[:] *= 3.0
+    var, _ = _robust(blocks, np.ones(n, dtype=bool), scale=1.0)
+    assert np.allclose(var * n, 9.0, rtol=5.0 * np.sqrt(2.0 / n) * 3.0)
+    var, _ = _robust(_linear_blocks(info, rng), np.ones(n, dtype=bool), scale=100.0)
+    assert np.allclose(var * n, 100.0)
+
+
+def test_a_ratio_covariance_symmetric_to_rounding_is_read_as_symmetric(tmp_path):
+    """pinv's result is symmetric only to rounding; calibration.json written so feeds tracks."""
+    from mqr_discover.tracks._calibrate_result import read_ratio_covariance
+
+    path = tmp_path / "calibration.json"
+    matrix = [[0.006617325151004506, -4.800441601243271e-06],
+              [-4.8004416006312555e-06, 6.368829155038524e-05]]  # fmt: skip
+    path.write_text(
+        json.dumps(
+            {
+                "kind": "mqr-discover calibrate --tracks",
+                "shared_covariance": {
+                    "names": ["ln mu_perp/mu_r", "ln mu_t/mu_r"],
+                    "matrix": matrix,
+                },
+            }
+        )
+    )
+    cov = read_ratio_covariance(path)
+    assert cov is not None and cov[0][1] == cov[1][0]
+    TracksSettings(DT, PIXEL, 1.0, ratio_covariance=((1.0, 0.5 + 1e-12), (0.5, 1.0)))
+    with pytest.raises(Exception, match="symmetric"):
+        TracksSettings(DT, PIXEL, 1.0, ratio_covariance=((1.0, 0.6), (0.5, 1.0)))

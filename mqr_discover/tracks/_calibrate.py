@@ -32,7 +32,13 @@ estimated from the data (``scale = max(1, χ²/dof)``); the interval is where th
 within χ²₁(confidence) × scale of its minimum. A bootstrap over particles (of the linearised
 normal equations at the minimum, so that a particle with a larger spread than its noise
 says) is the check: an interval narrower than the bootstrap's is widened to it, and a
-bootstrap more than :data:`BOOTSTRAP_WARNING` × wider is a warning. A profile point that fits
+bootstrap more than :data:`BOOTSTRAP_WARNING` × wider is a warning. The profile and the
+bootstrap both trust each particle's noise; a particle the model fits within its noise can
+still pull the ratios its own way (a chaotic track, whose sensitivity to the ratios grows
+exponentially, amplifies any small model error), and one or two such particles can carry most
+of a ratio's information. The reported interval therefore also holds the robust (sandwich)
+interval over particles with Student's t at the effective number of particles less one
+(:func:`_robust`); fewer than :data:`MIN_EFFECTIVE_PARTICLES` is a warning. A profile point that fits
 better than the minimum means the minimum was not found: the final fit starts again from that
 point (:data:`MAX_RESTARTS` times at most).
 """
@@ -48,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2 as chi2_dist
+from scipy.stats import t as t_dist
 
 from reference_model import InputError, RollerParameters
 
@@ -107,6 +114,10 @@ MAX_RESTARTS = 2
 MIN_INFORMING_FRACTION = 0.5
 #: Fewest particles that inform the shared unknowns.
 MIN_INFORMING = 3
+#: A ratio informed by fewer effective particles than this is a warning.
+MIN_EFFECTIVE_PARTICLES = 5.0
+#: A fitted phase with a larger standard error than this [deg] is a warning.
+MAX_PHASE_ERROR_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -515,6 +526,32 @@ class _Final:
     blocks: Blocks
     boot: FloatArray | None
     free: tuple[int, ...]
+    robust: FloatArray
+    n_effective: FloatArray
+
+
+def _robust(bl: Blocks, inliers: BoolArray, scale: float) -> tuple[FloatArray, FloatArray]:
+    """The sandwich variance of each ratio over the informing particles, and each ratio's
+    effective number of particles.
+
+    With uᵢ = S⁻¹ tᵢ (S the summed Schur terms, tᵢ a particle's gradient in the shared
+    unknowns with its state eliminated), the variance is n/(n-1) Σ (uᵢ - ū)², at least the
+    curvature's ``scale`` × S⁻¹: a particle that the model fits no better than its noise but
+    that pulls the ratios its own way (a chaotic track, an unmodelled motion) widens it.
+    The shares wᵢ = (S⁻¹ Sᵢ S⁻¹)_jj of the information give n_eff = (Σ wᵢ)² / Σ wᵢ², the
+    degrees of freedom (n_eff - 1) of the variance: a ratio that rests on a few particles
+    gets Student's t of few degrees.
+    """
+    idx = np.flatnonzero(inliers)
+    s_inv = np.linalg.pinv(bl.s[idx].sum(axis=0))
+    u = bl.t[idx] @ s_inv  # s_inv is symmetric
+    u -= u.mean(axis=0)
+    n = len(idx)
+    sandwich = n / max(n - 1, 1) * np.einsum("ki,ki->i", u, u)
+    var = np.maximum(sandwich[:N_RATIOS], scale * np.diag(s_inv)[:N_RATIOS])
+    share = np.einsum("ij,kjl,li->ki", s_inv, bl.s[idx], s_inv)[:, :N_RATIOS]
+    n_eff = share.sum(axis=0) ** 2 / np.maximum(np.sum(share**2, axis=0), 1e-300)
+    return var, n_eff
 
 
 def _final_fit(
@@ -556,9 +593,11 @@ def _final_fit(
     if settings.n_bootstrap:
         rng = stream(settings.seed, CALIBRATION_BOOTSTRAP)
         boot = _bootstrap(bl.s, bl.t, inliers, settings.n_bootstrap, rng) + q[list(fitter.free)]
+    cov = np.linalg.pinv(info) * scale
+    robust, n_eff = _robust(bl, inliers, scale)
     return _Final(
         q, best, inliers, dof, scale, float(chi2_dist.ppf(CONFIDENCE, 1)) * scale,
-        np.linalg.pinv(info) * scale, bl, boot, fitter.free,
+        0.5 * (cov + cov.T), bl, boot, fitter.free, robust, n_eff,
     )  # fmt: skip
 
 
@@ -575,6 +614,17 @@ def _intervals(
         v, d = np.array(values), np.array(deltas)
         d = d - float(d.min())  # a point below the minimum: the profile's own minimum is the best
         low, high = _crossings(v, d, threshold)
+        n_eff = float(final.n_effective[j])
+        half = float(t_dist.ppf((1 + CONFIDENCE) / 2, max(n_eff - 1.0, 1.0))) * math.sqrt(
+            float(final.robust[j])
+        )
+        r_low, r_high = q[j] - half, q[j] + half
+        if n_eff < MIN_EFFECTIVE_PARTICLES:
+            warnings.append(
+                f"{RATIO_NAMES[j]} rests on {n_eff:.2g} effective particle(s) (one or two tracks "
+                "carry most of its information): its interval is wide; add longer tracks or more "
+                "particles"
+            )
         b_low = b_high = math.nan
         if boot is not None:
             b_low, b_high = np.quantile(boot[:, j], [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
@@ -589,12 +639,15 @@ def _intervals(
             RatioEstimate(
                 name=RATIO_NAMES[j],
                 value=float(np.exp(q[j])),
-                low=float(np.exp(np.nanmin([low, b_low, q[j]]))),
-                high=float(np.exp(np.nanmax([high, b_high, q[j]]))),
+                low=float(np.exp(np.nanmin([low, b_low, r_low]))),
+                high=float(np.exp(np.nanmax([high, b_high, r_high]))),
                 profile_low=float(np.exp(low)),
                 profile_high=float(np.exp(high)),
                 bootstrap_low=float(np.exp(b_low)),
                 bootstrap_high=float(np.exp(b_high)),
+                robust_low=float(np.exp(r_low)),
+                robust_high=float(np.exp(r_high)),
+                effective_particles=n_eff,
                 standard_error=sd,
                 profile_values=[float(np.exp(x)) for x in v],
                 profile_delta_chi2=[float(x) for x in d],
@@ -718,15 +771,31 @@ def calibrate_from_tracks(
     q, best, inliers, boot, cov_shared = final.q, final.chi2, final.inliers, final.boot, final.cov
     dof, scale, bl = final.dof, final.scale, final.blocks
     threshold = final.threshold
+    # the reported intervals (or the bootstrap, which also covers the phases) wider than the
+    # curvature says: the covariance the states and phases carry is widened by as much (the
+    # correlations kept)
+    z = float(chi2_dist.ppf(CONFIDENCE, 1)) ** 0.5
+    widen = [
+        (math.log(e.high / e.low) / (2.0 * z)) ** 2 / max(cov_shared[j, j], 1e-300)
+        for j, e in enumerate(estimates)
+    ]
     if boot is not None:
-        # the bootstrap wider than the curvature says: the shared unknowns' covariance that
-        # the states carry is widened by as much (the correlations kept)
         spread = np.var(boot, axis=0, ddof=1)
-        cov_shared = cov_shared * max(
-            1.0, float(np.max(spread / np.maximum(np.diag(cov_shared), 1e-300)))
-        )
+        widen.extend(spread / np.maximum(np.diag(cov_shared), 1e-300))
+    cov_shared = cov_shared * max(1.0, float(np.max(widen)))
     phases = _phase_estimates(recordings, fitter, q, cov_shared)
     outcomes_final = _outcomes(groups, base, q, steps, inliers, bl, cov_shared, outcomes)
+    for ph in phases:
+        err = ph["phase_err_deg"]
+        if ph["phase_source"] == "fitted" and not (
+            isinstance(err, float) and err <= MAX_PHASE_ERROR_DEG
+        ):
+            warnings.append(
+                f"the field phase of {ph['path']} is hardly constrained "
+                f"({ph['phase_deg']:.4g} +/- {ph['phase_err_deg']:.2g} deg): its particles may "
+                "sit in wrong basins; give --field-phase-deg to tracks where the phase is known, "
+                "or record longer"
+            )
     n_all = len(particles_of(groups))
     if int(inliers.sum()) < MIN_INFORMING_FRACTION * n_all:
         warnings.append(

@@ -29,6 +29,14 @@ def plot_calibration(result: TracksCalibrationResult, path: str | os.PathLike[st
         if np.isfinite(r.bootstrap_low):
             ax.axvline(r.bootstrap_low, color="tab:orange", lw=0.8, label="bootstrap")
             ax.axvline(r.bootstrap_high, color="tab:orange", lw=0.8)
+        ax.axvline(
+            r.robust_low,
+            color="tab:purple",
+            lw=0.8,
+            ls=":",
+            label=f"robust ({r.effective_particles:.2g} effective particles)",
+        )
+        ax.axvline(r.robust_high, color="tab:purple", lw=0.8, ls=":")
         ax.axvline(r.value, color="tab:red", lw=1)
         ax.set_xlabel(r.name)
         ax.set_ylabel("Δχ²")

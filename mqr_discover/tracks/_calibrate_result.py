@@ -32,11 +32,15 @@ class RatioEstimate:
     ----------
     name : str — ``"mu_perp/mu_r"`` or ``"mu_t/mu_r"``
     value : float — at the minimum of χ²
-    low, high : float — the reported 95 % interval: the profile's, widened
-        to the bootstrap's where that is wider
+    low, high : float — the reported 95 % interval: the union of the profile's, the
+        bootstrap's and the robust one
     profile_low, profile_high : float — where the profile rises by the threshold
     bootstrap_low, bootstrap_high : float — percentile interval of the bootstrap over
         particles (NaN without a bootstrap)
+    robust_low, robust_high : float — the sandwich interval over particles, with Student's t
+        at the effective number of particles less one
+    effective_particles : float — (Σ wᵢ)² / Σ wᵢ², wᵢ each particle's share of the ratio's
+        information (few: the ratio rests on a few particles)
     standard_error : float — of the log ratio, from the curvature at the minimum
     profile_values : list of float — ratios of the profile points
     profile_delta_chi2 : list of float — χ² above the profile's minimum at each, every other
@@ -53,6 +57,9 @@ class RatioEstimate:
     profile_high: float
     bootstrap_low: float
     bootstrap_high: float
+    robust_low: float
+    robust_high: float
+    effective_particles: float
     standard_error: float
     profile_values: list[float]
     profile_delta_chi2: list[float]
@@ -66,6 +73,8 @@ class RatioEstimate:
             "confidence": CONFIDENCE,
             "profile_interval": [self.profile_low, self.profile_high],
             "bootstrap_interval": [self.bootstrap_low, self.bootstrap_high],
+            "robust_interval": [self.robust_low, self.robust_high],
+            "effective_particles": self.effective_particles,
             "standard_error_log": self.standard_error,
             "interval_reaches_profile_end": self.bounded,
             "profile": {"values": self.profile_values, "delta_chi2": self.profile_delta_chi2},
@@ -325,4 +334,5 @@ def read_ratio_covariance(
         raise InputError(
             f"{path}: its shared_covariance of the ratios is missing or malformed ({exc})"
         ) from None
-    return ((c[0][0], c[0][1]), (c[1][0], c[1][1]))
+    off = 0.5 * (c[0][1] + c[1][0])  # symmetric to rounding: made exactly so
+    return ((c[0][0], off), (off, c[1][1]))

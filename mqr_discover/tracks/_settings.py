@@ -183,7 +183,8 @@ class TracksSettings:
             ok = (
                 len(c) == 2 and all(len(row) == 2 for row in c)
                 and all(math.isfinite(v) for row in c for v in row)
-                and c[0][0] >= 0 and c[1][1] >= 0 and c[0][1] == c[1][0]
+                and c[0][0] >= 0 and c[1][1] >= 0
+                and abs(c[0][1] - c[1][0]) <= 1e-9 * math.sqrt(c[0][0] * c[1][1])
                 and c[0][1] ** 2 <= c[0][0] * c[1][1] * (1 + 1e-9)
             )  # fmt: skip
             if not ok:
