@@ -214,10 +214,12 @@ def summarise(rows: list[dict[str, object]]) -> None:
         covers = sum(x["covers"] for x in r)
         profile = sum(x["profile_covers"] for x in r)
         err = np.abs([x["error"] for x in r])
+        half = [50.0 * (x["interval"][1] - x["interval"][0]) / x["value"] for x in r]
         print(
             f"  {name}: interval covers the truth in {covers}/{n} ({100 * covers / n:.0f} %; "
             f"profile alone {profile}/{n}); |error| median {100 * np.median(err):.2f} %, "
-            f"max {100 * err.max():.2f} %"
+            f"max {100 * err.max():.2f} %; half-width median {np.median(half):.2g} %, "
+            f"max {np.max(half):.3g} %"
         )
     missed = [row for row in rows if not all(x["covers"] for x in row["ratios"].values())]  # type: ignore[attr-defined]
     warned = [row for row in missed if row["warnings"]]

@@ -115,7 +115,7 @@ MIN_INFORMING_FRACTION = 0.5
 #: Fewest particles that inform the shared unknowns.
 MIN_INFORMING = 3
 #: A ratio informed by fewer effective particles than this is a warning.
-MIN_EFFECTIVE_PARTICLES = 5.0
+MIN_EFFECTIVE_PARTICLES = 2.0
 #: A fitted phase with a larger standard error than this [deg] is a warning.
 MAX_PHASE_ERROR_DEG = 10.0
 
