@@ -3,6 +3,7 @@
 from ._errors import InputError
 from ._field import rotating_field
 from ._frames import (
+    MAX_ROLLER_ID,
     count_labels,
     initial_conditions_from_frame,
     label_counts,
@@ -13,7 +14,7 @@ from ._frames import (
 )
 from ._initial import ORIENTATIONS, CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
-from ._manifest import Manifest, Provenance
+from ._manifest import MOBILITIES, Manifest, Provenance
 from ._modes import (
     CIRCULAR_DRIFT,
     FEATURE_COLUMNS,
@@ -83,6 +84,8 @@ __all__ = [
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
     "LOOP_TURN_DEG",
+    "MAX_ROLLER_ID",
+    "MOBILITIES",
     "MODES_OF_LABEL",
     "MODE_NAMES",
     "MT_PER_T",

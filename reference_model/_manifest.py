@@ -10,13 +10,20 @@ with the time and the environment, is :mod:`mqr_discover`'s job.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from ._errors import InputError
 from ._initial import CampaignDesign
-from ._parameters import LABEL_NAMES, RollerParameters, SimulationSettings
+from ._parameters import (
+    CALIBRATED_MOBILITY,
+    DEFAULT_DT_S,
+    LABEL_NAMES,
+    RollerParameters,
+    SimulationSettings,
+)
 from ._schema import PARAMETER_UNITS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS
 
 
@@ -80,6 +87,10 @@ class Manifest:
     version : str
         Package version that wrote it.
     schema_version : int
+    mobilities_stated : bool
+        False when the manifest gives the three mobilities as ``null`` (unknown, e.g. data from
+        elsewhere that ``fit-sindy`` is to estimate them from): ``params`` then holds
+        placeholders, and ``to_dict`` writes ``null`` again.
     """
 
     params: RollerParameters
@@ -97,6 +108,7 @@ class Manifest:
     created_utc: str = ""
     version: str = ""
     schema_version: int = SCHEMA_VERSION
+    mobilities_stated: bool = True
 
     @property
     def frequencies_hz(self) -> list[float]:
@@ -111,12 +123,15 @@ class Manifest:
     def to_dict(self) -> dict[str, Any]:
         """The JSON object written to ``manifest.json``."""
         s = self.settings
+        parameters: dict[str, Any] = dataclasses.asdict(self.params)
+        if not self.mobilities_stated:
+            parameters.update(dict.fromkeys(MOBILITIES))
         return {
             "schema_version": self.schema_version,
             "package": "mqr-discover",
             "version": self.version,
             "created_utc": self.created_utc,
-            "parameters": dataclasses.asdict(self.params),
+            "parameters": parameters,
             "parameter_units": PARAMETER_UNITS,
             "scheme": s.scheme,
             "dt_s": s.dt,
@@ -156,15 +171,19 @@ class Manifest:
                 f"{where}: schema_version {version} is not supported by this version of "
                 f"mqr-discover (it reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})"
             )
-        params = d.build("parameters", RollerParameters, d.mapping("parameters"))
+        params, stated = _parameters(d)
+        scheme = d.text("scheme") if d.get("scheme") is not None else "rk4"
+        interval = d.number("sample_interval_s")
         settings = d.build(
             "settings",
             SimulationSettings,
             {
-                "scheme": d.text("scheme"),
-                "dt_s": d.number("dt_s"),
+                "scheme": scheme,
+                # absent from data made elsewhere: the largest step of at most the scheme's
+                # default that divides the label interval (to re-simulate these rollers)
+                "dt_s": d.number("dt_s") if d.get("dt_s") is not None else _step(scheme, interval),
                 "duration_s": d.number("duration_s"),
-                "sample_interval_s": d.number("sample_interval_s"),
+                "sample_interval_s": interval,
                 "label_threshold_deg": d.number("label_threshold_deg"),
                 # absent from manifests written before the pre-alignment existed
                 "prealign_s": d.optional_number("prealign_s") or 0.0,
@@ -208,6 +227,7 @@ class Manifest:
             created_utc=str(d.get("created_utc") or ""),
             version=str(d.get("version") or ""),
             schema_version=version,
+            mobilities_stated=stated,
         )
         for key in ("frequencies_hz", "fields_mT"):  # written for readers; they follow the blocks
             listed = d.get(key)
@@ -217,6 +237,49 @@ class Manifest:
                     f"hold {getattr(manifest, key)}"
                 )
         return manifest
+
+
+#: The mobilities, which a manifest may give as ``null`` all three together (unknown).
+MOBILITIES = ("mu_r", "mu_perp", "mu_t")
+#: Entries of a manifest's ``parameters`` that must be there (``field_T`` may be left out:
+#: each roller's own field, as ``null``).
+REQUIRED_PARAMETERS = ("radius_m", *MOBILITIES)
+
+
+def _parameters(d: _Reader) -> tuple[RollerParameters, bool]:
+    """The manifest's parameters, and whether it states the mobilities (all, or all null)."""
+    values = dict(d.mapping("parameters"))
+    missing = [k for k in REQUIRED_PARAMETERS if k not in values]
+    if missing:
+        raise InputError(
+            f"{d.where}: 'parameters' lacks {', '.join(missing)} (give each in SI; null "
+            "mobilities, all three, say they are unknown)"
+        )
+    if values.get("radius_m") is None:
+        raise InputError(
+            f"{d.where}: parameters.radius_m is null; the particle radius is needed (state it "
+            "in m): with it the coefficients and features turn into mobilities"
+        )
+    stated = [values[k] is not None for k in MOBILITIES]
+    if any(stated) and not all(stated):
+        given = [k for k, s in zip(MOBILITIES, stated, strict=True) if s]
+        absent = [k for k, s in zip(MOBILITIES, stated, strict=True) if not s]
+        raise InputError(
+            f"{d.where}: parameters state {', '.join(given)} but not {', '.join(absent)}; "
+            "state all three mobilities or none (null)"
+        )
+    if not any(stated):  # placeholders, never used as a claim: see Manifest.mobilities_stated
+        values.update(dict.fromkeys(MOBILITIES, CALIBRATED_MOBILITY))
+    return d.build("parameters", RollerParameters, values), all(stated)
+
+
+def _step(scheme: str, interval_s: float) -> float | None:
+    """The largest step of at most the scheme's default dividing ``interval_s`` (None when the
+    scheme or the interval is invalid: the settings' own check then says so)."""
+    default = DEFAULT_DT_S.get(scheme)
+    if default is None or not (math.isfinite(interval_s) and interval_s > 0):
+        return None
+    return interval_s / max(1, math.ceil(interval_s / default * (1 - 1e-12)))
 
 
 def _is_int(value: Any) -> bool:

@@ -103,20 +103,17 @@ def write_independent_dataset(
     table = pd.DataFrame(rollers)
     table.to_parquet(out / "rollers.parquet", index=False)
     pd.concat(frames, ignore_index=True).to_parquet(out / "trajectories.parquet", index=False)
-    counts = {k: int((table["label"] == k).sum()) for k in ("regular", "anomalous", "straight")}
     mobilities = (
         {"mu_r": mu_r, "mu_perp": mu_perp, "mu_t": mu_t}
         if state_mobilities
         else {"mu_r": None, "mu_perp": None, "mu_t": None}
     )
+    # The minimal manifest (docs/file-format.md): the counts, blocks and numbers of rollers and
+    # trajectories are computed from the tables by the reader.
     manifest = {
-        "schema_version": 1, "package": "independent solve_ivp writer", "version": "1",
-        "created_utc": "", "parameters": {"radius_m": radius_m, "field_T": None, **mobilities},
-        "scheme": "rk4", "dt_s": interval_s, "sample_interval_s": interval_s,
-        "duration_s": duration_s, "label_threshold_deg": 0.01, "seed": None,
-        "design": None, "n_rollers": len(table), "counts": counts,
-        "counts_per_frequency": [], "trajectory_interval_s": interval_s,
-        "n_trajectories": len(table),
+        "schema_version": 1, "package": "independent solve_ivp writer",
+        "parameters": {"radius_m": radius_m, "field_T": None, **mobilities},
+        "sample_interval_s": interval_s, "duration_s": duration_s, "label_threshold_deg": 0.01,
     }  # fmt: skip
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return out

@@ -133,6 +133,7 @@ def test_tampered_rollers_are_refused_by_every_reader(dataset, tmp_path, capsys,
         ["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
         ["predict-anomaly", "--data", str(bad)],
         ["explain", "--data", str(bad)],
+        ["fit-sindy", "--data", str(bad)],  # one reader for every stage
     ]
     for command in commands:
         capsys.readouterr()
@@ -268,3 +269,81 @@ def test_explain_says_when_nothing_is_left_to_explain(dataset, tmp_path, capsys)
     assert run("explain", "--data", str(straight), "--out", str(tmp_path / "out")) == 2
     assert_one_line_error(capsys.readouterr().err, "no regular or anomalous rollers")
     assert snapshot(tmp_path) == before
+
+
+def _with_manifest(dataset: Path, tmp_path: Path, change: Callable[[dict], None]) -> Path:
+    copy = tmp_path / "m"
+    shutil.copytree(dataset, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    change(manifest)
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    return copy
+
+
+MANIFEST_CASES: dict[str, tuple[Callable[[dict], None], str]] = {
+    "mu_perp deleted": (lambda m: m["parameters"].pop("mu_perp"), "'parameters' lacks mu_perp"),
+    "no parameters at all": (lambda m: m.update(parameters={}), "lacks radius_m, mu_r, mu_perp"),
+    "one mobility null": (
+        lambda m: m["parameters"].update(mu_t=None),
+        "state all three mobilities or none",
+    ),
+    "a null radius": (lambda m: m["parameters"].update(radius_m=None), "radius_m is null"),
+    "no label threshold": (lambda m: m.pop("label_threshold_deg"), "'label_threshold_deg'"),
+    "counts that contradict the table": (
+        lambda m: m.update(counts={**m["counts"], "regular": m["counts"]["regular"] + 1}),
+        "the manifest's counts say",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MANIFEST_CASES))
+def test_manifests_missing_what_they_must_state_are_refused_by_every_reader(
+    dataset, tmp_path, capsys, case
+):
+    change, expected = MANIFEST_CASES[case]
+    bad = _with_manifest(dataset, tmp_path, lambda m: (m.pop("files"), change(m)))
+    before = snapshot(tmp_path)
+    for command in (["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
+                    ["predict-anomaly", "--data", str(bad)], ["explain", "--data", str(bad)],
+                    ["fit-sindy", "--data", str(bad)]):  # fmt: skip
+        capsys.readouterr()
+        assert run(*command, "--out", str(tmp_path / "out")) == 2, command
+        assert_one_line_error(capsys.readouterr().err, expected)
+        assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        load_dataset(bad)
+
+
+def test_the_summaries_a_manifest_leaves_out_are_computed_from_the_tables(dataset, tmp_path):
+    from mqr_discover._dataset._read import SUMMARY_KEYS
+
+    full = load_dataset(dataset)
+    minimal = _with_manifest(
+        dataset,
+        tmp_path,
+        lambda m: [m.pop(k, None) for k in (*SUMMARY_KEYS, "files", "scheme", "dt_s")],
+    )
+    ds = load_dataset(minimal)
+    assert ds.manifest.counts == full.manifest.counts
+    assert ds.manifest.counts_per_frequency == full.manifest.counts_per_frequency
+    assert ds.manifest.n_rollers == full.manifest.n_rollers
+    assert ds.manifest.n_trajectories == full.manifest.n_trajectories
+    assert ds.manifest.trajectory_interval_s == pytest.approx(full.manifest.trajectory_interval_s)
+    assert ds.settings.scheme == "rk4" and ds.settings.dt == 5e-3
+
+
+def test_null_mobilities_are_read_by_fit_sindy_only(dataset, tmp_path, capsys):
+    unknown = _with_manifest(
+        dataset,
+        tmp_path,
+        lambda m: m["parameters"].update(dict.fromkeys(["mu_r", "mu_perp", "mu_t"])),
+    )
+    for command in (["predict-anomaly", "--data", str(unknown)],
+                    ["explain", "--data", str(unknown)]):  # fmt: skip
+        capsys.readouterr()
+        assert run(*command, "--out", str(tmp_path / "out")) == 2, command
+        assert_one_line_error(capsys.readouterr().err, "are null (unknown)", "fit-sindy")
+    assert not (tmp_path / "out").exists()
+    ds = load_dataset(unknown, need_mobilities=False)
+    assert not ds.manifest.mobilities_stated
+    assert ds.to_dict()["parameters"]["mu_r"] is None  # written back as unknown

@@ -27,12 +27,23 @@ UNEQUAL = {"mu_r": 3e13, "mu_perp": 8e13, "mu_t": 4e13}
 FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
 
 
+#: What a minimal manifest leaves out (docs/file-format.md): the design and the summaries.
+SUMMARIES = ("design", "seed", "n_per_frequency", "n_rollers", "counts", "counts_per_frequency",
+             "frequencies_hz", "fields_mT", "n_trajectories")  # fmt: skip
+
+
 def _corrupt(src: Path, dst: Path, table: str, change) -> Path:
     shutil.copytree(src, dst)
     frame = pd.read_parquet(dst / table)
     frame = change(frame)
     frame.to_parquet(dst / table, index=False)
-    return without_digests(dst)  # data from elsewhere: checked on its content
+    without_digests(dst)  # data from elsewhere: checked on its content
+    if table == "rollers.parquet":  # past the checks of every reader: a minimal manifest
+        manifest = json.loads((dst / "manifest.json").read_text())
+        for key in SUMMARIES:
+            manifest.pop(key, None)
+        (dst / "manifest.json").write_text(json.dumps(manifest))
+    return dst
 
 
 def _first(frame: pd.DataFrame) -> pd.Series:
@@ -101,7 +112,7 @@ def _huge_field(f: pd.DataFrame) -> pd.DataFrame:  # overflowed with a warning l
         ("trajectories.parquet", _growing_moment, ["|m|", "mx_Am2"]),
         ("trajectories.parquet", _metres_per_second, ["vx_um_s", "um/s"]),
         ("rollers.parquet", _other_frequency, ["frequency_hz", "turn at"]),
-        ("rollers.parquet", _missing_roller, ["has no row in rollers.parquet"]),
+        ("rollers.parquet", _missing_roller, ["no row in rollers.parquet"]),
         ("trajectories.parquet", _huge_field, ["Bx_mT, By_mT have magnitude inf"]),
         ("trajectories.parquet", _constant_velocity, ["vx_um_s, vy_um_s constant", "50"]),
         ("trajectories.parquet", _frozen_roller, ["are all constant"]),

@@ -1,5 +1,9 @@
 """Reading a dataset directory, checked against its own manifest.
 
+A manifest need not hold the summaries of its tables (:data:`SUMMARY_KEYS`): those it leaves
+out are computed from the tables (:func:`complete_manifest`), so that data made elsewhere needs
+only the minimal manifest of docs/file-format.md; those it gives must agree with them.
+
 A dataset is used only if it is whole: ``rollers.parquet`` has the rows, ids, types and finite
 values the manifest promises, its labels follow from the stored mean turning angles and the
 manifest's threshold, its blocks and counts are the manifest's, its initial conditions lie in the
@@ -52,12 +56,68 @@ def read_manifest(directory: str | os.PathLike[str]) -> Manifest:
 
 def _raw_manifest(directory: str | os.PathLike[str]) -> Any:
     path = Path(directory) / MANIFEST_FILE
+    if (Path(directory) / "tracks.parquet").is_file():
+        raise InputError(f"{directory} is a tracks output (positions only), not a dataset")
     if not path.is_file():
         hint = ""
         if (Path(directory) / "tracks.parquet").is_file():
             hint = " (it is a tracks output: positions only)"
         raise InputError(f"{directory} is not a dataset: no {MANIFEST_FILE}{hint}")
     return read_json(path, what="manifest")
+
+
+#: Entries of ``manifest.json`` that summarise the tables: computed from them when absent (or
+#: ``null``), checked against them when present.
+SUMMARY_KEYS = (
+    "n_rollers",
+    "counts",
+    "counts_per_frequency",
+    "frequencies_hz",
+    "fields_mT",
+    "n_trajectories",
+    "trajectory_interval_s",
+)
+
+
+def complete_manifest(raw: Any, rollers: pd.DataFrame, trajectories: pd.DataFrame | None) -> Any:
+    """The parsed manifest with the summaries it leaves out (:data:`SUMMARY_KEYS`) computed from
+    the tables; the summaries it gives are kept, for the checks to compare.
+
+    Only well-formed tables are summarised (known labels, numeric blocks): for any other, the
+    manifest is returned as it is and the checks name what is wrong.
+    """
+    if not isinstance(raw, dict):
+        return raw
+    out = dict(raw)
+
+    def absent(key: str) -> bool:
+        return out.get(key) is None
+
+    if absent("n_rollers"):
+        out["n_rollers"] = len(rollers)
+    labels = rollers["label"].astype(str)
+    blocks = rollers[["field_mT", "frequency_hz"]]
+    summarisable = (
+        labels.isin(LABEL_NAMES).all()
+        and rollers["label"].notna().all()
+        and all(pd.api.types.is_numeric_dtype(blocks[c]) for c in blocks)
+        and bool(np.isfinite(blocks.to_numpy(np.float64)).all())
+    )
+    if summarisable and (absent("counts") or absent("counts_per_frequency")):
+        table = count_labels(rollers["field_mT"], rollers["frequency_hz"], labels)
+        if absent("counts"):
+            out["counts"] = {name: int((labels == name).sum()) for name in LABEL_NAMES}
+        if absent("counts_per_frequency"):
+            out["counts_per_frequency"] = table.to_dict(orient="records")
+    if trajectories is not None and "roller_id" in trajectories:
+        if absent("n_trajectories"):
+            out["n_trajectories"] = int(trajectories["roller_id"].nunique())
+        if absent("trajectory_interval_s") and pd.api.types.is_numeric_dtype(trajectories["t_s"]):
+            first = trajectories[trajectories["roller_id"] == trajectories["roller_id"].iloc[0]]
+            steps = np.diff(np.sort(first["t_s"].to_numpy(np.float64)))
+            if len(steps) and np.isfinite(steps).all() and steps.min() > 0:
+                out["trajectory_interval_s"] = float(np.median(steps))
+    return out
 
 
 def check_files(directory: str | os.PathLike[str], raw: Any) -> None:
@@ -265,7 +325,12 @@ def check_trajectories(
         )
 
 
-def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = False) -> Dataset:
+def load_dataset(
+    path: str | os.PathLike[str],
+    *,
+    need_trajectories: bool = False,
+    need_mobilities: bool = True,
+) -> Dataset:
     """Read a dataset directory and check it against its manifest (module docstring).
 
     Parameters
@@ -274,6 +339,9 @@ def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = Fals
         Directory with ``manifest.json`` and ``rollers.parquet`` (and ``trajectories.parquet``).
     need_trajectories : bool
         Raise if the dataset kept no trajectories.
+    need_mobilities : bool
+        Raise if the manifest gives the mobilities as ``null`` (unknown); ``fit-sindy``, which
+        estimates them, reads such a dataset (:attr:`~reference_model.Manifest.mobilities_stated`).
 
     Returns
     -------
@@ -289,16 +357,22 @@ def load_dataset(path: str | os.PathLike[str], *, need_trajectories: bool = Fals
     if not path.is_dir():
         raise InputError(f"dataset directory {path} does not exist")
     raw = _raw_manifest(path)
-    manifest = Manifest.from_dict(raw, str(path / MANIFEST_FILE))
+    where = str(path / MANIFEST_FILE)
     check_files(path, raw)
     rollers_path = path / ROLLERS_FILE
-    rollers = check_rollers(
-        read_parquet(rollers_path, tuple(ROLLER_COLUMNS)), manifest, str(rollers_path)
-    )
+    table = read_parquet(rollers_path, tuple(ROLLER_COLUMNS))
     trajectories = None
     trajectories_path = path / TRAJECTORIES_FILE
     if trajectories_path.exists():
         trajectories = read_parquet(trajectories_path, TRAJECTORY_FILE_COLUMNS)
+    manifest = Manifest.from_dict(complete_manifest(raw, table, trajectories), where)
+    if need_mobilities and not manifest.mobilities_stated:
+        raise InputError(
+            f"{where}: the mobilities mu_r, mu_perp, mu_t are null (unknown), and this command "
+            "needs them: state them in 'parameters' (fit-sindy estimates them from trajectories)"
+        )
+    rollers = check_rollers(table, manifest, str(rollers_path))
+    if trajectories is not None:
         check_trajectories(trajectories, rollers, manifest, str(trajectories_path))
     elif need_trajectories:
         raise InputError(

@@ -46,7 +46,7 @@ SPEED_FACTOR = 100.0
 
 # values beyond float64 (a tampered column of 1e300) become inf and fail a check with its message
 @np.errstate(over="ignore", invalid="ignore")
-def check_trajectories(
+def check_fittable(
     frame: pd.DataFrame,
     rollers: pd.DataFrame,
     *,

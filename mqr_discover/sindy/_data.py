@@ -8,26 +8,21 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from reference_model import (
-    CALIBRATED_MOBILITY,
+    MOBILITIES,
     PAM2_PER_AM2,
-    ROLLER_COLUMNS,
-    TRAJECTORY_FILE_COLUMNS,
     CampaignDesign,
     InputError,
-    Manifest,
     RollerParameters,
 )
 
-from .._dataset import Dataset, check_files
-from .._io import parquet_columns, read_json, read_table
-from ._checks import check_trajectories
+from .._dataset import MANIFEST_FILE, TRAJECTORIES_FILE, Dataset, load_dataset
+from .._io import read_json
+from ._checks import check_fittable
 from ._library import STATE
 
 FloatArray = NDArray[np.float64]
@@ -38,8 +33,6 @@ COLUMNS = (
     ("mz_Am2", PAM2_PER_AM2), ("Bx_mT", 1.0), ("By_mT", 1.0), ("dBx_mT_s", 1.0),
     ("dBy_mT_s", 1.0),
 )  # fmt: skip
-
-MOBILITIES = ("mu_r", "mu_perp", "mu_t")
 
 _POSITIONS_ONLY = (
     "fit-sindy needs each roller's moment and velocity over time (trajectories.parquet with "
@@ -94,7 +87,9 @@ class SindyData:
 
 
 def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
-    """Read and check the trajectories of a dataset (the checks of ``sindy._checks``).
+    """Read and check the trajectories of a dataset: the checks of every reader
+    (:func:`~mqr_discover.load_dataset`, which here accepts null mobilities), then those of a
+    fit (``sindy._checks``).
 
     Raises
     ------
@@ -102,11 +97,8 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
         A missing or malformed dataset, a ``tracks`` output (positions only), or trajectories
         that fail a check; one line naming the file, the roller and the column.
     """
-    claimed: RollerParameters | None
-    if isinstance(data, Dataset):
-        ds, claimed = data, data.params
-    else:
-        ds, claimed = _read_dataset(Path(data))
+    ds = data if isinstance(data, Dataset) else _read_dataset(Path(data))
+    claimed = ds.params if ds.manifest.mobilities_stated else None
     if ds.trajectories is None or ds.trajectories.empty:
         raise InputError(
             f"{ds.name} has no trajectories to fit; generate them with --keep-trajectories "
@@ -114,7 +106,7 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
         )
     frame = ds.trajectories.sort_values(["roller_id", "t_s"], kind="stable")
     design = ds.design or CampaignDesign()
-    check_trajectories(
+    check_fittable(
         frame, ds.rollers, where=ds.name, interval_s=ds.manifest.trajectory_interval_s,
         moment_range_Am2=design.moment_range_Am2, speed_range_um_s=design.speed_range_um_s,
     )  # fmt: skip
@@ -134,75 +126,21 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
     )  # fmt: skip
 
 
-def _read_dataset(path: Path) -> tuple[Dataset, RollerParameters | None]:
-    if not path.is_dir():
-        raise InputError(f"dataset directory {path} does not exist")
-    manifest_path = path / "manifest.json"
-    raw = read_json(manifest_path, what="manifest") if manifest_path.exists() else None
+def _read_dataset(path: Path) -> Dataset:
+    """The dataset through :func:`~mqr_discover.load_dataset` (the reader of every stage),
+    which here accepts null mobilities; a ``tracks`` output is pointed elsewhere."""
+    manifest_path = path / MANIFEST_FILE
+    raw = read_json(manifest_path, what="manifest") if manifest_path.is_file() else None
     kind = raw.get("kind") if isinstance(raw, dict) else None
     if (path / "tracks.parquet").exists() or (isinstance(kind, str) and "tracks" in kind):
         raise InputError(f"{path} is a `tracks` output (positions only): {_POSITIONS_ONLY}")
-    if raw is None:
-        raise InputError(f"{path} is not a dataset: no manifest.json")
-    check_files(path, raw)
-    raw, claimed_values = _without_unstated_mobilities(raw, str(manifest_path))
     try:
-        manifest = Manifest.from_dict(raw, str(manifest_path))
-    except InputError:
+        return load_dataset(path, need_trajectories=True, need_mobilities=False)
+    except InputError as exc:
+        text = str(exc)
+        if TRAJECTORIES_FILE in text and "lacks column(s)" in text and "mx_Am2" in text:
+            raise InputError(f"{text}; {_POSITIONS_ONLY}") from exc
         raise
-    except ValueError as exc:
-        raise InputError(str(exc)) from exc
-    rollers = _read_table(path / "rollers.parquet", tuple(ROLLER_COLUMNS))
-    traj_path = path / "trajectories.parquet"
-    if not traj_path.exists():
-        raise InputError(
-            f"{path} has no trajectories.parquet; generate it with --keep-trajectories "
-            "(or --preset sindy)"
-        )
-    trajectories = _read_table(traj_path, TRAJECTORY_FILE_COLUMNS, positions_hint=True)
-    ds = Dataset(manifest=manifest, rollers=rollers, trajectories=trajectories, path=path)
-    claimed = None if claimed_values is None else manifest.params
-    return ds, claimed
-
-
-def _without_unstated_mobilities(raw: Any, where: str) -> tuple[Any, dict[str, float] | None]:
-    """The manifest with placeholders where it states no mobilities (``null``), and the
-    stated values (None when none is stated)."""
-    if not isinstance(raw, dict) or not isinstance(raw.get("parameters"), dict):
-        return raw, {}
-    params = dict(raw["parameters"])
-    stated = [params.get(k) is not None for k in MOBILITIES]
-    if params.get("radius_m") is None:
-        raise InputError(
-            f"{where}: parameters.radius_m is null; the particle radius is needed to turn "
-            "the recovered coefficients into mobilities (state it in m)"
-        )
-    if all(stated):
-        return raw, {k: params[k] for k in MOBILITIES}
-    if any(stated):
-        raise InputError(
-            f"{where}: parameters state {', '.join(k for k, s in zip(MOBILITIES, stated, strict=True) if s)} "
-            f"but not {', '.join(k for k, s in zip(MOBILITIES, stated, strict=True) if not s)}; "
-            "state all three mobilities or none (null)"
-        )
-    for k in MOBILITIES:
-        params[k] = CALIBRATED_MOBILITY  # a placeholder, never used: the claim is None
-    return {**raw, "parameters": params}, None
-
-
-def _read_table(
-    path: Path, columns: Sequence[str], *, positions_hint: bool = False
-) -> pd.DataFrame:
-    present = parquet_columns(path)
-    missing = [c for c in columns if c not in present]
-    if missing:
-        hint = f"; {_POSITIONS_ONLY}" if positions_hint and "mx_Am2" in missing else ""
-        raise InputError(f"{path} lacks column(s) {', '.join(missing)}{hint}")
-    frame = read_table(path)
-    for c in columns:
-        if c != "label" and not pd.api.types.is_numeric_dtype(frame[c]):
-            raise InputError(f"{path}: column {c} must be numeric, got {frame[c].dtype}")
-    return frame
 
 
 def add_noise(
