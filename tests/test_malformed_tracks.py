@@ -103,14 +103,24 @@ def test_a_negative_or_missing_ep_is_unknown_and_counted(ep, good, tmp_path, cap
     assert np.all(result["noise_ep_um"] > 0)
 
 
-def test_particle_ids_beyond_two_to_the_53_stay_exact(good, tmp_path, capsys):
-    big = 2**53
+def test_particle_ids_up_to_two_to_the_53_stay_exact(good, tmp_path, capsys):
+    big = 2**53  # the largest id of the one id rule (reference_model.MAX_ROLLER_ID)
     table = good.copy()
     ids = sorted(table["particle"].unique())
-    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big + 1})
+    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big - 1})
     out = analysed(tmp_path, _csv(tmp_path, table))
     capsys.readouterr()
-    assert sorted(pd.read_parquet(out / "tracks.parquet")["particle"]) == [big, big + 1]
+    result = pd.read_parquet(out / "tracks.parquet")
+    assert sorted(result["particle"]) == [big - 1, big]
+
+
+@pytest.mark.parametrize("value", [str(2**53 + 1), str(-(2**53) - 1), str(2**63 - 1)])
+def test_particle_ids_beyond_the_id_rule_are_refused(value, good, tmp_path, capsys):
+    """Ids beyond 2^53 were kept, and tracks.parquet was then no initial-conditions file."""
+    table = good.astype({"particle": object})
+    table.loc[table.index[:40], "particle"] = value
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, table), *BASE,
+            expected=("column particle", value, "2^53", "initial-conditions"))  # fmt: skip
 
 
 @pytest.mark.parametrize("value", ["9007199254740993.0", "1e17"])

@@ -1,8 +1,10 @@
 """Reading and checking trackpy tables: one :class:`Track` per usable particle, and the reasons
 why the others were skipped.
 
-Particle ids and frame numbers are kept exact (int64): a float64 column holds integers exactly
-only below 2^53, so ids that a float cannot hold are refused rather than merged.
+Particle ids and frame numbers are kept exact (int64). Particle ids obey the one id rule of
+every roller table, :data:`reference_model.MAX_ROLLER_ID` (within ±2^53, what a float64 holds
+exactly), so that ``tracks.parquet``, whose ``roller_id`` is the particle id, is always a valid
+initial-conditions file; ids beyond it are refused rather than merged.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import InputError, numeric_values
+from reference_model import MAX_ROLLER_ID, InputError, numeric_values
 
 from .._io import read_table
 from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
@@ -28,8 +30,6 @@ TRACK_COLUMNS = ("frame", "particle", "x", "y")
 MAX_FRAME = 10**9
 #: Largest |position| accepted [µm] (1 km): beyond it the model's arithmetic loses meaning.
 MAX_POSITION_UM = 1e9
-#: Largest exact integer of a float64.
-FLOAT_EXACT = 2**53
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,8 +135,8 @@ def _numbers(column: pd.Series, name: str) -> FloatArray:
     return values
 
 
-def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArray:
-    """An exact int64 column with values in [low, high]."""
+def _whole_numbers(column: pd.Series, name: str, low: int, high: int, why: str = "") -> IntArray:
+    """An exact int64 column with values in [low, high] (``why``: said of a value outside)."""
     what = f"column {name} of the tracks table"
     if column.dtype == bool:
         raise InputError(f"{what} holds booleans; give whole numbers")
@@ -159,7 +159,7 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
                 worst = max(exact, key=lambda v: max(v - high, low - v))
                 if not low <= worst <= high:
                     raise InputError(
-                        f"{what} has {str(worst)[:25]}, outside the accepted {low} to {high}"
+                        f"{what} has {str(worst)[:25]}, outside the accepted {low} to {high}{why}"
                     )
                 return np.array(exact, dtype=np.int64)
         floats = _numbers(column, name)
@@ -167,15 +167,15 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
             raise InputError(f"{what} has {int((~np.isfinite(floats)).sum())} missing value(s)")
         if not np.all(floats == np.round(floats)):
             raise InputError(f"{what} must hold whole numbers")
-        if np.any(np.abs(floats) >= FLOAT_EXACT):
+        if np.any(np.abs(floats) >= MAX_ROLLER_ID):  # 2^53 + 1 reads as 2^53
             raise InputError(
                 f"{what} has values of 2^53 or more written as floating point, which cannot "
-                "hold them exactly (ids would merge): write them as integers"
+                "hold them exactly (ids would merge)"
             )
         values = floats.astype(np.int64)
     if len(values) and (values.min() < low or values.max() > high):
         bad = values[(values < low) | (values > high)][0]
-        raise InputError(f"{what} has {int(bad)}, outside the accepted {low} to {high}")
+        raise InputError(f"{what} has {int(bad)}, outside the accepted {low} to {high}{why}")
     return values
 
 
@@ -227,7 +227,10 @@ def split_tracks(
     if len(table) == 0:
         raise InputError("the tracks table has no rows")
     frame = _whole_numbers(table["frame"], "frame", 0, MAX_FRAME)
-    particle = _whole_numbers(table["particle"], "particle", -(2**63), 2**63 - 1)
+    particle = _whole_numbers(
+        table["particle"], "particle", -MAX_ROLLER_ID, MAX_ROLLER_ID,
+        " (+-2^53, the roller ids of every table: tracks.parquet is an initial-conditions file)",
+    )  # fmt: skip
     raw = np.column_stack([_numbers(table[c], c) for c in ("x", "y")])
     with np.errstate(over="ignore", invalid="ignore"):
         xy = raw * float(pixel_size_um)
