@@ -10,27 +10,35 @@ from typing import Any
 import pandas as pd
 
 from reference_model import (
+    MOBILITIES,
     InitialConditions,
     InputError,
     RollerParameters,
     initial_conditions_from_frame,
+    unit_slip,
 )
 
 from ._io import read_json, read_table
+
+#: What a parameter file must state (``field_T`` is optional).
+REQUIRED_PARAMETERS = ("radius_m", *MOBILITIES)
 
 
 def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
     """Model parameters from a JSON file with a ``"parameters"`` object in SI units.
 
     A dataset's ``manifest.json`` and ``mqr-discover calibrate``'s ``calibration.json`` both
-    have one; so does a hand-written ``{"parameters": {"mu_r": 4e13}}`` (missing fields keep
-    their defaults).
+    have one; so does a hand-written ``{"parameters": {...}}``, which must state each of
+    :data:`REQUIRED_PARAMETERS` (none is defaulted: a missing one is refused by name);
+    ``field_T`` may be left out or ``null`` (each roller's own field).
 
     Raises
     ------
     InputError
         For a missing, unreadable or unbounded file (see ``mqr_discover._io.read_json``),
-        no ``parameters`` object, an unknown field or a value out of range.
+        no ``parameters`` object, an unknown field, a value out of range, a missing one, or a
+        field or radius outside the plausible (:func:`~reference_model.unit_slip`, which names
+        the unit likely typed instead).
     """
     payload = read_json(path, what="parameter file")
     values = payload.get("parameters") if isinstance(payload, dict) else None
@@ -51,9 +59,21 @@ def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
         raise InputError(f"{path}: parameter(s) {', '.join(bad)} must be numbers")
     cleaned: dict[str, Any] = {k: None if v is None else float(v) for k, v in values.items()}
     try:
-        return RollerParameters(**cleaned)
+        params = RollerParameters(**cleaned)
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from exc
+    missing = [k for k in REQUIRED_PARAMETERS if k not in values]
+    if missing:
+        raise InputError(
+            f"{path}: 'parameters' lacks {', '.join(missing)} (state each of "
+            f"{', '.join(REQUIRED_PARAMETERS)} in SI; none is defaulted)"
+        )
+    for name in ("field_T", "radius_m"):
+        value = getattr(params, name)
+        slip = None if value is None else unit_slip(name, value)
+        if slip is not None:
+            raise InputError(f"{path}: {slip}")
+    return params
 
 
 def read_initial_conditions(

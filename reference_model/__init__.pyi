@@ -35,11 +35,14 @@ from ._parameters import (
     DEFAULT_DT_S,
     DEFAULT_FIELD_T,
     LABEL_NAMES,
+    PLAUSIBLE_FIELD_T,
+    PLAUSIBLE_RADIUS_M,
     SCHEMES,
     Label,
     RollerParameters,
     Scheme,
     SimulationSettings,
+    unit_slip,
 )
 from ._robustness import label_flip_rate
 from ._schema import (
@@ -93,6 +96,8 @@ __all__ = [
     "PAM2_PER_AM2",
     "PARAMETER_SYMBOLS",
     "PARAMETER_UNITS",
+    "PLAUSIBLE_FIELD_T",
+    "PLAUSIBLE_RADIUS_M",
     "ROLLER_COLUMNS",
     "SCHEMA_VERSION",
     "SCHEMES",
@@ -141,5 +146,6 @@ __all__ = [
     "simulate_trajectories",
     "stable_settings",
     "trajectories_frame",
+    "unit_slip",
     "wrap_degrees",
 ]

@@ -32,6 +32,37 @@ MAX_SAMPLE_INTERVALS = 100_000_000
 CALIBRATED_MOBILITY = 5e13
 
 
+#: Plausible field magnitudes B0 of these experiments [T] (0.1 to 100 mT) and particle radii
+#: [m] (0.1 to 100 µm): a parameter file's value outside them is a unit typed wrong
+#: (:func:`unit_slip`).
+PLAUSIBLE_FIELD_T = (1e-4, 0.1)
+PLAUSIBLE_RADIUS_M = (1e-7, 1e-4)
+
+#: The units a field or a radius is typed in by mistake, with their factor to SI.
+_SLIPS: dict[str, tuple[tuple[str, float], ...]] = {
+    "field_T": (("mT", 1e-3), ("gauss", 1e-4), ("uT", 1e-6)),
+    "radius_m": (("um", 1e-6), ("mm", 1e-3), ("nm", 1e-9)),
+}
+
+
+def unit_slip(name: str, value: float) -> str | None:
+    """Why ``value`` of ``field_T`` or ``radius_m`` is implausible, naming the likely slip of
+    unit, or None when it lies in :data:`PLAUSIBLE_FIELD_T` / :data:`PLAUSIBLE_RADIUS_M`.
+
+    >>> unit_slip("field_T", 11.2)
+    'field_T 11.2 T is outside 0.0001 to 0.1 T: typed in mT? (11.2 mT is 0.0112 T)'
+    """
+    low, high = PLAUSIBLE_FIELD_T if name == "field_T" else PLAUSIBLE_RADIUS_M
+    if low <= value <= high:
+        return None
+    unit = "T" if name == "field_T" else "m"
+    text = f"{name} {value:g} {unit} is outside {low:g} to {high:g} {unit}"
+    for slip, factor in _SLIPS[name]:
+        if low <= value * factor <= high:
+            return f"{text}: typed in {slip}? ({value:g} {slip} is {value * factor:g} {unit})"
+    return text
+
+
 class Label(enum.IntEnum):
     """Motion class of a trajectory; the integer is the code stored in arrays."""
 

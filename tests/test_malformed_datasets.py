@@ -209,6 +209,47 @@ def test_hostile_parameter_files_are_one_line(tmp_path, capsys, no_simulation, t
         read_parameters(path)
 
 
+#: A complete parameter file's parameters (SI).
+FULL = {"radius_m": 10.8e-6, "field_T": None, "mu_r": 4e13, "mu_perp": 5e13, "mu_t": 5e13}
+
+
+@pytest.mark.parametrize(
+    ("parameters", "expected"),
+    [
+        ({k: v for k, v in FULL.items() if k != "mu_perp"}, "'parameters' lacks mu_perp"),
+        ({}, "'parameters' lacks radius_m, mu_r, mu_perp, mu_t"),
+        ({"mu_r": 4e13}, "'parameters' lacks radius_m, mu_perp, mu_t"),
+        ({**FULL, "field_T": 11.2}, "field_T 11.2 T is outside 0.0001 to 0.1 T: typed in mT?"),
+        ({**FULL, "field_T": 112.0}, "field_T 112 T is outside 0.0001 to 0.1 T: typed in gauss?"),
+        ({**FULL, "field_T": 5.0}, "field_T 5 T is outside 0.0001 to 0.1 T"),
+        ({**FULL, "radius_m": 10.8}, "radius_m 10.8 m is outside 1e-07 to 0.0001 m: typed in um?"),
+        (
+            {**FULL, "radius_m": 0.0108},
+            "radius_m 0.0108 m is outside 1e-07 to 0.0001 m: typed in mm?",
+        ),
+    ],
+)
+def test_incomplete_or_implausible_parameter_files_are_one_line(
+    tmp_path, capsys, no_simulation, parameters, expected
+):
+    """A missing mobility was silently the default; a field in mT or gauss, a radius in um,
+    was simulated as given."""
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"parameters": parameters}))
+    before = snapshot(tmp_path)
+    assert run(*GENERATE, "--parameters", str(path), "--out", str(tmp_path / "o")) == 2
+    assert_one_line_error(capsys.readouterr().err, expected, str(path))
+    assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        read_parameters(path)
+    assert read_parameters(_written(tmp_path / "full.json", FULL)).mu_r == 4e13  # the control
+
+
+def _written(path: Path, parameters: dict) -> Path:
+    path.write_text(json.dumps({"parameters": parameters}))
+    return path
+
+
 @pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
 def test_inputs_that_are_not_regular_files_are_refused_at_once(
     tmp_path, capsys, no_simulation, kind
@@ -228,7 +269,7 @@ def test_inputs_that_are_not_regular_files_are_refused_at_once(
 def test_an_input_inside_out_is_never_replaced(dataset, tmp_path, capsys, no_simulation):
     out = tmp_path / "D"
     shutil.copytree(dataset, out)
-    (out / "calibration.json").write_text(json.dumps({"parameters": {"mu_r": 4e13}}))
+    (out / "calibration.json").write_text(json.dumps({"parameters": FULL}))
     pd.read_parquet(out / "rollers.parquet").head(3).to_csv(out / "ic.csv", index=False)
     (out / "t.csv").write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
     before = snapshot(out)

@@ -286,3 +286,73 @@ def test_a_file_that_is_not_hdf5_is_one_line(tmp_path, capsys):
     bad = tmp_path / "linked.h5"
     bad.write_text("frame,particle,x,y\n")
     refused(tmp_path, capsys, "--tracks", str(bad), *BASE, expected=(str(bad), "HDF5"))
+
+
+# --- plausibility: options that run but are likely slips ------------------------------------
+
+
+def _warned(tmp_path: Path, capsys, table: str, *args: str, quiet: bool) -> tuple[str, str]:
+    """``tracks`` exits 0; its (stdout, stderr). Warnings go to stderr, ``--quiet`` or not."""
+    out = tmp_path / ("q" if quiet else "v")
+    assert run("tracks", "--tracks", table, *args, "--bootstrap", "0",
+               *(["--quiet"] if quiet else []), "--out", str(out)) == 0  # fmt: skip
+    captured = capsys.readouterr()
+    assert "warning" not in captured.out, captured.out
+    return captured.out, captured.err
+
+
+def _options(**changes: str) -> list[str]:
+    values = {"--frame-interval-s": str(DT), "--pixel-size-um": str(PIXEL), "--frequency-hz": "1.5"}
+    values.update(changes)
+    return [x for kv in values.items() for x in kv]
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        (
+            {"--field-mT": "112"},
+            "--field-mT 112 is outside the 0.1 to 100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)",
+        ),
+        ({"--frame-interval-s": "25"}, "is 25 the frame rate? (--fps 25 gives"),
+        ({"--pixel-size-um": "650"}, "is the pixel size in nm? (--pixel-size-um 0.65 gives"),
+    ],
+)
+def test_implausible_options_are_warned_on_stderr_naming_the_slip(
+    good, tmp_path, capsys, changes, expected
+):
+    table = _csv(tmp_path, good)
+    for quiet in (True, False):
+        _, err = _warned(tmp_path, capsys, table, *_options(**changes), quiet=quiet)
+        lines = [line for line in err.splitlines() if expected in line]
+        assert len(lines) == 1 and lines[0].startswith("mqr-discover: warning: "), err
+
+
+def test_the_plausible_options_warn_about_nothing(good, tmp_path, capsys):
+    _, err = _warned(tmp_path, capsys, _csv(tmp_path, good), *_options(), quiet=True)
+    assert "warning" not in err, err
+
+
+def test_a_jump_inside_a_track_skips_the_particle_naming_it_and_the_frame(good, tmp_path, capsys):
+    table = good.copy()
+    first = sorted(table["particle"].unique())[0]
+    rows = table.index[(table["particle"] == first) & (table["frame"] >= 20)]
+    table.loc[rows, "x"] += 2000.0  # another particle linked in from frame 20 on
+    _, err = _warned(tmp_path, capsys, _csv(tmp_path, table), *_options(), quiet=True)
+    line = next(line for line in err.splitlines() if "jumps" in line)
+    assert line.startswith("mqr-discover: warning: ") and f"particle {first}" in line
+    assert "at frame 20" in line and "skipped" in line
+    skipped = pd.read_csv(tmp_path / "q" / "skipped.csv")
+    assert first in skipped["particle"].to_numpy()
+    assert first not in pd.read_parquet(tmp_path / "q" / "tracks.parquet")["particle"].to_numpy()
+
+
+def test_a_field_given_twice_is_refused(good, tmp_path, capsys):
+    """--field-mT silently replaced the field of --parameters."""
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"parameters": {"radius_m": 10.8e-6, "field_T": 6e-3,
+                                               "mu_r": 5e13, "mu_perp": 5e13, "mu_t": 5e13}}))  # fmt: skip
+    table = _csv(tmp_path, good)
+    refused(tmp_path, capsys, "--tracks", table, *BASE, "--parameters", str(path),
+            "--field-mT", "11.2", "--infer",
+            expected=("fix the field at 6 mT", "--field-mT gives 11.2 mT", "give one or the other"))  # fmt: skip

@@ -10,7 +10,7 @@ import click
 from .._io import InputError, check_output
 from ..anomaly._settings import DEFAULT_SETTINGS
 from ..features import FEATURE_SETS
-from ._common import force_option, out_option, seed_option, threads_option
+from ._common import echo_summary, force_option, out_option, seed_option, threads_option
 
 #: What training writes, in the order the command lists it.
 _TRAINING_FILES = (
@@ -86,7 +86,7 @@ def _train(opts: dict[str, Any]) -> None:
     others = [load_dataset(d) for d in opts["compare_with"]]
     fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
     out = fit.save(opts["out"], force=opts["force"], compare_with=others)
-    click.echo(fit.summary())
+    echo_summary(fit.summary())
     for name in _TRAINING_FILES:
         if (out / name).is_file():
             click.echo(f"{name:<22} {out / name}")

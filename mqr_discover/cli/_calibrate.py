@@ -22,6 +22,7 @@ from ._common import (
     SEED,
     FloatList,
     command_line,
+    echo_summary,
     force_option,
     orientation_option,
     out_option,
@@ -217,7 +218,7 @@ def calibrate(**opts: Any) -> None:
         progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
         command=command_line(),
     )
-    click.echo(result.summary())
+    echo_summary(result.summary())
     click.echo(f"-> {opts['out']}/calibration.json, calibration.png")
 
 
@@ -251,5 +252,5 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
         command=command_line(),
     )
     out = result.save(opts["out"], force=opts["force"])
-    click.echo(result.summary())
+    echo_summary(result.summary())
     click.echo(f"-> {out}/calibration.json, calibration.png")

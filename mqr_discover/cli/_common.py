@@ -251,6 +251,22 @@ def one_line(message: object) -> str:
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
+#: How a result's summary marks a warning line.
+WARNING_PREFIX = "warning: "
+
+
+def echo_summary(text: str) -> None:
+    """Print a result's summary: its ``warning: ...`` lines on stderr (as
+    ``mqr-discover: warning: ...``, like every warning, whatever ``--quiet`` says), the rest on
+    stdout."""
+    for line in text.splitlines():
+        if line.lstrip().startswith(WARNING_PREFIX):
+            warning = line.lstrip()[len(WARNING_PREFIX) :]
+            click.echo(f"mqr-discover: warning: {one_line(warning)}", err=True)
+        else:
+            click.echo(line)
+
+
 def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
     click.echo(f"mqr-discover: error: {one_line(message)}", err=True)

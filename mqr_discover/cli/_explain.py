@@ -9,7 +9,7 @@ import click
 
 from .._io import check_output
 from ..explanation._settings import FIGURE_FILE, JSON_FILE, REPORT_FILE, ExplainSettings
-from ._common import force_option, out_option, seed_option, threads_option
+from ._common import echo_summary, force_option, out_option, seed_option, threads_option
 
 _DEFAULTS = ExplainSettings()
 
@@ -50,6 +50,6 @@ def explain(**opts: Any) -> None:
     settings = ExplainSettings(train_field_mT=opts["train_field_mT"], n_boot=opts["n_boot"])
     result = run(list(opts["data"]), settings, seed=opts["seed"])
     out = result.save(opts["out"], force=opts["force"])
-    click.echo(result.summary())
+    echo_summary(result.summary())
     for name in (REPORT_FILE, JSON_FILE, FIGURE_FILE):
         click.echo(f"{name:<13} {out / name}")

@@ -13,7 +13,7 @@ from .._io import check_output
 
 # Light modules (no pysindy): the defaults come from the settings, never typed twice.
 from ..sindy._settings import FORMULATIONS, LIBRARIES, TRUTHS, FitOptions, SindySettings
-from ._common import SEED, FloatList, fail, force_option, out_option, threads_option
+from ._common import SEED, FloatList, echo_summary, fail, force_option, out_option, threads_option
 
 _RUN = FitOptions()
 _EST = SindySettings()
@@ -93,5 +93,5 @@ def fit_sindy(**opts: Any) -> None:
         fit.save(opts["out"], force=opts["force"])
     except (InputError, FileExistsError) as exc:
         fail(str(exc))
-    click.echo(fit.summary())
+    echo_summary(fit.summary())
     click.echo(f"-> {opts['out']} (sindy.json, equations.txt, rollout.png)")

@@ -9,7 +9,15 @@ from typing import Any
 import click
 
 from ..sweep._settings import SweepSettings
-from ._common import Terminated, command_line, fail, force_option, out_option, threads_option
+from ._common import (
+    Terminated,
+    command_line,
+    echo_summary,
+    fail,
+    force_option,
+    out_option,
+    threads_option,
+)
 
 _DEFAULTS = SweepSettings()
 
@@ -76,4 +84,4 @@ def sweep(**opts: Any) -> None:
     except Terminated as exc:
         exc.outcome = stop_note(getattr(exc, "__notes__", None))
         raise
-    click.echo(result.summary())
+    echo_summary(result.summary())

@@ -13,6 +13,7 @@ from reference_model import InputError
 from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
 from ._common import (
+    echo_summary,
     force_option,
     out_option,
     physics_options,
@@ -233,5 +234,5 @@ def tracks(**opts: Any) -> None:
     )
     result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
     result.save(opts["out"], force=opts["force"])
-    click.echo(result.summary())
+    echo_summary(result.summary())
     click.echo(f"-> {opts['out']}")

@@ -28,6 +28,9 @@ IntArray = NDArray[np.int64]
 TRACK_COLUMNS = ("frame", "particle", "x", "y")
 #: Largest frame number accepted (a year of frames at 30 per second).
 MAX_FRAME = 10**9
+#: A step between frames this many times the particle's median step is a jump (two particles
+#: linked as one, or a spot lost to a neighbour): the particle is skipped, the jump named.
+JUMP_FACTOR = 20.0
 #: Largest |position| accepted [µm] (1 km): beyond it the model's arithmetic loses meaning.
 MAX_POSITION_UM = 1e9
 
@@ -209,7 +212,8 @@ def split_tracks(
         Usable particles, by increasing particle id.
     skipped : list of Skipped
         Particles with fewer than ``min_frames`` frames, a long gap, a repeated frame, or a
-        missing (NaN) or out-of-range position, each with its reason.
+        missing (NaN) or out-of-range position, or a jump between frames (:data:`JUMP_FACTOR`;
+        the reason names the frame), each with its reason.
 
     Raises
     ------
@@ -289,4 +293,21 @@ def _problem(
             f"size), e.g. {value:.3g} um at frame {int(frames[huge][0])}: check the coordinates "
             "and --pixel-size-um"
         )
-    return None
+    return _jump(frames, xy)
+
+
+def _jump(frames: IntArray, xy: FloatArray) -> str | None:
+    """The first jump inside a track (:data:`JUMP_FACTOR`), or None."""
+    step = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(frames)
+    typical = float(np.median(step)) if len(step) else 0.0
+    if not typical > 0:
+        return None
+    jumps = np.flatnonzero(step > JUMP_FACTOR * typical)
+    if not len(jumps):
+        return None
+    k = int(jumps[0])
+    return (
+        f"jumps {step[k] * (frames[k + 1] - frames[k]):.3g} um at frame {int(frames[k + 1])}, "
+        f"{step[k] / typical:.0f} times its median step: two particles linked as one? (skipped "
+        f"whole; relink, or split the track there; {len(jumps)} jump(s))"
+    )

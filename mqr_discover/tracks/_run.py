@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from reference_model import (
     LABEL_NAMES,
+    MT_PER_T,
     InputError,
     RollerParameters,
     SimulationSettings,
@@ -29,6 +30,7 @@ from reference_model import (
 )
 
 from ..modes._tracks import track_mode_columns
+from . import _plausible as plausible
 from ._diagnose import fits as fits_warning
 from ._diagnose import fragments as fragments_warning
 from ._diagnose import labels as labels_warning
@@ -371,13 +373,26 @@ def analyze_tracks(
     """
     start = time.perf_counter()
     params = params or RollerParameters()
+    fixed = params.field_T
+    given = settings.field_mT
+    if given is not None and fixed is not None and not math.isclose(given, fixed * MT_PER_T):
+        raise InputError(
+            f"the parameters fix the field at {fixed * MT_PER_T:g} mT but --field-mT gives "
+            f"{given:g} mT: give one or the other"
+        )
     source = None if isinstance(tracks, pd.DataFrame) else os.fspath(tracks)
     table = tracks if isinstance(tracks, pd.DataFrame) else read_tracks_table(tracks)
     usable, skipped = split_tracks(
         table, pixel_size_um=settings.pixel_size_um, min_frames=settings.min_frames,
         max_gap_frames=settings.max_gap_frames,
     )  # fmt: skip
-    warnings: list[str] = []
+    warnings: list[str] = [w for w in (plausible.field(settings.field_mT),) if w]
+    jumped = [s for s in skipped if s.reason.startswith("jumps")]
+    if jumped:
+        others = (
+            f" ({len(jumped) - 1} more particle(s) skipped for a jump)" if len(jumped) > 1 else ""
+        )
+        warnings.append(f"particle {jumped[0].particle} {jumped[0].reason}{others}")
     n_short = sum(s.n_frames < settings.min_frames for s in skipped)
     frame, particle, xy = _frame_columns(table, settings)
     fragment_warning = fragments_warning(
@@ -390,6 +405,11 @@ def analyze_tracks(
         raise InputError(f"no particle can be analysed ({len(skipped)} skipped; {reasons}){extra}")
     if fragment_warning:
         warnings.append(fragment_warning)
+    speed_warning = plausible.speeds(
+        usable, frame_interval_s=settings.frame_interval_s, pixel_size_um=settings.pixel_size_um
+    )
+    if speed_warning:
+        warnings.append(speed_warning)
     settings.check_memory(max(t.span for t in usable))
     field_mT = settings.field_mT
     if field_mT is None:
