@@ -128,7 +128,23 @@ def test_full_disk_is_one_line_and_leaves_nothing(tmp_path):
     proc = cli_process("generate", *TINY, "--out", str(tmp_path / "d"), preexec_fn=small_files)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 2
-    assert_one_line_error(err, "File too large")
+    assert_one_line_error(err, f"[Errno 27] File too large: {tmp_path / 'd'}")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("code", "reason"), [(28, "No space left on device"), (27, "File too large")]
+)
+def test_a_write_that_fails_names_the_output(tmp_path, capsys, monkeypatch, code, reason):
+    """A full disk said "[Errno 28] Error writing bytes to file. Detail: ...", without a path."""
+    import pyarrow.parquet as pq
+
+    def full(self, *args, **kwargs):
+        raise OSError(code, f"Error writing bytes to file. Detail: [errno {code}] {reason}")
+
+    monkeypatch.setattr(pq.ParquetWriter, "write_table", full)
+    assert run("generate", *TINY, "--out", str(tmp_path / "d")) == 2
+    refused(capsys, f"[Errno {code}] {reason}: {tmp_path / 'd'}")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -349,6 +349,21 @@ def _discard(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
+def with_path(exc: OSError, path: PathLike) -> OSError:
+    """``exc`` with ``path`` as its file name when it names none (a write that fails for a
+    full disk, ENOSPC, or a file size limit, EFBIG, names no file): the error then says where.
+
+    The message keeps the ``[Errno N]`` and the reason, without the details a library appends
+    (pyarrow's "Error writing bytes to file. Detail: ...").
+    """
+    code = exc.errno
+    if exc.filename is not None or code is None:  # named, or a message of this package's own
+        return exc
+    out = OSError(code, os.strerror(code), os.fspath(path))
+    out.__cause__ = exc
+    return out
+
+
 @contextmanager
 def atomic_directory(
     out: PathLike, *, force: bool = False, input_paths: Iterable[PathLike | None] = ()
@@ -390,6 +405,10 @@ def atomic_directory(
         yield staging
         _check_inputs(out, out, input_paths)  # inputs read while the output was built
         _publish(staging, out, force=force, directory=True)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)
+        _remove_dirs(created)
+        raise with_path(exc, out) from exc
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         _remove_dirs(created)
@@ -422,6 +441,10 @@ def atomic_file(
             os.rename(staging, out)
         with suppress(OSError):
             _fsync(out.parent, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError as exc:
+        staging.unlink(missing_ok=True)
+        _remove_dirs(created)
+        raise with_path(exc, out) from exc
     except BaseException:
         staging.unlink(missing_ok=True)
         _remove_dirs(created)

@@ -17,7 +17,7 @@ import os
 from pathlib import Path
 
 # The staging name of the atomic writer, so that stale files are recognised by the same rule.
-from ._atomic import _staging_path
+from ._atomic import _staging_path, with_path
 
 
 def _sync_directory(directory: Path) -> None:
@@ -51,6 +51,9 @@ def replace_file(path: str | os.PathLike[str], data: bytes) -> Path:
         finally:
             os.close(fd)
         os.replace(staging, path)
+    except OSError as exc:
+        staging.unlink(missing_ok=True)
+        raise with_path(exc, path) from exc
     except BaseException:
         staging.unlink(missing_ok=True)
         raise
@@ -73,5 +76,7 @@ def append_line(path: str | os.PathLike[str], line: str) -> None:
         if os.write(fd, data) != len(data):  # pragma: no cover - a full disk mid-line
             raise OSError(f"short write to {path}")
         os.fsync(fd)
+    except OSError as exc:
+        raise with_path(exc, path) from exc
     finally:
         os.close(fd)

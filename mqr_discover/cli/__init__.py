@@ -67,8 +67,13 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 def _os_error(exc: OSError) -> str:
+    """``[Errno N] reason: path`` (the path unquoted), or what the error says."""
     if exc.strerror and exc.filename:
-        return f"{exc.strerror}: {exc.filename}"
+        errno = f"[Errno {exc.errno}] " if exc.errno is not None else ""
+        name = exc.filename
+        return (
+            f"{errno}{exc.strerror}: {os.fsdecode(name) if isinstance(name, str | bytes) else name}"
+        )
     return str(exc) or type(exc).__name__
 
 
