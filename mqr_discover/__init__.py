@@ -17,9 +17,17 @@ Every public name is imported on first use (SPEC 1 lazy loading, declared in
 ``__init__.pyi``): ``import mqr_discover`` is instant, and a command loads only what it needs.
 """
 
+from typing import Any as _Any
+
 import lazy_loader as _lazy
 
-from reference_model import __version__
-
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+_getattr, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
 __all__ += ["__version__"]
+
+
+def __getattr__(name: str) -> _Any:
+    if name == "__version__":  # on first use, as reference_model's
+        import reference_model
+
+        return reference_model.__version__
+    return _getattr(name)

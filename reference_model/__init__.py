@@ -10,17 +10,27 @@ continuous-time limit (``scheme="rk4"``, the default). Everything is in SI units
 >>> result.label_names[:3]  # doctest: +SKIP
 """
 
-import importlib.metadata as _metadata
+from typing import Any as _Any
 
 import lazy_loader as _lazy
 
-try:
-    #: Version of the ``mqr-discover`` distribution this package ships in (from pyproject.toml).
-    __version__ = _metadata.version("mqr-discover")
-except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
-    __version__ = "0+unknown"
-
 # Public names are those of __init__.pyi, each imported on first use: the simulation kernels
 # (Numba) and the tables (pandas) load only when a caller needs them.
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+_getattr, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
 __all__ += ["__version__"]
+
+
+def __getattr__(name: str) -> _Any:
+    if name == "__version__":  # on first use: importlib.metadata is a tenth of a second
+        return _version()
+    return _getattr(name)
+
+
+def _version() -> str:
+    """Version of the ``mqr-discover`` distribution this package ships in (pyproject.toml)."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("mqr-discover")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a source tree
+        return "0+unknown"

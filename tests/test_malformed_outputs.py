@@ -8,6 +8,7 @@ import resource
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -248,6 +249,44 @@ def test_sigterm_cleans_up(tmp_path):
     assert line.strip() == "mqr-discover: terminated (SIGTERM); partial output removed"
     assert rest == ""
     assert list(tmp_path.iterdir()) == []  # how fast: bench/robustness.py
+
+
+def _default_sigint() -> None:  # a child of a shell's background job would ignore SIGINT
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def test_ctrl_c_mid_run_is_one_line_and_exit_130(tmp_path):
+    """Ctrl-C went through click: an empty line, "aborted", exit code 1."""
+    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"), preexec_fn=_default_sigint)
+    _wait_for_staging(tmp_path, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err == "mqr-discover: interrupted (Ctrl-C); partial output removed\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("module", ["click", "reference_model", "threading"])
+def test_ctrl_c_while_the_modules_are_imported_is_one_line_and_exit_130(module):
+    """A Ctrl-C during the imports at start-up was a traceback: the console entry point now
+    imports the command line inside its handler. The signal arrives as ``module`` is imported."""
+    code = (
+        "import builtins, os, signal\n"
+        "real = builtins.__import__\n"
+        "def imp(name, *args, **kwargs):\n"
+        f"    if name == {module!r}:\n"
+        "        os.kill(os.getpid(), signal.SIGINT)\n"
+        "    return real(name, *args, **kwargs)\n"
+        "builtins.__import__ = imp\n"
+        "from mqr_discover.cli import entry_point\n"
+        "entry_point()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True,
+                          text=True, env=env, timeout=120, preexec_fn=_default_sigint)  # fmt: skip
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == "mqr-discover: interrupted (Ctrl-C) while starting\n"
+    assert proc.stdout == ""
 
 
 def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path):
