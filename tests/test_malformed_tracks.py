@@ -356,3 +356,21 @@ def test_a_field_given_twice_is_refused(good, tmp_path, capsys):
     refused(tmp_path, capsys, "--tracks", table, *BASE, "--parameters", str(path),
             "--field-mT", "11.2", "--infer",
             expected=("fix the field at 6 mT", "--field-mT gives 11.2 mT", "give one or the other"))  # fmt: skip
+
+
+def test_calibrate_tracks_names_a_recording_it_drops():
+    """A recording whose particles were all left out informed nothing, and nothing said so."""
+    from types import SimpleNamespace as Outcome
+
+    from mqr_discover.cli._calibrate import dropped_recordings
+
+    particles = [
+        Outcome(recording=0, informs=True, reason=None),
+        Outcome(recording=1, informs=False, reason="beyond max_particles 2"),
+        Outcome(recording=1, informs=False, reason="chi2/dof 40 beyond the inlier bound"),
+    ]
+    lines = dropped_recordings(["runs/a", "runs/b"], particles)
+    assert len(lines) == 1
+    assert "recording runs/b was dropped" in lines[0] and "2 particle(s)" in lines[0]
+    assert "beyond max_particles 2" in lines[0]
+    assert dropped_recordings(["runs/a"], particles[:1]) == []

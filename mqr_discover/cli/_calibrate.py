@@ -253,4 +253,31 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
     )
     out = result.save(opts["out"], force=opts["force"])
     echo_summary(result.summary())
+    for line in dropped_recordings(result.sources, result.particles):
+        click.echo(f"mqr-discover: warning: {line}", err=True)
     click.echo(f"-> {out}/calibration.json, calibration.png")
+
+
+def dropped_recordings(sources: list[str], particles: list[Any]) -> list[str]:
+    """A warning for each recording that informs the fit with no particle (all of them left
+    out: beyond ``max_particles``, or not fitted within their noise), naming it.
+
+    Parameters
+    ----------
+    sources : list of str
+        The tracks directories, in the order of the recordings.
+    particles : list of ParticleOutcome
+        Each particle's outcome (``recording``, ``informs``, ``reason``).
+    """
+    lines = []
+    for index, path in enumerate(sources):
+        own = [p for p in particles if p.recording == index]
+        if any(p.informs for p in own):
+            continue
+        reasons = sorted({str(p.reason) for p in own if p.reason})
+        why = f" ({'; '.join(reasons[:2])})" if reasons else ""
+        lines.append(
+            f"recording {path} was dropped: none of its {len(own)} particle(s) informs the "
+            f"ratios{why}; they rest on the other recordings (calibration.json 'particles')"
+        )
+    return lines
