@@ -161,6 +161,8 @@ force_option = click.option(
 )
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
+#: The model's default parameters, whose values the help texts show.
+_DEFAULTS = RollerParameters()
 
 
 def physics_options(func: F) -> F:
@@ -171,14 +173,15 @@ def physics_options(func: F) -> F:
             "parameters_file",
             type=click.Path(dir_okay=False, path_type=Path),
             help="JSON file with the model parameters: a calibration.json, a dataset's "
-            'manifest.json, or {"parameters": {...}} in SI (radius_m, field_T, mu_r, mu_perp, '
-            "mu_t). Single options below override it.",
+            'manifest.json, or {"parameters": {...}} in SI stating each of radius_m, mu_r, '
+            "mu_perp, mu_t (field_T optional: each roller's own field). Single options below "
+            "override it.",
         ),
         click.option(
             "--mobility",
             type=_POSITIVE,
             help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
-            "common mobility 5e13 of the model's defaults).",
+            f"common mobility {_DEFAULTS.mu_r:g} of the model's defaults).",
         ),
         click.option(
             "--mobility-roll",
@@ -195,7 +198,11 @@ def physics_options(func: F) -> F:
             type=_POSITIVE,
             help="Tangential mobility mu_t (translation) [1/(N m s)].",
         ),
-        click.option("--radius-um", type=_POSITIVE, help="Particle radius a [um] (default 10.8)."),
+        click.option(
+            "--radius-um",
+            type=_POSITIVE,
+            help=f"Particle radius a [um] (default {_DEFAULTS.radius_m * UM_PER_M:g}).",
+        ),
     ]
     for option in reversed(options):
         func = option(func)

@@ -117,12 +117,13 @@ formats: docs/file-format.md.
     "--keep-trajectories",
     type=click.IntRange(min=0),
     help="Trajectories kept per frequency and field, half anomalous where there are any "
-    "(default 4; sindy 8).",
+    f"(default {_PAPER.keep_per_frequency}; sindy {PRESETS['sindy'].keep_per_frequency}).",
 )
 @click.option(
     "--trajectory-interval",
     type=click.FloatRange(min=0, min_open=True),
-    help="Interval of kept trajectories [s] (default: the 0.01 s label interval; sindy 0.005).",
+    help=f"Interval of kept trajectories [s] (default: the {_PAPER.settings.sample_interval_s:g} "
+    f"s label interval; sindy {PRESETS['sindy'].trajectory_interval_s:g}).",
 )
 @threads_option(pass_value=True)
 @force_option

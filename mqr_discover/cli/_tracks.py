@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from reference_model import InputError
+from reference_model import InputError, RollerParameters
 
 from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
@@ -96,7 +96,10 @@ class Phase(click.ParamType):
     help="Frequency of the clockwise rotating field [Hz].",
 )
 @click.option(
-    "--field-mT", "field_mT", type=_POSITIVE, help="Field magnitude B0 [mT] (default 11.2)."
+    "--field-mT",
+    "field_mT",
+    type=_POSITIVE,
+    help=f"Field magnitude B0 [mT] (default {RollerParameters().default_field_mT:g}).",
 )
 @click.option(
     "--field-phase-deg",
