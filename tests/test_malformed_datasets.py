@@ -245,6 +245,22 @@ def test_incomplete_or_implausible_parameter_files_are_one_line(
     assert read_parameters(_written(tmp_path / "full.json", FULL)).mu_r == 4e13  # the control
 
 
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [("10.8e-6", "typed in m? (1.08e-05 m is 10.8 um)"), ("10800", "typed in nm? (10800 nm is 10.8 um)"),
+     ("1e6", "1e+06 um is outside the 0.1 to 100 um")],
+)  # fmt: skip
+def test_a_radius_in_another_unit_is_refused_naming_it(tmp_path, capsys, no_simulation, value,
+                                                       expected):  # fmt: skip
+    target = tmp_path / "t.csv"
+    target.write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
+    for args in ([*GENERATE], ["calibrate", "--target", str(target), "--quiet"]):
+        capsys.readouterr()
+        assert run(*args, "--radius-um", value, "--out", str(tmp_path / "o")) == 2, args
+        assert_one_line_error(capsys.readouterr().err, "--radius-um", expected)
+    assert not (tmp_path / "o").exists()
+
+
 def _written(path: Path, parameters: dict) -> Path:
     path.write_text(json.dumps({"parameters": parameters}))
     return path
@@ -329,6 +345,14 @@ MANIFEST_CASES: dict[str, tuple[Callable[[dict], None], str]] = {
         "state all three mobilities or none",
     ),
     "a null radius": (lambda m: m["parameters"].update(radius_m=None), "radius_m is null"),
+    "a radius typed in um": (
+        lambda m: m["parameters"].update(radius_m=10.8),
+        "radius_m 10.8 m is outside 1e-07 to 0.0001 m: typed in um?",
+    ),
+    "a field typed in mT": (
+        lambda m: m["parameters"].update(field_T=11.2),
+        "field_T 11.2 T is outside 0.0001 to 0.1 T: typed in mT?",
+    ),
     "no label threshold": (lambda m: m.pop("label_threshold_deg"), "'label_threshold_deg'"),
     "counts that contradict the table": (
         lambda m: m.update(counts={**m["counts"], "regular": m["counts"]["regular"] + 1}),

@@ -30,6 +30,7 @@ from reference_model import (
     count_labels,
     initial_conditions_from_frame,
     moment_angles,
+    unit_slip,
 )
 
 from .._io import (
@@ -366,6 +367,11 @@ def load_dataset(
     if trajectories_path.exists():
         trajectories = read_parquet(trajectories_path, TRAJECTORY_FILE_COLUMNS)
     manifest = Manifest.from_dict(complete_manifest(raw, table, trajectories), where)
+    for name in ("radius_m", "field_T"):  # a unit typed wrong in a manifest written elsewhere
+        value = getattr(manifest.params, name)
+        slip = None if value is None else unit_slip(name, value)
+        if slip is not None:
+            raise InputError(f"{where}: parameters: {slip}")
     if need_mobilities and not manifest.mobilities_stated:
         raise InputError(
             f"{where}: the mobilities mu_r, mu_perp, mu_t are null (unknown), and this command "

@@ -26,6 +26,7 @@ from ._common import (
     force_option,
     orientation_option,
     out_option,
+    radius_m,
     seed_option,
     threads_option,
 )
@@ -182,7 +183,7 @@ def calibrate(**opts: Any) -> None:
 
     base = _PARAMETERS
     if opts["radius_um"] is not None:
-        base = base.replace(radius_m=opts["radius_um"] / UM_PER_M)
+        base = base.replace(radius_m=radius_m(opts["radius_um"]))
     if opts["field_mT"] is not None:
         base = base.replace(field_T=opts["field_mT"] / MT_PER_T)
     field_bounds = _bounds(opts["field_bounds_mT"], "--field-bounds-mT") or _FIELD_BOUNDS_MT

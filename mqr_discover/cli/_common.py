@@ -13,7 +13,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import ORIENTATIONS, UM_PER_M, RollerParameters
+from reference_model import ORIENTATIONS, PLAUSIBLE_RADIUS_M, UM_PER_M, RollerParameters
 
 EXIT_BAD_INPUT = 2
 
@@ -235,10 +235,28 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
         if opts.get(option) is not None:
             changes[name] = opts[option]
     if opts.get("radius_um") is not None:
-        changes["radius_m"] = opts["radius_um"] / UM_PER_M
-        if changes["radius_m"] == 0:
-            raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
+        changes["radius_m"] = radius_m(opts["radius_um"])
     return base.replace(**changes)
+
+
+def radius_m(radius_um: float) -> float:
+    """``--radius-um`` in metres, refused when it is no plausible particle radius (0.1 to
+    100 µm, :data:`~reference_model.PLAUSIBLE_RADIUS_M`), naming the unit likely typed."""
+    value = radius_um / UM_PER_M
+    if value == 0:
+        raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
+    low, high = (b * UM_PER_M for b in PLAUSIBLE_RADIUS_M)
+    if not low <= radius_um <= high:
+        hint = ""
+        if low <= radius_um * UM_PER_M <= high:
+            hint = f": typed in m? ({radius_um:g} m is {radius_um * UM_PER_M:g} um)"
+        elif low <= radius_um * 1e-3 <= high:
+            hint = f": typed in nm? ({radius_um:g} nm is {radius_um * 1e-3:g} um)"
+        raise click.BadParameter(
+            f"{radius_um:g} um is outside the {low:g} to {high:g} um of these particles{hint}",
+            param_hint="--radius-um",
+        )
+    return value
 
 
 class Terminated(SystemExit):
