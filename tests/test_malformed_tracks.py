@@ -259,7 +259,7 @@ def test_a_fitting_window_too_short_names_the_option_and_the_range(window, good,
     assert "duration_s" not in line
 
 
-@pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999"])
+@pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999", str(2**53 + 1)])
 def test_figure_particles_must_be_whole_ids(value, good, tmp_path, capsys):
     refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", value,
             expected=("--figure-particles",))  # fmt: skip

@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from reference_model import InputError, RollerParameters
+from reference_model import MAX_ROLLER_ID, InputError, RollerParameters
 
 from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
@@ -46,10 +46,8 @@ class IdList(click.ParamType):
                 self.fail(
                     f"{text!r} is not a whole particle id (give ids such as 3,17,42)", param, ctx
                 )
-            if not -(2**63) <= number < 2**63:
-                self.fail(
-                    f"{text} is outside the particle ids a table can hold (int64)", param, ctx
-                )
+            if abs(number) > MAX_ROLLER_ID:
+                self.fail(f"{text} is outside the particle ids (within +-2^53)", param, ctx)
             out.append(number)
         if not out:
             self.fail("the list is empty", param, ctx)

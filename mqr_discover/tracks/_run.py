@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from reference_model import (
     LABEL_NAMES,
+    MAX_ROLLER_ID,
     MT_PER_T,
     InputError,
     RollerParameters,
@@ -334,7 +335,7 @@ def _frame_columns(table: pd.DataFrame, settings: TracksSettings) -> tuple[Any, 
     from ._read import _numbers, _whole_numbers
 
     frame = _whole_numbers(table["frame"], "frame", 0, 2**63 - 1)
-    particle = _whole_numbers(table["particle"], "particle", -(2**63), 2**63 - 1)
+    particle = _whole_numbers(table["particle"], "particle", -MAX_ROLLER_ID, MAX_ROLLER_ID)
     with np.errstate(all="ignore"):
         xy = np.column_stack([_numbers(table[c], c) for c in ("x", "y")]) * settings.pixel_size_um
     return frame, particle, xy

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from reference_model import InputError
+from reference_model import MAX_ROLLER_ID, InputError
 
 YAxis = Literal["up", "down", "auto"]
 Y_AXES: tuple[str, ...] = ("up", "down", "auto")
@@ -228,9 +228,10 @@ class TracksSettings:
                     f"particles; at most {MAX_FIGURE_PARTICLES} are drawn"
                 )
             for p in self.figure_particles:
-                if isinstance(p, bool) or not isinstance(p, int) or not -(2**63) <= p < 2**63:
+                if isinstance(p, bool) or not isinstance(p, int) or abs(p) > MAX_ROLLER_ID:
                     raise InputError(
-                        f"figure_particles (--figure-particles) takes whole particle ids, got {p!r}"
+                        f"figure_particles (--figure-particles) takes whole particle ids within "
+                        f"+-2^53, got {p!r}"
                     )
         check_count(self.seed, 0, 2**63 - 1, "seed", "--seed")
         window_frames = self.fit.fit_window_s / self.frame_interval_s + 1
