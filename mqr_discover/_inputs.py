@@ -29,7 +29,7 @@ def read_parameters(path: str | os.PathLike[str]) -> RollerParameters:
 
     A dataset's ``manifest.json`` and ``mqr-discover calibrate``'s ``calibration.json`` both
     have one; so does a hand-written ``{"parameters": {...}}``, which must state each of
-    :data:`REQUIRED_PARAMETERS` (none is defaulted: a missing one is refused by name);
+    ``REQUIRED_PARAMETERS`` (none is defaulted: a missing one is refused by name);
     ``field_T`` may be left out or ``null`` (each roller's own field).
 
     Raises

@@ -342,7 +342,7 @@ def load_dataset(
         Raise if the dataset kept no trajectories.
     need_mobilities : bool
         Raise if the manifest gives the mobilities as ``null`` (unknown); ``fit-sindy``, which
-        estimates them, reads such a dataset (:attr:`~reference_model.Manifest.mobilities_stated`).
+        estimates them, reads such a dataset (``Manifest.mobilities_stated``).
 
     Returns
     -------

@@ -212,7 +212,7 @@ def split_tracks(
         Usable particles, by increasing particle id.
     skipped : list of Skipped
         Particles with fewer than ``min_frames`` frames, a long gap, a repeated frame, or a
-        missing (NaN) or out-of-range position, or a jump between frames (:data:`JUMP_FACTOR`;
+        missing (NaN) or out-of-range position, or a jump between frames (``JUMP_FACTOR``;
         the reason names the frame), each with its reason.
 
     Raises
@@ -297,7 +297,7 @@ def _problem(
 
 
 def _jump(frames: IntArray, xy: FloatArray) -> str | None:
-    """The first jump inside a track (:data:`JUMP_FACTOR`), or None."""
+    """The first jump inside a track (``JUMP_FACTOR``), or None."""
     step = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(frames)
     typical = float(np.median(step)) if len(step) else 0.0
     if not typical > 0:
