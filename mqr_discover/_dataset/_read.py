@@ -50,7 +50,9 @@ _ANGLE_ATOL_DEG = 1e-6
 
 
 def read_manifest(directory: str | os.PathLike[str]) -> Manifest:
-    """Read and check ``manifest.json`` of a dataset directory (bounded JSON, typed)."""
+    """Read and check ``manifest.json`` of a dataset directory (bounded JSON, typed), as it
+    is written: a minimal manifest, which leaves its summaries to the tables, is read whole by
+    :func:`load_dataset` only."""
     path = Path(directory) / MANIFEST_FILE
     return Manifest.from_dict(_raw_manifest(directory), str(path))
 
