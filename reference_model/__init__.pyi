@@ -42,6 +42,7 @@ from ._parameters import (
     RollerParameters,
     Scheme,
     SimulationSettings,
+    field_slip_mT,
     unit_slip,
 )
 from ._robustness import label_flip_rate
@@ -128,6 +129,7 @@ __all__ = [
     "classify_modes",
     "count_labels",
     "default_threads",
+    "field_slip_mT",
     "initial_conditions_from_frame",
     "label_counts",
     "label_flip_rate",

@@ -63,6 +63,24 @@ def unit_slip(name: str, value: float) -> str | None:
     return text
 
 
+def field_slip_mT(field_mT: float) -> str | None:
+    """Why a field given in mT (an option) is implausible, naming the likely slip (gauss for
+    mT, T for mT), or None within :data:`PLAUSIBLE_FIELD_T`.
+
+    >>> field_slip_mT(112)
+    '112 mT is outside the 0.1 to 100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)'
+    """
+    low, high = (b * MT_PER_T for b in PLAUSIBLE_FIELD_T)
+    if low <= field_mT <= high:
+        return None
+    text = f"{field_mT:g} mT is outside the {low:g} to {high:g} mT of these experiments"
+    if field_mT > high and low <= field_mT / 10 <= high:
+        return f"{text}: typed in gauss? ({field_mT:g} G is {field_mT / 10:g} mT)"
+    if field_mT < low and low <= field_mT * MT_PER_T <= high:
+        return f"{text}: typed in T? ({field_mT:g} T is {field_mT * MT_PER_T:g} mT)"
+    return text
+
+
 class Label(enum.IntEnum):
     """Motion class of a trajectory; the integer is the code stored in arrays."""
 

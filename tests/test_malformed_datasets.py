@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import forbidden_kernels
 from helpers import run_cli as run
 from malformed import assert_one_line_error, not_a_regular_file, snapshot, without_digests
 
@@ -412,3 +413,24 @@ def test_null_mobilities_are_read_by_fit_sindy_only(dataset, tmp_path, capsys):
     ds = load_dataset(unknown, need_mobilities=False)
     assert not ds.manifest.mobilities_stated
     assert ds.to_dict()["parameters"]["mu_r"] is None  # written back as unknown
+
+
+def test_generate_refuses_a_field_in_gauss_and_warns_of_one_in_tesla(tmp_path, capsys):
+    """--field-mT 112 (gauss typed) failed on the time step, --field-mT 0.0112 (T typed) was
+    simulated without a word."""
+    common = ["generate", "--preset", "quick", "--n-per-frequency", "5", "--duration", "0.1"]
+    with forbidden_kernels():
+        assert run(*common, "--field-mT", "112", "--out", str(tmp_path / "g")) == 2
+    assert_one_line_error(capsys.readouterr().err, "--field-mT", "112 mT is outside the 0.1 to "
+                          "100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)")  # fmt: skip
+    assert not (tmp_path / "g").exists()
+    for quiet in ([], ["--quiet"]):
+        out = tmp_path / f"d{len(quiet)}"
+        assert run(*common, "--field-mT", "0.0112", *quiet, "--out", str(out)) == 0
+        captured = capsys.readouterr()
+        assert any(
+            line.startswith("mqr-discover: warning: --field-mT 0.0112 mT is outside")
+            and "typed in T? (0.0112 T is 11.2 mT)" in line
+            for line in captured.err.splitlines()
+        ), captured.err
+        assert "warning" not in captured.out

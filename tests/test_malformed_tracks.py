@@ -312,7 +312,7 @@ def _options(**changes: str) -> list[str]:
     [
         (
             {"--field-mT": "112"},
-            "--field-mT 112 is outside the 0.1 to 100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)",
+            "--field-mT 112 mT is outside the 0.1 to 100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)",
         ),
         ({"--frame-interval-s": "25"}, "is 25 the frame rate? (--fps 25 gives"),
         ({"--pixel-size-um": "650"}, "is the pixel size in nm? (--pixel-size-um 0.65 gives"),

@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from reference_model import DEFAULT_DT_S, MT_PER_T, SCHEMES
+from reference_model import DEFAULT_DT_S, MT_PER_T, PLAUSIBLE_FIELD_T, SCHEMES, field_slip_mT
 
 from ..campaign import PRESETS
 from ._common import (
@@ -135,6 +135,12 @@ def generate(**opts: Any) -> None:
 
     params = roller_parameters(opts)
     fields = opts["field_mT"]
+    for field in fields or ():  # above the range: refused (no step simulates it); below: warned
+        slip = field_slip_mT(field) if field > 0 else None
+        if slip is not None and field > PLAUSIBLE_FIELD_T[1] * MT_PER_T:
+            raise click.BadParameter(slip, param_hint="--field-mT")
+        if slip is not None:
+            click.echo(f"mqr-discover: warning: --field-mT {slip}", err=True)
     if opts["initial_conditions"] is not None:
         _refuse_design_options(opts)
         if fields is not None:  # the field of rollers the file gives none

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference_model import MT_PER_T, PLAUSIBLE_FIELD_T
+from reference_model import field_slip_mT
 
 from ._read import Track
 
@@ -63,14 +63,5 @@ def speeds(tracks: list[Track], *, frame_interval_s: float, pixel_size_um: float
 
 def field(field_mT: float | None) -> str | None:
     """Warn when ``--field-mT`` lies outside the plausible fields, naming the likely slip."""
-    if field_mT is None:
-        return None
-    low, high = (b * MT_PER_T for b in PLAUSIBLE_FIELD_T)
-    if low <= field_mT <= high:
-        return None
-    text = f"--field-mT {field_mT:g} is outside the {low:g} to {high:g} mT of these experiments"
-    if field_mT > high and low <= field_mT / 10 <= high:
-        return f"{text}: typed in gauss? ({field_mT:g} G is {field_mT / 10:g} mT)"
-    if field_mT < low and low <= field_mT * MT_PER_T <= high:
-        return f"{text}: typed in T? ({field_mT:g} T is {field_mT * MT_PER_T:g} mT)"
-    return text
+    slip = None if field_mT is None else field_slip_mT(field_mT)
+    return None if slip is None else f"--field-mT {slip}"
