@@ -15,6 +15,7 @@ from helpers import forbidden_kernels
 from helpers import run_cli as run
 from malformed import assert_one_line_error, not_a_regular_file, snapshot
 
+from mqr_discover import read_initial_conditions
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
 from reference_model import CampaignDesign
 
@@ -104,14 +105,19 @@ def test_a_negative_or_missing_ep_is_unknown_and_counted(ep, good, tmp_path, cap
 
 
 def test_particle_ids_up_to_two_to_the_53_stay_exact(good, tmp_path, capsys):
-    big = 2**53  # the largest id of the one id rule (reference_model.MAX_ROLLER_ID)
+    """The largest ids of the one id rule (reference_model.MAX_ROLLER_ID) stay exact, and
+    tracks.parquet with them is an initial-conditions file."""
+    big = 2**53
     table = good.copy()
     ids = sorted(table["particle"].unique())
-    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big - 1})
-    out = analysed(tmp_path, _csv(tmp_path, table))
+    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: -big})
+    out = tmp_path / "out"
+    assert run("tracks", "--tracks", _csv(tmp_path, table), *BASE, "--infer", "--fit-window-s",
+               "1", "--starts", "8", "--bootstrap", "0", "--quiet", "--out", str(out)) == 0  # fmt: skip
     capsys.readouterr()
     result = pd.read_parquet(out / "tracks.parquet")
-    assert sorted(result["particle"]) == [big - 1, big]
+    assert sorted(result["particle"]) == [-big, big]
+    assert sorted(read_initial_conditions(out / "tracks.parquet").roller_id) == [-big, big]
 
 
 @pytest.mark.parametrize("value", [str(2**53 + 1), str(-(2**53) - 1), str(2**63 - 1)])
