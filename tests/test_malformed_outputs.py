@@ -321,3 +321,19 @@ def test_the_existence_check_holds_at_the_moment_of_the_rename(tmp_path):
             (fast / "seed").write_text("2")
     assert (out / "seed").read_text() == "2"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_full_disk_under_a_growing_output_names_the_file(tmp_path, monkeypatch):
+    """A sweep's ledger and partitions (written in place) said ENOSPC without a path."""
+    from mqr_discover._io import _durable
+
+    def full(fd, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(_durable.os, "write", full)
+    for write, path in ((lambda p: _durable.append_line(p, "x"), tmp_path / "ledger.jsonl"),
+                        (lambda p: _durable.replace_file(p, b"x"), tmp_path / "point.parquet")):  # fmt: skip
+        with pytest.raises(OSError, match="No space left on device") as info:
+            write(path)
+        assert info.value.errno == 28 and info.value.filename == str(path)
+    assert [p.name for p in tmp_path.iterdir()] == ["ledger.jsonl"]  # the staging file removed
