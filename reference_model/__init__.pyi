@@ -3,7 +3,6 @@
 from ._errors import InputError
 from ._field import rotating_field
 from ._frames import (
-    MAX_ROLLER_ID,
     count_labels,
     initial_conditions_from_frame,
     label_counts,
@@ -49,6 +48,7 @@ from ._robustness import label_flip_rate
 from ._schema import (
     EXTRA_ROLLER_COLUMNS,
     INITIAL_CONDITION_COLUMNS,
+    MAX_ROLLER_ID,
     MT_PER_T,
     PAM2_PER_AM2,
     PARAMETER_SYMBOLS,

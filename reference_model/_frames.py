@@ -14,7 +14,13 @@ from ._errors import InputError
 from ._initial import InitialConditions
 from ._modes import MODE_NAMES
 from ._parameters import LABEL_NAMES, RollerParameters
-from ._schema import INITIAL_CONDITION_COLUMNS, TRAJECTORY_QUANTITIES, UM_PER_M, moment_angles
+from ._schema import (
+    INITIAL_CONDITION_COLUMNS,
+    MAX_ROLLER_ID,
+    TRAJECTORY_QUANTITIES,
+    UM_PER_M,
+    moment_angles,
+)
 from ._simulate import SimulationResult, Trajectories
 
 
@@ -224,11 +230,6 @@ def _float_or_nan(value: Any) -> float:
         return float("inf") if value > 0 else float("-inf")
     except (TypeError, ValueError):
         return float("nan")
-
-
-#: Roller ids read from a file must be integers of at most this size: larger ones do not
-#: survive a float column exactly (2^53).
-MAX_ROLLER_ID = 2**53
 
 
 def _roller_ids(column: pd.Series, path: str) -> NDArray[np.int64]:

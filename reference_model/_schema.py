@@ -25,6 +25,11 @@ MT_PER_T = 1e3
 PAM2_PER_AM2 = 1e12
 """Pico-ampere square metres (pA m², "pAm2") per A m²."""
 
+#: Roller ids read from a file, and particle ids of a tracks table, must be integers of at most
+#: this size (2^53): larger ones do not survive a float column exactly. The one id rule of
+#: every table, so that ``tracks.parquet`` is always a valid initial-conditions file.
+MAX_ROLLER_ID = 2**53
+
 #: Columns an initial-conditions file must have; ``roller_id`` and ``field_mT`` are optional.
 INITIAL_CONDITION_COLUMNS: tuple[str, ...] = (
     "frequency_hz",
