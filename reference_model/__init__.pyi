@@ -13,7 +13,7 @@ from ._frames import (
 )
 from ._initial import ORIENTATIONS, CampaignDesign, InitialConditions
 from ._labels import classify, mean_turning_angle
-from ._manifest import Manifest, Provenance
+from ._manifest import MOBILITIES, Manifest, Provenance
 from ._modes import (
     CIRCULAR_DRIFT,
     FEATURE_COLUMNS,
@@ -34,16 +34,21 @@ from ._parameters import (
     DEFAULT_DT_S,
     DEFAULT_FIELD_T,
     LABEL_NAMES,
+    PLAUSIBLE_FIELD_T,
+    PLAUSIBLE_RADIUS_M,
     SCHEMES,
     Label,
     RollerParameters,
     Scheme,
     SimulationSettings,
+    field_slip_mT,
+    unit_slip,
 )
 from ._robustness import label_flip_rate
 from ._schema import (
     EXTRA_ROLLER_COLUMNS,
     INITIAL_CONDITION_COLUMNS,
+    MAX_ROLLER_ID,
     MT_PER_T,
     PAM2_PER_AM2,
     PARAMETER_SYMBOLS,
@@ -83,6 +88,8 @@ __all__ = [
     "INITIAL_CONDITION_COLUMNS",
     "LABEL_NAMES",
     "LOOP_TURN_DEG",
+    "MAX_ROLLER_ID",
+    "MOBILITIES",
     "MODES_OF_LABEL",
     "MODE_NAMES",
     "MT_PER_T",
@@ -90,6 +97,8 @@ __all__ = [
     "PAM2_PER_AM2",
     "PARAMETER_SYMBOLS",
     "PARAMETER_UNITS",
+    "PLAUSIBLE_FIELD_T",
+    "PLAUSIBLE_RADIUS_M",
     "ROLLER_COLUMNS",
     "SCHEMA_VERSION",
     "SCHEMES",
@@ -120,6 +129,7 @@ __all__ = [
     "classify_modes",
     "count_labels",
     "default_threads",
+    "field_slip_mT",
     "initial_conditions_from_frame",
     "label_counts",
     "label_flip_rate",
@@ -138,5 +148,6 @@ __all__ = [
     "simulate_trajectories",
     "stable_settings",
     "trajectories_frame",
+    "unit_slip",
     "wrap_degrees",
 ]

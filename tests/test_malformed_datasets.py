@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import forbidden_kernels
 from helpers import run_cli as run
 from malformed import assert_one_line_error, not_a_regular_file, snapshot, without_digests
 
@@ -133,6 +134,7 @@ def test_tampered_rollers_are_refused_by_every_reader(dataset, tmp_path, capsys,
         ["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
         ["predict-anomaly", "--data", str(bad)],
         ["explain", "--data", str(bad)],
+        ["fit-sindy", "--data", str(bad)],  # one reader for every stage
     ]
     for command in commands:
         capsys.readouterr()
@@ -208,6 +210,63 @@ def test_hostile_parameter_files_are_one_line(tmp_path, capsys, no_simulation, t
         read_parameters(path)
 
 
+#: A complete parameter file's parameters (SI).
+FULL = {"radius_m": 10.8e-6, "field_T": None, "mu_r": 4e13, "mu_perp": 5e13, "mu_t": 5e13}
+
+
+@pytest.mark.parametrize(
+    ("parameters", "expected"),
+    [
+        ({k: v for k, v in FULL.items() if k != "mu_perp"}, "'parameters' lacks mu_perp"),
+        ({}, "'parameters' lacks radius_m, mu_r, mu_perp, mu_t"),
+        ({"mu_r": 4e13}, "'parameters' lacks radius_m, mu_perp, mu_t"),
+        ({**FULL, "field_T": 11.2}, "field_T 11.2 T is outside 0.0001 to 0.1 T: typed in mT?"),
+        ({**FULL, "field_T": 112.0}, "field_T 112 T is outside 0.0001 to 0.1 T: typed in gauss?"),
+        ({**FULL, "field_T": 5.0}, "field_T 5 T is outside 0.0001 to 0.1 T"),
+        ({**FULL, "radius_m": 10.8}, "radius_m 10.8 m is outside 1e-07 to 0.0001 m: typed in um?"),
+        (
+            {**FULL, "radius_m": 0.0108},
+            "radius_m 0.0108 m is outside 1e-07 to 0.0001 m: typed in mm?",
+        ),
+    ],
+)
+def test_incomplete_or_implausible_parameter_files_are_one_line(
+    tmp_path, capsys, no_simulation, parameters, expected
+):
+    """A missing mobility was silently the default; a field in mT or gauss, a radius in um,
+    was simulated as given."""
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"parameters": parameters}))
+    before = snapshot(tmp_path)
+    assert run(*GENERATE, "--parameters", str(path), "--out", str(tmp_path / "o")) == 2
+    assert_one_line_error(capsys.readouterr().err, expected, str(path))
+    assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        read_parameters(path)
+    assert read_parameters(_written(tmp_path / "full.json", FULL)).mu_r == 4e13  # the control
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [("10.8e-6", "typed in m? (1.08e-05 m is 10.8 um)"), ("10800", "typed in nm? (10800 nm is 10.8 um)"),
+     ("1e6", "1e+06 um is outside the 0.1 to 100 um")],
+)  # fmt: skip
+def test_a_radius_in_another_unit_is_refused_naming_it(tmp_path, capsys, no_simulation, value,
+                                                       expected):  # fmt: skip
+    target = tmp_path / "t.csv"
+    target.write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
+    for args in ([*GENERATE], ["calibrate", "--target", str(target), "--quiet"]):
+        capsys.readouterr()
+        assert run(*args, "--radius-um", value, "--out", str(tmp_path / "o")) == 2, args
+        assert_one_line_error(capsys.readouterr().err, "--radius-um", expected)
+    assert not (tmp_path / "o").exists()
+
+
+def _written(path: Path, parameters: dict) -> Path:
+    path.write_text(json.dumps({"parameters": parameters}))
+    return path
+
+
 @pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
 def test_inputs_that_are_not_regular_files_are_refused_at_once(
     tmp_path, capsys, no_simulation, kind
@@ -227,7 +286,7 @@ def test_inputs_that_are_not_regular_files_are_refused_at_once(
 def test_an_input_inside_out_is_never_replaced(dataset, tmp_path, capsys, no_simulation):
     out = tmp_path / "D"
     shutil.copytree(dataset, out)
-    (out / "calibration.json").write_text(json.dumps({"parameters": {"mu_r": 4e13}}))
+    (out / "calibration.json").write_text(json.dumps({"parameters": FULL}))
     pd.read_parquet(out / "rollers.parquet").head(3).to_csv(out / "ic.csv", index=False)
     (out / "t.csv").write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
     before = snapshot(out)
@@ -268,3 +327,110 @@ def test_explain_says_when_nothing_is_left_to_explain(dataset, tmp_path, capsys)
     assert run("explain", "--data", str(straight), "--out", str(tmp_path / "out")) == 2
     assert_one_line_error(capsys.readouterr().err, "no regular or anomalous rollers")
     assert snapshot(tmp_path) == before
+
+
+def _with_manifest(dataset: Path, tmp_path: Path, change: Callable[[dict], None]) -> Path:
+    copy = tmp_path / "m"
+    shutil.copytree(dataset, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    change(manifest)
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    return copy
+
+
+MANIFEST_CASES: dict[str, tuple[Callable[[dict], None], str]] = {
+    "mu_perp deleted": (lambda m: m["parameters"].pop("mu_perp"), "'parameters' lacks mu_perp"),
+    "no parameters at all": (lambda m: m.update(parameters={}), "lacks radius_m, mu_r, mu_perp"),
+    "one mobility null": (
+        lambda m: m["parameters"].update(mu_t=None),
+        "state all three mobilities or none",
+    ),
+    "a null radius": (lambda m: m["parameters"].update(radius_m=None), "radius_m is null"),
+    "a radius typed in um": (
+        lambda m: m["parameters"].update(radius_m=10.8),
+        "radius_m 10.8 m is outside 1e-07 to 0.0001 m: typed in um?",
+    ),
+    "a field typed in mT": (
+        lambda m: m["parameters"].update(field_T=11.2),
+        "field_T 11.2 T is outside 0.0001 to 0.1 T: typed in mT?",
+    ),
+    "no label threshold": (lambda m: m.pop("label_threshold_deg"), "'label_threshold_deg'"),
+    "counts that contradict the table": (
+        lambda m: m.update(counts={**m["counts"], "regular": m["counts"]["regular"] + 1}),
+        "the manifest's counts say",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MANIFEST_CASES))
+def test_manifests_missing_what_they_must_state_are_refused_by_every_reader(
+    dataset, tmp_path, capsys, case
+):
+    change, expected = MANIFEST_CASES[case]
+    bad = _with_manifest(dataset, tmp_path, lambda m: (m.pop("files"), change(m)))
+    before = snapshot(tmp_path)
+    for command in (["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
+                    ["predict-anomaly", "--data", str(bad)], ["explain", "--data", str(bad)],
+                    ["fit-sindy", "--data", str(bad)]):  # fmt: skip
+        capsys.readouterr()
+        assert run(*command, "--out", str(tmp_path / "out")) == 2, command
+        assert_one_line_error(capsys.readouterr().err, expected)
+        assert snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        load_dataset(bad)
+
+
+def test_the_summaries_a_manifest_leaves_out_are_computed_from_the_tables(dataset, tmp_path):
+    from mqr_discover._dataset._read import SUMMARY_KEYS
+
+    full = load_dataset(dataset)
+    minimal = _with_manifest(
+        dataset,
+        tmp_path,
+        lambda m: [m.pop(k, None) for k in (*SUMMARY_KEYS, "files", "scheme", "dt_s")],
+    )
+    ds = load_dataset(minimal)
+    assert ds.manifest.counts == full.manifest.counts
+    assert ds.manifest.counts_per_frequency == full.manifest.counts_per_frequency
+    assert ds.manifest.n_rollers == full.manifest.n_rollers
+    assert ds.manifest.n_trajectories == full.manifest.n_trajectories
+    assert ds.manifest.trajectory_interval_s == pytest.approx(full.manifest.trajectory_interval_s)
+    assert ds.settings.scheme == "rk4" and ds.settings.dt == 5e-3
+
+
+def test_null_mobilities_are_read_by_fit_sindy_only(dataset, tmp_path, capsys):
+    unknown = _with_manifest(
+        dataset,
+        tmp_path,
+        lambda m: m["parameters"].update(dict.fromkeys(["mu_r", "mu_perp", "mu_t"])),
+    )
+    for command in (["predict-anomaly", "--data", str(unknown)],
+                    ["explain", "--data", str(unknown)]):  # fmt: skip
+        capsys.readouterr()
+        assert run(*command, "--out", str(tmp_path / "out")) == 2, command
+        assert_one_line_error(capsys.readouterr().err, "are null (unknown)", "fit-sindy")
+    assert not (tmp_path / "out").exists()
+    ds = load_dataset(unknown, need_mobilities=False)
+    assert not ds.manifest.mobilities_stated
+    assert ds.to_dict()["parameters"]["mu_r"] is None  # written back as unknown
+
+
+def test_generate_refuses_a_field_in_gauss_and_warns_of_one_in_tesla(tmp_path, capsys):
+    """--field-mT 112 (gauss typed) failed on the time step, --field-mT 0.0112 (T typed) was
+    simulated without a word."""
+    common = ["generate", "--preset", "quick", "--n-per-frequency", "5", "--duration", "0.1"]
+    with forbidden_kernels():
+        assert run(*common, "--field-mT", "112", "--out", str(tmp_path / "g")) == 2
+    assert_one_line_error(capsys.readouterr().err, "--field-mT", "112 mT is outside the 0.1 to "
+                          "100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)")  # fmt: skip
+    assert not (tmp_path / "g").exists()
+    for quiet in ([], ["--quiet"]):
+        out = tmp_path / f"d{len(quiet)}"
+        assert run(*common, "--field-mT", "0.0112", *quiet, "--out", str(out)) == 0
+        captured = capsys.readouterr()
+        assert any(
+            line.startswith("mqr-discover: warning: --field-mT 0.0112 mT is outside")
+            and "typed in T? (0.0112 T is 11.2 mT)" in line
+            for line in captured.err.splitlines()
+        ), captured.err
+        assert "warning" not in captured.out

@@ -8,6 +8,7 @@ import resource
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -128,7 +129,23 @@ def test_full_disk_is_one_line_and_leaves_nothing(tmp_path):
     proc = cli_process("generate", *TINY, "--out", str(tmp_path / "d"), preexec_fn=small_files)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 2
-    assert_one_line_error(err, "File too large")
+    assert_one_line_error(err, f"[Errno 27] File too large: {tmp_path / 'd'}")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("code", "reason"), [(28, "No space left on device"), (27, "File too large")]
+)
+def test_a_write_that_fails_names_the_output(tmp_path, capsys, monkeypatch, code, reason):
+    """A full disk said "[Errno 28] Error writing bytes to file. Detail: ...", without a path."""
+    import pyarrow.parquet as pq
+
+    def full(self, *args, **kwargs):
+        raise OSError(code, f"Error writing bytes to file. Detail: [errno {code}] {reason}")
+
+    monkeypatch.setattr(pq.ParquetWriter, "write_table", full)
+    assert run("generate", *TINY, "--out", str(tmp_path / "d")) == 2
+    refused(capsys, f"[Errno {code}] {reason}: {tmp_path / 'd'}")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -234,6 +251,44 @@ def test_sigterm_cleans_up(tmp_path):
     assert list(tmp_path.iterdir()) == []  # how fast: bench/robustness.py
 
 
+def _default_sigint() -> None:  # a child of a shell's background job would ignore SIGINT
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def test_ctrl_c_mid_run_is_one_line_and_exit_130(tmp_path):
+    """Ctrl-C went through click: an empty line, "aborted", exit code 1."""
+    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"), preexec_fn=_default_sigint)
+    _wait_for_staging(tmp_path, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err == "mqr-discover: interrupted (Ctrl-C); partial output removed\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("module", ["click", "reference_model", "threading"])
+def test_ctrl_c_while_the_modules_are_imported_is_one_line_and_exit_130(module):
+    """A Ctrl-C during the imports at start-up was a traceback: the console entry point now
+    imports the command line inside its handler. The signal arrives as ``module`` is imported."""
+    code = (
+        "import builtins, os, signal\n"
+        "real = builtins.__import__\n"
+        "def imp(name, *args, **kwargs):\n"
+        f"    if name == {module!r}:\n"
+        "        os.kill(os.getpid(), signal.SIGINT)\n"
+        "    return real(name, *args, **kwargs)\n"
+        "builtins.__import__ = imp\n"
+        "from mqr_discover.cli import entry_point\n"
+        "entry_point()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True,
+                          text=True, env=env, timeout=120, preexec_fn=_default_sigint)  # fmt: skip
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == "mqr-discover: interrupted (Ctrl-C) while starting\n"
+    assert proc.stdout == ""
+
+
 def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path):
     proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
     staging = _wait_for_staging(tmp_path, proc)
@@ -266,3 +321,19 @@ def test_the_existence_check_holds_at_the_moment_of_the_rename(tmp_path):
             (fast / "seed").write_text("2")
     assert (out / "seed").read_text() == "2"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_full_disk_under_a_growing_output_names_the_file(tmp_path, monkeypatch):
+    """A sweep's ledger and partitions (written in place) said ENOSPC without a path."""
+    from mqr_discover._io import _durable
+
+    def full(fd, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(_durable.os, "write", full)
+    for write, path in ((lambda p: _durable.append_line(p, "x"), tmp_path / "ledger.jsonl"),
+                        (lambda p: _durable.replace_file(p, b"x"), tmp_path / "point.parquet")):  # fmt: skip
+        with pytest.raises(OSError, match="No space left on device") as info:
+            write(path)
+        assert info.value.errno == 28 and info.value.filename == str(path)
+    assert [p.name for p in tmp_path.iterdir()] == ["ledger.jsonl"]  # the staging file removed

@@ -15,6 +15,7 @@ from helpers import forbidden_kernels
 from helpers import run_cli as run
 from malformed import assert_one_line_error, not_a_regular_file, snapshot
 
+from mqr_discover import read_initial_conditions
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
 from reference_model import CampaignDesign
 
@@ -103,14 +104,29 @@ def test_a_negative_or_missing_ep_is_unknown_and_counted(ep, good, tmp_path, cap
     assert np.all(result["noise_ep_um"] > 0)
 
 
-def test_particle_ids_beyond_two_to_the_53_stay_exact(good, tmp_path, capsys):
+def test_particle_ids_up_to_two_to_the_53_stay_exact(good, tmp_path, capsys):
+    """The largest ids of the one id rule (reference_model.MAX_ROLLER_ID) stay exact, and
+    tracks.parquet with them is an initial-conditions file."""
     big = 2**53
     table = good.copy()
     ids = sorted(table["particle"].unique())
-    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: big + 1})
-    out = analysed(tmp_path, _csv(tmp_path, table))
+    table["particle"] = table["particle"].map({ids[0]: big, ids[1]: -big})
+    out = tmp_path / "out"
+    assert run("tracks", "--tracks", _csv(tmp_path, table), *BASE, "--infer", "--fit-window-s",
+               "1", "--starts", "8", "--bootstrap", "0", "--quiet", "--out", str(out)) == 0  # fmt: skip
     capsys.readouterr()
-    assert sorted(pd.read_parquet(out / "tracks.parquet")["particle"]) == [big, big + 1]
+    result = pd.read_parquet(out / "tracks.parquet")
+    assert sorted(result["particle"]) == [-big, big]
+    assert sorted(read_initial_conditions(out / "tracks.parquet").roller_id) == [-big, big]
+
+
+@pytest.mark.parametrize("value", [str(2**53 + 1), str(-(2**53) - 1), str(2**63 - 1)])
+def test_particle_ids_beyond_the_id_rule_are_refused(value, good, tmp_path, capsys):
+    """Ids beyond 2^53 were kept, and tracks.parquet was then no initial-conditions file."""
+    table = good.astype({"particle": object})
+    table.loc[table.index[:40], "particle"] = value
+    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, table), *BASE,
+            expected=("column particle", value, "2^53", "initial-conditions"))  # fmt: skip
 
 
 @pytest.mark.parametrize("value", ["9007199254740993.0", "1e17"])
@@ -249,7 +265,7 @@ def test_a_fitting_window_too_short_names_the_option_and_the_range(window, good,
     assert "duration_s" not in line
 
 
-@pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999"])
+@pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999", str(2**53 + 1)])
 def test_figure_particles_must_be_whole_ids(value, good, tmp_path, capsys):
     refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", value,
             expected=("--figure-particles",))  # fmt: skip
@@ -276,3 +292,91 @@ def test_a_file_that_is_not_hdf5_is_one_line(tmp_path, capsys):
     bad = tmp_path / "linked.h5"
     bad.write_text("frame,particle,x,y\n")
     refused(tmp_path, capsys, "--tracks", str(bad), *BASE, expected=(str(bad), "HDF5"))
+
+
+# --- plausibility: options that run but are likely slips ------------------------------------
+
+
+def _warned(tmp_path: Path, capsys, table: str, *args: str, quiet: bool) -> tuple[str, str]:
+    """``tracks`` exits 0; its (stdout, stderr). Warnings go to stderr, ``--quiet`` or not."""
+    out = tmp_path / ("q" if quiet else "v")
+    assert run("tracks", "--tracks", table, *args, "--bootstrap", "0",
+               *(["--quiet"] if quiet else []), "--out", str(out)) == 0  # fmt: skip
+    captured = capsys.readouterr()
+    assert "warning" not in captured.out, captured.out
+    return captured.out, captured.err
+
+
+def _options(**changes: str) -> list[str]:
+    values = {"--frame-interval-s": str(DT), "--pixel-size-um": str(PIXEL), "--frequency-hz": "1.5"}
+    values.update(changes)
+    return [x for kv in values.items() for x in kv]
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        (
+            {"--field-mT": "112"},
+            "--field-mT 112 mT is outside the 0.1 to 100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)",
+        ),
+        ({"--frame-interval-s": "25"}, "is 25 the frame rate? (--fps 25 gives"),
+        ({"--pixel-size-um": "650"}, "is the pixel size in nm? (--pixel-size-um 0.65 gives"),
+    ],
+)
+def test_implausible_options_are_warned_on_stderr_naming_the_slip(
+    good, tmp_path, capsys, changes, expected
+):
+    table = _csv(tmp_path, good)
+    for quiet in (True, False):
+        _, err = _warned(tmp_path, capsys, table, *_options(**changes), quiet=quiet)
+        lines = [line for line in err.splitlines() if expected in line]
+        assert len(lines) == 1 and lines[0].startswith("mqr-discover: warning: "), err
+
+
+def test_the_plausible_options_warn_about_nothing(good, tmp_path, capsys):
+    _, err = _warned(tmp_path, capsys, _csv(tmp_path, good), *_options(), quiet=True)
+    assert "warning" not in err, err
+
+
+def test_a_jump_inside_a_track_skips_the_particle_naming_it_and_the_frame(good, tmp_path, capsys):
+    table = good.copy()
+    first = sorted(table["particle"].unique())[0]
+    rows = table.index[(table["particle"] == first) & (table["frame"] >= 20)]
+    table.loc[rows, "x"] += 2000.0  # another particle linked in from frame 20 on
+    _, err = _warned(tmp_path, capsys, _csv(tmp_path, table), *_options(), quiet=True)
+    line = next(line for line in err.splitlines() if "jumps" in line)
+    assert line.startswith("mqr-discover: warning: ") and f"particle {first}" in line
+    assert "at frame 20" in line and "skipped" in line
+    skipped = pd.read_csv(tmp_path / "q" / "skipped.csv")
+    assert first in skipped["particle"].to_numpy()
+    assert first not in pd.read_parquet(tmp_path / "q" / "tracks.parquet")["particle"].to_numpy()
+
+
+def test_a_field_given_twice_is_refused(good, tmp_path, capsys):
+    """--field-mT silently replaced the field of --parameters."""
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"parameters": {"radius_m": 10.8e-6, "field_T": 6e-3,
+                                               "mu_r": 5e13, "mu_perp": 5e13, "mu_t": 5e13}}))  # fmt: skip
+    table = _csv(tmp_path, good)
+    refused(tmp_path, capsys, "--tracks", table, *BASE, "--parameters", str(path),
+            "--field-mT", "11.2", "--infer",
+            expected=("fix the field at 6 mT", "--field-mT gives 11.2 mT", "give one or the other"))  # fmt: skip
+
+
+def test_calibrate_tracks_names_a_recording_it_drops():
+    """A recording whose particles were all left out informed nothing, and nothing said so."""
+    from types import SimpleNamespace as Outcome
+
+    from mqr_discover.cli._calibrate import dropped_recordings
+
+    particles = [
+        Outcome(recording=0, informs=True, reason=None),
+        Outcome(recording=1, informs=False, reason="beyond max_particles 2"),
+        Outcome(recording=1, informs=False, reason="chi2/dof 40 beyond the inlier bound"),
+    ]
+    lines = dropped_recordings(["runs/a", "runs/b"], particles)
+    assert len(lines) == 1
+    assert "recording runs/b was dropped" in lines[0] and "2 particle(s)" in lines[0]
+    assert "beyond max_particles 2" in lines[0]
+    assert dropped_recordings(["runs/a"], particles[:1]) == []

@@ -22,9 +22,11 @@ from ._common import (
     SEED,
     FloatList,
     command_line,
+    echo_summary,
     force_option,
     orientation_option,
     out_option,
+    radius_m,
     seed_option,
     threads_option,
 )
@@ -181,7 +183,7 @@ def calibrate(**opts: Any) -> None:
 
     base = _PARAMETERS
     if opts["radius_um"] is not None:
-        base = base.replace(radius_m=opts["radius_um"] / UM_PER_M)
+        base = base.replace(radius_m=radius_m(opts["radius_um"]))
     if opts["field_mT"] is not None:
         base = base.replace(field_T=opts["field_mT"] / MT_PER_T)
     field_bounds = _bounds(opts["field_bounds_mT"], "--field-bounds-mT") or _FIELD_BOUNDS_MT
@@ -217,7 +219,7 @@ def calibrate(**opts: Any) -> None:
         progress=None if opts["quiet"] else (lambda m: click.echo(m, err=True)),
         command=command_line(),
     )
-    click.echo(result.summary())
+    echo_summary(result.summary())
     click.echo(f"-> {opts['out']}/calibration.json, calibration.png")
 
 
@@ -251,5 +253,32 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
         command=command_line(),
     )
     out = result.save(opts["out"], force=opts["force"])
-    click.echo(result.summary())
+    echo_summary(result.summary())
+    for line in dropped_recordings(result.sources, result.particles):
+        click.echo(f"mqr-discover: warning: {line}", err=True)
     click.echo(f"-> {out}/calibration.json, calibration.png")
+
+
+def dropped_recordings(sources: list[str], particles: list[Any]) -> list[str]:
+    """A warning for each recording that informs the fit with no particle (all of them left
+    out: beyond ``max_particles``, or not fitted within their noise), naming it.
+
+    Parameters
+    ----------
+    sources : list of str
+        The tracks directories, in the order of the recordings.
+    particles : list of ParticleOutcome
+        Each particle's outcome (``recording``, ``informs``, ``reason``).
+    """
+    lines = []
+    for index, path in enumerate(sources):
+        own = [p for p in particles if p.recording == index]
+        if any(p.informs for p in own):
+            continue
+        reasons = sorted({str(p.reason) for p in own if p.reason})
+        why = f" ({'; '.join(reasons[:2])})" if reasons else ""
+        lines.append(
+            f"recording {path} was dropped: none of its {len(own)} particle(s) informs the "
+            f"ratios{why}; they rest on the other recordings (calibration.json 'particles')"
+        )
+    return lines

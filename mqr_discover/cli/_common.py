@@ -13,7 +13,7 @@ from typing import Any, NoReturn, TypeVar
 
 import click
 
-from reference_model import ORIENTATIONS, UM_PER_M, RollerParameters
+from reference_model import ORIENTATIONS, PLAUSIBLE_RADIUS_M, UM_PER_M, RollerParameters
 
 EXIT_BAD_INPUT = 2
 
@@ -161,6 +161,8 @@ force_option = click.option(
 )
 
 _POSITIVE = click.FloatRange(min=0, min_open=True)
+#: The model's default parameters, whose values the help texts show.
+_DEFAULTS = RollerParameters()
 
 
 def physics_options(func: F) -> F:
@@ -171,14 +173,15 @@ def physics_options(func: F) -> F:
             "parameters_file",
             type=click.Path(dir_okay=False, path_type=Path),
             help="JSON file with the model parameters: a calibration.json, a dataset's "
-            'manifest.json, or {"parameters": {...}} in SI (radius_m, field_T, mu_r, mu_perp, '
-            "mu_t). Single options below override it.",
+            'manifest.json, or {"parameters": {...}} in SI stating each of radius_m, mu_r, '
+            "mu_perp, mu_t (field_T optional: each roller's own field). Single options below "
+            "override it.",
         ),
         click.option(
             "--mobility",
             type=_POSITIVE,
             help="All three mobilities mu_r = mu_perp = mu_t [1/(N m s)] (default: the "
-            "common mobility 5e13 of the model's defaults).",
+            f"common mobility {_DEFAULTS.mu_r:g} of the model's defaults).",
         ),
         click.option(
             "--mobility-roll",
@@ -195,7 +198,11 @@ def physics_options(func: F) -> F:
             type=_POSITIVE,
             help="Tangential mobility mu_t (translation) [1/(N m s)].",
         ),
-        click.option("--radius-um", type=_POSITIVE, help="Particle radius a [um] (default 10.8)."),
+        click.option(
+            "--radius-um",
+            type=_POSITIVE,
+            help=f"Particle radius a [um] (default {_DEFAULTS.radius_m * UM_PER_M:g}).",
+        ),
     ]
     for option in reversed(options):
         func = option(func)
@@ -228,10 +235,28 @@ def roller_parameters(opts: dict[str, Any]) -> RollerParameters:
         if opts.get(option) is not None:
             changes[name] = opts[option]
     if opts.get("radius_um") is not None:
-        changes["radius_m"] = opts["radius_um"] / UM_PER_M
-        if changes["radius_m"] == 0:
-            raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
+        changes["radius_m"] = radius_m(opts["radius_um"])
     return base.replace(**changes)
+
+
+def radius_m(radius_um: float) -> float:
+    """``--radius-um`` in metres, refused when it is no plausible particle radius (0.1 to
+    100 µm, :data:`~reference_model.PLAUSIBLE_RADIUS_M`), naming the unit likely typed."""
+    value = radius_um / UM_PER_M
+    if value == 0:
+        raise click.BadParameter("is too small to hold in metres", param_hint="--radius-um")
+    low, high = (b * UM_PER_M for b in PLAUSIBLE_RADIUS_M)
+    if not low <= radius_um <= high:
+        hint = ""
+        if low <= radius_um * UM_PER_M <= high:
+            hint = f": typed in m? ({radius_um:g} m is {radius_um * UM_PER_M:g} um)"
+        elif low <= radius_um * 1e-3 <= high:
+            hint = f": typed in nm? ({radius_um:g} nm is {radius_um * 1e-3:g} um)"
+        raise click.BadParameter(
+            f"{radius_um:g} um is outside the {low:g} to {high:g} um of these particles{hint}",
+            param_hint="--radius-um",
+        )
+    return value
 
 
 class Terminated(SystemExit):
@@ -249,6 +274,22 @@ def one_line(message: object) -> str:
     characters the terminal cannot encode (a path that is not UTF-8) are escaped."""
     text = " ".join(str(message).split())
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+#: How a result's summary marks a warning line.
+WARNING_PREFIX = "warning: "
+
+
+def echo_summary(text: str) -> None:
+    """Print a result's summary: its ``warning: ...`` lines on stderr (as
+    ``mqr-discover: warning: ...``, like every warning, whatever ``--quiet`` says), the rest on
+    stdout."""
+    for line in text.splitlines():
+        if line.lstrip().startswith(WARNING_PREFIX):
+            warning = line.lstrip()[len(WARNING_PREFIX) :]
+            click.echo(f"mqr-discover: warning: {one_line(warning)}", err=True)
+        else:
+            click.echo(line)
 
 
 def fail(message: str) -> NoReturn:

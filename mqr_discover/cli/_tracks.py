@@ -8,11 +8,12 @@ from typing import Any
 
 import click
 
-from reference_model import InputError
+from reference_model import MAX_ROLLER_ID, InputError, RollerParameters
 
 from .._io import check_output
 from ..tracks._settings import MIN_FRAMES, InferSettings, TracksSettings
 from ._common import (
+    echo_summary,
     force_option,
     out_option,
     physics_options,
@@ -45,10 +46,8 @@ class IdList(click.ParamType):
                 self.fail(
                     f"{text!r} is not a whole particle id (give ids such as 3,17,42)", param, ctx
                 )
-            if not -(2**63) <= number < 2**63:
-                self.fail(
-                    f"{text} is outside the particle ids a table can hold (int64)", param, ctx
-                )
+            if abs(number) > MAX_ROLLER_ID:
+                self.fail(f"{text} is outside the particle ids (within +-2^53)", param, ctx)
             out.append(number)
         if not out:
             self.fail("the list is empty", param, ctx)
@@ -95,7 +94,10 @@ class Phase(click.ParamType):
     help="Frequency of the clockwise rotating field [Hz].",
 )
 @click.option(
-    "--field-mT", "field_mT", type=_POSITIVE, help="Field magnitude B0 [mT] (default 11.2)."
+    "--field-mT",
+    "field_mT",
+    type=_POSITIVE,
+    help=f"Field magnitude B0 [mT] (default {RollerParameters().default_field_mT:g}).",
 )
 @click.option(
     "--field-phase-deg",
@@ -233,5 +235,5 @@ def tracks(**opts: Any) -> None:
     )
     result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])
     result.save(opts["out"], force=opts["force"])
-    click.echo(result.summary())
+    echo_summary(result.summary())
     click.echo(f"-> {opts['out']}")

@@ -1,8 +1,10 @@
 """Reading and checking trackpy tables: one :class:`Track` per usable particle, and the reasons
 why the others were skipped.
 
-Particle ids and frame numbers are kept exact (int64): a float64 column holds integers exactly
-only below 2^53, so ids that a float cannot hold are refused rather than merged.
+Particle ids and frame numbers are kept exact (int64). Particle ids obey the one id rule of
+every roller table, :data:`reference_model.MAX_ROLLER_ID` (within ±2^53, what a float64 holds
+exactly), so that ``tracks.parquet``, whose ``roller_id`` is the particle id, is always a valid
+initial-conditions file; ids beyond it are refused rather than merged.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from reference_model import InputError, numeric_values
+from reference_model import MAX_ROLLER_ID, InputError, numeric_values
 
 from .._io import read_table
 from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
@@ -26,10 +28,11 @@ IntArray = NDArray[np.int64]
 TRACK_COLUMNS = ("frame", "particle", "x", "y")
 #: Largest frame number accepted (a year of frames at 30 per second).
 MAX_FRAME = 10**9
+#: A step between frames this many times the particle's median step is a jump (two particles
+#: linked as one, or a spot lost to a neighbour): the particle is skipped, the jump named.
+JUMP_FACTOR = 20.0
 #: Largest |position| accepted [µm] (1 km): beyond it the model's arithmetic loses meaning.
 MAX_POSITION_UM = 1e9
-#: Largest exact integer of a float64.
-FLOAT_EXACT = 2**53
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,8 +138,8 @@ def _numbers(column: pd.Series, name: str) -> FloatArray:
     return values
 
 
-def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArray:
-    """An exact int64 column with values in [low, high]."""
+def _whole_numbers(column: pd.Series, name: str, low: int, high: int, why: str = "") -> IntArray:
+    """An exact int64 column with values in [low, high] (``why``: said of a value outside)."""
     what = f"column {name} of the tracks table"
     if column.dtype == bool:
         raise InputError(f"{what} holds booleans; give whole numbers")
@@ -159,7 +162,7 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
                 worst = max(exact, key=lambda v: max(v - high, low - v))
                 if not low <= worst <= high:
                     raise InputError(
-                        f"{what} has {str(worst)[:25]}, outside the accepted {low} to {high}"
+                        f"{what} has {str(worst)[:25]}, outside the accepted {low} to {high}{why}"
                     )
                 return np.array(exact, dtype=np.int64)
         floats = _numbers(column, name)
@@ -167,15 +170,15 @@ def _whole_numbers(column: pd.Series, name: str, low: int, high: int) -> IntArra
             raise InputError(f"{what} has {int((~np.isfinite(floats)).sum())} missing value(s)")
         if not np.all(floats == np.round(floats)):
             raise InputError(f"{what} must hold whole numbers")
-        if np.any(np.abs(floats) >= FLOAT_EXACT):
+        if np.any(np.abs(floats) >= MAX_ROLLER_ID):  # 2^53 + 1 reads as 2^53
             raise InputError(
                 f"{what} has values of 2^53 or more written as floating point, which cannot "
-                "hold them exactly (ids would merge): write them as integers"
+                "hold them exactly (ids would merge)"
             )
         values = floats.astype(np.int64)
     if len(values) and (values.min() < low or values.max() > high):
         bad = values[(values < low) | (values > high)][0]
-        raise InputError(f"{what} has {int(bad)}, outside the accepted {low} to {high}")
+        raise InputError(f"{what} has {int(bad)}, outside the accepted {low} to {high}{why}")
     return values
 
 
@@ -209,7 +212,8 @@ def split_tracks(
         Usable particles, by increasing particle id.
     skipped : list of Skipped
         Particles with fewer than ``min_frames`` frames, a long gap, a repeated frame, or a
-        missing (NaN) or out-of-range position, each with its reason.
+        missing (NaN) or out-of-range position, or a jump between frames (``JUMP_FACTOR``;
+        the reason names the frame), each with its reason.
 
     Raises
     ------
@@ -227,7 +231,10 @@ def split_tracks(
     if len(table) == 0:
         raise InputError("the tracks table has no rows")
     frame = _whole_numbers(table["frame"], "frame", 0, MAX_FRAME)
-    particle = _whole_numbers(table["particle"], "particle", -(2**63), 2**63 - 1)
+    particle = _whole_numbers(
+        table["particle"], "particle", -MAX_ROLLER_ID, MAX_ROLLER_ID,
+        " (+-2^53, the roller ids of every table: tracks.parquet is an initial-conditions file)",
+    )  # fmt: skip
     raw = np.column_stack([_numbers(table[c], c) for c in ("x", "y")])
     with np.errstate(over="ignore", invalid="ignore"):
         xy = raw * float(pixel_size_um)
@@ -286,4 +293,21 @@ def _problem(
             f"size), e.g. {value:.3g} um at frame {int(frames[huge][0])}: check the coordinates "
             "and --pixel-size-um"
         )
-    return None
+    return _jump(frames, xy)
+
+
+def _jump(frames: IntArray, xy: FloatArray) -> str | None:
+    """The first jump inside a track (``JUMP_FACTOR``), or None."""
+    step = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(frames)
+    typical = float(np.median(step)) if len(step) else 0.0
+    if not typical > 0:
+        return None
+    jumps = np.flatnonzero(step > JUMP_FACTOR * typical)
+    if not len(jumps):
+        return None
+    k = int(jumps[0])
+    return (
+        f"jumps {step[k] * (frames[k + 1] - frames[k]):.3g} um at frame {int(frames[k + 1])}, "
+        f"{step[k] / typical:.0f} times its median step: two particles linked as one? (skipped "
+        f"whole; relink, or split the track there; {len(jumps)} jump(s))"
+    )
