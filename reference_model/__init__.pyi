@@ -30,9 +30,9 @@ from ._modes import (
     series_features,
 )
 from ._parameters import (
-    CALIBRATED_MOBILITY,
     DEFAULT_DT_S,
     DEFAULT_FIELD_T,
+    DEFAULT_MOBILITY,
     LABEL_NAMES,
     PLAUSIBLE_FIELD_T,
     PLAUSIBLE_RADIUS_M,
@@ -79,10 +79,10 @@ from ._simulate import (
 __version__: str
 
 __all__ = [
-    "CALIBRATED_MOBILITY",
     "CIRCULAR_DRIFT",
     "DEFAULT_DT_S",
     "DEFAULT_FIELD_T",
+    "DEFAULT_MOBILITY",
     "EXTRA_ROLLER_COLUMNS",
     "FEATURE_COLUMNS",
     "INITIAL_CONDITION_COLUMNS",

@@ -18,8 +18,8 @@ from typing import Any
 from ._errors import InputError
 from ._initial import CampaignDesign
 from ._parameters import (
-    CALIBRATED_MOBILITY,
     DEFAULT_DT_S,
+    DEFAULT_MOBILITY,
     LABEL_NAMES,
     RollerParameters,
     SimulationSettings,
@@ -269,7 +269,7 @@ def _parameters(d: _Reader) -> tuple[RollerParameters, bool]:
             "state all three mobilities or none (null)"
         )
     if not any(stated):  # placeholders, never used as a claim: see Manifest.mobilities_stated
-        values.update(dict.fromkeys(MOBILITIES, CALIBRATED_MOBILITY))
+        values.update(dict.fromkeys(MOBILITIES, DEFAULT_MOBILITY))
     return d.build("parameters", RollerParameters, values), all(stated)
 
 

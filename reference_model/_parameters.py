@@ -28,8 +28,8 @@ MAX_STEPS_PER_SAMPLE = 1_000_000
 #: At most this many label sample intervals in a simulation (10^6 s at 10 ms).
 MAX_SAMPLE_INTERVALS = 100_000_000
 
-#: Calibrated common value of the three mobilities [1/(N m s)]; see :class:`RollerParameters`.
-CALIBRATED_MOBILITY = 5e13
+#: Default common value of the three mobilities [1/(N m s)] (not calibrated: see :class:`RollerParameters`).
+DEFAULT_MOBILITY = 5e13
 
 
 #: Plausible field magnitudes B0 of these experiments [T] (0.1 to 100 mT) and particle radii
@@ -132,9 +132,9 @@ class RollerParameters:
 
     radius_m: float = 10.8e-6
     field_T: float | None = None
-    mu_r: float = CALIBRATED_MOBILITY
-    mu_perp: float = CALIBRATED_MOBILITY
-    mu_t: float = CALIBRATED_MOBILITY
+    mu_r: float = DEFAULT_MOBILITY
+    mu_perp: float = DEFAULT_MOBILITY
+    mu_t: float = DEFAULT_MOBILITY
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "mu_r", "mu_perp", "mu_t"):

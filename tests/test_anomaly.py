@@ -24,7 +24,7 @@ from mqr_discover import (
 from mqr_discover._dataset import new_manifest
 from mqr_discover.anomaly import AnomalyForest, AnomalySettings, youden_threshold
 from mqr_discover.anomaly._eval import held_out_importance
-from mqr_discover.anomaly._io import TRUSTED_TYPES, load_model
+from mqr_discover.anomaly._model_file import TRUSTED_TYPES, load_model
 from mqr_discover.features import features_from_rollers
 from reference_model import (
     ROLLER_COLUMNS,

@@ -16,7 +16,7 @@ from helpers import run_cli as run
 from mqr_discover._dataset import Dataset, load_dataset, new_manifest
 from mqr_discover._io import to_jsonable
 from mqr_discover.anomaly import AnomalySettings, predict_anomaly, train_anomaly_model
-from mqr_discover.anomaly._io import load_model
+from mqr_discover.anomaly._model_file import load_model
 from mqr_discover.explanation import (
     ExplainSettings,
     GroupRule,

@@ -25,8 +25,8 @@ from malformed import ROOT, assert_one_line_error, snapshot
 from sklearn.model_selection import FixedThresholdClassifier
 
 from mqr_discover._dataset import new_manifest
-from mqr_discover.anomaly._io import load_model, save_model
 from mqr_discover.anomaly._model import AnomalyForest, forest_of, with_threshold
+from mqr_discover.anomaly._model_file import load_model, save_model
 from mqr_discover.features import FEATURES
 from reference_model import RollerParameters, SimulationSettings
 
@@ -293,7 +293,7 @@ def test_zip_bomb_is_refused_before_anything_is_inflated(bomb, rollers_csv, tmp_
         "    opened.append(name)\n"
         "    return _open(self, name, *args, **kwargs)\n"
         "zipfile.ZipFile.open = counting_open\n"
-        "from mqr_discover.anomaly._io import load_model\n"
+        "from mqr_discover.anomaly._model_file import load_model\n"
         "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
         "try:\n"
         "    load_model(sys.argv[1])\n"

@@ -38,7 +38,7 @@ from ._files import (
     verify_files,
 )
 from ._json import MAX_DEPTH, dumps_json, read_json, read_toml, to_jsonable, write_json
-from ._provenance import PACKAGE, environment, package_version, utc_now
+from ._provenance import PACKAGE, environment, package_version, run_provenance, utc_now
 from ._registry import inputs_read, own_files, reading_inputs, register_input
 
 __all__ = [
@@ -69,6 +69,7 @@ __all__ = [
     "register_input",
     "remove_stale_staging",
     "replace_file",
+    "run_provenance",
     "table_kind",
     "to_jsonable",
     "utc_now",

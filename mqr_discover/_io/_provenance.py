@@ -12,6 +12,7 @@ import importlib.metadata
 import platform
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import reference_model
 
@@ -48,6 +49,12 @@ def environment() -> dict[str, str | None]:
             env[name] = None
     env["git_commit"] = _git_commit()
     return env
+
+
+def run_provenance() -> dict[str, Any]:
+    """What an output records of the run that made it, read once when it runs: the package
+    version, the time (UTC) and the environment."""
+    return {"version": package_version(), "created_utc": utc_now(), "environment": environment()}
 
 
 def _git_commit() -> str | None:

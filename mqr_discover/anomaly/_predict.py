@@ -24,8 +24,8 @@ from reference_model import (
 
 from .._inputs import read_initial_conditions
 from ..features import GROUP_FEATURES, NEGATIVE, POSITIVE, features_from_initial
-from ._io import load_model
 from ._model import AnomalyForest, forest_of
+from ._model_file import load_model
 
 GROUP_NAMES = frozenset(f.name for f in GROUP_FEATURES)
 

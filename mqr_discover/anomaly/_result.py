@@ -17,7 +17,7 @@ from ..features import MOBILITY_SYMBOLS
 from ._comparison import ClassifierOutputs, Comparison, compare
 from ._eval import PartialDependence
 from ._figure import plot_fig4
-from ._io import save_model
+from ._model_file import save_model
 from ._paper import load_paper_reported
 from ._predict import AnomalyModel
 from ._report import comparison_json, comparison_markdown, comparison_summary, fit_summary

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from reference_model import CALIBRATED_MOBILITY, InputError, RollerParameters, SimulationSettings
+from reference_model import DEFAULT_MOBILITY, InputError, RollerParameters, SimulationSettings
 
 #: Default bounds of each mobility [1/(N m s)]: 0.25–4 times the common value 5e13.
-MOBILITY_BOUNDS = (0.25 * CALIBRATED_MOBILITY, 4 * CALIBRATED_MOBILITY)
+MOBILITY_BOUNDS = (0.25 * DEFAULT_MOBILITY, 4 * DEFAULT_MOBILITY)
 #: Default bounds of the field magnitude B0 when it is fitted [T].
 FIELD_BOUNDS_T = (8e-3, 14e-3)
 

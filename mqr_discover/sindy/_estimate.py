@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reference_model import CALIBRATED_MOBILITY, RollerParameters
+from reference_model import DEFAULT_MOBILITY, RollerParameters
 
 from ._library import STATE
 from ._model import MQRSindy
@@ -104,7 +104,7 @@ def fit_mobilities(
         # a guess beyond the bounds starts just inside them (and ends at one: diverged)
         ok = bool(np.isfinite(guess) and guess > 0)
         start.append(
-            min(max(math.log(guess), lo + 1), hi - 1) if ok else math.log(CALIBRATED_MOBILITY)
+            min(max(math.log(guess), lo + 1), hi - 1) if ok else math.log(DEFAULT_MOBILITY)
         )
     sol = least_squares(
         lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="trf",

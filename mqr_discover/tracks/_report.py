@@ -10,7 +10,6 @@ import pandas as pd
 
 from reference_model import LABEL_NAMES, RollerParameters
 
-from .._io import environment, package_version, utc_now
 from ._label import LABEL_INTERVAL_S
 from ._orient import AMBIGUITY, Orientation
 from ._read import Skipped
@@ -95,15 +94,18 @@ def manifest(
     warnings: list[str],
     source: str | None,
     wall_time_s: float,
+    provenance: dict[str, Any],
 ) -> dict[str, Any]:
-    """The content of ``manifest.json`` (JSON types; non-finite numbers are written as null)."""
+    """The content of ``manifest.json`` (JSON types; non-finite numbers are written as null);
+    ``provenance`` (``version``, ``created_utc``, ``environment``) is the run's, taken when it
+    ran, so that this stays a function of its arguments."""
     out: dict[str, Any] = {
         "kind": "mqr-discover tracks",
-        "version": package_version(),
-        "created_utc": utc_now(),
+        "version": provenance["version"],
+        "created_utc": provenance["created_utc"],
         "source": source,
         "parameters": dataclasses.asdict(params),
-        "environment": environment(),
+        "environment": provenance["environment"],
         "settings": dataclasses.asdict(settings),
         "orientation": orientation.to_dict(),
         "label_interval_s": LABEL_INTERVAL_S,

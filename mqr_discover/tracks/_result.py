@@ -12,7 +12,7 @@ import pandas as pd
 
 from reference_model import RollerParameters
 
-from .._io import atomic_directory, record_files, write_json
+from .._io import atomic_directory, record_files, run_provenance, write_json
 from ._example import Example
 from ._orient import Orientation
 from ._read import Skipped
@@ -54,6 +54,7 @@ class TracksResult:
     source : str or None
         The table's path, when it was read from a file.
     wall_time_s : float
+    provenance : dict — ``version``, ``created_utc`` and ``environment`` of the run
     """
 
     table: pd.DataFrame
@@ -66,6 +67,7 @@ class TracksResult:
     positions: pd.DataFrame | None
     source: str | None
     wall_time_s: float
+    provenance: dict[str, Any] = dataclasses.field(default_factory=run_provenance)
 
     def summary(self) -> str:
         """The lines the command line prints: particles analysed and skipped, labels, fits,
@@ -85,7 +87,7 @@ class TracksResult:
         """The content of ``manifest.json`` (JSON types)."""
         return manifest(
             self.table, self.skipped, self.settings, self.params, self.orientation,
-            self.warnings, self.source, self.wall_time_s,
+            self.warnings, self.source, self.wall_time_s, self.provenance,
         )  # fmt: skip
 
     def manifest(self) -> dict[str, Any]:
