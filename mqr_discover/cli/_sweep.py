@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from ..sweep._settings import SweepSettings
+from ..sweep._settings import AXES, SweepSettings
 from ._common import (
     Terminated,
     command_line,
@@ -29,8 +29,7 @@ _DEFAULTS = SweepSettings()
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
     help="TOML file of the sweep: rollers_per_point, seed and an [axes] table (any of "
-    "frequency_hz, field_mT, mobility, mu_r, mu_perp, mu_t, moment_range_Am2, "
-    "speed_range_um_s, dt_s); see docs/sweep.md.",
+    f"{', '.join(AXES)}); see docs/sweep.md.",
 )
 @out_option("Sweep directory: created, or resumed if it holds the same grid.", required=True)
 @click.option(

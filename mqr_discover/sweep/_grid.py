@@ -29,25 +29,7 @@ from reference_model import (
 )
 
 from .._io import read_toml
-from ._settings import MAX_POINTS, MAX_ROLLERS_PER_POINT, MAX_SWEEP_ROLLERS
-
-#: Axes a grid may sweep, with their unit and meaning. Points are numbered with the axes in
-#: this order (the last varying fastest), whatever their order in the grid file.
-AXES: dict[str, str] = {
-    "frequency_hz": "field frequency f [Hz]",
-    "field_mT": "field magnitude B0 [mT]",
-    "mobility": "common value of the three mobilities mu_r = mu_perp = mu_t [1/(N m s)]",
-    "mu_r": "rolling mobility [1/(N m s)]",
-    "mu_perp": "sliding mobility [1/(N m s)]",
-    "mu_t": "tangential mobility [1/(N m s)]",
-    "moment_range_Am2": "range [low, high] of the initial moment magnitude |m0| [A m^2]",
-    "speed_range_um_s": "range [low, high] of the initial speed v0 [um/s]",
-    "dt_s": "time step [s]",
-    "prealign_s": "pre-alignment: the field turns alone for this long before E is on [s]",
-}
-
-#: Axes whose values are ranges ``[low, high]``; the others are numbers.
-RANGE_AXES = ("moment_range_Am2", "speed_range_um_s")
+from ._settings import AXES, MAX_POINTS, MAX_ROLLERS_PER_POINT, MAX_SWEEP_ROLLERS, RANGE_AXES
 
 #: Top-level keys of a grid file besides ``[axes]``, ``[fixed]`` and ``[figure]``.
 SETTINGS_KEYS = (

@@ -8,6 +8,25 @@ from dataclasses import dataclass
 from reference_model import InputError
 from reference_model._initial import MAX_CAMPAIGN_ROLLERS
 
+#: Axes a grid may sweep, with their unit and meaning. Points are numbered with the axes in
+#: this order (the last varying fastest), whatever their order in the grid file.
+AXES: dict[str, str] = {
+    "frequency_hz": "field frequency f [Hz]",
+    "field_mT": "field magnitude B0 [mT]",
+    "mobility": "common value of the three mobilities mu_r = mu_perp = mu_t [1/(N m s)]",
+    "mu_r": "rolling mobility [1/(N m s)]",
+    "mu_perp": "sliding mobility [1/(N m s)]",
+    "mu_t": "tangential mobility [1/(N m s)]",
+    "moment_range_Am2": "range [low, high] of the initial moment magnitude |m0| [A m^2]",
+    "speed_range_um_s": "range [low, high] of the initial speed v0 [um/s]",
+    "dt_s": "time step [s]",
+    "prealign_s": "pre-alignment: the field turns alone for this long before E is on [s]",
+}
+
+#: Axes whose values are ranges ``[low, high]``; the others are numbers.
+RANGE_AXES = ("moment_range_Am2", "speed_range_um_s")
+
+
 #: Most points in one grid. Each point is a task, a partition file, a ledger line and a
 #: summary row; building, numbering and step-checking a grid take about 0.8 kB and 20 µs per
 #: point (``python bench/sweep.py plan``), so 10^5 points are planned in about 2 s and under
