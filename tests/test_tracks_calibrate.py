@@ -277,3 +277,21 @@ def test_a_ratio_covariance_symmetric_to_rounding_is_read_as_symmetric(tmp_path)
     TracksSettings(DT, PIXEL, 1.0, ratio_covariance=((1.0, 0.5 + 1e-12), (0.5, 1.0)))
     with pytest.raises(Exception, match="symmetric"):
         TracksSettings(DT, PIXEL, 1.0, ratio_covariance=((1.0, 0.6), (0.5, 1.0)))
+
+
+def test_the_ratio_search_leaves_far_ratios_for_the_grid_point_the_particles_fit(tracks_dirs):
+    """Planted: started at μ_⊥/μ_r = 8, μ̃_t/μ_r = 0.35 (far from the truth 1.3, 0.84), the
+    search moves the ratios to a grid point nearer the truth in both, where the particles fit
+    better than at the start."""
+    from mqr_discover.tracks._calibrate import _Fitter
+    from mqr_discover.tracks._recording import read_recordings
+
+    fitter = _Fitter(
+        read_recordings(tracks_dirs), TracksCalibrationSettings(seed=3, n_starts=32), print
+    )
+    fitter.q[:2] = np.log([8.0, 0.35])
+    assert fitter.search_ratios(0.5)
+    moved = np.exp(fitter.q[:2])
+    truth = np.array([TRUTH.mu_perp, TRUTH.mu_t]) / TRUTH.mu_r
+    assert np.all(np.abs(np.log(moved / truth)) < np.abs(np.log(np.array([8.0, 0.35]) / truth)))
+    assert np.all(np.abs(np.log(moved / truth)) <= np.log(2.0))

@@ -17,6 +17,11 @@ moments rescaled.
 
 and the rounds go on until the ratios move by less than ``ratio_tolerance``, the phases by
 less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes.
+When the first window's rounds leave fewer than half the particles fitted — the fit held near
+the mobilities the tracks were analysed with, by the particles that fit there — a coarse
+search over the ratios (:meth:`_Fitter.search_ratios`) moves them to the grid point where a
+sample of the longest particles, each fitted from random starts, fits best, and the first
+window's rounds start again from there.
 Each round is reported; each particle's reason for being left out is recorded. After the last
 window's rounds, each fitted phase is tried :data:`PHASE_SCAN_DEG` either side with its
 recording's states re-fitted (a joint fit can hold a recording at a wrong phase that its
@@ -87,7 +92,7 @@ from ._model import Drive
 from ._parallel import map_particles
 from ._recording import Recording, read_recordings
 from ._settings import InferSettings, check_count, check_range
-from ._streams import CALIBRATION_BOOTSTRAP, RECALIBRATION, stream
+from ._streams import CALIBRATION_BOOTSTRAP, RATIO_SEARCH, RECALIBRATION, stream
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -118,6 +123,12 @@ MIN_INFORMING = 3
 MIN_EFFECTIVE_PARTICLES = 2.0
 #: A fitted phase with a larger standard error than this [deg] is a warning.
 MAX_PHASE_ERROR_DEG = 10.0
+#: The grid of the ratio search (μ_⊥/μ_r, μ̃_t/μ_r), the particles per recording it refits at
+#: each point (the longest), and the cap of a particle's χ²/n in its cost.
+SEARCH_PERP = (0.5, 1.0, 2.0, 4.0, 8.0)
+SEARCH_T = (0.35, 0.5, 0.7, 1.0)
+SEARCH_PARTICLES = 6
+SEARCH_CAP = 9.0
 
 
 @dataclass(frozen=True)
@@ -144,6 +155,8 @@ class TracksCalibrationSettings:
     max_seconds : float — time budget [s]: past it the fit stops where it is and says so
     n_workers : int or None — processes that fit particles again at once (None: the cores
         this process may use); the result does not depend on it
+    ratio_search : bool — after the first window's rounds, search the ratios on a coarse grid
+        when fewer than half the particles fit (:meth:`_Fitter.search_ratios`)
     """
 
     inlier_factor: float = 1.5
@@ -158,6 +171,7 @@ class TracksCalibrationSettings:
     seed: int = 0
     max_seconds: float = 3600.0
     n_workers: int | None = None
+    ratio_search: bool = True
 
     def __post_init__(self) -> None:
         if self.n_workers is not None:
@@ -174,6 +188,8 @@ class TracksCalibrationSettings:
         check_count(self.seed, 0, 2**63 - 1, "seed", "--seed")
         if not isinstance(self.fit_phases, bool):
             raise InputError(f"fit_phases must be True or False, got {self.fit_phases!r}")
+        if not isinstance(self.ratio_search, bool):
+            raise InputError(f"ratio_search must be True or False, got {self.ratio_search!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,6 +203,7 @@ class _Refit:
     n_starts: int
     seed: int
     round: int
+    purpose: int = RECALIBRATION
 
 
 #: A particle fitted again: one round of starts over two continuation stages, the best two
@@ -201,7 +218,7 @@ def _refit_one(job: _Refit) -> FloatArray | None:
         fit = fit_track(
             p.data, p.index, p.span, _v_start(p, job.drive.frame_interval_s), p.v_bound_um_s,
             p.noise_um, job.drive, job.phase_deg, _REFIT,
-            stream(job.seed, RECALIBRATION, *p.key, job.round), params=job.params,
+            stream(job.seed, job.purpose, *p.key, job.round), params=job.params,
             n_starts=job.n_starts,
         )  # fmt: skip
     except FitFailedError:
@@ -329,6 +346,82 @@ class _Fitter:
     def _one(self, gi: int) -> FloatArray:
         """q for a single group made of group ``gi``'s particle."""
         return np.concatenate((self.q[:N_RATIOS], self.q[N_RATIOS + gi : N_RATIOS + gi + 1]))
+
+    def search_ratios(self, fraction: float) -> bool:
+        """A coarse search over the ratios when the rounds leave most particles unfitted (the
+        fit held near the mobilities the tracks were analysed with, where the particles that
+        fit there keep it): at each point of :data:`SEARCH_PERP` × :data:`SEARCH_T`, and at
+        the current ratios, the :data:`SEARCH_PARTICLES` longest particles of each recording
+        are fitted from random starts, and the point whose particles fit best (the sum of
+        their χ²/n, each capped at :data:`SEARCH_CAP`) is where the rounds start again.
+        Returns whether the ratios moved."""
+        groups = _windowed(self.recordings, fraction)
+        flat = particles_of(groups)
+        owner = [gi for gi, g in enumerate(groups) for _ in g.particles]
+        sample = [
+            i
+            for gi in range(len(groups))
+            for i in sorted(
+                (i for i, o in enumerate(owner) if o == gi), key=lambda i: -len(flat[i].index)
+            )[:SEARCH_PARTICLES]
+        ]
+        points = [(float(self.q[0]), float(self.q[1]))] + [
+            (math.log(a), math.log(b)) for a in SEARCH_PERP for b in SEARCH_T
+        ]
+        jobs, where = [], []
+        for k, (lp, lt) in enumerate(points):
+            q = self.q.copy()
+            q[0], q[1] = lp, lt
+            params = ratio_params(self.base, q)
+            for i in sample:
+                p, gi = flat[i], owner[i]
+                jobs.append(
+                    _Refit(
+                        p, groups[gi].drive, params, p.phase_deg + float(q[N_RATIOS + gi]),
+                        max(1, self.settings.n_starts // 2), self.settings.seed, k, RATIO_SEARCH,
+                    )
+                )  # fmt: skip
+                where.append((k, i, gi))
+        thetas = map_particles(_refit_one, jobs, workers=self.settings.n_workers)
+        cost = np.zeros(len(points))
+        states: dict[tuple[int, int], FloatArray] = {}
+        for (k, i, gi), theta in zip(where, thetas, strict=True):
+            p = flat[i]
+            if theta is None:
+                cost[k] += SEARCH_CAP
+                continue
+            old = p.theta.copy()
+            p.theta[:] = theta
+            q = self.q.copy()
+            q[0], q[1] = points[k]
+            one = np.concatenate((q[:N_RATIOS], q[N_RATIOS + gi : N_RATIOS + gi + 1]))
+            chi = float(chi2_per_particle([Group(groups[gi].drive, [p])], self.base, one)[0])
+            p.theta[:] = old
+            cost[k] += min(chi / p.n_residuals, SEARCH_CAP) if np.isfinite(chi) else SEARCH_CAP
+            states[(k, i)] = theta
+        best = int(np.argmin(cost))
+        self.say(
+            f"ratio search over {len(points) - 1} points with {len(sample)} particles: best "
+            f"mu_perp/mu_r {math.exp(points[best][0]):.4g}, mu_t/mu_r "
+            f"{math.exp(points[best][1]):.4g} (cost {cost[best]:.4g}; at the current ratios "
+            f"{cost[0]:.4g})"
+        )
+        if best == 0 or not cost[best] < cost[0]:
+            return False
+        self.q[0], self.q[1] = points[best]
+        for i in sample:
+            theta = states.get((best, i))
+            if theta is not None:
+                flat[i].theta[:] = theta
+        _write_back(self.recordings, groups)
+        return True
+
+    def consistent_fraction(self, fraction: float) -> float:
+        """The share of particles fitted within the inlier factor × their noise."""
+        groups = _windowed(self.recordings, fraction)
+        n = np.array([p.n_residuals for p in particles_of(groups)], dtype=np.float64)
+        chi = chi2_per_particle(groups, self.base, self.q)
+        return float(np.mean(_consistent(chi, n, self.settings.inlier_factor)))
 
     def rounds_at(self, stage: int, fraction: float, n_stages: int) -> None:
         """The rounds of one continuation window (module docstring)."""
@@ -747,6 +840,14 @@ def calibrate_from_tracks(
         if fitter._check_clock():
             break
         fitter.rounds_at(stage, fraction, len(fractions))
+        if (
+            stage == 0
+            and settings.ratio_search
+            and fitter.consistent_fraction(fraction) < MIN_INFORMING_FRACTION
+            and not fitter._check_clock()
+            and fitter.search_ratios(fraction)
+        ):
+            fitter.rounds_at(stage, fraction, len(fractions))
         if stage == len(fractions) - 1 and fitter.scan_phases(fraction):
             fitter.rounds_at(stage, fraction, len(fractions))
     base = fitter.base

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 #: What a stream is for (the first element of its spawn key).
-BOOTSTRAP, STARTS, ORIENTATION, RECALIBRATION, CALIBRATION_BOOTSTRAP = range(5)
+BOOTSTRAP, STARTS, ORIENTATION, RECALIBRATION, CALIBRATION_BOOTSTRAP, RATIO_SEARCH = range(6)
 _MASK = 0xFFFF_FFFF_FFFF_FFFF  # ids are int64: their two's complement as a spawn key
 
 
