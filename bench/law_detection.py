@@ -1,0 +1,167 @@
+"""``fit-sindy --tracks`` against tracks from an independent integrator: detection of an added
+alignment term, false terms, ratio errors, χ²/dof and wall time.
+
+    python bench/law_detection.py                         # the table of docs/law.md
+    python bench/law_detection.py --seeds 1 --sizes 0,0.01 --fps 50 --noise-um 0.1   # a look
+
+Per seed and setting, rollers of the paper campaign's distribution (seed 20261222 + seed, used
+by no test), spread over ``--frequencies``, are integrated by SciPy's ``solve_ivp`` (DOP853,
+rtol 1e-10, not the project's kernel) under the paper's law with μ_⊥/μ_r = ``--mu-perp-ratio``
+and μ̃_t/μ_r = ``--mu-t-ratio`` (μ_r = 5e13) plus ``size`` × (m × B) × m [1/(s pA m² mT)],
+written as trackpy tables with Gaussian noise, then, as an experimenter would, ``tracks --infer``
+at the default (equal) mobilities on each table and ``fit_moment_law`` on the directories
+(timed). Prints one row per (size, noise, fps) over the seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.integrate import solve_ivp
+
+from mqr_discover.law import MomentLawSettings, fit_moment_law
+from mqr_discover.tracks import TracksSettings, analyze_tracks
+from reference_model import CampaignDesign, RollerParameters
+
+MU_R = 5e13
+#: SI -> scaled units (µm, s, pA m², mT).
+MU_SCALE = 1e-15
+
+
+def _rhs(t: float, s: np.ndarray, k: dict[str, float]) -> np.ndarray:
+    """The continuous law in scaled units: state (x, y, m_x, m_y, m_z, u_x, u_y)."""
+    _, _, mx, my, mz, ux, uy = s
+    w = k["omega"] * t
+    bx, by = k["b0"] * math.cos(w), -k["b0"] * math.sin(w)
+    vx = k["v0"] * ux + k["g"] * mz * bx
+    vy = k["v0"] * uy + k["g"] * mz * by
+    tz = mx * by - my * bx
+    ox = -k["c"] * vy - k["align"] * mz * by
+    oy = k["c"] * vx + k["align"] * mz * bx
+    oz = (k["spin"] + k["align"]) * tz
+    uz = k["spin"] * tz
+    return np.array(
+        [vx, vy, oy * mz - oz * my, oz * mx - ox * mz, ox * my - oy * mx, -uz * uy, uz * ux]
+    )
+
+
+def simulate_table(
+    initial: object, params: RollerParameters, align: float, fps: float, duration_s: float,
+    noise_um: float, rng: np.random.Generator,
+) -> dict[float, pd.DataFrame]:  # fmt: skip
+    """trackpy tables (one per frequency) of rollers integrated by solve_ivp; y as image rows
+    (down), the field along +x at frame 0 and every roller seen from frame 0."""
+    dt = 1.0 / fps
+    n = round(duration_s * fps) + 1
+    t_eval = np.arange(n) * dt
+    a_um = params.radius_m * 1e6
+    rows: dict[float, list[pd.DataFrame]] = {}
+    ic = initial  # InitialConditions
+    for i in range(len(ic.frequency_hz)):  # type: ignore[attr-defined]
+        f = float(ic.frequency_hz[i])  # type: ignore[attr-defined]
+        m0 = np.asarray(ic.m0_Am2[i]) * 1e12  # type: ignore[attr-defined]
+        psi = math.radians(float(ic.psi_deg[i]))  # type: ignore[attr-defined]
+        k = {
+            "omega": 2 * math.pi * f, "b0": float(ic.field_mT[i]),  # type: ignore[attr-defined]
+            "v0": float(ic.v0_um_s[i]),  # type: ignore[attr-defined]
+            "g": a_um * params.mu_t * MU_SCALE, "c": params.mu_r / (a_um * params.mu_t),
+            "spin": params.mu_perp * MU_SCALE, "align": align,
+        }  # fmt: skip
+        s0 = np.array([0.0, 0.0, *m0, math.cos(psi), math.sin(psi)])
+        sol = solve_ivp(_rhs, (0.0, t_eval[-1]), s0, method="DOP853", t_eval=t_eval,
+                        rtol=1e-10, atol=1e-10, args=(k,))  # fmt: skip
+        xy = sol.y[0:2].T + rng.uniform(0, 2000, 2) + noise_um * rng.standard_normal((n, 2))
+        rows.setdefault(f, []).append(
+            pd.DataFrame({"frame": np.arange(n), "particle": int(ic.roller_id[i]),  # type: ignore[attr-defined]
+                          "x": xy[:, 0], "y": -xy[:, 1]})  # fmt: skip
+        )
+    return {f: pd.concat(v, ignore_index=True) for f, v in rows.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--sizes", default="0,0.003,0.01", help="alignment coefficients")
+    parser.add_argument("--noise-um", default="0.1,0.3")
+    parser.add_argument("--fps", default="25,50")
+    parser.add_argument("--frequencies", default="1,1.5,2")
+    parser.add_argument("--n-per-frequency", type=int, default=12)
+    parser.add_argument("--duration-s", type=float, default=4.0)
+    parser.add_argument("--mu-perp-ratio", type=float, default=1.0)
+    parser.add_argument("--mu-t-ratio", type=float, default=1.0)
+    parser.add_argument("--out", help="keep the tracks directories here")
+    args = parser.parse_args()
+    truth = RollerParameters(
+        mu_r=MU_R, mu_perp=MU_R * args.mu_perp_ratio, mu_t=MU_R * args.mu_t_ratio
+    )
+    freqs = tuple(float(f) for f in args.frequencies.split(","))
+    root = Path(args.out or tempfile.mkdtemp(prefix="law-detection-"))
+    rows = []
+    for size in (float(s) for s in args.sizes.split(",")):
+        for noise in (float(s) for s in args.noise_um.split(",")):
+            for fps in (float(s) for s in args.fps.split(",")):
+                runs = []
+                for seed in range(args.seeds):
+                    runs.append(_one(args, truth, freqs, size, noise, fps, seed, root))
+                rows.append(_row(size, noise, fps, runs, truth))
+                print(json.dumps(rows[-1]), flush=True)
+    n = args.n_per_frequency * len(freqs)
+    print(f"\n{n} rollers x {args.duration_s:g} s per seed, {args.seeds} seeds; truth "
+          f"mu_perp/mu_r {args.mu_perp_ratio:g}, mu_t/mu_r {args.mu_t_ratio:g}\n")  # fmt: skip
+    print("| alignment | noise µm | fps | selected = truth | false term | ratio error max "
+          "(perp, t) | chi2/dof median | tracks s | law s |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['size']:g} | {r['noise_um']:g} | {r['fps']:g} | {r['correct']}/{r['n']} | "
+              f"{r['false']}/{r['n']} | {r['err_perp_max_pct']:.2f} %, {r['err_t_max_pct']:.2f} % | "
+              f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} | {r['law_s']:.0f} |")  # fmt: skip
+
+
+def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(np.random.SeedSequence([20261222, seed, round(1e6 * size)]))
+    initial = CampaignDesign(frequencies_hz=freqs, n_per_frequency=args.n_per_frequency).sample(
+        20261222 + seed
+    )
+    tables = simulate_table(initial, truth, size, fps, args.duration_s, noise, rng)
+    start = time.perf_counter()
+    dirs = []
+    for f, table in tables.items():
+        settings = TracksSettings(1.0 / fps, 1.0, f, infer=True, n_bootstrap=0, seed=seed)
+        out = root / f"a{size:g}-n{noise:g}-fps{fps:g}-s{seed}-f{f:g}"
+        analyze_tracks(table, settings, RollerParameters()).save(out, force=True)
+        dirs.append(out)
+    t_tracks = time.perf_counter() - start
+    start = time.perf_counter()
+    res = fit_moment_law(dirs, MomentLawSettings())
+    t_law = time.perf_counter() - start
+    return res, t_tracks, t_law
+
+
+def _row(size, noise, fps, runs, truth):  # type: ignore[no-untyped-def]
+    want = {"rolling", "spin"} | ({"alignment"} if size > 0 else set())
+    correct = sum(set(r.selected) == want for r, _, _ in runs)
+    false = sum(bool(set(r.selected) - want) for r, _, _ in runs)
+    ep = [abs(r.ratios["mu_perp/mu_r"]["value"] / (truth.mu_perp / MU_R) - 1) for r, _, _ in runs]
+    et = [abs(r.ratios["mu_t/mu_r"]["value"] / (truth.mu_t / MU_R) - 1) for r, _, _ in runs]
+    chi = [r.chi2_per_dof["selected"]["chi2_per_dof"] for r, _, _ in runs]
+    align = [r.terms["alignment"].coefficient for r, _, _ in runs]
+    return {
+        "size": size, "noise_um": noise, "fps": fps, "n": len(runs), "correct": correct,
+        "false": false, "err_perp_max_pct": 100 * max(ep), "err_t_max_pct": 100 * max(et),
+        "chi2_median": float(np.median(chi)), "chi2_max": float(np.max(chi)),
+        "alignment_coef": align, "selected": [list(r.selected) for r, _, _ in runs],
+        "tracks_s": float(np.median([t for _, t, _ in runs])),
+        "law_s": float(np.median([t for _, _, t in runs])),
+        "informing": [r.n_informing for r, _, _ in runs],
+    }  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

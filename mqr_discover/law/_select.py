@@ -1,0 +1,170 @@
+"""The selection rule: which candidate terms the positions call for.
+
+From the paper's law (rolling and spin):
+
+1. **Forward.** Each candidate not in the law is added on its own, its coefficient starting at 0
+   from the current law's solution (states and coefficients: continuation), and tested by the
+   likelihood ratio Δχ² = χ²(law) − χ²(law + term), referred to χ²₁ after dividing by the noise
+   scale max(1, χ²/dof) of the larger law. The most significant candidate enters if its p-value
+   is below the corrected level and its coefficient's |z| above the matching two-sided normal
+   quantile; the step repeats until none does. With Holm's correction the k-th term added
+   (k = 1, 2, …) is held to α/(m − k + 1), with Bonferroni's to α/m (m candidates).
+2. **Backward.** Each candidate in the law is removed on its own (the others re-fitted); the least
+   significant leaves if its p-value is above α/m; the step repeats until none does.
+
+A term absent from the truth thus enters (or stays) with probability at most about α per fit,
+the candidates taken together (each test's χ²₁ reference is asymptotic: a large-sample claim).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+from scipy.stats import norm
+
+from ._fit import Evaluator, Solution, fit_law
+from ._settings import MomentLawSettings
+from ._terms import TERMS
+
+
+def term_index(term: str) -> int:
+    """Index of a linear term's coefficient in the shared unknowns."""
+    return 1 + TERMS[1:].index(term)
+
+
+def canonical(law: set[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """A law's terms in the order of :data:`~._terms.TERMS`."""
+    return tuple(t for t in TERMS if t in law)
+
+
+@dataclass(frozen=True)
+class Test:
+    """One likelihood-ratio test between a law and the law with one more term.
+
+    Attributes
+    ----------
+    step : str — "forward" or "backward"
+    term : str — the term tested
+    law : tuple of str — the smaller law
+    delta_chi2 : float — χ²(smaller) − χ²(larger), before scaling
+    scale : float — the larger law's noise scale
+    p : float — chi2.sf(delta_chi2 / scale, 1)
+    z : float — the term's coefficient over its standard error in the larger law
+    threshold : float — the level the test was held to
+    accepted : bool — the term entered (forward) or stayed (backward)
+    """
+
+    step: str
+    term: str
+    law: tuple[str, ...]
+    delta_chi2: float
+    scale: float
+    p: float
+    z: float
+    threshold: float
+    accepted: bool
+
+
+def lr_test(small: Solution, big: Solution) -> tuple[float, float]:
+    """Δχ² and its p-value (χ²₁ after the larger law's noise scale)."""
+    delta = small.chi2 - big.chi2
+    return delta, float(chi2_dist.sf(max(delta, 0.0) / big.scale, 1))
+
+
+def z_value(sol: Solution, term: str) -> float:
+    """A term's coefficient over its standard error in ``sol``."""
+    j = term_index(term)
+    se = sol.standard_error(j)
+    return float(sol.q[j] / se) if se > 0 else math.inf
+
+
+@dataclass(eq=False)
+class Selector:
+    """Fits laws on demand (cached) and runs the selection rule."""
+
+    ev: Evaluator
+    settings: MomentLawSettings
+    deadline: Callable[[], bool]
+    say: Callable[[str], object]
+    fits: dict[tuple[str, ...], Solution] = field(default_factory=dict)
+    tests: list[Test] = field(default_factory=list)
+    stopped: bool = False
+
+    def fit(self, law: set[str] | tuple[str, ...], start: Solution) -> Solution:
+        """The law fitted from ``start`` (continuation), or the cached fit."""
+        key = canonical(law)
+        if key not in self.fits:
+            sol = fit_law(self.ev, key, start.q, start.thetas,
+                          max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+            self.fits[key] = sol
+            self.say(
+                f"law {{rolling{''.join(', ' + t for t in key)}}}: chi2/dof "
+                f"{sol.chi2_per_dof:.4g} ({sol.n_iter} iterations)"
+            )
+        return self.fits[key]
+
+    def run(self, base: Solution) -> tuple[str, ...]:
+        """The selected law (terms besides rolling), from the base law's solution."""
+        settings = self.settings
+        self.fits.setdefault(canonical(base.law), base)
+        law = set(base.law)
+        added = 0
+        while True:  # forward
+            current = self.fit(law, base)
+            remaining = [t for t in settings.order if t not in law]
+            if not remaining or self._late():
+                break
+            level = settings.threshold(added)
+            trials = []
+            for t in remaining:
+                big = self.fit(law | {t}, current)
+                delta, p = lr_test(current, big)
+                trials.append((p, t, delta, big.scale, z_value(big, t)))
+            p, t, delta, scale, z = min(trials)
+            ok = p < level and abs(z) > norm.isf(level / 2.0)
+            for pi, ti, di, si, zi in trials:
+                self.tests.append(Test("forward", ti, canonical(law), di, si, pi, zi, level,
+                                       ok and ti == t))  # fmt: skip
+            if not ok:
+                break
+            law.add(t)
+            added += 1
+        level = settings.level / len(settings.candidates)
+        while not self._late():  # backward
+            current = self.fit(law, base)
+            inside = [t for t in settings.order if t in law]
+            if not inside:
+                break
+            trials = []
+            for t in inside:
+                small = self.fit(law - {t}, current)
+                delta, p = lr_test(small, current)
+                trials.append((p, t, delta, current.scale, z_value(current, t)))
+            p, t, delta, scale, z = max(trials)
+            stays = p < level and abs(z) > norm.isf(level / 2.0)
+            self.tests.append(
+                Test("backward", t, canonical(law - {t}), delta, scale, p, z, level, stays)
+            )
+            if stays:
+                break
+            law.discard(t)
+        return canonical(law)
+
+    def _late(self) -> bool:
+        if self.deadline():
+            self.stopped = True
+        return self.stopped
+
+
+def holm_levels(settings: MomentLawSettings) -> list[float]:
+    """The levels of the successive forward tests."""
+    return [settings.threshold(k) for k in range(len(settings.candidates))]
+
+
+def finite(x: float) -> float | None:
+    """``x``, or None where it is not finite (strict JSON)."""
+    return float(x) if np.isfinite(x) else None
