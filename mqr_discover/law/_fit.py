@@ -318,14 +318,16 @@ def fit_law(
     *,
     max_iter: int,
     deadline: Callable[[], bool] | None = None,
+    shared: bool = True,
 ) -> Solution:
     """Levenberg–Marquardt on the law's free shared unknowns and the states of ``ev.use``
-    (module docstring), from ``q0`` (coefficients not in the law set to 0) and ``thetas0``."""
+    (module docstring), from ``q0`` (coefficients not in the law set to 0) and ``thetas0``;
+    with ``shared=False`` the shared unknowns are held and only the states move."""
     prob = ev.problem
-    free = prob.free(law)
+    free = prob.free(law) if shared else ()
     q = np.array(q0, dtype=np.float64)
     for j in range(1, N_COEF):
-        if j not in free:
+        if shared and j not in free:
             q[j] = 0.0
     thetas = np.array(thetas0, dtype=np.float64)
     idx = ev.order()
@@ -362,7 +364,8 @@ def fit_law(
             s += bb + lam * np.diag(np.diag(bb)) - c.T @ np.linalg.solve(h, c)
             t += b.T @ r - c.T @ np.linalg.solve(h, gr)
         dq = np.zeros(len(q))
-        dq[fl] = -np.linalg.solve(s + 1e-12 * np.eye(nf) * max(1.0, np.trace(s)), t)
+        if nf:
+            dq[fl] = -np.linalg.solve(s + 1e-12 * np.eye(nf) * max(1.0, np.trace(s)), t)
         trial_q = np.clip(q + dq, q_lim[0], q_lim[1])
         trial_th = thetas.copy()
         for n, i in enumerate(idx):

@@ -24,6 +24,7 @@ from ._fit import (
     Solution,
     fit_law,
 )
+from ._refit import refit
 from ._result import MomentLawResult, TermEstimate
 from ._select import Selector, canonical, finite, lr_test, term_index, z_value
 from ._settings import MomentLawSettings
@@ -102,32 +103,39 @@ def fit_moment_law(
             settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
             for k in range(settings.n_windows)
         ]
+        windows = [Evaluator(prob, use, fraction) for fraction in fractions]
         sol: Solution | None = None
-        for fraction in fractions:
-            ev = Evaluator(prob, use, fraction)
+        for fraction, ev in zip(fractions, windows, strict=True):
             sol = fit_law(ev, PAPER_LAW, q, thetas, max_iter=settings.max_iterations,
                           deadline=clock)  # fmt: skip
             q, thetas = sol.q, sol.thetas
             say(f"paper's law over {fraction:.3g} of the window: chi2/dof {sol.chi2_per_dof:.4g}")
         assert sol is not None
-        selector = Selector(ev, settings, clock, say)
+        selector = Selector(ev, settings, clock, say, windows)
         selected = selector.run(sol)
         final = selector.fits[selected]
         ratio = _per_dof(final, ev)
-        median = float(np.nanmedian(ratio[use]))
-        bad = use & (ratio > settings.outlier_factor * max(median, 1.0))
-        if attempt == 1 or not bad.any() or use.sum() - bad.sum() < 3:
+        bad = use & (ratio > settings.outlier_factor * max(float(np.nanmedian(ratio[use])), 1.0))
+        if attempt == 1 or not bad.any():
             break
-        for i in np.flatnonzero(bad):
+        say(f"{int(bad.sum())} particle(s) fitted again from random starts")
+        rng = np.random.default_rng(np.random.SeedSequence([settings.seed, attempt]))
+        thetas = refit(prob, final, np.flatnonzero(bad), fractions, settings.n_starts, rng)
+        ratio = _per_dof(fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False), ev)
+        median = float(np.nanmedian(ratio[use]))
+        still = use & (ratio > settings.outlier_factor * max(median, 1.0))
+        if use.sum() - still.sum() < 3:
+            still[:] = False
+        for i in np.flatnonzero(still):
             left_out[int(i)] = (
-                f"chi2/dof {ratio[i]:.3g} under the selected law, above {settings.outlier_factor:g} "
-                f"x the median {median:.3g}: a wrong basin, a broken track or another motion"
+                f"chi2/dof {ratio[i]:.3g} under the selected law (fitted again from "
+                f"{settings.n_starts} random starts), above {settings.outlier_factor:g} x the "
+                f"median {median:.3g}: a wrong basin, a broken track or another motion"
             )
-        say(f"{int(bad.sum())} particle(s) left out; the selection is repeated without them")
-        use = use & ~bad
-        # restart from the paper's law with the states the selected law fitted
-        base = selector.fits[canonical(PAPER_LAW)]
-        q, thetas = base.q, final.thetas
+        say(f"{int(still.sum())} particle(s) left out; the selection is repeated")
+        use = use & ~still
+        # the selection again from the paper's law, with the states fitted under the selected
+        q = selector.fits[canonical(PAPER_LAW)].q
     assert selector is not None
     if selector.stopped:
         warnings.append(

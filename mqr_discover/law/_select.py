@@ -90,16 +90,18 @@ class Selector:
     settings: MomentLawSettings
     deadline: Callable[[], bool]
     say: Callable[[str], object]
+    windows: list[Evaluator] = field(default_factory=list)
     fits: dict[tuple[str, ...], Solution] = field(default_factory=dict)
     tests: list[Test] = field(default_factory=list)
     stopped: bool = False
 
     def fit(self, law: set[str] | tuple[str, ...], start: Solution) -> Solution:
-        """The law fitted from ``start`` (continuation), or the cached fit."""
+        """The law fitted from ``start`` (continuation: its coefficients and states, a new
+        term's coefficient from 0, over windows doubling up to the full one), or the cached
+        fit."""
         key = canonical(law)
         if key not in self.fits:
-            sol = fit_law(self.ev, key, start.q, start.thetas,
-                          max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+            sol = self._fit_from(key, start)
             self.fits[key] = sol
             self.say(
                 f"law {{rolling{''.join(', ' + t for t in key)}}}: chi2/dof "
@@ -107,9 +109,43 @@ class Selector:
             )
         return self.fits[key]
 
+    def _fit_from(self, key: tuple[str, ...], start: Solution) -> Solution:
+        q, thetas = start.q, start.thetas
+        for ev in self.windows[:-1]:
+            sol = fit_law(ev, key, q, thetas, max_iter=self.settings.max_iterations,
+                          deadline=self.deadline)  # fmt: skip
+            q, thetas = sol.q, sol.thetas
+        sol = fit_law(self.ev, key, q, thetas, max_iter=self.settings.max_iterations,
+                      deadline=self.deadline)  # fmt: skip
+        if set(key) >= set(start.law) and sol.chi2 > start.chi2:
+            # the windows led a larger law away from its start's basin: from the start itself
+            direct = fit_law(self.ev, key, start.q, start.thetas,
+                             max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+            sol = direct if direct.chi2 < sol.chi2 else sol
+        return sol
+
+    def _converged(self, small: Solution, big: Solution) -> bool:
+        """Whether ``small`` holds against a re-fit from ``big``'s solution (the extra term's
+        coefficient set to 0): a larger law that fits better only because the smaller one had
+        not converged must not count as evidence. A better re-fit replaces the cached one."""
+        again = fit_law(self.ev, small.law, big.q, big.thetas,
+                        max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+        if again.chi2 < small.chi2 - max(1e-3, 1e-6 * small.chi2):
+            self.fits[canonical(small.law)] = again
+            self.say(
+                f"law {{rolling{''.join(', ' + t for t in small.law)}}} re-fitted from a larger "
+                f"law's solution: chi2/dof {again.chi2_per_dof:.4g}"
+            )
+            for k in [k for k in self.fits if set(k) > set(small.law)]:
+                del self.fits[k]
+            return False
+        return True
+
     def run(self, base: Solution) -> tuple[str, ...]:
         """The selected law (terms besides rolling), from the base law's solution."""
         settings = self.settings
+        if not self.windows:
+            self.windows = [self.ev]
         self.fits.setdefault(canonical(base.law), base)
         law = set(base.law)
         added = 0
@@ -126,6 +162,8 @@ class Selector:
                 trials.append((p, t, delta, big.scale, z_value(big, t)))
             p, t, delta, scale, z = min(trials)
             ok = p < level and abs(z) > norm.isf(level / 2.0)
+            if ok and not self._converged(current, self.fits[canonical(law | {t})]):
+                continue  # the step again, from the better fit of the current law
             for pi, ti, di, si, zi in trials:
                 self.tests.append(Test("forward", ti, canonical(law), di, si, pi, zi, level,
                                        ok and ti == t))  # fmt: skip

@@ -32,12 +32,17 @@ class MomentLawSettings:
     window_fraction : float
         Fraction of each particle's fitting window (the ``tracks --infer`` window) fitted.
     n_windows : int
-        Continuation windows for the paper's law, doubling up to ``window_fraction``.
+        Continuation windows of every law's fit, doubling up to ``window_fraction`` (short
+        windows have wide basins).
     max_iterations : int
         Levenberg–Marquardt iterations of one law's fit at most.
     outlier_factor : float
         A particle whose χ²/dof exceeds this × the median over particles, under the selected
         law, is left out and the selection repeated (a wrong basin or another motion).
+    n_starts : int
+        Random starts of a particle fitted again (a wrong basin under the selected law).
+    seed : int
+        Seeds those starts.
     max_seconds : float
         Time budget [s]; past it the selection stops where it is and says so.
     """
@@ -46,9 +51,11 @@ class MomentLawSettings:
     correction: str = "holm"
     candidates: tuple[str, ...] = CANDIDATES
     window_fraction: float = 1.0
-    n_windows: int = 2
-    max_iterations: int = 60
+    n_windows: int = 3
+    max_iterations: int = 100
     outlier_factor: float = 5.0
+    n_starts: int = 64
+    seed: int = 0
     max_seconds: float = 3600.0
 
     def __post_init__(self) -> None:
@@ -67,6 +74,8 @@ class MomentLawSettings:
         check_count(self.n_windows, 1, 6, "n_windows", "n_windows")
         check_count(self.max_iterations, 1, 10_000, "max_iterations", "max_iterations")
         check_range(self.outlier_factor, 1.5, 1e6, "outlier_factor", "outlier_factor", "")
+        check_count(self.n_starts, 1, 100_000, "n_starts", "n_starts")
+        check_count(self.seed, 0, 2**63 - 1, "seed", "seed")
         check_range(self.max_seconds, 1e-3, 1e7, "max_seconds", "max_seconds", "s")
 
     @property
