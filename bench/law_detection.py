@@ -79,8 +79,14 @@ def simulate_table(
                         rtol=1e-10, atol=1e-10, args=(k,))  # fmt: skip
         xy = sol.y[0:2].T + rng.uniform(0, 2000, 2) + noise_um * rng.standard_normal((n, 2))
         rows.setdefault(f, []).append(
-            pd.DataFrame({"frame": np.arange(n), "particle": int(ic.roller_id[i]),  # type: ignore[attr-defined]
-                          "x": xy[:, 0], "y": -xy[:, 1]})  # fmt: skip
+            pd.DataFrame(
+                {
+                    "frame": np.arange(n),
+                    "particle": int(ic.roller_id[i]),  # type: ignore[attr-defined]
+                    "x": xy[:, 0],
+                    "y": -xy[:, 1],
+                }
+            )
         )
     return {f: pd.concat(v, ignore_index=True) for f, v in rows.items()}
 

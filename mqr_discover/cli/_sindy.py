@@ -13,7 +13,15 @@ from .._io import check_output
 
 # Light modules (no pysindy): the defaults come from the settings, never typed twice.
 from ..sindy._settings import FORMULATIONS, LIBRARIES, TRUTHS, FitOptions, SindySettings
-from ._common import SEED, FloatList, fail, force_option, out_option, threads_option
+from ._common import (
+    SEED,
+    FloatList,
+    command_line,
+    fail,
+    force_option,
+    out_option,
+    threads_option,
+)
 
 _RUN = FitOptions()
 _EST = SindySettings()
@@ -23,9 +31,18 @@ _EST = SindySettings()
 @click.option(
     "--data",
     type=click.Path(path_type=Path),
-    required=True,
     help="Dataset directory with trajectories: mqr-discover generate --preset sindy, or "
     "trajectories from elsewhere in the same format (docs/file-format.md).",
+)
+@click.option(
+    "--tracks",
+    "tracks_dirs",
+    multiple=True,
+    type=click.Path(path_type=Path),
+    help="Instead of --data: a tracks --infer output directory (repeat for several "
+    "recordings). Positions alone: the moment law is selected from the candidate terms "
+    "rolling, spin, alignment, precession and z-spin, fitted jointly with every particle's "
+    "hidden state (docs/law.md). Of the other options only --out, --force and --threads apply.",
 )
 @click.option(
     "--truth",
@@ -77,7 +94,11 @@ _EST = SindySettings()
 @out_option("Output directory.", required=True)
 def fit_sindy(**opts: Any) -> None:
     """Recover the velocity and moment equations with SINDy, estimate the mobilities from the
-    coefficients, and check (and score against) the truth the manifest claims."""
+    coefficients, and check (and score against) the truth the manifest claims; or, with
+    --tracks, select the moment law from tracked positions alone."""
+    if opts["tracks_dirs"] or opts["data"] is None:
+        _fit_tracks(opts)
+        return
     from ..sindy import fit_sindy as run
 
     try:
@@ -95,3 +116,42 @@ def fit_sindy(**opts: Any) -> None:
         fail(str(exc))
     click.echo(fit.summary())
     click.echo(f"-> {opts['out']} (sindy.json, equations.txt, rollout.png)")
+
+
+#: The options of ``fit-sindy --tracks`` (any other given is refused).
+_TRACKS_OPTIONS = frozenset({"tracks_dirs", "out", "force", "threads"})
+
+
+def _fit_tracks(opts: dict[str, Any]) -> None:
+    """``fit-sindy --tracks``: one library call (:func:`~mqr_discover.law.fit_moment_law`)."""
+    if opts["data"] is not None:
+        fail("--data and --tracks are two inputs: give one")
+    if not opts["tracks_dirs"]:
+        fail("give --data (a dataset with trajectories) or --tracks (tracks --infer outputs)")
+    ctx = click.get_current_context()
+    given = sorted(
+        param.opts[0]
+        for param in ctx.command.params
+        if param.name not in _TRACKS_OPTIONS
+        and param.name is not None
+        and ctx.get_parameter_source(param.name) is click.core.ParameterSource.COMMANDLINE
+    )
+    if given:
+        fail(
+            f"{', '.join(given)} does not apply to fit-sindy --tracks (it takes --tracks, "
+            "--out, --force and --threads)"
+        )
+    from ..law import fit_moment_law
+
+    try:
+        check_output(opts["out"], force=opts["force"], input_paths=list(opts["tracks_dirs"]))
+        result = fit_moment_law(
+            opts["tracks_dirs"],
+            progress=lambda m: click.echo(m, err=True),
+            command=command_line(),
+        )
+        result.save(opts["out"], force=opts["force"])
+    except (InputError, FileExistsError) as exc:
+        fail(str(exc))
+    click.echo(result.summary())
+    click.echo(f"-> {opts['out']} (sindy.json, equations.txt, law.png)")
