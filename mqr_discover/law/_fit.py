@@ -380,7 +380,7 @@ def fit_law(
             q, thetas, current = trial_q, trial_th, trial
             lam = max(lam / 3.0, 1e-9)
             lin = ev.linearise(q, thetas, free)
-            if improvement < max(1e-3, 1e-8 * current):
+            if improvement < max(1e-3, 1e-5 * current):
                 break
         else:
             lam *= 4.0

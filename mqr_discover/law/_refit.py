@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..tracks._infer import MOMENT_BOUND_PAM2
-from ._fit import Evaluator, Problem, Solution, fit_law
+from ._fit import Evaluator, Problem, fit_law
 
 FloatArray = NDArray[np.float64]
 #: Range of ‖m0‖ the starts are drawn from, log-uniformly [pA m²].
@@ -31,16 +31,18 @@ def _v_start(problem: Problem, i: int) -> FloatArray:
 
 def refit(
     problem: Problem,
-    sol: Solution,
+    law: tuple[str, ...],
+    q: FloatArray,
+    thetas: FloatArray,
     bad: NDArray[np.int64],
     fractions: list[float],
     n_starts: int,
     rng: np.random.Generator,
 ) -> FloatArray:
-    """States (P, 5): those of ``sol``, with each particle of ``bad`` replaced by the best of
-    ``n_starts`` random starts (and its own state) refined at ``sol``'s coefficients over the
-    continuation windows ``fractions``, where that fits it better."""
-    thetas = sol.thetas.copy()
+    """States (P, 5): ``thetas``, with each particle of ``bad`` replaced by the best of
+    ``n_starts`` random starts (and its own state) refined at the law's shared unknowns ``q``
+    (held) over the continuation windows ``fractions``, where that fits it better."""
+    thetas = thetas.copy()
     for i in bad.tolist():
         use = np.zeros(len(problem.particles), dtype=bool)
         use[i] = True
@@ -58,14 +60,14 @@ def refit(
         for k, s in enumerate(starts):  # one particle per batch row: a tiled evaluation
             th = thetas.copy()
             th[i] = s
-            chi[k] = float(np.sum(first.chi2(sol.q, th)))
+            chi[k] = float(np.sum(first.chi2(q, th)))
         best = thetas[i].copy()
-        best_chi = float(np.sum(windows[-1].chi2(sol.q, thetas)))
+        best_chi = float(np.sum(windows[-1].chi2(q, thetas)))
         for k in np.argsort(np.where(np.isfinite(chi), chi, np.inf))[:N_REFINE]:
             th = thetas.copy()
             th[i] = starts[k]
             for ev in windows:
-                one = fit_law(ev, sol.law, sol.q, th, max_iter=REFINE_ITERATIONS, shared=False)
+                one = fit_law(ev, law, q, th, max_iter=REFINE_ITERATIONS, shared=False)
                 th = one.thetas
             if one.chi2 < best_chi:
                 best, best_chi = th[i].copy(), one.chi2

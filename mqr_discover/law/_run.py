@@ -34,6 +34,13 @@ from ._terms import TERMS
 Z95 = 1.959963984540054
 #: Particles drawn in the figure at most.
 FIGURE_PARTICLES = 4
+#: Particles fitted within this × their noise inform the paper's law in its rounds.
+INLIER_FACTOR = 1.5
+#: Rounds per continuation window at most, and the move of the ratios that ends them.
+MAX_ROUNDS = 6
+RATIO_TOLERANCE = 1e-3
+#: Rounds fit particles again only while at most this fraction of them is unfitted.
+MAX_REFIT_FRACTION = 0.5
 #: The paper's law: rolling (always) and spin.
 PAPER_LAW = ("spin",)
 
@@ -98,20 +105,24 @@ def fit_moment_law(
     }
     selector: Selector | None = None
     selected: tuple[str, ...] = PAPER_LAW
+    same = False
     for attempt in range(2):
         fractions = [
             settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
             for k in range(settings.n_windows)
         ]
         windows = [Evaluator(prob, use, fraction) for fraction in fractions]
-        sol: Solution | None = None
-        for fraction, ev in zip(fractions, windows, strict=True):
-            sol = fit_law(ev, PAPER_LAW, q, thetas, max_iter=settings.max_iterations,
-                          deadline=clock)  # fmt: skip
-            q, thetas = sol.q, sol.thetas
-            say(f"paper's law over {fraction:.3g} of the window: chi2/dof {sol.chi2_per_dof:.4g}")
+        if attempt == 0:
+            q, thetas = _paper_rounds(prob, use, fractions, q, thetas, settings, clock, say)
+        sol = fit_law(windows[-1], PAPER_LAW, q, thetas, max_iter=settings.max_iterations,
+                      deadline=clock)  # fmt: skip
+        q, thetas = sol.q, sol.thetas
+        ev = windows[-1]
+        say(f"paper's law, every particle: chi2/dof {sol.chi2_per_dof:.4g}")
         assert sol is not None
-        selector = Selector(ev, settings, clock, say, windows)
+        # the same particles as the last selection: its fits stay (only a better one replaces)
+        kept = selector.fits if selector is not None and same else {}
+        selector = Selector(ev, settings, clock, say, windows, kept)
         selected = selector.run(sol)
         final = selector.fits[selected]
         ratio = _per_dof(final, ev)
@@ -120,7 +131,8 @@ def fit_moment_law(
             break
         say(f"{int(bad.sum())} particle(s) fitted again from random starts")
         rng = np.random.default_rng(np.random.SeedSequence([settings.seed, attempt]))
-        thetas = refit(prob, final, np.flatnonzero(bad), fractions, settings.n_starts, rng)
+        thetas = refit(prob, final.law, final.q, final.thetas, np.flatnonzero(bad), fractions,
+                       settings.n_starts, rng)  # fmt: skip
         ratio = _per_dof(fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False), ev)
         median = float(np.nanmedian(ratio[use]))
         still = use & (ratio > settings.outlier_factor * max(median, 1.0))
@@ -133,6 +145,7 @@ def fit_moment_law(
                 f"median {median:.3g}: a wrong basin, a broken track or another motion"
             )
         say(f"{int(still.sum())} particle(s) left out; the selection is repeated")
+        same = not still.any()
         use = use & ~still
         # the selection again from the paper's law, with the states fitted under the selected
         q = selector.fits[canonical(PAPER_LAW)].q
@@ -144,6 +157,66 @@ def fit_moment_law(
         )
     return _result(prob, selector, selected, use, left_out, settings, warnings,
                    time.perf_counter() - start_time, command)  # fmt: skip
+
+
+def _paper_rounds(
+    prob: Problem,
+    use: np.ndarray,
+    fractions: list[float],
+    q: np.ndarray,
+    thetas: np.ndarray,
+    settings: MomentLawSettings,
+    clock: Clock,
+    say: Callable[[str], object],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's law from the tracks' mobilities, over the continuation windows, in rounds:
+    the particles fitted within :data:`INLIER_FACTOR` × their noise inform the ratios, then
+    every other particle is fitted again from random starts at the new ratios (its tracks
+    state may sit in a basin of the old ones); a window ends when the ratios and the
+    informing set settle, or when most particles are unfitted (then the law itself is in
+    question, which the selection decides, and fitting them again under it would be wasted)."""
+    rng = np.random.default_rng(np.random.SeedSequence([settings.seed, 0, 1]))
+    for k, fraction in enumerate(fractions):
+        previous = None
+        for r in range(MAX_ROUNDS):
+            ev = Evaluator(prob, use, fraction)
+            ratio = _ratio_each(ev, q, thetas)
+            informing = use & (ratio <= INLIER_FACTOR**2)
+            if informing.sum() < 3:
+                informing = use & (ratio <= np.sort(ratio[use])[min(int(use.sum()), 6) - 1])
+            sol = fit_law(Evaluator(prob, informing, fraction), PAPER_LAW, q, thetas,
+                          max_iter=settings.max_iterations, deadline=clock)  # fmt: skip
+            moved = max(abs(sol.q[0] - q[0]), abs(sol.q[1] - q[1]) / prob.mu_r)
+            q, thetas = sol.q, sol.thetas
+            rest = use & ~informing
+            if rest.any():  # their states follow the new ratios
+                thetas = fit_law(Evaluator(prob, rest, fraction), PAPER_LAW, q, thetas,
+                                 max_iter=settings.max_iterations, shared=False).thetas  # fmt: skip
+            ratio = _ratio_each(ev, q, thetas)
+            bad = np.flatnonzero(use & (ratio > INLIER_FACTOR**2))
+            say(
+                f"paper's law, window {k + 1}/{len(fractions)} round {r + 1}: "
+                f"{int(informing.sum())} particles inform it, chi2/dof {sol.chi2_per_dof:.4g}, "
+                f"mu_perp/mu_r {q[1] / prob.mu_r:.4g}, mu_t/mu_r {math.exp(q[0]):.4g}"
+            )
+            if len(bad) > MAX_REFIT_FRACTION * use.sum():
+                break  # most particles unfitted: the law, not their basins (the selection says)
+            if len(bad) and not clock():
+                thetas = refit(prob, PAPER_LAW, q, thetas, bad, fractions[: k + 1],
+                               settings.n_starts, rng)  # fmt: skip
+            key = tuple(np.flatnonzero(informing).tolist())
+            if (moved < RATIO_TOLERANCE and key == previous) or clock():
+                break
+            previous = key
+    return q, thetas
+
+
+def _ratio_each(ev: Evaluator, q: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """χ²/dof of every particle of the problem at (q, thetas), inf outside ``ev``'s set."""
+    out = np.full(len(ev.problem.particles), np.inf)
+    order = ev.order()
+    out[order] = ev.chi2(q, thetas) / np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
+    return out
 
 
 def _per_dof(sol: Solution, ev: Evaluator) -> np.ndarray:

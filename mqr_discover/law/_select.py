@@ -30,6 +30,13 @@ from ._fit import Evaluator, Solution, fit_law
 from ._settings import MomentLawSettings
 from ._terms import TERMS
 
+#: Times a forward step is taken again after the current law was re-fitted better, at most.
+MAX_REFITS = 4
+#: Passes of :meth:`Selector.polish` at most, and the χ² gap (× the noise scale) to a law with
+#: one more term above which the smaller law is fitted again from the larger one's solution.
+MAX_POLISH = 3
+POLISH_GAP = 10.0
+
 
 def term_index(term: str) -> int:
     """Index of a linear term's coefficient in the shared unknowns."""
@@ -95,19 +102,27 @@ class Selector:
     tests: list[Test] = field(default_factory=list)
     stopped: bool = False
 
-    def fit(self, law: set[str] | tuple[str, ...], start: Solution) -> Solution:
-        """The law fitted from ``start`` (continuation: its coefficients and states, a new
-        term's coefficient from 0, over windows doubling up to the full one), or the cached
-        fit."""
+    def fit(
+        self, law: set[str] | tuple[str, ...], start: Solution, *, fresh: bool = False
+    ) -> Solution:
+        """The best fit of the law found so far; fitted from ``start`` (continuation: its
+        coefficients and states, a new term's coefficient from 0, over windows doubling up to
+        the full one) when there is none yet or ``fresh``."""
         key = canonical(law)
-        if key not in self.fits:
+        if key not in self.fits or fresh:
             sol = self._fit_from(key, start)
-            self.fits[key] = sol
+            self.offer(sol)
             self.say(
                 f"law {{rolling{''.join(', ' + t for t in key)}}}: chi2/dof "
                 f"{sol.chi2_per_dof:.4g} ({sol.n_iter} iterations)"
             )
         return self.fits[key]
+
+    def offer(self, sol: Solution) -> None:
+        """Keep ``sol`` if it fits its law better than any fit of it so far."""
+        key = canonical(sol.law)
+        if key not in self.fits or sol.chi2 < self.fits[key].chi2:
+            self.fits[key] = sol
 
     def _fit_from(self, key: tuple[str, ...], start: Solution) -> Solution:
         q, thetas = start.q, start.thetas
@@ -131,24 +146,46 @@ class Selector:
         again = fit_law(self.ev, small.law, big.q, big.thetas,
                         max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
         if again.chi2 < small.chi2 - max(1e-3, 1e-6 * small.chi2):
-            self.fits[canonical(small.law)] = again
+            self.offer(again)
             self.say(
                 f"law {{rolling{''.join(', ' + t for t in small.law)}}} re-fitted from a larger "
                 f"law's solution: chi2/dof {again.chi2_per_dof:.4g}"
             )
-            for k in [k for k in self.fits if set(k) > set(small.law)]:
-                del self.fits[k]
             return False
         return True
 
     def run(self, base: Solution) -> tuple[str, ...]:
-        """The selected law (terms besides rolling), from the base law's solution."""
+        """The selected law (terms besides rolling), from the base law's solution: the rule
+        is run again while a smaller law fitted from a larger one's solution improves (every
+        law's fit only improves, so the decisions settle)."""
+        law = self._run_once(base)
+        for _ in range(MAX_POLISH):
+            if self._late() or not self.polish():
+                break
+            self.tests.clear()
+            law = self._run_once(base)
+        return law
+
+    def polish(self) -> bool:
+        """Fit each law again from the solution of every fitted law with one more term (that
+        term's coefficient set to 0) that fits clearly better; True if any law improved."""
+        improved = False
+        for key in sorted(self.fits, key=len, reverse=True):
+            for small_key in [k for k in self.fits if set(k) < set(key) and len(k) == len(key) - 1]:
+                big, small = self.fits[key], self.fits[small_key]
+                if small.chi2 - big.chi2 > POLISH_GAP * big.scale and not self._late():
+                    improved |= not self._converged(small, big)
+        return improved
+
+    def _run_once(self, base: Solution) -> tuple[str, ...]:
         settings = self.settings
         if not self.windows:
             self.windows = [self.ev]
-        self.fits.setdefault(canonical(base.law), base)
+        self.offer(base)
         law = set(base.law)
         added = 0
+        fresh = False
+        refits = 0
         while True:  # forward
             current = self.fit(law, base)
             remaining = [t for t in settings.order if t not in law]
@@ -157,12 +194,18 @@ class Selector:
             level = settings.threshold(added)
             trials = []
             for t in remaining:
-                big = self.fit(law | {t}, current)
+                big = self.fit(law | {t}, current, fresh=fresh)
                 delta, p = lr_test(current, big)
                 trials.append((p, t, delta, big.scale, z_value(big, t)))
             p, t, delta, scale, z = min(trials)
             ok = p < level and abs(z) > norm.isf(level / 2.0)
-            if ok and not self._converged(current, self.fits[canonical(law | {t})]):
+            fresh = False
+            if (
+                ok
+                and refits < MAX_REFITS
+                and not self._converged(current, self.fits[canonical(law | {t})])
+            ):
+                fresh, refits = True, refits + 1
                 continue  # the step again, from the better fit of the current law
             for pi, ti, di, si, zi in trials:
                 self.tests.append(Test("forward", ti, canonical(law), di, si, pi, zi, level,
