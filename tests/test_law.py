@@ -131,7 +131,6 @@ def test_null_recording_selects_the_papers_law(null_dir: Path) -> None:
     assert "-spin" in result.chi2_per_dof and "+alignment" in result.chi2_per_dof
 
 
-@pytest.mark.slow
 def test_planted_alignment_is_recovered(planted_dir: Path) -> None:
     result = fit_moment_law([planted_dir])
     assert result.selected == ("rolling", "spin", "alignment")
