@@ -30,6 +30,7 @@ from .features import (
     features_from_initial,
     features_from_rollers,
 )
+from .law import MomentLawResult, MomentLawSettings, fit_moment_law
 from .modes import (
     MODE_STATEMENTS,
     PLANTED_MODES,
@@ -86,6 +87,8 @@ __all__ = [
     "InferSettings",
     "InputError",
     "MQRSindy",
+    "MomentLawResult",
+    "MomentLawSettings",
     "Preset",
     "Result",
     "SindyFit",
@@ -108,6 +111,7 @@ __all__ = [
     "feature_names",
     "features_from_initial",
     "features_from_rollers",
+    "fit_moment_law",
     "fit_sindy",
     "format_counts",
     "format_mode_table",
