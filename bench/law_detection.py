@@ -10,7 +10,9 @@ rtol 1e-10, not the project's kernel) under the paper's law with μ_⊥/μ_r = `
 and μ̃_t/μ_r = ``--mu-t-ratio`` (μ_r = 5e13) plus ``size`` × (m × B) × m [1/(s pA m² mT)],
 written as trackpy tables with Gaussian noise, then, as an experimenter would, ``tracks --infer``
 at the default (equal) mobilities on each table and ``fit_moment_law`` on the directories
-(timed). Prints one row per (size, noise, fps) over the seeds.
+(timed: wall and this process's CPU time, which a loaded machine tells apart). Prints one row
+per (size, noise, fps) over the seeds: selected = truth and false-term counts, the largest ratio
+errors, the median χ²/dof of the selected law, median times.
 """
 
 from __future__ import annotations
@@ -122,12 +124,13 @@ def main() -> None:
     print(f"\n{n} rollers x {args.duration_s:g} s per seed, {args.seeds} seeds; truth "
           f"mu_perp/mu_r {args.mu_perp_ratio:g}, mu_t/mu_r {args.mu_t_ratio:g}\n")  # fmt: skip
     print("| alignment | noise µm | fps | selected = truth | false term | ratio error max "
-          "(perp, t) | chi2/dof median | tracks s | law s |")  # fmt: skip
+          "(perp, t) | chi2/dof median | tracks s wall (CPU) | law s wall (CPU) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['size']:g} | {r['noise_um']:g} | {r['fps']:g} | {r['correct']}/{r['n']} | "
               f"{r['false']}/{r['n']} | {r['err_perp_max_pct']:.2f} %, {r['err_t_max_pct']:.2f} % | "
-              f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} | {r['law_s']:.0f} |")  # fmt: skip
+              f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} ({r['tracks_cpu_s']:.0f}) | "
+              f"{r['law_s']:.0f} ({r['law_cpu_s']:.0f}) |")  # fmt: skip
 
 
 def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-untyped-def]
@@ -136,17 +139,17 @@ def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-u
         20261222 + seed
     )
     tables = simulate_table(initial, truth, size, fps, args.duration_s, noise, rng)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     dirs = []
     for f, table in tables.items():
         settings = TracksSettings(1.0 / fps, 1.0, f, infer=True, n_bootstrap=0, seed=seed)
         out = root / f"a{size:g}-n{noise:g}-fps{fps:g}-s{seed}-f{f:g}"
         analyze_tracks(table, settings, RollerParameters()).save(out, force=True)
         dirs.append(out)
-    t_tracks = time.perf_counter() - start
-    start = time.perf_counter()
+    t_tracks = (time.perf_counter() - start, time.process_time() - cpu)
+    start, cpu = time.perf_counter(), time.process_time()
     res = fit_moment_law(dirs, MomentLawSettings())
-    t_law = time.perf_counter() - start
+    t_law = (time.perf_counter() - start, time.process_time() - cpu)
     return res, t_tracks, t_law
 
 
@@ -163,8 +166,10 @@ def _row(size, noise, fps, runs, truth):  # type: ignore[no-untyped-def]
         "false": false, "err_perp_max_pct": 100 * max(ep), "err_t_max_pct": 100 * max(et),
         "chi2_median": float(np.median(chi)), "chi2_max": float(np.max(chi)),
         "alignment_coef": align, "selected": [list(r.selected) for r, _, _ in runs],
-        "tracks_s": float(np.median([t for _, t, _ in runs])),
-        "law_s": float(np.median([t for _, _, t in runs])),
+        "tracks_s": float(np.median([t[0] for _, t, _ in runs])),
+        "law_s": float(np.median([t[0] for _, _, t in runs])),
+        "tracks_cpu_s": float(np.median([t[1] for _, t, _ in runs])),
+        "law_cpu_s": float(np.median([t[1] for _, _, t in runs])),
         "informing": [r.n_informing for r, _, _ in runs],
     }  # fmt: skip
 
