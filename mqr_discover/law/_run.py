@@ -41,6 +41,9 @@ MAX_ROUNDS = 6
 RATIO_TOLERANCE = 1e-3
 #: Rounds fit particles again only while at most this fraction of them is unfitted.
 MAX_REFIT_FRACTION = 0.5
+#: A selected law above this χ²/dof, or fewer informing particles than this fraction, warns.
+POOR_FIT = 1.5
+MIN_INFORMING_FRACTION = 0.5
 #: The paper's law: rolling (always) and spin.
 PAPER_LAW = ("spin",)
 
@@ -150,6 +153,18 @@ def fit_moment_law(
         # the selection again from the paper's law, with the states fitted under the selected
         q = selector.fits[canonical(PAPER_LAW)].q
     assert selector is not None
+    final = selector.fits[selected]
+    if final.chi2_per_dof > POOR_FIT:
+        warnings.append(
+            f"the selected law fits the positions at chi2/dof {final.chi2_per_dof:.3g}, not within "
+            "their noise: a term outside the candidates, a velocity law other than the paper's, "
+            "or noise underestimated (the intervals carry the excess, the tests are less sure)"
+        )
+    if use.sum() < MIN_INFORMING_FRACTION * len(use):
+        warnings.append(
+            f"only {int(use.sum())} of {len(use)} particles inform the law (the others: "
+            "sindy.json 'particles')"
+        )
     if selector.stopped:
         warnings.append(
             f"time budget of {settings.max_seconds:g} s exceeded: the selection stopped where "
