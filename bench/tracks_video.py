@@ -3,6 +3,7 @@ test uses: rendered, located and linked by real trackpy, then the documented thr
 
     python bench/tracks_video.py                          # 4 movies x 56 rollers, 10 s at 30 fps
     python bench/tracks_video.py --n-per-movie 20 --frames 180    # a quicker look
+    python bench/tracks_video.py --calibrate-only DIR     # step 2 again on a run kept with --out
 
 The movies (1.0, 1.5, 2.0 and 2.5 Hz at 11.2 mT): 30 frames/s, 1024 x 800 pixels of 2 µm,
 Gaussian spots on an unevenly lit background with Poisson and read noise, the camera turned by
@@ -169,7 +170,15 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--seed", type=int, default=777001)
     parser.add_argument("--out", help="keep the directories here (default: a temporary one)")
+    parser.add_argument(
+        "--calibrate-only",
+        metavar="DIR",
+        help="only step 2, on the step-1 outputs an earlier run kept in DIR (its --out)",
+    )
     args = parser.parse_args()
+    if args.calibrate_only:
+        step2([Path(args.calibrate_only) / f"default-{f:g}" for f in FREQUENCIES], args.seed)
+        return
     root = Path(args.out or tempfile.mkdtemp(prefix="tracks-video-"))
     root.mkdir(parents=True, exist_ok=True)
     tables, truths = {}, {}
@@ -208,22 +217,27 @@ def main() -> None:
 
     dirs, before, t1 = run(RollerParameters(), "default")
     report("1. tracks, default mobilities", before, t1)
+    path, t2 = step2(dirs, args.seed)
+    _, after, t3 = run(read_parameters(path), "calibrated", read_ratio_covariance(path))
+    report("3. tracks, calibrated", after, t3)
+    print(f"whole flow: {t1 + t2 + t3:.0f} s for {len(after)} particles; outputs in {root}")
+
+
+def step2(dirs: list[Path], seed: int) -> tuple[Path, float]:
+    """``calibrate --tracks`` on the four recordings; prints the ratios against the truth."""
     start = time.perf_counter()
-    cal = calibrate_from_tracks(dirs, TracksCalibrationSettings(seed=args.seed),
+    cal = calibrate_from_tracks(dirs, TracksCalibrationSettings(seed=seed),
                                 progress=lambda m: print("   ", m, flush=True))  # fmt: skip
     t2 = time.perf_counter() - start
-    cal_dir = root / "calibration"
+    cal_dir = dirs[0].parent / "calibration"
     cal.save(cal_dir, force=True)
     print(cal.summary())
-    truth = {"mu_perp/mu_r": 2.7, "mu_t/mu_r": 0.625}
+    truth = {"mu_perp/mu_r": TRUTH.mu_perp / TRUTH.mu_r, "mu_t/mu_r": TRUTH.mu_t / TRUTH.mu_r}
     for r in cal.ratios:
         print(f"  {r.name}: {r.value:.4g} vs {truth[r.name]:.4g} ({100 * (r.value / truth[r.name] - 1):+.2f} %), "
               f"interval [{r.low:.4g}, {r.high:.4g}] covers: {r.low <= truth[r.name] <= r.high}")  # fmt: skip
     print(f"2. calibrate --tracks: {t2:.0f} s")
-    path = cal_dir / "calibration.json"
-    _, after, t3 = run(read_parameters(path), "calibrated", read_ratio_covariance(path))
-    report("3. tracks, calibrated", after, t3)
-    print(f"whole flow: {t1 + t2 + t3:.0f} s for {len(after)} particles; outputs in {root}")
+    return cal_dir / "calibration.json", t2
 
 
 def report(what: str, t: pd.DataFrame, seconds: float) -> None:
