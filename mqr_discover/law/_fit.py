@@ -114,7 +114,7 @@ class Problem:
         return self.radius_um * self.mu_r * math.exp(q[0])
 
     def coefficients(self, q: FloatArray) -> tuple[FloatArray, float]:
-        """The law's coefficients (5,) in the order of :data:`~._terms.TERMS`, and g, at q."""
+        """The law's coefficients (5,) in the order of ``TERMS`` (:mod:`~mqr_discover.law`), and g, at q."""
         coef = np.array([1.0 / (self.radius_um * math.exp(q[0])), q[1], q[2], q[3], q[4]])
         return coef, self.g(q)
 

@@ -38,7 +38,7 @@ class TermEstimate:
     name : str
     selected : bool
     coefficient : float — in the selected law, or, for a term left out, in the law with it
-        added (units: :data:`~._terms.UNITS`)
+        added (units: ``UNITS`` of the terms)
     low, high : float or None — 95 % interval (Wald, noise scale included)
     z : float or None — coefficient over its standard error
     lr_p : float or None — p-value of the likelihood ratio of the law with and without it

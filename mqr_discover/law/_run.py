@@ -60,7 +60,7 @@ def fit_moment_law(
     Each roller's hidden initial state (moment and electric velocity) is fitted jointly with the
     law's coefficients by weighted least squares on the positions (shooting); the law is a sparse
     sum of the candidate terms of :mod:`mqr_discover.law` chosen by the rule of
-    :mod:`mqr_discover.law._select`. The fit starts from the paper's law at the mobilities the
+    ``mqr_discover.law._select``. The fit starts from the paper's law at the mobilities the
     tracks were analysed with and from their ``--infer`` states, over continuation windows.
 
     Parameters

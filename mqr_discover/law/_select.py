@@ -44,7 +44,7 @@ def term_index(term: str) -> int:
 
 
 def canonical(law: set[str] | tuple[str, ...]) -> tuple[str, ...]:
-    """A law's terms in the order of :data:`~._terms.TERMS`."""
+    """A law's terms in the order of ``TERMS`` (:mod:`~mqr_discover.law`)."""
     return tuple(t for t in TERMS if t in law)
 
 

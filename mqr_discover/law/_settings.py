@@ -80,7 +80,7 @@ class MomentLawSettings:
 
     @property
     def order(self) -> tuple[str, ...]:
-        """The candidates in the order of :data:`~._terms.TERMS`."""
+        """The candidates in the order of ``TERMS`` (:mod:`~mqr_discover.law`)."""
         return tuple(t for t in TERMS if t in self.candidates)
 
     def threshold(self, rank: int) -> float:

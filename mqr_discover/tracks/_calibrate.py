@@ -19,7 +19,7 @@ and the rounds go on until the ratios move by less than ``ratio_tolerance``, the
 less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes.
 When the first window's rounds leave fewer than half the particles fitted — the fit held near
 the mobilities the tracks were analysed with, by the particles that fit there — a coarse
-search over the ratios (:meth:`_Fitter.search_ratios`) moves them to the grid point where a
+search over the ratios (``_Fitter.search_ratios``) moves them to the grid point where a
 sample of the longest particles, each fitted from random starts, fits best, and the first
 window's rounds start again from there.
 Each round is reported; each particle's reason for being left out is recorded. After the last
@@ -156,7 +156,7 @@ class TracksCalibrationSettings:
     n_workers : int or None — processes that fit particles again at once (None: the cores
         this process may use); the result does not depend on it
     ratio_search : bool — after the first window's rounds, search the ratios on a coarse grid
-        when fewer than half the particles fit (:meth:`_Fitter.search_ratios`)
+        when fewer than half the particles fit (``_Fitter.search_ratios``)
     """
 
     inlier_factor: float = 1.5
