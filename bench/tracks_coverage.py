@@ -50,7 +50,7 @@ DT, PIXEL_UM, NOISE_UM = 1.0 / 30.0, 2.0, 0.4
 Z95 = 1.959964
 
 
-def _blink(table: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
+def blink(table: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
     """40 % of the particles lose a run of 1-3 frames inside their track."""
     drop = []
     for _, g in table.groupby("particle"):
@@ -79,7 +79,7 @@ def one_seed(
             pixel_size_um=PIXEL_UM, params=truth, seed=seed * 10 + k, scheme="paper",
             field_phase_deg=phase, y_axis="down",
         )  # fmt: skip
-        table = _blink(table, rng)
+        table = blink(table, rng)
         settings = TracksSettings(
             DT, PIXEL_UM, f, infer=True, n_bootstrap=0, y_axis="auto", field_phase_deg="auto",
             seed=seed, orientation_particles=n_per, fit=fit,

@@ -22,6 +22,7 @@ import argparse
 
 import numpy as np
 import pandas as pd
+from tracks_coverage import DT, FREQUENCIES, PIXEL_UM, blink  # the coverage study's recordings
 
 from mqr_discover.tracks import TracksSettings, analyze_tracks, simulate_tracks
 from mqr_discover.tracks._label import normalised_turning
@@ -33,17 +34,6 @@ from reference_model import (
 )
 
 TRUTH = RollerParameters(mu_r=5e13, mu_perp=2.7 * 5e13, mu_t=0.625 * 5e13)
-FREQUENCIES = (1.0, 1.5, 2.0, 2.5)
-DT, PIXEL_UM = 1.0 / 30.0, 2.0
-
-
-def _blink(table: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
-    drop = []
-    for _, g in table.groupby("particle"):
-        if rng.random() < 0.4:
-            start = int(rng.integers(5, len(g) - 8))
-            drop.extend(g.index[start : start + int(rng.integers(1, 4))])
-    return table.drop(index=drop)
 
 
 def one_seed(seed: int, n_per: int, n_frames: int, noise_um: float) -> pd.DataFrame:
@@ -58,7 +48,7 @@ def one_seed(seed: int, n_per: int, n_frames: int, noise_um: float) -> pd.DataFr
             pixel_size_um=PIXEL_UM, params=TRUTH, seed=seed * 10 + k, scheme="paper",
             field_phase_deg=phase, y_axis="down",
         )  # fmt: skip
-        table = _blink(table, rng)
+        table = blink(table, rng)
         settings = TracksSettings(
             DT, PIXEL_UM, f, y_axis="down", field_phase_deg=phase, seed=seed, n_bootstrap=200
         )

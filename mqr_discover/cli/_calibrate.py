@@ -24,6 +24,7 @@ from ._common import (
     command_line,
     echo_summary,
     force_option,
+    given_besides,
     orientation_option,
     out_option,
     radius_m,
@@ -233,14 +234,7 @@ def _calibrate_tracks(opts: dict[str, Any]) -> None:
 
     if opts["target"] is not None:
         raise InputError("--tracks and --target are two calibrations: give one")
-    ctx = click.get_current_context()
-    given = sorted(
-        param.opts[0]
-        for param in ctx.command.params
-        if param.name not in _TRACKS_OPTIONS
-        and param.name is not None
-        and ctx.get_parameter_source(param.name) is click.core.ParameterSource.COMMANDLINE
-    )
+    given = given_besides(_TRACKS_OPTIONS)
     if given:
         raise InputError(
             f"{', '.join(given)} does not apply to calibrate --tracks (it takes --tracks, "

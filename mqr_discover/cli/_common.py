@@ -292,6 +292,20 @@ def echo_summary(text: str) -> None:
             click.echo(line)
 
 
+def given_besides(allowed: frozenset[str]) -> list[str]:
+    """The options of the running command given on its command line other than the
+    parameters named in ``allowed`` (their first flags, sorted): a mode of a command that takes
+    fewer options refuses them rather than ignore them."""
+    ctx = click.get_current_context()
+    return sorted(
+        param.opts[0]
+        for param in ctx.command.params
+        if param.name not in allowed
+        and param.name is not None
+        and ctx.get_parameter_source(param.name) is click.core.ParameterSource.COMMANDLINE
+    )
+
+
 def fail(message: str) -> NoReturn:
     """Report bad input on one line of stderr and exit with code 2."""
     click.echo(f"mqr-discover: error: {one_line(message)}", err=True)

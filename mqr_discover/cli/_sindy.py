@@ -20,6 +20,7 @@ from ._common import (
     echo_summary,
     fail,
     force_option,
+    given_besides,
     out_option,
     threads_option,
 )
@@ -129,14 +130,7 @@ def _fit_tracks(opts: dict[str, Any]) -> None:
         fail("--data and --tracks are two inputs: give one")
     if not opts["tracks_dirs"]:
         fail("give --data (a dataset with trajectories) or --tracks (tracks --infer outputs)")
-    ctx = click.get_current_context()
-    given = sorted(
-        param.opts[0]
-        for param in ctx.command.params
-        if param.name not in _TRACKS_OPTIONS
-        and param.name is not None
-        and ctx.get_parameter_source(param.name) is click.core.ParameterSource.COMMANDLINE
-    )
+    given = given_besides(_TRACKS_OPTIONS)
     if given:
         fail(
             f"{', '.join(given)} does not apply to fit-sindy --tracks (it takes --tracks, "

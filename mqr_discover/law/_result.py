@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_directory, package_version, utc_now, write_json
-from ..tracks._result import MANIFEST_FILE, POSITIONS_FILE, TRACKS_FILE
+from ..tracks._result import read_files
 from ._settings import MomentLawSettings
 from ._terms import FORMULAS, TERMS, UNITS
 
@@ -197,12 +197,7 @@ class MomentLawResult:
         (atomically; never over one of the tracks directories it read). Returns ``out``."""
         from ._figure import plot_law
 
-        inputs = [
-            Path(s) / name
-            for s in self.sources
-            for name in (MANIFEST_FILE, TRACKS_FILE, POSITIONS_FILE)
-        ]
-        with atomic_directory(out, force=force, input_paths=inputs) as staging:
+        with atomic_directory(out, force=force, input_paths=read_files(self.sources)) as staging:
             write_json(staging / SINDY_FILE, self.to_dict())
             (staging / EQUATIONS_FILE).write_text(self.equations_text())
             plot_law(self, staging / FIGURE_FILE)

@@ -416,13 +416,6 @@ class _Fitter:
         _write_back(self.recordings, groups)
         return True
 
-    def consistent_fraction(self, fraction: float) -> float:
-        """The share of particles fitted within the inlier factor × their noise."""
-        groups = _windowed(self.recordings, fraction)
-        n = np.array([p.n_residuals for p in particles_of(groups)], dtype=np.float64)
-        chi = chi2_per_particle(groups, self.base, self.q)
-        return float(np.mean(_consistent(chi, n, self.settings.inlier_factor)))
-
     def rounds_at(self, stage: int, fraction: float, n_stages: int) -> None:
         """The rounds of one continuation window (module docstring)."""
         groups = _windowed(self.recordings, fraction)
@@ -843,7 +836,9 @@ def calibrate_from_tracks(
         if (
             stage == 0
             and settings.ratio_search
-            and fitter.consistent_fraction(fraction) < MIN_INFORMING_FRACTION
+            and fitter.rounds
+            and fitter.rounds[-1].n_consistent
+            < MIN_INFORMING_FRACTION * fitter.rounds[-1].n_particles
             and not fitter._check_clock()
             and fitter.search_ratios(fraction)
         ):

@@ -16,7 +16,7 @@ from reference_model import RollerParameters
 from .._io import atomic_directory, package_version, utc_now, write_json
 from .._stats import CONFIDENCE
 from ..calibration._result import CALIBRATION_FILE
-from ._result import MANIFEST_FILE, POSITIONS_FILE, TRACKS_FILE
+from ._result import read_files
 
 if TYPE_CHECKING:
     from ._calibrate import TracksCalibrationSettings
@@ -295,12 +295,7 @@ class TracksCalibrationResult:
         (atomically; never over one of the tracks directories it read). Returns ``out``."""
         from ._calibrate_figure import plot_calibration
 
-        inputs = [
-            Path(s) / name
-            for s in self.sources
-            for name in (MANIFEST_FILE, TRACKS_FILE, POSITIONS_FILE)
-        ]
-        with atomic_directory(out, force=force, input_paths=inputs) as staging:
+        with atomic_directory(out, force=force, input_paths=read_files(self.sources)) as staging:
             write_json(staging / CALIBRATION_FILE, self.to_dict())
             plot_calibration(self, staging / FIGURE_FILE)
         return Path(out)

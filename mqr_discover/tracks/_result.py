@@ -28,6 +28,14 @@ POSITIONS_FILE = "positions.parquet"
 TABLE_FILES = (TRACKS_FILE, SKIPPED_FILE, POSITIONS_FILE)
 
 
+def read_files(directories: list[str]) -> list[Path]:
+    """The files of ``tracks`` output directories that a stage reading them reads: the paths an
+    output of that stage must never replace."""
+    return [
+        Path(d) / name for d in directories for name in (MANIFEST_FILE, TRACKS_FILE, POSITIONS_FILE)
+    ]
+
+
 @dataclass(frozen=True, eq=False)
 class TracksResult:
     """Outcome of :func:`~mqr_discover.tracks.analyze_tracks`.
