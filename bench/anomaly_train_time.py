@@ -43,8 +43,10 @@ def main() -> None:
             totals.append(time.perf_counter() - t0)
             walls.append(fit.wall_time_s)
             timing = ", ".join(f"{n} {v:.1f} s" for n, v in fit.metrics["timing_s"].items())
-            print(f"repeat {k}: train+evaluate {walls[-1]:.1f} s ({timing}); "
-                  f"with figures and comparison {totals[-1]:.1f} s")  # fmt: skip
+            print(
+                f"repeat {k}: train+evaluate {walls[-1]:.1f} s ({timing}); "
+                f"with figures and comparison {totals[-1]:.1f} s"
+            )
     m = fit.metrics
     pi = m["permutation_importance"]
     print(

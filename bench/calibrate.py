@@ -69,12 +69,16 @@ def main() -> None:
             walls.append(time.perf_counter() - start)
         peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         cpu = resource.getrusage(resource.RUSAGE_SELF)
-        print(f"calibrate --target paper: median wall {statistics.median(walls):.1f} s over "
-              f"{len(walls)} run(s); CPU {cpu.ru_utime + cpu.ru_stime:.1f} s; peak RSS {peak_mb:.0f} MB")  # fmt: skip
+        print(
+            f"calibrate --target paper: median wall {statistics.median(walls):.1f} s over "
+            f"{len(walls)} run(s); CPU {cpu.ru_utime + cpu.ru_stime:.1f} s; peak RSS {peak_mb:.0f} MB"
+        )
         path = out / "calibration.json"
     record = load_calibration(path)
-    print(f"calibrated: mu_r {record.parameters.mu_r:.4g}, mu_perp {record.parameters.mu_perp:.4g}, "
-          f"mu_t {record.parameters.mu_t:.4g} 1/(N m s); undetermined: {', '.join(record.undetermined) or 'none'}")  # fmt: skip
+    print(
+        f"calibrated: mu_r {record.parameters.mu_r:.4g}, mu_perp {record.parameters.mu_perp:.4g}, "
+        f"mu_t {record.parameters.mu_t:.4g} 1/(N m s); undetermined: {', '.join(record.undetermined) or 'none'}"
+    )
     rows = {}
     for seed in (int(s) for s in args.seeds.split(",")):
         for name, params in (("calibrated", record.parameters), ("default", RollerParameters())):
@@ -89,10 +93,12 @@ def main() -> None:
             row["peak_hz"] == PAPER_PEAK_HZ
             and PEAK_BAND_PCT[0] <= row[PAPER_PEAK_HZ] <= PEAK_BAND_PCT[1]
         )
-        print(f"{label}: overall {row['overall']:.2f} % ({'within' if overall_ok else 'outside'} "
-              f"{PAPER_OVERALL_PCT} ± {OVERALL_TOLERANCE_PCT}); peak at {row['peak_hz']:g} Hz with "
-              f"{row[row['peak_hz']]:.2f} % ({'meets' if peak_ok else 'misses'} 1.5 Hz, "
-              f"{PEAK_BAND_PCT[0]}-{PEAK_BAND_PCT[1]} %)")  # fmt: skip
+        print(
+            f"{label}: overall {row['overall']:.2f} % ({'within' if overall_ok else 'outside'} "
+            f"{PAPER_OVERALL_PCT} ± {OVERALL_TOLERANCE_PCT}); peak at {row['peak_hz']:g} Hz with "
+            f"{row[row['peak_hz']]:.2f} % ({'meets' if peak_ok else 'misses'} 1.5 Hz, "
+            f"{PEAK_BAND_PCT[0]}-{PEAK_BAND_PCT[1]} %)"
+        )
     if args.write_parameters is not None:
         payload = {
             "parameters": dataclasses.asdict(record.parameters),

@@ -60,8 +60,10 @@ def main() -> None:
         for i in range(len(mus) - 1)
         if (overall[i] - PAPER_FRACTION_PCT) * (overall[i + 1] - PAPER_FRACTION_PCT) <= 0
     ]
-    print(f"paper: {PAPER_FRACTION_PCT} % overall; crossed between: "
-          + (", ".join(f"{a:.0e}-{b:.0e}" for a, b in crossing) or "none"))  # fmt: skip
+    print(
+        f"paper: {PAPER_FRACTION_PCT} % overall; crossed between: "
+        + (", ".join(f"{a:.0e}-{b:.0e}" for a, b in crossing) or "none")
+    )
 
 
 if __name__ == "__main__":

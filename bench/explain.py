@@ -45,10 +45,18 @@ def _generate(out: Path, *args: str) -> Path:
 
 def _mobility(work: Path) -> None:
     paths = [
-        _generate(work / name, "--field-mT", "6,11.2,16", "--n-per-frequency", "1500",
-                  "--seed", str(seed), *extra)
+        _generate(
+            work / name,
+            "--field-mT",
+            "6,11.2,16",
+            "--n-per-frequency",
+            "1500",
+            "--seed",
+            str(seed),
+            *extra,
+        )
         for name, seed, extra in MOBILITY_CAMPAIGNS
-    ]  # fmt: skip
+    ]
     datasets = [load_dataset(p) for p in paths]
     for grid in ((8, 6, 2), (10, 8, 2), (12, 10, 3)):
         choice = choose_mobility(datasets, grid)
@@ -78,8 +86,10 @@ def _boosting_threads(work: Path, repeats: int) -> None:
                 t0 = time.perf_counter()
                 HistGradientBoostingClassifier(random_state=0).fit(X, y)
                 times.append(time.perf_counter() - t0)
-        print(f"gradient boosting, {len(y)} rows, {threads} OpenMP thread(s): "
-              f"median {statistics.median(times):.2f} s over {repeats}")  # fmt: skip
+        print(
+            f"gradient boosting, {len(y)} rows, {threads} OpenMP thread(s): "
+            f"median {statistics.median(times):.2f} s over {repeats}"
+        )
 
 
 def main() -> None:
@@ -103,11 +113,24 @@ def main() -> None:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(result.summary())
         s = result.scores
-        print(s.pivot_table(index="evaluation", columns="model", values=["roc_auc", "average_precision"], sort=False).round(4).to_string())  # fmt: skip
+        print(
+            s.pivot_table(
+                index="evaluation",
+                columns="model",
+                values=["roc_auc", "average_precision"],
+                sort=False,
+            )
+            .round(4)
+            .to_string()
+        )
         print(f"rule:\n{result.rule.formula()}")
-        print(f"explain wall time {wall:.1f} s, peak memory {peak:.0f} MB (fit times: "
-              + ", ".join(f"{m} {t:.1f} s" for m, t in s.groupby("model", sort=False)["fit_s"].first().items())
-              + f"); report {work / 'explain-paper' / 'explain.md'}")  # fmt: skip
+        print(
+            f"explain wall time {wall:.1f} s, peak memory {peak:.0f} MB (fit times: "
+            + ", ".join(
+                f"{m} {t:.1f} s" for m, t in s.groupby("model", sort=False)["fit_s"].first().items()
+            )
+            + f"); report {work / 'explain-paper' / 'explain.md'}"
+        )
         _boosting_threads(work, args.repeats)
 
 

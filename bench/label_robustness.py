@@ -42,8 +42,10 @@ def main() -> None:
         }
     )
     table.index.name = "frequency_hz"
-    print(f"perturbation {args.relative:g} relative, {args.repeats} copies, "
-          f"{args.n_per_frequency} rollers per frequency")  # fmt: skip
+    print(
+        f"perturbation {args.relative:g} relative, {args.repeats} copies, "
+        f"{args.n_per_frequency} rollers per frequency"
+    )
     print(table.round(3).to_string())
     print(f"overall: {100 * (flip > 0).mean():.2f} % of rollers flip in at least one copy")
     if args.png:
@@ -56,11 +58,17 @@ def main() -> None:
         x = np.arange(len(table))
         ax.bar(x, table["anomalous_pct"], color="tab:red", alpha=0.6, label="anomalous %")
         ax.errorbar(
-            x, table["anomalous_pct"],
-            yerr=[table["anomalous_pct"] - table["copies_min_pct"],
-                  table["copies_max_pct"] - table["anomalous_pct"]],
-            fmt="none", color="k", capsize=3, label="range over perturbed copies",
-        )  # fmt: skip
+            x,
+            table["anomalous_pct"],
+            yerr=[
+                table["anomalous_pct"] - table["copies_min_pct"],
+                table["copies_max_pct"] - table["anomalous_pct"],
+            ],
+            fmt="none",
+            color="k",
+            capsize=3,
+            label="range over perturbed copies",
+        )
         ax.plot(x, table["flipping_pct"], "o-", color="tab:blue", label="rollers that flip %")
         ax.set_xticks(x, [f"{v:g}" for v in table.index])
         ax.set_xlabel("field frequency f [Hz]")

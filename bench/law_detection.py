@@ -55,9 +55,14 @@ def _rhs(t: float, s: np.ndarray, k: dict[str, float]) -> np.ndarray:
 
 
 def simulate_table(
-    initial: object, params: RollerParameters, align: float, fps: float, duration_s: float,
-    noise_um: float, rng: np.random.Generator,
-) -> dict[float, pd.DataFrame]:  # fmt: skip
+    initial: object,
+    params: RollerParameters,
+    align: float,
+    fps: float,
+    duration_s: float,
+    noise_um: float,
+    rng: np.random.Generator,
+) -> dict[float, pd.DataFrame]:
     """trackpy tables (one per frequency) of rollers integrated by solve_ivp; y as image rows
     (down), the field along +x at frame 0 and every roller seen from frame 0."""
     dt = 1.0 / fps
@@ -71,14 +76,25 @@ def simulate_table(
         m0 = np.asarray(ic.m0_Am2[i]) * 1e12  # type: ignore[attr-defined]
         psi = math.radians(float(ic.psi_deg[i]))  # type: ignore[attr-defined]
         k = {
-            "omega": 2 * math.pi * f, "b0": float(ic.field_mT[i]),  # type: ignore[attr-defined]
+            "omega": 2 * math.pi * f,
+            "b0": float(ic.field_mT[i]),  # type: ignore[attr-defined]
             "v0": float(ic.v0_um_s[i]),  # type: ignore[attr-defined]
-            "g": a_um * params.mu_t * MU_SCALE, "c": params.mu_r / (a_um * params.mu_t),
-            "spin": params.mu_perp * MU_SCALE, "align": align,
-        }  # fmt: skip
+            "g": a_um * params.mu_t * MU_SCALE,
+            "c": params.mu_r / (a_um * params.mu_t),
+            "spin": params.mu_perp * MU_SCALE,
+            "align": align,
+        }
         s0 = np.array([0.0, 0.0, *m0, math.cos(psi), math.sin(psi)])
-        sol = solve_ivp(_rhs, (0.0, t_eval[-1]), s0, method="DOP853", t_eval=t_eval,
-                        rtol=1e-10, atol=1e-10, args=(k,))  # fmt: skip
+        sol = solve_ivp(
+            _rhs,
+            (0.0, t_eval[-1]),
+            s0,
+            method="DOP853",
+            t_eval=t_eval,
+            rtol=1e-10,
+            atol=1e-10,
+            args=(k,),
+        )
         xy = sol.y[0:2].T + rng.uniform(0, 2000, 2) + noise_um * rng.standard_normal((n, 2))
         rows.setdefault(f, []).append(
             pd.DataFrame(
@@ -121,16 +137,22 @@ def main() -> None:
                 rows.append(_row(size, noise, fps, runs, truth))
                 print(json.dumps(rows[-1]), flush=True)
     n = args.n_per_frequency * len(freqs)
-    print(f"\n{n} rollers x {args.duration_s:g} s per seed, {args.seeds} seeds; truth "
-          f"mu_perp/mu_r {args.mu_perp_ratio:g}, mu_t/mu_r {args.mu_t_ratio:g}\n")  # fmt: skip
-    print("| alignment | noise µm | fps | selected = truth | false term | ratio error max "
-          "(perp, t) | chi2/dof median | tracks s wall (CPU) | law s wall (CPU) |")  # fmt: skip
+    print(
+        f"\n{n} rollers x {args.duration_s:g} s per seed, {args.seeds} seeds; truth "
+        f"mu_perp/mu_r {args.mu_perp_ratio:g}, mu_t/mu_r {args.mu_t_ratio:g}\n"
+    )
+    print(
+        "| alignment | noise µm | fps | selected = truth | false term | ratio error max "
+        "(perp, t) | chi2/dof median | tracks s wall (CPU) | law s wall (CPU) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['size']:g} | {r['noise_um']:g} | {r['fps']:g} | {r['correct']}/{r['n']} | "
-              f"{r['false']}/{r['n']} | {r['err_perp_max_pct']:.2f} %, {r['err_t_max_pct']:.2f} % | "
-              f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} ({r['tracks_cpu_s']:.0f}) | "
-              f"{r['law_s']:.0f} ({r['law_cpu_s']:.0f}) |")  # fmt: skip
+        print(
+            f"| {r['size']:g} | {r['noise_um']:g} | {r['fps']:g} | {r['correct']}/{r['n']} | "
+            f"{r['false']}/{r['n']} | {r['err_perp_max_pct']:.2f} %, {r['err_t_max_pct']:.2f} % | "
+            f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} ({r['tracks_cpu_s']:.0f}) | "
+            f"{r['law_s']:.0f} ({r['law_cpu_s']:.0f}) |"
+        )
 
 
 def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-untyped-def]
@@ -162,16 +184,24 @@ def _row(size, noise, fps, runs, truth):  # type: ignore[no-untyped-def]
     chi = [r.chi2_per_dof["selected"]["chi2_per_dof"] for r, _, _ in runs]
     align = [r.terms["alignment"].coefficient for r, _, _ in runs]
     return {
-        "size": size, "noise_um": noise, "fps": fps, "n": len(runs), "correct": correct,
-        "false": false, "err_perp_max_pct": 100 * max(ep), "err_t_max_pct": 100 * max(et),
-        "chi2_median": float(np.median(chi)), "chi2_max": float(np.max(chi)),
-        "alignment_coef": align, "selected": [list(r.selected) for r, _, _ in runs],
+        "size": size,
+        "noise_um": noise,
+        "fps": fps,
+        "n": len(runs),
+        "correct": correct,
+        "false": false,
+        "err_perp_max_pct": 100 * max(ep),
+        "err_t_max_pct": 100 * max(et),
+        "chi2_median": float(np.median(chi)),
+        "chi2_max": float(np.max(chi)),
+        "alignment_coef": align,
+        "selected": [list(r.selected) for r, _, _ in runs],
         "tracks_s": float(np.median([t[0] for _, t, _ in runs])),
         "law_s": float(np.median([t[0] for _, _, t in runs])),
         "tracks_cpu_s": float(np.median([t[1] for _, t, _ in runs])),
         "law_cpu_s": float(np.median([t[1] for _, _, t in runs])),
         "informing": [r.n_informing for r, _, _ in runs],
-    }  # fmt: skip
+    }
 
 
 if __name__ == "__main__":

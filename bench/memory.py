@@ -38,10 +38,20 @@ def run_once(frequencies: str, n: int, duration: float) -> tuple[float, float]:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     with tempfile.TemporaryDirectory() as tmp:
         args = [
-            sys.executable, "-c", code, "generate", "--frequencies", frequencies,
-            "--n-per-frequency", str(n), "--duration", str(duration), "--quiet",
-            "--out", str(Path(tmp) / "data"),
-        ]  # fmt: skip
+            sys.executable,
+            "-c",
+            code,
+            "generate",
+            "--frequencies",
+            frequencies,
+            "--n-per-frequency",
+            str(n),
+            "--duration",
+            str(duration),
+            "--quiet",
+            "--out",
+            str(Path(tmp) / "data"),
+        ]
         start = time.perf_counter()
         done = subprocess.run(args, env=env, capture_output=True, text=True, check=False)
         wall = time.perf_counter() - start

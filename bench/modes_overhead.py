@@ -39,8 +39,18 @@ def _export(revision: str, into: Path) -> Path:
 
 def _run(tree: Path, out: Path, preset: str, threads: int | None) -> tuple[float, float]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    command = [sys.executable, "-c", "from mqr_discover.cli import cli; cli()", "generate",
-               "--preset", preset, "--quiet", "--force", "--out", str(out)]  # fmt: skip
+    command = [
+        sys.executable,
+        "-c",
+        "from mqr_discover.cli import cli; cli()",
+        "generate",
+        "--preset",
+        preset,
+        "--quiet",
+        "--force",
+        "--out",
+        str(out),
+    ]
     if threads:
         command += ["--threads", str(threads)]
     start = time.perf_counter()
@@ -60,8 +70,10 @@ def main() -> None:
     if args.base is None:
         args.base = subprocess.run(
             ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
-            check=True, capture_output=True, text=True,
-        ).stdout.strip()  # fmt: skip
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
     with tempfile.TemporaryDirectory() as tmp:
         tmpdir = Path(tmp)
         base = _export(args.base, tmpdir)
@@ -83,8 +95,18 @@ def main() -> None:
         print(f"| {name} | {wall:.2f} | {sim:.2f} |")
     (w0, s0), (w1, s1) = rows["without modes"], rows["with modes"]
     print(f"| ratio | {w1 / w0:.3f} | {s1 / s0:.3f} |")
-    print(json.dumps({"preset": args.preset, "repeats": args.repeats, "base": args.base,
-                      "runs": times, "command_ratio": w1 / w0, "simulation_ratio": s1 / s0}))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "preset": args.preset,
+                "repeats": args.repeats,
+                "base": args.base,
+                "runs": times,
+                "command_ratio": w1 / w0,
+                "simulation_ratio": s1 / s0,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

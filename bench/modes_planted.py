@@ -42,9 +42,11 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     t_fine, t_frames = np.arange(1001) * 0.01, np.arange(251) * 0.04
-    print(f"{args.copies} copies per kind and frequency; streamed: white velocity noise "
-          f"{args.velocity_noise:g} µm/s every 10 ms; tracks: {args.position_noise:g} µm at 25 "
-          "frames/s")  # fmt: skip
+    print(
+        f"{args.copies} copies per kind and frequency; streamed: white velocity noise "
+        f"{args.velocity_noise:g} µm/s every 10 ms; tracks: {args.position_noise:g} µm at 25 "
+        "frames/s"
+    )
     print("| f [Hz] | kind | mode | streamed right [%] | tracks right [%] |")
     print("|---|---|---|---|---|")
     totals = {"streamed": [0, 0], "tracks": [0, 0]}
@@ -57,8 +59,16 @@ def main() -> None:
                 ok += _streamed(vel + rng.normal(0, args.velocity_noise, vel.shape), f) == mode
                 pos, _ = planted_path(kind, t_frames, f, rng)
                 xy = pos + rng.normal(0, args.position_noise, pos.shape)
-                tables.append(pd.DataFrame({"frame": np.arange(len(t_frames)),
-                                            "particle": len(want), "x": xy[:, 0], "y": xy[:, 1]}))  # fmt: skip
+                tables.append(
+                    pd.DataFrame(
+                        {
+                            "frame": np.arange(len(t_frames)),
+                            "particle": len(want),
+                            "x": xy[:, 0],
+                            "y": xy[:, 1],
+                        }
+                    )
+                )
                 want.append(mode)
             right[kind] = ok
         res = analyze_tracks(pd.concat(tables), TracksSettings(0.04, 1.0, f, n_bootstrap=0))
@@ -66,8 +76,10 @@ def main() -> None:
         hits = got == np.asarray(want)
         for i, (kind, mode) in enumerate(PLANTED_MODES.items()):
             tracked = int(hits[i * args.copies : (i + 1) * args.copies].sum())
-            print(f"| {f:g} | {kind} | {mode} | {100 * right[kind] / args.copies:.0f} | "
-                  f"{100 * tracked / args.copies:.0f} |")  # fmt: skip
+            print(
+                f"| {f:g} | {kind} | {mode} | {100 * right[kind] / args.copies:.0f} | "
+                f"{100 * tracked / args.copies:.0f} |"
+            )
             totals["streamed"][0] += right[kind]
             totals["tracks"][0] += tracked
             totals["streamed"][1] += args.copies

@@ -117,8 +117,10 @@ def main() -> None:
         reach = ", ".join(
             f"{k} {int(part[f'status_{k}'].isin(['agrees', 'close']).sum())}" for k in keys
         )
-        print(f"{orientation}, |m0| {'log-uniform' if log else 'uniform'}: triples reaching "
-              f"each statement (of {len(part)}): {reach}")  # fmt: skip
+        print(
+            f"{orientation}, |m0| {'log-uniform' if log else 'uniform'}: triples reaching "
+            f"each statement (of {len(part)}): {reach}"
+        )
         reached = sum(part[f"status_{k}"].isin(["agrees", "close"]) for k in keys)
         agreed = sum(part[f"status_{k}"] == "agrees" for k in keys)
         # among equals, nearest the paper's overall and peak fractions (binomial z, squared)
@@ -133,18 +135,22 @@ def main() -> None:
         )
         for _, b in best.head(3).iterrows():
             missing = [k for k in keys if b[f"status_{k}"] not in ("agrees", "close")]
-            print(f"  reaches {b['reached']} of {len(keys)} ({b['agreed']} agree): μ_r "
-                  f"{b['mu_r']:.4g}, μ_⊥ {b['mu_perp']:.4g}, μ_t {b['mu_t']:.4g}: overall "
-                  f"{b['overall_pct']:.2f} %, peak {b['peak_hz']:g} Hz {b['peak_pct']:.2f} %, "
-                  f"fewest {b['fewest_pct']:.3f} %, polar/equator counts "
-                  f"{b['polar_over_equator']:.2f}; not reached: {', '.join(missing) or '-'}")  # fmt: skip
+            print(
+                f"  reaches {b['reached']} of {len(keys)} ({b['agreed']} agree): μ_r "
+                f"{b['mu_r']:.4g}, μ_⊥ {b['mu_perp']:.4g}, μ_t {b['mu_t']:.4g}: overall "
+                f"{b['overall_pct']:.2f} %, peak {b['peak_hz']:g} Hz {b['peak_pct']:.2f} %, "
+                f"fewest {b['fewest_pct']:.3f} %, polar/equator counts "
+                f"{b['polar_over_equator']:.2f}; not reached: {', '.join(missing) or '-'}"
+            )
         for reading in ("counts", "rates"):
             col = part[f"moment_high_{reading}"]
             best = part.loc[col.idxmax()]
-            print(f"  |m0| upper end ({reading}): at most {col.max():.1f} pA m² (μ_r "
-                  f"{best['mu_r']:.3g}, μ_⊥ {best['mu_perp']:.3g}, μ_t {best['mu_t']:.3g}; "
-                  f"overall {best['overall_pct']:.2f} %) against the paper's {hi:g} "
-                  f"(reached from {hi / factor:g})")  # fmt: skip
+            print(
+                f"  |m0| upper end ({reading}): at most {col.max():.1f} pA m² (μ_r "
+                f"{best['mu_r']:.3g}, μ_⊥ {best['mu_perp']:.3g}, μ_t {best['mu_t']:.3g}; "
+                f"overall {best['overall_pct']:.2f} %) against the paper's {hi:g} "
+                f"(reached from {hi / factor:g})"
+            )
 
 
 if __name__ == "__main__":

@@ -38,13 +38,19 @@ def main() -> None:
         curve = prealign_curve(TIMES_S, design, params, seed=args.seed)
         entries.append(prealign_verdict(curve, model=name))
         plot_prealign(curve, args.out / f"prealign_{name}.png")
-        lines += [f"### {name} model ({design.n_rollers:,} rollers, paper frequencies)", "",
-                  "| T [s] | anomalous [%] (95 % CI) | mean abs. elevation at E-on [deg] | "
-                  "in-plane (< 10°) [%] |", "|---|---|---|---|"]  # fmt: skip
+        lines += [
+            f"### {name} model ({design.n_rollers:,} rollers, paper frequencies)",
+            "",
+            "| T [s] | anomalous [%] (95 % CI) | mean abs. elevation at E-on [deg] | "
+            "in-plane (< 10°) [%] |",
+            "|---|---|---|---|",
+        ]
         for _, r in curve.iterrows():
-            lines.append(f"| {r['prealign_s']:g} | {r['anomalous_pct']:.2f} "
-                         f"({r['anomalous_low_pct']:.2f}–{r['anomalous_high_pct']:.2f}) | "
-                         f"{r['mean_abs_elevation_on_deg']:.1f} | {r['in_plane_pct']:.1f} |")  # fmt: skip
+            lines.append(
+                f"| {r['prealign_s']:g} | {r['anomalous_pct']:.2f} "
+                f"({r['anomalous_low_pct']:.2f}–{r['anomalous_high_pct']:.2f}) | "
+                f"{r['mean_abs_elevation_on_deg']:.1f} | {r['in_plane_pct']:.1f} |"
+            )
         lines += ["", f"Verdict: **{entries[-1]['status']}**: {entries[-1]['reason']}", ""]
     write_json(args.out / "prealign.json", entries)
     text = "\n".join(lines)

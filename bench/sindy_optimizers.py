@@ -92,9 +92,12 @@ def main() -> None:
                         "wall_s": wall,
                     }
                 )
-                print(pd.DataFrame(rows[-1:]).to_string(index=False, header=len(rows) == 1,
-                                                        float_format=lambda v: f"{v:.3g}"),
-                      flush=True)  # fmt: skip
+                print(
+                    pd.DataFrame(rows[-1:]).to_string(
+                        index=False, header=len(rows) == 1, float_format=lambda v: f"{v:.3g}"
+                    ),
+                    flush=True,
+                )
     table = pd.DataFrame(rows)
     print()
     print(markdown(table))

@@ -81,9 +81,12 @@ def plain_pysindy(data_dir: Path, noise: float, seed: int, truth: dict[str, Any]
         with expected_warnings(WEAK_EXPECTED):
             if lib is None:
                 lib = ps.WeakPDELibrary(
-                    function_library=MonomialLibrary(full), spatiotemporal_grid=ti - ti[0],
-                    K=st.weak_subdomains, H_xt=window.half_width_s, p=st.weak_p,
-                ).fit([x])  # fmt: skip
+                    function_library=MonomialLibrary(full),
+                    spatiotemporal_grid=ti - ti[0],
+                    K=st.weak_subdomains,
+                    H_xt=window.half_width_s,
+                    p=st.weak_p,
+                ).fit([x])
             thetas.append(np.asarray(lib.transform([x])[0]))
             rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :5])))
     names = MonomialLibrary(full).fit(z[0]).get_feature_names()
@@ -101,9 +104,14 @@ def plain_pysindy(data_dir: Path, noise: float, seed: int, truth: dict[str, Any]
 
 
 def one_fit(
-    ratio: str, noise: float, interval: float, seed: int, per_block: int, duration: float,
+    ratio: str,
+    noise: float,
+    interval: float,
+    seed: int,
+    per_block: int,
+    duration: float,
     plain: bool,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     true = MOBILITIES[ratio]
     params = RollerParameters(**true)
     from mqr_discover.sindy._truth import true_equations
@@ -111,9 +119,13 @@ def one_fit(
     truth_terms = true_equations(params)
     with tempfile.TemporaryDirectory() as tmp:
         data = write_independent_dataset(
-            Path(tmp) / "ind", seed=1000 + seed, n_per_block=per_block, duration_s=duration,
-            interval_s=interval, **true,
-        )  # fmt: skip
+            Path(tmp) / "ind",
+            seed=1000 + seed,
+            n_per_block=per_block,
+            duration_s=duration,
+            interval_s=interval,
+            **true,
+        )
         start = time.perf_counter()
         fit = fit_sindy(data, noise=noise, seed=seed, truth="none")
         wall = time.perf_counter() - start
@@ -176,8 +188,15 @@ def main() -> None:
         for ratio in args.ratios.split(","):
             for noise in (float(v) for v in args.noise.split(",")):
                 for seed in range(args.seeds):
-                    row = one_fit(ratio, noise, interval, seed, args.per_block, args.duration,
-                                  not args.no_plain)  # fmt: skip
+                    row = one_fit(
+                        ratio,
+                        noise,
+                        interval,
+                        seed,
+                        args.per_block,
+                        args.duration,
+                        not args.no_plain,
+                    )
                     rows.append(row)
                     if args.csv:  # after every fit: a stopped run keeps what it measured
                         pd.DataFrame(rows).to_csv(args.csv, index=False)

@@ -46,8 +46,9 @@ def plain_pysindy(data, noise: float, seed: int, held) -> dict[str, float]:
     truth_terms = true_equations(data.claimed)
     best: dict[str, float] | None = None
     for lam in PYSINDY_THRESHOLDS:
-        model = ps.SINDy(feature_library=ps.PolynomialLibrary(degree=3),
-                         optimizer=ps.STLSQ(threshold=lam))  # fmt: skip
+        model = ps.SINDy(
+            feature_library=ps.PolynomialLibrary(degree=3), optimizer=ps.STLSQ(threshold=lam)
+        )
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", category=ConvergenceWarning)
             warnings.filterwarnings("ignore", category=UserWarning, message=re.escape("Sparsity"))
@@ -58,8 +59,13 @@ def plain_pysindy(data, noise: float, seed: int, held) -> dict[str, float]:
         full = np.zeros_like(truth)
         full[:, : len(names)] = coef
         s = support_scores(full, truth)
-        row = {"f1": s["support_f1"], "coef": coef_rel_error(full, truth), "lam": lam,
-               "names": names, "c": coef}  # fmt: skip
+        row = {
+            "f1": s["support_f1"],
+            "coef": coef_rel_error(full, truth),
+            "lam": lam,
+            "names": names,
+            "c": coef,
+        }
         if best is None or row["f1"] > best["f1"]:
             best = row
     assert best is not None

@@ -96,16 +96,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(n):
             out = Path(tmp) / f"paper{i}"
-            totals.append(_wall([str(EXE), "generate", "--preset", "paper", "--quiet",
-                                 "--out", str(out)]))  # fmt: skip
+            totals.append(
+                _wall([str(EXE), "generate", "--preset", "paper", "--quiet", "--out", str(out)])
+            )
             sims.append(json.loads((out / "manifest.json").read_text())["wall_time_s"])
             rests.append(totals[-1] - sims[-1])
         parts = [_parquet_and_figure(Path(tmp) / "paper0") for _ in range(n)]
     total, sim, rest = (statistics.median(x) for x in (totals, sims, rests))
     print(f"generate --preset paper       median {total:.2f} s as a process")
     print(f"  simulation (manifest)       median {sim:.2f} s")
-    print(f"  everything else             median {rest:.2f} s = {100 * rest / sim:.0f} % of the "
-          "simulation (median of the per-run differences)")  # fmt: skip
+    print(
+        f"  everything else             median {rest:.2f} s = {100 * rest / sim:.0f} % of the "
+        "simulation (median of the per-run differences)"
+    )
     imports = statistics.median(_in_fresh_process(IMPORTS) for _ in range(n))
     kernels = statistics.median(_in_fresh_process(KERNEL_LOAD) for _ in range(n))
     parquet = statistics.median(a for a, _ in parts)

@@ -74,8 +74,10 @@ def the_grid(rollers_per_point: int, duration_s: float) -> SweepGrid:
 
 def write_toml(grid: SweepGrid, path: Path) -> Path:
     d = grid.to_dict()
-    lines = [f"{k} = {str(d[k]).lower() if isinstance(d[k], bool) else d[k]}"
-             for k in ("rollers_per_point", "seed", "duration_s")]  # fmt: skip
+    lines = [
+        f"{k} = {str(d[k]).lower() if isinstance(d[k], bool) else d[k]}"
+        for k in ("rollers_per_point", "seed", "duration_s")
+    ]
     lines.append("[axes]")
     lines += [f"{name} = {values}" for name, values in d["axes"].items()]
     path.write_text("\n".join(lines) + "\n")
@@ -111,10 +113,15 @@ def one_run(grid: SweepGrid, out: Path, workers: int) -> dict[str, float]:
 
     start = time.perf_counter()
     with (
-        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                     dashboard_address=None, silence_logs=logging.ERROR) as cluster,
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
         Client(cluster) as client,
-    ):  # fmt: skip
+    ):
         startup = time.perf_counter() - start
         measured = measured_sweep(client, grid, out, workers)
     return {**measured, "wall": time.perf_counter() - start, "startup": startup}
@@ -146,8 +153,10 @@ def measured_sweep(client: Any, grid: SweepGrid, out: Path, workers: int) -> dic
 
 def throughput(args: argparse.Namespace) -> None:
     grid = the_grid(args.rollers_per_point, args.duration)
-    print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
-          f"{grid.duration_s:g} s each = {grid.n_rollers:,} rollers")  # fmt: skip
+    print(
+        f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
+        f"{grid.duration_s:g} s each = {grid.n_rollers:,} rollers"
+    )
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
     gen: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -155,11 +164,13 @@ def throughput(args: argparse.Namespace) -> None:
             for n in (1, 2) if r % 2 == 0 else (2, 1):
                 runs[n].append(one_run(grid, Path(tmp) / f"w{n}-{r}", n))
                 m = runs[n][-1]
-                print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, compute "
-                      f"{m['compute']:.1f} s, wall {m['wall']:.1f} s (cluster start "
-                      f"{m['startup']:.1f} s), workers busy {100 * m['busy']:.0f} % of the time, "
-                      f"got {100 * m['share']:.0f} % of a core each, {m['per_cpu_s']:,.0f} "
-                      f"rollers per worker CPU-second")  # fmt: skip
+                print(
+                    f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, compute "
+                    f"{m['compute']:.1f} s, wall {m['wall']:.1f} s (cluster start "
+                    f"{m['startup']:.1f} s), workers busy {100 * m['busy']:.0f} % of the time, "
+                    f"got {100 * m['share']:.0f} % of a core each, {m['per_cpu_s']:,.0f} "
+                    f"rollers per worker CPU-second"
+                )
             gen.append(plain_generate(grid, Path(tmp) / f"gen-{r}"))
             print(f"repeat {r + 1}, generate (one process, all cores): wall {gen[-1]:.1f} s")
         last = args.repeats - 1
@@ -172,17 +183,25 @@ def throughput(args: argparse.Namespace) -> None:
         return statistics.median(m[key] for m in runs[n])
 
     ratios = [b["rate"] / a["rate"] for a, b in zip(runs[1], runs[2], strict=True)]
-    print(f"median rollers/s: 1 worker {med(1, 'rate'):,.0f}, 2 workers {med(2, 'rate'):,.0f}; "
-          f"speed-up of the medians {med(2, 'rate') / med(1, 'rate'):.2f}x, median of the "
-          f"per-repeat ratios {statistics.median(ratios):.2f}x")  # fmt: skip
-    print(f"median CPU share of a core per worker: 1 worker {100 * med(1, 'share'):.0f} %, "
-          f"2 workers {100 * med(2, 'share'):.0f} %; busy: {100 * med(1, 'busy'):.0f} %, "
-          f"{100 * med(2, 'busy'):.0f} %; rollers per worker CPU-second: {med(1, 'per_cpu_s'):,.0f}, "
-          f"{med(2, 'per_cpu_s'):,.0f}")  # fmt: skip
-    print(f"median wall time: sweep 1 worker {med(1, 'wall'):.1f} s, sweep 2 workers "
-          f"{med(2, 'wall'):.1f} s, generate {statistics.median(gen):.1f} s")  # fmt: skip
-    print(f"summary 1 worker == 2 workers: {equal_workers}; "
-          f"sweep rows == generate rows: {equal_generate}")  # fmt: skip
+    print(
+        f"median rollers/s: 1 worker {med(1, 'rate'):,.0f}, 2 workers {med(2, 'rate'):,.0f}; "
+        f"speed-up of the medians {med(2, 'rate') / med(1, 'rate'):.2f}x, median of the "
+        f"per-repeat ratios {statistics.median(ratios):.2f}x"
+    )
+    print(
+        f"median CPU share of a core per worker: 1 worker {100 * med(1, 'share'):.0f} %, "
+        f"2 workers {100 * med(2, 'share'):.0f} %; busy: {100 * med(1, 'busy'):.0f} %, "
+        f"{100 * med(2, 'busy'):.0f} %; rollers per worker CPU-second: {med(1, 'per_cpu_s'):,.0f}, "
+        f"{med(2, 'per_cpu_s'):,.0f}"
+    )
+    print(
+        f"median wall time: sweep 1 worker {med(1, 'wall'):.1f} s, sweep 2 workers "
+        f"{med(2, 'wall'):.1f} s, generate {statistics.median(gen):.1f} s"
+    )
+    print(
+        f"summary 1 worker == 2 workers: {equal_workers}; "
+        f"sweep rows == generate rows: {equal_generate}"
+    )
 
 
 @contextmanager
@@ -198,19 +217,44 @@ def hand_cluster(tmp: Path, workers: int, own_sessions: bool = False) -> Iterato
 
     sched_file = tmp / f"scheduler-{workers}.json"
     sched_file.unlink(missing_ok=True)
-    procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sched_file)],
-                              stderr=subprocess.DEVNULL)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [
+                "dask",
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         while not sched_file.exists():
             time.sleep(0.1)
         time.sleep(0.3)
         address = json.loads(sched_file.read_text())["address"]
         for _ in range(workers):
-            procs.append(subprocess.Popen(
-                ["dask", "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
-                 "--no-dashboard"], stderr=subprocess.DEVNULL,
-                start_new_session=own_sessions))  # fmt: skip
+            procs.append(
+                subprocess.Popen(
+                    [
+                        "dask",
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
+                    stderr=subprocess.DEVNULL,
+                    start_new_session=own_sessions,
+                )
+            )
         from distributed import Client
 
         with Client(address) as client:
@@ -229,18 +273,37 @@ def cluster(args: argparse.Namespace) -> None:
         toml = write_toml(grid, Path(tmp) / "grid.toml")
         with hand_cluster(Path(tmp), 2) as address:
             start = time.perf_counter()
-            subprocess.run([*CLI, "sweep", "--grid", str(toml), "--out", f"{tmp}/remote",
-                            "--scheduler", address, "--quiet"], check=True)  # fmt: skip
-            print(f"`mqr-discover sweep --scheduler {address}`, 2 hand-started workers: "
-                  f"{time.perf_counter() - start:.1f} s")  # fmt: skip
+            subprocess.run(
+                [
+                    *CLI,
+                    "sweep",
+                    "--grid",
+                    str(toml),
+                    "--out",
+                    f"{tmp}/remote",
+                    "--scheduler",
+                    address,
+                    "--quiet",
+                ],
+                check=True,
+            )
+            print(
+                f"`mqr-discover sweep --scheduler {address}`, 2 hand-started workers: "
+                f"{time.perf_counter() - start:.1f} s"
+            )
         run_sweep(grid, Path(tmp) / "local", SweepSettings(workers=2, figure=False))
         run_sweep(grid, Path(tmp) / "serial", SweepSettings(serial=True, figure=False))
         remote, local, serial = (Path(tmp) / n for n in ("remote", "local", "serial"))
-        print("summary.parquet hand-started cluster == local cluster:",
-              pd.read_parquet(remote / "summary.parquet").equals(
-                  pd.read_parquet(local / "summary.parquet")))  # fmt: skip
-        print("per-roller rows hand-started cluster == serial run:",
-              read_sweep_rollers(remote).equals(read_sweep_rollers(serial)))  # fmt: skip
+        print(
+            "summary.parquet hand-started cluster == local cluster:",
+            pd.read_parquet(remote / "summary.parquet").equals(
+                pd.read_parquet(local / "summary.parquet")
+            ),
+        )
+        print(
+            "per-roller rows hand-started cluster == serial run:",
+            read_sweep_rollers(remote).equals(read_sweep_rollers(serial)),
+        )
 
 
 def scaling(args: argparse.Namespace) -> None:
@@ -248,8 +311,10 @@ def scaling(args: argparse.Namespace) -> None:
     from distributed import Client
 
     grid = the_grid(args.rollers_per_point, args.duration)
-    print(f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
-          f"{grid.duration_s:g} s each; workers in their own sessions")  # fmt: skip
+    print(
+        f"grid: {grid.n_points} points x {grid.rollers_per_point} rollers, "
+        f"{grid.duration_s:g} s each; workers in their own sessions"
+    )
     rates: dict[int, list[float]] = {1: [], 2: []}
     per_cpu: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -259,15 +324,21 @@ def scaling(args: argparse.Namespace) -> None:
                     m = measured_sweep(c, grid, Path(tmp) / f"s{n}-{r}", n)
                 rates[n].append(m["rate"])
                 per_cpu[n].append(m["per_cpu_s"])
-                print(f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, busy "
-                      f"{100 * m['busy']:.0f} %, {100 * m['share']:.0f} % of a core each, "
-                      f"{m['per_cpu_s']:,.0f} rollers per worker CPU-second")  # fmt: skip
+                print(
+                    f"repeat {r + 1}, {n} worker(s): {m['rate']:,.0f} rollers/s, busy "
+                    f"{100 * m['busy']:.0f} %, {100 * m['share']:.0f} % of a core each, "
+                    f"{m['per_cpu_s']:,.0f} rollers per worker CPU-second"
+                )
     ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
-    print(f"median rollers/s: 1 worker {statistics.median(rates[1]):,.0f}, 2 workers "
-          f"{statistics.median(rates[2]):,.0f}; median per-repeat speed-up "
-          f"{statistics.median(ratios):.2f}x")  # fmt: skip
-    print(f"median rollers per worker CPU-second: 1 worker {statistics.median(per_cpu[1]):,.0f}, "
-          f"2 workers {statistics.median(per_cpu[2]):,.0f}")  # fmt: skip
+    print(
+        f"median rollers/s: 1 worker {statistics.median(rates[1]):,.0f}, 2 workers "
+        f"{statistics.median(rates[2]):,.0f}; median per-repeat speed-up "
+        f"{statistics.median(ratios):.2f}x"
+    )
+    print(
+        f"median rollers per worker CPU-second: 1 worker {statistics.median(per_cpu[1]):,.0f}, "
+        f"2 workers {statistics.median(per_cpu[2]):,.0f}"
+    )
 
 
 def kill(args: argparse.Namespace) -> None:
@@ -288,24 +359,32 @@ def kill(args: argparse.Namespace) -> None:
         written = len(list(points.glob("point-*.parquet")))
         temps = len(list(points.glob(".*.partial")))
         done = (out / LEDGER).read_bytes().count(b"\n")
-        print(f"SIGKILL after {written} partitions ({temps} temporary files left); "
-              f"finished points found on restart: {done}; summary written: "
-              f"{(out / 'summary.parquet').exists()}")  # fmt: skip
+        print(
+            f"SIGKILL after {written} partitions ({temps} temporary files left); "
+            f"finished points found on restart: {done}; summary written: "
+            f"{(out / 'summary.parquet').exists()}"
+        )
         rerun = subprocess.run(cmd, capture_output=True, text=True, check=True)
         print("rerun:", rerun.stdout.splitlines()[0])
         run_sweep(grid, Path(tmp) / "whole", SweepSettings(workers=2, figure=False))
-        print("summary killed+rerun == uninterrupted:",
-              pd.read_parquet(out / "summary.parquet").equals(
-                  pd.read_parquet(Path(tmp) / "whole" / "summary.parquet")))  # fmt: skip
-        print("per-roller rows killed+rerun == uninterrupted:",
-              read_sweep_rollers(out).equals(read_sweep_rollers(Path(tmp) / "whole")))  # fmt: skip
+        print(
+            "summary killed+rerun == uninterrupted:",
+            pd.read_parquet(out / "summary.parquet").equals(
+                pd.read_parquet(Path(tmp) / "whole" / "summary.parquet")
+            ),
+        )
+        print(
+            "per-roller rows killed+rerun == uninterrupted:",
+            read_sweep_rollers(out).equals(read_sweep_rollers(Path(tmp) / "whole")),
+        )
 
 
 def _peak_rss_mb(code: str) -> float:
     """Peak resident memory [MB] of a fresh Python process running ``code``."""
     wrapper = f"{code}\nimport resource; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
-    out = subprocess.run([sys.executable, "-c", wrapper], capture_output=True, text=True,
-                         check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", wrapper], capture_output=True, text=True, check=True
+    )
     return int(out.stdout.split()[-1]) / 1024
 
 
@@ -317,9 +396,13 @@ def plan(args: argparse.Namespace) -> None:
     base = _peak_rss_mb("import mqr_discover.sweep._points")
     print(f"MAX_POINTS = {MAX_POINTS:,}")
     for n in (5_000, 10_000, 20_000, MAX_POINTS):
-        spec = {"rollers_per_point": 10, "axes": {
-            "frequency_hz": {"start": 0.1, "stop": 3.0, "num": 10},
-            "field_mT": {"start": 1.0, "stop": 20.0, "num": n // 10}}}  # fmt: skip
+        spec = {
+            "rollers_per_point": 10,
+            "axes": {
+                "frequency_hz": {"start": 0.1, "stop": 3.0, "num": 10},
+                "field_mT": {"start": 1.0, "stop": 20.0, "num": n // 10},
+            },
+        }
         times, check = [], []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
@@ -335,9 +418,11 @@ def plan(args: argparse.Namespace) -> None:
             "p = g.points(); check_steps(g, p)"
         )
         t, c = statistics.median(times), statistics.median(check)
-        print(f"{n:>7,} points: build + points() {t:.3f} s ({1e6 * t / n:.1f} us/point), step "
-              f"check {c:.3f} s ({1e6 * c / n:.1f} us/point), peak memory +{peak - base:.0f} MB "
-              f"({1024 * (peak - base) / n:.2f} kB/point)")  # fmt: skip
+        print(
+            f"{n:>7,} points: build + points() {t:.3f} s ({1e6 * t / n:.1f} us/point), step "
+            f"check {c:.3f} s ({1e6 * c / n:.1f} us/point), peak memory +{peak - base:.0f} MB "
+            f"({1024 * (peak - base) / n:.2f} kB/point)"
+        )
 
 
 def overhead(args: argparse.Namespace) -> None:
@@ -352,12 +437,19 @@ def overhead(args: argparse.Namespace) -> None:
     from mqr_discover.sweep import simulate_point
     from mqr_discover.sweep._execute import warm_up
 
-    grid = grid_from_mapping({"rollers_per_point": args.rollers_per_point, "seed": 0,
-                              "duration_s": args.duration, "axes": {"frequency_hz": [1.5]}})  # fmt: skip
+    grid = grid_from_mapping(
+        {
+            "rollers_per_point": args.rollers_per_point,
+            "seed": 0,
+            "duration_s": args.duration,
+            "axes": {"frequency_hz": [1.5]},
+        }
+    )
     point = grid.points()[0]
     warm_up(grid.scheme)
-    parts: dict[str, list[float]] = {k: [] for k in ("simulate", "encode", "sha256", "write",
-                                                     "ledger")}  # fmt: skip
+    parts: dict[str, list[float]] = {
+        k: [] for k in ("simulate", "encode", "sha256", "write", "ledger")
+    }
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
             t = [time.perf_counter()]
@@ -376,14 +468,20 @@ def overhead(args: argparse.Namespace) -> None:
             for key, a, b in zip(parts, t, t[1:], strict=False):
                 parts[key].append(b - a)
     med = {k: statistics.median(v) for k, v in parts.items()}
-    print(f"one point of {grid.rollers_per_point:,} rollers, {grid.duration_s:g} s, one thread, "
-          f"medians of {args.repeats}:")  # fmt: skip
+    print(
+        f"one point of {grid.rollers_per_point:,} rollers, {grid.duration_s:g} s, one thread, "
+        f"medians of {args.repeats}:"
+    )
     for key, value in med.items():
-        print(f"  {key:<8} {1e3 * value:8.2f} ms ({100 * value / med['simulate']:.2f} % of the "
-              f"simulation)")  # fmt: skip
+        print(
+            f"  {key:<8} {1e3 * value:8.2f} ms ({100 * value / med['simulate']:.2f} % of the "
+            f"simulation)"
+        )
     added = med["sha256"] + med["ledger"]
-    print(f"the checksum ledger adds {1e3 * added:.2f} ms per point, "
-          f"{100 * added / sum(med.values()):.2f} % of the point's time")  # fmt: skip
+    print(
+        f"the checksum ledger adds {1e3 * added:.2f} ms per point, "
+        f"{100 * added / sum(med.values()):.2f} % of the point's time"
+    )
 
 
 def memory(args: argparse.Namespace) -> None:
@@ -405,14 +503,15 @@ def memory(args: argparse.Namespace) -> None:
             _peak_rss_mb(code.format(n=n, run="compute_point(g, g.points()[0], None)"))
             for _ in range(args.repeats)
         )
-        print(f"{n:>9,} rollers: peak +{peak - base:,.0f} MiB = "
-              f"{1e6 * (peak - base) / n * 1.048576:,.0f} bytes per roller")  # fmt: skip
+        print(
+            f"{n:>9,} rollers: peak +{peak - base:,.0f} MiB = "
+            f"{1e6 * (peak - base) / n * 1.048576:,.0f} bytes per roller"
+        )
     from mqr_discover.sweep._execute import compute_point
 
     grid = grid_from_mapping({"rollers_per_point": 100_000, "axes": {"frequency_hz": [1.0]}})
     record, data = compute_point(grid, grid.points()[0], None)
-    print(f"partition file: {len(data) / record.rows:.0f} bytes per roller (100,000 rollers, "
-          f"10 s)")  # fmt: skip
+    print(f"partition file: {len(data) / record.rows:.0f} bytes per roller (100,000 rollers, 10 s)")
 
 
 def main() -> None:
@@ -428,8 +527,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--after", type=int, default=30, help="kill: partitions before SIGKILL")
     args = parser.parse_args()
-    commands = {"throughput": throughput, "scaling": scaling, "cluster": cluster, "kill": kill,
-                "plan": plan, "overhead": overhead, "memory": memory}  # fmt: skip
+    commands = {
+        "throughput": throughput,
+        "scaling": scaling,
+        "cluster": cluster,
+        "kill": kill,
+        "plan": plan,
+        "overhead": overhead,
+        "memory": memory,
+    }
     commands[args.what](args)
 
 

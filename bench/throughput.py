@@ -42,8 +42,10 @@ def campaign(repeats: int) -> None:
             )
             wall = time.perf_counter() - start
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-        print(f"paper campaign run {i + 1}: {wall:.2f} s wall (process start and files included), "
-              f"peak RSS so far {peak:.0f} MB")  # fmt: skip
+        print(
+            f"paper campaign run {i + 1}: {wall:.2f} s wall (process start and files included), "
+            f"peak RSS so far {peak:.0f} MB"
+        )
 
 
 def main() -> None:

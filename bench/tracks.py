@@ -54,9 +54,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=20261213)
     parser.add_argument("--no-infer", action="store_true")
     parser.add_argument(
-        "--scheme", choices=("rk4", "paper"), default="rk4",
+        "--scheme",
+        choices=("rk4", "paper"),
+        default="rk4",
         help="integrator of the simulated tracks and truth (the fit always uses RK4)",
-    )  # fmt: skip
+    )
     parser.add_argument("--csv", help="write the per-roller results here")
     args = parser.parse_args()
     dt = 1.0 / args.fps
@@ -68,13 +70,21 @@ def main() -> None:
     for f in sorted(set(initial.frequency_hz)):
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         table = simulate_tracks(
-            sel, frame_interval_s=dt, n_frames=n_frames, noise_um=args.noise_um,
-            pixel_size_um=args.pixel_size_um, seed=args.seed + int(1000 * f), scheme=args.scheme,
-        )  # fmt: skip
+            sel,
+            frame_interval_s=dt,
+            n_frames=n_frames,
+            noise_um=args.noise_um,
+            pixel_size_um=args.pixel_size_um,
+            seed=args.seed + int(1000 * f),
+            scheme=args.scheme,
+        )
         settings = TracksSettings(
-            dt, args.pixel_size_um, float(f), infer=not args.no_infer,
+            dt,
+            args.pixel_size_um,
+            float(f),
+            infer=not args.no_infer,
             fit=InferSettings(fit_window_s=args.fit_window_s),
-        )  # fmt: skip
+        )
         for _, one in table.groupby("particle"):
             if warm:  # compile / load the kernels once
                 analyze_tracks(one, settings)
@@ -102,21 +112,30 @@ def report(r: pd.DataFrame, args: argparse.Namespace) -> None:
     print(f"labels from tracks = truth: {100 * agree.mean():.2f} % of {int(ns.sum())} non-straight")
     confusion = pd.crosstab(r["true_label"], r["label"], rownames=["truth"], colnames=["track"])
     print(confusion.to_string())
-    print(f"uncertain labels: {int(r['label_uncertain'].sum())}; wrong ones among them: "
-          f"{int((~agree & r['label_uncertain'][ns]).sum())} of {int((~agree).sum())}")  # fmt: skip
+    print(
+        f"uncertain labels: {int(r['label_uncertain'].sum())}; wrong ones among them: "
+        f"{int((~agree & r['label_uncertain'][ns]).sum())} of {int((~agree).sum())}"
+    )
     if "converged" in r:
         ok = r["converged"].to_numpy(bool)
         norm_err = np.abs(r["m0_norm_Am2"] / r["true_norm"] - 1)[ok]
         elev_err = np.abs(r["m0_elevation_deg"] - r["true_elevation"])[ok]
         v0_err = np.abs(r["v0_um_s"] / r["true_v0"] - 1)[ok]
         pred = (r["predicted_label"] == r["true_label"])[ns]
-        print(pd.crosstab(r["true_label"], r["predicted_label"], rownames=["truth"],
-                          colnames=["predicted"]).to_string())  # fmt: skip
-        print(f"--infer over {args.fit_window_s:g} s: converged (rms <= 1.5 x noise) "
-              f"{100 * ok.mean():.1f} % of {len(r)}")  # fmt: skip
-        print(f"  on converged: median |d norm|/norm {100 * np.median(norm_err):.2f} %, "
-              f"median |d elevation| {np.median(elev_err):.2f} deg, "
-              f"median |d v0|/v0 {100 * np.median(v0_err):.2f} %")  # fmt: skip
+        print(
+            pd.crosstab(
+                r["true_label"], r["predicted_label"], rownames=["truth"], colnames=["predicted"]
+            ).to_string()
+        )
+        print(
+            f"--infer over {args.fit_window_s:g} s: converged (rms <= 1.5 x noise) "
+            f"{100 * ok.mean():.1f} % of {len(r)}"
+        )
+        print(
+            f"  on converged: median |d norm|/norm {100 * np.median(norm_err):.2f} %, "
+            f"median |d elevation| {np.median(elev_err):.2f} deg, "
+            f"median |d v0|/v0 {100 * np.median(v0_err):.2f} %"
+        )
         print(
             f"  predicted label = truth: {100 * pred.mean():.2f} % of {int(ns.sum())} non-straight"
         )
@@ -125,8 +144,10 @@ def report(r: pd.DataFrame, args: argparse.Namespace) -> None:
             "  converged % per frequency: " + ", ".join(f"{k:g} Hz {v}" for k, v in per_f.items())
         )
     t = r["time_s"].to_numpy()
-    print(f"time per particle: median {np.median(t):.3f} s, 90th percentile "
-          f"{np.percentile(t, 90):.3f} s, max {t.max():.3f} s, mean {t.mean():.3f} s")  # fmt: skip
+    print(
+        f"time per particle: median {np.median(t):.3f} s, 90th percentile "
+        f"{np.percentile(t, 90):.3f} s, max {t.max():.3f} s, mean {t.mean():.3f} s"
+    )
     c = r["cpu_time_s"].to_numpy()
     print(
         f"CPU time per particle: median {np.median(c):.3f} s, mean {c.mean():.3f} s "

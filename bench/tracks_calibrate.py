@@ -69,13 +69,16 @@ def main() -> None:
         help="continuation windows of calibrate --tracks, doubling up to --window-fraction",
     )
     parser.add_argument(
-        "--window-fraction", type=float, default=TracksCalibrationSettings().window_fraction,
+        "--window-fraction",
+        type=float,
+        default=TracksCalibrationSettings().window_fraction,
         help="fraction of the tracks' fitting window that calibrate --tracks fits",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--reuse", action="store_true",
+        "--reuse",
+        action="store_true",
         help="reuse the tracks --infer outputs (default-*) already in --out (same arguments)",
-    )  # fmt: skip
+    )
     args = parser.parse_args()
     frequencies = tuple(float(f) for f in args.frequencies.split(","))
     dt, px = 0.04, 0.65
@@ -88,9 +91,14 @@ def main() -> None:
     for f in frequencies:
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         tables[f] = simulate_tracks(
-            sel, frame_interval_s=dt, n_frames=n_frames, noise_um=args.noise_um,
-            pixel_size_um=px, params=TRUTH, seed=args.seed + int(100 * f),
-        )  # fmt: skip
+            sel,
+            frame_interval_s=dt,
+            n_frames=n_frames,
+            noise_um=args.noise_um,
+            pixel_size_um=px,
+            params=TRUTH,
+            seed=args.seed + int(100 * f),
+        )
     root = Path(args.out or tempfile.mkdtemp(prefix="tracks-calibrate-"))
     root.mkdir(parents=True, exist_ok=True)
     if args.reuse:
@@ -101,8 +109,10 @@ def main() -> None:
         t_before = float("nan")
     else:
         dirs, before, t_before = _run_tracks(tables, RollerParameters(), root, "default", dt, px)
-    print(f"{len(initial)} rollers ({args.n_per_frequency} x {len(frequencies)} frequencies), "
-          f"truth mu_perp/mu_r {TRUTH.mu_perp / TRUTH.mu_r:g}, mu_t/mu_r {TRUTH.mu_t / TRUTH.mu_r:g}")  # fmt: skip
+    print(
+        f"{len(initial)} rollers ({args.n_per_frequency} x {len(frequencies)} frequencies), "
+        f"truth mu_perp/mu_r {TRUTH.mu_perp / TRUTH.mu_r:g}, mu_t/mu_r {TRUTH.mu_t / TRUTH.mu_r:g}"
+    )
     report("default mobilities", before, truth, t_before)
     start = time.perf_counter()
     cal = calibrate_from_tracks(
@@ -111,7 +121,7 @@ def main() -> None:
             seed=args.seed, window_fraction=args.window_fraction, n_windows=args.n_windows
         ),
         progress=lambda m: print("   ", m, flush=True),
-    )  # fmt: skip
+    )
     t_cal = time.perf_counter() - start
     cal_dir = root / f"calibration-{args.window_fraction:g}"
     cal.save(cal_dir, force=args.reuse)
@@ -120,8 +130,10 @@ def main() -> None:
     true_ratio = {"mu_perp/mu_r": TRUTH.mu_perp / TRUTH.mu_r, "mu_t/mu_r": TRUTH.mu_t / TRUTH.mu_r}
     for r in cal.ratios:
         err = r.value / true_ratio[r.name] - 1
-        print(f"  {r.name}: {r.value:.4g} vs truth {true_ratio[r.name]:.4g} ({100 * err:+.2f} %), "
-              f"interval [{r.low:.4g}, {r.high:.4g}] covers truth: {r.low <= true_ratio[r.name] <= r.high}")  # fmt: skip
+        print(
+            f"  {r.name}: {r.value:.4g} vs truth {true_ratio[r.name]:.4g} ({100 * err:+.2f} %), "
+            f"interval [{r.low:.4g}, {r.high:.4g}] covers truth: {r.low <= true_ratio[r.name] <= r.high}"
+        )
     params = read_parameters(cal_dir / "calibration.json")
     _, after, t_after = _run_tracks(tables, params, root, "calibrated", dt, px, force=args.reuse)
     report("calibrated mobilities", after, truth, t_after)
@@ -134,9 +146,11 @@ def report(what: str, table: pd.DataFrame, truth: pd.Series, seconds: float) -> 
     t = table.join(truth.rename("true_label"))
     ok = t["converged"].to_numpy(bool)
     pred = (t["predicted_label"] == t["true_label"]).to_numpy(bool)
-    print(f"tracks --infer with {what}: converged {100 * ok.mean():.1f} % of {len(t)}; predicted "
-          f"label = truth {100 * pred.mean():.2f} %; measured label = truth "
-          f"{100 * (t['label'] == t['true_label']).mean():.2f} % ({seconds:.0f} s)")  # fmt: skip
+    print(
+        f"tracks --infer with {what}: converged {100 * ok.mean():.1f} % of {len(t)}; predicted "
+        f"label = truth {100 * pred.mean():.2f} %; measured label = truth "
+        f"{100 * (t['label'] == t['true_label']).mean():.2f} % ({seconds:.0f} s)"
+    )
 
 
 if __name__ == "__main__":

@@ -75,15 +75,30 @@ def one_seed(
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         phase = float(rng.uniform(0.0, 360.0))
         table = simulate_tracks(
-            sel, frame_interval_s=DT, n_frames=n_frames, noise_um=NOISE_UM,
-            pixel_size_um=PIXEL_UM, params=truth, seed=seed * 10 + k, scheme="paper",
-            field_phase_deg=phase, y_axis="down",
-        )  # fmt: skip
+            sel,
+            frame_interval_s=DT,
+            n_frames=n_frames,
+            noise_um=NOISE_UM,
+            pixel_size_um=PIXEL_UM,
+            params=truth,
+            seed=seed * 10 + k,
+            scheme="paper",
+            field_phase_deg=phase,
+            y_axis="down",
+        )
         table = blink(table, rng)
         settings = TracksSettings(
-            DT, PIXEL_UM, f, infer=True, n_bootstrap=0, y_axis="auto", field_phase_deg="auto",
-            seed=seed, orientation_particles=n_per, fit=fit,
-        )  # fmt: skip
+            DT,
+            PIXEL_UM,
+            f,
+            infer=True,
+            n_bootstrap=0,
+            y_axis="auto",
+            field_phase_deg="auto",
+            seed=seed,
+            orientation_particles=n_per,
+            fit=fit,
+        )
         # the step's settings in the name, so that a reused output is one made with them
         out = root / f"seed{seed}-n{n_per}-{duration_s:g}s-{fit.n_starts}x{fit.max_rounds}-{f:g}Hz"
         if not (reuse and (out / "manifest.json").is_file()):

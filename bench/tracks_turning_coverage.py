@@ -44,30 +44,46 @@ def one_seed(seed: int, n_per: int, n_frames: int, noise_um: float) -> pd.DataFr
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         phase = float(rng.uniform(0.0, 360.0))
         table = simulate_tracks(
-            sel, frame_interval_s=DT, n_frames=n_frames, noise_um=noise_um,
-            pixel_size_um=PIXEL_UM, params=TRUTH, seed=seed * 10 + k, scheme="paper",
-            field_phase_deg=phase, y_axis="down",
-        )  # fmt: skip
+            sel,
+            frame_interval_s=DT,
+            n_frames=n_frames,
+            noise_um=noise_um,
+            pixel_size_um=PIXEL_UM,
+            params=TRUTH,
+            seed=seed * 10 + k,
+            scheme="paper",
+            field_phase_deg=phase,
+            y_axis="down",
+        )
         table = blink(table, rng)
         settings = TracksSettings(
             DT, PIXEL_UM, f, y_axis="down", field_phase_deg=phase, seed=seed, n_bootstrap=200
         )
         result = analyze_tracks(table, settings).table.set_index("particle")
         true = simulate_trajectories(
-            sel, TRUTH,
-            SimulationSettings(scheme="paper", dt_s=DT / 334, duration_s=(n_frames - 1) * DT,
-                               sample_interval_s=DT),
-        )  # fmt: skip
+            sel,
+            TRUTH,
+            SimulationSettings(
+                scheme="paper", dt_s=DT / 334, duration_s=(n_frames - 1) * DT, sample_interval_s=DT
+            ),
+        )
         theta = normalised_turning(true.data[:, :, 2:4], DT)
         for rid, th in zip(true.roller_id.tolist(), theta.tolist(), strict=True):
             if rid not in result.index:
                 continue
             r = result.loc[rid]
             rows.append(
-                {"seed": seed, "frequency_hz": f, "particle": rid, "true_deg": th,
-                 "theta_deg": r["mean_turning_deg"], "low": r["mean_turning_low_deg"],
-                 "high": r["mean_turning_high_deg"], "label": r["label"]}
-            )  # fmt: skip
+                {
+                    "seed": seed,
+                    "frequency_hz": f,
+                    "particle": rid,
+                    "true_deg": th,
+                    "theta_deg": r["mean_turning_deg"],
+                    "low": r["mean_turning_low_deg"],
+                    "high": r["mean_turning_high_deg"],
+                    "label": r["label"],
+                }
+            )
     return pd.DataFrame(rows)
 
 

@@ -148,19 +148,26 @@ def _match(table: pd.DataFrame, linked: pd.DataFrame, truth: pd.DataFrame) -> pd
         k = int(np.argmin(d.to_numpy()))
         t = candidates.iloc[k]
         roller = int(t["roller"])
-        track = truth[(truth.roller == roller) & (truth.frame >= f)
-                      & (truth.frame < f + int(r["duration_s"] * FPS) + 1)]  # fmt: skip
+        track = truth[
+            (truth.roller == roller)
+            & (truth.frame >= f)
+            & (truth.frame < f + int(r["duration_s"] * FPS) + 1)
+        ]
         vx, vy = track["vx"].to_numpy(), track["vy"].to_numpy()
         turn = np.angle((vx[1:] + 1j * vy[1:]) / (vx[:-1] + 1j * vy[:-1]))
         theta = np.degrees(turn.sum()) * 0.01 / max(r["duration_s"], 1e-9)
         label = "anomalous" if theta > 0.01 else "regular" if theta < -0.01 else "straight"
         m = np.array([t["mx"], t["my"], t["mz"]])
         rows.append(
-            {"particle": pid, "distance_px": float(d.iloc[k]), "true_label": label,
-             "true_turning_deg": float(theta),
-             "true_norm": float(np.linalg.norm(m)),
-             "true_elevation": float(np.degrees(np.arcsin(m[2] / np.linalg.norm(m))))}
-        )  # fmt: skip
+            {
+                "particle": pid,
+                "distance_px": float(d.iloc[k]),
+                "true_label": label,
+                "true_turning_deg": float(theta),
+                "true_norm": float(np.linalg.norm(m)),
+                "true_elevation": float(np.degrees(np.arcsin(m[2] / np.linalg.norm(m)))),
+            }
+        )
     return pd.DataFrame(rows).set_index("particle")
 
 
@@ -188,8 +195,10 @@ def main() -> None:
         tables[f] = _link(frames)
         truths[f] = truth
         neg = int((tables[f]["ep"] < 0).sum())
-        print(f"{f:g} Hz: {tables[f]['particle'].nunique()} particles linked, "
-              f"{neg} negative ep", flush=True)  # fmt: skip
+        print(
+            f"{f:g} Hz: {tables[f]['particle'].nunique()} particles linked, {neg} negative ep",
+            flush=True,
+        )
     print(f"movies rendered and tracked in {time.perf_counter() - t0:.0f} s")
 
     def run(
@@ -199,9 +208,17 @@ def main() -> None:
         dirs, parts = [], []
         for f, table in tables.items():
             settings = TracksSettings(
-                1.0 / FPS, PIXEL_UM, f, field_mT=11.2, y_axis="auto", field_phase_deg="auto",
-                infer=True, n_bootstrap=200, seed=args.seed, ratio_covariance=covariance,
-            )  # fmt: skip
+                1.0 / FPS,
+                PIXEL_UM,
+                f,
+                field_mT=11.2,
+                y_axis="auto",
+                field_phase_deg="auto",
+                infer=True,
+                n_bootstrap=200,
+                seed=args.seed,
+                ratio_covariance=covariance,
+            )
             result = analyze_tracks(table, settings, params)
             out = root / f"{tag}-{f:g}"
             result.save(out, force=True)
@@ -209,10 +226,13 @@ def main() -> None:
             matched = _match(result.table, table, truths[f])
             parts.append(result.table.set_index("particle").join(matched).assign(frequency=f))
             o = result.orientation
-            print(f"  {tag} {f:g} Hz: y axis {o.y_axis}, phase {o.field_phase_deg:.4g} "
-                  f"(camera + field {(PHASES[f] + CAMERA_DEG) % 180:.4g} mod 180); "
-                  f"converged {int(result.table['converged'].sum())}/{len(result.table)}; "
-                  f"warnings: {len(result.warnings)}", flush=True)  # fmt: skip
+            print(
+                f"  {tag} {f:g} Hz: y axis {o.y_axis}, phase {o.field_phase_deg:.4g} "
+                f"(camera + field {(PHASES[f] + CAMERA_DEG) % 180:.4g} mod 180); "
+                f"converged {int(result.table['converged'].sum())}/{len(result.table)}; "
+                f"warnings: {len(result.warnings)}",
+                flush=True,
+            )
         return dirs, pd.concat(parts), time.perf_counter() - start
 
     dirs, before, t1 = run(RollerParameters(), "default")
@@ -226,16 +246,19 @@ def main() -> None:
 def step2(dirs: list[Path], seed: int) -> tuple[Path, float]:
     """``calibrate --tracks`` on the four recordings; prints the ratios against the truth."""
     start = time.perf_counter()
-    cal = calibrate_from_tracks(dirs, TracksCalibrationSettings(seed=seed),
-                                progress=lambda m: print("   ", m, flush=True))  # fmt: skip
+    cal = calibrate_from_tracks(
+        dirs, TracksCalibrationSettings(seed=seed), progress=lambda m: print("   ", m, flush=True)
+    )
     t2 = time.perf_counter() - start
     cal_dir = dirs[0].parent / "calibration"
     cal.save(cal_dir, force=True)
     print(cal.summary())
     truth = {"mu_perp/mu_r": TRUTH.mu_perp / TRUTH.mu_r, "mu_t/mu_r": TRUTH.mu_t / TRUTH.mu_r}
     for r in cal.ratios:
-        print(f"  {r.name}: {r.value:.4g} vs {truth[r.name]:.4g} ({100 * (r.value / truth[r.name] - 1):+.2f} %), "
-              f"interval [{r.low:.4g}, {r.high:.4g}] covers: {r.low <= truth[r.name] <= r.high}")  # fmt: skip
+        print(
+            f"  {r.name}: {r.value:.4g} vs {truth[r.name]:.4g} ({100 * (r.value / truth[r.name] - 1):+.2f} %), "
+            f"interval [{r.low:.4g}, {r.high:.4g}] covers: {r.low <= truth[r.name] <= r.high}"
+        )
     print(f"2. calibrate --tracks: {t2:.0f} s")
     return cal_dir / "calibration.json", t2
 
@@ -245,20 +268,25 @@ def report(what: str, t: pd.DataFrame, seconds: float) -> None:
     label = (t["label"] == t["true_label"]).to_numpy(bool)
     norm_err = np.abs(t["m0_norm_Am2"] / t["true_norm"] - 1.0)
     # the phase is known modulo 180 deg: the elevation's sign goes with the branch
-    elev_err = np.minimum(np.abs(t["m0_elevation_deg"] - t["true_elevation"]),
-                          np.abs(t["m0_elevation_deg"] + t["true_elevation"]))  # fmt: skip
+    elev_err = np.minimum(
+        np.abs(t["m0_elevation_deg"] - t["true_elevation"]),
+        np.abs(t["m0_elevation_deg"] + t["true_elevation"]),
+    )
     z_norm = np.abs(t["m0_norm_Am2"] - t["true_norm"]) / t["m0_norm_err_Am2"]
     z_elev = elev_err / t["m0_elevation_err_deg"]
     theta_in = (t["mean_turning_low_deg"] <= t["true_turning_deg"]) & (
         t["true_turning_deg"] <= t["mean_turning_high_deg"]
     )
-    print(f"{what}: {len(t)} particles; labels = truth {100 * label.mean():.1f} % "
-          f"({', '.join(f'{k} {int(((t.true_label == k) & label).sum())}/{int((t.true_label == k).sum())}' for k in ('regular', 'anomalous', 'straight'))}); "
-          f"converged {100 * ok.mean():.1f} %; median |m0| error {100 * np.median(norm_err[ok]):.2f} %, "
-          f"|elevation| error {np.median(elev_err[ok]):.2f} deg; |m0| within 1.96 SE "
-          f"{100 * np.mean(z_norm[ok] <= 1.96):.0f} %, elevation {100 * np.mean(z_elev[ok] <= 1.96):.0f} %; "
-          f"theta interval covers {100 * theta_in.mean():.0f} %; wrong labels not marked uncertain "
-          f"{int((~label & ~t['label_uncertain'].to_numpy(bool)).sum())}; {seconds:.0f} s", flush=True)  # fmt: skip
+    print(
+        f"{what}: {len(t)} particles; labels = truth {100 * label.mean():.1f} % "
+        f"({', '.join(f'{k} {int(((t.true_label == k) & label).sum())}/{int((t.true_label == k).sum())}' for k in ('regular', 'anomalous', 'straight'))}); "
+        f"converged {100 * ok.mean():.1f} %; median |m0| error {100 * np.median(norm_err[ok]):.2f} %, "
+        f"|elevation| error {np.median(elev_err[ok]):.2f} deg; |m0| within 1.96 SE "
+        f"{100 * np.mean(z_norm[ok] <= 1.96):.0f} %, elevation {100 * np.mean(z_elev[ok] <= 1.96):.0f} %; "
+        f"theta interval covers {100 * theta_in.mean():.0f} %; wrong labels not marked uncertain "
+        f"{int((~label & ~t['label_uncertain'].to_numpy(bool)).sum())}; {seconds:.0f} s",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

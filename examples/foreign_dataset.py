@@ -35,8 +35,16 @@ def rhs(t, y, f_hz, b0_T, v0_m_s):
     return np.concatenate([oy * mz - oz * my, oz * mx - ox * mz, ox * my - oy * mx, oz, vx, vy])
 
 
-def write(out, *, n_per_block=60, keep=2, duration_s=2.0, seed=0,
-          frequencies_hz=(1.5, 2.0), fields_mT=(6.0, 11.2, 16.0)):  # fmt: skip
+def write(
+    out,
+    *,
+    n_per_block=60,
+    keep=2,
+    duration_s=2.0,
+    seed=0,
+    frequencies_hz=(1.5, 2.0),
+    fields_mT=(6.0, 11.2, 16.0),
+):
     """Write manifest.json, rollers.parquet and trajectories.parquet into ``out``."""
     rng = np.random.default_rng(seed)
     t = np.arange(round(duration_s / INTERVAL_S) + 1) * INTERVAL_S
@@ -49,38 +57,74 @@ def write(out, *, n_per_block=60, keep=2, duration_s=2.0, seed=0,
             u = rng.normal(size=(n, 3))
             m0 = rng.uniform(3e-13, 3e-11, n)[:, None] * u / np.linalg.norm(u, axis=1)[:, None]
             y0 = np.concatenate([m0.T.ravel(), psi, np.zeros(2 * n)])
-            sol = solve_ivp(rhs, (0, t[-1]), y0, t_eval=t, method="DOP853", rtol=1e-9,
-                            atol=np.repeat([1e-22, 1e-22, 1e-22, 1e-9, 1e-12, 1e-12], n),
-                            args=(f, b0 * 1e-3, v0 * 1e-6))  # fmt: skip
+            sol = solve_ivp(
+                rhs,
+                (0, t[-1]),
+                y0,
+                t_eval=t,
+                method="DOP853",
+                rtol=1e-9,
+                atol=np.repeat([1e-22, 1e-22, 1e-22, 1e-9, 1e-12, 1e-12], n),
+                args=(f, b0 * 1e-3, v0 * 1e-6),
+            )
             mx, my, mz, phi, x, y = sol.y.reshape(6, n, -1)
             bx, by = b0 * np.cos(2 * np.pi * f * t), -b0 * np.sin(2 * np.pi * f * t)  # [mT]
             g = RADIUS_M * MU * 1e-3 * 1e6  # mz [A m^2] times B [mT] -> um/s
             vx = v0[:, None] * np.cos(phi) + g * mz * bx
             vy = v0[:, None] * np.sin(phi) + g * mz * by
-            turn = np.arctan2(vx[:, :-1] * vy[:, 1:] - vy[:, :-1] * vx[:, 1:],
-                              vx[:, :-1] * vx[:, 1:] + vy[:, :-1] * vy[:, 1:])  # fmt: skip
+            turn = np.arctan2(
+                vx[:, :-1] * vy[:, 1:] - vy[:, :-1] * vx[:, 1:],
+                vx[:, :-1] * vx[:, 1:] + vy[:, :-1] * vy[:, 1:],
+            )
             theta = np.degrees(turn.mean(axis=1))
             ids = next_id + np.arange(n)
             next_id += n
             norm = np.linalg.norm(m0, axis=1)
-            rollers.append(pd.DataFrame({
-                "roller_id": ids, "frequency_hz": f, "field_mT": b0,
-                "m0_x_Am2": m0[:, 0], "m0_y_Am2": m0[:, 1], "m0_z_Am2": m0[:, 2],
-                "m0_norm_Am2": norm, "m0_elevation_deg": np.degrees(np.arcsin(m0[:, 2] / norm)),
-                "m0_azimuth_deg": np.degrees(np.arctan2(m0[:, 1], m0[:, 0])),
-                "v0_um_s": v0, "psi_deg": np.degrees(psi), "mean_turning_deg": theta,
-                "label": np.where(theta > THRESHOLD_DEG, "anomalous",
-                                  np.where(theta < -THRESHOLD_DEG, "regular", "straight")),
-                "mean_speed_um_s": np.hypot(vx, vy).mean(axis=1),
-            }))  # fmt: skip
+            rollers.append(
+                pd.DataFrame(
+                    {
+                        "roller_id": ids,
+                        "frequency_hz": f,
+                        "field_mT": b0,
+                        "m0_x_Am2": m0[:, 0],
+                        "m0_y_Am2": m0[:, 1],
+                        "m0_z_Am2": m0[:, 2],
+                        "m0_norm_Am2": norm,
+                        "m0_elevation_deg": np.degrees(np.arcsin(m0[:, 2] / norm)),
+                        "m0_azimuth_deg": np.degrees(np.arctan2(m0[:, 1], m0[:, 0])),
+                        "v0_um_s": v0,
+                        "psi_deg": np.degrees(psi),
+                        "mean_turning_deg": theta,
+                        "label": np.where(
+                            theta > THRESHOLD_DEG,
+                            "anomalous",
+                            np.where(theta < -THRESHOLD_DEG, "regular", "straight"),
+                        ),
+                        "mean_speed_um_s": np.hypot(vx, vy).mean(axis=1),
+                    }
+                )
+            )
             w = 2 * np.pi * f
             for k in range(keep):
-                trajectories.append(pd.DataFrame({
-                    "roller_id": ids[k], "t_s": t, "x_um": x[k] * 1e6, "y_um": y[k] * 1e6,
-                    "vx_um_s": vx[k], "vy_um_s": vy[k],
-                    "mx_Am2": mx[k], "my_Am2": my[k], "mz_Am2": mz[k], "Bx_mT": bx, "By_mT": by,
-                    "dBx_mT_s": -b0 * w * np.sin(w * t), "dBy_mT_s": -b0 * w * np.cos(w * t),
-                }))  # fmt: skip
+                trajectories.append(
+                    pd.DataFrame(
+                        {
+                            "roller_id": ids[k],
+                            "t_s": t,
+                            "x_um": x[k] * 1e6,
+                            "y_um": y[k] * 1e6,
+                            "vx_um_s": vx[k],
+                            "vy_um_s": vy[k],
+                            "mx_Am2": mx[k],
+                            "my_Am2": my[k],
+                            "mz_Am2": mz[k],
+                            "Bx_mT": bx,
+                            "By_mT": by,
+                            "dBx_mT_s": -b0 * w * np.sin(w * t),
+                            "dBy_mT_s": -b0 * w * np.cos(w * t),
+                        }
+                    )
+                )
     out = Path(out)
     out.mkdir(parents=True)
     pd.concat(rollers).to_parquet(out / "rollers.parquet", index=False)

@@ -64,10 +64,13 @@ def _shape_columns(result: SimulationResult) -> dict[str, Any]:
         nan = np.full(n, np.nan)
         return {
             "mode": pd.Categorical([None] * n, categories=list(MODE_NAMES)),
-            "total_turning_deg": nan, "drift_fraction": nan, "reversals_per_period": nan,
-            "speed_minima": np.zeros(n, np.int64), "stops": np.zeros(n, np.int64),
+            "total_turning_deg": nan,
+            "drift_fraction": nan,
+            "reversals_per_period": nan,
+            "speed_minima": np.zeros(n, np.int64),
+            "stops": np.zeros(n, np.int64),
             "sharp_turns": np.zeros(n, np.int64),
-        }  # fmt: skip
+        }
     periods = np.maximum(result.initial.frequency_hz * settings.duration_s, 1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         drift = np.hypot(feat[:, 0], feat[:, 1]) / feat[:, 2]

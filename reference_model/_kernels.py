@@ -65,7 +65,7 @@ N_FEATURES = len(FEATURE_COLUMNS)
 
 
 @_inline
-def _minima(s, ext, d, s0, amp):  # type: ignore[no-untyped-def]
+def _minima(s, ext, d, s0, amp):
     """One step of a detector of the minima of ``s`` with hysteresis ``amp``.
 
     ``d`` is +1 while rising (``ext`` the largest value since the last minimum), -1 while
@@ -90,8 +90,29 @@ def _minima(s, ext, d, s0, amp):  # type: ignore[no-untyped-def]
 
 
 @_inline
-def _feature_step(pvx, pvy, ps, vx, vy, s, w, s0, tsign, nrev, sext, sdir, nmin, nstop, nsharp,
-                  sx, sy, path, bend, speed_amp, stop_speed):  # type: ignore[no-untyped-def]  # fmt: skip
+def _feature_step(
+    pvx,
+    pvy,
+    ps,
+    vx,
+    vy,
+    s,
+    w,
+    s0,
+    tsign,
+    nrev,
+    sext,
+    sdir,
+    nmin,
+    nstop,
+    nsharp,
+    sx,
+    sy,
+    path,
+    bend,
+    speed_amp,
+    stop_speed,
+):
     """The shape features after one more velocity sample (v, speed s; the previous one pv,
     ps; ``s0`` the first speed); ``w`` is 1 inside the whole field periods, else 0.
 
@@ -116,7 +137,7 @@ def _feature_step(pvx, pvy, ps, vx, vy, s, w, s0, tsign, nrev, sext, sdir, nmin,
 
 
 @_jit
-def series_features(vx, vy, n_whole, interval, bend, speed_amp, stop_speed, out):  # type: ignore[no-untyped-def]
+def series_features(vx, vy, n_whole, interval, bend, speed_amp, stop_speed, out):
     """The streamed shape features of one sampled velocity series, as the kernels compute
     them for a simulated roller.
 
@@ -136,16 +157,36 @@ def series_features(vx, vy, n_whole, interval, bend, speed_amp, stop_speed, out)
         s = math.sqrt(vx[k] * vx[k] + vy[k] * vy[k])
         w = 1.0 if k <= n_whole else 0.0
         st = _feature_step(
-            pvx, pvy, ps, vx[k], vy[k], s, w, s0, st[0], st[1], st[2], st[3], st[4], st[5],
-            st[6], st[7], st[8], st[9], bend, speed_amp, stop_speed,
-        )  # fmt: skip
+            pvx,
+            pvy,
+            ps,
+            vx[k],
+            vy[k],
+            s,
+            w,
+            s0,
+            st[0],
+            st[1],
+            st[2],
+            st[3],
+            st[4],
+            st[5],
+            st[6],
+            st[7],
+            st[8],
+            st[9],
+            bend,
+            speed_amp,
+            stop_speed,
+        )
         pvx, pvy, ps = vx[k], vy[k], s
-    _store_features(out, st[7] * interval, st[8] * interval, st[9] * interval, st[1], st[4],
-                    st[5], st[6])  # fmt: skip
+    _store_features(
+        out, st[7] * interval, st[8] * interval, st[9] * interval, st[1], st[4], st[5], st[6]
+    )
 
 
 @_inline
-def _store_features(out, sx, sy, path, nrev, nmin, nstop, nsharp):  # type: ignore[no-untyped-def]
+def _store_features(out, sx, sy, path, nrev, nmin, nstop, nsharp):
     out[0] = sx
     out[1] = sy
     out[2] = path
@@ -156,7 +197,7 @@ def _store_features(out, sx, sy, path, nrev, nmin, nstop, nsharp):  # type: igno
 
 
 @_inline
-def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):  # type: ignore[no-untyped-def]
+def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):
     vx = v0 * ux + g * mz * bx
     vy = v0 * uy + g * mz * by
     wx = -c * vy
@@ -166,7 +207,7 @@ def _rhs(mx, my, mz, ux, uy, v0, bx, by, c, g, mu_perp):  # type: ignore[no-unty
 
 
 @_inline
-def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnorm):  # type: ignore[no-untyped-def]
+def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnorm):
     """One RK4 step of size h from phase (cw, sw); returns the new state, phase and Δr."""
     cm = cw * ch - sw * sh  # field phase at t + h/2
     sm = sw * ch + cw * sh
@@ -175,17 +216,44 @@ def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnor
     hh = 0.5 * h
     k1 = _rhs(mx, my, mz, ux, uy, v0, b0 * cw, -b0 * sw, c, g, mu_perp)
     k2 = _rhs(
-        mx + hh * k1[0], my + hh * k1[1], mz + hh * k1[2], ux + hh * k1[3], uy + hh * k1[4],
-        v0, b0 * cm, -b0 * sm, c, g, mu_perp,
-    )  # fmt: skip
+        mx + hh * k1[0],
+        my + hh * k1[1],
+        mz + hh * k1[2],
+        ux + hh * k1[3],
+        uy + hh * k1[4],
+        v0,
+        b0 * cm,
+        -b0 * sm,
+        c,
+        g,
+        mu_perp,
+    )
     k3 = _rhs(
-        mx + hh * k2[0], my + hh * k2[1], mz + hh * k2[2], ux + hh * k2[3], uy + hh * k2[4],
-        v0, b0 * cm, -b0 * sm, c, g, mu_perp,
-    )  # fmt: skip
+        mx + hh * k2[0],
+        my + hh * k2[1],
+        mz + hh * k2[2],
+        ux + hh * k2[3],
+        uy + hh * k2[4],
+        v0,
+        b0 * cm,
+        -b0 * sm,
+        c,
+        g,
+        mu_perp,
+    )
     k4 = _rhs(
-        mx + h * k3[0], my + h * k3[1], mz + h * k3[2], ux + h * k3[3], uy + h * k3[4],
-        v0, b0 * ce, -b0 * se, c, g, mu_perp,
-    )  # fmt: skip
+        mx + h * k3[0],
+        my + h * k3[1],
+        mz + h * k3[2],
+        ux + h * k3[3],
+        uy + h * k3[4],
+        v0,
+        b0 * ce,
+        -b0 * se,
+        c,
+        g,
+        mu_perp,
+    )
     s = h / 6.0
     nx = mx + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
     ny = my + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
@@ -201,7 +269,7 @@ def _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ch, sh, h, c, g, mu_perp, mnor
 
 
 @_inline
-def _winding(pvx, pvy, vx, vy):  # type: ignore[no-untyped-def]
+def _winding(pvx, pvy, vx, vy):
     """±1 when the short arc from the previous to this velocity crosses the negative x axis."""
     cross = pvx * vy - pvy * vx
     plus = (pvy >= 0.0) & (vy < 0.0) & (cross > 0.0)
@@ -210,22 +278,43 @@ def _winding(pvx, pvy, vx, vy):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _finish_labels(theta0, vx, vy, wind, n_samples, speed_sum, theta_out, speed_out, i):  # type: ignore[no-untyped-def]
+def _finish_labels(theta0, vx, vy, wind, n_samples, speed_sum, theta_out, speed_out, i):
     total = math.atan2(vy, vx) - theta0 + 2.0 * math.pi * wind
     theta_out[i] = math.degrees(total / (n_samples - 1))
     speed_out[i] = speed_sum / n_samples
 
 
 @_inline
-def _step(paper, mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, mnorm):  # type: ignore[no-untyped-def]
+def _step(paper, mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, mnorm):
     if paper:
         return _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp)
     return _rk4_step(mx, my, mz, ux, uy, v0, b0, cw, sw, ca, sa, h, c, g, mu_perp, mnorm)
 
 
 @_jit
-def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, g, mu_perp,
-           theta_out, speed_out, n_whole, interval, bend, speed_amp, stop_speed, feat_out):  # type: ignore[no-untyped-def]  # fmt: skip
+def labels(
+    paper,
+    m0,
+    u0,
+    v0,
+    field,
+    ca,
+    sa,
+    h,
+    steps_per_sample,
+    n_samples,
+    c,
+    g,
+    mu_perp,
+    theta_out,
+    speed_out,
+    n_whole,
+    interval,
+    bend,
+    speed_amp,
+    stop_speed,
+    feat_out,
+):
     """Label statistics of a chunk; the roller loop is call-free and vectorizes.
 
     Parameters
@@ -279,8 +368,25 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
     for k in range(1, n_samples):
         for _ in range(steps_per_sample - 1):
             for i in range(nu):
-                r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], v0[i], field[i], cw[i],
-                          sw[i], ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+                r = _step(
+                    paper,
+                    mx[i],
+                    my[i],
+                    mz[i],
+                    ux[i],
+                    uy[i],
+                    v0[i],
+                    field[i],
+                    cw[i],
+                    sw[i],
+                    ca[i],
+                    sa[i],
+                    h,
+                    c,
+                    g,
+                    mu_perp,
+                    mnorm[i],
+                )
                 mx[i] = r[0]
                 my[i] = r[1]
                 mz[i] = r[2]
@@ -289,8 +395,25 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
                 cw[i] = r[5]
                 sw[i] = r[6]
         for i in range(nu):  # the sample's last step, fused with the sample (one pass)
-            r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], vs[i], field[i], cw[i],
-                      sw[i], ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+            r = _step(
+                paper,
+                mx[i],
+                my[i],
+                mz[i],
+                ux[i],
+                uy[i],
+                vs[i],
+                field[i],
+                cw[i],
+                sw[i],
+                ca[i],
+                sa[i],
+                h,
+                c,
+                g,
+                mu_perp,
+                mnorm[i],
+            )
             mx[i] = r[0]
             my[i] = r[1]
             mz[i] = r[2]
@@ -305,10 +428,28 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
             speed[i] += sp
             w = 1.0 if k <= whole[i] else 0.0
             r = _feature_step(
-                pvx[i], pvy[i], ps[i], vx, vy, sp, w, s0[i], tsign[i], nrev[i], sext[i],
-                sdir[i], nmin[i], nstop[i], nsharp[i], sx[i], sy[i], path[i], band[i],
-                speed_amp, stop_speed,
-            )  # fmt: skip
+                pvx[i],
+                pvy[i],
+                ps[i],
+                vx,
+                vy,
+                sp,
+                w,
+                s0[i],
+                tsign[i],
+                nrev[i],
+                sext[i],
+                sdir[i],
+                nmin[i],
+                nstop[i],
+                nsharp[i],
+                sx[i],
+                sy[i],
+                path[i],
+                band[i],
+                speed_amp,
+                stop_speed,
+            )
             tsign[i] = r[0]
             nrev[i] = r[1]
             sext[i] = r[2]
@@ -323,14 +464,23 @@ def labels(paper, m0, u0, v0, field, ca, sa, h, steps_per_sample, n_samples, c, 
             pvy[i] = vy
             ps[i] = sp
     for i in range(n):
-        _finish_labels(theta0[i], pvx[i], pvy[i], wind[i], n_samples, speed[i], theta_out,
-                       speed_out, i)  # fmt: skip
-        _store_features(feat_out[i], sx[i] * interval, sy[i] * interval, path[i] * interval,
-                        nrev[i], nmin[i], nstop[i], nsharp[i])  # fmt: skip
+        _finish_labels(
+            theta0[i], pvx[i], pvy[i], wind[i], n_samples, speed[i], theta_out, speed_out, i
+        )
+        _store_features(
+            feat_out[i],
+            sx[i] * interval,
+            sy[i] * interval,
+            path[i] * interval,
+            nrev[i],
+            nmin[i],
+            nstop[i],
+            nsharp[i],
+        )
 
 
 @_jit
-def prealign(paper, m, field, cw0, sw0, ca, sa, h, n_steps, c, g, mu_perp):  # type: ignore[no-untyped-def]
+def prealign(paper, m, field, cw0, sw0, ca, sa, h, n_steps, c, g, mu_perp):
     """Relax a chunk's moments in place under the field alone (no electric field, v_e = 0).
 
     The same steps as :func:`labels` with v0 = 0: Ω = (μ_r T_m,x, μ_r T_m,y, μ_⊥ T_m,z),
@@ -356,8 +506,25 @@ def prealign(paper, m, field, cw0, sw0, ca, sa, h, n_steps, c, g, mu_perp):  # t
     sw = sw0.copy()
     for _ in range(n_steps):
         for i in range(nu):
-            r = _step(paper, mx[i], my[i], mz[i], ux[i], uy[i], 0.0, field[i], cw[i], sw[i],
-                      ca[i], sa[i], h, c, g, mu_perp, mnorm[i])  # fmt: skip
+            r = _step(
+                paper,
+                mx[i],
+                my[i],
+                mz[i],
+                ux[i],
+                uy[i],
+                0.0,
+                field[i],
+                cw[i],
+                sw[i],
+                ca[i],
+                sa[i],
+                h,
+                c,
+                g,
+                mu_perp,
+                mnorm[i],
+            )
             mx[i] = r[0]
             my[i] = r[1]
             mz[i] = r[2]
@@ -372,7 +539,7 @@ def prealign(paper, m, field, cw0, sw0, ca, sa, h, n_steps, c, g, mu_perp):  # t
 
 
 @_inline
-def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: ignore[no-untyped-def]
+def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):
     row = traj[i, k]
     row[0] = x
     row[1] = y
@@ -388,9 +555,32 @@ def _record(traj, i, k, x, y, vx, vy, mx, my, mz, b0, cw, sw, omega):  # type: i
 
 
 @_jit
-def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_samples, record_every,
-           c, g, mu_perp, theta_out, speed_out, traj, n_whole, interval, bend, speed_amp,
-           stop_speed, feat_out):  # type: ignore[no-untyped-def]  # fmt: skip
+def record(
+    paper,
+    m0,
+    u0,
+    v0,
+    field,
+    omega,
+    ca,
+    sa,
+    h,
+    steps_per_sample,
+    n_samples,
+    record_every,
+    c,
+    g,
+    mu_perp,
+    theta_out,
+    speed_out,
+    traj,
+    n_whole,
+    interval,
+    bend,
+    speed_amp,
+    stop_speed,
+    feat_out,
+):
     """As :func:`labels`, one roller at a time, also writing trajectories.
 
     ``omega`` : (n,) angular frequency ω [rad/s], for dB/dt; ``record_every`` : steps per row;
@@ -419,9 +609,24 @@ def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_sampl
         _record(traj, i, 0, x, y, pvx, pvy, mx, my, mz, field[i], cw, sw, omega[i])
         for step in range(1, n_steps + 1):
             mx, my, mz, ux, uy, cw, sw, dx, dy = _step(
-                paper, mx, my, mz, ux, uy, v0[i], field[i], cw, sw, ca[i], sa[i], h, c, g,
-                mu_perp, mnorm,
-            )  # fmt: skip
+                paper,
+                mx,
+                my,
+                mz,
+                ux,
+                uy,
+                v0[i],
+                field[i],
+                cw,
+                sw,
+                ca[i],
+                sa[i],
+                h,
+                c,
+                g,
+                mu_perp,
+                mnorm,
+            )
             x += dx
             y += dy
             vx = v0[i] * ux + gb * mz * cw
@@ -432,20 +637,61 @@ def record(paper, m0, u0, v0, field, omega, ca, sa, h, steps_per_sample, n_sampl
                 speed += sp
                 w = 1.0 if step // steps_per_sample <= n_whole[i] else 0.0
                 st = _feature_step(
-                    pvx, pvy, ps, vx, vy, sp, w, s0, st[0], st[1], st[2], st[3], st[4], st[5],
-                    st[6], st[7], st[8], st[9], bend[i], speed_amp, stop_speed,
-                )  # fmt: skip
+                    pvx,
+                    pvy,
+                    ps,
+                    vx,
+                    vy,
+                    sp,
+                    w,
+                    s0,
+                    st[0],
+                    st[1],
+                    st[2],
+                    st[3],
+                    st[4],
+                    st[5],
+                    st[6],
+                    st[7],
+                    st[8],
+                    st[9],
+                    bend[i],
+                    speed_amp,
+                    stop_speed,
+                )
                 pvx, pvy, ps = vx, vy, sp
             if step % record_every == 0:
-                _record(traj, i, step // record_every, x, y, vx, vy, mx, my, mz, field[i], cw,
-                        sw, omega[i])  # fmt: skip
+                _record(
+                    traj,
+                    i,
+                    step // record_every,
+                    x,
+                    y,
+                    vx,
+                    vy,
+                    mx,
+                    my,
+                    mz,
+                    field[i],
+                    cw,
+                    sw,
+                    omega[i],
+                )
         _finish_labels(theta0, pvx, pvy, wind, n_samples, speed, theta_out, speed_out, i)
-        _store_features(feat_out[i], st[7] * interval, st[8] * interval, st[9] * interval,
-                        st[1], st[4], st[5], st[6])  # fmt: skip
+        _store_features(
+            feat_out[i],
+            st[7] * interval,
+            st[8] * interval,
+            st[9] * interval,
+            st[1],
+            st[4],
+            st[5],
+            st[6],
+        )
 
 
 @_inline
-def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
+def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):
     """Rodrigues rotation of (x, y, z) about the unit axis k by the angle a."""
     dot = kx * x + ky * y + kz * z
     one_c = 1.0 - cos_a
@@ -457,7 +703,7 @@ def _rotate(x, y, z, kx, ky, kz, cos_a, sin_a):  # type: ignore[no-untyped-def]
 
 
 @_inline
-def _sincos_small(a):  # type: ignore[no-untyped-def]
+def _sincos_small(a):
     """cos a and sin a by Taylor polynomials: exact to rounding for |a| <= 0.5 (no libm call)."""
     a2 = a * a
     cos_a = 1.0 - a2 / 2.0 * (
@@ -500,11 +746,11 @@ def _sincos_small(a):  # type: ignore[no-untyped-def]
             )
         )
     )
-    return cos_a, sin_a  # fmt: skip
+    return cos_a, sin_a
 
 
 @_inline
-def _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, cs, ss, dt, c, g, mu_perp):  # type: ignore[no-untyped-def]
+def _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, cs, ss, dt, c, g, mu_perp):
     """The paper's rotate–project update (Appendix B) from phase (cw, sw); returns as _rk4_step.
 
     Ω and v from the state at t; r += v dt; m and the polarization direction rotate about
@@ -527,7 +773,7 @@ def _paper_step(mx, my, mz, ux, uy, v0, b0, cw, sw, cs, ss, dt, c, g, mu_perp): 
     return nx, ny, nz, px * fu, py * fu, cw * cs - sw * ss, sw * cs + cw * ss, vx * dt, vy * dt
 
 
-def rotation_per_step(v0, field, m0, c, g, mu, dt):  # type: ignore[no-untyped-def]
+def rotation_per_step(v0, field, m0, c, g, mu, dt):
     """Upper bound of |Ω| dt of each roller over its whole motion [rad], shape (n,) (NumPy).
 
     |Ω| <= c |v| + μ⊥ |m| B0 with |v| <= v0 + g |m| B0; the moment keeps its norm and the

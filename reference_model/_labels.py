@@ -29,7 +29,7 @@ def mean_turning_angle(velocity: ArrayLike) -> NDArray[np.float64]:
     a, b = v[..., :-1, :], v[..., 1:, :]
     cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
-    return np.degrees(np.arctan2(cross, dot).mean(axis=-1))  # type: ignore[no-any-return]
+    return np.degrees(np.arctan2(cross, dot).mean(axis=-1))
 
 
 def classify(mean_turning_deg: ArrayLike, threshold_deg: float = 0.01) -> NDArray[np.int8]:

@@ -208,9 +208,7 @@ class Manifest:
                 f"{where}: 'counts_per_frequency' must be a list of blocks, each with its "
                 "frequency_hz and field_mT"
             )
-        provenance = Provenance(
-            **{f.name: d.get(f.name) for f in dataclasses.fields(Provenance)}  # type: ignore[arg-type]
-        )
+        provenance = Provenance(**{f.name: d.get(f.name) for f in dataclasses.fields(Provenance)})
         manifest = cls(
             params=params,
             settings=settings,

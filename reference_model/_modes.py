@@ -73,7 +73,7 @@ def dead_band(frequency_hz: ArrayLike, interval_s: float) -> NDArray[np.float64]
     rate = (
         2.0 * np.pi * np.asarray(frequency_hz, dtype=np.float64) * math.radians(WAVE_AMPLITUDE_DEG)
     )
-    return np.sin(np.minimum(rate * interval_s, 0.5 * np.pi))  # type: ignore[no-any-return]
+    return np.sin(np.minimum(rate * interval_s, 0.5 * np.pi))
 
 
 def classify_modes(
@@ -147,19 +147,21 @@ def mode_codes(
     regular = label == Label.REGULAR
     anomalous = label == Label.ANOMALOUS
     code[regular] = np.where(
-        wavy, MODE_NAMES.index("helical-wavy"),
+        wavy,
+        MODE_NAMES.index("helical-wavy"),
         np.where(circular, MODE_NAMES.index("circular"), MODE_NAMES.index("helical")),
-    )[regular]  # fmt: skip
+    )[regular]
     code[anomalous] = np.where(
-        wavy, MODE_NAMES.index("wavy"),
+        wavy,
+        MODE_NAMES.index("wavy"),
         np.where(loop, MODE_NAMES.index("loop"), MODE_NAMES.index("open-loop")),
-    )[anomalous]  # fmt: skip
+    )[anomalous]
     return code
 
 
 def mode_names(codes: ArrayLike) -> NDArray[np.object_]:
     """Mode names of mode codes."""
-    return np.asarray(MODE_NAMES, dtype=object)[np.asarray(codes, dtype=np.int64)]  # type: ignore[no-any-return]
+    return np.asarray(MODE_NAMES, dtype=object)[np.asarray(codes, dtype=np.int64)]
 
 
 def series_features(
@@ -196,7 +198,13 @@ def series_features(
     whole = n if periods < 1 else min(n, max(1, round(periods / frequency_hz / interval_s)))
     out = np.empty(len(FEATURE_COLUMNS))
     _kernels.series_features(
-        v[:, 0].copy(), v[:, 1].copy(), whole, interval_s, float(dead_band(frequency_hz, interval_s)),
-        SPEED_AMPLITUDE_UM_S * speed_unit_per_um_s, STOP_SPEED_UM_S * speed_unit_per_um_s, out,
-    )  # fmt: skip
+        v[:, 0].copy(),
+        v[:, 1].copy(),
+        whole,
+        interval_s,
+        float(dead_band(frequency_hz, interval_s)),
+        SPEED_AMPLITUDE_UM_S * speed_unit_per_um_s,
+        STOP_SPEED_UM_S * speed_unit_per_um_s,
+        out,
+    )
     return out

@@ -56,9 +56,11 @@ class Shooter:
 
     def __post_init__(self) -> None:
         for name, positive in (
-            ("frequency_hz", False), ("field_mT", False), ("dt_s", True),
+            ("frequency_hz", False),
+            ("field_mT", False),
+            ("dt_s", True),
             ("frame_interval_s", True),
-        ):  # fmt: skip
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 raise InputError(
@@ -130,10 +132,30 @@ class Shooter:
             part = np.empty((m, self.n_frames, _kernels.N_TRAJECTORY_COLUMNS))
             # the shape features are not wanted: every sample weighted 0, into a scratch array
             _kernels.record(
-                False, m0[idx], np.ascontiguousarray(u0[idx]), v0[idx], field[idx], omega[idx],
-                np.cos(half[idx]), np.sin(half[idx]), self.dt_s, sps, self.n_frames, sps, p.c,
-                p.g, p.mu_perp, np.empty(m), np.empty(m), part, np.zeros(m, dtype=np.int64),
-                self.frame_interval_s, np.zeros(m), 0.0, 0.0, np.empty((m, _kernels.N_FEATURES)),
-            )  # fmt: skip
+                False,
+                m0[idx],
+                np.ascontiguousarray(u0[idx]),
+                v0[idx],
+                field[idx],
+                omega[idx],
+                np.cos(half[idx]),
+                np.sin(half[idx]),
+                self.dt_s,
+                sps,
+                self.n_frames,
+                sps,
+                p.c,
+                p.g,
+                p.mu_perp,
+                np.empty(m),
+                np.empty(m),
+                part,
+                np.zeros(m, dtype=np.int64),
+                self.frame_interval_s,
+                np.zeros(m),
+                0.0,
+                0.0,
+                np.empty((m, _kernels.N_FEATURES)),
+            )
             traj[idx] = part
-        return traj[:, :, 0:2] * UM_PER_M  # type: ignore[no-any-return]
+        return traj[:, :, 0:2] * UM_PER_M

@@ -142,7 +142,7 @@ class SimulationResult:
     @property
     def label_names(self) -> NDArray[np.str_]:
         """Labels as strings (``regular`` | ``anomalous`` | ``straight``), shape (N,)."""
-        return np.asarray(LABEL_NAMES, dtype=object)[self.label]  # type: ignore[no-any-return]
+        return np.asarray(LABEL_NAMES, dtype=object)[self.label]
 
 
 def default_threads() -> int:
@@ -219,14 +219,38 @@ def simulate(
     def run(sl: slice) -> int:
         if pre:
             _kernels.prealign(
-                paper, m0[sl], field[sl], cw0[sl], sw0[sl], pca[sl], psa[sl], pre_h, pre,
+                paper,
+                m0[sl],
+                field[sl],
+                cw0[sl],
+                sw0[sl],
+                pca[sl],
+                psa[sl],
+                pre_h,
+                pre,
                 *coeffs,
-            )  # fmt: skip
+            )
         _kernels.labels(
-            paper, m0[sl], u0[sl], v0[sl], field[sl], ca[sl], sa[sl], h, sps, n_samples,
-            *coeffs, theta[sl], speed[sl], n_whole[sl], interval, bend[sl], speed_amp,
-            stop_speed, features[sl],
-        )  # fmt: skip
+            paper,
+            m0[sl],
+            u0[sl],
+            v0[sl],
+            field[sl],
+            ca[sl],
+            sa[sl],
+            h,
+            sps,
+            n_samples,
+            *coeffs,
+            theta[sl],
+            speed[sl],
+            n_whole[sl],
+            interval,
+            bend[sl],
+            speed_amp,
+            stop_speed,
+            features[sl],
+        )
         return sl.stop - sl.start
 
     slices = [slice(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
@@ -276,7 +300,7 @@ def whole_period_intervals(frequency_hz: ArrayLike, settings: SimulationSettings
         periods = np.floor(f * settings.duration_s * (1.0 + 1e-12))
         whole = np.rint(periods / f / settings.sample_interval_s)
     whole = np.where((periods >= 1) & np.isfinite(whole), whole, total)
-    return np.clip(whole, 1, total).astype(np.int64)  # type: ignore[no-any-return]
+    return np.clip(whole, 1, total).astype(np.int64)
 
 
 def _shape_arguments(settings: SimulationSettings) -> tuple[float, float, float]:
@@ -323,9 +347,19 @@ def prealign(
     if settings.prealign_steps:
         cw, sw, ca, sa, h = _prealign_inputs(omega, settings)
         _kernels.prealign(
-            settings.scheme == "paper", m, field, cw, sw, ca, sa, h, settings.prealign_steps,
-            params.c, params.g, params.mu_perp,
-        )  # fmt: skip
+            settings.scheme == "paper",
+            m,
+            field,
+            cw,
+            sw,
+            ca,
+            sa,
+            h,
+            settings.prealign_steps,
+            params.c,
+            params.g,
+            params.mu_perp,
+        )
     return m
 
 
@@ -407,7 +441,7 @@ def rotation_per_step(
     )
     with np.errstate(over="ignore"):
         field = 2.0 * np.pi * initial.frequency_hz * dt
-    return np.maximum(roller, field)  # type: ignore[no-any-return]
+    return np.maximum(roller, field)
 
 
 def check_step(
@@ -542,10 +576,31 @@ def simulate_trajectories(
     n_whole = whole_period_intervals(initial.frequency_hz, settings)
     interval, speed_amp, stop_speed = _shape_arguments(settings)
     _kernels.record(
-        settings.scheme == "paper", m0, u0, v0, field, omega, ca, sa, h, sps, n_samples,
-        record_every, params.c, params.g, params.mu_perp, theta, speed, traj, n_whole,
-        interval, dead_band(initial.frequency_hz, interval), speed_amp, stop_speed, features,
-    )  # fmt: skip
+        settings.scheme == "paper",
+        m0,
+        u0,
+        v0,
+        field,
+        omega,
+        ca,
+        sa,
+        h,
+        sps,
+        n_samples,
+        record_every,
+        params.c,
+        params.g,
+        params.mu_perp,
+        theta,
+        speed,
+        traj,
+        n_whole,
+        interval,
+        dead_band(initial.frequency_hz, interval),
+        speed_amp,
+        stop_speed,
+        features,
+    )
     t_s = np.arange(n_rows, dtype=np.float64) * (record_every * h)
     return Trajectories(
         roller_id=initial.roller_id.copy(),

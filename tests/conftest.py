@@ -78,9 +78,12 @@ def tiny_sindy_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     out = tmp_path_factory.mktemp("sindy") / "data"
     preset = PRESETS["sindy"].with_overrides(
-        frequencies_hz=(0.86, 1.5, 2.75), fields_mT=(6.0, 16.0), n_per_frequency=2,
-        keep_per_frequency=2, duration_s=1.0,
-    )  # fmt: skip
+        frequencies_hz=(0.86, 1.5, 2.75),
+        fields_mT=(6.0, 16.0),
+        n_per_frequency=2,
+        keep_per_frequency=2,
+        duration_s=1.0,
+    )
     generate(out, preset, seed=3)
     return out
 

@@ -70,11 +70,25 @@ def write_independent_dataset(
                 norm = rng.uniform(3e-13, 3e-11)
                 u = rng.normal(size=3)
                 m0 = norm * u / np.linalg.norm(u)
-                p = {"f": f, "B0": b0 * 1e-3, "a": radius_m, "mu_r": mu_r,
-                     "mu_perp": mu_perp, "mu_t": mu_t, "v0": v0 * 1e-6}  # fmt: skip
-                sol = solve_ivp(_rhs, (0.0, t_eval[-1]), [*m0, psi, 0.0, 0.0], method="DOP853",
-                                t_eval=t_eval, rtol=1e-10, atol=[1e-24] * 3 + [1e-12] * 3,
-                                args=(p,))  # fmt: skip
+                p = {
+                    "f": f,
+                    "B0": b0 * 1e-3,
+                    "a": radius_m,
+                    "mu_r": mu_r,
+                    "mu_perp": mu_perp,
+                    "mu_t": mu_t,
+                    "v0": v0 * 1e-6,
+                }
+                sol = solve_ivp(
+                    _rhs,
+                    (0.0, t_eval[-1]),
+                    [*m0, psi, 0.0, 0.0],
+                    method="DOP853",
+                    t_eval=t_eval,
+                    rtol=1e-10,
+                    atol=[1e-24] * 3 + [1e-12] * 3,
+                    args=(p,),
+                )
                 assert sol.success, sol.message
                 mx, my, mz, phi, x, y = sol.y
                 w = 2 * math.pi * f
@@ -82,23 +96,46 @@ def write_independent_dataset(
                 g = radius_m * mu_t
                 vx = v0 * np.cos(phi) + g * mz * bx * 1e-3 * 1e6
                 vy = v0 * np.sin(phi) + g * mz * by * 1e-3 * 1e6
-                frames.append(pd.DataFrame({
-                    "roller_id": rid, "t_s": t_eval, "x_um": x * 1e6, "y_um": y * 1e6,
-                    "vx_um_s": vx, "vy_um_s": vy, "mx_Am2": mx, "my_Am2": my, "mz_Am2": mz,
-                    "Bx_mT": bx, "By_mT": by, "dBx_mT_s": -b0 * w * np.sin(w * t_eval),
-                    "dBy_mT_s": -b0 * w * np.cos(w * t_eval),
-                }))  # fmt: skip
+                frames.append(
+                    pd.DataFrame(
+                        {
+                            "roller_id": rid,
+                            "t_s": t_eval,
+                            "x_um": x * 1e6,
+                            "y_um": y * 1e6,
+                            "vx_um_s": vx,
+                            "vy_um_s": vy,
+                            "mx_Am2": mx,
+                            "my_Am2": my,
+                            "mz_Am2": mz,
+                            "Bx_mT": bx,
+                            "By_mT": by,
+                            "dBx_mT_s": -b0 * w * np.sin(w * t_eval),
+                            "dBy_mT_s": -b0 * w * np.cos(w * t_eval),
+                        }
+                    )
+                )
                 ang = np.arctan2(vy, vx)
                 turn = np.degrees(np.angle(np.exp(1j * np.diff(ang)))).mean()
                 label = "anomalous" if turn > 0.01 else ("regular" if turn < -0.01 else "straight")
-                rollers.append({
-                    "roller_id": rid, "frequency_hz": f, "field_mT": b0,
-                    "m0_x_Am2": m0[0], "m0_y_Am2": m0[1], "m0_z_Am2": m0[2], "m0_norm_Am2": norm,
-                    "m0_elevation_deg": math.degrees(math.asin(m0[2] / norm)),
-                    "m0_azimuth_deg": math.degrees(math.atan2(m0[1], m0[0])), "v0_um_s": v0,
-                    "psi_deg": math.degrees(psi), "mean_turning_deg": turn, "label": label,
-                    "mean_speed_um_s": float(np.mean(np.hypot(vx, vy))),
-                })  # fmt: skip
+                rollers.append(
+                    {
+                        "roller_id": rid,
+                        "frequency_hz": f,
+                        "field_mT": b0,
+                        "m0_x_Am2": m0[0],
+                        "m0_y_Am2": m0[1],
+                        "m0_z_Am2": m0[2],
+                        "m0_norm_Am2": norm,
+                        "m0_elevation_deg": math.degrees(math.asin(m0[2] / norm)),
+                        "m0_azimuth_deg": math.degrees(math.atan2(m0[1], m0[0])),
+                        "v0_um_s": v0,
+                        "psi_deg": math.degrees(psi),
+                        "mean_turning_deg": turn,
+                        "label": label,
+                        "mean_speed_um_s": float(np.mean(np.hypot(vx, vy))),
+                    }
+                )
                 rid += 1
     table = pd.DataFrame(rollers)
     table.to_parquet(out / "rollers.parquet", index=False)
@@ -111,9 +148,12 @@ def write_independent_dataset(
     # The minimal manifest (docs/file-format.md): the counts, blocks and numbers of rollers and
     # trajectories are computed from the tables by the reader.
     manifest = {
-        "schema_version": 1, "package": "independent solve_ivp writer",
+        "schema_version": 1,
+        "package": "independent solve_ivp writer",
         "parameters": {"radius_m": radius_m, "field_T": None, **mobilities},
-        "sample_interval_s": interval_s, "duration_s": duration_s, "label_threshold_deg": 0.01,
-    }  # fmt: skip
+        "sample_interval_s": interval_s,
+        "duration_s": duration_s,
+        "label_threshold_deg": 0.01,
+    }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return out

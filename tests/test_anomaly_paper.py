@@ -24,13 +24,22 @@ from mqr_discover.anomaly._verdicts import Part, Verdict, worst
 
 FREQS = (0.2, 0.46, 0.86, 1.0, 1.5, 2.0, 2.5, 2.75)
 #: Paper-like rates per frequency: peak ≈ 10 % at 1.5 Hz, overall ≈ 3.2 %.
-RATE_BY_F = {0.2: 0.005, 0.46: 0.01, 0.86: 0.02, 1.0: 0.03, 1.5: 0.10, 2.0: 0.05, 2.5: 0.03,
-             2.75: 0.01}  # fmt: skip
+RATE_BY_F = {
+    0.2: 0.005,
+    0.46: 0.01,
+    0.86: 0.02,
+    1.0: 0.03,
+    1.5: 0.10,
+    2.0: 0.05,
+    2.5: 0.03,
+    2.75: 0.01,
+}
 ELEVATION_FOLD = 8.0
 
 
-def _campaign(n_per_f: int = 5000, seed: int = 0, orientation: str = "sphere",
-              log_moment: bool = False) -> pd.DataFrame:  # fmt: skip
+def _campaign(
+    n_per_f: int = 5000, seed: int = 0, orientation: str = "sphere", log_moment: bool = False
+) -> pd.DataFrame:
     """Initial conditions drawn as a campaign draws them (labels to be planted)."""
     rng = np.random.default_rng(seed)
     n = n_per_f * len(FREQS)
@@ -281,8 +290,9 @@ def test_other_paper_figures_change_the_verdict(campaign, baseline, tmp_path):
     other = load_paper_reported(path)
     c = compare(_plant(campaign, _paper_like(campaign)), paper=other)
     assert c["overall"].status == "differs"
-    assert "10,000 anomalous of 100,000" in comparison_markdown([c], paper=other,
-                                                                tolerances=TOLERANCES)  # fmt: skip
+    assert "10,000 anomalous of 100,000" in comparison_markdown(
+        [c], paper=other, tolerances=TOLERANCES
+    )
 
 
 def test_the_report_and_the_json_carry_the_computed_statuses(baseline):
@@ -345,8 +355,13 @@ def test_paper_campaign_meets_the_targets(tmp_path):
     p = np.asarray(v["p_anomalous_pct"])
     assert p[-5:].mean() > 3 * p[:5].mean()  # rises with v0
     assert np.corrcoef(v["grid"], p)[0, 1] > 0.8
-    for name in ("model.skops", "metrics.json", "fig4.png", "paper_comparison.md",
-                 "paper_comparison.json"):  # fmt: skip
+    for name in (
+        "model.skops",
+        "metrics.json",
+        "fig4.png",
+        "paper_comparison.md",
+        "paper_comparison.json",
+    ):
         assert (tmp_path / "anomaly" / name).is_file()
     entries = json.loads((tmp_path / "anomaly" / "paper_comparison.json").read_text())
     status = {e["statement"]: e["status"] for e in entries}

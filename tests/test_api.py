@@ -72,8 +72,10 @@ def test_relabel_equals_a_fresh_campaign_roller_for_roller(small_paper_like):
 def test_relabel_command_writes_a_new_dataset(small_paper_like, tmp_path, capsys):
     data = small_paper_like.save(tmp_path / "d")
     out = tmp_path / "r"
-    assert run_cli("relabel", "--data", str(data), "--label-threshold-deg", "0.05",
-                   "--out", str(out)) == 0  # fmt: skip
+    assert (
+        run_cli("relabel", "--data", str(data), "--label-threshold-deg", "0.05", "--out", str(out))
+        == 0
+    )
     again = load_dataset(out)
     assert again.manifest.provenance.derived_from == str(data)
     assert (
@@ -82,8 +84,19 @@ def test_relabel_command_writes_a_new_dataset(small_paper_like, tmp_path, capsys
     printed = capsys.readouterr().out
     assert f"{(again.rollers['label'] == 'anomalous').sum()}" in printed
     # The input is never the output.
-    assert run_cli("relabel", "--data", str(data), "--label-threshold-deg", "0.1",
-                   "--out", str(data), "--force") == 2  # fmt: skip
+    assert (
+        run_cli(
+            "relabel",
+            "--data",
+            str(data),
+            "--label-threshold-deg",
+            "0.1",
+            "--out",
+            str(data),
+            "--force",
+        )
+        == 2
+    )
     assert load_dataset(data).settings.label_threshold_deg == 0.01
 
 
@@ -134,20 +147,33 @@ def test_a_field_is_never_silently_ignored(tmp_path, capsys):
         simulate(initial, RollerParameters(field_T=6e-3), SimulationSettings(duration_s=0.1))
     # A field in the parameters is honoured where the rollers take it from there.
     at6 = InitialConditions.from_arrays(
-        frequency_hz=1.0, m0_Am2=[[1e-12, 0, 0]], v0_um_s=50, psi_deg=0,
+        frequency_hz=1.0,
+        m0_Am2=[[1e-12, 0, 0]],
+        v0_um_s=50,
+        psi_deg=0,
         params=RollerParameters(field_T=6e-3),
-    )  # fmt: skip
+    )
     assert at6.field_mT[0] == 6.0
     csv = tmp_path / "ic.csv"
     pd.DataFrame(
-        {"frequency_hz": [1.0, 2.0], "m0_x_Am2": [1e-12, 2e-12], "m0_y_Am2": [0.0, 0.0],
-         "m0_z_Am2": [5e-12, -5e-12], "v0_um_s": [80.0, 120.0], "psi_deg": [0.0, 90.0]}
-    ).to_csv(csv, index=False)  # fmt: skip
+        {
+            "frequency_hz": [1.0, 2.0],
+            "m0_x_Am2": [1e-12, 2e-12],
+            "m0_y_Am2": [0.0, 0.0],
+            "m0_z_Am2": [5e-12, -5e-12],
+            "v0_um_s": [80.0, 120.0],
+            "psi_deg": [0.0, 90.0],
+        }
+    ).to_csv(csv, index=False)
     base = ("generate", "--initial-conditions", str(csv), "--duration", "1", "--quiet")
     assert run_cli(*base, "--field-mT", "6", "--out", str(tmp_path / "a")) == 0
     assert load_dataset(tmp_path / "a").rollers["field_mT"].tolist() == [6.0, 6.0]
-    for option in (["--frequencies", "1"], ["--n-per-frequency", "3"], ["--seed", "4"],
-                   ["--field-mT", "6,11"]):  # fmt: skip
+    for option in (
+        ["--frequencies", "1"],
+        ["--n-per-frequency", "3"],
+        ["--seed", "4"],
+        ["--field-mT", "6,11"],
+    ):
         capsys.readouterr()
         assert run_cli(*base, *option, "--out", str(tmp_path / "b")) == 2, option
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
@@ -158,8 +184,18 @@ def test_a_field_is_never_silently_ignored(tmp_path, capsys):
 
 
 def test_label_threshold_option_of_generate(tmp_path):
-    args = ("generate", "--preset", "quick", "--frequencies", "2", "--n-per-frequency", "300",
-            "--quiet", "--keep-trajectories", "0")  # fmt: skip
+    args = (
+        "generate",
+        "--preset",
+        "quick",
+        "--frequencies",
+        "2",
+        "--n-per-frequency",
+        "300",
+        "--quiet",
+        "--keep-trajectories",
+        "0",
+    )
     assert run_cli(*args, "--out", str(tmp_path / "a")) == 0
     assert run_cli(*args, "--label-threshold-deg", "0.05", "--out", str(tmp_path / "b")) == 0
     a, b = load_dataset(tmp_path / "a"), load_dataset(tmp_path / "b")

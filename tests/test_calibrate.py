@@ -85,8 +85,12 @@ def test_deviance_is_twice_the_binomial_log_likelihood_ratio() -> None:
 
 
 def test_peak_penalty_only_when_another_frequency_is_not_significantly_lower() -> None:
-    target = Target((TargetRow("anomalous", (1.5,), 1000, 10_000, peak=True),
-                     TargetRow("anomalous", (1.0,), 500, 10_000)))  # fmt: skip
+    target = Target(
+        (
+            TargetRow("anomalous", (1.5,), 1000, 10_000, peak=True),
+            TargetRow("anomalous", (1.0,), 500, 10_000),
+        )
+    )
     freqs = np.array([1.0, 1.5])
     clear = {"anomalous": np.array([0.05, 0.10]), "straight": np.zeros(2)}
     above = {"anomalous": np.array([0.11, 0.10]), "straight": np.zeros(2)}
@@ -141,8 +145,13 @@ def test_fisher_information_and_its_null_direction_name_the_ridge() -> None:
     assert name == "μ_t/μ_r" and cos == pytest.approx(1.3 / (2**0.5 * 0.86**0.5))
 
 
-def _synthetic_target(params: RollerParameters, freqs: tuple[float, ...], n: int,
-                      settings: SimulationSettings, seed: int) -> Target:  # fmt: skip
+def _synthetic_target(
+    params: RollerParameters,
+    freqs: tuple[float, ...],
+    n: int,
+    settings: SimulationSettings,
+    seed: int,
+) -> Target:
     initial = CampaignDesign(frequencies_hz=freqs, n_per_frequency=n).sample(seed)
     labels = simulate(initial, params, settings).label
     fractions = label_fractions(labels, initial.frequency_hz, np.array(freqs))["anomalous"]
@@ -169,10 +178,20 @@ def test_recovers_known_mobilities_within_the_profile_region(tmp_path: Path) -> 
     sim = SimulationSettings(duration_s=2.0)
     target = _synthetic_target(truth, (0.86, 1.5, 2.0, 2.5), 3000, sim, seed=100)
     settings = CalibrationSettings(
-        mu_r_bounds=(1.5e13, 6e13), mu_perp_bounds=(4e13, 1.6e14), mu_t_bounds=(2e13, 8e13),
-        n_per_frequency=1500, n_sobol=16, n_starts=1, local_evaluations=30, profile_points=3,
-        profile_evaluations=6, slice_points=3, check_n_per_frequency=300, simulation=sim, seed=3,
-    )  # fmt: skip
+        mu_r_bounds=(1.5e13, 6e13),
+        mu_perp_bounds=(4e13, 1.6e14),
+        mu_t_bounds=(2e13, 8e13),
+        n_per_frequency=1500,
+        n_sobol=16,
+        n_starts=1,
+        local_evaluations=30,
+        profile_points=3,
+        profile_evaluations=6,
+        slice_points=3,
+        check_n_per_frequency=300,
+        simulation=sim,
+        seed=3,
+    )
     result = run_calibration(target, settings)
     _assert_recovered(result, truth, determined=False)
     # The determined combinations are pinned well inside the box, not just "somewhere".
@@ -207,16 +226,39 @@ def test_cli_calibrates_and_the_result_feeds_generate(tmp_path: Path) -> None:
     truth = RollerParameters(mu_r=3e13, mu_perp=5e13, mu_t=5e13)
     target = _synthetic_target(truth, (1.5, 2.0), 400, SimulationSettings(), seed=9)
     csv = tmp_path / "target.csv"
-    csv.write_text("statistic,frequencies_hz,count,n_rollers\n" + "".join(
-        f"anomalous,{r.frequencies_hz[0]},{r.count},{r.n_rollers}\n" for r in target.rows))  # fmt: skip
+    csv.write_text(
+        "statistic,frequencies_hz,count,n_rollers\n"
+        + "".join(f"anomalous,{r.frequencies_hz[0]},{r.count},{r.n_rollers}\n" for r in target.rows)
+    )
     out = tmp_path / "cal"
     code = run_cli(
-        "calibrate", "--target", str(csv), "--out", str(out), "--bounds-slide", "5e13,5e13",
-        "--bounds-translate", "5e13,5e13", "--bounds-roll", "1.5e13,6e13", "--n-per-frequency",
-        "200", "--sobol-points", "4", "--starts", "1", "--local-evaluations", "6",
-        "--profile-points", "3", "--profile-evaluations", "2", "--check-n-per-frequency", "100",
+        "calibrate",
+        "--target",
+        str(csv),
+        "--out",
+        str(out),
+        "--bounds-slide",
+        "5e13,5e13",
+        "--bounds-translate",
+        "5e13,5e13",
+        "--bounds-roll",
+        "1.5e13,6e13",
+        "--n-per-frequency",
+        "200",
+        "--sobol-points",
+        "4",
+        "--starts",
+        "1",
+        "--local-evaluations",
+        "6",
+        "--profile-points",
+        "3",
+        "--profile-evaluations",
+        "2",
+        "--check-n-per-frequency",
+        "100",
         "--quiet",
-    )  # fmt: skip
+    )
     assert code == 0
     payload = json.loads((out / "calibration.json").read_text())
     assert payload["free"] == ["mu_r"]
@@ -227,9 +269,23 @@ def test_cli_calibrates_and_the_result_feeds_generate(tmp_path: Path) -> None:
     assert record.parameters == params and len(record.anomalous) == 2
     assert (out / "calibration.png").stat().st_size > 0
     data = tmp_path / "data"
-    assert run_cli("generate", "--parameters", str(out / "calibration.json"), "--frequencies",
-                   "1.5", "--n-per-frequency", "5", "--keep-trajectories", "0", "--quiet",
-                   "--out", str(data)) == 0  # fmt: skip
+    assert (
+        run_cli(
+            "generate",
+            "--parameters",
+            str(out / "calibration.json"),
+            "--frequencies",
+            "1.5",
+            "--n-per-frequency",
+            "5",
+            "--keep-trajectories",
+            "0",
+            "--quiet",
+            "--out",
+            str(data),
+        )
+        == 0
+    )
     manifest = json.loads((data / "manifest.json").read_text())
     assert manifest["parameters"]["mu_r"] == pytest.approx(params.mu_r)
 

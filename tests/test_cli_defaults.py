@@ -52,22 +52,45 @@ def test_generate_defaults_are_the_library_functions() -> None:
 #: settings it reads them from, which cannot catch a default changed by accident (and then
 #: out of step with the pages that state it). Change a value here together with its pages.
 DOCUMENTED: dict[str, dict[str, object]] = {
-    "calibrate": {"orientation": "sphere", "n_per_frequency": 2000, "n_sobol": 64,
-                  "n_starts": 2, "local_evaluations": 50, "profile_points": 7,
-                  "profile_evaluations": 6, "polish_n_per_frequency": 8000,
-                  "polish_evaluations": 20, "check_n_per_frequency": 10000, "dt_factor": 4,
-                  "scheme": "rk4", "seed": 0},
+    "calibrate": {
+        "orientation": "sphere",
+        "n_per_frequency": 2000,
+        "n_sobol": 64,
+        "n_starts": 2,
+        "local_evaluations": 50,
+        "profile_points": 7,
+        "profile_evaluations": 6,
+        "polish_n_per_frequency": 8000,
+        "polish_evaluations": 20,
+        "check_n_per_frequency": 10000,
+        "dt_factor": 4,
+        "scheme": "rk4",
+        "seed": 0,
+    },
     "explain": {"n_boot": 2000, "seed": 0},
-    "fit-sindy": {"truth": "manifest", "noise": 0.0, "formulation": "weak",
-                  "library": "symmetric", "seed": 0},
+    "fit-sindy": {
+        "truth": "manifest",
+        "noise": 0.0,
+        "formulation": "weak",
+        "library": "symmetric",
+        "seed": 0,
+    },
     "generate": {"preset": "paper", "seed": 0},
     "predict-anomaly": {"features": "raw", "seed": 0},
     "relabel": {},
     "sweep": {},
-    "tracks": {"field_phase_deg": 0.0, "fit_window_s": 3.0, "starts": 256, "fit_budget_s": 60.0,
-               "bootstrap": 200, "max_gap_frames": 5, "min_frames": 10,
-               "orientation_particles": 12, "seed": 0},
-}  # fmt: skip
+    "tracks": {
+        "field_phase_deg": 0.0,
+        "fit_window_s": 3.0,
+        "starts": 256,
+        "fit_budget_s": 60.0,
+        "bootstrap": 200,
+        "max_gap_frames": 5,
+        "min_frames": 10,
+        "orientation_particles": 12,
+        "seed": 0,
+    },
+}
 
 
 def test_every_default_shown_is_the_documented_value() -> None:

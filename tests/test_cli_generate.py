@@ -32,9 +32,21 @@ def test_generate_writes_the_file_contract(tiny_dataset, capsys):
     assert list(traj.columns) == list(TRAJECTORY_COLUMNS)
     assert traj["roller_id"].nunique() == 6  # 2 per frequency
     manifest = json.loads((tiny_dataset / "manifest.json").read_text())
-    for key in ("schema_version", "version", "parameters", "scheme", "dt_s", "sample_interval_s",
-                "duration_s", "seed", "frequencies_hz", "n_per_frequency", "label_threshold_deg",
-                "counts", "wall_time_s"):  # fmt: skip
+    for key in (
+        "schema_version",
+        "version",
+        "parameters",
+        "scheme",
+        "dt_s",
+        "sample_interval_s",
+        "duration_s",
+        "seed",
+        "frequencies_hz",
+        "n_per_frequency",
+        "label_threshold_deg",
+        "counts",
+        "wall_time_s",
+    ):
         assert key in manifest
     assert sum(manifest["counts"].values()) == 90
     assert (tiny_dataset / "trajectories.png").stat().st_size > 10_000
@@ -88,19 +100,36 @@ def test_the_same_seed_gives_the_same_rollers_whatever_the_threads(tmp_path):
 def test_initial_conditions_reproduce_the_rollers_exactly(tiny_dataset, tmp_path):
     again = tmp_path / "again"
     src = tiny_dataset / "rollers.parquet"
-    code = run("generate", "--initial-conditions", str(src), "--duration", "2", "--quiet",
-               "--keep-trajectories", "0", "--out", str(again))  # fmt: skip
+    code = run(
+        "generate",
+        "--initial-conditions",
+        str(src),
+        "--duration",
+        "2",
+        "--quiet",
+        "--keep-trajectories",
+        "0",
+        "--out",
+        str(again),
+    )
     assert code == 0
     assert pd.read_parquet(again / "rollers.parquet").equals(pd.read_parquet(src))
 
 
 def test_initial_conditions_from_csv_keep_ids(tmp_path):
     csv = tmp_path / "ic.csv"
-    pd.DataFrame({
-        "roller_id": [17, 4], "frequency_hz": [1.5, 0.2], "m0_x_Am2": [1e-11, 0.0],
-        "m0_y_Am2": [0.0, 2e-12], "m0_z_Am2": [5e-12, 1e-11], "v0_um_s": [120.0, 40.0],
-        "psi_deg": [10.0, 200.0], "field_mT": [11.2, 6.0],
-    }).to_csv(csv, index=False)  # fmt: skip
+    pd.DataFrame(
+        {
+            "roller_id": [17, 4],
+            "frequency_hz": [1.5, 0.2],
+            "m0_x_Am2": [1e-11, 0.0],
+            "m0_y_Am2": [0.0, 2e-12],
+            "m0_z_Am2": [5e-12, 1e-11],
+            "v0_um_s": [120.0, 40.0],
+            "psi_deg": [10.0, 200.0],
+            "field_mT": [11.2, 6.0],
+        }
+    ).to_csv(csv, index=False)
     assert (
         run("generate", "--initial-conditions", str(csv), "--quiet", "--out", str(tmp_path / "o"))
         == 0
@@ -111,10 +140,16 @@ def test_initial_conditions_from_csv_keep_ids(tmp_path):
 
 
 def _bad_ic(tmp_path: Path, **change) -> Path:
-    df = pd.DataFrame({
-        "frequency_hz": [1.5], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [5e-12],
-        "v0_um_s": [120.0], "psi_deg": [10.0],
-    })  # fmt: skip
+    df = pd.DataFrame(
+        {
+            "frequency_hz": [1.5],
+            "m0_x_Am2": [1e-11],
+            "m0_y_Am2": [0.0],
+            "m0_z_Am2": [5e-12],
+            "v0_um_s": [120.0],
+            "psi_deg": [10.0],
+        }
+    )
     for k, v in change.items():
         if v is None:
             df = df.drop(columns=k)

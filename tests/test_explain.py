@@ -83,12 +83,24 @@ def manifest(params=PARAMS, rollers: pd.DataFrame | None = None) -> Manifest:
         counts = count_labels(rollers["field_mT"], rollers["frequency_hz"], rollers["label"])
         records = counts.to_dict(orient="records")
     else:
-        records = [{"field_mT": 11.2, "frequency_hz": 1.0, "regular": 0, "anomalous": 0,
-                    "straight": 0, "total": 0, "anomalous_pct": 0.0}]  # fmt: skip
+        records = [
+            {
+                "field_mT": 11.2,
+                "frequency_hz": 1.0,
+                "regular": 0,
+                "anomalous": 0,
+                "straight": 0,
+                "total": 0,
+                "anomalous_pct": 0.0,
+            }
+        ]
     return new_manifest(
-        params, SimulationSettings(), records, n_rollers=0 if rollers is None else len(rollers),
+        params,
+        SimulationSettings(),
+        records,
+        n_rollers=0 if rollers is None else len(rollers),
         seed=0,
-    )  # fmt: skip
+    )
 
 
 def write(path: Path, rollers: pd.DataFrame, params=PARAMS) -> Path:
@@ -101,9 +113,14 @@ def write(path: Path, rollers: pd.DataFrame, params=PARAMS) -> Path:
 def test_groups_follow_their_definition_with_unequal_mobilities():
     params = RollerParameters(radius_m=10e-6, mu_r=4e13, mu_perp=1e14, mu_t=2e13)
     rollers = pd.DataFrame(
-        {"frequency_hz": [1.0], "field_mT": [10.0], "m0_norm_Am2": [1e-11],
-         "m0_elevation_deg": [30.0], "v0_um_s": [100.0]}
-    )  # fmt: skip
+        {
+            "frequency_hz": [1.0],
+            "field_mT": [10.0],
+            "m0_norm_Am2": [1e-11],
+            "m0_elevation_deg": [30.0],
+            "v0_um_s": [100.0],
+        }
+    )
     g = dimensionless_groups(rollers, params).iloc[0]
     # sqrt(4e13 * 1e14) = 6.3246e13; times 1e-11 A m² times 1e-2 T = 6.3246 1/s.
     assert g["pi_omega"] == pytest.approx(2 * np.pi / 6.324555320336759, rel=1e-12)
@@ -201,7 +218,11 @@ def test_mobility_choice_finds_the_planted_mobility():
     assert choice.distinguishable and choice.best == "mu_perp"
     best = choice.spreads[choice.candidates.index("mu_perp")]
     assert best.consistent(z=4.0)
-    assert all(s.dispersion > 2 * best.dispersion for c, s in zip(choice.candidates, choice.spreads, strict=True) if c != "mu_perp")  # fmt: skip
+    assert all(
+        s.dispersion > 2 * best.dispersion
+        for c, s in zip(choice.candidates, choice.spreads, strict=True)
+        if c != "mu_perp"
+    )
     same = choose_mobility([datasets[0], datasets[0]])
     assert not same.distinguishable
 
@@ -212,9 +233,13 @@ def test_mobility_choice_finds_the_planted_mobility():
 def test_short_rule_recovers_planted_conditions():
     rng = np.random.default_rng(3)
     n = 20_000
-    X = pd.DataFrame({"pi_omega": np.exp(rng.uniform(np.log(0.1), np.log(20), n)),
-                      "pi_v": np.exp(rng.uniform(np.log(0.2), np.log(10), n)),
-                      "sin2_elevation": rng.uniform(0, 1, n)})  # fmt: skip
+    X = pd.DataFrame(
+        {
+            "pi_omega": np.exp(rng.uniform(np.log(0.1), np.log(20), n)),
+            "pi_v": np.exp(rng.uniform(np.log(0.2), np.log(10), n)),
+            "sin2_elevation": rng.uniform(0, 1, n),
+        }
+    )
     hot = (X["pi_omega"] > 2.0) & (X["pi_v"] > 1.0)
     y = (rng.uniform(size=n) < np.where(hot, 0.5, 0.002)).astype(int)
     rule = GroupRule(max_conditions=3, random_state=0).fit(X, y)
@@ -248,7 +273,16 @@ def test_groups_model_trains_and_predicts_from_training_parameters(tmp_path):
     # Prediction at another field: groups from the model's training parameters and the given B0.
     rollers = load_dataset(data).rollers.iloc[:200].assign(field_mT=6.0)
     csv = tmp_path / "ic.csv"
-    cols = ["roller_id", "frequency_hz", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "v0_um_s", "psi_deg", "field_mT"]  # fmt: skip
+    cols = [
+        "roller_id",
+        "frequency_hz",
+        "m0_x_Am2",
+        "m0_y_Am2",
+        "m0_z_Am2",
+        "v0_um_s",
+        "psi_deg",
+        "field_mT",
+    ]
     rollers[cols].to_csv(csv, index=False)
     table = predict_anomaly(tmp_path / "m" / "model.skops", csv)
     bundle = load_model(tmp_path / "m" / "model.skops")

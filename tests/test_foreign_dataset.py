@@ -35,8 +35,13 @@ def _invoke(*args: str) -> str:
 
 def test_the_minimal_manifest_is_all_the_script_writes(foreign):
     manifest = json.loads((foreign / "manifest.json").read_text())
-    assert set(manifest) == {"schema_version", "parameters", "sample_interval_s", "duration_s",
-                             "label_threshold_deg"}  # fmt: skip
+    assert set(manifest) == {
+        "schema_version",
+        "parameters",
+        "sample_interval_s",
+        "duration_s",
+        "label_threshold_deg",
+    }
     ds = load_dataset(foreign)  # the summaries computed from the tables
     assert ds.manifest.n_rollers == len(ds.rollers) == 240
     assert ds.manifest.n_trajectories == 12
@@ -47,9 +52,13 @@ def test_the_foreign_dataset_runs_through_fit_sindy_predict_anomaly_and_explain(
     foreign, tmp_path, monkeypatch
 ):
     fast = functools.partial(
-        mqr_discover.anomaly.AnomalySettings, n_estimators=40, pd_rows=300, pd_grid=9,
-        pd_grid_2d=5, permutation_repeats=3,
-    )  # fmt: skip
+        mqr_discover.anomaly.AnomalySettings,
+        n_estimators=40,
+        pd_rows=300,
+        pd_grid=9,
+        pd_grid_2d=5,
+        permutation_repeats=3,
+    )
     monkeypatch.setattr(mqr_discover.anomaly, "AnomalySettings", fast)
     out = _invoke("fit-sindy", "--data", str(foreign), "--out", str(tmp_path / "sindy"))
     assert "truth" in out and (tmp_path / "sindy" / "sindy.json").is_file()
@@ -57,15 +66,37 @@ def test_the_foreign_dataset_runs_through_fit_sindy_predict_anomaly_and_explain(
     assert report["truth_check"]["consistent"]  # the stated mobilities fit the data
     _invoke("predict-anomaly", "--data", str(foreign), "--out", str(tmp_path / "rf"))
     assert (tmp_path / "rf" / "model.skops").is_file()
-    _invoke("explain", "--data", str(foreign), "--train-field-mT", "6", "--n-boot", "50",
-            "--out", str(tmp_path / "explain"))  # fmt: skip
+    _invoke(
+        "explain",
+        "--data",
+        str(foreign),
+        "--train-field-mT",
+        "6",
+        "--n-boot",
+        "50",
+        "--out",
+        str(tmp_path / "explain"),
+    )
     assert (tmp_path / "explain" / "explain.json").is_file()
 
 
 def test_the_foreign_labels_are_those_of_this_simulator(foreign, tmp_path):
     out = tmp_path / "again"
-    assert run_cli("generate", "--initial-conditions", str(foreign / "rollers.parquet"),
-                   "--mobility", "2e13", "--duration", "2", "--quiet", "--out", str(out)) == 0  # fmt: skip
+    assert (
+        run_cli(
+            "generate",
+            "--initial-conditions",
+            str(foreign / "rollers.parquet"),
+            "--mobility",
+            "2e13",
+            "--duration",
+            "2",
+            "--quiet",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     theirs = pd.read_parquet(foreign / "rollers.parquet")
     ours = pd.read_parquet(out / "rollers.parquet")
     assert (theirs["label"].astype(str).to_numpy() == ours["label"].astype(str).to_numpy()).all()

@@ -46,9 +46,16 @@ def test_paper_law_reproduces_the_reference_positions() -> None:
     ref = shooter.positions(m / PAM2_PER_AM2, v_e)
     coef, g = _coefficients(params)
     out = law_positions(
-        m, v_e, coef, g, frequency_hz=FREQUENCY_HZ, field_mT=11.2, dt_s=0.005,
-        frame_interval_s=0.02, n_frames=101,
-    )  # fmt: skip
+        m,
+        v_e,
+        coef,
+        g,
+        frequency_hz=FREQUENCY_HZ,
+        field_mT=11.2,
+        dt_s=0.005,
+        frame_interval_s=0.02,
+        n_frames=101,
+    )
     assert np.max(np.abs(out - ref)) < 1e-9 * max(1.0, float(np.max(np.abs(ref))))
 
 
@@ -67,8 +74,13 @@ def test_extra_terms_change_the_positions() -> None:
     m = np.array([[3.0, -2.0, 6.0]])
     v_e = np.array([[60.0, 20.0]])
     base, g = _coefficients(params)
-    kw = {"frequency_hz": 1.0, "field_mT": 11.2, "dt_s": 0.005, "frame_interval_s": 0.04,
-          "n_frames": 51}  # fmt: skip
+    kw = {
+        "frequency_hz": 1.0,
+        "field_mT": 11.2,
+        "dt_s": 0.005,
+        "frame_interval_s": 0.04,
+        "n_frames": 51,
+    }
     ref = law_positions(m, v_e, base, g, **kw)  # type: ignore[arg-type]
     for k, size in ((2, 0.01), (3, 0.05), (4, 0.5)):  # natural sizes of each unit
         coef = base.copy()
@@ -85,9 +97,16 @@ def _table(params: RollerParameters, alignment: float, seed: int, n: int) -> pd.
     v_e = initial.v0_um_s[:, None] * np.column_stack((np.cos(psi), np.sin(psi)))
     coef, g = _coefficients(params, alignment)
     pos = law_positions(
-        initial.m0_Am2 * PAM2_PER_AM2, v_e, coef, g, frequency_hz=FREQUENCY_HZ,
-        field_mT=11.2, dt_s=0.005, frame_interval_s=1.0 / FPS, n_frames=N_FRAMES,
-    )  # fmt: skip
+        initial.m0_Am2 * PAM2_PER_AM2,
+        v_e,
+        coef,
+        g,
+        frequency_hz=FREQUENCY_HZ,
+        field_mT=11.2,
+        dt_s=0.005,
+        frame_interval_s=1.0 / FPS,
+        n_frames=N_FRAMES,
+    )
     rng = np.random.default_rng(seed)
     xy = pos + rng.uniform(0, 1000, (n, 1, 2)) + 0.1 * rng.standard_normal(pos.shape)
     return pd.DataFrame(
@@ -103,9 +122,13 @@ def _table(params: RollerParameters, alignment: float, seed: int, n: int) -> pd.
 def _tracks_dir(root: Path, name: str, alignment: float, seed: int, n: int) -> Path:
     table = _table(RollerParameters(), alignment, seed, n)
     settings = TracksSettings(
-        1.0 / FPS, 1.0, FREQUENCY_HZ, infer=True, n_bootstrap=0,
+        1.0 / FPS,
+        1.0,
+        FREQUENCY_HZ,
+        infer=True,
+        n_bootstrap=0,
         fit=InferSettings(n_starts=64, max_rounds=2),
-    )  # fmt: skip
+    )
     out = root / name
     analyze_tracks(table, settings).save(out)
     return out

@@ -16,8 +16,18 @@ from malformed import assert_one_line_error, snapshot
 
 from mqr_discover import read_initial_conditions
 
-QUICK = ["generate", "--preset", "quick", "--n-per-frequency", "4", "--duration", "0.1",
-         "--quiet", "--keep-trajectories", "0"]  # fmt: skip
+QUICK = [
+    "generate",
+    "--preset",
+    "quick",
+    "--n-per-frequency",
+    "4",
+    "--duration",
+    "0.1",
+    "--quiet",
+    "--keep-trajectories",
+    "0",
+]
 IC = ["generate", "--duration", "0.1", "--quiet", "--keep-trajectories", "0"]
 COLUMNS = "frequency_hz,m0_x_Am2,m0_y_Am2,m0_z_Am2,v0_um_s,psi_deg"
 
@@ -53,8 +63,15 @@ def test_a_subnormal_step_is_refused_as_too_small(dt, tmp_path, capsys):
 
 @pytest.mark.parametrize("column", ["roller_id", "v0_um_s"])
 def test_an_integer_of_400_digits_in_a_table_is_one_line(column, tmp_path, capsys):
-    row = {"frequency_hz": "1.5", "m0_x_Am2": "1e-12", "m0_y_Am2": "0", "m0_z_Am2": "0",
-           "v0_um_s": "100", "psi_deg": "0", "roller_id": "1"}  # fmt: skip
+    row = {
+        "frequency_hz": "1.5",
+        "m0_x_Am2": "1e-12",
+        "m0_y_Am2": "0",
+        "m0_z_Am2": "0",
+        "v0_um_s": "100",
+        "psi_deg": "0",
+        "roller_id": "1",
+    }
     row[column] = "9" * 400
     path = _write(tmp_path, "ic.csv", ",".join(row) + "\n" + ",".join(row.values()) + "\n")
     line = refused(tmp_path, capsys, *IC, "--initial-conditions", path, expected=(column,))
@@ -65,8 +82,14 @@ def test_an_integer_of_400_digits_in_a_table_is_one_line(column, tmp_path, capsy
 def test_dates_are_not_numbers(column, tmp_path, capsys):
     table = read_initial_conditions_frame().assign(**{column: pd.Timestamp("2020-01-01")})
     table.to_parquet(tmp_path / "ic.parquet")
-    refused(tmp_path, capsys, *IC, "--initial-conditions", str(tmp_path / "ic.parquet"),
-            expected=(column, "dates"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        *IC,
+        "--initial-conditions",
+        str(tmp_path / "ic.parquet"),
+        expected=(column, "dates"),
+    )
 
 
 def read_initial_conditions_frame() -> pd.DataFrame:
@@ -79,8 +102,14 @@ def test_rows_longer_than_the_header_are_refused_not_shifted(extra, tmp_path, ca
     """pandas took the surplus as an index and shifted every value one column to the right."""
     rows = "".join(f"1.5,1e-12,0,0,{100 + k},{k}{extra}\n" for k in range(3))
     path = _write(tmp_path, "ic.csv", COLUMNS + "\n" + rows)
-    refused(tmp_path, capsys, *IC, "--initial-conditions", path,
-            expected=("more fields than its header",))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        *IC,
+        "--initial-conditions",
+        path,
+        expected=("more fields than its header",),
+    )
 
 
 @pytest.mark.parametrize("header", ["frequency_hz,frequency_hz", "psi_deg,psi_deg"])
@@ -89,8 +118,14 @@ def test_a_column_named_twice_is_refused(header, tmp_path, capsys):
     values = ",".join(["1.5", "2.0"] if "frequency" in header else ["0", "90"])
     row = ",".join({"frequency_hz": "1.5", "psi_deg": "0"}.get(c, "1e-12") for c in rest)
     path = _write(tmp_path, "ic.csv", f"{header},{','.join(rest)}\n{values},{row}\n")
-    refused(tmp_path, capsys, *IC, "--initial-conditions", path,
-            expected=("more than once", header.split(",")[0]))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        *IC,
+        "--initial-conditions",
+        path,
+        expected=("more than once", header.split(",")[0]),
+    )
 
 
 def test_a_table_with_fewer_fields_in_a_row_still_names_the_column(tmp_path, capsys):
@@ -177,8 +212,18 @@ def test_a_copied_manifest_does_not_make_a_directory_of_ones_own_replaceable(
 
 
 def test_the_largest_seed_round_trips(tiny, tmp_path):
-    assert run("relabel", "--data", str(tiny), "--label-threshold-deg", "0.1",
-               "--out", str(tmp_path / "r")) == 0  # fmt: skip
+    assert (
+        run(
+            "relabel",
+            "--data",
+            str(tiny),
+            "--label-threshold-deg",
+            "0.1",
+            "--out",
+            str(tmp_path / "r"),
+        )
+        == 0
+    )
 
 
 @pytest.mark.parametrize(
@@ -209,8 +254,16 @@ def test_the_library_refuses_such_a_seed_too(tmp_path):
 def test_an_infinite_threshold_is_refused(value, tiny, tmp_path, capsys):
     """It was written as null, and the dataset could not be read back."""
     refused(tmp_path, capsys, *QUICK, "--label-threshold-deg", value, expected=("finite",))
-    refused(tmp_path, capsys, "relabel", "--data", str(tiny), "--label-threshold-deg", value,
-            expected=("finite",))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "relabel",
+        "--data",
+        str(tiny),
+        "--label-threshold-deg",
+        value,
+        expected=("finite",),
+    )
 
 
 # --- trajectories: their memory and their interval, before any work ------------------------------
@@ -219,14 +272,30 @@ def test_an_infinite_threshold_is_refused(value, tiny, tmp_path, capsys):
 @pytest.mark.parametrize(
     "args",
     [
-        ["--keep-trajectories", "4", "--trajectory-interval", "0.0001", "--dt", "0.0001",
-         "--duration", "100000"],
+        [
+            "--keep-trajectories",
+            "4",
+            "--trajectory-interval",
+            "0.0001",
+            "--dt",
+            "0.0001",
+            "--duration",
+            "100000",
+        ],
         ["--keep-trajectories", "400", "--n-per-frequency", "400", "--duration", "1000000"],
     ],
-)  # fmt: skip
+)
 def test_trajectories_too_large_for_memory_are_refused_first(args, tmp_path, capsys):
-    line = refused(tmp_path, capsys, "generate", "--preset", "quick", "--quiet", *args,
-                   expected=("--keep-trajectories", "GiB"))  # fmt: skip
+    line = refused(
+        tmp_path,
+        capsys,
+        "generate",
+        "--preset",
+        "quick",
+        "--quiet",
+        *args,
+        expected=("--keep-trajectories", "GiB"),
+    )
     assert "at most" in line
 
 
@@ -235,9 +304,21 @@ def test_a_trajectory_interval_that_does_not_divide_the_duration_is_refused_firs
     interval, tmp_path, capsys
 ):
     """It was found only after every roller had been simulated."""
-    refused(tmp_path, capsys, "generate", "--preset", "quick", "--quiet", "--duration", "10",
-            "--keep-trajectories", "2", "--trajectory-interval", interval,
-            expected=("--trajectory-interval", "whole multiple"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "generate",
+        "--preset",
+        "quick",
+        "--quiet",
+        "--duration",
+        "10",
+        "--keep-trajectories",
+        "2",
+        "--trajectory-interval",
+        interval,
+        expected=("--trajectory-interval", "whole multiple"),
+    )
 
 
 # --- repeated keys, angles beyond float64, repeated blocks ---------------------------------------
@@ -259,8 +340,16 @@ def test_a_manifest_with_a_key_twice_is_refused(tiny, tmp_path, capsys):
     shutil.copytree(tiny, copy)
     text = (copy / "manifest.json").read_text()
     (copy / "manifest.json").write_text(text.replace('"seed":', '"seed": 1, "seed":', 1))
-    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
-            expected=("'seed'", "more than once"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "relabel",
+        "--data",
+        str(copy),
+        "--label-threshold-deg",
+        "0.1",
+        expected=("'seed'", "more than once"),
+    )
 
 
 @pytest.mark.parametrize("psi", [1e17, -1e7])
@@ -268,14 +357,20 @@ def test_an_angle_beyond_what_float64_resolves_is_refused(psi, tmp_path, capsys)
     table = read_initial_conditions_frame()
     table.loc[3, "psi_deg"] = psi
     table.to_csv(tmp_path / "ic.csv", index=False)
-    refused(tmp_path, capsys, *IC, "--initial-conditions", str(tmp_path / "ic.csv"),
-            expected=("psi_deg", "1e+06"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        *IC,
+        "--initial-conditions",
+        str(tmp_path / "ic.csv"),
+        expected=("psi_deg", "1e+06"),
+    )
 
 
 @pytest.mark.parametrize(
-    ("option", "value"), [("--frequencies", "1,1,1"), ("--frequencies", "0.46,1.5,1.5"),
-                          ("--field-mT", "11.2,6,11.2")]
-)  # fmt: skip
+    ("option", "value"),
+    [("--frequencies", "1,1,1"), ("--frequencies", "0.46,1.5,1.5"), ("--field-mT", "11.2,6,11.2")],
+)
 def test_a_block_listed_twice_is_refused(option, value, tmp_path, capsys):
     """Each was drawn as a block of its own: counts listed twice for one frequency."""
     refused(tmp_path, capsys, *QUICK, option, value, expected=("more than once",))
@@ -300,17 +395,31 @@ def _edited(tiny: Path, tmp_path: Path, edit) -> Path:
     ("edit", "expected"),
     [
         (lambda m: m["counts"].update(regular=-m["counts"]["regular"]), "the manifest's counts"),
-        (lambda m: m["counts"].update(straight=m["counts"]["straight"] + 1), "the manifest's counts"),
-        (lambda m: m["design"].update(frequencies_hz=[*m["design"]["frequencies_hz"], 3.0]),
-         "draws 4 per block"),
+        (
+            lambda m: m["counts"].update(straight=m["counts"]["straight"] + 1),
+            "the manifest's counts",
+        ),
+        (
+            lambda m: m["design"].update(frequencies_hz=[*m["design"]["frequencies_hz"], 3.0]),
+            "draws 4 per block",
+        ),
         (lambda m: m["design"].update(n_per_frequency=5), "draws 5 per block"),
     ],
-)  # fmt: skip
-def test_a_manifest_that_disagrees_with_its_rollers_is_refused(edit, expected, tiny, tmp_path,
-                                                                capsys):  # fmt: skip
+)
+def test_a_manifest_that_disagrees_with_its_rollers_is_refused(
+    edit, expected, tiny, tmp_path, capsys
+):
     copy = _edited(tiny, tmp_path, edit)
-    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
-            expected=(expected,))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "relabel",
+        "--data",
+        str(copy),
+        "--label-threshold-deg",
+        "0.1",
+        expected=(expected,),
+    )
 
 
 # --- a table whose bytes changed decodes to other numbers: the manifest's digests ---------------
@@ -331,10 +440,21 @@ def test_a_table_with_flipped_bytes_is_refused_by_its_digest(table, where, tmp_p
     i = int(len(data) * where)
     data[i : i + 8] = bytes(b ^ 0x5A for b in data[i : i + 8])
     (copy / table).write_bytes(bytes(data))
-    for command in (["relabel", "--label-threshold-deg", "0.1"], ["explain"],
-                    ["predict-anomaly"], ["fit-sindy"]):  # fmt: skip
-        refused(tmp_path, capsys, command[0], "--data", str(copy), *command[1:],
-                expected=(table, "changed or damaged"))  # fmt: skip
+    for command in (
+        ["relabel", "--label-threshold-deg", "0.1"],
+        ["explain"],
+        ["predict-anomaly"],
+        ["fit-sindy"],
+    ):
+        refused(
+            tmp_path,
+            capsys,
+            command[0],
+            "--data",
+            str(copy),
+            *command[1:],
+            expected=(table, "changed or damaged"),
+        )
 
 
 def test_a_table_added_after_the_dataset_was_written_is_refused(tiny, tmp_path, capsys):
@@ -343,5 +463,13 @@ def test_a_table_added_after_the_dataset_was_written_is_refused(tiny, tmp_path, 
     copy = tmp_path / "d"
     shutil.copytree(tiny, copy)
     shutil.copy(copy / "rollers.parquet", copy / "trajectories.parquet")
-    refused(tmp_path, capsys, "relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
-            expected=("trajectories.parquet", "not recorded"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "relabel",
+        "--data",
+        str(copy),
+        "--label-threshold-deg",
+        "0.1",
+        expected=("trajectories.parquet", "not recorded"),
+    )

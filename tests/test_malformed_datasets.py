@@ -23,8 +23,18 @@ from malformed import assert_one_line_error, not_a_regular_file, snapshot, witho
 
 from mqr_discover import load_dataset, read_parameters
 
-GENERATE = ["generate", "--preset", "quick", "--n-per-frequency", "40", "--duration", "1",
-            "--keep-trajectories", "1", "--quiet"]  # fmt: skip
+GENERATE = [
+    "generate",
+    "--preset",
+    "quick",
+    "--n-per-frequency",
+    "40",
+    "--duration",
+    "1",
+    "--keep-trajectories",
+    "1",
+    "--quiet",
+]
 
 
 @pytest.fixture(scope="module")
@@ -146,8 +156,18 @@ def test_tampered_rollers_are_refused_by_every_reader(dataset, tmp_path, capsys,
 
 
 def test_the_untampered_dataset_loads_and_relabels_consistently(dataset, tmp_path):
-    assert run("relabel", "--data", str(dataset), "--label-threshold-deg", "0.05",
-               "--out", str(tmp_path / "r")) == 0  # fmt: skip
+    assert (
+        run(
+            "relabel",
+            "--data",
+            str(dataset),
+            "--label-threshold-deg",
+            "0.05",
+            "--out",
+            str(tmp_path / "r"),
+        )
+        == 0
+    )
     again = load_dataset(tmp_path / "r")  # relabel's output passes the same checks
     assert again.manifest.n_rollers == len(again.rollers) == len(load_dataset(dataset).rollers)
 
@@ -171,12 +191,32 @@ def test_tampered_trajectories_and_manifest_are_refused(dataset, tmp_path, capsy
     ):
         shutil.copytree(dataset, copy, dirs_exist_ok=True)
         (copy / "manifest.json").write_text(json.dumps({**manifest, key: value}))
-        assert run("relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
-                   "--out", str(tmp_path / "o")) == 2  # fmt: skip
+        assert (
+            run(
+                "relabel",
+                "--data",
+                str(copy),
+                "--label-threshold-deg",
+                "0.1",
+                "--out",
+                str(tmp_path / "o"),
+            )
+            == 2
+        )
         assert_one_line_error(capsys.readouterr().err, expected)
     (copy / "manifest.json").write_text("[" * 5000 + "]" * 5000)
-    assert run("relabel", "--data", str(copy), "--label-threshold-deg", "0.1",
-               "--out", str(tmp_path / "o")) == 2  # fmt: skip
+    assert (
+        run(
+            "relabel",
+            "--data",
+            str(copy),
+            "--label-threshold-deg",
+            "0.1",
+            "--out",
+            str(tmp_path / "o"),
+        )
+        == 2
+    )
     assert_one_line_error(capsys.readouterr().err, "nested more than")
     assert not (tmp_path / "o").exists()
 
@@ -248,11 +288,15 @@ def test_incomplete_or_implausible_parameter_files_are_one_line(
 
 @pytest.mark.parametrize(
     ("value", "expected"),
-    [("10.8e-6", "typed in m? (1.08e-05 m is 10.8 um)"), ("10800", "typed in nm? (10800 nm is 10.8 um)"),
-     ("1e6", "1e+06 um is outside the 0.1 to 100 um")],
-)  # fmt: skip
-def test_a_radius_in_another_unit_is_refused_naming_it(tmp_path, capsys, no_simulation, value,
-                                                       expected):  # fmt: skip
+    [
+        ("10.8e-6", "typed in m? (1.08e-05 m is 10.8 um)"),
+        ("10800", "typed in nm? (10800 nm is 10.8 um)"),
+        ("1e6", "1e+06 um is outside the 0.1 to 100 um"),
+    ],
+)
+def test_a_radius_in_another_unit_is_refused_naming_it(
+    tmp_path, capsys, no_simulation, value, expected
+):
     target = tmp_path / "t.csv"
     target.write_text("statistic,frequencies_hz,count,n_rollers\nanomalous,1.5,10,1000\n")
     for args in ([*GENERATE], ["calibrate", "--target", str(target), "--quiet"]):
@@ -304,8 +348,10 @@ def test_an_input_inside_out_is_never_replaced(dataset, tmp_path, capsys, no_sim
     # Through a symbolic link to it, too.
     link = tmp_path / "link"
     link.symlink_to(out)
-    assert run(*GENERATE, "--parameters", str(out / "calibration.json"), "--out", str(link),
-               "--force") == 2  # fmt: skip
+    assert (
+        run(*GENERATE, "--parameters", str(out / "calibration.json"), "--out", str(link), "--force")
+        == 2
+    )
     assert_one_line_error(capsys.readouterr().err, "would replace")
     assert snapshot(out) == before
 
@@ -320,8 +366,18 @@ def test_non_utf8_output_path_is_refused(tmp_path, capsys, no_simulation):
 def test_explain_says_when_nothing_is_left_to_explain(dataset, tmp_path, capsys):
     """All rollers straight (a huge label threshold) was an IndexError."""
     straight = tmp_path / "straight"
-    assert run("relabel", "--data", str(dataset), "--label-threshold-deg", "1e6",
-               "--out", str(straight)) == 0  # fmt: skip
+    assert (
+        run(
+            "relabel",
+            "--data",
+            str(dataset),
+            "--label-threshold-deg",
+            "1e6",
+            "--out",
+            str(straight),
+        )
+        == 0
+    )
     capsys.readouterr()
     before = snapshot(tmp_path)
     assert run("explain", "--data", str(straight), "--out", str(tmp_path / "out")) == 2
@@ -369,9 +425,12 @@ def test_manifests_missing_what_they_must_state_are_refused_by_every_reader(
     change, expected = MANIFEST_CASES[case]
     bad = _with_manifest(dataset, tmp_path, lambda m: (m.pop("files"), change(m)))
     before = snapshot(tmp_path)
-    for command in (["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
-                    ["predict-anomaly", "--data", str(bad)], ["explain", "--data", str(bad)],
-                    ["fit-sindy", "--data", str(bad)]):  # fmt: skip
+    for command in (
+        ["relabel", "--data", str(bad), "--label-threshold-deg", "0.05"],
+        ["predict-anomaly", "--data", str(bad)],
+        ["explain", "--data", str(bad)],
+        ["fit-sindy", "--data", str(bad)],
+    ):
         capsys.readouterr()
         assert run(*command, "--out", str(tmp_path / "out")) == 2, command
         assert_one_line_error(capsys.readouterr().err, expected)
@@ -404,8 +463,10 @@ def test_null_mobilities_are_read_by_fit_sindy_only(dataset, tmp_path, capsys):
         tmp_path,
         lambda m: m["parameters"].update(dict.fromkeys(["mu_r", "mu_perp", "mu_t"])),
     )
-    for command in (["predict-anomaly", "--data", str(unknown)],
-                    ["explain", "--data", str(unknown)]):  # fmt: skip
+    for command in (
+        ["predict-anomaly", "--data", str(unknown)],
+        ["explain", "--data", str(unknown)],
+    ):
         capsys.readouterr()
         assert run(*command, "--out", str(tmp_path / "out")) == 2, command
         assert_one_line_error(capsys.readouterr().err, "are null (unknown)", "fit-sindy")
@@ -421,8 +482,12 @@ def test_generate_refuses_a_field_in_gauss_and_warns_of_one_in_tesla(tmp_path, c
     common = ["generate", "--preset", "quick", "--n-per-frequency", "5", "--duration", "0.1"]
     with forbidden_kernels():
         assert run(*common, "--field-mT", "112", "--out", str(tmp_path / "g")) == 2
-    assert_one_line_error(capsys.readouterr().err, "--field-mT", "112 mT is outside the 0.1 to "
-                          "100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)")  # fmt: skip
+    assert_one_line_error(
+        capsys.readouterr().err,
+        "--field-mT",
+        "112 mT is outside the 0.1 to "
+        "100 mT of these experiments: typed in gauss? (112 G is 11.2 mT)",
+    )
     assert not (tmp_path / "g").exists()
     for quiet in ([], ["--quiet"]):
         out = tmp_path / f"d{len(quiet)}"

@@ -69,9 +69,11 @@ def test_the_guard_lets_the_calibration_range_through_at_the_default_step():
     """0.25-4 x the calibrated mobility, over the whole paper design, at dt = 5 ms."""
     design = CampaignDesign()
     fastest = InitialConditions.from_arrays(
-        frequency_hz=0.0, m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
-        v0_um_s=design.speed_range_um_s[1], psi_deg=0.0,
-    )  # fmt: skip
+        frequency_hz=0.0,
+        m0_Am2=[[0.0, 0.0, design.moment_range_Am2[1]]],
+        v0_um_s=design.speed_range_um_s[1],
+        psi_deg=0.0,
+    )
     for factor in (0.25, 1.0, 4.0):
         mu = 5e13 * factor
         check_step(fastest, RollerParameters(mu_r=mu, mu_perp=mu, mu_t=mu), SimulationSettings())
@@ -83,10 +85,15 @@ def test_the_guard_lets_the_calibration_range_through_at_the_default_step():
 )
 def test_huge_values_are_an_error_not_a_label(column, value, tmp_path, capsys, refused_cli):
     rows = {
-        "roller_id": [0, 1], "frequency_hz": [1.5, 1.5], "m0_x_Am2": [1e-11, 1e-11],
-        "m0_y_Am2": [0.0, 0.0], "m0_z_Am2": [1e-12, 1e-12], "v0_um_s": [50.0, 50.0],
-        "psi_deg": [0.0, 0.0], "field_mT": [11.2, 11.2],
-    }  # fmt: skip
+        "roller_id": [0, 1],
+        "frequency_hz": [1.5, 1.5],
+        "m0_x_Am2": [1e-11, 1e-11],
+        "m0_y_Am2": [0.0, 0.0],
+        "m0_z_Am2": [1e-12, 1e-12],
+        "v0_um_s": [50.0, 50.0],
+        "psi_deg": [0.0, 0.0],
+        "field_mT": [11.2, 11.2],
+    }
     rows[column][1] = value
     ic = tmp_path / "ic.csv"
     pd.DataFrame(rows).to_csv(ic, index=False)
@@ -138,16 +145,30 @@ def test_roller_ids_that_do_not_fit_are_refused(ids, message, tmp_path, capsys, 
     refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic), expected=(message,))
 
 
-_IC = pd.DataFrame({"frequency_hz": [1.5, 1.5], "m0_x_Am2": [1e-11, 2e-11], "m0_y_Am2": 0.0,
-                    "m0_z_Am2": 0.0, "v0_um_s": [50.0, 80.0], "psi_deg": [0.0, 10.0]})  # fmt: skip
+_IC = pd.DataFrame(
+    {
+        "frequency_hz": [1.5, 1.5],
+        "m0_x_Am2": [1e-11, 2e-11],
+        "m0_y_Am2": 0.0,
+        "m0_z_Am2": 0.0,
+        "v0_um_s": [50.0, 80.0],
+        "psi_deg": [0.0, 10.0],
+    }
+)
 
 
 def test_nullable_roller_ids_with_a_gap_are_refused(tmp_path, capsys, refused_cli):
     """A missing id in pandas' nullable Int64 was cast to an arbitrary id, with a warning."""
     ic = tmp_path / "ic.parquet"
     _IC.assign(roller_id=pd.array([1, None], dtype="Int64")).to_parquet(ic, index=False)
-    refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic),
-                expected=("roller_id is missing in 1 row",))  # fmt: skip
+    refused_cli(
+        tmp_path,
+        capsys,
+        "generate",
+        "--initial-conditions",
+        str(ic),
+        expected=("roller_id is missing in 1 row",),
+    )
 
 
 def test_a_table_whose_columns_are_not_plain_names_is_refused(tmp_path, capsys, refused_cli):
@@ -156,16 +177,28 @@ def test_a_table_whose_columns_are_not_plain_names_is_refused(tmp_path, capsys, 
     table = _IC.copy()
     table.columns = pd.MultiIndex.from_product([list(_IC.columns), ["a"]])
     table.to_parquet(ic)
-    refused_cli(tmp_path, capsys, "generate", "--initial-conditions", str(ic),
-                expected=("its columns must be plain names",))  # fmt: skip
+    refused_cli(
+        tmp_path,
+        capsys,
+        "generate",
+        "--initial-conditions",
+        str(ic),
+        expected=("its columns must be plain names",),
+    )
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_boolean_columns_are_not_numbers(suffix, tmp_path):
     frame = pd.DataFrame(
-        {"frequency_hz": [1.5], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [0.0],
-         "v0_um_s": [True], "psi_deg": [0.0]}
-    )  # fmt: skip
+        {
+            "frequency_hz": [1.5],
+            "m0_x_Am2": [1e-11],
+            "m0_y_Am2": [0.0],
+            "m0_z_Am2": [0.0],
+            "v0_um_s": [True],
+            "psi_deg": [0.0],
+        }
+    )
     path = tmp_path / f"ic{suffix}"
     frame.to_csv(path, index=False) if suffix == ".csv" else frame.to_parquet(path)
     with pytest.raises(ValueError, match="v0_um_s holds true/false"):

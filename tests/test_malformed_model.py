@@ -34,10 +34,19 @@ NAMES = [f.name for f in FEATURES]
 MANIFEST = new_manifest(
     RollerParameters(),
     SimulationSettings(),
-    [{"field_mT": 11.2, "frequency_hz": 1.0, "regular": 1, "anomalous": 1, "straight": 0,
-      "total": 2, "anomalous_pct": 50.0}],
+    [
+        {
+            "field_mT": 11.2,
+            "frequency_hz": 1.0,
+            "regular": 1,
+            "anomalous": 1,
+            "straight": 0,
+            "total": 2,
+            "anomalous_pct": 50.0,
+        }
+    ],
     n_rollers=2,
-).to_dict()  # fmt: skip
+).to_dict()
 
 
 @pytest.fixture(scope="module")
@@ -109,9 +118,14 @@ def crafted_tree(valid: FixedThresholdClassifier, change: str) -> FixedThreshold
 
 def predict(model: Path, rollers: Path, out: Path) -> int:
     return run(
-        "predict-anomaly", "--model", str(model), "--initial-conditions", str(rollers),
-        "--out", str(out),
-    )  # fmt: skip
+        "predict-anomaly",
+        "--model",
+        str(model),
+        "--initial-conditions",
+        str(rollers),
+        "--out",
+        str(out),
+    )
 
 
 def test_the_valid_model_predicts(valid, rollers_csv, tmp_path, capsys):
@@ -166,8 +180,11 @@ def test_trees_that_crashed_or_hung_the_process_are_refused(valid, rollers_csv, 
     done = subprocess.run(
         [sys.executable, "-c", code, str(rollers_csv), *map(str, models)],
         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
     assert len(lines) == 2
@@ -240,14 +257,34 @@ def _zip(path: Path, entries: list[tuple[str, bytes, int, int]]) -> None:
     local, central = bytearray(), bytearray()
     for name, data, crc, size in entries:
         offset = len(local)
-        head = struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 8, 0, 0, crc, len(data), size,
-                           len(name), 0)  # fmt: skip
+        head = struct.pack(
+            "<IHHHHHIIIHH", 0x04034B50, 20, 0, 8, 0, 0, crc, len(data), size, len(name), 0
+        )
         local += head + name.encode() + data
-        central += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 8, 0, 0, crc,
-                               len(data), size, len(name), 0, 0, 0, 0, 0, offset)  # fmt: skip
+        central += struct.pack(
+            "<IHHHHHHIIIHHHHHII",
+            0x02014B50,
+            20,
+            20,
+            0,
+            8,
+            0,
+            0,
+            crc,
+            len(data),
+            size,
+            len(name),
+            0,
+            0,
+            0,
+            0,
+            0,
+            offset,
+        )
         central += name.encode()
-    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(entries), len(entries), len(central),
-                      len(local), 0)  # fmt: skip
+    end = struct.pack(
+        "<IHHHHIIH", 0x06054B50, 0, 0, len(entries), len(entries), len(central), len(local), 0
+    )
     path.write_bytes(bytes(local + central + end))
 
 
@@ -267,8 +304,9 @@ def zip_bomb(path: Path, valid_model: Path, unpacked: int = 1536 * 2**20) -> Pat
         for info in z.infolist():
             raw = z.read(info)
             packed = zlib.compressobj(9, zlib.DEFLATED, -15)
-            entries.append((info.filename, packed.compress(raw) + packed.flush(), info.CRC,
-                            info.file_size))  # fmt: skip
+            entries.append(
+                (info.filename, packed.compress(raw) + packed.flush(), info.CRC, info.file_size)
+            )
     entries.append(("0.npy", data, crc, unpacked))
     _zip(path, entries)
     return path
@@ -305,8 +343,11 @@ def test_zip_bomb_is_refused_before_anything_is_inflated(bomb, rollers_csv, tmp_
     done = subprocess.run(
         [sys.executable, "-c", code, str(bomb)],
         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-        capture_output=True, text=True, check=True, timeout=120,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
     message, n_opened, grown_kib = done.stdout.strip().splitlines()
     assert "would unpack to 1536 MiB" in message and "refusing" in message
     assert int(n_opened) == 0

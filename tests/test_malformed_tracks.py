@@ -44,8 +44,10 @@ def refused(tmp_path: Path, capsys, *args: str, expected: tuple[str, ...] = ()) 
 def analysed(tmp_path: Path, table: str) -> Path:
     """``tracks`` on a table whose bad particles are only theirs to fail: exit 0; the output."""
     out = tmp_path / "out"
-    assert run("tracks", "--tracks", table, *BASE, "--bootstrap", "0", "--quiet",
-               "--out", str(out)) == 0  # fmt: skip
+    assert (
+        run("tracks", "--tracks", table, *BASE, "--bootstrap", "0", "--quiet", "--out", str(out))
+        == 0
+    )
     return out
 
 
@@ -112,8 +114,25 @@ def test_particle_ids_up_to_two_to_the_53_stay_exact(good, tmp_path, capsys):
     ids = sorted(table["particle"].unique())
     table["particle"] = table["particle"].map({ids[0]: big, ids[1]: -big})
     out = tmp_path / "out"
-    assert run("tracks", "--tracks", _csv(tmp_path, table), *BASE, "--infer", "--fit-window-s",
-               "1", "--starts", "8", "--bootstrap", "0", "--quiet", "--out", str(out)) == 0  # fmt: skip
+    assert (
+        run(
+            "tracks",
+            "--tracks",
+            _csv(tmp_path, table),
+            *BASE,
+            "--infer",
+            "--fit-window-s",
+            "1",
+            "--starts",
+            "8",
+            "--bootstrap",
+            "0",
+            "--quiet",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     capsys.readouterr()
     result = pd.read_parquet(out / "tracks.parquet")
     assert sorted(result["particle"]) == [-big, big]
@@ -125,8 +144,14 @@ def test_particle_ids_beyond_the_id_rule_are_refused(value, good, tmp_path, caps
     """Ids beyond 2^53 were kept, and tracks.parquet was then no initial-conditions file."""
     table = good.astype({"particle": object})
     table.loc[table.index[:40], "particle"] = value
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, table), *BASE,
-            expected=("column particle", value, "2^53", "initial-conditions"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, table),
+        *BASE,
+        expected=("column particle", value, "2^53", "initial-conditions"),
+    )
 
 
 @pytest.mark.parametrize("value", ["9007199254740993.0", "1e17"])
@@ -167,8 +192,14 @@ def test_an_integer_beyond_float64_in_a_position_is_that_particles_error(good, t
     out = analysed(tmp_path, _csv(tmp_path, table))
     assert "beyond" in capsys.readouterr().out
     assert len(pd.read_parquet(out / "tracks.parquet")) == 1
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, table[victim], "one.csv"), *BASE,
-            expected=("no particle can be analysed", "beyond", "inf"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, table[victim], "one.csv"),
+        *BASE,
+        expected=("no particle can be analysed", "beyond", "inf"),
+    )
 
 
 @pytest.mark.parametrize("column", ["frame", "particle"])
@@ -209,8 +240,14 @@ def test_huge_coordinates_are_that_particles_error(scale, good, tmp_path, capsys
     assert "beyond" in printed and "--pixel-size-um" in printed
     assert len(pd.read_parquet(out / "tracks.parquet")) == 1
     # and when every particle is so, the run says so
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good.assign(x=good.x * scale), "all.csv"), *BASE,
-            expected=("no particle can be analysed", "beyond"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, good.assign(x=good.x * scale), "all.csv"),
+        *BASE,
+        expected=("no particle can be analysed", "beyond"),
+    )
 
 
 def test_a_particle_that_never_moves_is_straight():
@@ -259,33 +296,68 @@ def test_sizes_are_bounded_from_memory_before_any_work(args, expected, good, tmp
 
 @pytest.mark.parametrize("window", ["1e-9", "0.1"])
 def test_a_fitting_window_too_short_names_the_option_and_the_range(window, good, tmp_path, capsys):
-    line = refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--infer",
-                   "--fit-window-s", window, expected=("--fit-window-s",))  # fmt: skip
+    line = refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, good),
+        *BASE,
+        "--infer",
+        "--fit-window-s",
+        window,
+        expected=("--fit-window-s",),
+    )
     assert "at least" in line or "from" in line
     assert "duration_s" not in line
 
 
 @pytest.mark.parametrize("value", ["nan", "1.5", "inf", "99999999999999999999999", str(2**53 + 1)])
 def test_figure_particles_must_be_whole_ids(value, good, tmp_path, capsys):
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", value,
-            expected=("--figure-particles",))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, good),
+        *BASE,
+        "--figure-particles",
+        value,
+        expected=("--figure-particles",),
+    )
 
 
 def test_figure_particles_not_in_the_table(good, tmp_path, capsys):
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--figure-particles", "123456",
-            expected=("--figure-particles", "123456"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, good),
+        *BASE,
+        "--figure-particles",
+        "123456",
+        expected=("--figure-particles", "123456"),
+    )
 
 
 def test_mirror_y_contradicting_y_axis(good, tmp_path, capsys):
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), *BASE, "--mirror-y", "--y-axis", "up",
-            expected=("--mirror-y", "--y-axis"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        _csv(tmp_path, good),
+        *BASE,
+        "--mirror-y",
+        "--y-axis",
+        "up",
+        expected=("--mirror-y", "--y-axis"),
+    )
 
 
 @pytest.mark.parametrize("fps", ["nan", "inf", "1e-300", "0"])
 def test_a_frame_rate_out_of_range_is_one_line(fps, good, tmp_path, capsys):
     rest = BASE[2:]  # all but the frame interval
-    refused(tmp_path, capsys, "--tracks", _csv(tmp_path, good), "--fps", fps, *rest,
-            expected=("--fps",))  # fmt: skip
+    refused(
+        tmp_path, capsys, "--tracks", _csv(tmp_path, good), "--fps", fps, *rest, expected=("--fps",)
+    )
 
 
 def test_a_file_that_is_not_hdf5_is_one_line(tmp_path, capsys):
@@ -300,8 +372,20 @@ def test_a_file_that_is_not_hdf5_is_one_line(tmp_path, capsys):
 def _warned(tmp_path: Path, capsys, table: str, *args: str, quiet: bool) -> tuple[str, str]:
     """``tracks`` exits 0; its (stdout, stderr). Warnings go to stderr, ``--quiet`` or not."""
     out = tmp_path / ("q" if quiet else "v")
-    assert run("tracks", "--tracks", table, *args, "--bootstrap", "0",
-               *(["--quiet"] if quiet else []), "--out", str(out)) == 0  # fmt: skip
+    assert (
+        run(
+            "tracks",
+            "--tracks",
+            table,
+            *args,
+            "--bootstrap",
+            "0",
+            *(["--quiet"] if quiet else []),
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "warning" not in captured.out, captured.out
     return captured.out, captured.err
@@ -356,12 +440,33 @@ def test_a_jump_inside_a_track_skips_the_particle_naming_it_and_the_frame(good, 
 def test_a_field_given_twice_is_refused(good, tmp_path, capsys):
     """--field-mT silently replaced the field of --parameters."""
     path = tmp_path / "p.json"
-    path.write_text(json.dumps({"parameters": {"radius_m": 10.8e-6, "field_T": 6e-3,
-                                               "mu_r": 5e13, "mu_perp": 5e13, "mu_t": 5e13}}))  # fmt: skip
+    path.write_text(
+        json.dumps(
+            {
+                "parameters": {
+                    "radius_m": 10.8e-6,
+                    "field_T": 6e-3,
+                    "mu_r": 5e13,
+                    "mu_perp": 5e13,
+                    "mu_t": 5e13,
+                }
+            }
+        )
+    )
     table = _csv(tmp_path, good)
-    refused(tmp_path, capsys, "--tracks", table, *BASE, "--parameters", str(path),
-            "--field-mT", "11.2", "--infer",
-            expected=("fix the field at 6 mT", "--field-mT gives 11.2 mT", "give one or the other"))  # fmt: skip
+    refused(
+        tmp_path,
+        capsys,
+        "--tracks",
+        table,
+        *BASE,
+        "--parameters",
+        str(path),
+        "--field-mT",
+        "11.2",
+        "--infer",
+        expected=("fix the field at 6 mT", "--field-mT gives 11.2 mT", "give one or the other"),
+    )
 
 
 def test_calibrate_tracks_names_a_recording_it_drops():

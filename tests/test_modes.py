@@ -60,8 +60,10 @@ def test_modes_do_not_depend_on_threads_or_chunks(rollers) -> None:  # type: ign
     assert one.features is not None and two.features is not None
     np.testing.assert_array_equal(one.features, two.features)
     np.testing.assert_array_equal(one.mode, two.mode)
-    again = simulate(CampaignDesign(frequencies_hz=(0.46, 1.5, 2.5), n_per_frequency=120)
-                     .sample(seed=27), n_threads=2)  # fmt: skip
+    again = simulate(
+        CampaignDesign(frequencies_hz=(0.46, 1.5, 2.5), n_per_frequency=120).sample(seed=27),
+        n_threads=2,
+    )
     np.testing.assert_array_equal(one.mode, again.mode)
 
 
@@ -108,8 +110,16 @@ def test_planted_trajectories_through_tracks() -> None:
             for _ in range(15):
                 pos, _ = planted_path(kind, t, f, rng)
                 xy = pos + rng.normal(0, 0.3, pos.shape)
-                tables.append(pd.DataFrame({"frame": np.arange(len(t)), "particle": len(want),
-                                            "x": xy[:, 0], "y": xy[:, 1]}))  # fmt: skip
+                tables.append(
+                    pd.DataFrame(
+                        {
+                            "frame": np.arange(len(t)),
+                            "particle": len(want),
+                            "x": xy[:, 0],
+                            "y": xy[:, 1],
+                        }
+                    )
+                )
                 want.append(mode)
         res = analyze_tracks(pd.concat(tables), TracksSettings(0.04, 1.0, f, n_bootstrap=0))
         got = res.table.set_index("particle").loc[np.arange(len(want)), "mode"].to_numpy()
@@ -129,8 +139,17 @@ def test_mode_table_counts_and_intervals(rollers) -> None:  # type: ignore[no-un
 
 
 def _rows(f: float, label: str, modes: list[str], speed: float = 100.0) -> pd.DataFrame:
-    return pd.DataFrame({"frequency_hz": f, "field_mT": 11.2, "label": label, "mode": modes,
-                         "mean_speed_um_s": speed, "speed_minima": 12, "stops": 10})  # fmt: skip
+    return pd.DataFrame(
+        {
+            "frequency_hz": f,
+            "field_mT": 11.2,
+            "label": label,
+            "mode": modes,
+            "mean_speed_um_s": speed,
+            "speed_minima": 12,
+            "stops": 10,
+        }
+    )
 
 
 def test_verdicts_come_out_either_way() -> None:
@@ -150,10 +169,16 @@ def test_verdicts_come_out_either_way() -> None:
 
 
 def _polygon_status(anomalous_sharp: list[int], regular_sharp: list[int]) -> str:
-    frame = pd.concat([
-        _rows(1.0, "anomalous", ["wavy"] * len(anomalous_sharp)).assign(sharp_turns=anomalous_sharp),
-        _rows(1.0, "regular", ["circular"] * len(regular_sharp)).assign(sharp_turns=regular_sharp),
-    ])  # fmt: skip
+    frame = pd.concat(
+        [
+            _rows(1.0, "anomalous", ["wavy"] * len(anomalous_sharp)).assign(
+                sharp_turns=anomalous_sharp
+            ),
+            _rows(1.0, "regular", ["circular"] * len(regular_sharp)).assign(
+                sharp_turns=regular_sharp
+            ),
+        ]
+    )
     entry = {e["statement"]: e for e in compare_modes(frame)}["regular_circular"]
     return next(p["status"] for p in entry["parts"] if p["part"] == "polygon")
 
@@ -174,8 +199,9 @@ def test_generate_writes_the_mode_outputs(tmp_path) -> None:  # type: ignore[no-
     assert [e["statement"] for e in entries] == list(MODE_STATEMENTS)
     keys = {"model", "statement", "label", "paper", "status", "reason", "parts", "source"}
     assert all(keys <= set(e) for e in entries)
-    assert all(e["status"] in ("agrees", "close", "partly", "differs", "no-statement")
-               for e in entries)  # fmt: skip
+    assert all(
+        e["status"] in ("agrees", "close", "partly", "differs", "no-statement") for e in entries
+    )
     assert (out / "modes.png").stat().st_size > 0
     table = pd.read_csv(out / "modes.csv")
     assert table["total"].sum() == len(rollers)

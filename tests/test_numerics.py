@@ -72,17 +72,21 @@ def test_moment_magnitude_and_electric_speed_are_conserved(scheme, rollers):
     g = RollerParameters().g
     v_e = tr.velocity_m_s - g * tr.moment_Am2[:, :, 2:3] * tr.field_T
     np.testing.assert_allclose(
-        np.linalg.norm(v_e, axis=-1) * 1e6, np.broadcast_to(rollers.v0_um_s[:, None], m.shape),
+        np.linalg.norm(v_e, axis=-1) * 1e6,
+        np.broadcast_to(rollers.v0_um_s[:, None], m.shape),
         rtol=1e-12,
-    )  # fmt: skip
+    )
 
 
 @pytest.mark.parametrize("scheme", ["rk4", "paper"])
 def test_no_field_gives_a_straight_line_at_v0(scheme):
     ic = InitialConditions.from_arrays(
-        frequency_hz=1.0, field_mT=0.0, m0_Am2=[[1e-11, 2e-12, 5e-12]] * 2,
-        v0_um_s=[50.0, 150.0], psi_deg=[20.0, 250.0],
-    )  # fmt: skip
+        frequency_hz=1.0,
+        field_mT=0.0,
+        m0_Am2=[[1e-11, 2e-12, 5e-12]] * 2,
+        v0_um_s=[50.0, 150.0],
+        psi_deg=[20.0, 250.0],
+    )
     settings = SimulationSettings(scheme=scheme, duration_s=3.0)  # type: ignore[arg-type]
     tr = simulate_trajectories(ic, settings=settings)
     psi = np.radians(ic.psi_deg)
@@ -98,9 +102,11 @@ def test_no_field_gives_a_straight_line_at_v0(scheme):
 @pytest.mark.parametrize("scheme", ["rk4", "paper"])
 def test_static_field_rolls_perpendicular_to_the_field(scheme):
     ic = InitialConditions.from_arrays(
-        frequency_hz=0.0, m0_Am2=[[1e-11, 0.0, 0.0]] * 3, v0_um_s=100.0,
+        frequency_hz=0.0,
+        m0_Am2=[[1e-11, 0.0, 0.0]] * 3,
+        v0_um_s=100.0,
         psi_deg=[30.0, 100.0, 200.0],
-    )  # fmt: skip
+    )
     settings = SimulationSettings(scheme=scheme, duration_s=10.0)  # type: ignore[arg-type]
     v = simulate_trajectories(ic, settings=settings).velocity_m_s[:, -1]
     angle = np.degrees(np.arctan2(v[:, 1], v[:, 0]))

@@ -54,8 +54,18 @@ def test_an_unknown_orientation_is_refused():
 
 
 def test_generate_records_the_orientation_in_the_manifest(tmp_path, capsys):
-    args = ("generate", "--preset", "quick", "--frequencies", "1.5", "--n-per-frequency", "200",
-            "--keep-trajectories", "0", "--quiet")  # fmt: skip
+    args = (
+        "generate",
+        "--preset",
+        "quick",
+        "--frequencies",
+        "1.5",
+        "--n-per-frequency",
+        "200",
+        "--keep-trajectories",
+        "0",
+        "--quiet",
+    )
     assert run(*args, "--out", str(tmp_path / "s")) == 0
     assert run(*args, "--orientation", "angles", "--out", str(tmp_path / "a")) == 0
     s, a = load_dataset(tmp_path / "s"), load_dataset(tmp_path / "a")
@@ -66,8 +76,18 @@ def test_generate_records_the_orientation_in_the_manifest(tmp_path, capsys):
     np.testing.assert_allclose(s.rollers["m0_norm_Am2"], a.rollers["m0_norm_Am2"], rtol=1e-12)
     assert not np.allclose(s.rollers["m0_elevation_deg"], a.rollers["m0_elevation_deg"])
     capsys.readouterr()
-    assert run("generate", "--orientation", "angles", "--initial-conditions",
-               "data/example_initial_conditions.csv", "--out", str(tmp_path / "x")) == 2  # fmt: skip
+    assert (
+        run(
+            "generate",
+            "--orientation",
+            "angles",
+            "--initial-conditions",
+            "data/example_initial_conditions.csv",
+            "--out",
+            str(tmp_path / "x"),
+        )
+        == 2
+    )
     assert "--orientation applies to the random design" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 

@@ -122,8 +122,9 @@ def test_elevation_decays_on_the_magnetic_time_scale() -> None:
     logs = []
     for t in times:
         # B(-T) points along (cos ωT, sin ωT)
-        m = norm * np.array([[np.cos(el) * np.cos(omega * t), np.cos(el) * np.sin(omega * t),
-                              np.sin(el)]])  # fmt: skip
+        m = norm * np.array(
+            [[np.cos(el) * np.cos(omega * t), np.cos(el) * np.sin(omega * t), np.sin(el)]]
+        )
         m_on = prealign(_rollers(m.tolist(), f), settings=SimulationSettings(prealign_s=t))
         logs.append(np.log(np.tan(abs(_elevation(m_on)[0]) / 2)))
     slope = np.polyfit(times, logs, 1)[0]
@@ -161,11 +162,17 @@ def test_cli_refuses_a_negative_prealignment(tmp_path: object) -> None:
 
 
 def _curve(k0: int, k1: int, n: int = 10_000) -> pd.DataFrame:
-    return pd.DataFrame({
-        "prealign_s": [0.0, 2.0], "n": [n, n], "anomalous": [k0, k1],
-        "anomalous_pct": [100 * k0 / n, 100 * k1 / n], "anomalous_low_pct": [0.0, 0.0],
-        "anomalous_high_pct": [1.0, 1.0], "mean_abs_elevation_on_deg": [33.0, 10.0],
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "prealign_s": [0.0, 2.0],
+            "n": [n, n],
+            "anomalous": [k0, k1],
+            "anomalous_pct": [100 * k0 / n, 100 * k1 / n],
+            "anomalous_low_pct": [0.0, 0.0],
+            "anomalous_high_pct": [1.0, 1.0],
+            "mean_abs_elevation_on_deg": [33.0, 10.0],
+        }
+    )
 
 
 def test_the_discussions_verdict_comes_out_either_way() -> None:
@@ -190,13 +197,23 @@ def test_the_curve_draws_the_same_rollers_for_every_time() -> None:
 def test_sweep_axis_prealign_s() -> None:
     from mqr_discover.sweep._grid import grid_from_mapping
 
-    grid = grid_from_mapping({"rollers_per_point": 10, "axes": {"prealign_s": [0.0, 0.5]},
-                              "fixed": {"frequency_hz": 1.5}})  # fmt: skip
+    grid = grid_from_mapping(
+        {
+            "rollers_per_point": 10,
+            "axes": {"prealign_s": [0.0, 0.5]},
+            "fixed": {"frequency_hz": 1.5},
+        }
+    )
     points = list(grid.points())
     assert [grid.settings(p).prealign_s for p in points] == [0.0, 0.5]
     with pytest.raises(InputError, match="prealign_s"):
-        grid_from_mapping({"rollers_per_point": 10, "axes": {"prealign_s": [-1.0]},
-                           "fixed": {"frequency_hz": 1.5}})  # fmt: skip
+        grid_from_mapping(
+            {
+                "rollers_per_point": 10,
+                "axes": {"prealign_s": [-1.0]},
+                "fixed": {"frequency_hz": 1.5},
+            }
+        )
 
 
 def test_cli_refuses_a_nan_prealignment(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

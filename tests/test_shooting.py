@@ -25,9 +25,12 @@ def test_the_shooter_gives_the_simulators_positions_to_rounding():
     v = rng.normal(size=(9, 2)) * 60.0
     pos = Shooter(2.0, 11.2, PARAMS, DT, FRAME, N).positions(m, v)
     initial = InitialConditions.from_arrays(
-        frequency_hz=2.0, field_mT=11.2, m0_Am2=m, v0_um_s=np.hypot(v[:, 0], v[:, 1]),
+        frequency_hz=2.0,
+        field_mT=11.2,
+        m0_Am2=m,
+        v0_um_s=np.hypot(v[:, 0], v[:, 1]),
         psi_deg=np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0,
-    )  # fmt: skip
+    )
     settings = SimulationSettings(dt_s=DT, duration_s=(N - 1) * FRAME, sample_interval_s=FRAME)
     reference = simulate_trajectories(initial, PARAMS, settings, trajectory_interval_s=FRAME)
     scale = np.max(np.abs(pos))
@@ -44,7 +47,13 @@ def test_a_candidate_the_step_cannot_integrate_is_inf_not_an_error():
     "change", [{"dt_s": 0.011}, {"dt_s": -1.0}, {"n_frames": 1}, {"frequency_hz": np.inf}]
 )
 def test_a_drive_it_cannot_integrate_is_refused_once(change):
-    kwargs = {"frequency_hz": 1.0, "field_mT": 11.2, "params": PARAMS, "dt_s": DT,
-              "frame_interval_s": FRAME, "n_frames": N} | change  # fmt: skip
+    kwargs = {
+        "frequency_hz": 1.0,
+        "field_mT": 11.2,
+        "params": PARAMS,
+        "dt_s": DT,
+        "frame_interval_s": FRAME,
+        "n_frames": N,
+    } | change
     with pytest.raises(InputError):
         Shooter(**kwargs)

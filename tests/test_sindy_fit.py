@@ -44,8 +44,12 @@ def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(smal
     z, t = small_trajectories
     noisy = add_noise(z, 0.01, np.random.default_rng(0))
     assert np.array_equal(noisy[0][:, 5:], z[0][:, 5:])  # the field stays exact
-    quick = SindySettings(thresholds=(0.03, 0.06, 0.1, 0.2, 0.3), cv_folds=3, formulation="strong",
-                          n_bootstrap=FEW_RESAMPLES)  # fmt: skip
+    quick = SindySettings(
+        thresholds=(0.03, 0.06, 0.1, 0.2, 0.3),
+        cv_folds=3,
+        formulation="strong",
+        n_bootstrap=FEW_RESAMPLES,
+    )
     model = MQRSindy(quick, random_state=0).fit(noisy, t)
     assert model.differentiation_ == "savgol"
     np.testing.assert_allclose(model.noise_estimate_, 0.01, rtol=0.3)
@@ -65,11 +69,13 @@ def test_bad_trajectories_are_rejected(small_trajectories):
         MQRSindy().fit(z, [ti**2 for ti in t])
 
 
-def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, capsys,
-                                                  few_resamples):  # fmt: skip
+def test_fit_sindy_writes_the_files_of_section_7(
+    tiny_sindy_dataset, tmp_path, capsys, few_resamples
+):
     out = tmp_path / "fit"
-    code = run("fit-sindy", "--data", str(tiny_sindy_dataset), "--noise-sweep", "0",
-               "--out", str(out))  # fmt: skip
+    code = run(
+        "fit-sindy", "--data", str(tiny_sindy_dataset), "--noise-sweep", "0", "--out", str(out)
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "support F1" in printed
@@ -89,8 +95,14 @@ def test_fit_sindy_writes_the_files_of_section_7(tiny_sindy_dataset, tmp_path, c
     assert all(len(report["coefficients"][eq]) == len(names) for eq in STATE)
     assert report["truth"]["mx"][names.index("vx mz")] == pytest.approx(1 / 10.8)
     m = report["metrics"]
-    for key in ("support_precision", "support_recall", "support_f1", "coef_rel_error",
-                "rollout_rel_error", "per_equation"):  # fmt: skip
+    for key in (
+        "support_precision",
+        "support_recall",
+        "support_f1",
+        "coef_rel_error",
+        "rollout_rel_error",
+        "per_equation",
+    ):
         assert key in m
     assert m["support_f1"] == 1.0 and m["coef_rel_error"] < 1e-3 and m["rollout_rel_error"] < 1e-2
     assert report["diagnostics"]["condition_number_naive"] is None  # B.dB = 0: singular

@@ -28,8 +28,17 @@ FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
 
 
 #: What a minimal manifest leaves out (docs/file-format.md): the design and the summaries.
-SUMMARIES = ("design", "seed", "n_per_frequency", "n_rollers", "counts", "counts_per_frequency",
-             "frequencies_hz", "fields_mT", "n_trajectories")  # fmt: skip
+SUMMARIES = (
+    "design",
+    "seed",
+    "n_per_frequency",
+    "n_rollers",
+    "counts",
+    "counts_per_frequency",
+    "frequencies_hz",
+    "fields_mT",
+    "n_trajectories",
+)
 
 
 def _corrupt(src: Path, dst: Path, table: str, change) -> Path:
@@ -151,9 +160,14 @@ def independent(tmp_path_factory) -> Path:
     """Small independent data (solve_ivp), unequal mobilities, a manifest stating none."""
     out = tmp_path_factory.mktemp("ind") / "data"
     return write_independent_dataset(
-        out, seed=11, n_per_block=2, duration_s=1.0, frequencies_hz=(0.86, 1.5, 2.75),
-        fields_mT=(6.0, 11.2, 16.0), **UNEQUAL,
-    )  # fmt: skip
+        out,
+        seed=11,
+        n_per_block=2,
+        duration_s=1.0,
+        frequencies_hz=(0.86, 1.5, 2.75),
+        fields_mT=(6.0, 11.2, 16.0),
+        **UNEQUAL,
+    )
 
 
 def test_a_manifest_without_mobilities_is_fitted_unscored_and_the_mobilities_estimated(
@@ -227,8 +241,9 @@ def test_one_roller_per_block_and_coarse_sampling_are_warned_about(tmp_path):
 @pytest.mark.parametrize(
     "option", [["--noise", "1e300"], ["--noise", "10.5"], ["--noise-sweep", "0,1e300"]]
 )
-def test_a_noise_beyond_the_bound_is_refused_before_fitting(tiny_sindy_dataset, tmp_path, capsys,
-                                                             option):  # fmt: skip
+def test_a_noise_beyond_the_bound_is_refused_before_fitting(
+    tiny_sindy_dataset, tmp_path, capsys, option
+):
     """--noise 1e300 overflowed the library into a LinAlgError (an internal error)."""
     out = tmp_path / "fit"
     assert run_cli("fit-sindy", "--data", str(tiny_sindy_dataset), *option, "--out", str(out)) == 2

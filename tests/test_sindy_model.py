@@ -67,12 +67,14 @@ def test_the_initial_state_holds_the_total_velocity_and_a_rollout_from_it_is_exa
     sample is that state, and a model with the true coefficients integrates like it."""
     params = RollerParameters(mu_r=3e13, mu_perp=8e13, mu_t=4e13)
     ic = CampaignDesign(frequencies_hz=(1.5,), fields_mT=(11.2,), n_per_frequency=4).sample(2)
-    traj = simulate_trajectories(ic, params, SimulationSettings(duration_s=1.0),
-                                 trajectory_interval_s=0.005)  # fmt: skip
+    traj = simulate_trajectories(
+        ic, params, SimulationSettings(duration_s=1.0), trajectory_interval_s=0.005
+    )
     scaled = np.array([1e6, 1e6, 1e12, 1e12, 1e12])
     g = scaled_constants(params)["g"]
-    x0 = initial_state(ic.v0_um_s, ic.psi_deg, ic.m0_Am2, frequency_hz=ic.frequency_hz,
-                       field_mT=ic.field_mT, g=g)  # fmt: skip
+    x0 = initial_state(
+        ic.v0_um_s, ic.psi_deg, ic.m0_Am2, frequency_hz=ic.frequency_hz, field_mT=ic.field_mT, g=g
+    )
     np.testing.assert_allclose(x0, traj.data[:, 0, 2:7] * scaled, rtol=1e-9, atol=1e-9)
     full = tensor_exponents(2, 2)
     names = [monomial_name(e) for e in full]
@@ -81,11 +83,17 @@ def test_the_initial_state_holds_the_total_velocity_and_a_rollout_from_it_is_exa
     ref = traj.data[:, :, 2:7] * scaled
     model = MQRSindy.from_coefficients(names, full, coef, ref.reshape(-1, 5).std(axis=0))
     assert model.drift() == pytest.approx(g)
-    naive = np.column_stack([ic.v0_um_s * np.cos(np.radians(ic.psi_deg)),
-                             ic.v0_um_s * np.sin(np.radians(ic.psi_deg)), ic.m0_Am2 * 1e12])  # fmt: skip
+    naive = np.column_stack(
+        [
+            ic.v0_um_s * np.cos(np.radians(ic.psi_deg)),
+            ic.v0_um_s * np.sin(np.radians(ic.psi_deg)),
+            ic.m0_Am2 * 1e12,
+        ]
+    )
     for k in range(len(ic)):
-        start = model.initial_state(ic.v0_um_s[k], ic.psi_deg[k], ic.m0_Am2[k],
-                                    frequency_hz=1.5, field_mT=11.2)  # fmt: skip
+        start = model.initial_state(
+            ic.v0_um_s[k], ic.psi_deg[k], ic.m0_Am2[k], frequency_hz=1.5, field_mT=11.2
+        )
         good = model.simulate(start, traj.t_s, frequency_hz=1.5, field_mT=11.2)
         bad = model.simulate(naive[k], traj.t_s, frequency_hz=1.5, field_mT=11.2)
         err = np.linalg.norm(good - ref[k]) / np.linalg.norm(ref[k])

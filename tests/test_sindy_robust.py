@@ -106,9 +106,10 @@ def test_corrected_statistics_are_unbiased_for_the_clean_ones_and_the_raw_ones_a
 
 def _fake(inclusion: np.ndarray, coef: np.ndarray) -> SimpleNamespace:
     return SimpleNamespace(
-        inclusion_probability_=inclusion, coef_=coef,
+        inclusion_probability_=inclusion,
+        coef_=coef,
         feature_names_=[f"t{j}" for j in range(coef.shape[1])],
-    )  # fmt: skip
+    )
 
 
 def test_an_unstable_support_is_warned_about_and_a_stable_one_is_not():
@@ -139,9 +140,14 @@ def independent(tmp_path_factory) -> Path:
     """Small noise-free independent data (solve_ivp), unequal mobilities, none stated."""
     out = tmp_path_factory.mktemp("robust") / "data"
     return write_independent_dataset(
-        out, seed=11, n_per_block=2, duration_s=1.0, frequencies_hz=(0.86, 1.5, 2.75),
-        fields_mT=(6.0, 11.2, 16.0), **UNEQUAL,
-    )  # fmt: skip
+        out,
+        seed=11,
+        n_per_block=2,
+        duration_s=1.0,
+        frequencies_hz=(0.86, 1.5, 2.75),
+        fields_mT=(6.0, 11.2, 16.0),
+        **UNEQUAL,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -153,8 +159,13 @@ def fitted(independent):
 def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
     model = fitted.model
     stats = model.statistics_
-    args = (stats.gram.sum(0), stats.squares.sum(0), structure(model), stats.col_scale,
-            fitted.estimated.radius_m)  # fmt: skip
+    args = (
+        stats.gram.sum(0),
+        stats.squares.sum(0),
+        structure(model),
+        stats.col_scale,
+        fitted.estimated.radius_m,
+    )
     # coefficients 1e20 times too large hold mobilities beyond any float's exp: "inf" exited
     from mqr_discover.sindy._estimate import MOBILITY_BOUNDS
 
@@ -272,8 +283,7 @@ def test_every_command_takes_threads_defaulting_to_the_usable_cores():
 @pytest.mark.slow
 def test_an_extreme_mobility_ratio_under_ten_percent_noise_is_recovered_and_covered(tmp_path):
     true = {"mu_r": 8e12, "mu_perp": 3.2e14, "mu_t": 1.5e13}  # mu_perp / mu_r = 40
-    data = write_independent_dataset(tmp_path / "d", seed=1, n_per_block=3, duration_s=2.0,
-                                     **true)  # fmt: skip
+    data = write_independent_dataset(tmp_path / "d", seed=1, n_per_block=3, duration_s=2.0, **true)
     fit = fit_sindy(data, noise=0.1, seed=0, truth="none")
     _names, truth = truth_matrix(true_equations(RollerParameters(**true)), fit.feature_names)
     coef = np.zeros_like(truth)

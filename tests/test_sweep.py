@@ -116,13 +116,17 @@ def test_mobility_and_range_axes_reuse_the_blocks_uniforms():
 def test_sweep_rows_equal_generate_of_the_same_rollers(serial_sweep, tmp_path):
     """A second, independent path: ``generate`` with the grid's frequencies and fields."""
     preset = PRESETS["paper"].with_overrides(
-        frequencies_hz=(0.5, 1.5, 2.5), fields_mT=(5.6, 11.2), n_per_frequency=40,
-        duration_s=0.5, keep_per_frequency=0,
-    )  # fmt: skip
+        frequencies_hz=(0.5, 1.5, 2.5),
+        fields_mT=(5.6, 11.2),
+        n_per_frequency=40,
+        duration_s=0.5,
+        keep_per_frequency=0,
+    )
     from reference_model import RollerParameters
 
-    generate(tmp_path / "g", preset, params=RollerParameters(mu_r=4e13, mu_perp=4e13, mu_t=4e13),
-             seed=3)  # fmt: skip
+    generate(
+        tmp_path / "g", preset, params=RollerParameters(mu_r=4e13, mu_perp=4e13, mu_t=4e13), seed=3
+    )
     expected = pd.read_parquet(tmp_path / "g" / "rollers.parquet")
     rows = read_sweep_rollers(serial_sweep)
     rows = rows[rows["mobility"] == 4e13].drop(columns=["point_id", "mobility"])

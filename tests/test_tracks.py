@@ -156,9 +156,16 @@ def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
         rng = np.random.default_rng(100 + seed)
         s = smooth(clean + 0.3 * rng.standard_normal(clean.shape), dt)
         lab = label_track(
-            s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
-            threshold_deg=0.01, n_bootstrap=200, confidence=0.9, rng=rng,
-        )  # fmt: skip
+            s.position_um,
+            s.velocity_um_s,
+            s.window,
+            s.noise_um,
+            dt,
+            threshold_deg=0.01,
+            n_bootstrap=200,
+            confidence=0.9,
+            rng=rng,
+        )
         covered += lab.low_deg <= truth <= lab.high_deg
     assert covered >= binom.ppf(0.001, 40, 0.9)
 
@@ -171,9 +178,16 @@ def test_uncertain_flag_follows_the_noise():
         rng = np.random.default_rng(5)
         s = smooth(clean + sigma * rng.standard_normal(clean.shape), dt)
         lab = label_track(
-            s.position_um, s.velocity_um_s, s.window, s.noise_um, dt,
-            threshold_deg=0.01, n_bootstrap=200, confidence=0.95, rng=rng,
-        )  # fmt: skip
+            s.position_um,
+            s.velocity_um_s,
+            s.window,
+            s.noise_um,
+            dt,
+            threshold_deg=0.01,
+            n_bootstrap=200,
+            confidence=0.95,
+            rng=rng,
+        )
         flags[sigma] = lab.uncertain
         if sigma < 0.01:
             assert lab.label == 1 and lab.mean_turning_deg == pytest.approx(0.013, abs=1e-3)
@@ -285,9 +299,13 @@ def test_a_particle_stuck_in_place_is_straight(noise):
     rng = np.random.default_rng(11)
     n = 100
     table = pd.DataFrame(
-        {"frame": np.arange(n), "particle": 3, "x": 512.3 + noise * rng.standard_normal(n),
-         "y": 500.7 + noise * rng.standard_normal(n)}
-    )  # fmt: skip
+        {
+            "frame": np.arange(n),
+            "particle": 3,
+            "x": 512.3 + noise * rng.standard_normal(n),
+            "y": 500.7 + noise * rng.standard_normal(n),
+        }
+    )
     row = analyze_tracks(table, TracksSettings(0.04, 0.65, 1.0, infer=True)).table.iloc[0]
     assert row["label"] == "straight" and not row["label_uncertain"]
     assert row["mean_turning_deg"] == 0.0
@@ -414,9 +432,14 @@ def test_a_weak_orientation_decision_is_a_warning_with_the_counts():
     initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
     table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
     settings = TracksSettings(
-        0.04, 1.0, 4.0, y_axis="auto", n_bootstrap=0, orientation_particles=4,
+        0.04,
+        1.0,
+        4.0,
+        y_axis="auto",
+        n_bootstrap=0,
+        orientation_particles=4,
         fit=InferSettings(fit_window_s=2.0, n_starts=32),
-    )  # fmt: skip
+    )
     result = analyze_tracks(table, settings)
     assert not result.orientation.determined
     assert any("decided weakly" in w and "converged" in w for w in result.warnings)

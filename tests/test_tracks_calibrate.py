@@ -53,13 +53,24 @@ def tracks_dirs(tmp_path_factory):
     for f in (1.0, 2.0):
         sel = initial.take(np.flatnonzero(initial.frequency_hz == f))
         table = simulate_tracks(
-            sel, frame_interval_s=DT, n_frames=51, noise_um=0.3, pixel_size_um=PIXEL,
-            params=TRUTH, seed=int(10 * f), field_phase_deg=40.0,
-        )  # fmt: skip
+            sel,
+            frame_interval_s=DT,
+            n_frames=51,
+            noise_um=0.3,
+            pixel_size_um=PIXEL,
+            params=TRUTH,
+            seed=int(10 * f),
+            field_phase_deg=40.0,
+        )
         settings = TracksSettings(
-            DT, PIXEL, f, field_phase_deg=40.0, infer=True, n_bootstrap=0,
+            DT,
+            PIXEL,
+            f,
+            field_phase_deg=40.0,
+            infer=True,
+            n_bootstrap=0,
             fit=InferSettings(fit_window_s=2.0, n_starts=64, max_rounds=2),
-        )  # fmt: skip
+        )
         out = root / f"tracks-{f:g}"
         analyze_tracks(table, settings).save(out)
         dirs.append(out)
@@ -90,9 +101,15 @@ def test_calibration_json_feeds_tracks_and_generate(tracks_dirs, tmp_path, capsy
     assert params.mu_perp != params.mu_t
     ic = tmp_path / "ic.csv"
     pd.DataFrame(
-        {"frequency_hz": [1.0], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [2e-12],
-         "v0_um_s": [60.0], "psi_deg": [0.0]}
-    ).to_csv(ic, index=False)  # fmt: skip
+        {
+            "frequency_hz": [1.0],
+            "m0_x_Am2": [1e-11],
+            "m0_y_Am2": [0.0],
+            "m0_z_Am2": [2e-12],
+            "v0_um_s": [60.0],
+            "psi_deg": [0.0],
+        }
+    ).to_csv(ic, index=False)
     gen = ["generate", "--initial-conditions", str(ic), "--duration", "1", "--quiet"]
     assert (
         run(*gen, "--parameters", str(out / "calibration.json"), "--out", str(tmp_path / "g")) == 0
@@ -165,20 +182,42 @@ def test_one_recording_given_twice_is_refused_naming_both(tracks_dirs, tmp_path,
     copy = tmp_path / "copy"
     shutil.copytree(tracks_dirs[0], copy)
     for again in (str(tracks_dirs[0]) + "/", str(copy)):
-        assert run("calibrate", "--tracks", str(tracks_dirs[0]), "--tracks", again, "--quiet",
-                   "--out", str(tmp_path / "never")) == 2  # fmt: skip
+        assert (
+            run(
+                "calibrate",
+                "--tracks",
+                str(tracks_dirs[0]),
+                "--tracks",
+                again,
+                "--quiet",
+                "--out",
+                str(tmp_path / "never"),
+            )
+            == 2
+        )
         line = assert_one_line_error(capsys.readouterr().err, "same positions")
         assert str(tracks_dirs[0]) in line
     assert not (tmp_path / "never").exists()
 
 
-@pytest.mark.parametrize("option", [("--orientation", "angles"), ("--n-per-frequency", "5"),
-                                    ("--fit-field",)])  # fmt: skip
+@pytest.mark.parametrize(
+    "option", [("--orientation", "angles"), ("--n-per-frequency", "5"), ("--fit-field",)]
+)
 def test_options_that_do_not_apply_to_tracks_are_refused(option, tracks_dirs, tmp_path, capsys):
     from malformed import assert_one_line_error
 
-    assert run("calibrate", "--tracks", str(tracks_dirs[0]), *option, "--quiet",
-               "--out", str(tmp_path / "never")) == 2  # fmt: skip
+    assert (
+        run(
+            "calibrate",
+            "--tracks",
+            str(tracks_dirs[0]),
+            *option,
+            "--quiet",
+            "--out",
+            str(tmp_path / "never"),
+        )
+        == 2
+    )
     assert_one_line_error(capsys.readouterr().err, option[0], "does not apply")
 
 
@@ -198,8 +237,19 @@ def test_a_tracks_table_changed_after_it_was_written_is_refused(
     column = "x_um" if table == "positions.parquet" else "noise_um"
     frame[column] = 2 * frame[column]
     frame.to_parquet(copy / table, index=False)
-    assert run("calibrate", "--tracks", str(copy), "--tracks", str(tracks_dirs[1]), "--quiet",
-               "--out", str(tmp_path / "never")) == 2  # fmt: skip
+    assert (
+        run(
+            "calibrate",
+            "--tracks",
+            str(copy),
+            "--tracks",
+            str(tracks_dirs[1]),
+            "--quiet",
+            "--out",
+            str(tmp_path / "never"),
+        )
+        == 2
+    )
     assert_one_line_error(capsys.readouterr().err, table, "changed or damaged")
     assert not (tmp_path / "never").exists()
 
@@ -259,8 +309,10 @@ def test_a_ratio_covariance_symmetric_to_rounding_is_read_as_symmetric(tmp_path)
     from mqr_discover.tracks._calibrate_result import read_ratio_covariance
 
     path = tmp_path / "calibration.json"
-    matrix = [[0.006617325151004506, -4.800441601243271e-06],
-              [-4.8004416006312555e-06, 6.368829155038524e-05]]  # fmt: skip
+    matrix = [
+        [0.006617325151004506, -4.800441601243271e-06],
+        [-4.8004416006312555e-06, 6.368829155038524e-05],
+    ]
     path.write_text(
         json.dumps(
             {

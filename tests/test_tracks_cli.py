@@ -159,8 +159,19 @@ def test_fps_is_the_frame_interval_and_is_given_once(tracks_csv, tmp_path, capsy
     pd.testing.assert_frame_equal(outs["interval"], outs["fps"])
     capsys.readouterr()
     for rate in ([], ["--fps", "25", "--frame-interval-s", "0.04"]):
-        assert run("tracks", "--tracks", str(tracks_csv), *rate, *BASE[2:], "--quiet",
-                   "--out", str(tmp_path / "never")) == 2  # fmt: skip
+        assert (
+            run(
+                "tracks",
+                "--tracks",
+                str(tracks_csv),
+                *rate,
+                *BASE[2:],
+                "--quiet",
+                "--out",
+                str(tmp_path / "never"),
+            )
+            == 2
+        )
         assert "--fps" in capsys.readouterr().err
     assert not (tmp_path / "never").exists()
 

@@ -49,8 +49,21 @@ def test_intruders_leave_the_others_unchanged_and_the_run_succeeds(table, tmp_pa
     plain, mixed = tmp_path / "plain.csv", tmp_path / "mixed.csv"
     table.to_csv(plain, index=False)
     pd.concat([table, _intruders(np.random.default_rng(0))]).to_csv(mixed, index=False)
-    base = ["tracks", "--frame-interval-s", str(DT), "--pixel-size-um", str(PIXEL),
-            "--frequency-hz", "1.5", "--infer", "--fit-window-s", "2", "--bootstrap", "30", "--quiet"]  # fmt: skip
+    base = [
+        "tracks",
+        "--frame-interval-s",
+        str(DT),
+        "--pixel-size-um",
+        str(PIXEL),
+        "--frequency-hz",
+        "1.5",
+        "--infer",
+        "--fit-window-s",
+        "2",
+        "--bootstrap",
+        "30",
+        "--quiet",
+    ]
     assert run(*base, "--tracks", str(plain), "--out", str(tmp_path / "a")) == 0
     assert run(*base, "--tracks", str(mixed), "--out", str(tmp_path / "b")) == 0
     capsys.readouterr()

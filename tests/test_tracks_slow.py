@@ -20,9 +20,13 @@ def test_labels_and_inferred_states_meet_the_targets():
     for f in sorted(set(initial.frequency_hz)):
         sel = np.flatnonzero(initial.frequency_hz == f)
         table = simulate_tracks(
-            initial.take(sel), frame_interval_s=0.04, n_frames=251, noise_um=0.3,
-            pixel_size_um=0.65, seed=int(100 * f),
-        )  # fmt: skip
+            initial.take(sel),
+            frame_interval_s=0.04,
+            n_frames=251,
+            noise_um=0.3,
+            pixel_size_um=0.65,
+            seed=int(100 * f),
+        )
         settings = TracksSettings(0.04, 0.65, float(f), infer=True, n_bootstrap=50)
         parts.append(analyze_tracks(table, settings).table)
     r = pd.concat(parts).set_index("particle").loc[initial.roller_id]

@@ -62,9 +62,16 @@ def video_tracks():
     # positions in the coils' frame (field phase φ at frame 0), seen by a camera turned by α
     # against the coils, in image rows (y down)
     table = simulate_tracks(
-        initial, frame_interval_s=DT, n_frames=N_FRAMES, noise_um=0.0, pixel_size_um=PIXEL_UM,
-        seed=5, field_phase_deg=FIELD_PHASE_DEG, max_first_frame=0, y_axis="up",
-    )  # fmt: skip
+        initial,
+        frame_interval_s=DT,
+        n_frames=N_FRAMES,
+        noise_um=0.0,
+        pixel_size_um=PIXEL_UM,
+        seed=5,
+        field_phase_deg=FIELD_PHASE_DEG,
+        max_first_frame=0,
+        y_axis="up",
+    )
     c, s = np.cos(np.radians(-CAMERA_ROTATION_DEG)), np.sin(np.radians(-CAMERA_ROTATION_DEG))
     table["x"], table["y"] = c * table.x - s * table.y, -(s * table.x + c * table.y)
     # place the rollers inside the small field of view, apart from each other
@@ -91,9 +98,16 @@ def test_trackpy_finds_every_roller(video_tracks):
 def test_labels_fits_and_the_phase_modulo_180_with_orientation_unknown(video_tracks):
     initial, planted, linked = video_tracks
     settings = TracksSettings(
-        DT, PIXEL_UM, FREQUENCY, field_phase_deg="auto", y_axis="auto", infer=True,
-        n_bootstrap=50, orientation_particles=3, fit=InferSettings(fit_window_s=2.0, n_starts=64),
-    )  # fmt: skip
+        DT,
+        PIXEL_UM,
+        FREQUENCY,
+        field_phase_deg="auto",
+        y_axis="auto",
+        infer=True,
+        n_bootstrap=50,
+        orientation_particles=3,
+        fit=InferSettings(fit_window_s=2.0, n_starts=64),
+    )
     result = analyze_tracks(linked, settings)
     o = result.orientation
     assert o.y_axis == "down" and o.y_axis_source == "fitted" and o.determined

@@ -105,8 +105,13 @@ class Dataset:
             str
         )
         if {"mode", "reversals_per_period", "drift_fraction", "total_turning_deg"} <= set(rollers):
-            modes = mode_codes(codes, *(rollers[c].to_numpy(np.float64) for c in (
-                "reversals_per_period", "drift_fraction", "total_turning_deg")))  # fmt: skip
+            modes = mode_codes(
+                codes,
+                *(
+                    rollers[c].to_numpy(np.float64)
+                    for c in ("reversals_per_period", "drift_fraction", "total_turning_deg")
+                ),
+            )
             rollers["mode"] = pd.Categorical.from_codes(modes, categories=list(MODE_NAMES))
         table = count_labels(rollers["field_mT"], rollers["frequency_hz"], codes)
         manifest = dataclasses.replace(

@@ -32,8 +32,15 @@ def utc_now() -> str:
 
 #: Distributions whose versions a manifest records (those that can change a number).
 RECORDED_PACKAGES = (
-    "numpy", "scipy", "numba", "pandas", "pyarrow", "pysindy", "scikit-learn", "skops",
-)  # fmt: skip
+    "numpy",
+    "scipy",
+    "numba",
+    "pandas",
+    "pyarrow",
+    "pysindy",
+    "scikit-learn",
+    "skops",
+)
 
 
 def environment() -> dict[str, str | None]:

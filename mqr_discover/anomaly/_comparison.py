@@ -204,9 +204,12 @@ def compare(
     clf: dict[str, Numbers] = {}
     if classifier is not None:
         clf = classifier_numbers(
-            classifier.held_out, classifier.partial_dependence, classifier.metrics, paper,
+            classifier.held_out,
+            classifier.partial_dependence,
+            classifier.metrics,
+            paper,
             tolerances,
-        )  # fmt: skip
+        )
     texts = paper_texts(paper)
     other = READINGS[1 - READINGS.index(VERDICT_READING)]
     results = []

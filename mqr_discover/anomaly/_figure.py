@@ -44,8 +44,14 @@ def _binned_rates(
     with np.errstate(invalid="ignore", divide="ignore"):
         rate = anomalous / binary
     low, high = fraction_interval(anomalous, binary, 0.68)
-    out: dict[str, NDArray[np.float64]] = {"count": anomalous, "rate": rate, "low": low, "high": high, "n": binary,
-           "n_all": np.bincount(idx, minlength=nb).astype(np.float64)}  # fmt: skip
+    out: dict[str, NDArray[np.float64]] = {
+        "count": anomalous,
+        "rate": rate,
+        "low": low,
+        "high": high,
+        "n": binary,
+        "n_all": np.bincount(idx, minlength=nb).astype(np.float64),
+    }
     if "p_anomalous" in rollers:
         keep = labels != STRAIGHT
         psum = np.bincount(idx[keep], weights=rollers["p_anomalous"].to_numpy()[keep], minlength=nb)
@@ -74,8 +80,9 @@ def _edges(name: str, rollers: pd.DataFrame) -> NDArray[np.float64]:
     return np.linspace(x.min(), x.max(), n + 1)
 
 
-def _rate_axes(ax: Any, name: str, rollers: pd.DataFrame, held_out: pd.DataFrame,
-               pd_result: PartialDependence) -> None:  # fmt: skip
+def _rate_axes(
+    ax: Any, name: str, rollers: pd.DataFrame, held_out: pd.DataFrame, pd_result: PartialDependence
+) -> None:
     """Right-hand axes: simulated rate, partial dependence and held-out predicted rate."""
     edges = _edges(name, rollers)
     centres = (edges[1:] + edges[:-1]) / 2
@@ -85,12 +92,26 @@ def _rate_axes(ax: Any, name: str, rollers: pd.DataFrame, held_out: pd.DataFrame
     held = _binned_rates(_column(held_out, name), held_out, edges)
     # the Wilson interval holds the rate; clipping removes round-off below zero
     yerr = 100 * np.clip([sim["rate"] - sim["low"], sim["high"] - sim["rate"]], 0.0, None)
-    ax.errorbar(centres, 100 * sim["rate"], yerr=yerr, fmt="o", ms=3.5,
-                color=SIM_COLOUR, capsize=2, label="simulated rate")  # fmt: skip
+    ax.errorbar(
+        centres,
+        100 * sim["rate"],
+        yerr=yerr,
+        fmt="o",
+        ms=3.5,
+        color=SIM_COLOUR,
+        capsize=2,
+        label="simulated rate",
+    )
     grid, p = pd_result.one_d[name]
     ax.plot(grid, 100 * p, "-", color=PD_COLOUR, lw=1.8, label="classifier: partial dependence")
-    ax.plot(centres, 100 * held["p_mean"], "x", color=HELD_COLOUR, ms=5,
-            label="classifier: mean p on held-out")  # fmt: skip
+    ax.plot(
+        centres,
+        100 * held["p_mean"],
+        "x",
+        color=HELD_COLOUR,
+        ms=5,
+        label="classifier: mean p on held-out",
+    )
     ax.set_xlabel(FEATURE_LABELS[name])
     ax.set_ylabel("anomalous among non-straight [%]")
     ax.set_ylim(bottom=0)
@@ -106,8 +127,16 @@ def _count_axes(ax: Any, name: str, rollers: pd.DataFrame) -> None:
         width = 0.6 * np.min(np.diff(f)) if len(f) > 1 else 0.2
         ax.bar(f, sim["count"], width=width, color=SIM_COLOUR, alpha=0.8)
         for fi, c, n_all in zip(f, sim["count"], sim["n_all"], strict=True):
-            ax.annotate(f"{100 * c / n_all:.2g}%", (fi, c), ha="center", va="bottom", fontsize=6,
-                        rotation=90, xytext=(0, 2), textcoords="offset points")  # fmt: skip
+            ax.annotate(
+                f"{100 * c / n_all:.2g}%",
+                (fi, c),
+                ha="center",
+                va="bottom",
+                fontsize=6,
+                rotation=90,
+                xytext=(0, 2),
+                textcoords="offset points",
+            )
         ax.set_ylim(top=1.15 * max(float(sim["count"].max()), 1.0))
     else:
         ax.stairs(sim["count"], edges, fill=True, color=SIM_COLOUR, alpha=0.8)
@@ -117,8 +146,13 @@ def _count_axes(ax: Any, name: str, rollers: pd.DataFrame) -> None:
     ax.set_title(title + (" (% of all rollers)" if name == "frequency_hz" else ""), fontsize=9)
 
 
-def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.DataFrame,
-                   pd_result: PartialDependence, threshold_deg: float) -> None:  # fmt: skip
+def _panel_turning(
+    axes: tuple[Any, Any],
+    rollers: pd.DataFrame,
+    held_out: pd.DataFrame,
+    pd_result: PartialDependence,
+    threshold_deg: float,
+) -> None:
     """(a): anomalous count against mean turning angle; classifier's p against it."""
     left, right = axes
     theta = rollers["mean_turning_deg"].to_numpy()
@@ -128,15 +162,18 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
     left.hist(anom, bins=np.linspace(threshold_deg, hi, 40), color=SIM_COLOUR, alpha=0.8)
     left.set_xlabel("mean turning angle θ̄ [deg]")
     left.set_ylabel("anomalous rollers [count]")
-    left.set_title(f"simulation: θ̄ > {threshold_deg:g}° ({n_straight} straight set aside)",
-                   fontsize=9)  # fmt: skip
+    left.set_title(
+        f"simulation: θ̄ > {threshold_deg:g}° ({n_straight} straight set aside)", fontsize=9
+    )
     th = held_out["mean_turning_deg"].to_numpy()
     lo_mag = max(float(-th.min()), 10 * threshold_deg)
     hi_mag = max(float(th.max()), 10 * threshold_deg)
-    edges = np.concatenate((
-        -np.logspace(np.log10(lo_mag), np.log10(threshold_deg), 10),
-        np.logspace(np.log10(threshold_deg), np.log10(hi_mag), 10),
-    ))  # fmt: skip
+    edges = np.concatenate(
+        (
+            -np.logspace(np.log10(lo_mag), np.log10(threshold_deg), 10),
+            np.logspace(np.log10(threshold_deg), np.log10(hi_mag), 10),
+        )
+    )
     edges = np.unique(edges)
     idx = np.clip(np.digitize(th, edges) - 1, 0, len(edges) - 2)
     p = held_out["p_anomalous"].to_numpy()
@@ -150,14 +187,21 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
         0.0,
     )
     right.axvspan(-threshold_deg, threshold_deg, color="0.85", label="straight (set aside)")
-    right.plot(centres, 100 * p_mean, "x-", color=HELD_COLOUR, ms=5,
-               label="classifier: mean p on held-out")  # fmt: skip
+    right.plot(
+        centres, 100 * p_mean, "x-", color=HELD_COLOUR, ms=5, label="classifier: mean p on held-out"
+    )
     if "predicted_anomalous" in held_out:
         flagged = held_out["predicted_anomalous"].to_numpy(np.float64)
         with np.errstate(invalid="ignore", divide="ignore"):
             f_mean = np.bincount(idx, weights=flagged, minlength=nb) / n
-        right.plot(centres, 100 * f_mean, "s--", color=PD_COLOUR, ms=3,
-                   label="classifier: flagged anomalous at threshold")  # fmt: skip
+        right.plot(
+            centres,
+            100 * f_mean,
+            "s--",
+            color=PD_COLOUR,
+            ms=3,
+            label="classifier: flagged anomalous at threshold",
+        )
     right.set_xscale("symlog", linthresh=threshold_deg, linscale=0.5)
     right.set_xlabel("mean turning angle θ̄ [deg] (<0 regular, >0 anomalous)")
     right.set_ylabel("predicted P(anomalous) [%]")
@@ -166,8 +210,9 @@ def _panel_turning(axes: tuple[Any, Any], rollers: pd.DataFrame, held_out: pd.Da
     right.legend(fontsize=6, loc="upper left")
 
 
-def _panel_orientation(axes: tuple[Any, ...], rollers: pd.DataFrame,
-                       pd_result: PartialDependence, fig: Any) -> None:  # fmt: skip
+def _panel_orientation(
+    axes: tuple[Any, ...], rollers: pd.DataFrame, pd_result: PartialDependence, fig: Any
+) -> None:
     """(d): maps over azimuth x elevation: anomalous counts in equal-angle cells (the paper's
     map), the simulated rate in equal-area cells, and the partial dependence."""
     counts_ax, rate_ax, pd_ax = axes
@@ -186,8 +231,9 @@ def _panel_orientation(axes: tuple[Any, ...], rollers: pd.DataFrame,
     vmax = float(np.nanmax([np.nanmax(rate), 100 * np.max(p)]))
     m0 = counts_ax.pcolormesh(az_e, angle_e, k_angle.T, vmin=0, cmap="magma")
     m1 = rate_ax.pcolormesh(az_e, area_e, rate.T, vmin=0, vmax=vmax, cmap="magma")
-    m2 = pd_ax.pcolormesh(g_az, g_el, 100 * np.asarray(p).T, vmin=0, vmax=vmax, cmap="magma",
-                          shading="nearest")  # fmt: skip
+    m2 = pd_ax.pcolormesh(
+        g_az, g_el, 100 * np.asarray(p).T, vmin=0, vmax=vmax, cmap="magma", shading="nearest"
+    )
     for ax, title in (
         (counts_ax, "simulation: anomalous count (30° × 20° cells)"),
         (rate_ax, "simulated rate (equal-area cells)"),
@@ -207,13 +253,24 @@ def _panel_orientation(axes: tuple[Any, ...], rollers: pd.DataFrame,
 
 _PANEL_FEATURE = {"b": "frequency_hz", "c": "m0_norm_pAm2", "e": "v0_um_s", "f": "psi_deg"}
 _PANEL_TITLE = {
-    "a": "(a) mean turning angle", "b": "(b) field frequency", "c": "(c) moment magnitude",
-    "d": "(d) moment orientation", "e": "(e) initial speed", "f": "(f) initial velocity direction",
-}  # fmt: skip
+    "a": "(a) mean turning angle",
+    "b": "(b) field frequency",
+    "c": "(c) moment magnitude",
+    "d": "(d) moment orientation",
+    "e": "(e) initial speed",
+    "f": "(f) initial velocity direction",
+}
 
 
-def _draw(key: str, axes: tuple[Any, ...], fig: Any, rollers: pd.DataFrame,
-          held_out: pd.DataFrame, pd_result: PartialDependence, threshold_deg: float) -> None:  # fmt: skip
+def _draw(
+    key: str,
+    axes: tuple[Any, ...],
+    fig: Any,
+    rollers: pd.DataFrame,
+    held_out: pd.DataFrame,
+    pd_result: PartialDependence,
+    threshold_deg: float,
+) -> None:
     if key == "a":
         _panel_turning((axes[0], axes[1]), rollers, held_out, pd_result, threshold_deg)
     elif key == "d":
@@ -279,8 +336,9 @@ def plot_fig4(
     panels = []
     for key in PANELS:
         wide = key == "d"
-        fig, axes = plt.subplots(1, 3 if wide else 2, figsize=(13 if wide else 9, 3.8),
-                                 layout="constrained")  # fmt: skip
+        fig, axes = plt.subplots(
+            1, 3 if wide else 2, figsize=(13 if wide else 9, 3.8), layout="constrained"
+        )
         fig.suptitle(_PANEL_TITLE[key], fontsize=11, fontweight="bold")
         draw(key, tuple(axes), fig)
         p = path.with_name(f"{path.stem}{key}{path.suffix}")

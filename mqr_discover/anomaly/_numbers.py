@@ -504,7 +504,8 @@ def classifier_numbers(
             "pd_peak_hz": float(grid[int(np.argmax(p))]),
             "pd_peak_pct": 100 * float(p.max()),
             "pd_pct_by_frequency": [
-                {"frequency_hz": float(g), "pct": 100 * float(v)} for g, v in zip(grid, p, strict=True)
+                {"frequency_hz": float(g), "pct": 100 * float(v)}
+                for g, v in zip(grid, p, strict=True)
             ],
         },
         "all_frequencies": {
@@ -538,4 +539,4 @@ def classifier_numbers(
             "pd_gone_above_pAm2": _first_below(g_m, p_m, tol.pd_share_small),
             "pd_share_small": tol.pd_share_small,
         },
-    }  # fmt: skip
+    }

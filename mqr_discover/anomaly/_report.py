@@ -97,10 +97,15 @@ def _sampling(c: Comparison) -> str:
 
 def _main_table(c: Comparison) -> list[str]:
     lines = [
-        _row("statement", "paper", f"simulation, read as {c.statements[0].reading}", "status",
-             "classifier"),
+        _row(
+            "statement",
+            "paper",
+            f"simulation, read as {c.statements[0].reading}",
+            "status",
+            "classifier",
+        ),
         "|---|---|---|---|---|",
-    ]  # fmt: skip
+    ]
     for s in c.statements:
         clf = "–" if s.classifier is None else f"{s.classifier.reason} (**{s.classifier.status}**)"
         lines.append(_row(s.label, s.paper, s.verdict.reason, f"**{s.status}**", clf))
@@ -199,8 +204,11 @@ def _across(comparisons: Sequence[Comparison]) -> list[str]:
         label = comparisons[0][key].label
         lines += ["", f"No model reaches “{label}”:"]
         lines += [f"- {model}: {reason}" for model, reason in reasons.items()]
-    lines += ["", _row("statement", *(c.model for c in comparisons)),
-              "|---|" + "---|" * len(comparisons)]  # fmt: skip
+    lines += [
+        "",
+        _row("statement", *(c.model for c in comparisons)),
+        "|---|" + "---|" * len(comparisons),
+    ]
     for key, statuses in a["statements"].items():
         lines.append(_row(comparisons[0][key].label, *statuses.values()))
     return lines
@@ -217,11 +225,13 @@ def comparison_markdown(
     then, if there are others, every campaign side by side and what they say together."""
     first = comparisons[0]
     if metrics is not None:
-        who = (f"Classifier: the random forest of `model.skops`, evaluated on {metrics['n_test']:,} "
-               f"held-out non-straight rollers (ROC AUC {metrics['roc_auc']:.3f}, average precision "
-               f"{metrics['average_precision']:.3f}); PD = partial dependence (mean predicted rate "
-               "with one feature set to each value); its rates are among non-straight rollers, "
-               "and its column says whether it reproduces the simulated rates.")  # fmt: skip
+        who = (
+            f"Classifier: the random forest of `model.skops`, evaluated on {metrics['n_test']:,} "
+            f"held-out non-straight rollers (ROC AUC {metrics['roc_auc']:.3f}, average precision "
+            f"{metrics['average_precision']:.3f}); PD = partial dependence (mean predicted rate "
+            "with one feature set to each value); its rates are among non-straight rollers, "
+            "and its column says whether it reproduces the simulated rates."
+        )
     else:
         who = "No classifier: the simulation alone."
     lines = [
@@ -241,7 +251,7 @@ def comparison_markdown(
         "",
         *_band_table(comparisons),
         "",
-    ]  # fmt: skip
+    ]
     if len(comparisons) > 1:
         lines += [*_models_table(comparisons), "", *_across(comparisons), ""]
     lines += [

@@ -97,8 +97,9 @@ def _fmt(x: Any, spec: str = ".2f") -> str:
     return format(x, spec)
 
 
-def _rate_part(name: str, pct: float, z: float, rel: float, paper_pct: float, tol: Tolerances,
-               what: str) -> Part:  # fmt: skip
+def _rate_part(
+    name: str, pct: float, z: float, rel: float, paper_pct: float, tol: Tolerances, what: str
+) -> Part:
     """``agrees`` within sampling noise, ``close`` within ``relative_close``, else ``differs``."""
     head = f"{what} {pct:.2f} % against the paper's {paper_pct:.3g} %"
     if abs(z) <= tol.z_noise:
@@ -114,8 +115,9 @@ def _rate_part(name: str, pct: float, z: float, rel: float, paper_pct: float, to
     )
 
 
-def _range_part(name: str, value: float | None, interval: list[float | None],
-                lo: float, hi: float, what: str) -> Part:  # fmt: skip
+def _range_part(
+    name: str, value: float | None, interval: list[float | None], lo: float, hi: float, what: str
+) -> Part:
     """``agrees`` inside [lo, hi], ``close`` if the interval reaches it, else ``differs``."""
     if value is None or not np.isfinite(value):
         return Part(name, "differs", f"{what} not measurable")
@@ -134,9 +136,16 @@ def _range_part(name: str, value: float | None, interval: list[float | None],
 def overall(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Verdict:
     """The anomalous fraction (counts over all rollers: both readings are one)."""
     return Verdict.of(
-        _rate_part("fraction", c["pct"], c["z_vs_paper"], c["relative_difference"],
-                   c["paper_pct"], tol, f"{c['n_anomalous']:,} of {c['n']:,} anomalous:")
-    )  # fmt: skip
+        _rate_part(
+            "fraction",
+            c["pct"],
+            c["z_vs_paper"],
+            c["relative_difference"],
+            c["paper_pct"],
+            tol,
+            f"{c['n_anomalous']:,} of {c['n']:,} anomalous:",
+        )
+    )
 
 
 def peak(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Verdict:
@@ -152,13 +161,28 @@ def peak(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Ver
     elif np.isclose(f, f0):
         loc = Part("location", "agrees", f"{what} at {f0:g} Hz, as in the paper")
     elif abs(z) <= tol.z_noise:
-        loc = Part("location", "close", f"{what} at {f:g} Hz, {f0:g} Hz within sampling noise of "
-                   f"it ({c['pct_at_paper_peak']:.2f} %, z = {z:+.1f})")  # fmt: skip
+        loc = Part(
+            "location",
+            "close",
+            f"{what} at {f:g} Hz, {f0:g} Hz within sampling noise of "
+            f"it ({c['pct_at_paper_peak']:.2f} %, z = {z:+.1f})",
+        )
     else:
-        loc = Part("location", "differs", f"{what} at {f:g} Hz, above {f0:g} Hz "
-                   f"({c['pct_at_paper_peak']:.2f} %) beyond sampling noise (z = {z:+.1f})")  # fmt: skip
-    rate = _rate_part("rate", p["pct"], p["z_vs_paper"], p["relative_difference"],
-                      c["paper_peak_pct"], tol, f"there {p['n_anomalous']:,} of {p['n']:,}:")  # fmt: skip
+        loc = Part(
+            "location",
+            "differs",
+            f"{what} at {f:g} Hz, above {f0:g} Hz "
+            f"({c['pct_at_paper_peak']:.2f} %) beyond sampling noise (z = {z:+.1f})",
+        )
+    rate = _rate_part(
+        "rate",
+        p["pct"],
+        p["z_vs_paper"],
+        p["relative_difference"],
+        c["paper_peak_pct"],
+        tol,
+        f"there {p['n_anomalous']:,} of {p['n']:,}:",
+    )
     return Verdict.of(loc, rate)
 
 
@@ -173,16 +197,23 @@ def all_frequencies(c: Numbers, paper: PaperReported, tol: Tolerances, reading: 
         )
         every = Part("every frequency", "differs", f"none at {listed}")
     else:
-        every = Part("every frequency", "agrees", f"anomalous rollers at all {c['n_frequencies']} "
-                     f"frequencies, fewest at {c['fewest_hz']:g} Hz ({c['fewest_n_anomalous']}, "
-                     f"{c['fewest_pct']:.3f} %)")  # fmt: skip
+        every = Part(
+            "every frequency",
+            "agrees",
+            f"anomalous rollers at all {c['n_frequencies']} "
+            f"frequencies, fewest at {c['fewest_hz']:g} Hz ({c['fewest_n_anomalous']}, "
+            f"{c['fewest_pct']:.3f} %)",
+        )
     lo, hi = c["frequency_range_hz"]
     p_lo, p_hi = c["paper_frequency_range_hz"]
     if c["covers_paper_range"]:
         span = Part("range", "agrees", f"over {lo:g}–{hi:g} Hz")
     else:
-        span = Part("range", "partly", f"the campaign spans {lo:g}–{hi:g} Hz, the paper "
-                    f"{p_lo:g}–{p_hi:g} Hz")  # fmt: skip
+        span = Part(
+            "range",
+            "partly",
+            f"the campaign spans {lo:g}–{hi:g} Hz, the paper {p_lo:g}–{p_hi:g} Hz",
+        )
     return Verdict.of(every, span)
 
 
@@ -193,11 +224,15 @@ def elevation(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -
     lo, hi = c["paper_fold_range"]
     r = c[reading]
     if reading == "counts":
-        what = (f"{c['n_anomalous_high']:,} anomalous at |el| > {thr:g}° against "
-                f"{c['n_anomalous_low']:,} at ≤ {thr:g}° (per degree of elevation)")  # fmt: skip
+        what = (
+            f"{c['n_anomalous_high']:,} anomalous at |el| > {thr:g}° against "
+            f"{c['n_anomalous_low']:,} at ≤ {thr:g}° (per degree of elevation)"
+        )
     else:
-        what = (f"rate at |el| > {thr:g}° {100 * c['n_anomalous_high'] / max(c['n_high'], 1):.2f} % "
-                f"against {100 * c['n_anomalous_low'] / max(c['n_low'], 1):.2f} %")  # fmt: skip
+        what = (
+            f"rate at |el| > {thr:g}° {100 * c['n_anomalous_high'] / max(c['n_high'], 1):.2f} % "
+            f"against {100 * c['n_anomalous_low'] / max(c['n_low'], 1):.2f} %"
+        )
     text = f"{what}: {r['ratio']:.2f}× (z = {r['z']:+.1f})"
     if r["z"] > tol.z_noise:
         increase = Part("increase", "agrees", f"{text}, higher beyond sampling noise")
@@ -208,8 +243,14 @@ def elevation(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -
     cells = r["cells"]
     kind = "anomalous counts in angle cells" if reading == "counts" else "rates in equal-area cells"
     grid = "" if cells["grid"] is None else f" ({cells['grid'][0]}×{cells['grid'][1]})"
-    fold = _range_part("fold", cells["max_over_min"], cells["max_over_min_interval"], lo, hi,
-                       f"map of {kind}{grid}, max/min")  # fmt: skip
+    fold = _range_part(
+        "fold",
+        cells["max_over_min"],
+        cells["max_over_min_interval"],
+        lo,
+        hi,
+        f"map of {kind}{grid}, max/min",
+    )
     return Verdict.of(increase, fold)
 
 
@@ -223,10 +264,14 @@ def speed(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> Ve
     trend = _trend(r["z"], tol)
     status = "agrees" if trend == paper.speed_trend else "differs"
     return Verdict.of(
-        Part("trend", status, f"{trend}: the fastest {100 * share:g} % of the speeds "
-             f"{_fmt(r['ratio'], '.1f')}× the slowest in {reading} (z = {r['z']:+.1f}; Spearman ρ "
-             f"of {len(c['bins'])} bins {_fmt(r['spearman_binned'])})")
-    )  # fmt: skip
+        Part(
+            "trend",
+            status,
+            f"{trend}: the fastest {100 * share:g} % of the speeds "
+            f"{_fmt(r['ratio'], '.1f')}× the slowest in {reading} (z = {r['z']:+.1f}; Spearman ρ "
+            f"of {len(c['bins'])} bins {_fmt(r['spearman_binned'])})",
+        )
+    )
 
 
 def _flat(c: Numbers, reading: str, tol: Tolerances, name: str) -> tuple[str, str]:
@@ -262,8 +307,10 @@ def relative_azimuth(c: Numbers, paper: PaperReported, tol: Tolerances, reading:
     if abs(z) <= tol.z_noise:
         why = f"no dependence beyond sampling noise (z = {z:+.1f})"
     else:
-        why = (f"a dependence the paper's marginal panels cannot show: a moment within 45° of "
-               f"the velocity axis {ratio:.2f}× the rate of one across it (z = {z:+.1f})")  # fmt: skip
+        why = (
+            f"a dependence the paper's marginal panels cannot show: a moment within 45° of "
+            f"the velocity axis {ratio:.2f}× the rate of one across it (z = {z:+.1f})"
+        )
     return Verdict.of(Part("relative azimuth", NO_STATEMENT, why))
 
 
@@ -273,8 +320,10 @@ def moment(c: Numbers, paper: PaperReported, tol: Tolerances, reading: str) -> V
     a, b, f = c[reading]["low_pAm2"], c[reading]["high_pAm2"], tol.moment_factor
     if a is None:
         return Verdict.of(Part("range", "differs", "no anomalous rollers"))
-    head = (f"{100 * c['mass']:g} % of the anomalous {'rollers' if reading == 'counts' else 'rate'} "
-            f"within {a:.2f}–{b:.1f} pA m², the paper's {lo:g}–{hi:g} pA m²")  # fmt: skip
+    head = (
+        f"{100 * c['mass']:g} % of the anomalous {'rollers' if reading == 'counts' else 'rate'} "
+        f"within {a:.2f}–{b:.1f} pA m², the paper's {lo:g}–{hi:g} pA m²"
+    )
     ends = []
     low_ok, high_ok = lo / f <= a <= lo * f, hi / f <= b <= hi * f
     if not low_ok:
@@ -313,49 +362,93 @@ def classifier_verdict(
         mean_p = clf["mean_p_pct_held_out"] / 100
         z = float((mean_p - prev) / np.sqrt(prev * (1 - prev) / n)) if 0 < prev < 1 else 0.0
         status = "agrees" if abs(z) <= tol.z_noise else "differs"
-        return Verdict.of(Part("mean p", status, f"mean p {100 * mean_p:.2f} % on {n:,} held-out "
-                               f"rollers, simulated {100 * prev:.2f} % (z = {z:+.1f})"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "mean p",
+                status,
+                f"mean p {100 * mean_p:.2f} % on {n:,} held-out "
+                f"rollers, simulated {100 * prev:.2f} % (z = {z:+.1f})",
+            )
+        )
     if key == "peak":
         g, f = clf["pd_peak_hz"], sim["rates"]["peak_hz"]
         status = "agrees" if np.isclose(g, f) else "differs"
-        return Verdict.of(Part("PD peak", status, f"partial dependence peaks at {g:g} Hz "
-                               f"({clf['pd_peak_pct']:.2f} %), the simulated rate at {f:g} Hz"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "PD peak",
+                status,
+                f"partial dependence peaks at {g:g} Hz "
+                f"({clf['pd_peak_pct']:.2f} %), the simulated rate at {f:g} Hz",
+            )
+        )
     if key == "all_frequencies":
         status = "agrees" if clf["pd_min_pct"] > 0 else "differs"
-        return Verdict.of(Part("PD > 0", status, f"PD lowest {clf['pd_min_pct']:.3f} % at "
-                               f"{clf['pd_min_hz']:g} Hz"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "PD > 0", status, f"PD lowest {clf['pd_min_pct']:.3f} % at {clf['pd_min_hz']:g} Hz"
+            )
+        )
     if key == "elevation":
         sim_up = sim["rates"]["z"] > tol.z_noise
         status = "agrees" if (clf["pd_ratio"] > 1) == sim_up else "differs"
-        return Verdict.of(Part("PD ratio", status, f"PD {_fmt(clf['pd_ratio'])}× at |el| > "
-                               f"{sim['threshold_deg']:g}°, {_fmt(clf['pd_ratio_vs_in_plane'])}× "
-                               f"against |el| < {sim['in_plane_deg']:g}°; held-out mean p "
-                               f"{_fmt(clf['held_out_ratio'])}×"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "PD ratio",
+                status,
+                f"PD {_fmt(clf['pd_ratio'])}× at |el| > "
+                f"{sim['threshold_deg']:g}°, {_fmt(clf['pd_ratio_vs_in_plane'])}× "
+                f"against |el| < {sim['in_plane_deg']:g}°; held-out mean p "
+                f"{_fmt(clf['held_out_ratio'])}×",
+            )
+        )
     if key == "speed":
         rises = clf["pd_ratio"] >= tol.pd_fold_rising
         status = "agrees" if rises == (_trend(sim["rates"]["z"], tol) == "rises") else "differs"
-        return Verdict.of(Part("PD trend", status, f"PD {'rises' if rises else 'does not rise'}: "
-                               f"{_fmt(clf['pd_ratio'], '.1f')}× from the slowest to the fastest "
-                               f"speeds (Spearman ρ {_fmt(clf['pd_spearman'])})"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "PD trend",
+                status,
+                f"PD {'rises' if rises else 'does not rise'}: "
+                f"{_fmt(clf['pd_ratio'], '.1f')}× from the slowest to the fastest "
+                f"speeds (Spearman ρ {_fmt(clf['pd_spearman'])})",
+            )
+        )
     if key in ("direction", "azimuth"):
         share = clf["importance_share"]
         ignores = share <= tol.importance_flat
         name = "ψ" if key == "direction" else "the azimuth"
         sim_flat = sim["rates"]["p_value"] >= tol.alpha_flat
         status = "agrees" if ignores == sim_flat else "differs"
-        return Verdict.of(Part("importance", status, f"the classifier "
-                               f"{'ignores' if ignores else 'uses'} {name} (importance "
-                               f"{100 * share:.1f} % of the largest; PD range "
-                               f"{_fmt(100 * clf['pd_relative_range'], '.0f')} % of its mean)"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "importance",
+                status,
+                f"the classifier "
+                f"{'ignores' if ignores else 'uses'} {name} (importance "
+                f"{100 * share:.1f} % of the largest; PD range "
+                f"{_fmt(100 * clf['pd_relative_range'], '.0f')} % of its mean)",
+            )
+        )
     if key == "relative_azimuth":
-        return Verdict.of(Part("held-out", NO_STATEMENT, "held-out mean p along/across "
-                               f"{_fmt(clf['held_out_ratio_along_vs_across'])}×"))  # fmt: skip
+        return Verdict.of(
+            Part(
+                "held-out",
+                NO_STATEMENT,
+                f"held-out mean p along/across {_fmt(clf['held_out_ratio_along_vs_across'])}×",
+            )
+        )
     gone, end, f = clf["pd_gone_above_pAm2"], sim["rates"]["high_pAm2"], tol.moment_factor
     status = (
         "agrees"
         if gone is not None and end is not None and end / f <= gone <= end * f
         else "differs"
     )
-    return Verdict.of(Part("PD range", status, f"PD peaks at {clf['pd_peak_pAm2']:.1f} pA m², "
-                           f"below {100 * clf['pd_share_small']:g} % of its peak above "
-                           f"{_fmt(gone, '.1f')} pA m² (the simulated rate's end {_fmt(end, '.1f')})"))  # fmt: skip
+    return Verdict.of(
+        Part(
+            "PD range",
+            status,
+            f"PD peaks at {clf['pd_peak_pAm2']:.1f} pA m², "
+            f"below {100 * clf['pd_share_small']:g} % of its peak above "
+            f"{_fmt(gone, '.1f')} pA m² (the simulated rate's end {_fmt(end, '.1f')})",
+        )
+    )

@@ -124,7 +124,7 @@ def fisher_information(objective: CRNObjective, x: FloatArray, step: float) -> F
         eps = 0.5 / (n_sim * len(g.frequencies_hz))
         p = min(max(p0[k], eps), 1 - eps)
         weight[k] = n / (p * (1 - p))
-    return (jac.T * weight) @ jac  # type: ignore[no-any-return]
+    return (jac.T * weight) @ jac
 
 
 def combination_name(names: tuple[str, ...], v: FloatArray) -> str:

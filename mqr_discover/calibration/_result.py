@@ -96,7 +96,7 @@ class CalibrationResult:
         tell apart from the best one.
         """
         keep = self.evaluated_objective <= self.best.objective + PROFILE_THRESHOLD
-        return self.evaluated_x[keep]  # type: ignore[no-any-return]
+        return self.evaluated_x[keep]
 
     def parameter_range(self, j: int) -> tuple[float, float]:
         """95 % range of free parameter ``j`` [SI]: its profile interval joined with the range of
@@ -268,7 +268,7 @@ class CalibrationResult:
             "n_rollers_simulated": self.n_rollers_simulated,
             "command": self.command,
         }
-        return to_jsonable(payload)  # type: ignore[no-any-return]
+        return to_jsonable(payload)
 
     def plot_data(self) -> CalibrationPlot:
         """What ``calibration.png`` shows."""

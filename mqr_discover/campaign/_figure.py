@@ -81,13 +81,31 @@ def plot_example_trajectories(
                 bar = _scale_bar_length(extent)
                 x1 = col + 0.95
                 ax.plot([x1 - bar * scale, x1], [-r - 0.93] * 2, color="k", lw=1.2)
-                ax.text(x1 - 0.5 * bar * scale, -r - 0.92, f"{bar:g} µm", ha="center",
-                        va="bottom", fontsize=6)  # fmt: skip
+                ax.text(
+                    x1 - 0.5 * bar * scale,
+                    -r - 0.92,
+                    f"{bar:g} µm",
+                    ha="center",
+                    va="bottom",
+                    fontsize=6,
+                )
                 v0 = info.loc[rid, "v0_um_s"]
-                ax.text(col + 0.5, -r - 0.02, f"#{rid}  v0={v0:.0f} µm/s", ha="center",
-                        va="top", fontsize=6)  # fmt: skip
+                ax.text(
+                    col + 0.5,
+                    -r - 0.02,
+                    f"#{rid}  v0={v0:.0f} µm/s",
+                    ha="center",
+                    va="top",
+                    fontsize=6,
+                )
     for li, label in enumerate(labels):
-        ax.text(li * max_per_label + 0.02, 0.05, f"{label} ({'CW' if label == 'regular' else 'CCW'})",
-                fontsize=9, weight="bold", va="bottom")  # fmt: skip
+        ax.text(
+            li * max_per_label + 0.02,
+            0.05,
+            f"{label} ({'CW' if label == 'regular' else 'CCW'})",
+            fontsize=9,
+            weight="bold",
+            va="bottom",
+        )
     fig.suptitle("Simulated MQR trajectories in a CW rotating field (dot: start)", fontsize=10)
     fig.savefig(path, dpi=130, pil_kwargs={"compress_level": 1})  # fast: the PNG is a preview

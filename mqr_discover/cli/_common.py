@@ -49,8 +49,11 @@ def seed_option(help: str) -> Callable[[F], F]:
 
 #: Environment variables that set the thread pools of BLAS and OpenMP libraries when they load.
 THREAD_VARIABLES = (
-    "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-)  # fmt: skip
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+)
 
 
 def usable_cores() -> int:

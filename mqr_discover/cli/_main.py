@@ -51,8 +51,15 @@ def cli() -> None:
 
 
 for _command in (
-    generate, relabel, fit_sindy, predict_anomaly, calibrate, tracks, sweep, explain,
-):  # fmt: skip
+    generate,
+    relabel,
+    fit_sindy,
+    predict_anomaly,
+    calibrate,
+    tracks,
+    sweep,
+    explain,
+):
     cli.add_command(_command)
 
 

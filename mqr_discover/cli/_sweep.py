@@ -77,8 +77,9 @@ def sweep(**opts: Any) -> None:
             command=command_line(),
         )
     except KeyboardInterrupt as exc:
-        click.echo(f"mqr-discover: interrupted; {stop_note(getattr(exc, '__notes__', None))}",
-                   err=True)  # fmt: skip
+        click.echo(
+            f"mqr-discover: interrupted; {stop_note(getattr(exc, '__notes__', None))}", err=True
+        )
         sys.exit(130)
     except Terminated as exc:
         exc.outcome = stop_note(getattr(exc, "__notes__", None))

@@ -38,9 +38,16 @@ def _draw(ax: Axes, curves: CollapseCurves, min_n: int, names: tuple[str, ...]) 
         r = 100 * rate[i, ok]
         ax.errorbar(
             # the Wilson interval holds the rate; clipping removes round-off below zero
-            centres[ok], r, yerr=np.clip([r - 100 * low[i, ok], 100 * high[i, ok] - r], 0, None),
-            color=colour, marker=marker, ms=3, lw=0.6, elinewidth=0.5, alpha=0.7,
-        )  # fmt: skip
+            centres[ok],
+            r,
+            yerr=np.clip([r - 100 * low[i, ok], 100 * high[i, ok] - r], 0, None),
+            color=colour,
+            marker=marker,
+            ms=3,
+            lw=0.6,
+            elinewidth=0.5,
+            alpha=0.7,
+        )
     ax.set_xscale("log")
     ax.set_ylabel("anomalous rate [%] (68 % Wilson interval)")
     for k, (d, b0) in enumerate(combos):

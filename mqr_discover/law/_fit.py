@@ -83,8 +83,9 @@ class Problem:
         mu_r = params.mu_r * MU_SCALE
         natural = np.array([1.0, mu_r, mu_r, mu_r * 10.0, 1.0])
         phase_free = tuple(g for g, r in enumerate(recordings) if r.phase_fitted)
-        prob = cls(recordings, particles, owner, params.radius_m * UM_PER_M, mu_r, natural,
-                   phase_free, [])  # fmt: skip
+        prob = cls(
+            recordings, particles, owner, params.radius_m * UM_PER_M, mu_r, natural, phase_free, []
+        )
         q = prob.start(params)
         margin = np.abs(prob.coefficients(q)[0]) * 1.5 + np.array(
             [0.0, 2.0 * mu_r, 2.0 * mu_r, 20.0 * mu_r, 2.0]
@@ -93,8 +94,9 @@ class Problem:
             thetas = np.array([p.theta for p in r.particles])
             m_norm = 2.0 * np.linalg.norm(thetas[:, :3], axis=1)
             v0 = 1.5 * np.hypot(thetas[:, 3], thetas[:, 4])
-            bound = float(np.max(rotation_bound(m_norm, v0, margin, 2.0 * prob.g(q),
-                                                r.drive.field_mT)))  # fmt: skip
+            bound = float(
+                np.max(rotation_bound(m_norm, v0, margin, 2.0 * prob.g(q), r.drive.field_mT))
+            )
             prob.steps.append(law_step(r.drive.frame_interval_s, MAX_DT_S, bound))
         return prob
 
@@ -132,10 +134,16 @@ class Problem:
         ff = to_field_frame(thetas, phases)
         with np.errstate(all="ignore"):
             pos = law_positions(
-                ff[:, 0:3], ff[:, 3:5], coef, g, frequency_hz=drive.frequency_hz,
-                field_mT=drive.field_mT, dt_s=self.steps[g_index],
-                frame_interval_s=drive.frame_interval_s, n_frames=span,
-            )  # fmt: skip
+                ff[:, 0:3],
+                ff[:, 3:5],
+                coef,
+                g,
+                frequency_hz=drive.frequency_hz,
+                field_mT=drive.field_mT,
+                dt_s=self.steps[g_index],
+                frame_interval_s=drive.frame_interval_s,
+                n_frames=span,
+            )
             return turn(pos, -phases)
 
     def phases(self, idx: NDArray[np.int64], q: FloatArray) -> FloatArray:
@@ -153,7 +161,7 @@ def _weighted(p: JointParticle, model: FloatArray, span: int) -> FloatArray:
         diff -= diff.mean(axis=1, keepdims=True)
         out = diff.reshape(diff.shape[0], -1) / p.noise_um
     out[~np.isfinite(out).all(axis=1)] = np.inf
-    return out  # type: ignore[no-any-return]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,8 +242,9 @@ class Evaluator:
                     dq[j] += d
                     shifted.append((prob.simulate(g, th, ph, dq, span), d))
                 elif j == N_COEF + g:
-                    shifted.append((prob.simulate(g, th, ph + PHASE_STEP_DEG, q, span),
-                                    PHASE_STEP_DEG))  # fmt: skip
+                    shifted.append(
+                        (prob.simulate(g, th, ph + PHASE_STEP_DEG, q, span), PHASE_STEP_DEG)
+                    )
                 else:
                     shifted.append((None, 1.0))
             for n, i in enumerate(idx):
@@ -413,9 +422,17 @@ def _solution(
     n = int(np.sum(ev.n_residuals()))
     dof = n - (STATE_DIM + PROFILED_DIM) * len(chi_list) - nf
     return Solution(
-        law, q.copy(), thetas.copy(), free, each, float(np.sum(chi_list)), n, dof,
-        np.asarray(np.linalg.pinv(s), dtype=np.float64), n_iter,
-    )  # fmt: skip
+        law,
+        q.copy(),
+        thetas.copy(),
+        free,
+        each,
+        float(np.sum(chi_list)),
+        n,
+        dof,
+        np.asarray(np.linalg.pinv(s), dtype=np.float64),
+        n_iter,
+    )
 
 
 class Clock:

@@ -117,8 +117,9 @@ def fit_moment_law(
         windows = [Evaluator(prob, use, fraction) for fraction in fractions]
         if attempt == 0:
             q, thetas = _paper_rounds(prob, use, fractions, q, thetas, settings, clock, say)
-        sol = fit_law(windows[-1], PAPER_LAW, q, thetas, max_iter=settings.max_iterations,
-                      deadline=clock)  # fmt: skip
+        sol = fit_law(
+            windows[-1], PAPER_LAW, q, thetas, max_iter=settings.max_iterations, deadline=clock
+        )
         q, thetas = sol.q, sol.thetas
         ev = windows[-1]
         say(f"paper's law, every particle: chi2/dof {sol.chi2_per_dof:.4g}")
@@ -134,8 +135,16 @@ def fit_moment_law(
             break
         say(f"{int(bad.sum())} particle(s) fitted again from random starts")
         rng = np.random.default_rng(np.random.SeedSequence([settings.seed, attempt]))
-        thetas = refit(prob, final.law, final.q, final.thetas, np.flatnonzero(bad), fractions,
-                       settings.n_starts, rng)  # fmt: skip
+        thetas = refit(
+            prob,
+            final.law,
+            final.q,
+            final.thetas,
+            np.flatnonzero(bad),
+            fractions,
+            settings.n_starts,
+            rng,
+        )
         ratio = _per_dof(fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False), ev)
         median = float(np.nanmedian(ratio[use]))
         still = use & (ratio > settings.outlier_factor * max(median, 1.0))
@@ -170,8 +179,17 @@ def fit_moment_law(
             f"time budget of {settings.max_seconds:g} s exceeded: the selection stopped where "
             "it had got to"
         )
-    return _result(prob, selector, selected, use, left_out, settings, warnings,
-                   time.perf_counter() - start_time, command)  # fmt: skip
+    return _result(
+        prob,
+        selector,
+        selected,
+        use,
+        left_out,
+        settings,
+        warnings,
+        time.perf_counter() - start_time,
+        command,
+    )
 
 
 def _paper_rounds(
@@ -199,14 +217,26 @@ def _paper_rounds(
             informing = use & (ratio <= INLIER_FACTOR**2)
             if informing.sum() < 3:
                 informing = use & (ratio <= np.sort(ratio[use])[min(int(use.sum()), 6) - 1])
-            sol = fit_law(Evaluator(prob, informing, fraction), PAPER_LAW, q, thetas,
-                          max_iter=settings.max_iterations, deadline=clock)  # fmt: skip
+            sol = fit_law(
+                Evaluator(prob, informing, fraction),
+                PAPER_LAW,
+                q,
+                thetas,
+                max_iter=settings.max_iterations,
+                deadline=clock,
+            )
             moved = max(abs(sol.q[0] - q[0]), abs(sol.q[1] - q[1]) / prob.mu_r)
             q, thetas = sol.q, sol.thetas
             rest = use & ~informing
             if rest.any():  # their states follow the new ratios
-                thetas = fit_law(Evaluator(prob, rest, fraction), PAPER_LAW, q, thetas,
-                                 max_iter=settings.max_iterations, shared=False).thetas  # fmt: skip
+                thetas = fit_law(
+                    Evaluator(prob, rest, fraction),
+                    PAPER_LAW,
+                    q,
+                    thetas,
+                    max_iter=settings.max_iterations,
+                    shared=False,
+                ).thetas
             ratio = _ratio_each(ev, q, thetas)
             bad = np.flatnonzero(use & (ratio > INLIER_FACTOR**2))
             say(
@@ -217,8 +247,9 @@ def _paper_rounds(
             if len(bad) > MAX_REFIT_FRACTION * use.sum():
                 break  # most particles unfitted: the law, not their basins (the selection says)
             if len(bad) and not clock():
-                thetas = refit(prob, PAPER_LAW, q, thetas, bad, fractions[: k + 1],
-                               settings.n_starts, rng)  # fmt: skip
+                thetas = refit(
+                    prob, PAPER_LAW, q, thetas, bad, fractions[: k + 1], settings.n_starts, rng
+                )
             key = tuple(np.flatnonzero(informing).tolist())
             if (moved < RATIO_TOLERANCE and key == previous) or clock():
                 break
@@ -237,7 +268,7 @@ def _ratio_each(ev: Evaluator, q: np.ndarray, thetas: np.ndarray) -> np.ndarray:
 def _per_dof(sol: Solution, ev: Evaluator) -> np.ndarray:
     n = np.full(len(sol.chi2_each), np.nan)
     n[ev.order()] = ev.n_residuals()
-    return sol.chi2_each / np.maximum(n - STATE_DIM - PROFILED_DIM, 1)  # type: ignore[no-any-return]
+    return sol.chi2_each / np.maximum(n - STATE_DIM - PROFILED_DIM, 1)
 
 
 def _result(
@@ -339,8 +370,12 @@ def _result(
 
 
 def _chi(sol: Solution) -> dict[str, Any]:
-    return {"law": ["rolling", *sol.law], "chi2": sol.chi2, "dof": sol.dof,
-            "chi2_per_dof": sol.chi2_per_dof}  # fmt: skip
+    return {
+        "law": ["rolling", *sol.law],
+        "chi2": sol.chi2,
+        "dof": sol.dof,
+        "chi2_per_dof": sol.chi2_per_dof,
+    }
 
 
 def _ratio(value: float, se: float, *, linear: bool) -> dict[str, Any]:
@@ -360,11 +395,17 @@ def _figure_tracks(
         p = prob.particles[i]
         g = int(prob.owner[i])
         span = ev.spans[g]
-        model = prob.simulate(g, sol.thetas[i : i + 1], prob.phases(np.array([i]), sol.q),
-                              sol.q, span)[0]  # fmt: skip
+        model = prob.simulate(
+            g, sol.thetas[i : i + 1], prob.phases(np.array([i]), sol.q), sol.q, span
+        )[0]
         keep = p.index < span
         data = p.data[keep]
         shift = (data - model[p.index[keep]]).mean(axis=0)
-        out.append({"label": f"{p.key[1]} ({os.path.basename(prob.recordings[g].path)})",
-                    "data": data, "model": model + shift})  # fmt: skip
+        out.append(
+            {
+                "label": f"{p.key[1]} ({os.path.basename(prob.recordings[g].path)})",
+                "data": data,
+                "model": model + shift,
+            }
+        )
     return out

@@ -127,15 +127,23 @@ class Selector:
     def _fit_from(self, key: tuple[str, ...], start: Solution) -> Solution:
         q, thetas = start.q, start.thetas
         for ev in self.windows[:-1]:
-            sol = fit_law(ev, key, q, thetas, max_iter=self.settings.max_iterations,
-                          deadline=self.deadline)  # fmt: skip
+            sol = fit_law(
+                ev, key, q, thetas, max_iter=self.settings.max_iterations, deadline=self.deadline
+            )
             q, thetas = sol.q, sol.thetas
-        sol = fit_law(self.ev, key, q, thetas, max_iter=self.settings.max_iterations,
-                      deadline=self.deadline)  # fmt: skip
+        sol = fit_law(
+            self.ev, key, q, thetas, max_iter=self.settings.max_iterations, deadline=self.deadline
+        )
         if set(key) >= set(start.law) and sol.chi2 > start.chi2:
             # the windows led a larger law away from its start's basin: from the start itself
-            direct = fit_law(self.ev, key, start.q, start.thetas,
-                             max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+            direct = fit_law(
+                self.ev,
+                key,
+                start.q,
+                start.thetas,
+                max_iter=self.settings.max_iterations,
+                deadline=self.deadline,
+            )
             sol = direct if direct.chi2 < sol.chi2 else sol
         return sol
 
@@ -143,8 +151,14 @@ class Selector:
         """Whether ``small`` holds against a re-fit from ``big``'s solution (the extra term's
         coefficient set to 0): a larger law that fits better only because the smaller one had
         not converged must not count as evidence. A better re-fit replaces the cached one."""
-        again = fit_law(self.ev, small.law, big.q, big.thetas,
-                        max_iter=self.settings.max_iterations, deadline=self.deadline)  # fmt: skip
+        again = fit_law(
+            self.ev,
+            small.law,
+            big.q,
+            big.thetas,
+            max_iter=self.settings.max_iterations,
+            deadline=self.deadline,
+        )
         if again.chi2 < small.chi2 - max(1e-3, 1e-6 * small.chi2):
             self.offer(again)
             self.say(
@@ -208,8 +222,9 @@ class Selector:
                 fresh, refits = True, refits + 1
                 continue  # the step again, from the better fit of the current law
             for pi, ti, di, si, zi in trials:
-                self.tests.append(Test("forward", ti, canonical(law), di, si, pi, zi, level,
-                                       ok and ti == t))  # fmt: skip
+                self.tests.append(
+                    Test("forward", ti, canonical(law), di, si, pi, zi, level, ok and ti == t)
+                )
             if not ok:
                 break
             law.add(t)

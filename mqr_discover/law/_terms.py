@@ -87,7 +87,7 @@ def term_vectors(m: FloatArray, v: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @_jit
-def _rhs(mx, my, mz, ux, uy, v0, bx, by, cr, cs, ca, cp, cz, g):  # type: ignore[no-untyped-def]
+def _rhs(mx, my, mz, ux, uy, v0, bx, by, cr, cs, ca, cp, cz, g):
     vx = v0 * ux + g * mz * bx
     vy = v0 * uy + g * mz * by
     tz = mx * by - my * bx
@@ -99,7 +99,7 @@ def _rhs(mx, my, mz, ux, uy, v0, bx, by, cr, cs, ca, cp, cz, g):  # type: ignore
 
 
 @_jit
-def _positions(m0, u0, v0, coef, g, b0, omega, h, steps_per_frame, n_frames, out):  # type: ignore[no-untyped-def]
+def _positions(m0, u0, v0, coef, g, b0, omega, h, steps_per_frame, n_frames, out):
     """Positions (K, n_frames, 2) [µm] from (0, 0) into ``out``; the field along +x at t = 0."""
     cr, cs, ca, cp, cz = coef[0], coef[1], coef[2], coef[3], coef[4]
     ch = math.cos(0.5 * h * omega)
@@ -122,17 +122,53 @@ def _positions(m0, u0, v0, coef, g, b0, omega, h, steps_per_frame, n_frames, out
                 se = sm * ch + cm * sh
                 k1 = _rhs(mx, my, mz, ux, uy, v0[i], b0 * cw, -b0 * sw, cr, cs, ca, cp, cz, g)
                 k2 = _rhs(
-                    mx + hh * k1[0], my + hh * k1[1], mz + hh * k1[2], ux + hh * k1[3],
-                    uy + hh * k1[4], v0[i], b0 * cm, -b0 * sm, cr, cs, ca, cp, cz, g,
-                )  # fmt: skip
+                    mx + hh * k1[0],
+                    my + hh * k1[1],
+                    mz + hh * k1[2],
+                    ux + hh * k1[3],
+                    uy + hh * k1[4],
+                    v0[i],
+                    b0 * cm,
+                    -b0 * sm,
+                    cr,
+                    cs,
+                    ca,
+                    cp,
+                    cz,
+                    g,
+                )
                 k3 = _rhs(
-                    mx + hh * k2[0], my + hh * k2[1], mz + hh * k2[2], ux + hh * k2[3],
-                    uy + hh * k2[4], v0[i], b0 * cm, -b0 * sm, cr, cs, ca, cp, cz, g,
-                )  # fmt: skip
+                    mx + hh * k2[0],
+                    my + hh * k2[1],
+                    mz + hh * k2[2],
+                    ux + hh * k2[3],
+                    uy + hh * k2[4],
+                    v0[i],
+                    b0 * cm,
+                    -b0 * sm,
+                    cr,
+                    cs,
+                    ca,
+                    cp,
+                    cz,
+                    g,
+                )
                 k4 = _rhs(
-                    mx + h * k3[0], my + h * k3[1], mz + h * k3[2], ux + h * k3[3],
-                    uy + h * k3[4], v0[i], b0 * ce, -b0 * se, cr, cs, ca, cp, cz, g,
-                )  # fmt: skip
+                    mx + h * k3[0],
+                    my + h * k3[1],
+                    mz + h * k3[2],
+                    ux + h * k3[3],
+                    uy + h * k3[4],
+                    v0[i],
+                    b0 * ce,
+                    -b0 * se,
+                    cr,
+                    cs,
+                    ca,
+                    cp,
+                    cz,
+                    g,
+                )
                 nx = mx + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
                 ny = my + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
                 nz = mz + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
@@ -157,7 +193,7 @@ def rotation_bound(
     |B| are conserved and |v| <= v0 + |g| ‖m‖ B0."""
     c = np.abs(np.asarray(coef, dtype=np.float64))
     speed = v0 + abs(g) * m_norm * field_mT
-    return c[0] * speed + (c[1] + c[2]) * m_norm * field_mT + c[3] * field_mT + c[4]  # type: ignore[no-any-return]
+    return c[0] * speed + (c[1] + c[2]) * m_norm * field_mT + c[3] * field_mT + c[4]
 
 
 def law_step(frame_interval_s: float, max_dt_s: float, bound_rad_s: float) -> float:
@@ -208,8 +244,16 @@ def law_positions(
     steps = round(frame_interval_s / dt_s)
     out = np.empty((len(m0), n_frames, 2))
     _positions(
-        m0, np.ascontiguousarray(u0), v0, np.ascontiguousarray(coef, dtype=np.float64),
-        float(g), float(field_mT), 2.0 * math.pi * frequency_hz, float(dt_s), steps,
-        int(n_frames), out,
-    )  # fmt: skip
+        m0,
+        np.ascontiguousarray(u0),
+        v0,
+        np.ascontiguousarray(coef, dtype=np.float64),
+        float(g),
+        float(field_mT),
+        2.0 * math.pi * frequency_hz,
+        float(dt_s),
+        steps,
+        int(n_frames),
+        out,
+    )
     return out

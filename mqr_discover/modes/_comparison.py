@@ -158,9 +158,7 @@ def _helical_common(r: pd.DataFrame) -> Verdict:
 
 
 def _circular_examples(r: pd.DataFrame) -> Verdict:
-    return Verdict.of(*(
-        _example(r, f, "regular", "circular", f"{f:g} Hz") for f in (0.26, 1.0)
-    ))  # fmt: skip
+    return Verdict.of(*(_example(r, f, "regular", "circular", f"{f:g} Hz") for f in (0.26, 1.0)))
 
 
 def _regular_circular(r: pd.DataFrame) -> Verdict:
@@ -247,8 +245,10 @@ def _fig2_speeds(r: pd.DataFrame) -> Verdict:
             continue
         v = rows["mean_speed_um_s"].to_numpy(np.float64)
         p10, p50, p90 = np.percentile(v, [10, 50, 90])
-        head = (f"{f:g} Hz: paper {paper:g} µm/s; simulated anomalous median {p50:.1f}, "
-                f"10–90 % {p10:.1f}–{p90:.1f}, range {v.min():.1f}–{v.max():.1f} (n = {len(v)})")  # fmt: skip
+        head = (
+            f"{f:g} Hz: paper {paper:g} µm/s; simulated anomalous median {p50:.1f}, "
+            f"10–90 % {p10:.1f}–{p90:.1f}, range {v.min():.1f}–{v.max():.1f} (n = {len(v)})"
+        )
         if p10 <= paper <= p90:
             parts.append(Part(f"{f:g} Hz", "agrees", head))
         elif v.min() <= paper <= v.max():
@@ -269,9 +269,11 @@ def _fig2_stops(r: pd.DataFrame) -> Verdict:
     stops = rows["stops"].to_numpy(np.int64)
     most = int(np.sum((minima > 0) & (2 * stops > minima)))
     anyone = int(np.sum(stops > 0))
-    head = (f"anomalous rollers at 0.86 Hz (n = {len(rows)}): median {np.median(minima):g} speed "
-            f"minima, {anyone} with a stop (speed < {STOP_SPEED_UM_S:g} µm/s at a minimum), "
-            f"{most} stopping at most of their minima")  # fmt: skip
+    head = (
+        f"anomalous rollers at 0.86 Hz (n = {len(rows)}): median {np.median(minima):g} speed "
+        f"minima, {anyone} with a stop (speed < {STOP_SPEED_UM_S:g} µm/s at a minimum), "
+        f"{most} stopping at most of their minima"
+    )
     if most > 0:
         return Verdict.of(Part("stops", "agrees", head))
     return Verdict.of(Part("stops", "partly" if anyone else "differs", head))
@@ -315,11 +317,23 @@ def compare_modes(
     entries = []
     for key, (label, paper) in MODE_STATEMENTS.items():
         verdict = RULES[key](rollers)
-        entries.append({
-            "model": model, "statement": key, "label": label, "paper": paper,
-            "status": verdict.status, "reason": verdict.reason, "reading": "rates",
-            "parts": [p.to_dict() for p in verdict.parts], "other_reading": None,
-            "readings_differ": False, "classifier": None, "numbers": {}, "source": SOURCE,
-            "sampling": dict(sampling or {}), "n_rollers": len(rollers),
-        })  # fmt: skip
+        entries.append(
+            {
+                "model": model,
+                "statement": key,
+                "label": label,
+                "paper": paper,
+                "status": verdict.status,
+                "reason": verdict.reason,
+                "reading": "rates",
+                "parts": [p.to_dict() for p in verdict.parts],
+                "other_reading": None,
+                "readings_differ": False,
+                "classifier": None,
+                "numbers": {},
+                "source": SOURCE,
+                "sampling": dict(sampling or {}),
+                "n_rollers": len(rollers),
+            }
+        )
     return entries

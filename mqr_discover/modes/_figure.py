@@ -72,8 +72,9 @@ def plot_modes(
     grid.set_aspect("equal")
     grid.axis("off")
     for r, mode in enumerate(MODE_NAMES):
-        grid.text(-0.05, -r - 0.5, mode, ha="right", va="center", fontsize=8,
-                  color=MODE_COLOURS[mode])  # fmt: skip
+        grid.text(
+            -0.05, -r - 0.5, mode, ha="right", va="center", fontsize=8, color=MODE_COLOURS[mode]
+        )
     if trajectories is not None:
         for k, (_, row) in enumerate(examples.iterrows()):
             c, r = freqs.index(row["frequency_hz"]), MODE_NAMES.index(str(row["mode"]))
@@ -81,8 +82,12 @@ def plot_modes(
             xy = xy - (xy.max(axis=0) + xy.min(axis=0)) / 2
             extent = float(np.max(np.ptp(xy, axis=0))) or 1.0
             scale = 0.8 / extent
-            grid.plot(c + 0.5 + xy[:, 0] * scale, -r - 0.5 + xy[:, 1] * scale, lw=0.6,
-                      color=MODE_COLOURS[str(row["mode"])])  # fmt: skip
+            grid.plot(
+                c + 0.5 + xy[:, 0] * scale,
+                -r - 0.5 + xy[:, 1] * scale,
+                lw=0.6,
+                color=MODE_COLOURS[str(row["mode"])],
+            )
             bar = _scale_bar_length(extent)
             grid.plot([c + 0.08, c + 0.08 + bar * scale], [-r - 0.93] * 2, color="k", lw=1)
             grid.text(c + 0.08, -r - 0.9, f"{bar:g} µm", fontsize=5, va="bottom")

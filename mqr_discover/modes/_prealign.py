@@ -71,13 +71,19 @@ def prealign_curve(
         k = int(np.sum(result.label == Label.ANOMALOUS))
         n = len(initial)
         low, high = fraction_interval(k, n)
-        rows.append({
-            "prealign_s": float(t), "n": n, "anomalous": k, "anomalous_pct": 100.0 * k / n,
-            "anomalous_low_pct": 100.0 * float(low), "anomalous_high_pct": 100.0 * float(high),
-            "mean_abs_elevation_on_deg": float(np.mean(np.abs(elevation))),
-            "median_abs_elevation_on_deg": float(np.median(np.abs(elevation))),
-            "in_plane_pct": 100.0 * float(np.mean(np.abs(elevation) < 10.0)),
-        })  # fmt: skip
+        rows.append(
+            {
+                "prealign_s": float(t),
+                "n": n,
+                "anomalous": k,
+                "anomalous_pct": 100.0 * k / n,
+                "anomalous_low_pct": 100.0 * float(low),
+                "anomalous_high_pct": 100.0 * float(high),
+                "mean_abs_elevation_on_deg": float(np.mean(np.abs(elevation))),
+                "median_abs_elevation_on_deg": float(np.median(np.abs(elevation))),
+                "in_plane_pct": 100.0 * float(np.mean(np.abs(elevation) < 10.0)),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -97,11 +103,13 @@ def prealign_verdict(curve: pd.DataFrame, *, model: str = "this model") -> dict[
         raise ValueError("the curve needs the pre-alignment time 0")
     b, last = base.iloc[0], curve.loc[curve["prealign_s"].idxmax()]
     z = float(two_sample_z(last["anomalous"], last["n"], b["anomalous"], b["n"]))
-    head = (f"anomalous {b['anomalous_pct']:.2f} % ({b['anomalous_low_pct']:.2f}–"
-            f"{b['anomalous_high_pct']:.2f}) without pre-alignment, {last['anomalous_pct']:.2f} % "
-            f"({last['anomalous_low_pct']:.2f}–{last['anomalous_high_pct']:.2f}) after "
-            f"{last['prealign_s']:g} s (z = {z:+.1f}); mean |elevation| at E-on "
-            f"{b['mean_abs_elevation_on_deg']:.1f}° → {last['mean_abs_elevation_on_deg']:.1f}°")  # fmt: skip
+    head = (
+        f"anomalous {b['anomalous_pct']:.2f} % ({b['anomalous_low_pct']:.2f}–"
+        f"{b['anomalous_high_pct']:.2f}) without pre-alignment, {last['anomalous_pct']:.2f} % "
+        f"({last['anomalous_low_pct']:.2f}–{last['anomalous_high_pct']:.2f}) after "
+        f"{last['prealign_s']:g} s (z = {z:+.1f}); mean |elevation| at E-on "
+        f"{b['mean_abs_elevation_on_deg']:.1f}° → {last['mean_abs_elevation_on_deg']:.1f}°"
+    )
     if z < -Z_NOISE and last["anomalous"] * b["n"] <= 0.5 * b["anomalous"] * last["n"]:
         part = Part("fraction", "agrees", f"{head}: at most half")
     elif z < -Z_NOISE:
@@ -110,13 +118,22 @@ def prealign_verdict(curve: pd.DataFrame, *, model: str = "this model") -> dict[
         part = Part("fraction", "differs", f"{head}: not lower beyond sampling noise")
     verdict = Verdict.of(part)
     return {
-        "model": model, "statement": "prealign", "label": "anomalous motion unlikely after "
-        "pre-alignment", "paper": PAPER_PREALIGN, "status": verdict.status,
-        "reason": verdict.reason, "reading": "rates", "parts": [p.to_dict() for p in verdict.parts],
-        "other_reading": None, "readings_differ": False, "classifier": None,
-        "numbers": curve.to_dict(orient="records"), "source": "Cenev, Havu & Timonen, Discussion",
-        "sampling": {}, "n_rollers": int(b["n"]),
-    }  # fmt: skip
+        "model": model,
+        "statement": "prealign",
+        "label": "anomalous motion unlikely after pre-alignment",
+        "paper": PAPER_PREALIGN,
+        "status": verdict.status,
+        "reason": verdict.reason,
+        "reading": "rates",
+        "parts": [p.to_dict() for p in verdict.parts],
+        "other_reading": None,
+        "readings_differ": False,
+        "classifier": None,
+        "numbers": curve.to_dict(orient="records"),
+        "source": "Cenev, Havu & Timonen, Discussion",
+        "sampling": {},
+        "n_rollers": int(b["n"]),
+    }
 
 
 def plot_prealign(curve: pd.DataFrame, path: str | os.PathLike[str]) -> None:

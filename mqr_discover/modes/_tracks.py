@@ -47,9 +47,13 @@ def track_mode_columns(
     feat = series_features(v, frame_interval_s, frequency_hz, speed_unit_per_um_s=1.0)
     theta = float(mean_turning_angle(v))
     code = classify_modes(
-        feat[None, :], [theta], [LABEL_NAMES.index(label)], [frequency_hz],
-        n * frame_interval_s, n,
-    )  # fmt: skip
+        feat[None, :],
+        [theta],
+        [LABEL_NAMES.index(label)],
+        [frequency_hz],
+        n * frame_interval_s,
+        n,
+    )
     periods = max(frequency_hz * n * frame_interval_s, 1.0)
     return {
         "mode": MODE_NAMES[int(code[0])],

@@ -86,9 +86,9 @@ def check_fittable(
     constant = np.ones(len(STATE_COLUMNS), dtype=bool)
     for rid, g in frame.groupby("roller_id", sort=True):
         row = table.loc[rid]
-        constant &= _constant_columns(int(rid), g, where)  # type: ignore[call-overload]
+        constant &= _constant_columns(int(rid), g, where)
         _check_one(
-            int(rid),  # type: ignore[call-overload]
+            int(rid),
             g,
             float(row["frequency_hz"]),
             float(row["field_mT"]),
@@ -228,8 +228,12 @@ def _check_rate(src: str, step: float, b: FloatArray, db: FloatArray, f_hz: floa
     bias = (np.tan(x / 2) / (x / 2) - 1.0) if 0 < x < np.pi else 0.0
     if not (x < np.pi and abs(ratio - 1.0) <= RATE_RTOL + bias):
         hint = ""
-        for factor, text in ((2 * np.pi, "2 pi"), (1 / (2 * np.pi), "1/(2 pi)"),
-                             (1e3, "1000"), (1e-3, "1/1000")):  # fmt: skip
+        for factor, text in (
+            (2 * np.pi, "2 pi"),
+            (1 / (2 * np.pi), "1/(2 pi)"),
+            (1e3, "1000"),
+            (1e-3, "1/1000"),
+        ):
             if abs(ratio * factor - 1.0) < 0.1:
                 hint = f" (off by a factor {text}?)"
         raise InputError(

@@ -29,10 +29,16 @@ FloatArray = NDArray[np.float64]
 
 #: Dataset columns (file units) of the variables, and the factor to the scaled units.
 COLUMNS = (
-    ("vx_um_s", 1.0), ("vy_um_s", 1.0), ("mx_Am2", PAM2_PER_AM2), ("my_Am2", PAM2_PER_AM2),
-    ("mz_Am2", PAM2_PER_AM2), ("Bx_mT", 1.0), ("By_mT", 1.0), ("dBx_mT_s", 1.0),
+    ("vx_um_s", 1.0),
+    ("vy_um_s", 1.0),
+    ("mx_Am2", PAM2_PER_AM2),
+    ("my_Am2", PAM2_PER_AM2),
+    ("mz_Am2", PAM2_PER_AM2),
+    ("Bx_mT", 1.0),
+    ("By_mT", 1.0),
+    ("dBx_mT_s", 1.0),
     ("dBy_mT_s", 1.0),
-)  # fmt: skip
+)
 
 _POSITIONS_ONLY = (
     "fit-sindy needs each roller's moment and velocity over time (trajectories.parquet with "
@@ -107,9 +113,13 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
     frame = ds.trajectories.sort_values(["roller_id", "t_s"], kind="stable")
     design = ds.design or CampaignDesign()
     check_fittable(
-        frame, ds.rollers, where=ds.name, interval_s=ds.manifest.trajectory_interval_s,
-        moment_range_Am2=design.moment_range_Am2, speed_range_um_s=design.speed_range_um_s,
-    )  # fmt: skip
+        frame,
+        ds.rollers,
+        where=ds.name,
+        interval_s=ds.manifest.trajectory_interval_s,
+        moment_range_Am2=design.moment_range_Am2,
+        speed_range_um_s=design.speed_range_um_s,
+    )
     names = [c for c, _ in COLUMNS]
     factors = np.array([f for _, f in COLUMNS])
     table = ds.rollers.set_index("roller_id")
@@ -117,13 +127,17 @@ def load_data(data: Dataset | str | os.PathLike[str]) -> SindyData:
     for rid, group in frame.groupby("roller_id", sort=True):
         z.append(group[names].to_numpy(dtype=np.float64) * factors)
         t.append(group["t_s"].to_numpy(dtype=np.float64))
-        ids.append(int(rid))  # type: ignore[call-overload]
+        ids.append(int(rid))
     return SindyData(
-        z=z, t=t, roller_ids=ids,
+        z=z,
+        t=t,
+        roller_ids=ids,
         frequency_hz=table.loc[ids, "frequency_hz"].to_numpy(dtype=np.float64),
         field_mT=table.loc[ids, "field_mT"].to_numpy(dtype=np.float64),
-        claimed=claimed, radius_m=ds.params.radius_m, dataset=ds,
-    )  # fmt: skip
+        claimed=claimed,
+        radius_m=ds.params.radius_m,
+        dataset=ds,
+    )
 
 
 def _read_dataset(path: Path) -> Dataset:

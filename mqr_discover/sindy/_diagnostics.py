@@ -8,6 +8,7 @@ number, so values above ≈ 1e7 only mean "numerically singular".
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,9 +19,18 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+class DependentInput(TypedDict):
+    """An input monomial that is a linear combination of earlier ones on the data."""
+
+    term: str
+    relation: str
+    exponents: list[int]
+    combination: list[tuple[list[int], float]]
+
+
 def dependent_input_monomials(
     exponents: IntArray, inputs: FloatArray, *, tol: float = 1e-8
-) -> list[dict[str, object]]:
+) -> list[DependentInput]:
     """Input monomials of the library that are linear combinations of earlier ones on the data.
 
     Such a relation (``Bx dBx + By dBy = 0`` for any rotating field; ``Bx^2 + By^2 = B0^2`` at a
@@ -39,7 +49,7 @@ def dependent_input_monomials(
 
     Returns
     -------
-    list of dict
+    list of DependentInput
         Per dependent monomial: ``term`` (its name), ``relation`` (``"term = a * t1 + ..."``),
         ``exponents`` (over :data:`INPUTS`) and ``combination`` (the relation as
         ``(exponents, coefficient)`` pairs over the kept input monomials), in library order.
@@ -58,12 +68,18 @@ def dependent_input_monomials(
                 col = col * inputs[:, i] ** k
         columns.append(col)
     kept: list[int] = []
-    dependent = []
+    dependent: list[DependentInput] = []
     for j, col in enumerate(columns):
         norm = np.linalg.norm(col)
         if norm == 0:
-            dependent.append({"term": monomial_name(unique[j], INPUTS), "relation": "= 0",
-                              "exponents": list(unique[j]), "combination": []})  # fmt: skip
+            dependent.append(
+                {
+                    "term": monomial_name(unique[j], INPUTS),
+                    "relation": "= 0",
+                    "exponents": list(unique[j]),
+                    "combination": [],
+                }
+            )
             continue
         if kept:
             basis = np.column_stack([columns[i] for i in kept])
@@ -89,12 +105,12 @@ def dependent_input_monomials(
             )
         else:
             kept.append(j)
-    return dependent  # type: ignore[return-value]
+    return dependent
 
 
-def drop_input_factors(exponents: IntArray, dependent: Sequence[dict[str, object]]) -> IntArray:
+def drop_input_factors(exponents: IntArray, dependent: Sequence[DependentInput]) -> IntArray:
     """The library without the terms whose input factor is one of ``dependent``."""
-    bad: set[tuple[int, ...]] = {tuple(d["exponents"]) for d in dependent}  # type: ignore[arg-type,call-overload]
+    bad: set[tuple[int, ...]] = {tuple(d["exponents"]) for d in dependent}
     n_state = len(STATE)
     keep = [tuple(int(v) for v in e[n_state:]) not in bad for e in exponents]
     return np.asarray(exponents)[np.array(keep, dtype=bool)]

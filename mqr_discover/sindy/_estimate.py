@@ -98,8 +98,11 @@ def fit_mobilities(
     torque = scaled_constants(RollerParameters(radius_m=radius_m, mu_r=1.0, mu_perp=1.0, mu_t=1.0))
     lo, hi = _LOG_BOUNDS
     start = []
-    for value, unit in ((kappa[3], torque["mu_r"]), (kappa[1], torque["mu_perp"]),
-                        (kappa[4] / torque["g"], 1.0)):  # fmt: skip
+    for value, unit in (
+        (kappa[3], torque["mu_r"]),
+        (kappa[1], torque["mu_perp"]),
+        (kappa[4] / torque["g"], 1.0),
+    ):
         guess = value / unit
         # a guess beyond the bounds starts just inside them (and ends at one: diverged)
         ok = bool(np.isfinite(guess) and guess > 0)
@@ -107,13 +110,19 @@ def fit_mobilities(
             min(max(math.log(guess), lo + 1), hi - 1) if ok else math.log(DEFAULT_MOBILITY)
         )
     sol = least_squares(
-        lambda x: root @ _constants(x, radius_m) - target, np.array(start), method="trf",
-        bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14, x_scale=1.0,
-    )  # fmt: skip
+        lambda x: root @ _constants(x, radius_m) - target,
+        np.array(start),
+        method="trf",
+        bounds=(lo, hi),
+        xtol=1e-14,
+        ftol=1e-14,
+        gtol=1e-14,
+        x_scale=1.0,
+    )
     out = np.exp(sol.x)
     # a mobility at a bound, or a failed fit, is no estimate
     diverged = (sol.status <= 0) | (sol.x <= lo + 1e-6) | (sol.x >= hi - 1e-6)
-    return np.where(diverged | ~np.isfinite(out), np.nan, out)  # type: ignore[no-any-return]
+    return np.where(diverged | ~np.isfinite(out), np.nan, out)
 
 
 @dataclass(frozen=True)
@@ -154,10 +163,13 @@ class Estimate:
             else ""
         )
         out: dict[str, Any] = {
-            name: {"value": self.value[name], "interval_95": list(self.interval[name]),
-                   "unit": UNIT}
+            name: {
+                "value": self.value[name],
+                "interval_95": list(self.interval[name]),
+                "unit": UNIT,
+            }
             for name in MOBILITY_NAMES
-        }  # fmt: skip
+        }
         out["radius_m"] = self.radius_m
         out["method"] = (
             "the truth's structure fitted to the recovered coefficients in the metric of the "
@@ -173,7 +185,7 @@ def structure(model: MQRSindy) -> FloatArray:
     """:func:`~._truth.structure_matrix` over the model's monomials, shape (5, F, 5): over the
     whole tensor library, reduced onto the kept monomials by the data's input relations."""
     full = structure_matrix(model.full_feature_names_)
-    return np.einsum("kf,efc->ekc", model.reduction_, full)  # type: ignore[no-any-return]
+    return np.einsum("kf,efc->ekc", model.reduction_, full)
 
 
 def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) -> Estimate:
@@ -237,7 +249,7 @@ def claimed_coefficients(model: MQRSindy, params: RollerParameters) -> FloatArra
     claimed constants (its terms are all in the library whenever the fit can represent it)."""
     k = scaled_constants(params)
     kappa = np.array([k["c"], k["mu_perp"], k["mu_perp"] * k["g"], k["mu_r"], k["g"]])
-    return structure(model) @ kappa  # type: ignore[no-any-return]
+    return structure(model) @ kappa
 
 
 def check_claim(

@@ -51,7 +51,7 @@ def plot_rollout(
         ok = np.all(np.isfinite(data), axis=1)
         x = cumulative_trapezoid(data[ok, 0], t_s[ok], initial=0.0)
         y = cumulative_trapezoid(data[ok, 1], t_s[ok], initial=0.0)
-        ax.plot(x, y, **style)  # type: ignore[arg-type]
+        ax.plot(x, y, **style)
     ax.set_xlabel("x [µm]")
     ax.set_ylabel("y [µm]")
     ax.set_aspect("equal", adjustable="datalim")

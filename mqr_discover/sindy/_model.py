@@ -97,7 +97,7 @@ def initial_state(
     )
     v = v0[:, None] * np.column_stack([np.cos(psi), np.sin(psi)]) + g * m0[:, 2:3] * b
     out = np.column_stack([v, m0])
-    return out[0] if single else out  # type: ignore[no-any-return]
+    return out[0] if single else out
 
 
 #: Fewest samples per period of the fastest field for the noise to be estimated from the data:
@@ -425,9 +425,14 @@ class MQRSindy:
         """:func:`initial_state` with the model's own drift (:meth:`drift`) unless ``g`` is
         given: the state :meth:`simulate` needs from a roller's v0, ψ, m0 and field."""
         return initial_state(
-            v0_um_s, psi_deg, m0_Am2, frequency_hz=frequency_hz, field_mT=field_mT,
-            g=self.drift() if g is None else g, t0_s=t0_s,
-        )  # fmt: skip
+            v0_um_s,
+            psi_deg,
+            m0_Am2,
+            frequency_hz=frequency_hz,
+            field_mT=field_mT,
+            g=self.drift() if g is None else g,
+            t0_s=t0_s,
+        )
 
     def simulate(
         self,
@@ -484,7 +489,7 @@ class MQRSindy:
             calls[0] += 1
             b, db = rotating_field(time, frequency_hz, field_mT)
             zrow = np.concatenate([x, b, db])
-            return coef @ np.prod(zrow**fexps, axis=1)  # type: ignore[no-any-return]
+            return coef @ np.prod(zrow**fexps, axis=1)
 
         stop_at: list[float] = []
 
@@ -500,9 +505,15 @@ class MQRSindy:
         # (an IntegrationError), rather than a floating-point warning per step.
         with np.errstate(over="ignore", invalid="ignore"):
             sol = solve_ivp(
-                rhs, (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=rtol,
-                atol=1e-9 * self.state_scale_, events=escaped,
-            )  # fmt: skip
+                rhs,
+                (t[0], t[-1]),
+                x0,
+                method="DOP853",
+                t_eval=t,
+                rtol=rtol,
+                atol=1e-9 * self.state_scale_,
+                events=escaped,
+            )
         if sol.status < 0:  # 0: reached t[-1]; 1: stopped by the blow-up event
             raise IntegrationError(
                 f"integrating the recovered equations failed at t = {sol.t[-1]:.6g} s "

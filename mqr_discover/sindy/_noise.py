@@ -149,7 +149,11 @@ def corrected_statistics(
         crosses.append((cross / scale[:, None])[keep_cols])
         squares.append(np.maximum(sq, 0.0))
     return Statistics(
-        gram=np.stack(grams), cross=np.stack(crosses), squares=np.stack(squares),
-        counts=stats.counts, col_scale=stats.col_scale, full_gram=full_gram,
+        gram=np.stack(grams),
+        cross=np.stack(crosses),
+        squares=np.stack(squares),
+        counts=stats.counts,
+        col_scale=stats.col_scale,
+        full_gram=full_gram,
         full_scale=scale,
-    )  # fmt: skip
+    )

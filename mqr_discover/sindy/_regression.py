@@ -14,13 +14,13 @@ import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 from sklearn.exceptions import ConvergenceWarning
 
+from ._diagnostics import DependentInput
 from ._library import STATE
 from ._settings import SindySettings
 from ._symmetry import Group
@@ -44,7 +44,7 @@ def expected_warnings(rules: tuple[tuple[type[Warning], str], ...]) -> Iterator[
 
 
 def reduction_matrix(
-    full: IntArray, keep_cols: IntArray, dependent: Sequence[dict[str, object]]
+    full: IntArray, keep_cols: IntArray, dependent: Sequence[DependentInput]
 ) -> FloatArray:
     """The map, shape (F_kept, F_full), from coefficients of the whole tensor library to the
     kept monomials that gives the same rates on the data.
@@ -58,15 +58,12 @@ def reduction_matrix(
     reduce = np.zeros((len(keep_cols), len(full)))
     for c, j in kept_pos.items():
         reduce[j, c] = 1.0
-    relations: dict[tuple[int, ...], Any] = {
-        tuple(d["exponents"]): d["combination"]  # type: ignore[arg-type]
-        for d in dependent
-    }
+    relations = {tuple(d["exponents"]): d["combination"] for d in dependent}
     for i, row in enumerate(np.asarray(full)):
         u = tuple(int(v) for v in row[n_state:])
         if i in kept_pos or u not in relations:
             continue
-        for exps, a in relations[u]:  # type: ignore[attr-defined]
+        for exps, a in relations[u]:
             target = index[tuple(int(v) for v in row[:n_state]) + tuple(exps)]
             if target not in kept_pos:  # pragma: no cover - kept inputs are closed
                 raise RuntimeError("input relation onto a dropped monomial")
@@ -162,10 +159,14 @@ class Statistics:
             cross.append(a[:, keep_cols].T @ y)
             squares.append(np.sum(np.square(y), axis=0))
         return cls(
-            gram=np.stack(grams), cross=np.stack(cross), squares=np.stack(squares),
+            gram=np.stack(grams),
+            cross=np.stack(cross),
+            squares=np.stack(squares),
             counts=np.array([len(y) for y in rows_y], dtype=np.int64),
-            col_scale=full_scale[keep_cols], full_gram=full_gram, full_scale=full_scale,
-        )  # fmt: skip
+            col_scale=full_scale[keep_cols],
+            full_gram=full_gram,
+            full_scale=full_scale,
+        )
 
     def residuals(self, coef: FloatArray) -> FloatArray:
         """Per trajectory and equation, the sum of squared residuals of ``coef``.
@@ -182,7 +183,7 @@ class Statistics:
         xi = coef * self.col_scale  # onto the pre-scaled columns
         quad = np.einsum("ef,kfg,eg->ke", xi, self.gram, xi)
         lin = np.einsum("ef,kfe->ke", xi, self.cross)
-        return np.maximum(quad - 2 * lin + self.squares, 0.0)  # type: ignore[no-any-return]
+        return np.maximum(quad - 2 * lin + self.squares, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -248,10 +249,14 @@ class Problem:
         )
         return cls(
             group=Group(group.equations, maps, group.names),
-            gram=gram / np.outer(col, col), cross=np.stack(cross) / (col * ys),
-            squares=np.asarray(squares) / ys**2, counts=counts, col_scale=col, y_scale=ys,
+            gram=gram / np.outer(col, col),
+            cross=np.stack(cross) / (col * ys),
+            squares=np.asarray(squares) / ys**2,
+            counts=counts,
+            col_scale=col,
+            y_scale=ys,
             rows=rows,
-        )  # fmt: skip
+        )
 
     def coefficients(self, p: FloatArray) -> FloatArray:
         """Unscaled coefficients of the group's equations, shape (n_equations, F).
@@ -263,7 +268,7 @@ class Problem:
         if self.rows is not None:
             scaled = (self.rows @ p).reshape(coef.shape)
             coef[np.abs(scaled) < 1e-8] = 0.0
-        return coef  # type: ignore[no-any-return]
+        return coef
 
     def mse(self, p: FloatArray, trajectories: IntArray | slice = slice(None)) -> float:
         """Mean squared scaled residual of ``p`` over ``trajectories``."""
@@ -280,7 +285,7 @@ def psd(gram: FloatArray) -> FloatArray:
     w, u = np.linalg.eigh(0.5 * (gram + gram.T))
     if w[0] >= 0:
         return gram
-    return (u * np.maximum(w, 0.0)) @ u.T  # type: ignore[no-any-return]
+    return (u * np.maximum(w, 0.0)) @ u.T
 
 
 def stlsq(
@@ -334,7 +339,7 @@ def _constrained_lstsq(gram: FloatArray, b: FloatArray, zero_rows: FloatArray) -
         return np.zeros(n)
     g = basis.T @ gram @ basis
     q = np.linalg.lstsq(g, basis.T @ b, rcond=None)[0]
-    return basis @ q  # type: ignore[no-any-return]
+    return basis @ q
 
 
 def _stlsq_plain(
@@ -403,9 +408,13 @@ def _sr3_path(gram: FloatArray, b: FloatArray, lams: FloatArray, st: SindySettin
     out = np.zeros((len(lams), n))
     for li, lam in enumerate(lams):
         opt = ps.SR3(
-            reg_weight_lam=ps.SR3.calculate_l0_weight(float(lam), st.sr3_nu), regularizer="L0",
-            relax_coeff_nu=st.sr3_nu, max_iter=200, tol=1e-8, unbias=True,
-        )  # fmt: skip
+            reg_weight_lam=ps.SR3.calculate_l0_weight(float(lam), st.sr3_nu),
+            regularizer="L0",
+            relax_coeff_nu=st.sr3_nu,
+            max_iter=200,
+            tol=1e-8,
+            unbias=True,
+        )
         with expected_warnings(SR3_EXPECTED):
             opt.fit(r / norm, q / norm)
         out[li] = opt.coef_[0]
@@ -439,8 +448,9 @@ def select(
     fold_paths = []
     for f, val in enumerate(folds):
         train = np.setdiff1d(np.arange(k), val)
-        p = path(psd(problem.gram[train].sum(0)), problem.cross[train].sum(0), lams, st,
-                 problem.rows)  # fmt: skip
+        p = path(
+            psd(problem.gram[train].sum(0)), problem.cross[train].sum(0), lams, st, problem.rows
+        )
         fold_paths.append(p)
         cv[f] = [problem.mse(p[li], val) for li in range(len(lams))]
     full = path(psd(problem.gram.sum(0)), problem.cross.sum(0), lams, st, problem.rows)
@@ -477,8 +487,9 @@ def bootstrap_fits(
     """
     k = len(problems[0].counts)
     n_feat = problems[0].group.maps.shape[1]
-    weights = np.stack([np.bincount(rng.integers(0, k, size=k), minlength=k)
-                        for _ in range(st.n_bootstrap)]).astype(np.float64)  # fmt: skip
+    weights = np.stack(
+        [np.bincount(rng.integers(0, k, size=k), minlength=k) for _ in range(st.n_bootstrap)]
+    ).astype(np.float64)
     fits = np.zeros((st.n_bootstrap, len(STATE), n_feat))
     for b, w in enumerate(weights):
         for prob, c in zip(problems, chosen, strict=True):

@@ -16,9 +16,17 @@ from ._library import STATE, VARIABLES, parse_monomial
 FloatArray = NDArray[np.float64]
 
 UNITS = {
-    "vx": "um/s", "vy": "um/s", "mx": "pAm2 (1e-12 A m^2)", "my": "pAm2", "mz": "pAm2",
-    "Bx": "mT", "By": "mT", "dBx": "mT/s", "dBy": "mT/s", "t": "s",
-}  # fmt: skip
+    "vx": "um/s",
+    "vy": "um/s",
+    "mx": "pAm2 (1e-12 A m^2)",
+    "my": "pAm2",
+    "mz": "pAm2",
+    "Bx": "mT",
+    "By": "mT",
+    "dBx": "mT/s",
+    "dBy": "mT/s",
+    "t": "s",
+}
 
 
 def format_equations(
@@ -96,11 +104,16 @@ def _scores_line(m: dict[str, Any]) -> str:
 
 def _mobility_lines(fit: Any) -> list[str]:
     est = fit.estimated
-    claimed = None if fit.claimed is None else {
-        "mu_r": fit.claimed.mu_r, "mu_perp": fit.claimed.mu_perp, "mu_t": fit.claimed.mu_t}  # fmt: skip
+    claimed = (
+        None
+        if fit.claimed is None
+        else {"mu_r": fit.claimed.mu_r, "mu_perp": fit.claimed.mu_perp, "mu_t": fit.claimed.mu_t}
+    )
     corrected = ", noise-corrected" if est.noise_corrected else ""
-    lines = [f"mobilities from the coefficients [1/(N m s)]{corrected}, 95 % bootstrap "
-             f"intervals ({est.n_bootstrap} resamples of the trajectories):"]  # fmt: skip
+    lines = [
+        f"mobilities from the coefficients [1/(N m s)]{corrected}, 95 % bootstrap "
+        f"intervals ({est.n_bootstrap} resamples of the trajectories):"
+    ]
     for name, label in (("mu_r", "mu_r   "), ("mu_perp", "mu_perp"), ("mu_t", "mu_t   ")):
         lo, hi = est.interval[name]
         value = est.value[name]
@@ -192,8 +205,14 @@ def summary_lines(fit: Any) -> list[str]:
         lines.append(f"  removed, exact on these data: {dep['relation']}")
     if fit.noise_sweep is not None:
         lines.append("noise sweep:")
-        cols = ["noise", "support_f1", "coef_rel_error", "rollout_rel_error",
-                "rollout_rel_error_data", "n_terms"]  # fmt: skip
+        cols = [
+            "noise",
+            "support_f1",
+            "coef_rel_error",
+            "rollout_rel_error",
+            "rollout_rel_error_data",
+            "n_terms",
+        ]
         lines.append(
             fit.noise_sweep[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}")
         )
@@ -260,11 +279,14 @@ def payload(fit: Any) -> dict[str, Any]:
 def _rollout_payload(fit: Any) -> dict[str, Any]:
     r = fit.data_rollouts
     out: dict[str, Any] = {
-        "data": [{"roller_id": rid, "rel_error": float(e)} for rid, e in zip(r.roller_ids, r.errors, strict=True)],
+        "data": [
+            {"roller_id": rid, "rel_error": float(e)}
+            for rid, e in zip(r.roller_ids, r.errors, strict=True)
+        ],
         "error_definition": "||(X - X_ref)/s||_F / ||X_ref/s||_F over the window, s the "
         "training std of each state variable; the means over rollers are in metrics",
         "held_out": None,
-    }  # fmt: skip
+    }
     held = fit.held_out
     if held is not None and fit.rollout is not None:
         out["held_out"] = [

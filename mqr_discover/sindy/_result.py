@@ -110,9 +110,12 @@ class SindyFit:
         """``equations.txt``: recovered beside the claimed truth (if any), term by term, with
         each term's inclusion probability."""
         return format_equations(
-            self.feature_names, self.coefficients, self.truth, self.inclusion,
+            self.feature_names,
+            self.coefficients,
+            self.truth,
+            self.inclusion,
             thresholds=[self.thresholds[eq] for eq in STATE],
-        )  # fmt: skip
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The content of ``sindy.json``."""
@@ -135,25 +138,31 @@ class SindyFit:
         if self.held_out is not None and self.rollout is not None and self.predictions is not None:
             held, k = self.held_out, int(np.argsort(self.rollout)[len(self.rollout) // 2])
             plot_rollout(
-                path, held.t_s, held.states[k], self.predictions[k],
+                path,
+                held.t_s,
+                held.states[k],
+                self.predictions[k],
                 title=(
                     f"Held-out roller (median of {len(self.rollout)}): f = "
                     f"{held.initial.frequency_hz[k]:g} Hz, B0 = {held.initial.field_mT[k]:g}"
                     f" mT; rel. error {self.rollout[k]:.1e} (noise {100 * self.noise:g} %)"
                 ),
                 reference_label="reference simulator (claimed parameters)",
-            )  # fmt: skip
+            )
             return
         r = self.data_rollouts
         k = int(np.argsort(r.errors)[len(r.errors) // 2])
         plot_rollout(
-            path, r.t_s[k], r.states[k], r.predictions[k],
+            path,
+            r.t_s[k],
+            r.states[k],
+            r.predictions[k],
             title=(
                 f"Roller {r.roller_ids[k]} of the data (median of {len(r.errors)}): rel. error "
                 f"{r.errors[k]:.1e} (noise {100 * self.noise:g} %)"
             ),
             reference_label="data",
-        )  # fmt: skip
+        )
 
 
 def load_sindy(path: str | os.PathLike[str]) -> MQRSindy:

@@ -190,8 +190,13 @@ def data_rollouts(
         t = data.t[k]
         keep = t <= t[0] + duration_s + 1e-9
         tk, ref = t[keep], data.z[k][keep, :5]
-        pred = safe_simulate(model, ref[0], tk, frequency_hz=float(data.frequency_hz[k]),
-                             field_mT=float(data.field_mT[k]))  # fmt: skip
+        pred = safe_simulate(
+            model,
+            ref[0],
+            tk,
+            frequency_hz=float(data.frequency_hz[k]),
+            field_mT=float(data.field_mT[k]),
+        )
         ids.append(data.roller_ids[k])
         ts.append(tk)
         states.append(ref)

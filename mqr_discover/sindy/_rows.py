@@ -24,7 +24,7 @@ IntArray = NDArray[np.int64]
 try:  # pysindy's own category (private module in pysindy 2.1)
     from pysindy.utils._axes import AxesWarning
 except ImportError:  # pragma: no cover - a later pysindy
-    AxesWarning = SyntaxWarning  # type: ignore[assignment,misc]  # its base class in pysindy 2.1
+    AxesWarning = SyntaxWarning  # its base class in pysindy 2.1
 
 #: pysindy's ``WeakPDELibrary`` labelling axes of a 1-D intermediate array.
 WEAK_EXPECTED: tuple[tuple[type[Warning], str], ...] = (
@@ -50,7 +50,7 @@ def estimate_noise(x: Sequence[FloatArray]) -> FloatArray:
     d4 = np.concatenate([np.diff(xi, n=4, axis=0) for xi in x if len(xi) > 4])
     sigma = 1.4826 * np.median(np.abs(d4), axis=0) / np.sqrt(70.0)
     std = np.concatenate(x).std(axis=0)
-    return sigma / np.where(std > 0, std, 1.0)  # type: ignore[no-any-return]
+    return sigma / np.where(std > 0, std, 1.0)
 
 
 def validate(
@@ -124,8 +124,10 @@ def weak_rows(
     import pysindy as ps
 
     n_state = len(STATE)
-    seq = random_state if isinstance(random_state, np.random.SeedSequence) else None
-    seq = seq or np.random.SeedSequence(int(random_state))  # type: ignore[arg-type]
+    if isinstance(random_state, np.random.SeedSequence):
+        seq = random_state
+    else:
+        seq = np.random.SeedSequence(int(random_state))
     # A child of the seed that does not touch the caller's SeedSequence (no spawn()).
     child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0x3EA6))
     seed_int = int(child.generate_state(1)[0] % 2**31)
@@ -143,9 +145,11 @@ def weak_rows(
                 if key not in libs:
                     libs[key] = ps.WeakPDELibrary(
                         function_library=MonomialLibrary(exponents),
-                        spatiotemporal_grid=ti - ti[0], K=st.weak_subdomains,
-                        H_xt=window.half_width_s, p=st.weak_p,
-                    ).fit([x])  # fmt: skip
+                        spatiotemporal_grid=ti - ti[0],
+                        K=st.weak_subdomains,
+                        H_xt=window.half_width_s,
+                        p=st.weak_p,
+                    ).fit([x])
                 lib = libs[key]
                 thetas.append(np.asarray(lib.transform([x])[0]))
                 rates.append(np.asarray(lib.convert_u_dot_integral(x[:, :n_state])))

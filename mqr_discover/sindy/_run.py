@@ -138,7 +138,7 @@ def data_noise(data: SindyData, added: float) -> FloatArray:
     states = [zi[:, : len(STATE)] for zi in data.z]
     std = np.concatenate(states).std(axis=0)
     own = measurable_noise(data.z, data.t, estimate_noise(states) * std)
-    return np.sqrt(own**2 + (added * std) ** 2)  # type: ignore[no-any-return]
+    return np.sqrt(own**2 + (added * std) ** 2)
 
 
 def _check_options(noise_sweep: Sequence[float] | None) -> None:
@@ -223,17 +223,31 @@ def fit_sindy(
     inclusion = np.zeros((len(STATE), len(fit.names)))
     inclusion[:, : len(model.feature_names_)] = model.inclusion_probability_
     return SindyFit(
-        model=model, feature_names=fit.names, coefficients=fit.coef, truth=fit.truth,
-        inclusion=inclusion, metrics=fit.metrics,
+        model=model,
+        feature_names=fit.names,
+        coefficients=fit.coef,
+        truth=fit.truth,
+        inclusion=inclusion,
+        metrics=fit.metrics,
         thresholds={eq: float(model.threshold_[i]) for i, eq in enumerate(STATE)},
-        differentiation=model.differentiation_, noise=options.noise, noise_sweep=sweep,
-        wall_time_s=time.perf_counter() - start, diagnostics=model.diagnostics_,
-        held_out=held, predictions=fit.predictions, rollout=fit.rollout,
-        data_rollouts=fit.data_rollouts, estimated=estimate, truth_check=check,
-        truth_mode=options.truth, claimed=claimed,
+        differentiation=model.differentiation_,
+        noise=options.noise,
+        noise_sweep=sweep,
+        wall_time_s=time.perf_counter() - start,
+        diagnostics=model.diagnostics_,
+        held_out=held,
+        predictions=fit.predictions,
+        rollout=fit.rollout,
+        data_rollouts=fit.data_rollouts,
+        estimated=estimate,
+        truth_check=check,
+        truth_mode=options.truth,
+        claimed=claimed,
         warnings=data_warnings(d, model, settings) + fit_warnings(fit, estimate, settings),
-        settings=settings, seed=options.seed, data=d.name,
-    )  # fmt: skip
+        settings=settings,
+        seed=options.seed,
+        data=d.name,
+    )
 
 
 def _sweep_row(s: _Fit) -> dict[str, Any]:
@@ -260,8 +274,10 @@ def fit_warnings(fit: _Fit, estimate: Estimate, st: SindySettings) -> list[str]:
     if inconsistent is not None:
         out.append(inconsistent)
     out += estimate.warnings
-    for errors, what in ((fit.data_rollouts.errors, "against the data's own trajectories"),
-                         (fit.rollout, "on held-out rollers")):  # fmt: skip
+    for errors, what in (
+        (fit.data_rollouts.errors, "against the data's own trajectories"),
+        (fit.rollout, "on held-out rollers"),
+    ):
         note = None if errors is None else diverged_note(errors, what)
         if note is not None:
             out.append(note)
@@ -286,8 +302,7 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
     mu = [estimate.value[k] for k in ("mu_r", "mu_perp", "mu_t")]
     predicted = None
     if all(np.isfinite(mu)):
-        params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1],
-                                  mu_t=mu[2])  # fmt: skip
+        params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1], mu_t=mu[2])
         coef = claimed_coefficients(model, params)
         predicted = size(coef)
         # needed: above a quarter of the smallest threshold, and of one sign at the mobilities
@@ -296,8 +311,9 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
         if estimate.resamples is not None and len(estimate.resamples) >= 2:
             agree = np.zeros(coef.shape)
             for mu_b in estimate.resamples:
-                p_b = RollerParameters(radius_m=estimate.radius_m, mu_r=mu_b[0],
-                                       mu_perp=mu_b[1], mu_t=mu_b[2])  # fmt: skip
+                p_b = RollerParameters(
+                    radius_m=estimate.radius_m, mu_r=mu_b[0], mu_perp=mu_b[1], mu_t=mu_b[2]
+                )
                 agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
             same = agree >= 0.975 * len(estimate.resamples)
         missing = ~kept & same & (predicted >= 0.25 * min(st.thresholds))

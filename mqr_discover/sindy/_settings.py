@@ -162,17 +162,25 @@ class SindySettings:
             if not ok:
                 raise InputError(f"SindySettings: {message}")
 
-        need(self.state_degree >= 1 and self.input_degree >= 1,
-             "state_degree and input_degree must be >= 1")  # fmt: skip
+        need(
+            self.state_degree >= 1 and self.input_degree >= 1,
+            "state_degree and input_degree must be >= 1",
+        )
         need(
             self.library in LIBRARIES, f"unknown library {self.library!r} ({', '.join(LIBRARIES)})"
         )
-        need(self.differentiation in ("auto", "finite_difference", "savgol"),
-             f"unknown differentiation {self.differentiation!r}")  # fmt: skip
-        need(self.savgol_window % 2 == 1 and self.savgol_window > self.savgol_polyorder,
-             "savgol_window must be odd and larger than savgol_polyorder")  # fmt: skip
-        need(bool(self.thresholds) and all(t > 0 for t in self.thresholds),
-             "thresholds must be a non-empty list of positive numbers")  # fmt: skip
+        need(
+            self.differentiation in ("auto", "finite_difference", "savgol"),
+            f"unknown differentiation {self.differentiation!r}",
+        )
+        need(
+            self.savgol_window % 2 == 1 and self.savgol_window > self.savgol_polyorder,
+            "savgol_window must be odd and larger than savgol_polyorder",
+        )
+        need(
+            bool(self.thresholds) and all(t > 0 for t in self.thresholds),
+            "thresholds must be a non-empty list of positive numbers",
+        )
         need(self.cv_folds >= 2, "cv_folds must be >= 2")
         need(self.selection in ("1se", "min"), f"unknown selection {self.selection!r}")
         need(
@@ -182,13 +190,19 @@ class SindySettings:
         need(self.sr3_nu > 0, "sr3_nu must be > 0")
         need(self.n_bootstrap >= 2, "n_bootstrap must be >= 2")
         need(0 < self.ensemble_inclusion <= 1, "ensemble_inclusion must be in (0, 1]")
-        need(self.weak_subdomains >= 1 and self.weak_p >= 1,
-             "weak_subdomains and weak_p must be >= 1")  # fmt: skip
+        need(
+            self.weak_subdomains >= 1 and self.weak_p >= 1,
+            "weak_subdomains and weak_p must be >= 1",
+        )
         need(self.weak_half_width_samples >= 1, "weak_half_width_samples must be >= 1")
-        need(self.weak_half_width_s is None or self.weak_half_width_s > 0,
-             "weak_half_width_s must be > 0 (or None: scaled with the sampling)")  # fmt: skip
-        need(self.min_window_samples >= 1 and self.min_per_block >= 1,
-             "min_window_samples and min_per_block must be >= 1")  # fmt: skip
+        need(
+            self.weak_half_width_s is None or self.weak_half_width_s > 0,
+            "weak_half_width_s must be > 0 (or None: scaled with the sampling)",
+        )
+        need(
+            self.min_window_samples >= 1 and self.min_per_block >= 1,
+            "min_window_samples and min_per_block must be >= 1",
+        )
         need(self.max_condition_number > 1, "max_condition_number must be > 1")
         need(0 <= self.interval_rtol < 1, "interval_rtol must be in [0, 1)")
         need(0 < self.stable_inclusion < 1, "stable_inclusion must be in (0, 1)")

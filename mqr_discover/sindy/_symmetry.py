@@ -29,10 +29,28 @@ IntArray = NDArray[np.int64]
 #: Complex state variables and inputs, with their weights under a rotation about z.
 COMPLEX_STATE: tuple[str, ...] = ("v", "v*", "m", "m*", "mz")
 COMPLEX_INPUTS: tuple[str, ...] = ("B", "B*", "dB", "dB*")
-WEIGHT: dict[str, int] = {"v": 1, "v*": -1, "m": 1, "m*": -1, "mz": 0,
-                          "B": 1, "B*": -1, "dB": 1, "dB*": -1}  # fmt: skip
-_CONJUGATE: dict[str, str] = {"v": "v*", "v*": "v", "m": "m*", "m*": "m", "mz": "mz",
-                              "B": "B*", "B*": "B", "dB": "dB*", "dB*": "dB"}  # fmt: skip
+WEIGHT: dict[str, int] = {
+    "v": 1,
+    "v*": -1,
+    "m": 1,
+    "m*": -1,
+    "mz": 0,
+    "B": 1,
+    "B*": -1,
+    "dB": 1,
+    "dB*": -1,
+}
+_CONJUGATE: dict[str, str] = {
+    "v": "v*",
+    "v*": "v",
+    "m": "m*",
+    "m*": "m",
+    "mz": "mz",
+    "B": "B*",
+    "B*": "B",
+    "dB": "dB*",
+    "dB*": "dB",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,21 +79,33 @@ class Group:
 def monomial_groups(n_monomials: int) -> list[Group]:
     """Every monomial in every equation, independently: five groups of one equation."""
     eye = np.eye(n_monomials)[None]
-    return [Group((e,), eye.copy(), [f"{STATE[e]}:{j}" for j in range(n_monomials)])
-            for e in range(len(STATE))]  # fmt: skip
+    return [
+        Group((e,), eye.copy(), [f"{STATE[e]}:{j}" for j in range(n_monomials)])
+        for e in range(len(STATE))
+    ]
 
 
 def _complex_variables() -> dict[str, Poly]:
     vx, vy, mx, my, mz, bx, by, dbx, dby = (Poly.var(n) for n in VARIABLES)
     return {
-        "v": vx + vy * 1j, "v*": vx - vy * 1j, "m": mx + my * 1j, "m*": mx - my * 1j, "mz": mz,
-        "B": bx + by * 1j, "B*": bx - by * 1j, "dB": dbx + dby * 1j, "dB*": dbx - dby * 1j,
-    }  # fmt: skip
+        "v": vx + vy * 1j,
+        "v*": vx - vy * 1j,
+        "m": mx + my * 1j,
+        "m*": mx - my * 1j,
+        "mz": mz,
+        "B": bx + by * 1j,
+        "B*": bx - by * 1j,
+        "dB": dbx + dby * 1j,
+        "dB*": dbx - dby * 1j,
+    }
 
 
 def _monomials(names: Sequence[str], max_degree: int) -> list[tuple[str, ...]]:
-    return [combo for degree in range(max_degree + 1)
-            for combo in itertools.combinations_with_replacement(names, degree)]  # fmt: skip
+    return [
+        combo
+        for degree in range(max_degree + 1)
+        for combo in itertools.combinations_with_replacement(names, degree)
+    ]
 
 
 def _expand(factors: tuple[str, ...], variables: dict[str, Poly]) -> Poly:
@@ -131,8 +161,9 @@ def symmetric_groups(full: IntArray, state_degree: int = 2, input_degree: int = 
             re, im = parts(factors)
             cols += [(re, im), (-im, re)]
             names += [_name(factors), "i " + _name(factors)]
-        maps = np.stack([np.column_stack([c[0] for c in cols]),
-                         np.column_stack([c[1] for c in cols])])  # fmt: skip
+        maps = np.stack(
+            [np.column_stack([c[0] for c in cols]), np.column_stack([c[1] for c in cols])]
+        )
         groups.append(Group(eqs, maps, names))
     cols_z, names_z = [], []
     for factors in terms:

@@ -125,7 +125,7 @@ def _numeric(grid: SweepGrid, name: str) -> np.ndarray | None:
     return None if name in RANGE_AXES else np.asarray(grid.values_of(name), dtype=float)
 
 
-def _two_axes(fig, ax, grid, axes, percent, ticks) -> None:  # type: ignore[no-untyped-def]
+def _two_axes(fig, ax, grid, axes, percent, ticks) -> None:
     coords = []
     for name, labels in zip(axes, ticks, strict=True):
         values = _numeric(grid, name)
@@ -159,7 +159,7 @@ def _contour_levels(percent: np.ndarray) -> np.ndarray:
     return ticks[(ticks > low) & (ticks < high)]
 
 
-def _one_axis(ax, grid, summary, name, percent, labels) -> None:  # type: ignore[no-untyped-def]
+def _one_axis(ax, grid, summary, name, percent, labels) -> None:
     values = _numeric(grid, name)
     x = np.arange(len(labels), dtype=float) if values is None else values
     codes, _ = _axis_codes(grid, name, summary)
@@ -176,7 +176,7 @@ def _one_axis(ax, grid, summary, name, percent, labels) -> None:  # type: ignore
     ax.legend(fontsize=8)
 
 
-def _operating_line(ax, grid: SweepGrid, axes: tuple[str, ...]) -> None:  # type: ignore[no-untyped-def]
+def _operating_line(ax, grid: SweepGrid, axes: tuple[str, ...]) -> None:
     """Mark the paper's campaign (its field and frequency range) where the drawn axes show it."""
     f0, f1 = PAPER_FREQUENCIES_HZ
     label = f"paper: {PAPER_FIELD_MT:g} mT, {f0:g}-{f1:g} Hz"

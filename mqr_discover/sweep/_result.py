@@ -87,7 +87,7 @@ class SweepResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The sweep's manifest: the grid, its fingerprint, the counts and one record per run."""
-        return to_jsonable(self.manifest)  # type: ignore[no-any-return]
+        return to_jsonable(self.manifest)
 
     def save(self, out: str | os.PathLike[str], *, force: bool = False) -> Path:
         """Copy the sweep to the directory ``out`` (atomically; partitions are hard-linked

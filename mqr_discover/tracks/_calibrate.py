@@ -216,11 +216,19 @@ def _refit_one(job: _Refit) -> FloatArray | None:
     p = job.particle
     try:
         fit = fit_track(
-            p.data, p.index, p.span, _v_start(p, job.drive.frame_interval_s), p.v_bound_um_s,
-            p.noise_um, job.drive, job.phase_deg, _REFIT,
-            stream(job.seed, job.purpose, *p.key, job.round), params=job.params,
+            p.data,
+            p.index,
+            p.span,
+            _v_start(p, job.drive.frame_interval_s),
+            p.v_bound_um_s,
+            p.noise_um,
+            job.drive,
+            job.phase_deg,
+            _REFIT,
+            stream(job.seed, job.purpose, *p.key, job.round),
+            params=job.params,
             n_starts=job.n_starts,
-        )  # fmt: skip
+        )
     except FitFailedError:
         return None
     return fit.theta
@@ -259,7 +267,7 @@ def _v_start(p: JointParticle, dt: float) -> FloatArray:
 
 
 def _consistent(chi: FloatArray, n: FloatArray, factor: float) -> BoolArray:
-    return chi <= factor**2 * n  # type: ignore[no-any-return]
+    return chi <= factor**2 * n
 
 
 def _informing(chi: FloatArray, n: FloatArray, factor: float) -> BoolArray:
@@ -320,11 +328,16 @@ class _Fitter:
                 (
                     i,
                     _Refit(
-                        p, drive, params, p.phase_deg + float(self.q[N_RATIOS + gi]),
-                        self.settings.n_starts, self.settings.seed, len(self.rounds),
+                        p,
+                        drive,
+                        params,
+                        p.phase_deg + float(self.q[N_RATIOS + gi]),
+                        self.settings.n_starts,
+                        self.settings.seed,
+                        len(self.rounds),
                     ),
                 )
-            )  # fmt: skip
+            )
         thetas = map_particles(
             _refit_one, [job for _, job in jobs], workers=self.settings.n_workers
         )
@@ -377,10 +390,16 @@ class _Fitter:
                 p, gi = flat[i], owner[i]
                 jobs.append(
                     _Refit(
-                        p, groups[gi].drive, params, p.phase_deg + float(q[N_RATIOS + gi]),
-                        max(1, self.settings.n_starts // 2), self.settings.seed, k, RATIO_SEARCH,
+                        p,
+                        groups[gi].drive,
+                        params,
+                        p.phase_deg + float(q[N_RATIOS + gi]),
+                        max(1, self.settings.n_starts // 2),
+                        self.settings.seed,
+                        k,
+                        RATIO_SEARCH,
                     )
-                )  # fmt: skip
+                )
                 where.append((k, i, gi))
         thetas = map_particles(_refit_one, jobs, workers=self.settings.n_workers)
         cost = np.zeros(len(points))
@@ -427,9 +446,14 @@ class _Fitter:
             informing = _informing(chi, n, factor)
             before = self.q.copy()
             self.q, _, n_iter = lm(
-                groups, self.base, self.q, self.free, informing, max_iter=ROUND_ITERATIONS,
+                groups,
+                self.base,
+                self.q,
+                self.free,
+                informing,
+                max_iter=ROUND_ITERATIONS,
                 deadline=self.clock,
-            )  # fmt: skip
+            )
             chi = chi2_per_particle(groups, self.base, self.q)
             bad = np.flatnonzero(~_consistent(chi, n, factor)).tolist()
             improved = 0 if self._check_clock() else self._refit(groups, bad)
@@ -543,9 +567,15 @@ class _Profile:
         with q[j] held."""
         others = tuple(i for i in self.free if i != j)
         q, chi, _ = lm(
-            self.groups, self.base, q, others, self.inliers, max_iter=PROFILE_ITERATIONS,
-            deadline=self.clock, steps=self.steps,
-        )  # fmt: skip
+            self.groups,
+            self.base,
+            q,
+            others,
+            self.inliers,
+            max_iter=PROFILE_ITERATIONS,
+            deadline=self.clock,
+            steps=self.steps,
+        )
         return chi, q
 
     def walk(
@@ -656,8 +686,16 @@ def _final_fit(
     n = np.array([p.n_residuals for p in flat], dtype=np.float64)
     chi = chi2_per_particle(groups, base, q, steps)
     informing = _informing(chi, n, settings.inlier_factor)
-    q, _, _ = lm(groups, base, q, fitter.free, informing, max_iter=ROUND_ITERATIONS,
-                 deadline=fitter.clock, steps=steps)  # fmt: skip
+    q, _, _ = lm(
+        groups,
+        base,
+        q,
+        fitter.free,
+        informing,
+        max_iter=ROUND_ITERATIONS,
+        deadline=fitter.clock,
+        steps=steps,
+    )
     chi = chi2_per_particle(groups, base, q, steps)
     dof_each = np.maximum(n - STATE_DIM - PROFILED_DIM, 1)
     inliers = chi <= chi2_dist.ppf(FINAL_QUANTILE, dof_each)
@@ -668,8 +706,16 @@ def _final_fit(
             "recording's --frequency-hz, --field-mT, --frame-interval-s, --pixel-size-um and "
             "--y-axis)"
         )
-    q, best, _ = lm(groups, base, q, fitter.free, inliers, max_iter=ROUND_ITERATIONS,
-                    deadline=fitter.clock, steps=steps)  # fmt: skip
+    q, best, _ = lm(
+        groups,
+        base,
+        q,
+        fitter.free,
+        inliers,
+        max_iter=ROUND_ITERATIONS,
+        deadline=fitter.clock,
+        steps=steps,
+    )
     dof = int(np.sum(n[inliers]) - (STATE_DIM + PROFILED_DIM) * inliers.sum() - len(fitter.free))
     scale = max(1.0, best / max(dof, 1))
     say(f"final fit: {int(inliers.sum())} particles, chi2/dof {best / max(dof, 1):.4g}")
@@ -682,9 +728,19 @@ def _final_fit(
     cov = np.linalg.pinv(info) * scale
     robust, n_eff = _robust(bl, inliers, scale)
     return _Final(
-        q, best, inliers, dof, scale, float(chi2_dist.ppf(CONFIDENCE, 1)) * scale,
-        0.5 * (cov + cov.T), bl, boot, fitter.free, robust, n_eff,
-    )  # fmt: skip
+        q,
+        best,
+        inliers,
+        dof,
+        scale,
+        float(chi2_dist.ppf(CONFIDENCE, 1)) * scale,
+        0.5 * (cov + cov.T),
+        bl,
+        boot,
+        fitter.free,
+        robust,
+        n_eff,
+    )
 
 
 def _intervals(
@@ -903,14 +959,26 @@ def calibrate_from_tracks(
     if fitter.stopped:
         warnings.append(fitter.stopped)
     return TracksCalibrationResult(
-        parameters=ratio_params(base, q), start=base, ratios=estimates, phases=phases,
-        chi2=best, dof=dof, scale=scale, threshold=threshold, rounds=fitter.rounds,
-        particles=outcomes_final, n_particles=len(particles_of(groups)) + len(outcomes),
-        n_inliers=int(inliers.sum()), sources=[r.path for r in recordings], settings=settings,
-        warnings=warnings, wall_time_s=time.perf_counter() - start_time, command=command,
+        parameters=ratio_params(base, q),
+        start=base,
+        ratios=estimates,
+        phases=phases,
+        chi2=best,
+        dof=dof,
+        scale=scale,
+        threshold=threshold,
+        rounds=fitter.rounds,
+        particles=outcomes_final,
+        n_particles=len(particles_of(groups)) + len(outcomes),
+        n_inliers=int(inliers.sum()),
+        sources=[r.path for r in recordings],
+        settings=settings,
+        warnings=warnings,
+        wall_time_s=time.perf_counter() - start_time,
+        command=command,
         shared_names=[_shared_name(i, recordings) for i in fitter.free],
         shared_covariance=cov_shared.tolist(),
-    )  # fmt: skip
+    )
 
 
 def _shared_name(i: int, recordings: list[Recording]) -> str:

@@ -54,9 +54,13 @@ def plot_calibration(result: TracksCalibrationResult, path: str | os.PathLike[st
     ax.set_ylabel("ratio")
     twin = ax.twinx()
     twin.plot(
-        k, [rd.n_informing for rd in result.rounds], "s--", color="0.4", ms=3,
+        k,
+        [rd.n_informing for rd in result.rounds],
+        "s--",
+        color="0.4",
+        ms=3,
         label="particles informing",
-    )  # fmt: skip
+    )
     twin.set_ylabel("particles informing")
     ax.legend(fontsize=7, loc="upper left")
     twin.legend(fontsize=7, loc="lower right")

@@ -51,7 +51,7 @@ def fragments(
     steps = []
     starts = {k: g[["x", "y"]].to_numpy() for k, g in first.groupby("frame")}
     for k, ends in last.groupby("frame"):
-        later = starts.get(int(k) + 1)  # type: ignore[call-overload]
+        later = starts.get(int(k) + 1)
         if later is None or len(later) == 0:
             continue
         distance, _ = cKDTree(later).query(ends[["x", "y"]].to_numpy())
@@ -97,9 +97,12 @@ def labels(n_anomalous: int, n_turning: int, y_axis: str) -> str | None:
 
 
 def orientation(
-    determined: bool, y_axis_fitted: bool, phase_fitted: bool, converged: dict[str, int],
+    determined: bool,
+    y_axis_fitted: bool,
+    phase_fitted: bool,
+    converged: dict[str, int],
     n_probes: int,
-) -> str | None:  # fmt: skip
+) -> str | None:
     """Warn when an ``auto`` orientation or phase was decided weakly or not at all: too few
     probes converged, or nearly as many in the other handedness."""
     if determined or not (y_axis_fitted or phase_fitted):

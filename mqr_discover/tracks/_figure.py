@@ -34,9 +34,13 @@ def plot_examples(
             top.plot(ex.t_s, ex.xy_um[:, k], ".", ms=2, color=colour, label=f"{name} measured")
             if ex.model_xy_um is not None and ex.model_t_s is not None:
                 top.plot(
-                    ex.model_t_s, ex.model_xy_um[:, k], "-", lw=1, color="k",
+                    ex.model_t_s,
+                    ex.model_xy_um[:, k],
+                    "-",
+                    lw=1,
+                    color="k",
                     label="model" if k else None,
-                )  # fmt: skip
+                )
         bottom.plot(
             ex.speed_t_s, ex.speed_um_s, ".", ms=2, color="tab:green", label="measured (smoothed)"
         )

@@ -173,9 +173,13 @@ class Problem:
         try:
             with np.errstate(all="ignore"):
                 pos = positions(
-                    theta[:, :5], self.span, self.drive, self._phase(theta), self.params,
+                    theta[:, :5],
+                    self.span,
+                    self.drive,
+                    self._phase(theta),
+                    self.params,
                     self.dt_s,
-                )  # fmt: skip
+                )
             out = _residuals(self.data, pos[:, self.index])
         except ValueError:
             if len(theta) == 1:
@@ -192,7 +196,7 @@ class Problem:
         steps = 1e-6 * np.maximum(np.abs(theta), SCALE[: self.dim])
         batch = np.vstack([theta, theta + np.diag(steps)])
         r = self.batch(batch)
-        return ((r[1:] - r[0]) / steps[:, None]).T  # type: ignore[no-any-return]
+        return ((r[1:] - r[0]) / steps[:, None]).T
 
 
 def bounds(v_bound: float, fit_phase: bool) -> tuple[FloatArray, FloatArray]:
@@ -242,7 +246,7 @@ def _starts(
     out = np.column_stack((m, v_e) if phase_deg is not None else (m, v_e, phase))
     inner_lo = np.where(np.isfinite(lower), 0.999 * lower, lower)
     inner_hi = np.where(np.isfinite(upper), 0.999 * upper, upper)
-    return np.clip(out, inner_lo, inner_hi)  # type: ignore[no-any-return]
+    return np.clip(out, inner_lo, inner_hi)
 
 
 def _refine(
@@ -254,9 +258,14 @@ def _refine(
     start = np.clip(start, lower, upper)
     try:
         sol = least_squares(
-            problem.fun, start, jac=problem.jac, bounds=(lower, upper), method="trf",
-            x_scale=SCALE[: problem.dim], max_nfev=MAX_NFEV,
-        )  # fmt: skip
+            problem.fun,
+            start,
+            jac=problem.jac,
+            bounds=(lower, upper),
+            method="trf",
+            x_scale=SCALE[: problem.dim],
+            max_nfev=MAX_NFEV,
+        )
     except (ValueError, np.linalg.LinAlgError):  # non-finite residuals on the way
         return start, np.inf
     cost = float(np.sum(sol.fun**2))
@@ -375,12 +384,18 @@ def fit_track(
         )
     covariance = _covariance(final, best, best_cost, noise_um, shared)
     fitted_phase = phase_deg is None
-    phase = float(best[5] % 360.0) if fitted_phase else float(phase_deg)  # type: ignore[arg-type]
+    phase = float(best[5] % 360.0) if phase_deg is None else float(phase_deg)
     phase_err = float(np.sqrt(max(covariance[5, 5], 0.0))) if fitted_phase else 0.0
     return Fit(
-        best[:5].copy(), phase, covariance[:5, :5], phase_err, _rms(best_cost, final.n),
-        final.n, n_tried, status,
-    )  # fmt: skip
+        best[:5].copy(),
+        phase,
+        covariance[:5, :5],
+        phase_err,
+        _rms(best_cost, final.n),
+        final.n,
+        n_tried,
+        status,
+    )
 
 
 def _rms(cost: float, n_frames: int) -> float:
@@ -404,14 +419,14 @@ def _covariance(
     normal_inv = np.linalg.pinv(jac.T @ jac)
     cov = normal_inv * max(cost / dof, noise_um**2)
     if shared is None or not shared.any:
-        return cov  # type: ignore[no-any-return]
+        return cov
     columns, variances = _shared_columns(problem, theta, shared)
     if columns:
         b = np.column_stack(columns)
         g = -normal_inv @ (jac.T @ b)
         if np.all(np.isfinite(g)):
             cov = cov + g @ variances @ g.T
-    return cov  # type: ignore[no-any-return]
+    return cov
 
 
 def _shared_columns(

@@ -75,9 +75,15 @@ class JointParticle:
         """The same particle over its first ``span`` frames (its state shared, not copied)."""
         keep = self.index < span
         return JointParticle(
-            self.key, self.data[keep], self.index[keep], min(span, self.span), self.noise_um,
-            self.phase_deg, self.theta, self.v_bound_um_s,
-        )  # fmt: skip
+            self.key,
+            self.data[keep],
+            self.index[keep],
+            min(span, self.span),
+            self.noise_um,
+            self.phase_deg,
+            self.theta,
+            self.v_bound_um_s,
+        )
 
     @property
     def n_residuals(self) -> int:
@@ -114,7 +120,7 @@ def _weighted(p: JointParticle, model: FloatArray) -> FloatArray:
         diff -= diff.mean(axis=1, keepdims=True)
         out = diff.reshape(diff.shape[0], -1) / p.noise_um
     out[~np.isfinite(out).all(axis=1)] = np.inf
-    return out  # type: ignore[no-any-return]
+    return out
 
 
 def group_step(group: Group, params: RollerParameters) -> float:
@@ -216,8 +222,9 @@ def linearise(
                 dq[j] += Q_STEP
                 shifted.append((_simulate(g, thetas, phases, ratio_params(base, dq), dt_s), Q_STEP))
             elif j == N_RATIOS + gi:
-                shifted.append((_simulate(g, thetas, phases + PHASE_STEP_DEG, params, dt_s),
-                                PHASE_STEP_DEG))  # fmt: skip
+                shifted.append(
+                    (_simulate(g, thetas, phases + PHASE_STEP_DEG, params, dt_s), PHASE_STEP_DEG)
+                )
             else:  # another recording's phase
                 shifted.append((None, 1.0))
         for i, p in enumerate(g.particles):

@@ -49,7 +49,7 @@ def normalised_turning(
     floor = np.broadcast_to(np.asarray(min_speed, dtype=np.float64), (n,))
     moving = (speed[..., :-1] > floor[:-1]) & (speed[..., 1:] > floor[1:])
     total = np.degrees(np.where(moving, step, 0.0).sum(axis=-1))
-    return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)  # type: ignore[no-any-return]
+    return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)
 
 
 @dataclass(frozen=True)

@@ -148,9 +148,10 @@ def trajectory(
     """
     dt = drive.frame_interval_s
     settings = SimulationSettings(
-        dt_s=model_step(dt) if dt_s is None else dt_s, duration_s=(n_frames - 1) * dt,
+        dt_s=model_step(dt) if dt_s is None else dt_s,
+        duration_s=(n_frames - 1) * dt,
         sample_interval_s=dt,
-    )  # fmt: skip
+    )
     params = params or drive.params
     field_frame = to_field_frame(theta, phase_deg)
     initial = initial_conditions(field_frame, drive)
@@ -180,9 +181,13 @@ def positions(
     if dt_s is None:
         return trajectory(theta, n_frames, drive, phase_deg, params, dt_s)[0]
     shooter = Shooter(
-        drive.frequency_hz, drive.field_mT, params or drive.params, dt_s,
-        drive.frame_interval_s, n_frames,
-    )  # fmt: skip
+        drive.frequency_hz,
+        drive.field_mT,
+        params or drive.params,
+        dt_s,
+        drive.frame_interval_s,
+        n_frames,
+    )
     field_frame = to_field_frame(theta, phase_deg)
     pos = shooter.positions(field_frame[:, 0:3] * MOMENT_UNIT_AM2, field_frame[:, 3:5])
     with np.errstate(invalid="ignore"):
@@ -195,8 +200,11 @@ def fit_step(drive: Drive, params: RollerParameters, moment_bound: float, v_boun
     corner of the box, so that one step serves a whole fit."""
     dt = drive.frame_interval_s
     corner = InitialConditions.from_arrays(
-        frequency_hz=drive.frequency_hz, field_mT=drive.field_mT,
-        m0_Am2=[[moment_bound * MOMENT_UNIT_AM2] * 3], v0_um_s=np.sqrt(2.0) * v_bound, psi_deg=0.0,
-    )  # fmt: skip
+        frequency_hz=drive.frequency_hz,
+        field_mT=drive.field_mT,
+        m0_Am2=[[moment_bound * MOMENT_UNIT_AM2] * 3],
+        v0_um_s=np.sqrt(2.0) * v_bound,
+        psi_deg=0.0,
+    )
     settings = SimulationSettings(dt_s=model_step(dt), duration_s=dt, sample_interval_s=dt)
     return float(stable_settings(corner, params, settings).dt)

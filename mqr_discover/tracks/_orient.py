@@ -132,16 +132,23 @@ def _probe(job: tuple[str, ProbeData], settings: TracksSettings, drive: Drive, s
     does not converge is simply not counted)."""
     axis, p = job
     fit_phase = settings.phase_is_fitted
-    given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)  # type: ignore[arg-type]
+    given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)
     flip = np.array([1.0, -1.0 if axis == "down" else 1.0])
     start_phase = None if fit_phase else drive.start_phase_deg(given_phase, p.first_frame)
     try:
         fit = fit_track(
-            p.xy_um * flip, p.frames, settings.fit_frames(p.span), p.v_start_um_s * flip,
-            speed_bound(p.speed_um_s, drive), p.noise_um, drive, start_phase,
-            dataclasses.replace(settings.fit, max_rounds=1), stream(seed, ORIENTATION, p.particle),
+            p.xy_um * flip,
+            p.frames,
+            settings.fit_frames(p.span),
+            p.v_start_um_s * flip,
+            speed_bound(p.speed_um_s, drive),
+            p.noise_um,
+            drive,
+            start_phase,
+            dataclasses.replace(settings.fit, max_rounds=1),
+            stream(seed, ORIENTATION, p.particle),
             n_starts=settings.fit.n_starts * (2 if fit_phase else 1),
-        )  # fmt: skip
+        )
     except FitFailedError:
         return Probe(p.particle, axis, np.inf, False, np.nan)
     ratio = fit.rms_um / p.noise_um if p.noise_um > 0 else np.inf
@@ -149,9 +156,12 @@ def _probe(job: tuple[str, ProbeData], settings: TracksSettings, drive: Drive, s
     if fit_phase:
         recording = (fit.phase_deg - drive.start_phase_deg(0.0, p.first_frame)) % 360.0
     return Probe(
-        p.particle, axis, float(ratio), bool(ratio <= settings.fit.converged_factor),
+        p.particle,
+        axis,
+        float(ratio),
+        bool(ratio <= settings.fit.converged_factor),
         float(recording),
-    )  # fmt: skip
+    )
 
 
 def determine(
@@ -170,13 +180,14 @@ def determine(
     """
     axes = ["up", "down"] if settings.y_axis == "auto" else [settings.y_axis]
     fit_phase = settings.phase_is_fitted
-    given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)  # type: ignore[arg-type]
+    given_phase = 0.0 if fit_phase else float(settings.field_phase_deg)
     chosen = sorted(probes, key=lambda p: -p.priority)[: settings.orientation_particles]
     jobs = [(axis, p) for axis in axes for p in chosen]
     results: list[Probe] = map_particles(
-        functools.partial(_probe, settings=settings, drive=drive, seed=seed), jobs,
+        functools.partial(_probe, settings=settings, drive=drive, seed=seed),
+        jobs,
         workers=settings.n_workers,
-    )  # fmt: skip
+    )
     converged = {a: sum(r.converged for r in results if r.y_axis == a) for a in axes}
 
     def score(axis: str) -> tuple[int, float]:

@@ -97,7 +97,7 @@ class Track:
         spline = CubicSpline(t, self.xy_um, axis=0, bc_type="natural")
         out = spline(np.arange(self.span, dtype=np.float64))
         out[self.frames] = self.xy_um
-        return out  # type: ignore[no-any-return]
+        return out
 
 
 @dataclass(frozen=True)
@@ -232,9 +232,12 @@ def split_tracks(
         raise InputError("the tracks table has no rows")
     frame = _whole_numbers(table["frame"], "frame", 0, MAX_FRAME)
     particle = _whole_numbers(
-        table["particle"], "particle", -MAX_ROLLER_ID, MAX_ROLLER_ID,
+        table["particle"],
+        "particle",
+        -MAX_ROLLER_ID,
+        MAX_ROLLER_ID,
         " (+-2^53, the roller ids of every table: tracks.parquet is an initial-conditions file)",
-    )  # fmt: skip
+    )
     raw = np.column_stack([_numbers(table[c], c) for c in ("x", "y")])
     with np.errstate(over="ignore", invalid="ignore"):
         xy = raw * float(pixel_size_um)

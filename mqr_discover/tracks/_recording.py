@@ -7,6 +7,7 @@ import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -26,9 +27,17 @@ MIN_POSITIONS = 8
 INSIDE_BOUNDS = 0.999
 _STATE = ("m0_x_Am2", "m0_y_Am2", "m0_z_Am2")
 _NEEDED = (
-    "particle", "first_frame", "noise_um", "start_phase_deg", "field_mT", "fit_window_frames",
-    "mean_speed_um_s", *_STATE, "v0_um_s", "psi_deg",
-)  # fmt: skip
+    "particle",
+    "first_frame",
+    "noise_um",
+    "start_phase_deg",
+    "field_mT",
+    "fit_window_frames",
+    "mean_speed_um_s",
+    *_STATE,
+    "v0_um_s",
+    "psi_deg",
+)
 
 
 @dataclass(eq=False)
@@ -128,40 +137,46 @@ def read_recording(path: str | os.PathLike[str], index: int) -> Recording:
 
 
 def _particle(
-    row: object, positions: pd.DataFrame | None, index: int, drive: Drive
+    row: Any, positions: pd.DataFrame | None, index: int, drive: Drive
 ) -> JointParticle | None:
     """One particle of a tracks table with its positions in the fitting window, or None."""
     if positions is None:
         return None
     g = positions.sort_values("frame")
-    first = int(row.first_frame)  # type: ignore[attr-defined]
-    window = int(row.fit_window_frames)  # type: ignore[attr-defined]
-    noise = float(row.noise_um)  # type: ignore[attr-defined]
+    first = int(row.first_frame)
+    window = int(row.fit_window_frames)
+    noise = float(row.noise_um)
     frames = g["frame"].to_numpy(np.int64) - first
     keep = frames < window
     data = g[["x_um", "y_um"]].to_numpy(np.float64)[keep]
     if keep.sum() < MIN_POSITIONS or not np.all(np.isfinite(data)) or not noise > 0:
         return None
-    psi = np.radians(float(row.psi_deg))  # type: ignore[attr-defined]
-    v0 = float(row.v0_um_s)  # type: ignore[attr-defined]
+    psi = np.radians(float(row.psi_deg))
+    v0 = float(row.v0_um_s)
     field_frame = np.array(
         [*(getattr(row, c) * PAM2_PER_AM2 for c in _STATE), v0 * np.cos(psi), v0 * np.sin(psi)],
         dtype=np.float64,
     )
     if not np.all(np.isfinite(field_frame)):
         return None
-    start_phase = float(row.start_phase_deg)  # type: ignore[attr-defined]
+    start_phase = float(row.start_phase_deg)
     back = rotation(-start_phase)
     theta = field_frame.copy()
     theta[0:2] = back @ field_frame[0:2]
     theta[3:5] = back @ field_frame[3:5]
-    speed = float(row.mean_speed_um_s)  # type: ignore[attr-defined]
+    speed = float(row.mean_speed_um_s)
     v_bound = speed_bound(np.array([3.0 * speed]), drive)
     limit = INSIDE_BOUNDS * np.array([MOMENT_BOUND_PAM2] * 3 + [v_bound] * 2)
     return JointParticle(
-        (index, int(row.particle)),  # type: ignore[attr-defined]
-        data, frames[keep], window, noise, start_phase, np.clip(theta, -limit, limit), v_bound,
-    )  # fmt: skip
+        (index, int(row.particle)),
+        data,
+        frames[keep],
+        window,
+        noise,
+        start_phase,
+        np.clip(theta, -limit, limit),
+        v_bound,
+    )
 
 
 def read_recordings(paths: list[str | os.PathLike[str]]) -> list[Recording]:

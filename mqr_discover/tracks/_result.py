@@ -94,9 +94,16 @@ class TracksResult:
     def to_dict(self) -> dict[str, Any]:
         """The content of ``manifest.json`` (JSON types)."""
         return manifest(
-            self.table, self.skipped, self.settings, self.params, self.orientation,
-            self.warnings, self.source, self.wall_time_s, self.provenance,
-        )  # fmt: skip
+            self.table,
+            self.skipped,
+            self.settings,
+            self.params,
+            self.orientation,
+            self.warnings,
+            self.source,
+            self.wall_time_s,
+            self.provenance,
+        )
 
     def manifest(self) -> dict[str, Any]:
         """Same as :meth:`to_dict`."""

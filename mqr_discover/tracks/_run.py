@@ -148,10 +148,16 @@ def _analyze_one(
     xy, _, position, velocity = _mirrored(p, orientation.y_axis)
     noise_for_labels = max(p.noise_um, p.smoothed.noise_um)
     lab = label_track(
-        position, velocity, p.smoothed.window, noise_for_labels, dt,
-        threshold_deg=settings.label_threshold_deg, n_bootstrap=settings.n_bootstrap,
-        confidence=settings.confidence, rng=stream(settings.seed, BOOTSTRAP, track.particle),
-    )  # fmt: skip
+        position,
+        velocity,
+        p.smoothed.window,
+        noise_for_labels,
+        dt,
+        threshold_deg=settings.label_threshold_deg,
+        n_bootstrap=settings.n_bootstrap,
+        confidence=settings.confidence,
+        rng=stream(settings.seed, BOOTSTRAP, track.particle),
+    )
     start_phase = drive.start_phase_deg(orientation.field_phase_deg, track.first_frame)
     row: dict[str, Any] = {
         "roller_id": track.particle,
@@ -191,9 +197,18 @@ def _analyze_one(
             orientation.phase_err_deg if orientation.phase_source == "fitted" else 0.0,
         )
         fit = fit_track(
-            xy, track.frames, window, velocity[0], speed_bound(p.speed, drive), p.noise_um,
-            drive, start_phase, settings.fit, rng, shared=shared,
-        )  # fmt: skip
+            xy,
+            track.frames,
+            window,
+            velocity[0],
+            speed_bound(p.speed, drive),
+            p.noise_um,
+            drive,
+            start_phase,
+            settings.fit,
+            rng,
+            shared=shared,
+        )
         row.update(state_columns(fit))
         bound = settings.fit.converged_factor
         converged = bool(fit.rms_um <= bound * p.noise_um)
@@ -384,9 +399,11 @@ def analyze_tracks(
     source = None if isinstance(tracks, pd.DataFrame) else os.fspath(tracks)
     table = tracks if isinstance(tracks, pd.DataFrame) else read_tracks_table(tracks)
     usable, skipped = split_tracks(
-        table, pixel_size_um=settings.pixel_size_um, min_frames=settings.min_frames,
+        table,
+        pixel_size_um=settings.pixel_size_um,
+        min_frames=settings.min_frames,
         max_gap_frames=settings.max_gap_frames,
-    )  # fmt: skip
+    )
     warnings: list[str] = [w for w in (plausible.field(settings.field_mT),) if w]
     jumped = [s for s in skipped if s.reason.startswith("jumps")]
     if jumped:
@@ -397,9 +414,14 @@ def analyze_tracks(
     n_short = sum(s.n_frames < settings.min_frames for s in skipped)
     frame, particle, xy = _frame_columns(table, settings)
     fragment_warning = fragments_warning(
-        frame, particle, xy, n_short, min_frames=settings.min_frames,
-        pixel_size_um=settings.pixel_size_um, frame_interval_s=settings.frame_interval_s,
-    )  # fmt: skip
+        frame,
+        particle,
+        xy,
+        n_short,
+        min_frames=settings.min_frames,
+        pixel_size_um=settings.pixel_size_um,
+        frame_interval_s=settings.frame_interval_s,
+    )
     if not usable:
         reasons = "; ".join(f"particle {s.particle}: {s.reason}" for s in skipped[:3])
         extra = f" ({fragment_warning})" if fragment_warning else ""
@@ -428,9 +450,13 @@ def analyze_tracks(
     orientation = _orientation(prepared, settings, drive)
     rows, fits, kept = [], [], []
     outcomes = map_particles(
-        functools.partial(_analyze_or_fail, settings=settings, drive=drive, orientation=orientation),
-        prepared, workers=settings.n_workers if settings.infer else 1, progress=progress,
-    )  # fmt: skip
+        functools.partial(
+            _analyze_or_fail, settings=settings, drive=drive, orientation=orientation
+        ),
+        prepared,
+        workers=settings.n_workers if settings.infer else 1,
+        progress=progress,
+    )
     for p, (row, fit, failure) in zip(prepared, outcomes, strict=True):
         if failure is not None:
             skipped.append(Skipped(p.track.particle, p.track.n_frames, f"fit failed: {failure}"))
@@ -476,7 +502,7 @@ def _orientation(prepared: list[_Prepared], settings: TracksSettings, drive: Dri
             settings.y_axis,
             "given",
             float(settings.field_phase_deg),
-            "given",  # type: ignore[arg-type]
+            "given",
         )
     return determine(_probe_data(prepared, settings), settings, drive, settings.seed)
 
@@ -490,15 +516,18 @@ def _outcome_warnings(
     y_axis = orientation.y_axis + (" fitted" if orientation.y_axis_source == "fitted" else "")
     out = [
         orientation_warning(
-            orientation.determined, orientation.y_axis_source == "fitted",
-            orientation.phase_source == "fitted", orientation.converged,
+            orientation.determined,
+            orientation.y_axis_source == "fitted",
+            orientation.phase_source == "fitted",
+            orientation.converged,
             len({p.particle for p in orientation.probes}),
         ),
         labels_warning(
-            int((table["label"] == "anomalous").sum()), int((table["label"] != "straight").sum()),
+            int((table["label"] == "anomalous").sum()),
+            int((table["label"] != "straight").sum()),
             y_axis,
         ),
-    ]  # fmt: skip
+    ]
     if "converged" in table:
         out.append(fits_warning(int(table["converged"].sum()), len(table), y_axis, phase))
     return [w for w in out if w]

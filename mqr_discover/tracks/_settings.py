@@ -181,12 +181,14 @@ class TracksSettings:
         if self.ratio_covariance is not None:
             c = self.ratio_covariance
             ok = (
-                len(c) == 2 and all(len(row) == 2 for row in c)
+                len(c) == 2
+                and all(len(row) == 2 for row in c)
                 and all(math.isfinite(v) for row in c for v in row)
-                and c[0][0] >= 0 and c[1][1] >= 0
+                and c[0][0] >= 0
+                and c[1][1] >= 0
                 and abs(c[0][1] - c[1][0]) <= 1e-9 * math.sqrt(c[0][0] * c[1][1])
                 and c[0][1] ** 2 <= c[0][0] * c[1][1] * (1 + 1e-9)
-            )  # fmt: skip
+            )
             if not ok:
                 raise InputError(
                     f"ratio_covariance must be a finite symmetric positive semi-definite 2 x 2 "
@@ -195,9 +197,12 @@ class TracksSettings:
         if self.n_workers is not None:
             check_count(self.n_workers, 1, 1024, "n_workers", "--threads")
         check_range(
-            self.frame_interval_s, *FRAME_INTERVAL_RANGE_S, "frame_interval_s",
-            "--frame-interval-s", "s",
-        )  # fmt: skip
+            self.frame_interval_s,
+            *FRAME_INTERVAL_RANGE_S,
+            "frame_interval_s",
+            "--frame-interval-s",
+            "s",
+        )
         check_range(
             self.pixel_size_um, *PIXEL_SIZE_RANGE_UM, "pixel_size_um", "--pixel-size-um", "um"
         )
@@ -206,22 +211,36 @@ class TracksSettings:
             check_range(self.field_mT, *FIELD_RANGE_MT, "field_mT", "--field-mT", "mT")
         if self.field_phase_deg != "auto":
             check_range(
-                self.field_phase_deg, -1e6, 1e6, "field_phase_deg", "--field-phase-deg",
+                self.field_phase_deg,
+                -1e6,
+                1e6,
+                "field_phase_deg",
+                "--field-phase-deg",
                 "deg (or 'auto')",
-            )  # fmt: skip
+            )
         if self.y_axis not in Y_AXES:
             raise InputError(
                 f"y_axis (--y-axis) must be one of up, down, auto, got {self.y_axis!r}"
             )
         check_count(self.n_bootstrap, 0, 1 << 40, "n_bootstrap", "--bootstrap")
         check_range(self.confidence, 0.5, 0.9999, "confidence", "confidence", "")
-        check_range(self.label_threshold_deg, 0.0, 180.0, "label_threshold_deg", "--label-threshold-deg", "deg")  # fmt: skip
+        check_range(
+            self.label_threshold_deg,
+            0.0,
+            180.0,
+            "label_threshold_deg",
+            "--label-threshold-deg",
+            "deg",
+        )
         check_count(self.min_frames, MIN_FRAMES, 1 << 30, "min_frames", "--min-frames")
         check_count(self.max_gap_frames, 0, 1000, "max_gap_frames", "--max-gap-frames")
         check_count(
-            self.orientation_particles, 1, MAX_ORIENTATION_PARTICLES, "orientation_particles",
+            self.orientation_particles,
+            1,
+            MAX_ORIENTATION_PARTICLES,
+            "orientation_particles",
             "--orientation-particles",
-        )  # fmt: skip
+        )
         if self.figure_particles is not None:
             if len(self.figure_particles) > MAX_FIGURE_PARTICLES:
                 raise InputError(

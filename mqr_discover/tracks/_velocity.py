@@ -164,7 +164,7 @@ def _edge_weights(window: int, polyorder: int, deriv: int) -> FloatArray:
     for k in range(deriv, polyorder + 1):
         coef = np.prod(np.arange(k - deriv + 1, k + 1)) if deriv else 1.0
         evaluate[:, k] = coef * t[: window // 2] ** (powers[k] - deriv)
-    return evaluate @ np.linalg.pinv(vander)  # type: ignore[no-any-return]
+    return evaluate @ np.linalg.pinv(vander)
 
 
 def _savgol(last: FloatArray, window: int, polyorder: int, deriv: int, delta: float) -> FloatArray:
@@ -176,7 +176,7 @@ def _savgol(last: FloatArray, window: int, polyorder: int, deriv: int, delta: fl
     # the far end is the near end of the reversed series; a derivative changes sign
     far = last[..., ::-1][..., :window] @ edge.T * (-1.0) ** deriv
     out[..., last.shape[-1] - half :] = far[..., ::-1]
-    return out  # type: ignore[no-any-return]
+    return out
 
 
 def smooth_track(
@@ -231,4 +231,4 @@ def velocity_noise(noise_um: float, window: int, frame_interval_s: float, n: int
     edge = np.linalg.norm(_edge_weights(window, POLYORDER, 1), axis=1)[:half]
     gain[:half] = edge
     gain[n - half :] = edge[::-1]
-    return noise_um * gain / frame_interval_s  # type: ignore[no-any-return]
+    return noise_um * gain / frame_interval_s
