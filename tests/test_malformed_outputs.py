@@ -9,19 +9,30 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from helpers import run_cli as run
-from malformed import assert_one_line_error, cli_process, snapshot
+from malformed import (
+    assert_one_line_error,
+    cli_process,
+    pausing_env,
+    snapshot,
+    wait_until_paused,
+)
 
 from mqr_discover._io import MARKER, atomic_directory, atomic_file, remove_stale_staging
 
 TINY = ["--preset", "quick", "--n-per-frequency", "10", "--duration", "0.5", "--quiet"]
-#: Long enough (a few seconds) for a signal or a second run to arrive mid-way.
-SLOW = ["--preset", "paper", "--n-per-frequency", "200000", "--duration", "5", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def paused(tmp_path_factory) -> dict[str, str]:
+    """A ``generate`` that stops for good once its rollers are written, its output still staged
+    (so a signal can never arrive after the run has finished)."""
+    hook = tmp_path_factory.mktemp("hook")
+    return pausing_env(hook, "mqr_discover.campaign._run", "_example_trajectories", calls=1)
 
 
 @pytest.fixture(scope="module")
@@ -153,9 +164,15 @@ def test_prediction_out_that_is_a_directory_or_the_input(tmp_path, capsys):
     (tmp_path / "p").mkdir()
     ic = tmp_path / "ic.csv"
     pd.DataFrame(
-        {"frequency_hz": [1.0], "m0_x_Am2": [1e-11], "m0_y_Am2": [0.0], "m0_z_Am2": [0.0],
-         "v0_um_s": [50.0], "psi_deg": [0.0]}
-    ).to_csv(ic, index=False)  # fmt: skip
+        {
+            "frequency_hz": [1.0],
+            "m0_x_Am2": [1e-11],
+            "m0_y_Am2": [0.0],
+            "m0_z_Am2": [0.0],
+            "v0_um_s": [50.0],
+            "psi_deg": [0.0],
+        }
+    ).to_csv(ic, index=False)
     model = tmp_path / "model.skops"
     model.write_bytes(b"not read: the output is checked first")
     before = snapshot(tmp_path)
@@ -227,20 +244,16 @@ def test_stale_staging_of_dead_runs_is_removed(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept)
 
 
-def _wait_for_staging(parent: Path, proc: subprocess.Popen[str]) -> Path:
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        found = [p for p in parent.iterdir() if p.name.endswith(".partial")]
-        if found and any((p / "rollers.parquet").exists() for p in found):
-            return found[0]
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
-    raise AssertionError("no staging directory appeared")
+def _staging(parent: Path) -> Path:
+    (found,) = [p for p in parent.iterdir() if p.name.endswith(".partial")]
+    assert (found / "rollers.parquet").exists()
+    return found
 
 
-def test_sigterm_cleans_up(tmp_path):
-    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
-    _wait_for_staging(tmp_path, proc)
+def test_sigterm_cleans_up(tmp_path, paused):
+    proc = cli_process("generate", *TINY, "--out", str(tmp_path / "d"), env=paused)
+    wait_until_paused(proc)
+    _staging(tmp_path)
     proc.send_signal(signal.SIGTERM)
     assert proc.stderr is not None
     line = proc.stderr.readline()  # written once the staging directory is gone
@@ -255,10 +268,12 @@ def _default_sigint() -> None:  # a child of a shell's background job would igno
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_mid_run_is_one_line_and_exit_130(tmp_path):
+def test_ctrl_c_mid_run_is_one_line_and_exit_130(tmp_path, paused):
     """Ctrl-C went through click: an empty line, "aborted", exit code 1."""
-    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"), preexec_fn=_default_sigint)
-    _wait_for_staging(tmp_path, proc)
+    out = str(tmp_path / "d")
+    proc = cli_process("generate", *TINY, "--out", out, env=paused, preexec_fn=_default_sigint)
+    wait_until_paused(proc)
+    _staging(tmp_path)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
@@ -282,16 +297,23 @@ def test_ctrl_c_while_the_modules_are_imported_is_one_line_and_exit_130(module):
         "entry_point()\n"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    proc = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True,
-                          text=True, env=env, timeout=120, preexec_fn=_default_sigint)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "--version"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        preexec_fn=_default_sigint,
+    )
     assert proc.returncode == 130, proc.stderr
     assert proc.stderr == "mqr-discover: interrupted (Ctrl-C) while starting\n"
     assert proc.stdout == ""
 
 
-def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path):
-    proc = cli_process("generate", *SLOW, "--out", str(tmp_path / "d"))
-    staging = _wait_for_staging(tmp_path, proc)
+def test_sigkill_leftovers_are_removed_by_the_next_run(tmp_path, paused):
+    proc = cli_process("generate", *TINY, "--out", str(tmp_path / "d"), env=paused)
+    wait_until_paused(proc)
+    staging = _staging(tmp_path)
     proc.kill()
     proc.communicate(timeout=60)
     assert staging.exists()  # nothing can clean up after SIGKILL...
@@ -331,8 +353,10 @@ def test_a_full_disk_under_a_growing_output_names_the_file(tmp_path, monkeypatch
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(_durable.os, "write", full)
-    for write, path in ((lambda p: _durable.append_line(p, "x"), tmp_path / "ledger.jsonl"),
-                        (lambda p: _durable.replace_file(p, b"x"), tmp_path / "point.parquet")):  # fmt: skip
+    for write, path in (
+        (lambda p: _durable.append_line(p, "x"), tmp_path / "ledger.jsonl"),
+        (lambda p: _durable.replace_file(p, b"x"), tmp_path / "point.parquet"),
+    ):
         with pytest.raises(OSError, match="No space left on device") as info:
             write(path)
         assert info.value.errno == 28 and info.value.filename == str(path)

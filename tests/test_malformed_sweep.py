@@ -9,13 +9,19 @@ import json
 import os
 import shutil
 import signal
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from helpers import run_cli as run
-from malformed import assert_one_line_error, cli_process, not_a_regular_file, snapshot
+from malformed import (
+    assert_one_line_error,
+    cli_process,
+    not_a_regular_file,
+    pausing_env,
+    snapshot,
+    wait_until_paused,
+)
 
 from mqr_discover.sweep import (
     MAX_POINTS,
@@ -40,6 +46,7 @@ Q = {
     "axes": {"frequency_hz": [0.5, 1.5], "field_mT": [6.0, 11.2]},
 }
 SERIAL = SweepSettings(serial=True, figure=False)
+N_Q = 4  # the points of Q
 
 
 def toml(grid: dict, path: Path) -> Path:
@@ -123,8 +130,10 @@ def test_force_with_a_grid_that_fails_in_the_simulation_keeps_the_finished_sweep
     # a radius of 1e300 um passes every check before the simulation, whose values overflow
     grid = toml({**Q, "radius_um": 1e300}, tmp_path / "bad.toml")
     before = snapshot(finished)
-    assert run("sweep", "--grid", str(grid), "--out", str(finished), "--force", "--serial",
-               "--quiet") == 2  # fmt: skip
+    assert (
+        run("sweep", "--grid", str(grid), "--out", str(finished), "--force", "--serial", "--quiet")
+        == 2
+    )
     assert_one_line_error(capsys.readouterr().err, "grid point 0", "non-finite")
     assert snapshot(finished) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
@@ -134,15 +143,26 @@ def test_force_with_a_grid_that_fails_in_the_simulation_keeps_the_finished_sweep
 def test_force_replaces_on_success_and_only_outputs_of_this_tool(finished, tmp_path, capsys):
     other = {**Q, "seed": 7, "axes": {"frequency_hz": [2.0]}}
     grid = toml(other, tmp_path / "other.toml")
-    assert run("sweep", "--grid", str(grid), "--out", str(finished), "--force", "--serial",
-               "--quiet") == 0  # fmt: skip
+    assert (
+        run("sweep", "--grid", str(grid), "--out", str(finished), "--force", "--serial", "--quiet")
+        == 0
+    )
     assert len(pd.read_parquet(finished / "summary.parquet")) == 1
     assert sorted(p.name for p in (finished / "points").iterdir()) == ["point-000000.parquet"]
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("my own work")
-    line = refused(capsys, "sweep", "--grid", str(grid), "--out", str(mine), "--force",
-                   "--serial", root=tmp_path)  # fmt: skip
+    line = refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(mine),
+        "--force",
+        "--serial",
+        root=tmp_path,
+    )
     assert "not written by mqr-discover" in line
 
 
@@ -156,8 +176,9 @@ def test_force_replaces_a_sweep_of_an_earlier_version(tmp_path):
     grid = toml(Q, tmp_path / "g.toml")
     with pytest.raises(InputError, match="earlier version"):
         run_sweep(grid, old, SERIAL)
-    assert run("sweep", "--grid", str(grid), "--out", str(old), "--force", "--serial",
-               "--quiet") == 0  # fmt: skip
+    assert (
+        run("sweep", "--grid", str(grid), "--out", str(old), "--force", "--serial", "--quiet") == 0
+    )
     assert len(read_sweep_rollers(old)) == 4 * Q["rollers_per_point"]
 
 
@@ -201,8 +222,18 @@ def test_a_grid_linked_from_outside_into_out_is_refused(finished, tmp_path, caps
     toml(Q, finished / "grid.toml")
     link = tmp_path / "link.toml"
     link.symlink_to(finished / "grid.toml")
-    refused(capsys, "sweep", "--grid", str(link), "--out", str(finished), "--force", "--serial",
-            root=tmp_path, expected=("input",))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(link),
+        "--out",
+        str(finished),
+        "--force",
+        "--serial",
+        root=tmp_path,
+        expected=("input",),
+    )
 
 
 # 3. the order of the axes --------------------------------------------------------------
@@ -232,8 +263,17 @@ def test_values_in_another_order_are_another_grid(finished, tmp_path, capsys):
     swapped = {**Q, "axes": {"frequency_hz": [1.5, 0.5], "field_mT": [6.0, 11.2]}}
     assert grid_from_mapping(swapped).fingerprint != grid_from_mapping(Q).fingerprint
     grid = toml(swapped, tmp_path / "swapped.toml")
-    refused(capsys, "sweep", "--grid", str(grid), "--out", str(finished), "--serial",
-            root=tmp_path, expected=("different grid",))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(finished),
+        "--serial",
+        root=tmp_path,
+        expected=("different grid",),
+    )
 
 
 # 4. tampered partitions -----------------------------------------------------------------
@@ -377,8 +417,16 @@ def test_too_many_points_are_refused_before_any_value_is_built(
 
     monkeypatch.setattr(_grid, "_linspace", never)
     grid = toml({"rollers_per_point": 10, "axes": axes}, tmp_path / "big.toml")
-    line = refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"),
-                   root=tmp_path, expected=(message, str(grid)))  # fmt: skip
+    line = refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(tmp_path / "o"),
+        root=tmp_path,
+        expected=(message, str(grid)),
+    )
     assert f"{MAX_POINTS:,}" in line
 
 
@@ -386,16 +434,26 @@ def test_too_many_points_are_refused_before_any_value_is_built(
 def test_rollers_per_point_beyond_the_bound_is_refused(value, tmp_path, capsys):
     grid = tmp_path / "g.toml"
     grid.write_text(f"rollers_per_point = {value}\n[axes]\nfrequency_hz = [1.0]\n")
-    refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"), root=tmp_path,
-            expected=("rollers_per_point", str(grid)))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(tmp_path / "o"),
+        root=tmp_path,
+        expected=("rollers_per_point", str(grid)),
+    )
 
 
 def test_a_sweep_of_more_rollers_than_a_campaign_is_refused():
     with pytest.raises(InputError, match="more than the 1e"):
         grid_from_mapping(
-            {"rollers_per_point": MAX_ROLLERS_PER_POINT,
-             "axes": {"frequency_hz": [float(f) for f in range(1, 201)]}}
-        )  # fmt: skip
+            {
+                "rollers_per_point": MAX_ROLLERS_PER_POINT,
+                "axes": {"frequency_hz": [float(f) for f in range(1, 201)]},
+            }
+        )
 
 
 def test_building_a_grid_is_linear_in_its_points():
@@ -466,8 +524,17 @@ def test_the_local_cluster_gets_the_capped_number(monkeypatch):
 def test_malformed_grid_files_give_one_line_naming_the_file(text, expected, tmp_path, capsys):
     grid = tmp_path / "g.toml"
     grid.write_text(text)
-    refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"), "--serial",
-            root=tmp_path, expected=(str(grid), *expected))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(tmp_path / "o"),
+        "--serial",
+        root=tmp_path,
+        expected=(str(grid), *expected),
+    )
 
 
 # 11. a failed sweep leaves nothing; a failed resume leaves what it had ------------------
@@ -485,8 +552,18 @@ def test_malformed_grid_files_give_one_line_naming_the_file(text, expected, tmp_
 )
 def test_a_failed_new_sweep_leaves_nothing(changes, expected, tmp_path, capsys):
     grid = toml({**Q, **changes}, tmp_path / "g.toml")
-    refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "new" / "S"),
-            "--serial", "--quiet", root=tmp_path, expected=(expected,))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(tmp_path / "new" / "S"),
+        "--serial",
+        "--quiet",
+        root=tmp_path,
+        expected=(expected,),
+    )
 
 
 def test_a_new_sweep_whose_scheduler_does_not_answer_leaves_nothing(tmp_path):
@@ -496,12 +573,24 @@ def test_a_new_sweep_whose_scheduler_does_not_answer_leaves_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize(("address", "expected"), [("nonsense://x", "Dask scheduler"),
-                                                   (" ", "address is empty")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("address", "expected"), [("nonsense://x", "Dask scheduler"), (" ", "address is empty")]
+)
 def test_a_bad_scheduler_address_is_one_line(address, expected, tmp_path, capsys):
     grid = toml(Q, tmp_path / "g.toml")
-    refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "S"), "--scheduler",
-            address, "--quiet", root=tmp_path, expected=(expected,))  # fmt: skip
+    refused(
+        capsys,
+        "sweep",
+        "--grid",
+        str(grid),
+        "--out",
+        str(tmp_path / "S"),
+        "--scheduler",
+        address,
+        "--quiet",
+        root=tmp_path,
+        expected=(expected,),
+    )
 
 
 def test_a_failed_resume_keeps_the_earlier_points_as_they_were(tmp_path, monkeypatch, clean):
@@ -568,30 +657,28 @@ def test_the_manifest_of_the_largest_grid_is_read_back(tmp_path):
 
 
 def test_sigterm_says_what_it_kept_and_how_to_resume(tmp_path, clean):
-    grid = toml({**Q, "rollers_per_point": 3000, "duration_s": 10.0,
-                 "axes": {"frequency_hz": [0.5, 1.0, 1.5], "field_mT": [4.0, 6.0, 8.0, 11.2]}},
-                tmp_path / "g.toml")  # fmt: skip
+    grid = toml(Q, tmp_path / "g.toml")
     out = tmp_path / "S"
-    proc = cli_process("sweep", "--grid", str(grid), "--out", str(out), "--serial", "--quiet")
-    ledger = out / "ledger.jsonl"
-    deadline = time.monotonic() + 120
-    while not (ledger.exists() and ledger.read_bytes().count(b"\n") >= 1):
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-        time.sleep(0.005)
+    # The run stops for good once the ledger holds one point: the signal always finds it there.
+    env = pausing_env(tmp_path / "hook", "mqr_discover.sweep._store", "append_line", calls=1)
+    proc = cli_process(
+        "sweep", "--grid", str(grid), "--out", str(out), "--serial", "--quiet", env=env
+    )
+    wait_until_paused(proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, err
     line = err.strip().splitlines()[-1]
     assert "partial output removed" not in line
-    kept = int(line.split("terminated (SIGTERM); ")[1].split(" of 12 points")[0])
-    assert kept >= 1 and f"kept in {out}; run the same command again to resume" in line
+    assert f"terminated (SIGTERM); 1 of {N_Q} points" in line
+    assert f"kept in {out}; run the same command again to resume" in line
     result = run_sweep(read_grid(grid), out, SERIAL)
-    assert result.n_skipped == kept and result.n_computed == 12 - kept
+    assert (result.n_skipped, result.n_computed) == (1, N_Q - 1)
+    same_as_clean(out, clean)
 
 
 @pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
 def test_a_grid_that_is_not_a_regular_file_is_refused_at_once(kind, tmp_path, capsys):
     grid, _ = not_a_regular_file(kind, tmp_path / "grid.toml")
-    err = refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"),
-                  root=tmp_path)  # fmt: skip
+    err = refused(capsys, "sweep", "--grid", str(grid), "--out", str(tmp_path / "o"), root=tmp_path)
     assert str(grid) in err or "directory" in err

@@ -9,11 +9,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from malformed import pausing_env, wait_until_paused
 
 from mqr_discover.sweep import SweepSettings, read_grid, read_sweep_rollers, run_sweep
 
@@ -50,8 +50,12 @@ def _env() -> dict[str, str]:
 def test_two_worker_processes_give_the_serial_result(serial, tmp_path):
     grid, reference = serial
     out = tmp_path / "local"
-    subprocess.run(_cli("--grid", str(grid), "--out", str(out), "--workers", "2", "--quiet"),
-                   check=True, env=_env(), capture_output=True)  # fmt: skip
+    subprocess.run(
+        _cli("--grid", str(grid), "--out", str(out), "--workers", "2", "--quiet"),
+        check=True,
+        env=_env(),
+        capture_output=True,
+    )
     pd.testing.assert_frame_equal(
         pd.read_parquet(out / "summary.parquet"), pd.read_parquet(reference / "summary.parquet")
     )
@@ -62,20 +66,18 @@ def test_sigkill_part_way_then_rerun_equals_an_uninterrupted_run(serial, tmp_pat
     grid, reference = serial
     out = tmp_path / "killed"
     cmd = _cli("--grid", str(grid), "--out", str(out), "--workers", "2", "--quiet")
-    proc = subprocess.Popen(cmd, env=_env(), start_new_session=True, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    ledger = out / "ledger.jsonl"  # a point is finished once recorded there
-    while not ledger.exists() or ledger.read_bytes().count(b"\n") < 3:
-        assert time.monotonic() < deadline and proc.poll() is None, "sweep ended too early"
-        time.sleep(0.02)
+    # The run stops for good once 3 points are in the ledger (a point is finished once recorded
+    # there), its workers still running: the kill always finds it there.
+    env = pausing_env(tmp_path / "hook", "mqr_discover.sweep._store", "append_line", calls=3)
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    wait_until_paused(proc)
     os.killpg(proc.pid, signal.SIGKILL)  # the CLI process and its cluster, started above
     proc.wait()
     assert not (out / "summary.parquet").exists()
     with pytest.raises(ValueError, match="not a finished sweep"):
         read_sweep_rollers(out)
     rerun = subprocess.run(cmd, env=_env(), capture_output=True, text=True, check=True)
-    done = int(rerun.stdout.split(" points simulated, ")[1].split(" skipped")[0])
-    assert 3 <= done < 12
+    assert rerun.stdout.startswith("9 points simulated, 3 skipped"), rerun.stdout
     pd.testing.assert_frame_equal(
         pd.read_parquet(out / "summary.parquet"), pd.read_parquet(reference / "summary.parquet")
     )
