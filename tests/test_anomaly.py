@@ -118,8 +118,13 @@ def initial_conditions_csv(path: Path, rollers: pd.DataFrame) -> Path:
 def test_classifier_finds_planted_dependence_and_ranks_noise_last():
     rng = np.random.default_rng(0)
     n = 8000
-    X = pd.DataFrame({"signal": rng.uniform(0, 10, n), "weak": rng.uniform(0, 10, n),
-                      "noise": rng.uniform(0, 10, n)})  # fmt: skip
+    X = pd.DataFrame(
+        {
+            "signal": rng.uniform(0, 10, n),
+            "weak": rng.uniform(0, 10, n),
+            "noise": rng.uniform(0, 10, n),
+        }
+    )
     p_true = 0.003 + 0.25 * (X["signal"] > 7) * (0.4 + 0.06 * X["weak"])
     y = (rng.uniform(size=n) < p_true).astype(int)
     train, test = np.arange(n) < 6000, np.arange(n) >= 6000
@@ -129,8 +134,14 @@ def test_classifier_finds_planted_dependence_and_ranks_noise_last():
     # Prior-corrected probabilities are rates: the mean matches the prevalence.
     assert abs(p.mean() - y[test].mean()) < 0.3 * y[test].mean()
     # Partial dependence shows the planted step at signal = 7 (true rates 0.3 % vs ~14 %).
-    pdp = partial_dependence(clf, X[test], ["signal"], custom_values={"signal": np.array([2.0, 5.0, 8.5, 9.5])},
-                             response_method="predict_proba", method="brute")  # fmt: skip
+    pdp = partial_dependence(
+        clf,
+        X[test],
+        ["signal"],
+        custom_values={"signal": np.array([2.0, 5.0, 8.5, 9.5])},
+        response_method="predict_proba",
+        method="brute",
+    )
     low, high = pdp["average"][0][:2], pdp["average"][0][2:]
     assert high.min() > 5 * low.max()
     assert 0.07 < high.mean() < 0.25
@@ -176,8 +187,15 @@ def test_training_finds_the_planted_dependence(trained, trained_dir, planted_dir
     assert m["n_train"] + m["n_test"] == len(rollers) - n_straight
     assert m["straight"]["n_train_excluded"] + m["straight"]["n_test_excluded"] == n_straight
     written = json.loads((trained_dir / "metrics.json").read_text())
-    for key in ("roc_auc", "average_precision", "balanced_accuracy", "n_train", "n_test",
-                "threshold", "permutation_importance"):  # fmt: skip
+    for key in (
+        "roc_auc",
+        "average_precision",
+        "balanced_accuracy",
+        "n_train",
+        "n_test",
+        "threshold",
+        "permutation_importance",
+    ):
         assert key in written
     assert "Youden" in written["threshold"]["rule"]
 
@@ -221,8 +239,18 @@ def test_save_load_predict_gives_identical_probabilities(trained_dir, planted_di
     np.testing.assert_array_equal(
         predict_anomaly(model, rollers)["p_anomalous"], table["p_anomalous"]
     )
-    assert run("predict-anomaly", "--model", str(trained_dir / "model.skops"),
-               "--initial-conditions", str(csv), "--out", str(tmp_path / "p.csv")) == 0  # fmt: skip
+    assert (
+        run(
+            "predict-anomaly",
+            "--model",
+            str(trained_dir / "model.skops"),
+            "--initial-conditions",
+            str(csv),
+            "--out",
+            str(tmp_path / "p.csv"),
+        )
+        == 0
+    )
     expected = bundle["estimator"].predict_proba(
         features_from_rollers(rollers, bundle["features"])
     )[:, 1]
@@ -304,11 +332,31 @@ def test_cli_trains_and_predicts(planted_dir, tmp_path, capsys):
         and len(stdout.splitlines()) == 21
     )
     pred = tmp_path / "pred.csv"
-    assert run("predict-anomaly", "--model", str(out / "model.skops"), "--initial-conditions", str(csv),
-               "--out", str(pred)) == 0  # fmt: skip
+    assert (
+        run(
+            "predict-anomaly",
+            "--model",
+            str(out / "model.skops"),
+            "--initial-conditions",
+            str(csv),
+            "--out",
+            str(pred),
+        )
+        == 0
+    )
     assert len(pd.read_csv(pred)) == 20
-    assert run("predict-anomaly", "--model", str(out / "model.skops"), "--initial-conditions", str(csv),
-               "--out", str(pred)) == 2  # fmt: skip
+    assert (
+        run(
+            "predict-anomaly",
+            "--model",
+            str(out / "model.skops"),
+            "--initial-conditions",
+            str(csv),
+            "--out",
+            str(pred),
+        )
+        == 2
+    )
 
 
 def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, tmp_path, capsys):
@@ -352,12 +400,15 @@ def test_cli_rejects_bad_input_without_partial_output(planted_dir, trained_dir, 
     assert not list(tmp_path.glob(".t*partial"))
 
 
-def test_comparison_sets_other_models_beside_this_one(trained, tmp_path):
+def test_comparison_sets_other_models_beside_this_one(planted_dir, tmp_path):
     other = planted_rollers(3000, 5)
     other["label"] = np.where(np.arange(3000) < 300, "anomalous", "regular")  # 10 % anomalous
     other["mean_turning_deg"] = np.where(other["label"] == "anomalous", 0.3, -1.0)
     data = write_dataset(tmp_path / "other", other)
-    trained.save(tmp_path / "out", compare_with=[load_dataset(data)])
+    fit = train_anomaly_model(planted_dir, seed=3, settings=FAST, compare_with=[data])
+    assert str(data) in fit.inputs
+    assert fit.to_dict()["paper_comparison"] == [e for c in fit.comparisons for e in c.to_list()]
+    fit.save(tmp_path / "out")
     text = (tmp_path / "out" / "paper_comparison.md").read_text()
     section = text[text.index("## The simulation of each model beside the paper") :]
     assert "(data)" in section and "(other)" in section
@@ -391,8 +442,12 @@ def test_a_frequency_with_a_single_anomalous_roller_trains(tmp_path):
     f, label = rollers["frequency_hz"].to_numpy(), rollers["label"].to_numpy().copy()
     lone = np.flatnonzero((f == 0.46) & (label == "anomalous"))
     label[lone[1:]] = "regular"
-    rollers = rollers.assign(label=label, mean_turning_deg=np.where(label == "anomalous", 0.3,
-                             np.where(label == "straight", 0.0, -1.0)))  # fmt: skip
+    rollers = rollers.assign(
+        label=label,
+        mean_turning_deg=np.where(
+            label == "anomalous", 0.3, np.where(label == "straight", 0.0, -1.0)
+        ),
+    )
     fit = train_anomaly_model(write_dataset(tmp_path / "d", rollers), seed=0, settings=FAST)
     assert fit.metrics["n_train_anomalous"] + fit.metrics["n_test_anomalous"] == int(
         (label == "anomalous").sum()

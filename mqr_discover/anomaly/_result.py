@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -77,7 +76,11 @@ class AnomalyFit:
     sampling : dict
         How the training campaign drew its rollers (``campaign_sampling``).
     inputs : tuple of str
-        Paths of the datasets it was trained on (never replaced by :meth:`save`).
+        Paths of the datasets it was trained on or compared with (never replaced by
+        :meth:`save`).
+    others : tuple of Comparison
+        The paper comparison of each campaign it was compared with (``compare_with`` of
+        :func:`~mqr_discover.anomaly.train_anomaly_model`), set beside its own.
     """
 
     model: AnomalyModel
@@ -89,6 +92,7 @@ class AnomalyFit:
     name: str = "this campaign"
     sampling: dict[str, Any] | None = None
     inputs: tuple[str, ...] = ()
+    others: tuple[Comparison, ...] = ()
 
     @cached_property
     def comparison(self) -> Comparison | None:
@@ -99,27 +103,27 @@ class AnomalyFit:
         outputs = ClassifierOutputs(self.held_out, self.partial_dependence, self.metrics)
         return compare(self.rollers, outputs, name=self.name, sampling=self.sampling)
 
-    def comparisons(self, compare_with: Sequence[Dataset] = ()) -> list[Comparison]:
-        """``comparison``, then the simulation of each campaign in ``compare_with``."""
-        if self.comparison is None:
-            return []
-        paper = load_paper_reported()
-        others = [
-            compare(d.rollers, name=model_name(d), sampling=campaign_sampling(d), paper=paper)
-            for d in compare_with
-        ]
-        return [self.comparison, *others]
+    @property
+    def comparisons(self) -> list[Comparison]:
+        """``comparison``, then those of :attr:`others` (empty for a model on the group
+        features)."""
+        return [] if self.comparison is None else [self.comparison, *self.others]
 
     def summary(self) -> str:
         """A few lines for the terminal: metrics, threshold, importances, the paper comparison."""
         text = fit_summary(self.metrics, self.wall_time_s)
-        if self.comparison is not None:
-            text += "\n" + comparison_summary([self.comparison])
+        if self.comparisons:
+            text += "\n" + comparison_summary(self.comparisons)
         return text
 
     def to_dict(self) -> dict[str, Any]:
-        """The content of ``metrics.json``."""
-        return dict(self.metrics)
+        """Everything the fit writes as JSON: the content of ``metrics.json`` and, under
+        ``paper_comparison`` (for a model on the raw features), that of
+        ``paper_comparison.json``."""
+        out = dict(self.metrics)
+        if self.comparisons:
+            out["paper_comparison"] = comparison_json(self.comparisons)
+        return out
 
     def save(
         self,
@@ -127,23 +131,18 @@ class AnomalyFit:
         *,
         force: bool = False,
         figures: bool = True,
-        compare_with: Sequence[Dataset] = (),
     ) -> Path:
         """Write ``model.skops``, ``metrics.json`` and, for a model on the raw features,
         ``paper_comparison.md`` and ``paper_comparison.json`` and, with ``figures``,
-        ``fig4.png`` with one PNG per panel, into the directory ``out``, atomically.
-
-        ``compare_with``: other campaigns (e.g. simulated with the calibrated mobilities, or
-        with another sampling) whose simulation the paper comparison sets beside this one's.
-        Neither the training dataset nor those are ever replaced.
+        ``fig4.png`` with one PNG per panel, into the directory ``out``, atomically. None of
+        :attr:`inputs` is ever replaced.
 
         Returns
         -------
         Path
             ``out``.
         """
-        inputs = [*self.inputs, *(str(d.path) for d in compare_with if d.path is not None)]
-        with atomic_directory(out, force=force, input_paths=inputs) as staging:
+        with atomic_directory(out, force=force, input_paths=self.inputs) as staging:
             save_model(
                 staging / MODEL_FILE,
                 self.model.estimator,
@@ -151,15 +150,17 @@ class AnomalyFit:
                 features=self.model.features,
                 training_domain=self.model.training_domain,
             )
-            write_json(staging / METRICS_FILE, self.to_dict())
-            comparisons = self.comparisons(compare_with)
+            write_json(staging / METRICS_FILE, self.metrics)
+            comparisons = self.comparisons
             if comparisons:
                 text = comparison_markdown(
-                    comparisons, paper=load_paper_reported(), tolerances=TOLERANCES,
+                    comparisons,
+                    paper=load_paper_reported(),
+                    tolerances=TOLERANCES,
                     metrics=self.metrics,
-                )  # fmt: skip
+                )
                 (staging / COMPARISON_FILE).write_text(text, encoding="utf-8")
-                write_json(staging / COMPARISON_JSON, comparison_json(comparisons))
+                write_json(staging / COMPARISON_JSON, self.to_dict()["paper_comparison"])
             if figures and comparisons:
                 plot_fig4(
                     self.rollers,

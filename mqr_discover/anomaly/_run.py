@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ from reference_model import PAM2_PER_AM2, InputError
 
 from .._dataset import Dataset, load_dataset
 from ..features import NEGATIVE, POSITIVE, STRAIGHT, feature_names, features_from_rollers
+from ._comparison import Comparison, compare
 from ._eval import (
     PartialDependence,
     binary_metrics,
@@ -37,6 +39,7 @@ from ._eval import (
     stratified_split,
 )
 from ._model import AnomalyForest, with_threshold, youden_threshold
+from ._paper import load_paper_reported
 from ._predict import AnomalyModel
 from ._result import AnomalyFit, campaign_sampling, model_name
 from ._settings import AnomalySettings
@@ -49,6 +52,7 @@ def train_anomaly_model(
     *,
     seed: int = 0,
     settings: AnomalySettings | None = None,
+    compare_with: Sequence[Dataset | str | os.PathLike[str]] = (),
 ) -> AnomalyFit:
     """Train and evaluate the anomaly classifier on a simulated campaign.
 
@@ -60,6 +64,10 @@ def train_anomaly_model(
         Seed of the split, the forest, the permutations and the partial-dependence subsample.
     settings : AnomalySettings, optional
         Forest and evaluation settings (default :class:`AnomalySettings()`).
+    compare_with : sequence of Dataset or path
+        Other campaigns (e.g. simulated with calibrated mobilities, or with another sampling)
+        whose simulation the paper comparison sets beside this one's (for a model on the raw
+        features).
 
     Returns
     -------
@@ -95,9 +103,17 @@ def train_anomaly_model(
     timing["fit_s"] = time.perf_counter() - t0 - sum(timing.values())
     sampling = campaign_sampling(dataset)
     metrics, pd_result = _evaluate(
-        decision, oob_balanced_accuracy, X_all, y_all, (tr, te), settings, seed,
-        sampling.get("orientation", "sphere"), timing, t0,
-    )  # fmt: skip
+        decision,
+        oob_balanced_accuracy,
+        X_all,
+        y_all,
+        (tr, te),
+        settings,
+        seed,
+        sampling.get("orientation", "sphere"),
+        timing,
+        t0,
+    )
     metrics["straight"] = _straight_summary(
         forest,
         X_all,
@@ -109,7 +125,10 @@ def train_anomaly_model(
     )
     wall = time.perf_counter() - t0
     metrics.update(
-        wall_time_s=wall, seed=seed, settings=settings.to_dict(), features=names,
+        wall_time_s=wall,
+        seed=seed,
+        settings=settings.to_dict(),
+        features=names,
         dataset={
             "path": dataset.name,
             "n_rollers": len(rollers),
@@ -118,7 +137,7 @@ def train_anomaly_model(
             "sampling": sampling,
             "created_utc": dataset.manifest.created_utc,
         },
-    )  # fmt: skip
+    )
     domain = {n: [float(X_all[n].iloc[tr].min()), float(X_all[n].iloc[tr].max())] for n in names}
     domain.setdefault(
         "field_mT", [float(rollers["field_mT"].min()), float(rollers["field_mT"].max())]
@@ -129,11 +148,27 @@ def train_anomaly_model(
         predicted_anomalous=decision.predict(X_test) == 1,
     )
     model = AnomalyModel(decision, names, domain, dataset.manifest)
-    inputs = () if dataset.path is None else (str(dataset.path),)
+    compared = [d if isinstance(d, Dataset) else load_dataset(d) for d in compare_with]
+    others: tuple[Comparison, ...] = ()
+    if model.features_kind == "raw" and compared:
+        paper = load_paper_reported()
+        others = tuple(
+            compare(d.rollers, name=model_name(d), sampling=campaign_sampling(d), paper=paper)
+            for d in compared
+        )
+    inputs = tuple(str(d.path) for d in (dataset, *compared) if d.path is not None)
     return AnomalyFit(
-        model, metrics, rollers, held_out, pd_result, wall,
-        name=model_name(dataset), sampling=sampling, inputs=inputs,
-    )  # fmt: skip
+        model,
+        metrics,
+        rollers,
+        held_out,
+        pd_result,
+        wall,
+        name=model_name(dataset),
+        sampling=sampling,
+        inputs=inputs,
+        others=others,
+    )
 
 
 def _evaluate(
@@ -166,9 +201,11 @@ def _evaluate(
     metrics["permutation_importance"] = held_out_importance(forest, X_test, y_test, settings, seed)
     timing["permutation_importance_s"] = time.perf_counter() - t0 - sum(timing.values())
     pd_result = partial_dependences(
-        forest, X_test.iloc[pd_reference_rows(y_test, settings.pd_rows, seed)],
-        pd_grids(X_train, settings, orientation), settings,
-    )  # fmt: skip
+        forest,
+        X_test.iloc[pd_reference_rows(y_test, settings.pd_rows, seed)],
+        pd_grids(X_train, settings, orientation),
+        settings,
+    )
     metrics["partial_dependence"] = pd_summary(pd_result)
     timing["partial_dependence_s"] = time.perf_counter() - t0 - sum(timing.values())
     metrics["timing_s"] = timing

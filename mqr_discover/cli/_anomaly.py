@@ -74,7 +74,6 @@ def predict_anomaly(**opts: Any) -> None:
 
 
 def _train(opts: dict[str, Any]) -> None:
-    from .._dataset import load_dataset
     from ..anomaly import AnomalySettings, train_anomaly_model
 
     if opts["out"] is None:
@@ -83,9 +82,10 @@ def _train(opts: dict[str, Any]) -> None:
     check_output(
         opts["out"], force=opts["force"], input_paths=[opts["data"], *opts["compare_with"]]
     )
-    others = [load_dataset(d) for d in opts["compare_with"]]
-    fit = train_anomaly_model(opts["data"], seed=opts["seed"], settings=settings)
-    out = fit.save(opts["out"], force=opts["force"], compare_with=others)
+    fit = train_anomaly_model(
+        opts["data"], seed=opts["seed"], settings=settings, compare_with=opts["compare_with"]
+    )
+    out = fit.save(opts["out"], force=opts["force"])
     echo_summary(fit.summary())
     for name in _TRAINING_FILES:
         if (out / name).is_file():
