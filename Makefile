@@ -52,10 +52,7 @@ docs: setup
 	$(BIN)/sphinx-build -n -W --keep-going -q -b html docs docs/_build/html
 
 bench: setup
-	$(BIN)/python bench/throughput.py
-	$(BIN)/python bench/calibration.py
-	$(BIN)/python bench/convergence.py
-	$(BIN)/python bench/calibrate.py
+	$(BIN)/python bench/results.py
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache
