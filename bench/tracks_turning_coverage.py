@@ -12,8 +12,9 @@ inference: θ̄ and its interval come from the track alone). The truth is θ̄ o
 velocities at the same frames (the simulator's own convention, per 10 ms), from a second
 integration of each roller by the same scheme at the same step, so that the comparison
 isolates the estimator. Prints the coverage overall and per label, the median error and the
-median interval width. With ``--noise-um 0.0001`` it shows the estimator's own bias (the
-Savitzky–Golay velocities at the track's ends), which the interval does not hold.
+median interval width. With a smaller ``--noise-um`` the coverage falls: the bias of the
+Savitzky–Golay end velocities that the interval's second estimator leaves (a turn that is not
+uniform over its shortest window) does not shrink with the noise.
 """
 
 from __future__ import annotations

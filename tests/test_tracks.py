@@ -19,7 +19,13 @@ from mqr_discover.tracks import (
     simulate_tracks,
     split_tracks,
 )
-from mqr_discover.tracks._label import label_track, normalised_turning
+from mqr_discover.tracks._label import (
+    LABEL_INTERVAL_S,
+    bridged_turning,
+    end_direction_error,
+    label_track,
+    normalised_turning,
+)
 from mqr_discover.tracks._model import Drive, trajectory
 from mqr_discover.tracks._velocity import estimate_noise, smooth
 from reference_model import CampaignDesign, InputError, RollerParameters, simulate
@@ -154,8 +160,10 @@ def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
     covered = 0
     for seed in range(40):
         rng = np.random.default_rng(100 + seed)
-        s = smooth(clean + 0.3 * rng.standard_normal(clean.shape), dt)
+        raw = clean + 0.3 * rng.standard_normal(clean.shape)
+        s = smooth(raw, dt)
         lab = label_track(
+            raw,
             s.position_um,
             s.velocity_um_s,
             s.window,
@@ -170,14 +178,83 @@ def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
     assert covered >= binom.ppf(0.001, 40, 0.9)
 
 
+def _wiggling(n, dt, *, rate_deg_s, wiggle_deg, wiggle_hz, speed_um_s=50.0, sub=200):
+    """A track whose heading turns at ``rate_deg_s`` with an oscillation of ``wiggle_deg`` at
+    ``wiggle_hz`` (a roller dragged round by the field), integrated exactly enough on a fine
+    grid: positions and the true velocities at the frames."""
+    t = np.arange((n - 1) * sub + 1) * dt / sub
+    heading = np.radians(rate_deg_s * t + wiggle_deg * np.sin(2 * np.pi * wiggle_hz * t + 0.7))
+    v = speed_um_s * np.column_stack((np.cos(heading), np.sin(heading)))
+    steps = 0.5 * (v[1:] + v[:-1]) * dt / sub
+    xy = np.vstack((np.zeros(2), np.cumsum(steps, axis=0)))
+    return xy[::sub], v[::sub]
+
+
+def test_the_turning_interval_holds_the_smoothers_bias_at_the_ends():
+    """A roller dragged round at 3 turns/s, 36° per frame at 30 frames/s, its heading
+    wiggling: the Savitzky-Golay end velocities, which set the total turning, are biased by
+    more than θ̄ scatters. The interval from the replicates alone covered the truth in 12 of
+    these 20 draws; it must cover it as often as 95 % allows."""
+    dt, n = 1 / 30, 91
+    xy, v = _wiggling(n, dt, rate_deg_s=-1080.0, wiggle_deg=10.0, wiggle_hz=3.0, speed_um_s=80.0)
+    truth = float(normalised_turning(v, dt))
+    covered, n_draws, estimates = 0, 20, []
+    for seed in range(n_draws):
+        rng = np.random.default_rng(300 + seed)
+        raw = xy + 0.3 * rng.standard_normal(xy.shape)
+        s = smooth(raw, dt)
+        lab = label_track(
+            raw,
+            s.position_um,
+            s.velocity_um_s,
+            s.window,
+            s.noise_um,
+            dt,
+            threshold_deg=0.01,
+            n_bootstrap=200,
+            confidence=0.95,
+            rng=np.random.default_rng(seed),
+        )
+        estimates.append(lab.mean_turning_deg)
+        covered += lab.low_deg <= truth <= lab.high_deg
+    # The case is the smoother's bias: the estimates miss the truth by more than they scatter.
+    assert abs(np.mean(estimates) - truth) > np.std(estimates)
+    assert covered >= binom.ppf(0.001, n_draws, 0.95)
+
+
+def test_bridged_turning_keeps_the_turns_made_while_slow():
+    """A roller that turns 90° while its speed dips below the floor: the bridged total holds
+    the 90°, the step-dropping one loses it; a still particle turns by nothing."""
+    dt, n = 0.04, 11
+    angle = np.radians(np.r_[np.zeros(5), 90.0 * np.ones(6)])
+    speed = np.r_[50.0 * np.ones(4), 1.0, 1.0, 50.0 * np.ones(5)]
+    v = speed[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
+    floor = np.full(n, 10.0)
+    expected = 90.0 * LABEL_INTERVAL_S / ((n - 1) * dt)
+    assert bridged_turning(v, speed, floor, dt) == pytest.approx(expected)
+    assert normalised_turning(v, dt, floor) == pytest.approx(0.0)
+    still = np.random.default_rng(0).standard_normal((n, 2))
+    assert bridged_turning(still, np.hypot(*still.T), floor, dt) == 0.0
+
+
+def test_the_end_direction_error_vanishes_for_straight_motion_and_grows_with_the_turn():
+    errors = [end_direction_error(np.radians(d), at_end=False) for d in (0.0, 5.0, 20.0, 40.0)]
+    assert errors[0] == 0.0 and errors[1] < errors[2] < errors[3]
+    assert end_direction_error(0.3, at_end=True) == pytest.approx(
+        end_direction_error(-0.3, at_end=False)
+    )
+
+
 def test_uncertain_flag_follows_the_noise():
     dt, n = 0.04, 101
     clean = _circle(1.3, n, dt, radius_um=4000.0)  # 90 µm/s, θ̄ = 0.013°: near the threshold
     flags = {}
     for sigma in (0.01, 1.0):
         rng = np.random.default_rng(5)
-        s = smooth(clean + sigma * rng.standard_normal(clean.shape), dt)
+        raw = clean + sigma * rng.standard_normal(clean.shape)
+        s = smooth(raw, dt)
         lab = label_track(
+            raw,
             s.position_um,
             s.velocity_um_s,
             s.window,

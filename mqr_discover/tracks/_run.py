@@ -145,9 +145,10 @@ def _analyze_one(
     """
     track = p.track
     dt = settings.frame_interval_s
-    xy, _, position, velocity = _mirrored(p, orientation.y_axis)
+    xy, filled, position, velocity = _mirrored(p, orientation.y_axis)
     noise_for_labels = max(p.noise_um, p.smoothed.noise_um)
     lab = label_track(
+        filled,
         position,
         velocity,
         p.smoothed.window,
