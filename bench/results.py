@@ -66,7 +66,10 @@ def stamp(command: str, wall_s: float, load: float) -> str:
     """The line that says what measured a block, at which commit, when and where (``load``:
     the one-minute load average when it started, as the machine may be shared)."""
     commit = _git("rev-parse", "--short", "HEAD")
-    if _git("status", "--porcelain", "--untracked-files=no"):
+    # The page itself is what this script changes: only other changes make the commit wrong.
+    if _git(
+        "status", "--porcelain", "--untracked-files=no", "--", ".", f":!{PAGE.relative_to(ROOT)}"
+    ):
         commit += " + local changes"
     memory_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     machine = (
