@@ -207,6 +207,28 @@ def test_generate_writes_the_mode_outputs(tmp_path) -> None:  # type: ignore[no-
     assert table["total"].sum() == len(rollers)
 
 
+def test_the_mode_outputs_read_the_roller_table_as_pandas_does(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The batch-wise reader (for memory) gives the frame a whole-table read gives, across
+    batch boundaries, and the few rows a filter asks for."""
+    from mqr_discover.modes import _report
+    from mqr_discover.modes._table import MODE_EXAMPLE_COLUMNS, MODE_INPUT_COLUMNS
+
+    preset = PRESETS["quick"].with_overrides(n_per_frequency=700, keep_per_frequency=0)
+    out = tmp_path / "run"
+    generate(out, preset, seed=6, n_threads=1)
+    path = out / "rollers.parquet"
+    monkeypatch.setattr(_report, "ROW_BATCH", 500)  # several batches, the last one short
+    got = _report._read_columns(path, MODE_INPUT_COLUMNS)
+    whole = pd.read_parquet(path, columns=list(MODE_INPUT_COLUMNS) + list(MODE_EXAMPLE_COLUMNS))
+    assert len(whole) > 3 * 500 and len(whole) % 500
+    pd.testing.assert_frame_equal(got, whole[list(MODE_INPUT_COLUMNS)])
+    ids = whole["roller_id"].iloc[[3, 1700, len(whole) - 1]].tolist()
+    columns = ("roller_id", *MODE_EXAMPLE_COLUMNS)
+    few = _report._read_columns(path, columns, filters=[("roller_id", "in", ids)])
+    expected = whole[whole["roller_id"].isin(ids)][list(columns)].reset_index(drop=True)
+    pd.testing.assert_frame_equal(few.reset_index(drop=True), expected)
+
+
 def test_fig2_statements_against_a_tracks_output() -> None:
     """Simulated anomalous rollers at 0.86 Hz, tracked at 25 frames/s: the tracks table
     carries the speed events, and the Fig. 2 statements are decided on it as on a campaign."""

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from reference_model import (
     InitialConditions,
@@ -19,7 +21,7 @@ from reference_model import (
 
 from .._io import write_json
 from ._comparison import compare_modes
-from ._table import MODE_INPUT_COLUMNS, format_mode_table, mode_table
+from ._table import MODE_EXAMPLE_COLUMNS, MODE_INPUT_COLUMNS, format_mode_table, mode_table
 
 #: Files of the mode outputs.
 MODES_TABLE_FILE = "modes.csv"
@@ -51,6 +53,39 @@ def comparison_markdown(entries: list[dict[str, Any]], table: pd.DataFrame) -> s
     return "\n".join(lines)
 
 
+#: Rows per batch of :func:`_read_columns`.
+ROW_BATCH = 65_536
+
+
+def _read_columns(
+    path: Path, columns: tuple[str, ...], filters: list[tuple[str, str, Any]] | None = None
+) -> pd.DataFrame:
+    """Columns of a Parquet file as a DataFrame, numeric ones filled batch by batch into arrays
+    of their final size (a campaign's roller table can be most of the memory a run needs; a
+    whole-table read holds it about three times at its peak). ``filters``: a few rows only,
+    read whole."""
+    if filters is not None:
+        return pq.read_table(path, columns=list(columns), filters=filters).to_pandas()
+    file = pq.ParquetFile(path)
+    schema = file.schema_arrow
+    numeric = [
+        c
+        for c in columns
+        if pa.types.is_integer(schema.field(c).type) or pa.types.is_floating(schema.field(c).type)
+    ]
+    n = file.metadata.num_rows
+    arrays = {c: np.empty(n, dtype=schema.field(c).type.to_pandas_dtype()) for c in numeric}
+    start = 0
+    for batch in file.iter_batches(columns=numeric, batch_size=ROW_BATCH):
+        stop = start + batch.num_rows
+        for c in numeric:
+            arrays[c][start:stop] = batch.column(c).to_numpy()
+        start = stop
+    others = [c for c in columns if c not in arrays]  # labels and modes: categorical, small
+    rest = pd.read_parquet(path, columns=others) if others else pd.DataFrame(index=range(n))
+    return pd.DataFrame({c: arrays[c] if c in arrays else rest[c] for c in columns}, copy=False)
+
+
 def write_mode_outputs(
     directory: str | os.PathLike[str],
     params: RollerParameters,
@@ -79,7 +114,7 @@ def write_mode_outputs(
         File name -> path of what was written.
     """
     directory = Path(directory)
-    rollers = pd.read_parquet(directory / "rollers.parquet", columns=list(MODE_INPUT_COLUMNS))
+    rollers = _read_columns(directory / "rollers.parquet", MODE_INPUT_COLUMNS)
     table = mode_table(rollers)
     written = {}
     path = directory / MODES_TABLE_FILE
@@ -94,6 +129,13 @@ def write_mode_outputs(
         from ._figure import plot_modes
 
         examples = pick_mode_examples(rollers)
+        ids = examples["roller_id"].to_numpy(np.int64)
+        initial_columns = _read_columns(
+            directory / "rollers.parquet",
+            ("roller_id", *MODE_EXAMPLE_COLUMNS),
+            filters=[("roller_id", "in", ids.tolist())],
+        )
+        examples = examples.merge(initial_columns, on="roller_id", how="left", validate="1:1")
         trajectories = None
         if len(examples):
             initial = InitialConditions.from_arrays(

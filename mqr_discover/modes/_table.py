@@ -22,12 +22,11 @@ MODE_INPUT_COLUMNS = (
     "total_turning_deg",
     "reversals_per_period",
     "drift_fraction",
-    "v0_um_s",
-    "m0_x_Am2",
-    "m0_y_Am2",
-    "m0_z_Am2",
-    "psi_deg",
 )
+
+#: The initial conditions of ``rollers.parquet`` that the modes figure simulates again, read
+#: for its few example rollers only.
+MODE_EXAMPLE_COLUMNS = ("v0_um_s", "m0_x_Am2", "m0_y_Am2", "m0_z_Am2", "psi_deg")
 
 
 def mode_table(rollers: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
@@ -47,7 +46,11 @@ def mode_table(rollers: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
         ``field_mT, frequency_hz, total``, then per mode ``<mode>`` (count), ``<mode>_pct``,
         ``<mode>_low_pct``, ``<mode>_high_pct``.
     """
-    modes = pd.Categorical(rollers["mode"].astype(str), categories=list(MODE_NAMES))
+    modes = rollers["mode"]
+    if not isinstance(modes.dtype, pd.CategoricalDtype) or list(modes.cat.categories) != list(
+        MODE_NAMES
+    ):  # a categorical column as read is used as it is: a copy as strings costs a row each
+        modes = pd.Categorical(modes.astype(str), categories=list(MODE_NAMES))
     frame = pd.DataFrame(
         {"field_mT": rollers["field_mT"], "frequency_hz": rollers["frequency_hz"], "mode": modes}
     )
