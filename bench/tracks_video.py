@@ -4,6 +4,7 @@ test uses: rendered, located and linked by real trackpy, then the documented thr
     python bench/tracks_video.py                          # 4 movies x 56 rollers, 10 s at 30 fps
     python bench/tracks_video.py --n-per-movie 20 --frames 180    # a quicker look
     python bench/tracks_video.py --calibrate-only DIR     # step 2 again on a run kept with --out
+    python bench/tracks_video.py --from-calibration FILE  # step 3 alone, with a kept calibration
 
 The movies (1.0, 1.5, 2.0 and 2.5 Hz at 11.2 mT): 30 frames/s, 1024 x 800 pixels of 2 µm,
 Gaussian spots on an unevenly lit background with Poisson and read noise, the camera turned by
@@ -182,6 +183,12 @@ def main() -> None:
         metavar="DIR",
         help="only step 2, on the step-1 outputs an earlier run kept in DIR (its --out)",
     )
+    parser.add_argument(
+        "--from-calibration",
+        metavar="FILE",
+        help="only step 3 (after tracking the same movies), with the calibration.json of a run "
+        "kept with --out and the same arguments",
+    )
     args = parser.parse_args()
     if args.calibrate_only:
         step2([Path(args.calibrate_only) / f"default-{f:g}" for f in FREQUENCIES], args.seed)
@@ -235,6 +242,11 @@ def main() -> None:
             )
         return dirs, pd.concat(parts), time.perf_counter() - start
 
+    if args.from_calibration:
+        path = Path(args.from_calibration)
+        _, after, t3 = run(read_parameters(path), "calibrated", read_ratio_covariance(path))
+        report("3. tracks, calibrated", after, t3)
+        return
     dirs, before, t1 = run(RollerParameters(), "default")
     report("1. tracks, default mobilities", before, t1)
     path, t2 = step2(dirs, args.seed)
