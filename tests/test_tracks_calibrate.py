@@ -260,7 +260,7 @@ def _linear_blocks(info: np.ndarray, rng: np.random.Generator):
     from mqr_discover.tracks._joint import Blocks
 
     t = np.array([rng.multivariate_normal(np.zeros(2), s) for s in info])
-    return Blocks([None] * len(info), [None] * len(info), info, t)
+    return Blocks([None] * len(info), [None] * len(info), [None] * len(info), info, t)
 
 
 def test_the_robust_variance_is_the_curvatures_for_a_right_model_and_counts_particles():

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from reference_model import RollerParameters
 
 from ..tracks._infer import SCALE, bounds
-from ..tracks._joint import JointParticle
+from ..tracks._joint import JointParticle, Linearised, blocks, damped_step
 from ..tracks._model import MAX_DT_S, to_field_frame, turn
 from ..tracks._recording import Recording
 from ._terms import TERMS, law_positions, law_step, rotation_bound
@@ -162,15 +162,6 @@ def _weighted(p: JointParticle, model: FloatArray, span: int) -> FloatArray:
         out = diff.reshape(diff.shape[0], -1) / p.noise_um
     out[~np.isfinite(out).all(axis=1)] = np.inf
     return out
-
-
-@dataclass(frozen=True, eq=False)
-class Linearised:
-    """Residuals (2n,), state Jacobians (2n, 5) and shared Jacobians (2n, nf) per particle."""
-
-    r: list[FloatArray]
-    a: list[FloatArray]
-    b: list[FloatArray]
 
 
 class Evaluator:
@@ -341,7 +332,6 @@ def fit_law(
     thetas = np.array(thetas0, dtype=np.float64)
     idx = ev.order()
     lo_s, hi_s, q_lim = _bounds(prob, free)
-    nf = len(free)
     fl = list(free)
     lam = 1e-3
     lin = ev.linearise(q, thetas, free)
@@ -351,38 +341,15 @@ def fit_law(
     for n_iter in range(1, max_iter + 1):  # noqa: B007
         if deadline is not None and deadline():
             break
-        hs: list[FloatArray | None] = []
-        gs: list[FloatArray | None] = []
-        cs: list[FloatArray | None] = []
-        s = np.zeros((nf, nf))
-        t = np.zeros(nf)
-        for a, b, r in zip(lin.a, lin.b, lin.r, strict=True):
-            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(r)) and np.all(np.isfinite(b))):
-                hs.append(None)
-                gs.append(None)
-                cs.append(None)
-                continue
-            h = a.T @ a
-            h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(STATE_DIM)
-            gr = a.T @ r
-            c = a.T @ b
-            hs.append(h)
-            gs.append(gr)
-            cs.append(c)
-            bb = b.T @ b
-            s += bb + lam * np.diag(np.diag(bb)) - c.T @ np.linalg.solve(h, c)
-            t += b.T @ r - c.T @ np.linalg.solve(h, gr)
+        step, dtheta = damped_step(lin, lam)
         dq = np.zeros(len(q))
-        if nf:
-            dq[fl] = -np.linalg.solve(s + 1e-12 * np.eye(nf) * max(1.0, np.trace(s)), t)
+        dq[fl] = step
         trial_q = np.clip(q + dq, q_lim[0], q_lim[1])
         trial_th = thetas.copy()
         for n, i in enumerate(idx):
-            h_i, g_i, c_i = hs[n], gs[n], cs[n]
-            if h_i is None or g_i is None or c_i is None:
-                continue
-            step = np.linalg.solve(h_i, g_i + c_i @ dq[fl])
-            trial_th[i] = np.clip(thetas[i] - step, lo_s[i], hi_s[i])
+            d = dtheta[n]
+            if d is not None:
+                trial_th[i] = np.clip(thetas[i] - d, lo_s[i], hi_s[i])
         trial = float(np.sum(ev.chi2(trial_q, trial_th)))
         if np.isfinite(trial) and trial < current:
             improvement = current - trial
@@ -409,13 +376,7 @@ def _solution(
 ) -> Solution:
     """The solution with the shared unknowns' covariance from the Schur complement at λ = 0."""
     nf = len(free)
-    s = np.zeros((nf, nf))
-    for a, b in zip(lin.a, lin.b, strict=True):
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            continue
-        h = a.T @ a + 1e-12 * np.eye(STATE_DIM)
-        c = a.T @ b
-        s += b.T @ b - c.T @ np.linalg.solve(h, c)
+    s = blocks(lin).s.sum(axis=0) if lin.r else np.zeros((nf, nf))
     chi_list = np.array([float(np.sum(r * r)) for r in lin.r])
     each = np.full(len(ev.problem.particles), np.nan)
     each[ev.order()] = chi_list

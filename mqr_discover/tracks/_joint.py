@@ -254,43 +254,91 @@ def chi2_per_particle(
 
 @dataclass(frozen=True, eq=False)
 class Blocks:
-    """Per particle, the normal equations' blocks at one point (Gauss–Newton, no damping).
+    """Per particle, the normal equations' blocks at one point, damped by λ (Levenberg–
+    Marquardt: λ times each block's diagonal added to it; λ = 0 is Gauss–Newton).
 
     Attributes
     ----------
-    h : list of ndarray (5, 5) or None — AᵀA (None where the residuals are not finite)
+    h : list of ndarray (5, 5) or None — AᵀA, damped (None where the residuals or their
+        derivatives are not finite: such a particle neither moves nor informs)
+    g : list of ndarray (5,) or None — Aᵀr
     c : list of ndarray (5, nf) or None — AᵀB
-    s : ndarray (K, nf, nf) — each particle's Schur term BᵀB − Cᵀ H⁻¹ C
+    s : ndarray (K, nf, nf) — each particle's Schur term BᵀB (damped) − Cᵀ H⁻¹ C
     t : ndarray (K, nf) — each particle's reduced gradient Bᵀr − Cᵀ H⁻¹ Aᵀr
     """
 
     h: list[FloatArray | None]
+    g: list[FloatArray | None]
     c: list[FloatArray | None]
     s: FloatArray
     t: FloatArray
 
 
-def blocks(lin: Linearised) -> Blocks:
-    """The per-particle Schur terms of a linearisation: summed over a set of particles (or
-    weighted, for a bootstrap) they give that set's normal equations in the shared unknowns."""
+def blocks(lin: Linearised, lam: float = 0.0) -> Blocks:
+    """The per-particle Schur terms of a linearisation, damped by ``lam``: summed over a set
+    of particles (or weighted, for a bootstrap) they give that set's normal equations in the
+    shared unknowns."""
     nf = lin.b[0].shape[1] if lin.b else 0
     hs: list[FloatArray | None] = []
+    gs: list[FloatArray | None] = []
     cs: list[FloatArray | None] = []
     s = np.zeros((len(lin.r), nf, nf))
     t = np.zeros((len(lin.r), nf))
     for i, (a, b, r) in enumerate(zip(lin.a, lin.b, lin.r, strict=True)):
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(r)) and np.all(np.isfinite(b))):
             hs.append(None)
+            gs.append(None)
             cs.append(None)
             continue
-        h = a.T @ a + 1e-12 * np.eye(STATE_DIM)
+        h = a.T @ a
+        h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(STATE_DIM)
+        g = a.T @ r
         c = a.T @ b
         hinv_c = np.linalg.solve(h, c)
-        s[i] = b.T @ b - c.T @ hinv_c
-        t[i] = b.T @ r - hinv_c.T @ (a.T @ r)
+        bb = b.T @ b
+        s[i] = bb + lam * np.diag(np.diag(bb)) - c.T @ hinv_c
+        t[i] = b.T @ r - hinv_c.T @ g
         hs.append(h)
+        gs.append(g)
         cs.append(c)
-    return Blocks(hs, cs, s, t)
+    return Blocks(hs, gs, cs, s, t)
+
+
+def damped_step(
+    lin: Linearised, lam: float, informs: BoolArray | None = None
+) -> tuple[FloatArray, list[FloatArray | None]]:
+    """One Levenberg–Marquardt step of the free shared unknowns and of every state.
+
+    Parameters
+    ----------
+    lin : Linearised
+        The residuals and Jacobians at the current point.
+    lam : float
+        The damping λ.
+    informs : ndarray of bool (K,), optional
+        The particles whose Schur terms set the shared step (default: all); every particle's
+        state then follows it.
+
+    Returns
+    -------
+    dq : ndarray (nf,) — the step of the free shared unknowns (to be added)
+    dtheta : list of ndarray (5,) or None — per particle, the step of its state (to be
+        subtracted; None where its residuals are not finite)
+    """
+    bl = blocks(lin, lam)
+    nf = bl.s.shape[1]
+    use = slice(None) if informs is None else np.asarray(informs, dtype=bool)
+    s, t = bl.s[use].sum(axis=0), bl.t[use].sum(axis=0)
+    dq = np.zeros(nf)
+    if nf:
+        dq = -np.linalg.solve(s + 1e-12 * max(1.0, float(np.trace(s))) * np.eye(nf), t)
+    dtheta: list[FloatArray | None] = [
+        None
+        if h is None or g is None or c is None
+        else np.asarray(np.linalg.solve(h, g + c @ dq), dtype=np.float64)
+        for h, g, c in zip(bl.h, bl.g, bl.c, strict=True)
+    ]
+    return dq, dtheta
 
 
 def lm(
@@ -334,46 +382,18 @@ def lm(
     chi = np.array([float(np.sum(r * r)) for r in lin.r])
     current = float(np.sum(chi[inliers]))
     n_iter = 0
-    nf = len(free)
     for n_iter in range(1, max_iter + 1):  # noqa: B007
         if deadline is not None and deadline():
             break
-        hs: list[FloatArray | None] = []
-        gs: list[FloatArray | None] = []
-        cs: list[FloatArray | None] = []
-        s = np.zeros((nf, nf))
-        t = np.zeros(nf)
-        for i in range(len(particles)):
-            a, b, r = lin.a[i], lin.b[i], lin.r[i]
-            if not np.all(np.isfinite(a)) or not np.all(np.isfinite(r)):
-                hs.append(None)
-                gs.append(None)
-                cs.append(None)
-                continue
-            h = a.T @ a
-            h = h + lam * np.diag(np.diag(h)) + 1e-12 * np.eye(STATE_DIM)
-            g = a.T @ r
-            c = a.T @ b
-            hs.append(h)
-            gs.append(g)
-            cs.append(c)
-            if inliers[i] and nf:
-                hinv_c = np.linalg.solve(h, c)
-                hinv_g = np.linalg.solve(h, g)
-                bb = b.T @ b
-                s += bb + lam * np.diag(np.diag(bb)) - c.T @ hinv_c
-                t += b.T @ r - c.T @ hinv_g
+        step, dtheta = damped_step(lin, lam, inliers)
         dq = np.zeros(len(q))
-        if nf:
-            dq[list(free)] = -np.linalg.solve(s + 1e-12 * np.eye(nf), t)
+        dq[list(free)] = step
         trial_q = np.clip(q + dq, q_lo, q_hi)
         old = [p.theta.copy() for p in particles]
         for i, p in enumerate(particles):
-            h_i, g_i, c_i = hs[i], gs[i], cs[i]
-            if h_i is None or g_i is None or c_i is None:
-                continue
-            rhs = g_i + (c_i @ dq[list(free)] if nf else 0.0)
-            p.theta = np.clip(p.theta - np.linalg.solve(h_i, rhs), lower[i], upper[i])
+            d = dtheta[i]
+            if d is not None:
+                p.theta = np.clip(p.theta - d, lower[i], upper[i])
         trial_chi = chi2_per_particle(groups, base, trial_q, steps)
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
