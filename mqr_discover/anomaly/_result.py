@@ -105,7 +105,7 @@ class AnomalyFit:
 
     @property
     def comparisons(self) -> list[Comparison]:
-        """``comparison``, then those of :attr:`others` (empty for a model on the group
+        """``comparison``, then those of ``others`` (empty for a model on the group
         features)."""
         return [] if self.comparison is None else [self.comparison, *self.others]
 
@@ -135,7 +135,7 @@ class AnomalyFit:
         """Write ``model.skops``, ``metrics.json`` and, for a model on the raw features,
         ``paper_comparison.md`` and ``paper_comparison.json`` and, with ``figures``,
         ``fig4.png`` with one PNG per panel, into the directory ``out``, atomically. None of
-        :attr:`inputs` is ever replaced.
+        ``inputs`` is ever replaced.
 
         Returns
         -------
