@@ -14,11 +14,22 @@ the means and counts; the last lines, the rates the issue asks for.
 .venv/bin/python bench/sindy_stress.py --ratios 40 --noise 0.1,0.3 --seeds 20 --per-block 1
 .venv/bin/python bench/sindy_stress.py --csv /tmp/stress.csv             # every fit, raw
 .venv/bin/python bench/sindy_stress.py --report /tmp/stress.csv          # the tables again
+
+The coverage study of the mobility intervals (each mobility's 95 % interval should hold the
+truth in >= 90 % of the seeds at every noise level), without plain pysindy:
+
+.venv/bin/python bench/sindy_stress.py --ratios 1,1/40 --noise 0,0.1,0.3 --intervals 0.005 \
+    --seeds 20 --per-block 2 --no-plain --csv /tmp/coverage.csv
+
+prints, after the stress table, the coverage per mobility per cell with its number of seeds
+and the 95 % Clopper-Pearson interval of the coverage, over all fits and over the fits whose
+support is right (F1 = 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import tempfile
 import time
@@ -111,25 +122,29 @@ def one_fit(
     per_block: int,
     duration: float,
     plain: bool,
+    workdir: Path,
 ) -> dict[str, Any]:
+    """One fit; the dataset (data seed 1000 + ``seed``) is written under ``workdir`` once and
+    reused by the other noise levels."""
     true = MOBILITIES[ratio]
     params = RollerParameters(**true)
     from mqr_discover.sindy._truth import true_equations
 
     truth_terms = true_equations(params)
-    with tempfile.TemporaryDirectory() as tmp:
-        data = write_independent_dataset(
-            Path(tmp) / "ind",
+    data = workdir / f"r{ratio.replace('/', '_')}-s{seed}-n{per_block}-d{duration:g}-dt{interval:g}"
+    if not data.exists():
+        write_independent_dataset(
+            data,
             seed=1000 + seed,
             n_per_block=per_block,
             duration_s=duration,
             interval_s=interval,
             **true,
         )
-        start = time.perf_counter()
-        fit = fit_sindy(data, noise=noise, seed=seed, truth="none")
-        wall = time.perf_counter() - start
-        plain_f1 = plain_pysindy(data, noise, seed, truth_terms) if plain else np.nan
+    start = time.perf_counter()
+    fit = fit_sindy(data, noise=noise, seed=seed, truth="none")
+    wall = time.perf_counter() - start
+    plain_f1 = plain_pysindy(data, noise, seed, truth_terms) if plain else np.nan
     _names, tmat = truth_matrix(truth_terms, fit.feature_names)
     coef = np.zeros_like(tmat)
     coef[:, : fit.coefficients.shape[1]] = fit.coefficients
@@ -184,29 +199,38 @@ def main() -> None:
         f"{args.duration:g} s; seeds 0..{args.seeds - 1}; manifests state no mobilities",
         flush=True,
     )
-    for interval in (float(v) for v in args.intervals.split(",")):
-        for ratio in args.ratios.split(","):
-            for noise in (float(v) for v in args.noise.split(",")):
-                for seed in range(args.seeds):
-                    row = one_fit(
-                        ratio,
-                        noise,
-                        interval,
-                        seed,
-                        args.per_block,
-                        args.duration,
-                        not args.no_plain,
-                    )
-                    rows.append(row)
-                    if args.csv:  # after every fit: a stopped run keeps what it measured
-                        pd.DataFrame(rows).to_csv(args.csv, index=False)
-                    print(
-                        f"  ratio {ratio} noise {noise:g} dt {interval:g} seed {seed}: F1 "
-                        f"{row['f1']:.3f} (plain {row['plain_f1']:.3f}), warned "
-                        f"{row['any_warning']}, covered "
-                        f"{[row[f'{k}_covered'] for k in NAMES]}, {row['wall_s']:.0f} s",
-                        flush=True,
-                    )
+    workdir = Path(tempfile.mkdtemp(prefix="sindy-stress-"))
+    cells = [
+        (interval, ratio, noise, seed)
+        for interval in (float(v) for v in args.intervals.split(","))
+        for ratio in args.ratios.split(",")
+        for noise in (float(v) for v in args.noise.split(","))
+        for seed in range(args.seeds)
+    ]
+    try:
+        for interval, ratio, noise, seed in cells:
+            row = one_fit(
+                ratio,
+                noise,
+                interval,
+                seed,
+                args.per_block,
+                args.duration,
+                not args.no_plain,
+                workdir,
+            )
+            rows.append(row)
+            if args.csv:  # after every fit: a stopped run keeps what it measured
+                pd.DataFrame(rows).to_csv(args.csv, index=False)
+            print(
+                f"  ratio {ratio} noise {noise:g} dt {interval:g} seed {seed}: F1 "
+                f"{row['f1']:.3f} (plain {row['plain_f1']:.3f}), warned "
+                f"{row['any_warning']}, covered "
+                f"{[row[f'{k}_covered'] for k in NAMES]}, {row['wall_s']:.0f} s",
+                flush=True,
+            )
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
     report(pd.DataFrame(rows))
 
 
@@ -230,6 +254,7 @@ def report(table: pd.DataFrame) -> None:
             f"{int(g['right_claim_flagged'].sum())} | {int(g['wrong_claims_missed'].sum())} of "
             f"{6 * len(g)} | {g['wall_s'].max():.0f} |"
         )
+    coverage_report(table)
     bad = table[table["f1"] < 0.95]
     good = table[table["f1"] == 1.0]
     print(
@@ -251,3 +276,35 @@ def report(table: pd.DataFrame) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def coverage_report(table: pd.DataFrame) -> None:
+    """Per cell, each mobility's interval coverage: covered / fits, the coverage's 95 %
+    Clopper-Pearson interval, and the same over the fits whose support is right (F1 = 1)."""
+    from scipy.stats import binomtest
+
+    def cover(g: pd.DataFrame, k: str) -> str:
+        n, hit = len(g), int(g[f"{k}_covered"].sum())
+        if n == 0:
+            return "-"
+        ci = binomtest(hit, n).proportion_ci(confidence_level=0.95, method="exact")
+        return f"{hit}/{n} = {hit / n:.2f} [{ci.low:.2f}, {ci.high:.2f}]"
+
+    print(
+        "\ninterval coverage (covered / fits = fraction [95 % Clopper-Pearson]); "
+        "right supports: the fits with F1 = 1\n"
+    )
+    print(
+        "| dt [s] | mu_perp/mu_r | noise | seeds | F1 < 1 | mu_r | mu_perp | mu_t | "
+        "mu_r, right supports | mu_perp, right supports | mu_t, right supports |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for (dt, ratio, noise), g in table.groupby(["interval_s", "ratio", "noise"], sort=False):
+        right = g[g["f1"] == 1.0]
+        print(
+            f"| {dt:g} | {ratio} | {100 * noise:g} % | {len(g)} | {int((g['f1'] < 1).sum())} | "
+            + " | ".join(cover(g, k) for k in NAMES)
+            + " | "
+            + " | ".join(cover(right, k) for k in NAMES)
+            + " |"
+        )

@@ -295,3 +295,97 @@ def test_an_extreme_mobility_ratio_under_ten_percent_noise_is_recovered_and_cove
         assert lo <= value <= hi, (name, lo, value, hi)
     assert not any("not stable" in w or "roller model" in w for w in fit.warnings), fit.warnings
     assert len(STATE) == 5
+
+
+# -- proposing the terms the roller model needs (the Wald test by trajectory) --------------
+
+
+def _linear_problem(rng: np.random.Generator, beta: np.ndarray, n_traj: int, sigma: float):
+    """Per-trajectory statistics of y = X beta + noise (rows independent), as a Problem over
+    monomial terms (rows None: the terms are the parameters)."""
+    from mqr_discover.sindy._regression import Problem
+    from mqr_discover.sindy._symmetry import Group
+
+    grams, cross = [], []
+    for _ in range(n_traj):
+        x = rng.standard_normal((20, len(beta)))
+        y = x @ beta + sigma * rng.standard_normal(20)
+        grams.append(x.T @ x)
+        cross.append(x.T @ y)
+    p = len(beta)
+    return Problem(
+        group=Group((0,), np.eye(p)[None], [str(i) for i in range(p)]),
+        gram=np.stack(grams),
+        cross=np.stack(cross),
+        squares=np.zeros(n_traj),
+        counts=np.full(n_traj, 20),
+        col_scale=np.ones(p),
+        y_scale=1.0,
+        rows=None,
+    )
+
+
+def test_the_wald_standard_errors_match_the_spread_of_the_estimates_over_replicates():
+    from mqr_discover.sindy._refine import _wald_fit
+
+    rng = np.random.default_rng(5)
+    beta, n_rep, n_traj = np.array([1.0, -0.5, 0.2]), 300, 40
+    estimates, ses = [], []
+    for _ in range(n_rep):
+        prob = _linear_problem(rng, beta, n_traj, sigma=0.7)
+        p, se = _wald_fit(prob, np.eye(3), np.ones(3, dtype=bool), np.ones(n_traj))
+        estimates.append(p)
+        ses.append(se)
+    spread = np.std(estimates, axis=0, ddof=1)
+    # the sample std of n_rep normal estimates is within ~3/sqrt(2 n_rep) = 12 % of the truth;
+    # the mean sandwich estimate over 40 trajectories is a few per cent low at most
+    assert np.allclose(np.mean(ses, axis=0), spread, rtol=0.15), (np.mean(ses, axis=0), spread)
+    assert np.allclose(np.mean(estimates, axis=0), beta, atol=4 * spread.max() / np.sqrt(n_rep))
+
+
+def test_a_proposed_term_is_kept_when_the_data_determine_it_and_dropped_when_absent():
+    from mqr_discover.sindy._refine import propose
+
+    rng = np.random.default_rng(6)
+    kept = np.array([True, True, False])
+    proposed = np.array([False, False, True])
+    n_traj, sigma = 60, 1.0
+    # present: beta_3 = 0.3 with a standard error of about sigma / sqrt(20 * 60) = 0.029: t ~ 10
+    found = propose(
+        _linear_problem(rng, np.array([1.0, -0.5, 0.3]), n_traj, sigma),
+        kept,
+        proposed.copy(),
+        np.ones(n_traj),
+        critical=3.02,
+    )
+    assert found is not None and found[1].tolist() == [False, False, True]
+    # absent: kept in at most a few per cent of draws (level 0.01, two-sided 3.02 ~ 0.0025)
+    kept_absent = 0
+    for _ in range(100):
+        prob = _linear_problem(rng, np.array([1.0, -0.5, 0.0]), n_traj, sigma)
+        kept_absent += propose(prob, kept, proposed.copy(), np.ones(n_traj), 3.02) is not None
+    assert kept_absent <= 3  # binomial(100, 0.0025): P(>= 4) < 1e-4
+
+
+@pytest.mark.slow
+def test_the_small_terms_of_the_smaller_mobility_are_proposed_and_kept_at_one_fortieth(tmp_path):
+    # mu_perp / mu_r = 1/40, 120 rollers, 10 % noise: the mu_perp g terms of dvx/dt and dvy/dt
+    # (0.02-0.03 of the rate) fall under every threshold that does not keep dozens of others
+    true = {"mu_r": 3.2e14, "mu_perp": 8e12, "mu_t": 5e13}
+    data = write_independent_dataset(tmp_path / "d", seed=1000, n_per_block=8, **true)
+    fit = fit_sindy(data, noise=0.1, seed=0, truth="none")
+    _names, truth = truth_matrix(true_equations(RollerParameters(**true)), fit.feature_names)
+    coef = np.zeros_like(truth)
+    coef[:, : fit.coefficients.shape[1]] = fit.coefficients
+    assert support_scores(coef, truth)["support_f1"] == 1.0
+    added = fit.diagnostics["support_additions"]["added"]
+    assert {(a["equation"], a["term"]) for a in added} == {
+        ("vx", "mx mz By^2"),
+        ("vx", "my mz Bx By"),
+        ("vy", "mx mz Bx By"),
+        ("vy", "my mz Bx^2"),
+    }
+    assert not any("not stable" in w or "roller model" in w for w in fit.warnings), fit.warnings
+    off = SindySettings(refine_support=False)
+    plain = fit_sindy(data, noise=0.1, seed=0, truth="none", settings=off)
+    assert any("roller model" in w for w in plain.warnings)  # without proposals: warned

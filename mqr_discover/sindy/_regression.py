@@ -326,15 +326,21 @@ def stlsq(
     return _constrained_lstsq(gram, b, rows[live & ~support]) if support.any() else np.zeros(len(b))
 
 
+def constraint_basis(zero_rows: FloatArray, n: int) -> FloatArray:
+    """An orthonormal basis, shape (n, d), of the parameters ``p`` (n,) with
+    ``zero_rows @ p = 0`` (the null space of ``zero_rows``, rank to 1e-10 of its largest
+    singular value)."""
+    if not len(zero_rows):
+        return np.eye(n)
+    _, sv, vt = np.linalg.svd(zero_rows, full_matrices=True)
+    rank = int(np.sum(sv > 1e-10 * sv[0])) if len(sv) and sv[0] > 0 else 0
+    return np.asarray(vt[rank:].T)
+
+
 def _constrained_lstsq(gram: FloatArray, b: FloatArray, zero_rows: FloatArray) -> FloatArray:
     """``argmin pᵀ G p − 2 bᵀ p`` subject to ``zero_rows @ p = 0``."""
     n = len(b)
-    if len(zero_rows):
-        _, sv, vt = np.linalg.svd(zero_rows, full_matrices=True)
-        rank = int(np.sum(sv > 1e-10 * sv[0])) if len(sv) and sv[0] > 0 else 0
-        basis = vt[rank:].T
-    else:
-        basis = np.eye(n)
+    basis = constraint_basis(zero_rows, n)
     if basis.shape[1] == 0:
         return np.zeros(n)
     g = basis.T @ gram @ basis

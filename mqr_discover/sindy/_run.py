@@ -28,13 +28,12 @@ from ._data import SindyData, add_noise, load_data
 from ._estimate import (
     Estimate,
     check_claim,
-    claimed_coefficients,
     estimate_mobilities,
-    structure,
 )
 from ._library import STATE
 from ._metrics import coef_rel_error, per_equation_errors, support_scores
 from ._model import MQRSindy, measurable_noise
+from ._refine import model_terms, refine_support
 from ._result import SindyFit
 from ._rollout import (
     DataRollouts,
@@ -77,6 +76,7 @@ def truth_matrix(
 class _Fit:
     noise: float
     model: MQRSindy
+    estimate: Estimate
     names: list[str]
     coef: FloatArray
     truth: FloatArray | None
@@ -97,6 +97,12 @@ def _fit_and_score(
     noise_seed, cv_seed, roll_seed = seeds
     zn = add_noise(data.z, noise, np.random.default_rng(noise_seed))
     model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t, data_noise(data, noise))
+    estimate = estimate_mobilities(model, data.radius_m, rtol=settings.interval_rtol)
+    if settings.refine_support:
+        refined = refine_support(model, estimate, settings)
+        if refined is not model:
+            model = refined
+            estimate = estimate_mobilities(model, data.radius_m, rtol=settings.interval_rtol)
     n_feat = len(model.feature_names_)
     mine = data_rollouts(model, data, np.random.default_rng(roll_seed))
     metrics: dict[str, Any] = {
@@ -109,7 +115,7 @@ def _fit_and_score(
     if claimed is None:
         coef = model.coef_.copy()
         names = list(model.feature_names_)
-        return _Fit(noise, model, names, coef, None, metrics, None, None, mine)
+        return _Fit(noise, model, estimate, names, coef, None, metrics, None, None, mine)
     names, truth = truth_matrix(true_equations(claimed), model.feature_names_)
     coef = np.zeros_like(truth)
     coef[:, :n_feat] = model.coef_
@@ -128,7 +134,7 @@ def _fit_and_score(
             rollout_duration_s=float(held.t_s[-1]),
             rollout_n_rollers=len(errors),
         )
-    return _Fit(noise, model, names, coef, truth, metrics, preds, errors, mine)
+    return _Fit(noise, model, estimate, names, coef, truth, metrics, preds, errors, mine)
 
 
 def data_noise(data: SindyData, added: float) -> FloatArray:
@@ -207,7 +213,7 @@ def fit_sindy(
     seeds = (noise_seed, cv_seed, roll_seed)
     fit = _fit_and_score(d, claimed, held, settings, options.noise, seeds)
     model = fit.model
-    estimate = estimate_mobilities(model, d.radius_m, rtol=settings.interval_rtol)
+    estimate = fit.estimate
     check = check_claim(model, claimed, estimate, settings) if claimed is not None else None
     if fit.truth is not None and held is not None and not fit.metrics["true_terms_outside_library"]:
         # The error floor: the claimed equations integrated the same way (scoring only).
@@ -292,37 +298,14 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
 
     Sizes are a term's typical contribution over its equation's typical rate, as the
     thresholds read them."""
-    stats = model.statistics_
-    basis = structure(model)  # (5, F, 5): zero rows are terms the model never has
-    kept = model.coef_ != 0
-    y_rms = np.sqrt(stats.squares.sum(0) / stats.n_total)
-    size = lambda c: np.abs(c) * stats.col_scale[None, :] / np.where(y_rms > 0, y_rms, 1.0)[:, None]  # noqa: E731
-    outside = kept & ~np.any(basis != 0, axis=2)
-    missing = np.zeros_like(kept)
-    mu = [estimate.value[k] for k in ("mu_r", "mu_perp", "mu_t")]
-    predicted = None
-    if all(np.isfinite(mu)):
-        params = RollerParameters(radius_m=estimate.radius_m, mu_r=mu[0], mu_perp=mu[1], mu_t=mu[2])
-        coef = claimed_coefficients(model, params)
-        predicted = size(coef)
-        # needed: above a quarter of the smallest threshold, and of one sign at the mobilities
-        # of nearly every resample (a term that vanishes at equal mobilities is not needed)
-        same = np.ones_like(kept)
-        if estimate.resamples is not None and len(estimate.resamples) >= 2:
-            agree = np.zeros(coef.shape)
-            for mu_b in estimate.resamples:
-                p_b = RollerParameters(
-                    radius_m=estimate.radius_m, mu_r=mu_b[0], mu_perp=mu_b[1], mu_t=mu_b[2]
-                )
-                agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
-            same = agree >= 0.975 * len(estimate.resamples)
-        missing = ~kept & same & (predicted >= 0.25 * min(st.thresholds))
+    terms = model_terms(model, estimate, st)
+    outside, missing, predicted, sizes = terms.outside, terms.missing, terms.predicted, terms.size
     if not (outside.any() or missing.any()):
         return None
     names = model.feature_names_
     parts = []
     if outside.any():
-        got = np.where(outside, size(model.coef_), -np.inf)
+        got = np.where(outside, sizes, -np.inf)
         i, j = np.unravel_index(np.argmax(got), got.shape)
         parts.append(
             f"{int(outside.sum())} recovered term(s) the roller model does not have (largest: "

@@ -112,6 +112,12 @@ class SindySettings:
         probability is below this, or a term left out has at least 1 - this / 5 (the
         resamples refit from every candidate and keep a few more terms than the path), in
         (0, 1).
+    refine_support : bool
+        Propose the terms the roller model needs at the mobilities estimated from the support
+        found and keep those the data determine (a Wald test by trajectory:
+        ``mqr_discover.sindy._refine``); False: the support is the thresholds' alone.
+    refine_alpha : float
+        Level of that test, split over the terms proposed.
     check_alpha : float
         Level of the one-sided test of a claimed truth (docs/sindy.md, "Checking a claim").
     check_margin : float
@@ -153,6 +159,8 @@ class SindySettings:
     noise_correction: bool = True
     interval_rtol: float = 1e-3
     stable_inclusion: float = 0.5
+    refine_support: bool = True
+    refine_alpha: float = 0.01
     check_alpha: float = 0.01
     check_margin: float = 0.01
     check_rtol: float = 0.02
@@ -206,6 +214,7 @@ class SindySettings:
         need(self.max_condition_number > 1, "max_condition_number must be > 1")
         need(0 <= self.interval_rtol < 1, "interval_rtol must be in [0, 1)")
         need(0 < self.stable_inclusion < 1, "stable_inclusion must be in (0, 1)")
+        need(0 < self.refine_alpha < 0.5, "refine_alpha must be in (0, 0.5)")
         need(0 < self.check_alpha < 0.5, "check_alpha must be in (0, 0.5)")
         need(self.check_margin >= 0, "check_margin must be >= 0")
         need(0 <= self.check_rtol < 1, "check_rtol must be in [0, 1)")
