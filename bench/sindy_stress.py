@@ -274,10 +274,6 @@ def report(table: pd.DataFrame) -> None:
     )
 
 
-if __name__ == "__main__":
-    main()
-
-
 def coverage_report(table: pd.DataFrame) -> None:
     """Per cell, each mobility's interval coverage: covered / fits, the coverage's 95 %
     Clopper-Pearson interval, and the same over the fits whose support is right (F1 = 1)."""
@@ -308,3 +304,7 @@ def coverage_report(table: pd.DataFrame) -> None:
             + " | ".join(cover(right, k) for k in NAMES)
             + " |"
         )
+
+
+if __name__ == "__main__":
+    main()
