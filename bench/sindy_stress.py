@@ -204,8 +204,8 @@ def main() -> None:
         (interval, ratio, noise, seed)
         for interval in (float(v) for v in args.intervals.split(","))
         for ratio in args.ratios.split(",")
+        for seed in range(args.seeds)  # a stopped run holds every noise level of its seeds
         for noise in (float(v) for v in args.noise.split(","))
-        for seed in range(args.seeds)
     ]
     try:
         for interval, ratio, noise, seed in cells:
