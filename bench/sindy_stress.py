@@ -165,6 +165,7 @@ def one_fit(
     for k in NAMES:
         lo, hi = fit.estimated.interval[k]
         row[f"{k}_error"] = fit.estimated.value[k] / true[k] - 1
+        row[f"{k}_lo"], row[f"{k}_hi"] = lo / true[k] - 1, hi / true[k] - 1
         row[f"{k}_covered"] = bool(lo <= true[k] <= hi)
     st = fit.settings
     right = check_claim(fit.model, params, fit.estimated, st)
@@ -184,19 +185,23 @@ def main() -> None:
     ap.add_argument("--noise", default="0,0.1,0.3")
     ap.add_argument("--intervals", default="0.005,0.05")
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-seed", type=int, default=0, help="Seeds first-seed .. + seeds - 1.")
     ap.add_argument("--per-block", type=int, default=2)
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--no-plain", action="store_true", help="Skip plain pysindy.")
     ap.add_argument("--csv", type=Path, help="Write every fit's row here.")
-    ap.add_argument("--report", type=Path, help="Only print the tables of a --csv file.")
+    ap.add_argument(
+        "--report", type=Path, nargs="+", help="Only print the tables of --csv files (joined)."
+    )
     args = ap.parse_args()
     if args.report:
-        report(pd.read_csv(args.report))
+        report(pd.concat([pd.read_csv(p) for p in args.report], ignore_index=True))
         return
     rows = []
     print(
         f"independent data: {args.per_block} rollers per block x 3 fields x 5 frequencies, "
-        f"{args.duration:g} s; seeds 0..{args.seeds - 1}; manifests state no mobilities",
+        f"{args.duration:g} s; seeds {args.first_seed}..{args.first_seed + args.seeds - 1}; "
+        "manifests state no mobilities",
         flush=True,
     )
     workdir = Path(tempfile.mkdtemp(prefix="sindy-stress-"))
@@ -204,7 +209,9 @@ def main() -> None:
         (interval, ratio, noise, seed)
         for interval in (float(v) for v in args.intervals.split(","))
         for ratio in args.ratios.split(",")
-        for seed in range(args.seeds)  # a stopped run holds every noise level of its seeds
+        for seed in range(
+            args.first_seed, args.first_seed + args.seeds
+        )  # a stopped run holds every noise level of its seeds
         for noise in (float(v) for v in args.noise.split(","))
     ]
     try:
