@@ -10,7 +10,7 @@ dozens of them or drops the small true terms, and the cross-validated error cann
 (terms of size 0.02 are 4e-4 of the rates' variance, below its standard error over folds).
 
 **What is done instead.** The mobilities estimated from the support found predict every
-coefficient of the roller model (:func:`model_terms`); the terms it needs that the fit left
+coefficient of the roller model (``model_terms``); the terms it needs that the fit left
 out are then *proposed*, not imposed: they are added to the support and kept only where the
 data determine them — a Wald test of each added term, its standard error from the sandwich
 covariance over trajectories (which are independent, whatever the correlations within one),
