@@ -18,6 +18,7 @@ that remains (:func:`end_direction_error`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,6 +52,20 @@ BRIDGE_SPEED_SIGMAS = 3.0
 END_ERROR_DEG = 0.25
 
 
+def _turn(a: FloatArray, b: FloatArray) -> FloatArray:
+    """The signed angle [rad] from each velocity of ``a`` to the one of ``b`` (..., 2), in
+    (-π, π]; positive is counter-clockwise."""
+    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    return np.arctan2(cross, dot)
+
+
+def _per_label_interval(total_deg: Any, n: int, frame_interval_s: float) -> Any:
+    """A total turning [deg] over ``n`` samples (an array or a number, kept so) as θ̄, per
+    :data:`LABEL_INTERVAL_S`."""
+    return total_deg * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)
+
+
 def normalised_turning(
     velocity: FloatArray, frame_interval_s: float, min_speed: float | FloatArray = 0.0
 ) -> FloatArray:
@@ -63,15 +78,12 @@ def normalised_turning(
     """
     v = np.asarray(velocity, dtype=np.float64)
     n = v.shape[-2]
-    a, b = v[..., :-1, :], v[..., 1:, :]
-    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
-    step = np.arctan2(cross, dot)
+    step = _turn(v[..., :-1, :], v[..., 1:, :])
     speed = np.hypot(v[..., 0], v[..., 1])
     floor = np.broadcast_to(np.asarray(min_speed, dtype=np.float64), (n,))
     moving = (speed[..., :-1] > floor[:-1]) & (speed[..., 1:] > floor[1:])
     total = np.degrees(np.where(moving, step, 0.0).sum(axis=-1))
-    return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)
+    return _per_label_interval(total, n, frame_interval_s)
 
 
 def bridged_turning(
@@ -89,10 +101,8 @@ def bridged_turning(
     previous = np.concatenate([np.full((*moving.shape[:-1], 1), -1), last[..., :-1]], axis=-1)
     counted = moving & (previous >= 0)
     a = np.take_along_axis(v, np.maximum(previous, 0)[..., None], axis=-2)
-    cross = a[..., 0] * v[..., 1] - a[..., 1] * v[..., 0]
-    dot = a[..., 0] * v[..., 0] + a[..., 1] * v[..., 1]
-    total = np.degrees(np.where(counted, np.arctan2(cross, dot), 0.0).sum(axis=-1))
-    return total * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)
+    total = np.degrees(np.where(counted, _turn(a, v), 0.0).sum(axis=-1))
+    return _per_label_interval(total, n, frame_interval_s)
 
 
 def end_direction_error(turn_per_frame_rad: float, at_end: bool, window: int = END_WINDOW) -> float:
@@ -167,10 +177,11 @@ def label_track(
     Each bootstrap replicate is the smoothed track plus fresh Gaussian noise of the estimated
     level, smoothed again with the same window: the spread of its θ̄ is the spread that the
     localisation noise gives the measurement. The interval is the hull of that interval and
-    of the second estimator's (end velocities over :data:`END_WINDOW` frames, turning bridged
-    across slow samples, replicates from the same noise draws), the latter widened by the
-    direction error of its end velocities for a uniform turn at the rate measured there
-    (:func:`end_direction_error`); θ̄ itself is the first estimator's.
+    of the second estimator's (end velocities over the longest window, from
+    :data:`END_WINDOW` frames, that errs by at most :data:`END_ERROR_DEG` for a uniform turn
+    at the rate measured there; turning bridged across slow samples; replicates from the same
+    noise draws), the latter widened by the direction error of its end velocities for that
+    turn (:func:`end_direction_error`); θ̄ itself is the first estimator's.
 
     Parameters
     ----------
@@ -252,9 +263,7 @@ def _moves(speed: FloatArray, min_speed: float | FloatArray) -> FloatArray:
 
 def _end_rates(velocity_um_s: FloatArray) -> tuple[float, float]:
     """The median turn per frame [rad] of the first and of the last few steps."""
-    v = velocity_um_s
-    a, b = v[:-1], v[1:]
-    steps = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1))
+    steps = _turn(velocity_um_s[:-1], velocity_um_s[1:])
     k = min(END_WINDOW - 1, len(steps))
     if k == 0:
         return 0.0, 0.0
@@ -282,5 +291,4 @@ def _end_allowance(
     per frame)."""
     first, last = _end_rates(velocity_um_s)
     error = end_direction_error(first, False, window) + end_direction_error(last, True, window)
-    n = len(velocity_um_s)
-    return float(np.degrees(error)) * LABEL_INTERVAL_S / ((n - 1) * frame_interval_s)
+    return float(_per_label_interval(np.degrees(error), len(velocity_um_s), frame_interval_s))
