@@ -152,6 +152,23 @@ def _circle(rate_deg_s, n, dt, radius_um=40.0):
     return radius_um * np.column_stack((np.sin(angle), -np.cos(angle)))
 
 
+def _label(raw, dt, *, confidence, rng):
+    """The label of a noisy track as ``tracks`` makes it: smoothed, then 200 replicates."""
+    s = smooth(raw, dt)
+    return label_track(
+        raw,
+        s.position_um,
+        s.velocity_um_s,
+        s.window,
+        s.noise_um,
+        dt,
+        threshold_deg=0.01,
+        n_bootstrap=200,
+        confidence=confidence,
+        rng=rng,
+    )
+
+
 def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
     """40 noise draws of a circle turning at 1.5 °/s (θ̄ = 0.015°): the 90 % interval must cover
     the truth at least as often as the 0.1 % binomial quantile allows."""
@@ -161,19 +178,7 @@ def test_bootstrap_interval_covers_the_true_turning_as_often_as_it_claims():
     for seed in range(40):
         rng = np.random.default_rng(100 + seed)
         raw = clean + 0.3 * rng.standard_normal(clean.shape)
-        s = smooth(raw, dt)
-        lab = label_track(
-            raw,
-            s.position_um,
-            s.velocity_um_s,
-            s.window,
-            s.noise_um,
-            dt,
-            threshold_deg=0.01,
-            n_bootstrap=200,
-            confidence=0.9,
-            rng=rng,
-        )
+        lab = _label(raw, dt, confidence=0.9, rng=rng)
         covered += lab.low_deg <= truth <= lab.high_deg
     assert covered >= binom.ppf(0.001, 40, 0.9)
 
@@ -202,19 +207,7 @@ def test_the_turning_interval_holds_the_smoothers_bias_at_the_ends():
     for seed in range(n_draws):
         rng = np.random.default_rng(300 + seed)
         raw = xy + 0.3 * rng.standard_normal(xy.shape)
-        s = smooth(raw, dt)
-        lab = label_track(
-            raw,
-            s.position_um,
-            s.velocity_um_s,
-            s.window,
-            s.noise_um,
-            dt,
-            threshold_deg=0.01,
-            n_bootstrap=200,
-            confidence=0.95,
-            rng=np.random.default_rng(seed),
-        )
+        lab = _label(raw, dt, confidence=0.95, rng=np.random.default_rng(seed))
         estimates.append(lab.mean_turning_deg)
         covered += lab.low_deg <= truth <= lab.high_deg
     # The case is the smoother's bias: the estimates miss the truth by more than they scatter.
@@ -252,19 +245,7 @@ def test_uncertain_flag_follows_the_noise():
     for sigma in (0.01, 1.0):
         rng = np.random.default_rng(5)
         raw = clean + sigma * rng.standard_normal(clean.shape)
-        s = smooth(raw, dt)
-        lab = label_track(
-            raw,
-            s.position_um,
-            s.velocity_um_s,
-            s.window,
-            s.noise_um,
-            dt,
-            threshold_deg=0.01,
-            n_bootstrap=200,
-            confidence=0.95,
-            rng=rng,
-        )
+        lab = _label(raw, dt, confidence=0.95, rng=rng)
         flags[sigma] = lab.uncertain
         if sigma < 0.01:
             assert lab.label == 1 and lab.mean_turning_deg == pytest.approx(0.013, abs=1e-3)
