@@ -1,9 +1,8 @@
 """Regenerate the measured blocks of ``docs/results.md`` from the benchmarks that measure them.
 
-    python bench/results.py                 # the quick benchmarks (what ``make bench`` runs)
+    python bench/results.py                 # every block (what ``make bench`` runs)
     python bench/results.py throughput      # only the named blocks
-    python bench/results.py --all           # every block, long studies included (hours)
-    python bench/results.py --list          # the blocks, their commands, quick or not
+    python bench/results.py --list          # the blocks and their commands
 
 A measured block in ``docs/results.md`` lies between ``<!-- measured: NAME -->`` and
 ``<!-- end measured -->``. Its content is written here and nowhere else: one line that stamps
@@ -23,27 +22,18 @@ import re
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results.md"
 
 
-@dataclass(frozen=True)
-class Block:
-    """One measured block: the benchmark's arguments (after ``python``) and whether
-    ``make bench`` runs it."""
-
-    args: tuple[str, ...]
-    quick: bool
-
-
+#: Each measured block of the page, and the benchmark's arguments (after ``python``).
 BLOCKS = {
-    "throughput": Block(("bench/throughput.py",), quick=True),
-    "startup": Block(("bench/startup.py",), quick=True),
-    "memory": Block(("bench/memory.py",), quick=True),
-    "calibration": Block(("bench/calibration.py",), quick=True),
+    "throughput": ("bench/throughput.py",),
+    "startup": ("bench/startup.py",),
+    "memory": ("bench/memory.py",),
+    "calibration": ("bench/calibration.py",),
 }
 
 _BLOCK = re.compile(
@@ -85,16 +75,16 @@ def stamp(command: str, wall_s: float, load: float) -> str:
 
 def measure(name: str) -> str:
     """Run a block's benchmark and return the block's new content."""
-    block = BLOCKS[name]
+    args = BLOCKS[name]
     load = os.getloadavg()[0]
     start = time.perf_counter()
     done = subprocess.run(
-        [sys.executable, *block.args], cwd=ROOT, capture_output=True, text=True, check=False
+        [sys.executable, *args], cwd=ROOT, capture_output=True, text=True, check=False
     )
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise RuntimeError(f"{name}: exit code {done.returncode}\n{done.stderr[-2000:]}")
-    command = " ".join(["python", *block.args])
+    command = " ".join(["python", *args])
     return f"{stamp(command, wall, load)}\n```text\n{done.stdout.rstrip()}\n```\n"
 
 
@@ -111,22 +101,20 @@ def replace_block(text: str, name: str, body: str) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("names", nargs="*", help="blocks to measure (default: the quick ones)")
-    parser.add_argument("--all", action="store_true", help="every block")
+    parser.add_argument("names", nargs="*", help="blocks to measure (default: every one)")
     parser.add_argument("--list", action="store_true", help="list the blocks and stop")
     opts = parser.parse_args()
     text = PAGE.read_text(encoding="utf-8")
     present = blocks_in(text)
     if opts.list:
-        for name, block in BLOCKS.items():
+        for name, args in BLOCKS.items():
             where = "in the page" if name in present else "NOT in the page"
-            kind = "quick" if block.quick else "long"
-            print(f"{name:<12} {kind:<6} {where:<16} python {' '.join(block.args)}")
+            print(f"{name:<12} {where:<16} python {' '.join(args)}")
         return 0
     unknown = sorted(set(opts.names) - set(BLOCKS))
     if unknown:
         parser.error(f"unknown block(s): {', '.join(unknown)}; --list shows them")
-    names = opts.names or [n for n, b in BLOCKS.items() if opts.all or b.quick]
+    names = opts.names or list(BLOCKS)
     failed = 0
     for name in names:
         if name not in present:

@@ -61,7 +61,7 @@ def test_every_measured_block_of_the_results_page_is_written_by_its_benchmark() 
     assert text.count("<!-- measured: ") == text.count("<!-- end measured -->") == len(names)
     for name in names:
         body = text.split(f"<!-- measured: {name} -->\n")[1].split("<!-- end measured -->")[0]
-        command = " ".join(["python", *results.BLOCKS[name].args])
+        command = " ".join(["python", *results.BLOCKS[name]])
         stamp = re.escape(f"`{command}` at commit `") + r"[0-9a-f]{7,}[^`]*`, .*load average"
         assert re.match(stamp, body), (name, body[:200])
         assert "\n```text\n" in body and body.endswith("```\n"), name
