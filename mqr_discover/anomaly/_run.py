@@ -83,6 +83,8 @@ def train_anomaly_model(
     settings = settings or AnomalySettings()
     t0 = time.perf_counter()
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
+    # read before the forest is trained: a bad one is refused at once
+    compared = [d if isinstance(d, Dataset) else load_dataset(d) for d in compare_with]
     rollers = dataset.rollers.reset_index(drop=True)
     check_labels(rollers, settings.min_per_class)
     names = feature_names(rollers, settings.features)
@@ -148,7 +150,6 @@ def train_anomaly_model(
         predicted_anomalous=decision.predict(X_test) == 1,
     )
     model = AnomalyModel(decision, names, domain, dataset.manifest)
-    compared = [d if isinstance(d, Dataset) else load_dataset(d) for d in compare_with]
     others: tuple[Comparison, ...] = ()
     if model.features_kind == "raw" and compared:
         paper = load_paper_reported()
