@@ -116,30 +116,31 @@ class Shooter:
         u0[:, 0] = 1.0
         u0[moving] = v_e[moving] / speed[moving, None]
         v0 = np.where(moving, speed, 1e-9) / UM_PER_M
-        field = np.full(k, self.field_mT / MT_PER_T)
+        b0 = self.field_mT / MT_PER_T
         p = self.params
         with np.errstate(all="ignore"):
-            rotation = _kernels.rotation_per_step(v0, field, m0, p.c, p.g, p.mu_perp, self.dt_s)
+            rotation = _kernels.rotation_per_step(v0, b0, m0, p.c, p.g, p.mu_perp, self.dt_s)
         good = np.isfinite(rotation) & (rotation <= RK4_MAX_ROTATION)
         good &= np.isfinite(m0).all(axis=1) & np.isfinite(v0)
-        omega = np.full(k, 2.0 * np.pi * self.frequency_hz)
-        half = 0.5 * self.dt_s * omega
-        sps = self.steps_per_frame
-        traj = np.full((k, self.n_frames, _kernels.N_TRAJECTORY_COLUMNS), np.inf)
         idx = np.flatnonzero(good)
-        if len(idx):
-            m = len(idx)
+        out = np.full((k, self.n_frames, 2), np.inf)
+        m = len(idx)
+        if m:
+            omega = 2.0 * np.pi * self.frequency_hz
+            half = 0.5 * self.dt_s * omega
+            sps = self.steps_per_frame
             part = np.empty((m, self.n_frames, _kernels.N_TRAJECTORY_COLUMNS))
+            every = m == k  # the usual case: no copies of the candidates
             # the shape features are not wanted: every sample weighted 0, into a scratch array
             _kernels.record(
                 False,
-                m0[idx],
-                np.ascontiguousarray(u0[idx]),
-                v0[idx],
-                field[idx],
-                omega[idx],
-                np.cos(half[idx]),
-                np.sin(half[idx]),
+                m0 if every else m0[idx],
+                np.ascontiguousarray(u0 if every else u0[idx]),
+                v0 if every else v0[idx],
+                np.full(m, b0),
+                np.full(m, omega),
+                np.full(m, math.cos(half)),
+                np.full(m, math.sin(half)),
                 self.dt_s,
                 sps,
                 self.n_frames,
@@ -157,5 +158,6 @@ class Shooter:
                 0.0,
                 np.empty((m, _kernels.N_FEATURES)),
             )
-            traj[idx] = part
-        return traj[:, :, 0:2] * UM_PER_M
+            out[idx] = part[:, :, 0:2]
+        out *= UM_PER_M
+        return out

@@ -14,6 +14,7 @@ t = 0, and the positions turned back by -φ. Each candidate of a batch may have 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -77,24 +78,32 @@ def rotation(angle_deg: float | FloatArray) -> FloatArray:
     return np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), -2)
 
 
-def turn(vectors: FloatArray, angle_deg: float | FloatArray) -> FloatArray:
-    """Row vectors (K, ..., 2) turned counter-clockwise by one angle or one angle per row."""
+def _unit(angle_deg: float | FloatArray, ndim: int) -> complex | NDArray[np.complex128]:
+    """e^{i angle}, shaped (K, 1, ...) to turn ``ndim - 1`` dimensional rows of complex."""
     a = np.radians(np.asarray(angle_deg, dtype=np.float64))
     if a.ndim:
-        a = a.reshape(a.shape[0], *([1] * (vectors.ndim - 2)))
-    c, s = np.cos(a), np.sin(a)
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack((c * x - s * y, s * x + c * y), axis=-1)
+        return np.exp(1j * a).reshape(a.shape[0], *([1] * (ndim - 2)))
+    return complex(np.cos(a), np.sin(a))
+
+
+def turn(vectors: FloatArray, angle_deg: float | FloatArray) -> FloatArray:
+    """Row vectors (K, ..., 2) turned counter-clockwise by one angle or one angle per row."""
+    # (x, y) as x + iy: one complex product per vector (the fits turn every candidate twice)
+    v = np.ascontiguousarray(vectors, dtype=np.float64)
+    z = v.view(np.complex128)[..., 0] * _unit(angle_deg, v.ndim)
+    return np.ascontiguousarray(z)[..., None].view(np.float64)
 
 
 def to_field_frame(theta: FloatArray, phase_deg: float | FloatArray) -> FloatArray:
     """Candidates (K, 5) expressed in the frame where the field is along +x at t = 0 (one phase,
     or one per candidate)."""
     theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
-    out = theta[:, :5].copy()
-    out[:, 0:2] = turn(theta[:, 0:2], phase_deg)
-    out[:, 3:5] = turn(theta[:, 3:5], phase_deg)
-    return out
+    out = np.empty((theta.shape[0], 6))
+    out[:, 0:2] = theta[:, 0:2]
+    out[:, 2:4] = theta[:, 3:5]
+    # moment (x, y) and v_e in one complex array of two columns
+    out.view(np.complex128)[:, 0:2] *= _unit(phase_deg, 3)
+    return np.column_stack((out[:, 0:2], theta[:, 2], out[:, 2:4]))
 
 
 def initial_conditions(theta_field: FloatArray, drive: Drive) -> InitialConditions:
@@ -166,6 +175,15 @@ def trajectory(
     )
 
 
+@functools.lru_cache(maxsize=64)
+def _shooter(drive: Drive, params: RollerParameters, dt_s: float, n_frames: int) -> Shooter:
+    """One checked :class:`~reference_model.Shooter` per drive, step and span: a fit evaluates
+    the same one thousands of times."""
+    return Shooter(
+        drive.frequency_hz, drive.field_mT, params, dt_s, drive.frame_interval_s, n_frames
+    )
+
+
 def positions(
     theta: FloatArray,
     n_frames: int,
@@ -180,14 +198,7 @@ def positions(
     cannot integrate has ``inf`` positions instead of raising."""
     if dt_s is None:
         return trajectory(theta, n_frames, drive, phase_deg, params, dt_s)[0]
-    shooter = Shooter(
-        drive.frequency_hz,
-        drive.field_mT,
-        params or drive.params,
-        dt_s,
-        drive.frame_interval_s,
-        n_frames,
-    )
+    shooter = _shooter(drive, params or drive.params, dt_s, n_frames)
     field_frame = to_field_frame(theta, phase_deg)
     pos = shooter.positions(field_frame[:, 0:3] * MOMENT_UNIT_AM2, field_frame[:, 3:5])
     with np.errstate(invalid="ignore"):
