@@ -17,11 +17,11 @@ moments rescaled.
 
 and the rounds go on until the ratios move by less than ``ratio_tolerance``, the phases by
 less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes.
-When the first window's rounds leave fewer than half the particles fitted — the fit held near
-the mobilities the tracks were analysed with, by the particles that fit there — a coarse
-search over the ratios (``_Fitter.search_ratios``) moves them to the grid point where a
+When fewer than half the particles fit at the start — rounds from there would stay near the
+mobilities the tracks were analysed with, held by the particles that fit there — a coarse
+search over the ratios (``_Fitter.search_ratios``) first moves them to the grid point where a
 sample of the longest particles, each fitted from random starts, fits best, and the first
-window's rounds start again from there.
+window's rounds start from there.
 Each round is reported; each particle's reason for being left out is recorded. After the last
 window's rounds, each fitted phase is tried :data:`PHASE_SCAN_DEG` either side with its
 recording's states re-fitted (a joint fit can hold a recording at a wrong phase that its
@@ -155,8 +155,8 @@ class TracksCalibrationSettings:
     max_seconds : float — time budget [s]: past it the fit stops where it is and says so
     n_workers : int or None — processes that fit particles again at once (None: the cores
         this process may use); the result does not depend on it
-    ratio_search : bool — after the first window's rounds, search the ratios on a coarse grid
-        when fewer than half the particles fit (``_Fitter.search_ratios``)
+    ratio_search : bool — before the first window's rounds, search the ratios on a coarse grid
+        when fewer than half the particles fit at the start (``_Fitter.search_ratios``)
     """
 
     inlier_factor: float = 1.5
@@ -360,10 +360,19 @@ class _Fitter:
         """q for a single group made of group ``gi``'s particle."""
         return np.concatenate((self.q[:N_RATIOS], self.q[N_RATIOS + gi : N_RATIOS + gi + 1]))
 
+    def mostly_unfitted(self, fraction: float) -> bool:
+        """Whether fewer than :data:`MIN_INFORMING_FRACTION` of the particles fit within their
+        noise at the current shared unknowns, over ``fraction`` of their windows."""
+        groups = _windowed(self.recordings, fraction)
+        n = np.array([p.n_residuals for p in particles_of(groups)], dtype=np.float64)
+        chi = chi2_per_particle(groups, self.base, self.q)
+        fit = _consistent(chi, n, self.settings.inlier_factor)
+        return bool(fit.sum() < MIN_INFORMING_FRACTION * len(n))
+
     def search_ratios(self, fraction: float) -> bool:
-        """A coarse search over the ratios when the rounds leave most particles unfitted (the
-        fit held near the mobilities the tracks were analysed with, where the particles that
-        fit there keep it): at each point of :data:`SEARCH_PERP` × :data:`SEARCH_T`, and at
+        """A coarse search over the ratios when most particles do not fit at the start (rounds
+        would hold near the mobilities the tracks were analysed with, where the particles that
+        fit there keep them): at each point of :data:`SEARCH_PERP` × :data:`SEARCH_T`, and at
         the current ratios, the :data:`SEARCH_PARTICLES` longest particles of each recording
         are fitted from random starts, and the point whose particles fit best (the sum of
         their χ²/n, each capped at :data:`SEARCH_CAP`) is where the rounds start again.
@@ -888,17 +897,9 @@ def calibrate_from_tracks(
     for stage, fraction in enumerate(fractions):
         if fitter._check_clock():
             break
+        if stage == 0 and settings.ratio_search and fitter.mostly_unfitted(fraction):
+            fitter.search_ratios(fraction)
         fitter.rounds_at(stage, fraction, len(fractions))
-        if (
-            stage == 0
-            and settings.ratio_search
-            and fitter.rounds
-            and fitter.rounds[-1].n_consistent
-            < MIN_INFORMING_FRACTION * fitter.rounds[-1].n_particles
-            and not fitter._check_clock()
-            and fitter.search_ratios(fraction)
-        ):
-            fitter.rounds_at(stage, fraction, len(fractions))
         if stage == len(fractions) - 1 and fitter.scan_phases(fraction):
             fitter.rounds_at(stage, fraction, len(fractions))
     base = fitter.base
@@ -1003,6 +1004,8 @@ def _phase_estimates(
                 "frequency_hz": r.drive.frequency_hz,
                 "field_mT": r.drive.field_mT,
                 "phase_source": "fitted" if r.phase_fitted else "given",
+                "y_axis": r.y_axis,
+                "table_digest": r.table_digest,
                 "tracks_phase_deg": r.phase_deg,
                 "phase_deg": float((r.phase_deg + q[j]) % 360.0),
                 "phase_err_deg": err,
