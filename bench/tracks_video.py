@@ -46,7 +46,10 @@ from mqr_discover.tracks import (
     analyze_tracks,
     calibrate_from_tracks,
 )
-from mqr_discover.tracks._calibrate_result import read_ratio_covariance
+from mqr_discover.tracks._calibrate_result import (
+    read_calibrated_orientations,
+    read_ratio_covariance,
+)
 from reference_model import (
     UM_PER_M,
     CampaignDesign,
@@ -61,6 +64,9 @@ FPS, PIXEL_UM, WIDTH, HEIGHT = 30.0, 2.0, 1024, 800
 CAMERA_DEG = 23.0
 PHASES = {1.0: 70.0, 1.5: 200.0, 2.0: 315.0, 2.5: 20.0}
 SIGMA_PX, PHOTONS, BACKGROUND, READ = 1.6, 2500.0, 40.0, 3.0
+# the lighting's bright spot, over the background: trackpy's per-frame background then exceeds
+# the dim corners' local signal, and it returns negative ep there (tens per movie)
+LIGHT = 4.0
 
 
 def _movie(frequency: float, n: int, n_frames: int, seed: int) -> tuple[np.ndarray, pd.DataFrame]:
@@ -94,7 +100,7 @@ def _movie(frequency: float, n: int, n_frames: int, seed: int) -> tuple[np.ndarr
             continue
         visible[i, k : k + length] = False
     yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH]
-    light = BACKGROUND * (1.0 + 0.5 * np.exp(-((xx - 300) ** 2 + (yy - 250) ** 2) / 4e5))
+    light = BACKGROUND * (1.0 + LIGHT * np.exp(-((xx - 300) ** 2 + (yy - 250) ** 2) / 4e5))
     frames = np.empty((n_frames, HEIGHT, WIDTH), dtype=np.uint16)
     half = 7
     for f in range(n_frames):
@@ -189,6 +195,11 @@ def main() -> None:
         help="only step 3 (after tracking the same movies), with the calibration.json of a run "
         "kept with --out and the same arguments",
     )
+    parser.add_argument(
+        "--track-only",
+        action="store_true",
+        help="only render and track the movies (kept with --out)",
+    )
     args = parser.parse_args()
     if args.calibrate_only:
         step2([Path(args.calibrate_only) / f"default-{f:g}" for f in FREQUENCIES], args.seed)
@@ -198,18 +209,28 @@ def main() -> None:
     tables, truths = {}, {}
     t0 = time.perf_counter()
     for k, f in enumerate(FREQUENCIES):
-        frames, truth = _movie(f, args.n_per_movie, args.frames, args.seed + k)
-        tables[f] = _link(frames)
-        truths[f] = truth
+        # kept beside the outputs: a rerun with the same --out and arguments tracks nothing
+        kept = root / f"linked-{f:g}-{args.n_per_movie}-{args.frames}-{args.seed}.parquet"
+        if kept.exists():
+            tables[f] = pd.read_parquet(kept)
+            truths[f] = pd.read_parquet(kept.with_name("truth-" + kept.name))
+        else:
+            frames, truth = _movie(f, args.n_per_movie, args.frames, args.seed + k)
+            tables[f] = _link(frames)
+            truths[f] = truth
+            tables[f].to_parquet(kept)
+            truth.to_parquet(kept.with_name("truth-" + kept.name))
         neg = int((tables[f]["ep"] < 0).sum())
         print(
             f"{f:g} Hz: {tables[f]['particle'].nunique()} particles linked, {neg} negative ep",
             flush=True,
         )
     print(f"movies rendered and tracked in {time.perf_counter() - t0:.0f} s")
+    if args.track_only:
+        return
 
     def run(
-        params: RollerParameters, tag: str, covariance=None
+        params: RollerParameters, tag: str, covariance=None, calibrated=()
     ) -> tuple[list[Path], pd.DataFrame, float]:  # type: ignore[no-untyped-def]
         start = time.perf_counter()
         dirs, parts = [], []
@@ -225,6 +246,7 @@ def main() -> None:
                 n_bootstrap=200,
                 seed=args.seed,
                 ratio_covariance=covariance,
+                calibrated=calibrated,
             )
             result = analyze_tracks(table, settings, params)
             out = root / f"{tag}-{f:g}"
@@ -244,13 +266,23 @@ def main() -> None:
 
     if args.from_calibration:
         path = Path(args.from_calibration)
-        _, after, t3 = run(read_parameters(path), "calibrated", read_ratio_covariance(path))
+        _, after, t3 = run(
+            read_parameters(path),
+            "calibrated",
+            read_ratio_covariance(path),
+            read_calibrated_orientations(path),
+        )
         report("3. tracks, calibrated", after, t3)
         return
     dirs, before, t1 = run(RollerParameters(), "default")
     report("1. tracks, default mobilities", before, t1)
     path, t2 = step2(dirs, args.seed)
-    _, after, t3 = run(read_parameters(path), "calibrated", read_ratio_covariance(path))
+    _, after, t3 = run(
+        read_parameters(path),
+        "calibrated",
+        read_ratio_covariance(path),
+        read_calibrated_orientations(path),
+    )
     report("3. tracks, calibrated", after, t3)
     print(f"whole flow: {t1 + t2 + t3:.0f} s for {len(after)} particles; outputs in {root}")
 

@@ -12,13 +12,16 @@ from helpers import run_cli as run
 
 from mqr_discover._inputs import read_parameters
 from mqr_discover.tracks import (
+    CalibratedOrientation,
     InferSettings,
     TracksCalibrationSettings,
+    TracksResult,
     TracksSettings,
     analyze_tracks,
     calibrate_from_tracks,
     simulate_tracks,
 )
+from mqr_discover.tracks._calibrate_result import read_calibrated_orientations
 from mqr_discover.tracks._model import Drive, trajectory
 from reference_model import CampaignDesign, RollerParameters
 
@@ -116,6 +119,57 @@ def test_calibration_json_feeds_tracks_and_generate(tracks_dirs, tmp_path, capsy
     )
     table = pd.read_parquet(tracks_dirs[0] / "positions.parquet")
     assert {"particle", "frame", "x_um", "y_um"} <= set(table.columns)
+    # each recording's orientation, found again by the digest of the table it was tracked from
+    found = read_calibrated_orientations(out / "calibration.json")
+    digests = [json.loads((d / "manifest.json").read_text())["table_digest"] for d in tracks_dirs]
+    assert [c.table_digest for c in found] == digests and len(set(digests)) == 2
+    assert {c.y_axis for c in found} == {"down"}
+
+
+def test_a_calibrated_table_is_analysed_at_its_calibrated_orientation_without_probes():
+    """A table whose digest the calibration lists takes its phase and y axis (no probes), and
+    the phase's error widens the states' errors; the same table with one position moved does
+    not match."""
+    initial = CampaignDesign(frequencies_hz=(1.0,), n_per_frequency=2).sample(seed=5)
+    table = simulate_tracks(
+        initial,
+        frame_interval_s=DT,
+        n_frames=41,
+        noise_um=0.3,
+        pixel_size_um=PIXEL,
+        params=TRUTH,
+        seed=4,
+        field_phase_deg=40.0,
+    )
+    fit = InferSettings(fit_window_s=1.2, n_starts=32, max_rounds=1)
+    given = TracksSettings(DT, PIXEL, 1.0, field_phase_deg=40.0, infer=True, n_bootstrap=0, fit=fit)
+    exact = analyze_tracks(table, given, TRUTH)
+    digest = exact.table_digest
+    assert isinstance(digest, str) and len(digest) == 64
+
+    def calibrated(err: float, t: pd.DataFrame = table) -> TracksResult:
+        settings = TracksSettings(
+            DT,
+            PIXEL,
+            1.0,
+            field_phase_deg="auto",
+            y_axis="auto",
+            infer=True,
+            n_bootstrap=0,
+            fit=fit,
+            calibrated=(CalibratedOrientation(digest, "down", 40.0, err),),
+        )
+        return analyze_tracks(t, settings, TRUTH)
+
+    wide = calibrated(3.0)
+    o = wide.orientation
+    assert (o.phase_source, o.y_axis_source, o.y_axis) == ("calibrated", "calibrated", "down")
+    assert o.field_phase_deg == 40.0 and o.phase_err_deg == 3.0 and not o.probes
+    assert np.all(wide.table["m0_norm_err_Am2"] > exact.table["m0_norm_err_Am2"])
+    moved = table.copy()
+    moved.loc[moved.index[3], "x"] += 1e-3
+    got = analyze_tracks(moved, given, TRUTH)
+    assert got.table_digest != digest
 
 
 @pytest.mark.parametrize(

@@ -107,7 +107,9 @@ class Phase(click.ParamType):
     help="Phase phi of the field at frame 0 of the recording: B = B0 (cos(wt + phi), "
     "-sin(wt + phi)) with t = frame x frame interval, so a particle first seen at frame k starts "
     "at phase w k dt + phi. 'auto' fits it over the recording's particles (known modulo 180 deg: "
-    "the model is unchanged by (m, B) -> (-m, -B)).",
+    "the model is unchanged by (m, B) -> (-m, -B)). With --parameters calibration.json of "
+    "calibrate --tracks, a table calibrated there is analysed at its calibrated phase (and y "
+    "axis, when 'auto') instead, its error carried into the states' errors.",
 )
 @click.option(
     "--y-axis",
@@ -207,10 +209,15 @@ def tracks(**opts: Any) -> None:
     check_output(opts["out"], force=opts["force"], input_paths=[opts["tracks_file"]])
     params = roller_parameters(opts)
     covariance = None
-    if opts["parameters_file"] is not None:
-        from ..tracks._calibrate_result import read_ratio_covariance
+    calibrated: tuple[Any, ...] = ()
+    if opts["parameters_file"] is not None:  # a calibrate --tracks file carries more
+        from ..tracks._calibrate_result import (
+            read_calibrated_orientations,
+            read_ratio_covariance,
+        )
 
         covariance = read_ratio_covariance(opts["parameters_file"])
+        calibrated = read_calibrated_orientations(opts["parameters_file"])
     settings = TracksSettings(
         frame_interval_s=interval if interval is not None else 1.0 / fps,
         pixel_size_um=opts["pixel_size_um"],
@@ -231,6 +238,7 @@ def tracks(**opts: Any) -> None:
         figure_particles=opts["figure_particles"],
         seed=opts["seed"],
         ratio_covariance=covariance,
+        calibrated=calibrated,
         n_workers=opts["threads"],
     )
     result = analyze_tracks(opts["tracks_file"], settings, params, progress=not opts["quiet"])

@@ -7,11 +7,12 @@ from ._orient import Orientation
 from ._read import TRACK_COLUMNS, Skipped, Track, read_tracks_table, split_tracks
 from ._result import TracksResult
 from ._run import analyze_tracks
-from ._settings import InferSettings, TracksSettings
+from ._settings import CalibratedOrientation, InferSettings, TracksSettings
 from ._synthetic import simulate_tracks
 
 __all__ = [
     "TRACK_COLUMNS",
+    "CalibratedOrientation",
     "Example",
     "InferSettings",
     "Orientation",

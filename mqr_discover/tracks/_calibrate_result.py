@@ -17,6 +17,7 @@ from .._io import atomic_directory, package_version, utc_now, write_json
 from .._stats import CONFIDENCE
 from ..calibration._result import CALIBRATION_FILE
 from ._result import read_files
+from ._settings import CalibratedOrientation
 
 if TYPE_CHECKING:
     from ._calibrate import TracksCalibrationSettings
@@ -331,3 +332,37 @@ def read_ratio_covariance(
         ) from None
     off = 0.5 * (c[0][1] + c[1][0])  # symmetric to rounding: made exactly so
     return ((c[0][0], off), (off, c[1][1]))
+
+
+def read_calibrated_orientations(path: str | os.PathLike[str]) -> tuple[CalibratedOrientation, ...]:
+    """The recordings' orientations in a ``calibrate --tracks`` ``calibration.json`` (each
+    with the digest of its table), or none for any other parameter file (or recordings
+    analysed by a version that recorded no digest).
+
+    Raises
+    ------
+    InputError
+        For a ``calibrate --tracks`` file whose phases are malformed.
+    """
+    from reference_model import InputError
+
+    from .._io import read_json
+
+    payload = read_json(path, what="parameter file")
+    if not isinstance(payload, dict) or payload.get("kind") != "mqr-discover calibrate --tracks":
+        return ()
+    out = []
+    try:
+        for ph in payload["phases"]:
+            digest = ph.get("table_digest")
+            if not isinstance(digest, str):
+                continue
+            err = ph["phase_err_deg"]
+            if not (isinstance(err, float | int) and math.isfinite(err)):
+                continue  # a phase the fit could not constrain: tracks fits it again
+            out.append(
+                CalibratedOrientation(digest, str(ph["y_axis"]), float(ph["phase_deg"]), err)
+            )
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"{path}: its phases are missing or malformed ({exc})") from None
+    return tuple(out)

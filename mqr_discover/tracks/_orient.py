@@ -66,10 +66,12 @@ class Orientation:
     Attributes
     ----------
     y_axis : {"up", "down"}
-    y_axis_source : {"given", "fitted"}
+    y_axis_source : {"given", "fitted", "calibrated"}
     field_phase_deg : float — phase of the field at frame 0 [deg]
-    phase_source : {"given", "fitted"}
-    phase_err_deg : float — spread of the probes' phases / sqrt(n) [deg] (0 when given)
+    phase_source : {"given", "fitted", "calibrated"} — "calibrated": fitted by
+        ``calibrate --tracks`` for this very table
+    phase_err_deg : float — spread of the probes' phases / sqrt(n), or the calibrated phase's
+        standard error [deg] (0 when given)
     converged : dict — probes converged per handedness tried
     probes : list of Probe
     determined : bool — the fit found a clear answer (always True when both are given)

@@ -53,6 +53,9 @@ class Recording:
         fit corrects it
     phase_deg : float — its field phase at frame 0 [deg]
     digest : str — SHA-256 of the positions analysed (one recording given twice is refused)
+    y_axis : {"up", "down"} — the y axis of its table
+    table_digest : str or None — the digest ``tracks`` recorded of its table (None from an
+        older version)
     particles : list of JointParticle
     window_frames : int — the longest fitting window [frames]
     """
@@ -63,6 +66,8 @@ class Recording:
     phase_fitted: bool
     phase_deg: float
     digest: str
+    y_axis: str = "down"
+    table_digest: str | None = None
     particles: list[JointParticle] = field(default_factory=list)
     window_frames: int = 0
 
@@ -105,7 +110,10 @@ def read_recording(path: str | os.PathLike[str], index: int) -> Recording:
         dt = float(settings["frame_interval_s"])
         frequency = float(settings["frequency_hz"])
         orientation = manifest["orientation"]
-        phase_fitted = orientation["phase_source"] == "fitted"
+        # a phase calibrated earlier is an estimate too: calibrated again, it is free
+        phase_fitted = orientation["phase_source"] in ("fitted", "calibrated")
+        y_axis = str(orientation["y_axis"])
+        table_digest = manifest.get("table_digest")
         phase = float(orientation["field_phase_deg"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: manifest.json lacks the tracks settings ({exc})") from exc
@@ -124,7 +132,16 @@ def read_recording(path: str | os.PathLike[str], index: int) -> Recording:
     if len(table) == 0 or not np.all(fields == fields[0]):
         raise InputError(f"{where}: no particle, or more than one field, in {TRACKS_FILE}")
     drive = Drive(frequency, float(fields[0]), dt, params)
-    rec = Recording(str(base), drive, params, phase_fitted, phase, _digest(pos))
+    rec = Recording(
+        str(base),
+        drive,
+        params,
+        phase_fitted,
+        phase,
+        _digest(pos),
+        y_axis,
+        table_digest if isinstance(table_digest, str) else None,
+    )
     groups = dict(tuple(pos.groupby("particle")))
     for row in table.itertuples(index=False):
         particle = _particle(row, groups.get(int(row.particle)), index, drive)

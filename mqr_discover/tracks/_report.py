@@ -26,6 +26,8 @@ def orientation_line(o: Orientation) -> str:
     line += f"); field phase at frame 0 {o.field_phase_deg:.4g} deg ({o.phase_source}"
     if o.phase_source == "fitted":
         line += f", +/- {o.phase_err_deg:.2g} deg; {AMBIGUITY}"
+    elif o.phase_source == "calibrated":
+        line += f" by calibrate --tracks, +/- {o.phase_err_deg:.2g} deg"
     return line + ")"
 
 
@@ -95,6 +97,7 @@ def manifest(
     source: str | None,
     wall_time_s: float,
     provenance: dict[str, Any],
+    table_digest: str | None = None,
 ) -> dict[str, Any]:
     """The content of ``manifest.json`` (JSON types; non-finite numbers are written as null);
     ``provenance`` (``version``, ``created_utc``, ``environment``) is the run's, taken when it
@@ -104,6 +107,7 @@ def manifest(
         "version": provenance["version"],
         "created_utc": provenance["created_utc"],
         "source": source,
+        "table_digest": table_digest,
         "parameters": dataclasses.asdict(params),
         "environment": provenance["environment"],
         "settings": dataclasses.asdict(settings),

@@ -62,6 +62,10 @@ class TracksResult:
     source : str or None
         The table's path, when it was read from a file.
     wall_time_s : float
+    table_digest : str or None
+        SHA-256 of the table's positions as tracked (``particle, frame, x, y``, whatever the
+        row order): ``calibrate --tracks`` records it with the orientation it fits, and
+        ``tracks --parameters calibration.json`` finds the recording's orientation by it.
     provenance : dict — ``version``, ``created_utc`` and ``environment`` of the run
     """
 
@@ -75,6 +79,7 @@ class TracksResult:
     positions: pd.DataFrame | None
     source: str | None
     wall_time_s: float
+    table_digest: str | None = None
     provenance: dict[str, Any] = dataclasses.field(default_factory=run_provenance)
 
     def summary(self) -> str:
@@ -103,6 +108,7 @@ class TracksResult:
             self.source,
             self.wall_time_s,
             self.provenance,
+            self.table_digest,
         )
 
     def manifest(self) -> dict[str, Any]:

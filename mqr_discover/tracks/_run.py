@@ -8,6 +8,7 @@ reason); a fit stopped by its time budget keeps its best state and says so (``fi
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 import time
@@ -195,7 +196,7 @@ def _analyze_one(
         window = settings.fit_frames(track.span)
         shared = SharedUncertainty(
             settings.ratio_covariance,
-            orientation.phase_err_deg if orientation.phase_source == "fitted" else 0.0,
+            orientation.phase_err_deg if orientation.phase_source != "given" else 0.0,
         )
         fit = fit_track(
             xy,
@@ -346,15 +347,23 @@ def _probe_data(prepared: list[_Prepared], settings: TracksSettings) -> list[Pro
     return out
 
 
-def _frame_columns(table: pd.DataFrame, settings: TracksSettings) -> tuple[Any, Any, FloatArray]:
-    """Frames, particles and positions [µm] of a table already checked by split_tracks."""
+def _frame_columns(
+    table: pd.DataFrame, settings: TracksSettings
+) -> tuple[Any, Any, FloatArray, str]:
+    """Frames, particles and positions [µm] of a table already checked by split_tracks, and
+    the table's digest (its positions as tracked, whatever the row order)."""
     from ._read import _numbers, _whole_numbers
 
     frame = _whole_numbers(table["frame"], "frame", 0, 2**63 - 1)
     particle = _whole_numbers(table["particle"], "particle", -MAX_ROLLER_ID, MAX_ROLLER_ID)
+    pixels = np.column_stack([_numbers(table[c], c) for c in ("x", "y")])
+    order = np.lexsort((frame, particle))
+    h = hashlib.sha256()
+    for column in (particle, frame, pixels[:, 0], pixels[:, 1]):
+        h.update(np.ascontiguousarray(np.asarray(column)[order]).tobytes())
     with np.errstate(all="ignore"):
-        xy = np.column_stack([_numbers(table[c], c) for c in ("x", "y")]) * settings.pixel_size_um
-    return frame, particle, xy
+        xy = pixels * settings.pixel_size_um
+    return frame, particle, xy, h.hexdigest()
 
 
 def analyze_tracks(
@@ -413,7 +422,7 @@ def analyze_tracks(
         )
         warnings.append(f"particle {jumped[0].particle} {jumped[0].reason}{others}")
     n_short = sum(s.n_frames < settings.min_frames for s in skipped)
-    frame, particle, xy = _frame_columns(table, settings)
+    frame, particle, xy, digest = _frame_columns(table, settings)
     fragment_warning = fragments_warning(
         frame,
         particle,
@@ -448,7 +457,7 @@ def analyze_tracks(
             prepared.append(p)
         else:
             skipped.append(Skipped(track.particle, track.n_frames, reason))
-    orientation = _orientation(prepared, settings, drive)
+    orientation = _orientation(prepared, settings, drive, digest)
     rows, fits, kept = [], [], []
     outcomes = map_particles(
         functools.partial(
@@ -494,10 +503,13 @@ def analyze_tracks(
         positions=positions,
         source=source,
         wall_time_s=time.perf_counter() - start,
+        table_digest=digest,
     )
 
 
-def _orientation(prepared: list[_Prepared], settings: TracksSettings, drive: Drive) -> Orientation:
+def _orientation(
+    prepared: list[_Prepared], settings: TracksSettings, drive: Drive, digest: str
+) -> Orientation:
     if settings.y_axis != "auto" and not settings.phase_is_fitted:
         return Orientation(
             settings.y_axis,
@@ -505,6 +517,16 @@ def _orientation(prepared: list[_Prepared], settings: TracksSettings, drive: Dri
             float(settings.field_phase_deg),
             "given",
         )
+    for c in settings.calibrated:
+        if c.table_digest == digest and settings.y_axis in ("auto", c.y_axis):
+            fitted = settings.phase_is_fitted
+            return Orientation(
+                c.y_axis,
+                "calibrated" if settings.y_axis == "auto" else "given",
+                c.field_phase_deg if fitted else float(settings.field_phase_deg),
+                "calibrated" if fitted else "given",
+                c.phase_err_deg if fitted else 0.0,
+            )
     return determine(_probe_data(prepared, settings), settings, drive, settings.seed)
 
 

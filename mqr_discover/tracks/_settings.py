@@ -105,6 +105,35 @@ class InferSettings:
 
 
 @dataclass(frozen=True)
+class CalibratedOrientation:
+    """The y axis and field phase that ``calibrate --tracks`` fitted for one recording.
+
+    Attributes
+    ----------
+    table_digest : str — SHA-256 of the recording's tracked table (``particle``, ``frame``,
+        ``x``, ``y`` as tracked, whatever the row order), as ``tracks`` records it
+    y_axis : {"up", "down"} — the table's y axis
+    field_phase_deg : float — phase of the field at frame 0 [deg]
+    phase_err_deg : float — its standard error [deg] (0 for a phase that was given)
+    """
+
+    table_digest: str
+    y_axis: str
+    field_phase_deg: float
+    phase_err_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.y_axis not in ("up", "down"):
+            raise InputError(f"a calibrated y axis must be up or down, got {self.y_axis!r}")
+        for name in ("field_phase_deg", "phase_err_deg"):
+            value = getattr(self, name)
+            if not (isinstance(value, float | int) and math.isfinite(value)):
+                raise InputError(f"a calibrated {name} must be a finite number, got {value!r}")
+        if self.phase_err_deg < 0:
+            raise InputError(f"a calibrated phase_err_deg must be >= 0, got {self.phase_err_deg}")
+
+
+@dataclass(frozen=True)
 class TracksSettings:
     """What the recording is and how its tracks are analysed.
 
@@ -156,6 +185,11 @@ class TracksSettings:
         Covariance (2, 2) of (ln μ_⊥/μ_r, ln μ̃_t/μ_r) of the parameters used (from
         ``calibrate --tracks``, read by ``--parameters calibration.json``): carried into each
         state's standard errors, as a fitted field phase's error is.
+    calibrated : tuple of CalibratedOrientation
+        Recordings' orientations fitted by ``calibrate --tracks`` (read by ``--parameters
+        calibration.json``). A table whose digest is among them is analysed at its calibrated
+        phase (and y axis) where ``field_phase_deg`` (and ``y_axis``) are ``"auto"``, with the
+        phase's error carried into each state's errors, and no orientation probes are fitted.
     """
 
     frame_interval_s: float
@@ -176,8 +210,11 @@ class TracksSettings:
     seed: int = 0
     n_workers: int | None = None
     ratio_covariance: tuple[tuple[float, float], tuple[float, float]] | None = None
+    calibrated: tuple[CalibratedOrientation, ...] = ()
 
     def __post_init__(self) -> None:
+        if not all(isinstance(c, CalibratedOrientation) for c in self.calibrated):
+            raise InputError("calibrated must be a tuple of CalibratedOrientation")
         if self.ratio_covariance is not None:
             c = self.ratio_covariance
             ok = (
