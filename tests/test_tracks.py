@@ -504,3 +504,29 @@ def test_a_weak_orientation_decision_is_a_warning_with_the_counts():
     right = analyze_tracks(table, dataclasses.replace(settings, frequency_hz=1.5))
     assert right.orientation.determined and right.orientation.y_axis == "down"
     assert not any("decided weakly" in w for w in right.warnings)
+
+
+def test_at_mobilities_where_few_probes_converge_each_particle_gets_one_round_of_starts():
+    """Planted: tracks of the default mobilities analysed with a far slip mobility: the probes
+    mostly fail, so the particles are fitted with one round of starts and a warning says why;
+    at the right mobilities the fits use their rounds as set (and no such warning)."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
+    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
+    settings = TracksSettings(
+        0.04,
+        1.0,
+        1.5,
+        y_axis="auto",
+        infer=True,
+        n_bootstrap=0,
+        orientation_particles=4,
+        fit=InferSettings(fit_window_s=2.0, n_starts=32, max_rounds=2),
+    )
+    wrong = analyze_tracks(table, settings, PARAMS.replace(mu_perp=8 * PARAMS.mu_perp))
+    probes = [p for p in wrong.orientation.probes if p.y_axis == wrong.orientation.y_axis]
+    assert 2 * sum(p.converged for p in probes) < len(probes)
+    assert any("one round of starts" in w for w in wrong.warnings)
+    assert (wrong.table["n_starts"] == 32).all()
+    right = analyze_tracks(table, settings, PARAMS)
+    assert not any("one round of starts" in w for w in right.warnings)
+    assert right.table["converged"].all()

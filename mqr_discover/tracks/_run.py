@@ -7,6 +7,7 @@ reason); a fit stopped by its time budget keeps its best state and says so (``fi
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import math
@@ -458,10 +459,23 @@ def analyze_tracks(
         else:
             skipped.append(Skipped(track.particle, track.n_frames, reason))
     orientation = _orientation(prepared, settings, drive, digest)
+    fit_settings = settings
+    few = _few_probes_converged(orientation)
+    if settings.infer and few is not None and settings.fit.max_rounds > 1:
+        # measured on the rendered movies of bench/tracks_video.py at the default mobilities:
+        # further rounds of starts converged none of the particles the first round left out
+        fit_settings = dataclasses.replace(
+            settings, fit=dataclasses.replace(settings.fit, max_rounds=1)
+        )
+        warnings.append(
+            f"only {few} orientation probes converged at these mobilities: each particle was "
+            "fitted with one round of starts (more rounds do not converge a particle at "
+            "mobilities that do not fit; calibrate --tracks fits the ratios and refits them)"
+        )
     rows, fits, kept = [], [], []
     outcomes = map_particles(
         functools.partial(
-            _analyze_or_fail, settings=settings, drive=drive, orientation=orientation
+            _analyze_or_fail, settings=fit_settings, drive=drive, orientation=orientation
         ),
         prepared,
         workers=settings.n_workers if settings.infer else 1,
@@ -528,6 +542,17 @@ def _orientation(
                 c.phase_err_deg if fitted else 0.0,
             )
     return determine(_probe_data(prepared, settings), settings, drive, settings.seed)
+
+
+def _few_probes_converged(orientation: Orientation) -> str | None:
+    """"k of n" when fewer than half the probes of the y axis chosen converged (None when
+    there were no probes, or enough converged)."""
+    probes = [p for p in orientation.probes if p.y_axis == orientation.y_axis]
+    n = len(probes)
+    k = sum(p.converged for p in probes)
+    if n == 0 or 2 * k >= n:
+        return None
+    return f"{k} of {n}"
 
 
 def _outcome_warnings(
