@@ -389,3 +389,34 @@ def test_the_small_terms_of_the_smaller_mobility_are_proposed_and_kept_at_one_fo
     off = SindySettings(refine_support=False)
     plain = fit_sindy(data, noise=0.1, seed=0, truth="none", settings=off)
     assert any("roller model" in w for w in plain.warnings)  # without proposals: warned
+
+
+def test_a_term_left_out_whose_sign_the_resamples_do_not_agree_on_is_warned_about(fitted):
+    """Near equal μ_⊥ and μ_r the pair ``vy my Bx``, ``vx mx By`` (coefficient μ_⊥ − μ_r) is
+    needed or not depending on the resample: left out, it is named as undetermined; with
+    resamples that agree on its sign it is a term needed, as before."""
+    import copy
+    import dataclasses
+
+    model, st = fitted.model, fitted.settings
+    names = model.feature_names_
+    mu = fitted.estimated.value
+    near = {"mu_r": mu["mu_r"], "mu_perp": 1.075 * mu["mu_r"], "mu_t": mu["mu_t"]}
+    missed = copy.copy(model)
+    missed.coef_ = model.coef_.copy()
+    missed.coef_[0, names.index("vy my Bx")] = 0.0
+    missed.coef_[1, names.index("vx mx By")] = 0.0
+    rng = np.random.default_rng(0)
+
+    def warning(spread: float) -> str | None:
+        perp = near["mu_r"] * (1.075 + spread * rng.standard_normal(400))
+        resamples = np.column_stack((np.full(400, near["mu_r"]), perp, np.full(400, near["mu_t"])))
+        est = dataclasses.replace(fitted.estimated, value=near, resamples=resamples)
+        return structure_warning(missed, est, st)
+
+    loose = warning(0.1)  # μ_⊥ < μ_r in about a quarter of the resamples
+    assert loose is not None and "2 term(s) it may need left out, of a sign" in loose
+    assert "needs at the estimated mobilities left out" not in loose
+    tight = warning(0.001)
+    assert tight is not None and "2 term(s) it needs at the estimated mobilities left out" in tight
+    assert "may need" not in tight

@@ -57,6 +57,10 @@ class ModelTerms:
     missing : ndarray of bool, shape (5, F)
         Terms it needs left out: predicted above a quarter of the smallest threshold, of one
         sign at the mobilities of 97.5 % of the bootstrap resamples.
+    undetermined : ndarray of bool, shape (5, F)
+        Terms left out predicted as large, whose sign the resamples' mobilities do not agree
+        on (a term that vanishes near equal mobilities): the data cannot say whether the
+        model needs them.
     predicted : ndarray, shape (5, F), or None
         Each term's predicted size at the estimated mobilities (None when one diverged).
     size : ndarray, shape (5, F)
@@ -65,6 +69,7 @@ class ModelTerms:
 
     outside: BoolArray
     missing: BoolArray
+    undetermined: BoolArray
     predicted: FloatArray | None
     size: FloatArray
 
@@ -84,6 +89,7 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
     kept = model.coef_ != 0
     outside = kept & ~np.any(basis != 0, axis=2)
     missing = np.zeros_like(kept)
+    undetermined = np.zeros_like(kept)
     mu = [estimate.value[k] for k in MOBILITIES]
     predicted = None
     if all(np.isfinite(mu)):
@@ -101,8 +107,10 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
                 )
                 agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
             same = agree >= 0.975 * len(estimate.resamples)
-        missing = ~kept & same & (predicted >= 0.25 * min(st.thresholds))
-    return ModelTerms(outside, missing, predicted, term_sizes(model, model.coef_))
+        large = ~kept & (predicted >= 0.25 * min(st.thresholds))
+        missing = large & same
+        undetermined = large & ~same
+    return ModelTerms(outside, missing, undetermined, predicted, term_sizes(model, model.coef_))
 
 
 def _wald_fit(

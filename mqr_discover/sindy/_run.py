@@ -294,13 +294,15 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
     """A warning when the recovered equations are not the roller model's at the estimated
     mobilities: a recovered term the model never has, or a term it needs left out — at a size
     above a quarter of the smallest threshold (a fraction of its equation's typical rate), of
-    one sign at the mobilities of 97.5 % of the bootstrap resamples (None otherwise).
+    one sign at the mobilities of 97.5 % of the bootstrap resamples, or of a sign they do not
+    agree on (the data cannot tell whether it is needed) — None otherwise.
 
     Sizes are a term's typical contribution over its equation's typical rate, as the
     thresholds read them."""
     terms = model_terms(model, estimate, st)
     outside, missing, predicted, sizes = terms.outside, terms.missing, terms.predicted, terms.size
-    if not (outside.any() or missing.any()):
+    undetermined = terms.undetermined
+    if not (outside.any() or missing.any() or undetermined.any()):
         return None
     names = model.feature_names_
     parts = []
@@ -317,6 +319,14 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
         parts.append(
             f"{int(missing.sum())} term(s) it needs at the estimated mobilities left out "
             f"(largest: {names[j]!r} in d{STATE[i]}/dt, size {need[i, j]:.2g})"
+        )
+    if undetermined.any() and predicted is not None:
+        need = np.where(undetermined, predicted, -np.inf)
+        i, j = np.unravel_index(np.argmax(need), need.shape)
+        parts.append(
+            f"{int(undetermined.sum())} term(s) it may need left out, of a sign the bootstrap "
+            f"resamples' mobilities do not agree on (largest: {names[j]!r} in d{STATE[i]}/dt, "
+            f"size {need[i, j]:.2g} at the estimate)"
         )
     return (
         "the recovered equations are not the roller model's at the estimated mobilities: "
