@@ -16,7 +16,10 @@ moments rescaled.
    state is kept where it fits better;
 
 and the rounds go on until the ratios move by less than ``ratio_tolerance``, the phases by
-less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes.
+less than :data:`PHASE_TOLERANCE_DEG` and the set of informing particles no longer changes —
+in the last window; an earlier window, which only brings the fit near the next one's basins,
+ends when a round moves the ratios by less than :data:`CONTINUATION_TOLERANCE` and the phases
+by less than :data:`CONTINUATION_PHASE_DEG`.
 When fewer than half the particles fit at the start — rounds from there would stay near the
 mobilities the tracks were analysed with, held by the particles that fit there — a coarse
 search over the ratios (``_Fitter.search_ratios``) first moves them to the grid point where a
@@ -102,6 +105,10 @@ FINAL_QUANTILE = 0.999
 #: A round that moves no phase by more than this [deg] (and the ratios by less than the
 #: tolerance, with the same informing particles) ends a window.
 PHASE_TOLERANCE_DEG = 0.05
+#: A round of a window before the last that moves no log ratio by more than this, and no
+#: phase by more than this [deg], ends that window (the last window's rounds refine).
+CONTINUATION_TOLERANCE = 0.01
+CONTINUATION_PHASE_DEG = 0.5
 #: A bootstrap interval this many times wider than the profile's is a warning.
 BOOTSTRAP_WARNING = 1.5
 #: Profile points each side of the minimum at most, and the Δχ² (× the threshold) that ends a
@@ -484,12 +491,17 @@ class _Fitter:
                 )
             )
             self.say(self.rounds[-1].line(n_stages))
-            stable = (
-                np.max(move[:N_RATIOS]) < self.settings.ratio_tolerance
-                and (len(move) == N_RATIOS or np.max(move[N_RATIOS:]) < PHASE_TOLERANCE_DEG)
-                and previous is not None
-                and np.array_equal(previous, after)
-            )
+            if stage == n_stages - 1:
+                stable = (
+                    np.max(move[:N_RATIOS]) < self.settings.ratio_tolerance
+                    and (len(move) == N_RATIOS or np.max(move[N_RATIOS:]) < PHASE_TOLERANCE_DEG)
+                    and previous is not None
+                    and np.array_equal(previous, after)
+                )
+            else:  # a continuation window only brings the fit near the next one's basins
+                stable = np.max(move[:N_RATIOS]) < max(
+                    self.settings.ratio_tolerance, CONTINUATION_TOLERANCE
+                ) and (len(move) == N_RATIOS or np.max(move[N_RATIOS:]) < CONTINUATION_PHASE_DEG)
             if stable or self._check_clock():
                 break
             previous = after

@@ -545,7 +545,7 @@ def _orientation(
 
 
 def _few_probes_converged(orientation: Orientation) -> str | None:
-    """"k of n" when fewer than half the probes of the y axis chosen converged (None when
+    """ "k of n" when fewer than half the probes of the y axis chosen converged (None when
     there were no probes, or enough converged)."""
     probes = [p for p in orientation.probes if p.y_axis == orientation.y_axis]
     n = len(probes)
