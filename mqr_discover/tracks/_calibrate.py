@@ -47,8 +47,11 @@ exponentially, amplifies any small model error), and one or two such particles c
 of a ratio's information. The reported interval therefore also holds the robust (sandwich)
 interval over particles with Student's t at the effective number of particles less one
 (:func:`_robust`); fewer than :data:`MIN_EFFECTIVE_PARTICLES` is a warning. A profile point that fits
-better than the minimum means the minimum was not found: the final fit starts again from that
-point (:data:`MAX_RESTARTS` times at most).
+better than the minimum means the minimum was not found. By less than the threshold, the
+profile is still a profile (each point re-optimised), measured from its own minimum, and the
+estimate stays inside its interval; the other ratio's profile, measured from the higher χ²,
+is only wider. By more, the final fit
+starts again from that point (:data:`MAX_RESTARTS` times at most).
 """
 
 from __future__ import annotations
@@ -923,7 +926,9 @@ def calibrate_from_tracks(
     for attempt in range(MAX_RESTARTS + 1):
         final = _final_fit(groups, base, q, fitter, steps, say)
         profile = _Profile(groups, base, fitter.free, final.inliers, steps, fitter.clock)
-        profile.tolerance = max(1.0, 0.1 * final.threshold)
+        # a better point within the threshold leaves the intervals valid (the other one
+        # wider): only a minimum missed by more is worth a new final fit and profile
+        profile.tolerance = max(1.0, final.threshold)
         estimates, warnings = _intervals(profile, final, say)
         if profile.better is None or attempt == MAX_RESTARTS or fitter._check_clock():
             break
