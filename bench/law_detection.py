@@ -3,6 +3,8 @@ alignment term, false terms, ratio errors, χ²/dof and wall time.
 
     python bench/law_detection.py                         # the table of docs/law.md
     python bench/law_detection.py --seeds 1 --sizes 0,0.01 --fps 50 --noise-um 0.1   # a look
+    python bench/law_detection.py --seeds 10 --first-seed 10 --jsonl runs.jsonl  # seeds 10-19
+    python bench/law_detection.py --summarise runs.jsonl more.jsonl             # their table
 
 Per seed and setting, rollers of the paper campaign's distribution (seed 20261222 + seed, used
 by no test), spread over ``--frequencies``, are integrated by SciPy's ``solve_ivp`` (DOP853,
@@ -12,7 +14,9 @@ written as trackpy tables with Gaussian noise, then, as an experimenter would, `
 at the default (equal) mobilities on each table and ``fit_moment_law`` on the directories
 (timed: wall and this process's CPU time, which a loaded machine tells apart). Prints one row
 per (size, noise, fps) over the seeds: selected = truth and false-term counts, the largest ratio
-errors, the median χ²/dof of the selected law, median times.
+errors and whether their 95 % intervals cover the truth, the median χ²/dof of the selected law,
+how many seeds warned, median times. ``--jsonl`` keeps one line per seed, so that a study can be
+run in pieces and ``--summarise`` prints the table of all of them.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import math
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -112,6 +117,7 @@ def simulate_table(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. + seeds - 1")
     parser.add_argument("--sizes", default="0,0.003,0.01", help="alignment coefficients")
     parser.add_argument("--noise-um", default="0.1,0.3")
     parser.add_argument("--fps", default="25,50")
@@ -121,41 +127,37 @@ def main() -> None:
     parser.add_argument("--mu-perp-ratio", type=float, default=1.0)
     parser.add_argument("--mu-t-ratio", type=float, default=1.0)
     parser.add_argument("--out", help="keep the tracks directories here")
+    parser.add_argument("--jsonl", type=Path, help="append one line per run (seed) here")
+    parser.add_argument(
+        "--summarise", nargs="+", type=Path, metavar="JSONL", help="only print the table of these"
+    )
     args = parser.parse_args()
+    if args.summarise:
+        records = [
+            json.loads(line) for path in args.summarise for line in path.read_text().splitlines()
+        ]
+        _table(records)
+        return
     truth = RollerParameters(
         mu_r=MU_R, mu_perp=MU_R * args.mu_perp_ratio, mu_t=MU_R * args.mu_t_ratio
     )
     freqs = tuple(float(f) for f in args.frequencies.split(","))
     root = Path(args.out or tempfile.mkdtemp(prefix="law-detection-"))
-    rows = []
+    records = []
     for size in (float(s) for s in args.sizes.split(",")):
         for noise in (float(s) for s in args.noise_um.split(",")):
             for fps in (float(s) for s in args.fps.split(",")):
-                runs = []
-                for seed in range(args.seeds):
-                    runs.append(_one(args, truth, freqs, size, noise, fps, seed, root))
-                rows.append(_row(size, noise, fps, runs, truth))
-                print(json.dumps(rows[-1]), flush=True)
-    n = args.n_per_frequency * len(freqs)
-    print(
-        f"\n{n} rollers x {args.duration_s:g} s per seed, {args.seeds} seeds; truth "
-        f"mu_perp/mu_r {args.mu_perp_ratio:g}, mu_t/mu_r {args.mu_t_ratio:g}\n"
-    )
-    print(
-        "| alignment | noise µm | fps | selected = truth | false term | ratio error max "
-        "(perp, t) | chi2/dof median | tracks s wall (CPU) | law s wall (CPU) |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['size']:g} | {r['noise_um']:g} | {r['fps']:g} | {r['correct']}/{r['n']} | "
-            f"{r['false']}/{r['n']} | {r['err_perp_max_pct']:.2f} %, {r['err_t_max_pct']:.2f} % | "
-            f"{r['chi2_median']:.3f} | {r['tracks_s']:.0f} ({r['tracks_cpu_s']:.0f}) | "
-            f"{r['law_s']:.0f} ({r['law_cpu_s']:.0f}) |"
-        )
+                for seed in range(args.first_seed, args.first_seed + args.seeds):
+                    records.append(_one(args, truth, freqs, size, noise, fps, seed, root))
+                    print(json.dumps(records[-1]), flush=True)
+                    if args.jsonl:
+                        with args.jsonl.open("a") as fh:
+                            fh.write(json.dumps(records[-1]) + "\n")
+    _table(records)
 
 
 def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-untyped-def]
+    """One seed of one setting: simulate, ``tracks --infer`` per table, the law; its record."""
     rng = np.random.default_rng(np.random.SeedSequence([20261222, seed, round(1e6 * size)]))
     initial = CampaignDesign(frequencies_hz=freqs, n_per_frequency=args.n_per_frequency).sample(
         20261222 + seed
@@ -172,36 +174,82 @@ def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-u
     start, cpu = time.perf_counter(), time.process_time()
     res = fit_moment_law(dirs, MomentLawSettings())
     t_law = (time.perf_counter() - start, time.process_time() - cpu)
-    return res, t_tracks, t_law
-
-
-def _row(size, noise, fps, runs, truth):  # type: ignore[no-untyped-def]
     want = {"rolling", "spin"} | ({"alignment"} if size > 0 else set())
-    correct = sum(set(r.selected) == want for r, _, _ in runs)
-    false = sum(bool(set(r.selected) - want) for r, _, _ in runs)
-    ep = [abs(r.ratios["mu_perp/mu_r"]["value"] / (truth.mu_perp / MU_R) - 1) for r, _, _ in runs]
-    et = [abs(r.ratios["mu_t/mu_r"]["value"] / (truth.mu_t / MU_R) - 1) for r, _, _ in runs]
-    chi = [r.chi2_per_dof["selected"]["chi2_per_dof"] for r, _, _ in runs]
-    align = [r.terms["alignment"].coefficient for r, _, _ in runs]
+    ratios = {"mu_perp/mu_r": truth.mu_perp / MU_R, "mu_t/mu_r": truth.mu_t / MU_R}
     return {
         "size": size,
         "noise_um": noise,
         "fps": fps,
-        "n": len(runs),
-        "correct": correct,
-        "false": false,
-        "err_perp_max_pct": 100 * max(ep),
-        "err_t_max_pct": 100 * max(et),
-        "chi2_median": float(np.median(chi)),
-        "chi2_max": float(np.max(chi)),
-        "alignment_coef": align,
-        "selected": [list(r.selected) for r, _, _ in runs],
-        "tracks_s": float(np.median([t[0] for _, t, _ in runs])),
-        "law_s": float(np.median([t[0] for _, _, t in runs])),
-        "tracks_cpu_s": float(np.median([t[1] for _, t, _ in runs])),
-        "law_cpu_s": float(np.median([t[1] for _, _, t in runs])),
-        "informing": [r.n_informing for r, _, _ in runs],
+        "seed": seed,
+        "rollers": args.n_per_frequency * len(freqs),
+        "duration_s": args.duration_s,
+        "truth": ratios,
+        "selected": list(res.selected),
+        "correct": set(res.selected) == want,
+        "false": bool(set(res.selected) - want),
+        "ratio_error": {k: res.ratios[k]["value"] / v - 1 for k, v in ratios.items()},
+        "ratio_covers": {k: _covers(res.ratios[k]["interval"], v) for k, v in ratios.items()},
+        "alignment": res.terms["alignment"].coefficient,
+        "alignment_interval": [res.terms["alignment"].low, res.terms["alignment"].high],
+        "chi2_per_dof": res.chi2_per_dof["selected"]["chi2_per_dof"],
+        "informing": res.n_informing,
+        "warnings": list(res.warnings),
+        "tracks_s": t_tracks[0],
+        "tracks_cpu_s": t_tracks[1],
+        "law_s": t_law[0],
+        "law_cpu_s": t_law[1],
     }
+
+
+def _covers(interval: list[float | None], value: float) -> bool:
+    lo, hi = interval
+    return lo is not None and hi is not None and bool(lo <= value <= hi)
+
+
+def _table(records: list[dict[str, Any]]) -> None:
+    """One row per (truth, rollers, size, noise, fps) over its seeds."""
+    cells: dict[tuple[float, ...], list[dict[str, Any]]] = {}
+    for r in records:
+        key = (
+            r["truth"]["mu_perp/mu_r"],
+            r["truth"]["mu_t/mu_r"],
+            r["rollers"],
+            r["duration_s"],
+            r["size"],
+            r["noise_um"],
+            r["fps"],
+        )
+        cells.setdefault(key, []).append(r)
+    print(
+        "| truth mu_perp/mu_r, mu_t/mu_r | rollers x s | alignment | noise µm | fps | seeds: "
+        "selected = truth | false term | ratio error median (max) perp; t | ratio intervals "
+        "cover (perp, t) | chi2/dof median (max) | warned | tracks s wall (CPU) | law s wall "
+        "(CPU) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (rp, rt, n, dur, size, noise, fps), runs in sorted(cells.items()):
+        k = len(runs)
+
+        def err(name: str, runs: list[dict[str, Any]] = runs) -> str:
+            e = np.abs([100 * r["ratio_error"][name] for r in runs])
+            return f"{np.median(e):.2f} % ({e.max():.2f} %)"
+
+        chi = [r["chi2_per_dof"] for r in runs]
+        cover = [
+            sum(r["ratio_covers"][name] for r in runs) for name in ("mu_perp/mu_r", "mu_t/mu_r")
+        ]
+        med = {
+            q: float(np.median([r[q] for r in runs]))
+            for q in ("tracks_s", "tracks_cpu_s", "law_s", "law_cpu_s")
+        }
+        print(
+            f"| {rp:g}, {rt:g} | {n} x {dur:g} | {size:g} | {noise:g} | {fps:g} | "
+            f"{sum(r['correct'] for r in runs)}/{k} | {sum(r['false'] for r in runs)}/{k} | "
+            f"{err('mu_perp/mu_r')}; {err('mu_t/mu_r')} | {cover[0]}/{k}, {cover[1]}/{k} | "
+            f"{np.median(chi):.3f} ({max(chi):.3f}) | {sum(bool(r['warnings']) for r in runs)}/{k} | "
+            f"{med['tracks_s']:.0f} ({med['tracks_cpu_s']:.0f}) | {med['law_s']:.0f} "
+            f"({med['law_cpu_s']:.0f}) |"
+        )
 
 
 if __name__ == "__main__":
