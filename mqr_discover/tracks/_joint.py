@@ -341,6 +341,43 @@ def damped_step(
     return dq, dtheta
 
 
+def _keep_better_states(
+    groups: list[Group],
+    base: RollerParameters,
+    q: FloatArray,
+    steps: list[float],
+    old: list[FloatArray],
+    trial_chi: FloatArray,
+    which: BoolArray,
+) -> FloatArray:
+    """At the trial shared unknowns ``q``, the old state of each particle in ``which`` where it
+    fits better than the stepped one (set on the particle); returns every particle's χ² with
+    the states kept.
+
+    The step is one for all particles, but a particle whose linearisation fails (a chaotic
+    track) can be thrown out of its basin by its own part of it: accepted on the sum, such a
+    step would trade that particle for the others; rejected, it would hold the others back."""
+    chi = np.array(trial_chi, dtype=np.float64)
+    params = ratio_params(base, q)
+    start = 0
+    for gi, (g, dt_s) in enumerate(zip(groups, steps, strict=True)):
+        local = [i for i in range(len(g.particles)) if which[start + i]]
+        if local:
+            members = [g.particles[i] for i in local]
+            thetas = np.array([old[start + i] for i in local])
+            model = _simulate(
+                Group(g.drive, members), thetas, _phases(g, q, gi)[local], params, dt_s
+            )
+            for row, (i, p) in enumerate(zip(local, members, strict=True)):
+                r = _weighted(p, model[row : row + 1])[0]
+                c = float(np.sum(r * r))
+                if c < chi[start + i]:
+                    chi[start + i] = c
+                    p.theta = old[start + i].copy()
+        start += len(g.particles)
+    return chi
+
+
 def lm(
     groups: list[Group],
     base: RollerParameters,
@@ -354,7 +391,9 @@ def lm(
     steps: list[float] | None = None,
 ) -> tuple[FloatArray, float, int]:
     """Levenberg–Marquardt on the free shared unknowns and every state, the shared unknowns
-    informed by the ``inliers`` only (outliers' states follow q but do not move it).
+    informed by the ``inliers`` only (outliers' states follow q but do not move it). Every
+    particle whose χ² a step raises keeps its old state where that fits it better at the new q
+    (``_keep_better_states``).
 
     ``tol`` is the smallest improvement of χ² (absolute) that continues; ``steps`` fixes the
     integration step of each group for the whole run (else it follows the ratios).
@@ -395,11 +434,11 @@ def lm(
             if d is not None:
                 p.theta = np.clip(p.theta - d, lower[i], upper[i])
         trial_chi = chi2_per_particle(groups, base, trial_q, steps)
+        trial_chi = _keep_better_states(
+            groups, base, trial_q, steps, old, trial_chi, ~(trial_chi <= chi)
+        )
         trial = float(np.sum(trial_chi[inliers]))
         if np.isfinite(trial) and trial < current:
-            worse = ~inliers & ~(trial_chi <= chi)
-            for w in np.flatnonzero(worse).tolist():
-                particles[w].theta = old[w]  # outliers keep whichever state fits them better
             improvement = current - trial
             q, current = trial_q, trial
             lam = max(lam / 3.0, 1e-9)
