@@ -23,9 +23,10 @@ The flow, from the default (equal) mobilities, orientation and phase unknown:
 3. ``tracks --infer --y-axis auto --field-phase-deg auto --parameters calibration.json``.
 
 Prints the ratios against the truth with their intervals, the labels against the truth (the
-true state's θ̄ over each particle's frames), the converged fraction, the median errors of
-μ_r ‖m0‖ and of the elevation (each particle against its roller at its first frame), and the
-wall time of each step.
+true state's θ̄ over each particle's frames), the converged fraction (also apart for the
+particles whose every frame is nearest their roller, and for those into which trackpy linked
+frames of another roller), the median errors of μ_r ‖m0‖ and of the elevation (each particle
+against its roller at its first frame), and the wall time of each step.
 """
 
 from __future__ import annotations
@@ -143,10 +144,19 @@ def _link(frames: np.ndarray) -> pd.DataFrame:
 
 
 def _match(table: pd.DataFrame, linked: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
-    """Each analysed particle's roller (nearest at its first frame) and the truth there."""
+    """Each analysed particle's roller (nearest at its first frame), the truth there, and the
+    link's purity: the fraction of its frames at which that roller is the nearest (below 1,
+    trackpy linked frames of another roller into the particle)."""
     first = linked.sort_values("frame").groupby("particle").head(1).set_index("particle")
     rows = []
     by_frame = dict(tuple(truth.groupby("frame")))
+    nearest = {}
+    for pid, g in linked.groupby("particle"):
+        ids = []
+        for frame, x, y in zip(g["frame"], g["x"], g["y"], strict=True):
+            c = by_frame[int(frame)]
+            ids.append(int(c["roller"].iloc[int(np.argmin(np.hypot(c["col"] - x, c["row"] - y)))]))
+        nearest[pid] = np.array(ids)
     for pid, r in table.set_index("particle").iterrows():
         f = int(r["first_frame"])
         candidates = by_frame[f]
@@ -169,6 +179,7 @@ def _match(table: pd.DataFrame, linked: pd.DataFrame, truth: pd.DataFrame) -> pd
             {
                 "particle": pid,
                 "distance_px": float(d.iloc[k]),
+                "purity": float(np.mean(nearest[pid] == roller)),
                 "true_label": label,
                 "true_turning_deg": float(theta),
                 "true_norm": float(np.linalg.norm(m)),
@@ -329,6 +340,13 @@ def report(what: str, t: pd.DataFrame, seconds: float) -> None:
         f"{100 * np.mean(z_norm[ok] <= 1.96):.0f} %, elevation {100 * np.mean(z_elev[ok] <= 1.96):.0f} %; "
         f"theta interval covers {100 * theta_in.mean():.0f} %; wrong labels not marked uncertain "
         f"{int((~label & ~t['label_uncertain'].to_numpy(bool)).sum())}; {seconds:.0f} s",
+        flush=True,
+    )
+    pure = (t["purity"] == 1.0).to_numpy(bool)
+    print(
+        f"   links: {int(pure.sum())} particles hold one roller only, converged "
+        f"{int((ok & pure).sum())} ({100 * ok[pure].mean():.1f} %); {int((~pure).sum())} hold "
+        f"frames of another roller (trackpy's links), converged {int((ok & ~pure).sum())}",
         flush=True,
     )
 
