@@ -86,6 +86,7 @@ DOCUMENTED: dict[str, dict[str, object]] = {
         "fit_budget_s": 60.0,
         "bootstrap": 200,
         "max_gap_frames": 5,
+        "merged_mass": 1.5,
         "min_frames": 10,
         "orientation_particles": 12,
         "seed": 0,

@@ -114,6 +114,29 @@ def test_short_gappy_and_nan_particles_are_reported_not_dropped(rng):
     assert np.allclose(tracks[0].xy_um[:, 1], 0.5 * (50 + 0.5 * np.arange(20)))  # sorted by frame
 
 
+def test_a_particle_is_cut_at_its_merged_spots_and_its_longest_piece_kept(rng):
+    table = _table({1: range(60), 2: range(40), 3: range(30), 4: range(30)}, rng)
+    # one spot is about 1000 bright: two rollers in one spot are twice as bright
+    table["mass"] = rng.normal(1000.0, 30.0, len(table))
+    merged = ((table.particle == 1) & table.frame.isin([20, 21])) | (
+        (table.particle == 2) & (table.frame % 8 == 4)
+    )
+    table.loc[merged, "mass"] = 2000.0
+    table.loc[(table.particle == 4) & (table.frame == 9), "mass"] = 1300.0  # bright, not double
+    tracks, skipped = split_tracks(table, pixel_size_um=1.0)
+    by_id = {t.particle: t for t in tracks}
+    assert sorted(by_id) == [1, 3, 4]
+    # particle 1: pieces of 20 and 38 frames around the two merged ones; the later is kept
+    assert by_id[1].first_frame == 22 and by_id[1].n_frames == 38 and by_id[1].n_merged_cut == 22
+    assert by_id[3].n_merged_cut == 0 and by_id[4].n_merged_cut == 0 and by_id[4].n_frames == 30
+    (s,) = skipped
+    assert s.particle == 2 and s.kind == "merged" and s.n_frames == 40
+    assert "first at frame 4" in s.reason and "--merged-mass" in s.reason
+    # without the mass column, or with a higher bound, nothing is cut
+    assert len(split_tracks(table.drop(columns="mass"), pixel_size_um=1.0)[0]) == 4
+    assert len(split_tracks(table, pixel_size_um=1.0, merged_mass=2.5)[0]) == 4
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [

@@ -163,6 +163,14 @@ class Phase(click.ParamType):
     "particles with longer gaps are skipped.",
 )
 @click.option(
+    "--merged-mass",
+    type=float,
+    default=_TRACKS.merged_mass,
+    show_default=True,
+    help="With trackpy's mass column: a spot brighter than this x its particle's median mass "
+    "is two rollers in one spot; the particle is cut there and its longest piece analysed.",
+)
+@click.option(
     "--min-frames",
     type=int,
     default=_TRACKS.min_frames,
@@ -234,6 +242,7 @@ def tracks(**opts: Any) -> None:
         n_bootstrap=opts["bootstrap"],
         min_frames=opts["min_frames"],
         max_gap_frames=opts["max_gap_frames"],
+        merged_mass=opts["merged_mass"],
         orientation_particles=opts["orientation_particles"],
         figure_particles=opts["figure_particles"],
         seed=opts["seed"],

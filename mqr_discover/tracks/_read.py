@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from reference_model import MAX_ROLLER_ID, InputError, numeric_values
 
 from .._io import read_table
-from ._settings import MAX_GAP_FRAMES, MIN_FRAMES
+from ._settings import MAX_GAP_FRAMES, MERGED_MASS, MIN_FRAMES
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -56,6 +56,9 @@ class Track:
     n_ep_unknown : int
         Positions whose ``ep`` is negative or missing: trackpy writes a negative ``ep`` where
         its background estimate exceeds the spot's signal, i.e. the uncertainty is unknown.
+    n_merged_cut : int
+        Positions of the particle left out because merged spots (``MERGED_MASS``) cut it:
+        the merged ones and the pieces other than the longest, which is this track.
     """
 
     particle: int
@@ -64,6 +67,7 @@ class Track:
     xy_um: FloatArray
     ep_um: float | None
     n_ep_unknown: int = 0
+    n_merged_cut: int = 0
 
     @property
     def n_frames(self) -> int:
@@ -102,11 +106,17 @@ class Track:
 
 @dataclass(frozen=True)
 class Skipped:
-    """A particle that was not analysed (or whose analysis failed), and why."""
+    """A particle that was not analysed (or whose analysis failed), and why.
+
+    ``kind`` is what a program reads: ``"short"``, ``"repeated frame"``, ``"gap"``,
+    ``"missing position"``, ``"out of range"``, ``"jump"``, ``"merged"`` (no piece between
+    its merged spots long enough) or ``"fit failed"``; ``reason`` is the sentence for a reader.
+    """
 
     particle: int
     n_frames: int
     reason: str
+    kind: str = "other"
 
 
 def _one_line(text: object) -> str:
@@ -189,6 +199,7 @@ def split_tracks(
     mirror_y: bool = False,
     min_frames: int = MIN_FRAMES,
     max_gap_frames: int = MAX_GAP_FRAMES,
+    merged_mass: float = MERGED_MASS,
 ) -> tuple[list[Track], list[Skipped]]:
     """Check a trackpy table and cut it into one :class:`Track` per particle.
 
@@ -205,6 +216,10 @@ def split_tracks(
         Particles with fewer frames are skipped.
     max_gap_frames : int
         Longest run of missing frames bridged inside a particle; longer gaps skip it.
+    merged_mass : float
+        With a ``mass`` column (trackpy's), a spot brighter than this × its particle's median
+        mass is two rollers in one spot: the particle is cut at such spots and the longest
+        piece between them analysed (``Track.n_merged_cut`` counts what is left out).
 
     Returns
     -------
@@ -213,7 +228,8 @@ def split_tracks(
     skipped : list of Skipped
         Particles with fewer than ``min_frames`` frames, a long gap, a repeated frame, or a
         missing (NaN) or out-of-range position, or a jump between frames (``JUMP_FACTOR``;
-        the reason names the frame), each with its reason.
+        the reason names the frame), or no piece of ``min_frames`` between merged spots, each
+        with its kind and reason.
 
     Raises
     ------
@@ -250,14 +266,20 @@ def split_tracks(
         ep_px = _numbers(table["ep"], "ep")
         with np.errstate(over="ignore", invalid="ignore"):
             ep = np.where(ep_px >= 0, ep_px * float(pixel_size_um), np.nan)
+    mass = _numbers(table["mass"], "mass") if "mass" in table.columns else None
     tracks: list[Track] = []
     skipped: list[Skipped] = []
     order = np.lexsort((frame, particle))
     ids, starts = np.unique(particle[order], return_index=True)
     for pid, rows in zip(ids, np.split(order, starts[1:]), strict=True):
-        reason = _problem(frame[rows], raw[rows], xy[rows], min_frames, max_gap_frames)
-        if reason is not None:
-            skipped.append(Skipped(int(pid), len(rows), reason))
+        n_all, n_cut = len(rows), 0
+        problem = None
+        if mass is not None and n_all >= min_frames:
+            rows, problem = _unmerged(rows, frame, mass, merged_mass, min_frames)
+            n_cut = n_all - len(rows)
+        problem = problem or _problem(frame[rows], raw[rows], xy[rows], min_frames, max_gap_frames)
+        if problem is not None:
+            skipped.append(Skipped(int(pid), n_all, problem[1], problem[0]))
             continue
         ep_um, n_unknown = None, 0
         if ep is not None:
@@ -266,37 +288,67 @@ def split_tracks(
             if known.any():
                 ep_um = float(np.median(ep[rows][known]))
         first = int(frame[rows[0]])
-        tracks.append(Track(int(pid), first, frame[rows] - first, xy[rows], ep_um, n_unknown))
+        tracks.append(
+            Track(int(pid), first, frame[rows] - first, xy[rows], ep_um, n_unknown, n_cut)
+        )
     return tracks, skipped
+
+
+def _unmerged(
+    rows: IntArray, frame: IntArray, mass: FloatArray, factor: float, min_frames: int
+) -> tuple[IntArray, tuple[str, str] | None]:
+    """A particle's rows (sorted by frame) without its merged spots: the longest piece
+    between them, or a problem when no piece has ``min_frames`` rows."""
+    m = mass[rows]
+    finite = np.isfinite(m)
+    if not finite.any():
+        return rows, None
+    merged = finite & (m > factor * float(np.median(m[finite])))
+    if not merged.any():
+        return rows, None
+    cuts = np.flatnonzero(merged)
+    pieces = [piece[1:] if k else piece for k, piece in enumerate(np.split(rows, cuts))]
+    longest = max(pieces, key=len)
+    if len(longest) >= min_frames:
+        return longest, None
+    return rows, (
+        "merged",
+        f"{len(cuts)} spot(s) brighter than {factor:g} x its median mass (two rollers in one "
+        f"spot, first at frame {int(frame[rows[cuts[0]]])}): no piece between them has "
+        f"{min_frames} frames (--merged-mass)",
+    )
 
 
 def _problem(
     frames: IntArray, raw: FloatArray, xy: FloatArray, min_frames: int, max_gap: int
-) -> str | None:
-    """Why a particle cannot be analysed, or None."""
+) -> tuple[str, str] | None:
+    """Why a particle cannot be analysed, as (kind, reason), or None."""
     if len(frames) < min_frames:
-        return f"only {len(frames)} frame(s), fewer than {min_frames}"
+        return "short", f"only {len(frames)} frame(s), fewer than {min_frames}"
     steps = np.diff(frames)
     if np.any(steps == 0):
-        return f"frame {int(frames[1:][steps == 0][0])} appears more than once"
+        return "repeated frame", f"frame {int(frames[1:][steps == 0][0])} appears more than once"
     if np.any(steps > max_gap + 1):
         where = int(np.argmax(steps > max_gap + 1))
-        return (
+        return "gap", (
             f"gap of {int(steps[where] - 1)} missing frames after frame {int(frames[where])}, "
             f"longer than the {max_gap} bridged (--max-gap-frames)"
         )
     nan = np.isnan(raw).any(axis=1)
     if nan.any():
-        return f"{int(nan.sum())} missing (NaN) position(s), first at frame {int(frames[nan][0])}"
+        return "missing position", (
+            f"{int(nan.sum())} missing (NaN) position(s), first at frame {int(frames[nan][0])}"
+        )
     huge = ~(np.abs(xy) <= MAX_POSITION_UM).all(axis=1)
     if huge.any():
         value = float(np.max(np.abs(xy[huge])))
-        return (
+        return "out of range", (
             f"{int(huge.sum())} position(s) beyond {MAX_POSITION_UM:g} um (x, y times the pixel "
             f"size), e.g. {value:.3g} um at frame {int(frames[huge][0])}: check the coordinates "
             "and --pixel-size-um"
         )
-    return _jump(frames, xy)
+    jump = _jump(frames, xy)
+    return None if jump is None else ("jump", jump)
 
 
 def _jump(frames: IntArray, xy: FloatArray) -> str | None:

@@ -70,6 +70,13 @@ def summary_lines(
             f"{unknown} of {int(t['n_frames'].sum())} positions of the particles analysed; "
             "their noise is the median of the known ep, or the track's own estimate"
         )
+    cut = t["n_merged_cut"].to_numpy() if "n_merged_cut" in t else np.zeros(0)
+    if np.any(cut > 0):
+        lines.append(
+            f"{int(np.sum(cut > 0))} particle(s) cut at merged spots (brighter than "
+            f"--merged-mass x their median: two rollers in one spot), their longest piece "
+            f"analysed ({int(cut.sum())} positions left out)"
+        )
     lines.append(orientation_line(orientation))
     if "converged" in t:
         ok = t["converged"].to_numpy(bool)
@@ -119,6 +126,7 @@ def manifest(
         "label_counts": {n: int((t["label"] == n).sum()) for n in LABEL_NAMES},
         "n_uncertain": int(t["label_uncertain"].sum()),
         "n_ep_unknown": int(t["n_ep_unknown"].sum()) if "n_ep_unknown" in t else 0,
+        "n_merged_cut": int(t["n_merged_cut"].sum()) if "n_merged_cut" in t else 0,
         "noise_sources": {str(k): int(v) for k, v in t["noise_source"].value_counts().items()},
         "warnings": list(warnings),
         "wall_time_s": wall_time_s,

@@ -125,7 +125,7 @@ class TracksResult:
             self.table.to_parquet(staging / TRACKS_FILE, index=False)
             skipped = pd.DataFrame(
                 [dataclasses.asdict(s) for s in self.skipped],
-                columns=["particle", "n_frames", "reason"],
+                columns=["particle", "n_frames", "kind", "reason"],
             )
             skipped.to_csv(staging / SKIPPED_FILE, index=False)
             if self.positions is not None:

@@ -178,6 +178,7 @@ def _analyze_one(
         "noise_source": p.noise_source,
         "noise_ep_um": math.nan if track.ep_um is None else track.ep_um,
         "n_ep_unknown": track.n_ep_unknown,
+        "n_merged_cut": track.n_merged_cut,
         "noise_estimated_um": p.noise_estimated_um,
         "noise_estimated_err_um": p.noise_estimated_err_um,
         "smoothing_window": p.smoothed.window,
@@ -414,9 +415,10 @@ def analyze_tracks(
         pixel_size_um=settings.pixel_size_um,
         min_frames=settings.min_frames,
         max_gap_frames=settings.max_gap_frames,
+        merged_mass=settings.merged_mass,
     )
     warnings: list[str] = [w for w in (plausible.field(settings.field_mT),) if w]
-    jumped = [s for s in skipped if s.reason.startswith("jumps")]
+    jumped = [s for s in skipped if s.kind == "jump"]
     if jumped:
         others = (
             f" ({len(jumped) - 1} more particle(s) skipped for a jump)" if len(jumped) > 1 else ""
@@ -457,7 +459,7 @@ def analyze_tracks(
         if reason is None:
             prepared.append(p)
         else:
-            skipped.append(Skipped(track.particle, track.n_frames, reason))
+            skipped.append(Skipped(track.particle, track.n_frames, reason, "bad values"))
     orientation = _orientation(prepared, settings, drive, digest)
     fit_settings = settings
     few = _few_probes_converged(orientation)
@@ -483,7 +485,9 @@ def analyze_tracks(
     )
     for p, (row, fit, failure) in zip(prepared, outcomes, strict=True):
         if failure is not None:
-            skipped.append(Skipped(p.track.particle, p.track.n_frames, f"fit failed: {failure}"))
+            skipped.append(
+                Skipped(p.track.particle, p.track.n_frames, f"fit failed: {failure}", "fit failed")
+            )
             continue
         rows.append(row)
         fits.append(fit)

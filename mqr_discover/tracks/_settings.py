@@ -21,6 +21,11 @@ MIN_FRAMES = 10
 #: Default longest run of missing frames inside a particle that is bridged [frames]
 #: (trackpy's ``memory``).
 MAX_GAP_FRAMES = 5
+#: Default: a spot brighter (trackpy's ``mass``) than this × its particle's median holds two
+#: rollers — overlapping spots, located between them, where trackpy can also swap the two
+#: (on rendered movies a cleanly linked particle's brightest spot was 1.1 × its median, one
+#: that took frames of another roller 1.8 ×).
+MERGED_MASS = 1.5
 #: Accepted frame interval [s]: 1 µs to 1 min.
 FRAME_INTERVAL_RANGE_S = (1e-6, 60.0)
 #: Accepted pixel size [µm]: 0.1 nm to 1 cm.
@@ -172,6 +177,10 @@ class TracksSettings:
     max_gap_frames : int
         Longest run of missing frames bridged inside a particle (``--max-gap-frames``); a
         longer gap skips the particle.
+    merged_mass : float
+        With trackpy's ``mass`` column: a spot brighter than this × its particle's median mass
+        is two rollers in one spot (``--merged-mass``); the particle is cut at such spots and
+        its longest piece analysed (the column ``n_merged_cut`` counts the positions left out).
     orientation_particles : int
         Particles fitted to determine ``y_axis`` / ``field_phase_deg`` when ``"auto"``.
     figure_particles : tuple of int or None
@@ -205,6 +214,7 @@ class TracksSettings:
     label_threshold_deg: float = 0.01
     min_frames: int = MIN_FRAMES
     max_gap_frames: int = MAX_GAP_FRAMES
+    merged_mass: float = MERGED_MASS
     orientation_particles: int = 12
     figure_particles: tuple[int, ...] | None = None
     seed: int = 0
@@ -271,6 +281,7 @@ class TracksSettings:
         )
         check_count(self.min_frames, MIN_FRAMES, 1 << 30, "min_frames", "--min-frames")
         check_count(self.max_gap_frames, 0, 1000, "max_gap_frames", "--max-gap-frames")
+        check_range(self.merged_mass, 1.1, 1e6, "merged_mass", "--merged-mass", "x the median")
         check_count(
             self.orientation_particles,
             1,
