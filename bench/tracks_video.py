@@ -145,13 +145,19 @@ def _link(frames: np.ndarray) -> pd.DataFrame:
 
 def _match(table: pd.DataFrame, linked: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
     """Each analysed particle's roller (nearest at its first frame), the truth there, and the
-    link's purity: the fraction of its frames at which that roller is the nearest (below 1,
-    trackpy linked frames of another roller into the particle)."""
+    link's purity: the fraction of its analysed frames at which that roller is the nearest
+    (below 1, trackpy linked frames of another roller into the part analysed)."""
     first = linked.sort_values("frame").groupby("particle").head(1).set_index("particle")
     rows = []
     by_frame = dict(tuple(truth.groupby("frame")))
     nearest = {}
+    analysed = table.set_index("particle")
     for pid, g in linked.groupby("particle"):
+        if pid not in analysed.index:
+            continue
+        start = int(analysed.loc[pid, "first_frame"])
+        end = start + round(float(analysed.loc[pid, "duration_s"]) * FPS)
+        g = g[(g["frame"] >= start) & (g["frame"] <= end)]
         ids = []
         for frame, x, y in zip(g["frame"], g["x"], g["y"], strict=True):
             c = by_frame[int(frame)]
