@@ -401,3 +401,47 @@ def test_the_ratio_search_leaves_far_ratios_for_the_grid_point_the_particles_fit
     truth = np.array([TRUTH.mu_perp, TRUTH.mu_t]) / TRUTH.mu_r
     assert np.all(np.abs(np.log(moved / truth)) < np.abs(np.log(np.array([8.0, 0.35]) / truth)))
     assert np.all(np.abs(np.log(moved / truth)) <= np.log(2.0))
+
+
+def test_a_particle_a_joint_step_throws_out_of_its_basin_keeps_its_state():
+    """Two noise-free particles at their true states (chi2 0): a joint step that moves one far
+    off and the other onto its truth from a near miss keeps, per particle, the better state."""
+    from mqr_discover.tracks._joint import (
+        Group,
+        JointParticle,
+        _keep_better_states,
+        chi2_per_particle,
+        margin_steps,
+        particles_of,
+        shared_start,
+    )
+    from mqr_discover.tracks._model import positions
+
+    params = RollerParameters()
+    drive = Drive(1.5, 11.2, 0.04, params)
+    truth = np.array([[0.3, 0.1, 0.5, 20.0, 5.0], [-0.2, 0.4, -0.3, 10.0, -15.0]])
+    q = shared_start(params, 1)
+    probe = Group(
+        drive,
+        [
+            JointParticle(
+                (0, i), np.zeros((60, 2)), np.arange(60), 60, 0.1, 0.0, truth[i].copy(), 200.0
+            )
+            for i in range(2)
+        ],
+    )
+    (dt_s,) = margin_steps([probe], params, q)
+    data = positions(truth, 60, drive, np.zeros(2), params, dt_s)
+    for p, xy in zip(probe.particles, data, strict=True):
+        p.data = xy
+    groups = [probe]
+    a, b = particles_of(groups)
+    old = [truth[0].copy(), truth[1] + np.array([0.0, 0.0, 0.02, 0.0, 0.0])]
+    a.theta = truth[0] + np.array([0.3, -0.3, 0.2, 5.0, -5.0])  # thrown out of its basin
+    b.theta = truth[1].copy()  # onto its truth
+    trial = chi2_per_particle(groups, params, q, [dt_s])
+    assert trial[0] > 1e3 and trial[1] < 1e-6
+    chi = _keep_better_states(groups, params, q, [dt_s], old, trial, np.array([True, True]))
+    np.testing.assert_array_equal(a.theta, old[0])  # back to its old (true) state
+    np.testing.assert_array_equal(b.theta, truth[1])  # its step fitted better: kept
+    assert chi[0] < 1e-6 and chi[1] == trial[1]
