@@ -322,10 +322,7 @@ def fit_law(
 ) -> Solution:
     """Levenberg–Marquardt on the law's free shared unknowns and the states of ``ev.use``
     (module docstring), from ``q0`` (coefficients not in the law set to 0) and ``thetas0``;
-    with ``shared=False`` the shared unknowns are held and only the states move. A particle
-    whose χ² a step raises keeps its old state where that fits it better at the new shared
-    unknowns, so that a chaotic track thrown out of its basin neither vetoes nor is traded for
-    the step of the others."""
+    with ``shared=False`` the shared unknowns are held and only the states move."""
     prob = ev.problem
     free = prob.free(law) if shared else ()
     q = np.array(q0, dtype=np.float64)
@@ -353,19 +350,10 @@ def fit_law(
             d = dtheta[n]
             if d is not None:
                 trial_th[i] = np.clip(thetas[i] - d, lo_s[i], hi_s[i])
-        trial_each = ev.chi2(trial_q, trial_th)
-        rose = ~(trial_each <= chi)
-        if rose.any():  # as in calibrate --tracks: each such particle keeps the better state
-            back = trial_th.copy()
-            back[idx[rose]] = thetas[idx[rose]]
-            alt = ev.chi2(trial_q, back)
-            better = rose & (alt < trial_each)
-            trial_th[idx[better]] = thetas[idx[better]]
-            trial_each = np.where(better, alt, trial_each)
-        trial = float(np.sum(trial_each))
+        trial = float(np.sum(ev.chi2(trial_q, trial_th)))
         if np.isfinite(trial) and trial < current:
             improvement = current - trial
-            q, thetas, current, chi = trial_q, trial_th, trial, trial_each
+            q, thetas, current = trial_q, trial_th, trial
             lam = max(lam / 3.0, 1e-9)
             lin = ev.linearise(q, thetas, free)
             if improvement < max(1e-3, 1e-5 * current):
