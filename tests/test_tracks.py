@@ -135,6 +135,8 @@ def test_a_particle_is_cut_at_its_merged_spots_and_its_longest_piece_kept(rng):
     # without the mass column, or with a higher bound, nothing is cut
     assert len(split_tracks(table.drop(columns="mass"), pixel_size_um=1.0)[0]) == 4
     assert len(split_tracks(table, pixel_size_um=1.0, merged_mass=2.5)[0]) == 4
+    # a mass column that is no brightness (median not positive) cuts nothing
+    assert len(split_tracks(table.assign(mass=-table.mass), pixel_size_um=1.0)[0]) == 4
 
 
 @pytest.mark.parametrize(

@@ -303,7 +303,10 @@ def _unmerged(
     finite = np.isfinite(m)
     if not finite.any():
         return rows, None
-    merged = finite & (m > factor * float(np.median(m[finite])))
+    typical = float(np.median(m[finite]))
+    if not typical > 0:  # not a brightness this rule can read
+        return rows, None
+    merged = finite & (m > factor * typical)
     if not merged.any():
         return rows, None
     cuts = np.flatnonzero(merged)
