@@ -12,6 +12,8 @@ import numpy as np
 
 from reference_model import InputError
 
+from ..tracks._calibrate import TracksCalibrationSettings, converge
+from ..tracks._joint import N_RATIOS, ratio_params
 from ..tracks._recording import read_recordings
 from ._fit import (
     MU_SCALE,
@@ -90,10 +92,17 @@ def fit_moment_law(
     settings = settings or MomentLawSettings()
     say = progress or (lambda _m: None)
     recs = read_recordings(list(recordings))
+    start_params = recs[0].params
+    if settings.converge_start:
+        shared = converge(recs, TracksCalibrationSettings(seed=settings.seed), say)
+        for g, r in enumerate(recs):  # the phases corrected; the states are the particles'
+            for p in r.particles:
+                p.phase_deg += float(shared.q[N_RATIOS + g])
+        start_params = ratio_params(shared.base, shared.q)
     prob = Problem.of(recs)
     clock = Clock(settings.max_seconds)
     thetas = np.array([p.theta for p in prob.particles])
-    q = prob.start(recs[0].params)
+    q = prob.start(start_params)
     use = np.ones(len(prob.particles), dtype=bool)
     first = Evaluator(prob, use, settings.window_fraction)
     use[first.order()[~np.isfinite(first.chi2(q, thetas))]] = False

@@ -45,6 +45,10 @@ class MomentLawSettings:
         Seeds those starts.
     max_seconds : float
         Time budget [s]; past it the selection stops where it is and says so.
+    converge_start : bool
+        Start the paper's law from where ``calibrate --tracks``' rounds converge (its ratio
+        search, rounds and phase corrections, over half the fitting window) rather than from
+        the mobilities and states the tracks were analysed with.
     """
 
     level: float = 0.05
@@ -57,6 +61,7 @@ class MomentLawSettings:
     n_starts: int = 64
     seed: int = 0
     max_seconds: float = 3600.0
+    converge_start: bool = True
 
     def __post_init__(self) -> None:
         check_range(self.level, 1e-6, 0.5, "level", "level", "")

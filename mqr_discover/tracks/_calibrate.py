@@ -860,6 +860,31 @@ def _bootstrap(
     return out
 
 
+def converge(
+    recordings: list[Recording],
+    settings: TracksCalibrationSettings,
+    say: Callable[[str], object],
+) -> _Fitter:
+    """The ratio search (when most particles do not fit) and the rounds over the continuation
+    windows: the shared unknowns and every state, from the mobilities the tracks were analysed
+    with. The recordings' particles carry the states fitted; the returned fitter's ``q`` the
+    log ratios and phase corrections."""
+    fitter = _Fitter(recordings, settings, say)
+    fractions = [
+        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
+        for k in range(settings.n_windows)
+    ]
+    for stage, fraction in enumerate(fractions):
+        if fitter._check_clock():
+            break
+        if stage == 0 and settings.ratio_search and fitter.mostly_unfitted(fraction):
+            fitter.search_ratios(fraction)
+        fitter.rounds_at(stage, fraction, len(fractions))
+        if stage == len(fractions) - 1 and fitter.scan_phases(fraction):
+            fitter.rounds_at(stage, fraction, len(fractions))
+    return fitter
+
+
 def calibrate_from_tracks(
     tracks: Sequence[str | os.PathLike[str]],
     settings: TracksCalibrationSettings | None = None,
@@ -904,19 +929,7 @@ def calibrate_from_tracks(
                 if p.key not in keep:
                     outcomes[p.key] = f"beyond max_particles {settings.max_particles}"
             r.particles = [p for p in r.particles if p.key in keep]
-    fitter = _Fitter(recordings, settings, say)
-    fractions = [
-        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
-        for k in range(settings.n_windows)
-    ]
-    for stage, fraction in enumerate(fractions):
-        if fitter._check_clock():
-            break
-        if stage == 0 and settings.ratio_search and fitter.mostly_unfitted(fraction):
-            fitter.search_ratios(fraction)
-        fitter.rounds_at(stage, fraction, len(fractions))
-        if stage == len(fractions) - 1 and fitter.scan_phases(fraction):
-            fitter.rounds_at(stage, fraction, len(fractions))
+    fitter = converge(recordings, settings, say)
     base = fitter.base
     groups = _windowed(recordings, settings.window_fraction)
     # one integration step per recording for the final fit and every profile point, so that
