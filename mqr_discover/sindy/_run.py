@@ -305,28 +305,29 @@ def structure_warning(model: MQRSindy, estimate: Estimate, st: SindySettings) ->
     if not (outside.any() or missing.any() or undetermined.any()):
         return None
     names = model.feature_names_
+
+    def largest(mask: NDArray[np.bool_], values: FloatArray) -> str:
+        """The largest term where ``mask`` holds: its name, equation and size."""
+        v = np.where(mask, values, -np.inf)
+        i, j = np.unravel_index(np.argmax(v), v.shape)
+        return f"{names[j]!r} in d{STATE[i]}/dt, size {v[i, j]:.2g}"
+
     parts = []
     if outside.any():
-        got = np.where(outside, sizes, -np.inf)
-        i, j = np.unravel_index(np.argmax(got), got.shape)
         parts.append(
             f"{int(outside.sum())} recovered term(s) the roller model does not have (largest: "
-            f"{names[j]!r} in d{STATE[i]}/dt, size {got[i, j]:.2g})"
+            f"{largest(outside, sizes)})"
         )
     if missing.any() and predicted is not None:
-        need = np.where(missing, predicted, -np.inf)
-        i, j = np.unravel_index(np.argmax(need), need.shape)
         parts.append(
             f"{int(missing.sum())} term(s) it needs at the estimated mobilities left out "
-            f"(largest: {names[j]!r} in d{STATE[i]}/dt, size {need[i, j]:.2g})"
+            f"(largest: {largest(missing, predicted)})"
         )
     if undetermined.any() and predicted is not None:
-        need = np.where(undetermined, predicted, -np.inf)
-        i, j = np.unravel_index(np.argmax(need), need.shape)
         parts.append(
             f"{int(undetermined.sum())} term(s) it may need left out, of a sign the bootstrap "
-            f"resamples' mobilities do not agree on (largest: {names[j]!r} in d{STATE[i]}/dt, "
-            f"size {need[i, j]:.2g} at the estimate)"
+            f"resamples' mobilities do not agree on (largest: {largest(undetermined, predicted)}"
+            " at the estimate)"
         )
     return (
         "the recovered equations are not the roller model's at the estimated mobilities: "
