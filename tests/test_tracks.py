@@ -509,11 +509,16 @@ def test_the_ratios_uncertainty_widens_each_states_errors_as_propagated():
         dataclasses.replace(plain, ratio_covariance=((1.0, 2.0), (2.0, 1.0)))
 
 
+def _four_rollers_at_1_5_hz() -> pd.DataFrame:
+    """Four rollers of the default mobilities at 1.5 Hz, 2 s at 25 frames/s, 0.3 µm noise."""
+    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
+    return simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
+
+
 def test_a_weak_orientation_decision_is_a_warning_with_the_counts():
     """At a wrong frequency few probes converge in either handedness: the y axis chosen is a
     guess, and the summary says so with the counts (it used to decide on one probe)."""
-    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
-    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
+    table = _four_rollers_at_1_5_hz()
     settings = TracksSettings(
         0.04,
         1.0,
@@ -535,8 +540,7 @@ def test_at_mobilities_where_few_probes_converge_each_particle_gets_one_round_of
     """Planted: tracks of the default mobilities analysed with a far slip mobility: the probes
     mostly fail, so the particles are fitted with one round of starts and a warning says why;
     at the right mobilities the fits use their rounds as set (and no such warning)."""
-    initial = CampaignDesign(frequencies_hz=(1.5,), n_per_frequency=4).sample(seed=4040)
-    table = simulate_tracks(initial, frame_interval_s=0.04, n_frames=51, noise_um=0.3, seed=1)
+    table = _four_rollers_at_1_5_hz()
     settings = TracksSettings(
         0.04,
         1.0,
