@@ -50,8 +50,8 @@ interval over particles with Student's t at the effective number of particles le
 better than the minimum means the minimum was not found. By less than the threshold, the
 profile is still a profile (each point re-optimised), measured from its own minimum, and the
 estimate stays inside its interval; the other ratio's profile, measured from the higher χ²,
-is only wider. By more, the final fit
-starts again from that point (:data:`MAX_RESTARTS` times at most).
+is only wider. By more, the final fit starts again from that point (:data:`MAX_RESTARTS`
+times at most).
 """
 
 from __future__ import annotations

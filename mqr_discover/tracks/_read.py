@@ -110,7 +110,8 @@ class Skipped:
 
     ``kind`` is what a program reads: ``"short"``, ``"repeated frame"``, ``"gap"``,
     ``"missing position"``, ``"out of range"``, ``"jump"``, ``"merged"`` (no piece between
-    its merged spots long enough) or ``"fit failed"``; ``reason`` is the sentence for a reader.
+    its merged spots long enough), ``"bad values"`` (non-finite smoothed values) or
+    ``"fit failed"``; ``reason`` is the sentence for a reader.
     """
 
     particle: int
