@@ -107,9 +107,12 @@ class Selector:
     ) -> Solution:
         """The best fit of the law found so far; fitted from ``start`` (continuation: its
         coefficients and states, a new term's coefficient from 0, over windows doubling up to
-        the full one) when there is none yet or ``fresh``."""
+        the full one) when there is none yet, when ``fresh``, or when the law holds the
+        start's and fits worse than it (its fit is from states since improved)."""
         key = canonical(law)
-        if key not in self.fits or fresh:
+        cached = self.fits.get(key)
+        stale = cached is not None and set(key) >= set(start.law) and cached.chi2 > start.chi2
+        if cached is None or fresh or stale:
             sol = self._fit_from(key, start)
             self.offer(sol)
             self.say(
