@@ -152,6 +152,10 @@ def test_null_recording_selects_the_papers_law(null_dir: Path) -> None:
     assert result.chi2_per_dof["selected"]["chi2_per_dof"] == pytest.approx(1.0, abs=0.3)
     assert result.terms["alignment"].lr_p is not None
     assert "-spin" in result.chi2_per_dof and "+alignment" in result.chi2_per_dof
+    assert result.n_informing == len(result.particles)  # none improbable under its noise
+    chi2 = result.chi2_per_dof["selected"]["chi2"]
+    for change, law in result.chi2_per_dof.items():  # a law holding another fits at least as well
+        assert not change.startswith("+") or law["chi2"] <= chi2 * (1 + 1e-9), change
 
 
 def test_planted_alignment_is_recovered(planted_dir: Path) -> None:
@@ -160,6 +164,26 @@ def test_planted_alignment_is_recovered(planted_dir: Path) -> None:
     align = result.terms["alignment"]
     assert align.coefficient == pytest.approx(0.02, rel=0.1)
     assert align.low is not None and align.high is not None and align.low < align.high
+
+
+def test_a_particle_improbable_under_its_noise_is_left_out(tmp_path: Path) -> None:
+    """A roller wiggling by 0.18 µm at 6 Hz on top of the law (another motion: χ²/dof about
+    2.6 at 0.1 µm noise, under 5 × the others' median) is left out; the rest select the
+    paper's law."""
+    table = _table(RollerParameters(), 0.0, 11, 5)
+    wiggled = table["particle"] == table["particle"].iloc[0]
+    t = table.loc[wiggled, "frame"].to_numpy() / FPS
+    table.loc[wiggled, "x"] += 0.18 * np.sin(2 * np.pi * 6.0 * t)
+    table.loc[wiggled, "y"] += 0.18 * np.cos(2 * np.pi * 6.0 * t)
+    settings = TracksSettings(
+        1.0 / FPS, 1.0, FREQUENCY_HZ, infer=True, n_bootstrap=0, fit=InferSettings(n_starts=64)
+    )
+    analyze_tracks(table, settings).save(tmp_path / "wiggled")
+    result = fit_moment_law([tmp_path / "wiggled"])
+    informs = {p["particle"]: p["informs"] for p in result.particles}
+    assert informs.pop(int(table["particle"].iloc[0])) is False
+    assert all(informs.values())
+    assert result.selected == ("rolling", "spin")
 
 
 def test_cli_writes_the_law(null_dir: Path, tmp_path: Path) -> None:

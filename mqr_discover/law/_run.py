@@ -6,14 +6,16 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import chi2 as chi2_dist
 
-from reference_model import InputError
+from reference_model import InputError, RollerParameters
 
 from ..tracks._calibrate import TracksCalibrationSettings, converge
-from ..tracks._joint import N_RATIOS, ratio_params
+from ..tracks._joint import N_RATIOS, JointParticle, ratio_params
 from ..tracks._recording import read_recordings
 from ._fit import (
     MU_SCALE,
@@ -92,20 +94,21 @@ def fit_moment_law(
     settings = settings or MomentLawSettings()
     say = progress or (lambda _m: None)
     recs = read_recordings(list(recordings))
-    start_params = recs[0].params
+    particles = [p for r in recs for p in r.particles]
+    starts = [_Start.of(recs[0].params, particles)]  # the tracks' mobilities, states, phases
     if settings.converge_start:
         shared = converge(recs, TracksCalibrationSettings(seed=settings.seed), say)
         for g, r in enumerate(recs):  # the phases corrected; the states are the particles'
             for p in r.particles:
                 p.phase_deg += float(shared.q[N_RATIOS + g])
-        start_params = ratio_params(shared.base, shared.q)
+        starts.insert(0, _Start.of(ratio_params(shared.base, shared.q), particles))
     prob = Problem.of(recs)
     clock = Clock(settings.max_seconds)
-    thetas = np.array([p.theta for p in prob.particles])
-    q = prob.start(start_params)
     use = np.ones(len(prob.particles), dtype=bool)
     first = Evaluator(prob, use, settings.window_fraction)
-    use[first.order()[~np.isfinite(first.chi2(q, thetas))]] = False
+    for start in starts:
+        q, thetas = start.apply(prob)
+        use[first.order()[~np.isfinite(first.chi2(q, thetas))]] = False
     if use.sum() < 3:
         raise InputError(
             f"only {int(use.sum())} particle(s) can be evaluated at their tracks states: the "
@@ -118,30 +121,29 @@ def fit_moment_law(
     selector: Selector | None = None
     selected: tuple[str, ...] = PAPER_LAW
     same = False
+    fractions = [
+        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
+        for k in range(settings.n_windows)
+    ]
     for attempt in range(2):
-        fractions = [
-            settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
-            for k in range(settings.n_windows)
-        ]
         windows = [Evaluator(prob, use, fraction) for fraction in fractions]
-        if attempt == 0:
-            q, thetas = _paper_rounds(prob, use, fractions, q, thetas, settings, clock, say)
-        sol = fit_law(
-            windows[-1], PAPER_LAW, q, thetas, max_iter=settings.max_iterations, deadline=clock
-        )
-        q, thetas = sol.q, sol.thetas
         ev = windows[-1]
+        if attempt == 0:
+            sol = _paper_from_starts(prob, use, starts, fractions, ev, settings, clock, say)
+        else:
+            sol = fit_law(
+                ev, PAPER_LAW, q, thetas, max_iter=settings.max_iterations, deadline=clock
+            )
+        q, thetas = sol.q, sol.thetas
         say(f"paper's law, every particle: chi2/dof {sol.chi2_per_dof:.4g}")
-        assert sol is not None
         # the same particles as the last selection: its fits stay (only a better one replaces)
         kept = selector.fits if selector is not None and same else {}
         selector = Selector(ev, settings, clock, say, windows, kept)
         selected = selector.run(sol)
         final = selector.fits[selected]
-        ratio = _per_dof(final, ev)
-        bad = use & (ratio > settings.outlier_factor * max(float(np.nanmedian(ratio[use])), 1.0))
-        if attempt == 1 or not bad.any():
-            break
+        bad, _ = _misfit(final, ev, use, settings.outlier_p)
+        if attempt == 1 or not bad.any() or bad.sum() > MAX_REFIT_FRACTION * use.sum():
+            break  # (most particles unfitted: the law is in question, not they)
         say(f"{int(bad.sum())} particle(s) fitted again from random starts")
         rng = np.random.default_rng(np.random.SeedSequence([settings.seed, attempt]))
         thetas = refit(
@@ -154,16 +156,17 @@ def fit_moment_law(
             settings.n_starts,
             rng,
         )
-        ratio = _per_dof(fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False), ev)
-        median = float(np.nanmedian(ratio[use]))
-        still = use & (ratio > settings.outlier_factor * max(median, 1.0))
-        if use.sum() - still.sum() < 3:
+        after = fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False)
+        still, scale = _misfit(after, ev, use, settings.outlier_p)
+        if still.sum() > MAX_REFIT_FRACTION * use.sum() or use.sum() - still.sum() < 3:
             still[:] = False
+        ratio = _per_dof(after, ev)
         for i in np.flatnonzero(still):
             left_out[int(i)] = (
                 f"chi2/dof {ratio[i]:.3g} under the selected law (fitted again from "
-                f"{settings.n_starts} random starts), above {settings.outlier_factor:g} x the "
-                f"median {median:.3g}: a wrong basin, a broken track or another motion"
+                f"{settings.n_starts} random starts), improbable under its noise at the median "
+                f"chi2/dof {scale:.3g} (p < {settings.outlier_p:g} over the particles): a wrong "
+                "basin, a broken track or another motion"
             )
         say(f"{int(still.sum())} particle(s) left out; the selection is repeated")
         same = not still.any()
@@ -199,6 +202,60 @@ def fit_moment_law(
         time.perf_counter() - start_time,
         command,
     )
+
+
+@dataclass(frozen=True)
+class _Start:
+    """Where the paper's law may start: mobilities, and each particle's state and phase."""
+
+    params: RollerParameters
+    thetas: np.ndarray
+    phases_deg: tuple[float, ...]
+
+    @classmethod
+    def of(cls, params: RollerParameters, particles: Sequence[JointParticle]) -> _Start:
+        return cls(
+            params,
+            np.array([p.theta for p in particles], dtype=np.float64),
+            tuple(float(p.phase_deg) for p in particles),
+        )
+
+    def apply(self, prob: Problem) -> tuple[np.ndarray, np.ndarray]:
+        """Set the particles' phases to this start's; its q and states."""
+        for p, phase in zip(prob.particles, self.phases_deg, strict=True):
+            p.phase_deg = phase
+        return prob.start(self.params), self.thetas.copy()
+
+
+def _paper_from_starts(
+    prob: Problem,
+    use: np.ndarray,
+    starts: list[_Start],
+    fractions: list[float],
+    ev: Evaluator,
+    settings: MomentLawSettings,
+    clock: Clock,
+    say: Callable[[str], object],
+) -> Solution:
+    """The paper's law from each start in turn (its rounds, then the whole window), the best
+    fit kept and its start's phases set; a later start is tried only while the best fit is
+    not within the noise (χ² beyond its 1 − ``settings.level`` quantile): one basin found
+    from a start may be wrong where another start's is not."""
+    best: tuple[_Start, Solution] | None = None
+    for k, start in enumerate(starts):
+        if best is not None and (
+            clock() or best[1].chi2 <= chi2_dist.isf(settings.level, max(best[1].dof, 1))
+        ):
+            break
+        q, thetas = start.apply(prob)
+        q, thetas = _paper_rounds(prob, use, fractions, q, thetas, settings, clock, say)
+        sol = fit_law(ev, PAPER_LAW, q, thetas, max_iter=settings.max_iterations, deadline=clock)
+        say(f"paper's law from start {k + 1} of {len(starts)}: chi2/dof {sol.chi2_per_dof:.4g}")
+        if best is None or sol.chi2 < best[1].chi2:
+            best = (start, sol)
+    assert best is not None
+    best[0].apply(prob)
+    return best[1]
 
 
 def _paper_rounds(
@@ -272,6 +329,18 @@ def _ratio_each(ev: Evaluator, q: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     order = ev.order()
     out[order] = ev.chi2(q, thetas) / np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
     return out
+
+
+def _misfit(sol: Solution, ev: Evaluator, use: np.ndarray, p: float) -> tuple[np.ndarray, float]:
+    """Particles of ``use`` whose χ² in ``sol``, over the median χ²/dof of ``use`` (at least
+    1: noise misjudged alike for all is the warning's, not theirs), lies beyond the
+    1 − p/P quantile of χ² with their degrees of freedom (P = ``use.sum()``); and that median."""
+    dof = np.full(len(sol.chi2_each), np.nan)
+    dof[ev.order()] = np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
+    scale = max(float(np.nanmedian((sol.chi2_each / dof)[use])), 1.0)
+    limit = chi2_dist.isf(p / max(int(use.sum()), 1), np.where(use, dof, 1.0))
+    with np.errstate(invalid="ignore"):
+        return use & ~(sol.chi2_each / scale <= limit), scale
 
 
 def _per_dof(sol: Solution, ev: Evaluator) -> np.ndarray:

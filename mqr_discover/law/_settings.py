@@ -36,9 +36,13 @@ class MomentLawSettings:
         windows have wide basins).
     max_iterations : int
         Levenberg–Marquardt iterations of one law's fit at most.
-    outlier_factor : float
-        A particle whose χ²/dof exceeds this × the median over particles, under the selected
-        law, is left out and the selection repeated (a wrong basin or another motion).
+    outlier_p : float
+        A particle whose χ² under the selected law, over the median χ²/dof of the particles
+        (at least 1), is improbable under its noise (χ² of its degrees of freedom beyond the
+        1 − ``outlier_p``/P quantile, Bonferroni over the P particles) is fitted again from
+        random starts; still so, it is left out and the selection repeated (a wrong basin,
+        a broken track or another motion). Not when more than half the particles are: then
+        the law is in question, not they (default 1e-3).
     n_starts : int
         Random starts of a particle fitted again (a wrong basin under the selected law).
     seed : int
@@ -57,7 +61,7 @@ class MomentLawSettings:
     window_fraction: float = 1.0
     n_windows: int = 3
     max_iterations: int = 100
-    outlier_factor: float = 5.0
+    outlier_p: float = 1e-3
     n_starts: int = 64
     seed: int = 0
     max_seconds: float = 3600.0
@@ -78,7 +82,7 @@ class MomentLawSettings:
         check_range(self.window_fraction, 0.05, 1.0, "window_fraction", "window_fraction", "")
         check_count(self.n_windows, 1, 6, "n_windows", "n_windows")
         check_count(self.max_iterations, 1, 10_000, "max_iterations", "max_iterations")
-        check_range(self.outlier_factor, 1.5, 1e6, "outlier_factor", "outlier_factor", "")
+        check_range(self.outlier_p, 1e-12, 0.5, "outlier_p", "outlier_p", "")
         check_count(self.n_starts, 1, 100_000, "n_starts", "n_starts")
         check_count(self.seed, 0, 2**63 - 1, "seed", "seed")
         check_range(self.max_seconds, 1e-3, 1e7, "max_seconds", "max_seconds", "s")
