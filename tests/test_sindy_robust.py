@@ -20,7 +20,13 @@ from threadpoolctl import threadpool_info
 from mqr_discover.cli import cli
 from mqr_discover.cli._common import THREAD_VARIABLES, threads_option, usable_cores
 from mqr_discover.sindy import SindySettings, fit_sindy
-from mqr_discover.sindy._estimate import check_claim, fit_mobilities, structure
+from mqr_discover.sindy._estimate import (
+    check_claim,
+    estimate_mobilities,
+    fit_mobilities,
+    predicted_cross,
+    structure,
+)
 from mqr_discover.sindy._library import STATE, tensor_exponents
 from mqr_discover.sindy._metrics import support_scores
 from mqr_discover.sindy._model import MQRSindy
@@ -159,8 +165,9 @@ def fitted(independent):
 def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
     model = fitted.model
     stats = model.statistics_
+    gram = stats.gram.sum(0)
     args = (
-        stats.gram.sum(0),
+        gram,
         stats.squares.sum(0),
         structure(model),
         stats.col_scale,
@@ -170,11 +177,40 @@ def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
     from mqr_discover.sindy._estimate import MOBILITY_BOUNDS
 
     for coef in (model.coef_ * 1e20, np.zeros_like(model.coef_)):  # too large; none at all
-        mu = fit_mobilities(coef, *args)
+        mu = fit_mobilities(predicted_cross(coef, gram, stats.col_scale), *args)
         assert np.isnan(mu).any()
         finite = mu[np.isfinite(mu)]
         assert np.all((finite > MOBILITY_BOUNDS[0]) & (finite < MOBILITY_BOUNDS[1]))
-    assert np.allclose(fit_mobilities(model.coef_, *args), list(UNEQUAL.values()), rtol=1e-4)
+    recovered = fit_mobilities(predicted_cross(model.coef_, gram, stats.col_scale), *args)
+    assert np.allclose(recovered, list(UNEQUAL.values()), rtol=1e-4)
+    assert np.allclose(fit_mobilities(stats.cross.sum(0), *args), recovered, rtol=1e-4)
+
+
+def test_the_mobilities_do_not_read_a_small_term_left_out_as_a_zero(fitted):
+    """The estimate fits the roller model to the data, not to the support: with the pair of
+    mu_perp - mu_r terms dropped from the recovered equations, the mobilities stay (fitted to
+    the coefficients instead, mu_perp moves toward mu_r)."""
+    import copy
+
+    model = copy.deepcopy(fitted.model)
+    stats = model.statistics_
+    names = model.feature_names_
+    pair = [names.index(n) for n in ("vy my Bx", "vx mx By") if n in names]
+    assert pair
+    model.coef_[:, pair] = 0.0
+    gram = stats.gram.sum(0)
+    args = (
+        gram,
+        stats.squares.sum(0),
+        structure(model),
+        stats.col_scale,
+        fitted.estimated.radius_m,
+    )
+    from_coef = fit_mobilities(predicted_cross(model.coef_, gram, stats.col_scale), *args)
+    truth = np.array(list(UNEQUAL.values()))
+    est = estimate_mobilities(model, fitted.estimated.radius_m)
+    assert abs(from_coef[1] / truth[1] - 1) > 1e-3  # the zeros pull it
+    assert np.allclose([est.value[k] for k in ("mu_r", "mu_perp", "mu_t")], truth, rtol=1e-4)
 
 
 def test_a_diverging_rollout_is_nan_and_counted_not_an_error(fitted):

@@ -2,13 +2,15 @@
 
 **Estimate.** Every true coefficient is c, μ_⊥, μ_⊥ g, μ_r or g times a fixed number
 (:func:`~._truth.structure_matrix`), with c = μ_r / (a μ̃_t) and g = a μ̃_t. The three
-mobilities are fitted to the recovered coefficients in the metric of the candidates' Gram
-matrix — the inverse covariance of least-squares coefficients, so that a well-determined term
-weighs more than a poorly determined one — each equation normalised by its rates' sum of
-squares. With noise in the states (weak form), the statistics are corrected for the bias it
-puts into the candidate terms (errors in variables: :mod:`._noise`). Intervals: the same fit
-on each bootstrap resample of the trajectories (percentiles); the noise being independent
-between trajectories, its spread is in theirs once its bias is removed.
+mobilities are fitted to the data's rates under that structure — least squares of the roller
+model itself on the weak-form rows, each equation normalised by its rates' sum of squares;
+equivalently, the structure fitted to the unrestricted least-squares coefficients over every
+candidate in the metric of their Gram matrix. So the estimate does not depend on the sparse
+support: a small true term left out (μ_⊥ − μ_r near equal mobilities) is not read as a
+measured zero. With noise in the states (weak form), the statistics are corrected for the
+bias it puts into the candidate terms (errors in variables: :mod:`._noise`). Intervals: the
+same fit on each bootstrap resample of the trajectories (percentiles); the noise being
+independent between trajectories, its spread is in theirs once its bias is removed.
 
 **Check.** Each claimed mobility is compared with its estimate: outside the estimated 95 %
 interval (noise included, widened by ``check_rtol`` for the quadrature's own error), the claim
@@ -58,29 +60,34 @@ def _constants(log_mu: FloatArray, radius_m: float) -> FloatArray:
 
 
 def _normal_equations(
-    coef: FloatArray, gram: FloatArray, squares: FloatArray, basis: FloatArray, scale: FloatArray
+    cross: FloatArray, gram: FloatArray, squares: FloatArray, basis: FloatArray, scale: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """``M``, ``v`` of ``Σ_e (Sκ − ξ_e)ᵀ G (Sκ − ξ_e) / q_e = κᵀMκ − 2κᵀv + const``."""
+    """``M``, ``v`` of ``Σ_e ‖Θ S_e κ − ẏ_e‖² / q_e = κᵀMκ − 2κᵀv + const``."""
     m = np.zeros((len(STRUCTURE), len(STRUCTURE)))
     v = np.zeros(len(STRUCTURE))
     for e in range(len(STATE)):
         s_e = basis[e] * scale[:, None]  # onto the pre-scaled columns
-        x_e = coef[e] * scale
-        gs = gram @ s_e
-        m += s_e.T @ gs / squares[e]
-        v += gs.T @ x_e / squares[e]
+        m += s_e.T @ gram @ s_e / squares[e]
+        v += s_e.T @ cross[:, e] / squares[e]
     return m, v
 
 
+def predicted_cross(coef: FloatArray, gram: FloatArray, scale: FloatArray) -> FloatArray:
+    """Θᵀẏ (F, 5) over the pre-scaled columns that coefficients ``coef`` (5, F) predict:
+    :func:`fit_mobilities` of it fits the structure to ``coef`` in the metric ``gram``."""
+    return np.asarray(gram @ (coef * scale).T, dtype=np.float64)
+
+
 def fit_mobilities(
-    coef: FloatArray,
+    cross: FloatArray,
     gram: FloatArray,
     squares: FloatArray,
     basis: FloatArray,
     scale: FloatArray,
     radius_m: float,
 ) -> FloatArray:
-    """μ_r, μ_⊥, μ̃_t [1/(N m s)] fitted to ``coef`` (5, F) in the metric ``gram`` (F, F).
+    """μ_r, μ_⊥, μ̃_t [1/(N m s)] of the roller model fitted to rates whose products with the
+    pre-scaled candidates are ``cross`` (F, 5), in the metric ``gram`` (F, F).
 
     Returns
     -------
@@ -89,7 +96,7 @@ def fit_mobilities(
     """
     from scipy.optimize import least_squares
 
-    m, v = _normal_equations(coef, gram, squares, basis, scale)
+    m, v = _normal_equations(cross, gram, squares, basis, scale)
     w, u = np.linalg.eigh(0.5 * (m + m.T))
     w = np.clip(w, w.max() * 1e-14, None)
     root = (u * np.sqrt(w)) @ u.T
@@ -172,8 +179,8 @@ class Estimate:
         }
         out["radius_m"] = self.radius_m
         out["method"] = (
-            "the truth's structure fitted to the recovered coefficients in the metric of the "
-            f"candidates' Gram matrix{corrected}; intervals: percentiles over "
+            "the roller model's structure fitted by least squares to the data's rates (not "
+            f"to the sparse support){corrected}; intervals: percentiles over "
             f"{self.n_bootstrap} bootstrap resamples of the trajectories"
         )
         out["noise_corrected"] = self.noise_corrected
@@ -206,13 +213,15 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
     squares = stats.squares.sum(0)
     notes: list[str] = []
     value = fit_mobilities(
-        model.coef_, stats.gram.sum(0), squares, basis, stats.col_scale, radius_m
+        stats.cross.sum(0), stats.gram.sum(0), squares, basis, stats.col_scale, radius_m
     )
     boots = []
-    for w, coef in zip(model.bootstrap_weights_, model.bootstrap_coef_, strict=True):
+    for w in model.bootstrap_weights_:
+        cross = np.einsum("k,kfe->fe", w, stats.cross)
         gram = np.einsum("k,kfg->fg", w, stats.gram)
-        sq = w @ stats.squares
-        boots.append(fit_mobilities(coef, gram, sq, basis, stats.col_scale, radius_m))
+        boots.append(
+            fit_mobilities(cross, gram, w @ stats.squares, basis, stats.col_scale, radius_m)
+        )
     b = np.array(boots)
     finite = np.all(np.isfinite(b), axis=1)
     n_boot = int(finite.sum())
@@ -224,7 +233,7 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
     for i, name in enumerate(MOBILITY_NAMES):
         if not np.isfinite(value[i]):
             notes.append(
-                f"{name} diverged (no finite mobility fits the recovered coefficients): "
+                f"{name} diverged (no finite mobility fits the data's rates): "
                 "reported as null; the equations and the other mobilities stand"
             )
     if n_boot >= 2:
