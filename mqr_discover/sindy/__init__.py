@@ -1,5 +1,5 @@
 """Equation discovery: SINDy recovers the velocity and moment equations, estimates the
-mobilities from the coefficients, and checks (and scores against) a claimed truth.
+mobilities (the roller model fitted to the rates), and checks (and scores against) a claimed truth.
 
 Modules: ``_settings`` (settings), ``_run`` (:func:`~mqr_discover.sindy.fit_sindy`), ``_result``
 (:class:`SindyFit`, :func:`load_sindy`), ``_report`` (text and JSON), ``_figure`` (figures);

@@ -64,7 +64,7 @@ class SindyData:
     claimed : RollerParameters or None
         The parameters the manifest states, or None when it states no mobilities.
     radius_m : float
-        The particle radius [m] (the mobilities follow from the coefficients only with it).
+        The particle radius [m] (the mobilities follow from the rates only with it).
     dataset : Dataset
         The dataset (its manifest holds placeholders for unstated mobilities: use
         ``claimed``).

@@ -111,7 +111,7 @@ def _mobility_lines(fit: Any) -> list[str]:
     )
     corrected = ", noise-corrected" if est.noise_corrected else ""
     lines = [
-        f"mobilities from the coefficients [1/(N m s)]{corrected}, 95 % bootstrap "
+        f"mobilities, the roller model fitted to the rates [1/(N m s)]{corrected}, 95 % bootstrap "
         f"intervals ({est.n_bootstrap} resamples of the trajectories):"
     ]
     for name, label in (("mu_r", "mu_r   "), ("mu_perp", "mu_perp"), ("mu_t", "mu_t   ")):

@@ -64,7 +64,8 @@ class SindyFit:
     rollout : ndarray, shape (K,), or None
     data_rollouts : DataRollouts
     estimated : Estimate
-        μ_r, μ_⊥, μ̃_t from the coefficients, with bootstrap intervals.
+        μ_r, μ_⊥, μ̃_t (the roller model's structure fitted to the data's rates), with
+        bootstrap intervals.
     truth_check : dict or None
         The claim against the data (``consistent`` and the evidence).
     truth_mode : {"manifest", "none"}

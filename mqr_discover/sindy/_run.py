@@ -4,8 +4,8 @@ mobilities, check a claimed truth and score against it.
 The pipeline (docs/sindy.md): the trajectories, checked (:mod:`._checks`) and in scaled units
 → optional Gaussian noise on the states → :class:`~mqr_discover.sindy.MQRSindy` (weak form,
 rotation-covariant candidates, STLSQ with the threshold chosen by cross-validation over
-trajectories, a bootstrap over trajectories) → the mobilities from the coefficients → with a
-claimed truth, its check and the scores against it, and rollouts on held-out rollers of the
+trajectories, a bootstrap over trajectories) → the mobilities (the roller model fitted to the
+rates) → with a claimed truth, its check and the scores against it, and rollouts on held-out rollers of the
 reference simulator; always, rollouts against the data's own trajectories.
 """
 
