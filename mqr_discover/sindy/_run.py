@@ -5,8 +5,8 @@ The pipeline (docs/sindy.md): the trajectories, checked (:mod:`._checks`) and in
 → optional Gaussian noise on the states → :class:`~mqr_discover.sindy.MQRSindy` (weak form,
 rotation-covariant candidates, STLSQ with the threshold chosen by cross-validation over
 trajectories, a bootstrap over trajectories) → the mobilities (the roller model fitted to the
-rates) → with a claimed truth, its check and the scores against it, and rollouts on held-out rollers of the
-reference simulator; always, rollouts against the data's own trajectories.
+rates) → with a claimed truth, its check and the scores against it, and rollouts on held-out
+rollers of the reference simulator; always, rollouts against the data's own trajectories.
 """
 
 from __future__ import annotations
