@@ -171,8 +171,12 @@ def fit_moment_law(
         say(f"{int(still.sum())} particle(s) left out; the selection is repeated")
         same = not still.any()
         use = use & ~still
-        # the selection again from the paper's law, with the states fitted under the selected
-        q = selector.fits[canonical(PAPER_LAW)].q
+        if same:  # every law fitted again with the new states of the particles fitted again
+            _substitute(selector, ev, np.flatnonzero(bad), thetas, settings, clock)
+        # the selection again from the paper's law (its own states: those fitted under the
+        # selected law hold its extra terms)
+        paper = selector.fits[canonical(PAPER_LAW)]
+        q, thetas = paper.q, paper.thetas
     assert selector is not None
     final = selector.fits[selected]
     if final.chi2_per_dof > POOR_FIT:
@@ -329,6 +333,24 @@ def _ratio_each(ev: Evaluator, q: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     order = ev.order()
     out[order] = ev.chi2(q, thetas) / np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
     return out
+
+
+def _substitute(
+    selector: Selector,
+    ev: Evaluator,
+    idx: np.ndarray,
+    thetas: np.ndarray,
+    settings: MomentLawSettings,
+    clock: Clock,
+) -> None:
+    """Fit every law the selector holds again with the states ``thetas[idx]`` in place of its
+    own for particles ``idx`` (fitted again from random starts); a better fit replaces it."""
+    for key, old in list(selector.fits.items()):
+        start = old.thetas.copy()
+        start[idx] = thetas[idx]
+        selector.offer(
+            fit_law(ev, key, old.q, start, max_iter=settings.max_iterations, deadline=clock)
+        )
 
 
 def _misfit(sol: Solution, ev: Evaluator, use: np.ndarray, p: float) -> tuple[np.ndarray, float]:
