@@ -161,18 +161,24 @@ def fitted(independent):
     return fit_sindy(independent, truth="none", settings=FEW)
 
 
-@pytest.mark.filterwarnings("error::RuntimeWarning")  # no "overflow in exp" on the way
-def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
-    model = fitted.model
+def _mobility_args(fitted, model) -> tuple:
+    """The arguments of ``fit_mobilities`` after the products with the rates."""
     stats = model.statistics_
-    gram = stats.gram.sum(0)
-    args = (
-        gram,
+    return (
+        stats.gram.sum(0),
         stats.squares.sum(0),
         structure(model),
         stats.col_scale,
         fitted.estimated.radius_m,
     )
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # no "overflow in exp" on the way
+def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
+    model = fitted.model
+    stats = model.statistics_
+    gram = stats.gram.sum(0)
+    args = _mobility_args(fitted, model)
     # coefficients 1e20 times too large hold mobilities beyond any float's exp: "inf" exited
     from mqr_discover.sindy._estimate import MOBILITY_BOUNDS
 
@@ -199,13 +205,7 @@ def test_the_mobilities_do_not_read_a_small_term_left_out_as_a_zero(fitted):
     assert pair
     model.coef_[:, pair] = 0.0
     gram = stats.gram.sum(0)
-    args = (
-        gram,
-        stats.squares.sum(0),
-        structure(model),
-        stats.col_scale,
-        fitted.estimated.radius_m,
-    )
+    args = _mobility_args(fitted, model)
     from_coef = fit_mobilities(predicted_cross(model.coef_, gram, stats.col_scale), *args)
     truth = np.array(list(UNEQUAL.values()))
     est = estimate_mobilities(model, fitted.estimated.radius_m)
