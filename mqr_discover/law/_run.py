@@ -45,6 +45,9 @@ MAX_ROUNDS = 6
 RATIO_TOLERANCE = 1e-3
 #: Rounds fit particles again only while at most this fraction of them is unfitted.
 MAX_REFIT_FRACTION = 0.5
+#: Selections at most: particles improbable under the selected law are fitted again, left out
+#: (or, left out before, taken back) and the selection repeated.
+MAX_ATTEMPTS = 3
 #: A selected law above this χ²/dof, or fewer informing particles than this fraction, warns.
 POOR_FIT = 1.5
 MIN_INFORMING_FRACTION = 0.5
@@ -125,7 +128,8 @@ def fit_moment_law(
         settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
         for k in range(settings.n_windows)
     ]
-    for attempt in range(2):
+    improbable = np.zeros(len(use), dtype=bool)  # left out by the rule below
+    for attempt in range(MAX_ATTEMPTS):
         windows = [Evaluator(prob, use, fraction) for fraction in fractions]
         ev = windows[-1]
         if attempt == 0:
@@ -142,25 +146,35 @@ def fit_moment_law(
         selected = selector.run(sol)
         final = selector.fits[selected]
         bad, _ = _misfit(final, ev, use, settings.outlier_p)
-        if attempt == 1 or not bad.any() or bad.sum() > MAX_REFIT_FRACTION * use.sum():
+        retry = bad | improbable  # those left out are offered again under the new law
+        if (
+            attempt == MAX_ATTEMPTS - 1
+            or not retry.any()
+            or bad.sum() > MAX_REFIT_FRACTION * use.sum()
+            or clock()
+        ):
             break  # (most particles unfitted: the law is in question, not they)
-        say(f"{int(bad.sum())} particle(s) fitted again from random starts")
+        say(f"{int(retry.sum())} particle(s) fitted again from random starts")
         rng = np.random.default_rng(np.random.SeedSequence([settings.seed, attempt]))
         thetas = refit(
             prob,
             final.law,
             final.q,
             final.thetas,
-            np.flatnonzero(bad),
+            np.flatnonzero(retry),
             fractions,
             settings.n_starts,
             rng,
         )
-        after = fit_law(ev, selected, final.q, thetas, max_iter=0, shared=False)
-        still, scale = _misfit(after, ev, use, settings.outlier_p)
-        if still.sum() > MAX_REFIT_FRACTION * use.sum() or use.sum() - still.sum() < 3:
+        pool = use | improbable
+        ev_pool = Evaluator(prob, pool, fractions[-1])
+        after = fit_law(ev_pool, selected, final.q, thetas, max_iter=0, shared=False)
+        still, scale = _misfit(after, ev_pool, pool, settings.outlier_p)
+        if still.sum() > MAX_REFIT_FRACTION * pool.sum() or pool.sum() - still.sum() < 3:
             still[:] = False
-        ratio = _per_dof(after, ev)
+        ratio = _per_dof(after, ev_pool)
+        for i in np.flatnonzero(improbable & ~still):
+            del left_out[int(i)]
         for i in np.flatnonzero(still):
             left_out[int(i)] = (
                 f"chi2/dof {ratio[i]:.3g} under the selected law (fitted again from "
@@ -168,15 +182,21 @@ def fit_moment_law(
                 f"chi2/dof {scale:.3g} (p < {settings.outlier_p:g} over the particles): a wrong "
                 "basin, a broken track or another motion"
             )
-        say(f"{int(still.sum())} particle(s) left out; the selection is repeated")
-        same = not still.any()
-        use = use & ~still
+        back = improbable & ~still
+        say(
+            f"{int(still.sum())} particle(s) left out, {int(back.sum())} taken back; the "
+            "selection is repeated"
+        )
+        same = bool(np.array_equal(pool & ~still, use))
+        use, improbable = pool & ~still, still
         if same:  # every law fitted again with the new states of the particles fitted again
             _substitute(selector, ev, np.flatnonzero(bad), thetas, settings, clock)
         # the selection again from the paper's law (its own states: those fitted under the
-        # selected law hold its extra terms)
+        # selected law hold its extra terms; those taken back have only these)
         paper = selector.fits[canonical(PAPER_LAW)]
-        q, thetas = paper.q, paper.thetas
+        q, start_thetas = paper.q, paper.thetas.copy()
+        start_thetas[back] = thetas[back]
+        thetas = start_thetas
     assert selector is not None
     final = selector.fits[selected]
     if final.chi2_per_dof > POOR_FIT:
