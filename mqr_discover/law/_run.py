@@ -67,8 +67,11 @@ def fit_moment_law(
     Each roller's hidden initial state (moment and electric velocity) is fitted jointly with the
     law's coefficients by weighted least squares on the positions (shooting); the law is a sparse
     sum of the candidate terms of :mod:`mqr_discover.law` chosen by the rule of
-    ``mqr_discover.law._select``. The fit starts from the paper's law at the mobilities the
-    tracks were analysed with and from their ``--infer`` states, over continuation windows.
+    ``mqr_discover.law._select``. The paper's law is fitted first, over continuation windows,
+    from where ``calibrate --tracks``' rounds converge (``settings.converge_start``) and, while
+    that fit is not within the noise, also from the mobilities and ``--infer`` states the
+    tracks were analysed with; the better is kept. Particles improbable under their noise are
+    fitted again, left out, and offered again under each law selected.
 
     Parameters
     ----------
