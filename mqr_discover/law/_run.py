@@ -15,7 +15,7 @@ from scipy.stats import chi2 as chi2_dist
 from reference_model import InputError, RollerParameters
 
 from ..tracks._calibrate import TracksCalibrationSettings, converge
-from ..tracks._joint import N_RATIOS, JointParticle, ratio_params
+from ..tracks._joint import N_RATIOS, JointParticle, ratio_params, window_fractions
 from ..tracks._recording import read_recordings
 from ._fit import (
     MU_SCALE,
@@ -127,10 +127,7 @@ def fit_moment_law(
     selector: Selector | None = None
     selected: tuple[str, ...] = PAPER_LAW
     same = False
-    fractions = [
-        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
-        for k in range(settings.n_windows)
-    ]
+    fractions = window_fractions(settings.window_fraction, settings.n_windows)
     improbable = np.zeros(len(use), dtype=bool)  # left out by the rule below
     for attempt in range(MAX_ATTEMPTS):
         windows = [Evaluator(prob, use, fraction) for fraction in fractions]
@@ -354,7 +351,7 @@ def _ratio_each(ev: Evaluator, q: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     """χ²/dof of every particle of the problem at (q, thetas), inf outside ``ev``'s set."""
     out = np.full(len(ev.problem.particles), np.inf)
     order = ev.order()
-    out[order] = ev.chi2(q, thetas) / np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
+    out[order] = ev.chi2(q, thetas) / _dof(ev)[order]
     return out
 
 
@@ -380,8 +377,7 @@ def _misfit(sol: Solution, ev: Evaluator, use: np.ndarray, p: float) -> tuple[np
     """Particles of ``use`` whose χ² in ``sol``, over the median χ²/dof of ``use`` (at least
     1: noise misjudged alike for all is the warning's, not theirs), lies beyond the
     1 − p/P quantile of χ² with their degrees of freedom (P = ``use.sum()``); and that median."""
-    dof = np.full(len(sol.chi2_each), np.nan)
-    dof[ev.order()] = np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
+    dof = _dof(ev)
     scale = max(float(np.nanmedian((sol.chi2_each / dof)[use])), 1.0)
     limit = chi2_dist.isf(p / max(int(use.sum()), 1), np.where(use, dof, 1.0))
     with np.errstate(invalid="ignore"):
@@ -389,9 +385,15 @@ def _misfit(sol: Solution, ev: Evaluator, use: np.ndarray, p: float) -> tuple[np
 
 
 def _per_dof(sol: Solution, ev: Evaluator) -> np.ndarray:
-    n = np.full(len(sol.chi2_each), np.nan)
-    n[ev.order()] = ev.n_residuals()
-    return sol.chi2_each / np.maximum(n - STATE_DIM - PROFILED_DIM, 1)
+    return sol.chi2_each / _dof(ev)
+
+
+def _dof(ev: Evaluator) -> np.ndarray:
+    """Degrees of freedom (at least 1) of every particle of the problem in ``ev``'s window:
+    its residuals less its state and profiled start; NaN outside ``ev``'s set."""
+    dof = np.full(len(ev.problem.particles), np.nan)
+    dof[ev.order()] = np.maximum(ev.n_residuals() - STATE_DIM - PROFILED_DIM, 1)
+    return dof
 
 
 def _result(

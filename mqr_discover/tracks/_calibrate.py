@@ -93,6 +93,7 @@ from ._joint import (
     particles_of,
     ratio_params,
     shared_start,
+    window_fractions,
 )
 from ._model import Drive
 from ._parallel import map_particles
@@ -870,10 +871,7 @@ def converge(
     with. The recordings' particles carry the states fitted; the returned fitter's ``q`` the
     log ratios and phase corrections."""
     fitter = _Fitter(recordings, settings, say)
-    fractions = [
-        settings.window_fraction * 2.0 ** -(settings.n_windows - 1 - k)
-        for k in range(settings.n_windows)
-    ]
+    fractions = window_fractions(settings.window_fraction, settings.n_windows)
     for stage, fraction in enumerate(fractions):
         if fitter._check_clock():
             break

@@ -99,6 +99,12 @@ class Group:
     particles: list[JointParticle] = field(default_factory=list)
 
 
+def window_fractions(window_fraction: float, n_windows: int) -> list[float]:
+    """Fractions of the fitting window of the continuation windows: ``n_windows``, doubling up
+    to ``window_fraction`` (short windows have wide basins)."""
+    return [window_fraction * 2.0 ** -(n_windows - 1 - k) for k in range(n_windows)]
+
+
 def ratio_params(base: RollerParameters, q: FloatArray) -> RollerParameters:
     """``base`` with μ_⊥ = e^q0 μ_r and μ̃_t = e^q1 μ_r (μ_r held)."""
     return base.replace(
