@@ -24,7 +24,6 @@ from mqr_discover.sindy._estimate import (
     check_claim,
     estimate_mobilities,
     fit_mobilities,
-    predicted_cross,
     structure,
 )
 from mqr_discover.sindy._library import STATE, tensor_exponents
@@ -159,6 +158,13 @@ def independent(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def fitted(independent):
     return fit_sindy(independent, truth="none", settings=FEW)
+
+
+def predicted_cross(coef, gram, scale):
+    """The products with the rates (F, 5) that coefficients ``coef`` (5, F) predict over the
+    pre-scaled columns: ``fit_mobilities`` of them fits the structure to ``coef`` in the
+    metric ``gram`` (the estimate before it was fitted to the rates)."""
+    return gram @ (coef * scale).T
 
 
 def _mobility_args(fitted, model) -> tuple:

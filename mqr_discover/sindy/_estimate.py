@@ -72,12 +72,6 @@ def _normal_equations(
     return m, v
 
 
-def predicted_cross(coef: FloatArray, gram: FloatArray, scale: FloatArray) -> FloatArray:
-    """Θᵀẏ (F, 5) over the pre-scaled columns that coefficients ``coef`` (5, F) predict:
-    :func:`fit_mobilities` of it fits the structure to ``coef`` in the metric ``gram``."""
-    return np.asarray(gram @ (coef * scale).T, dtype=np.float64)
-
-
 def fit_mobilities(
     cross: FloatArray,
     gram: FloatArray,
