@@ -386,27 +386,54 @@ def test_the_wald_standard_errors_match_the_spread_of_the_estimates_over_replica
 
 
 def test_a_proposed_term_is_kept_when_the_data_determine_it_and_dropped_when_absent():
-    from mqr_discover.sindy._refine import propose
+    from mqr_discover.sindy._refine import trial
 
     rng = np.random.default_rng(6)
     kept = np.array([True, True, False])
     proposed = np.array([False, False, True])
+    none = np.zeros(3, dtype=bool)
     n_traj, sigma = 60, 1.0
     # present: beta_3 = 0.3 with a standard error of about sigma / sqrt(20 * 60) = 0.029: t ~ 10
-    found = propose(
+    found = trial(
         _linear_problem(rng, np.array([1.0, -0.5, 0.3]), n_traj, sigma),
         kept,
-        proposed.copy(),
+        proposed,
+        none,
         np.ones(n_traj),
         critical=3.02,
     )
-    assert found is not None and found[1].tolist() == [False, False, True]
+    assert found is not None and found[1].tolist() == [True, True, True]
     # absent: kept in at most a few per cent of draws (level 0.01, two-sided 3.02 ~ 0.0025)
     kept_absent = 0
     for _ in range(100):
         prob = _linear_problem(rng, np.array([1.0, -0.5, 0.0]), n_traj, sigma)
-        kept_absent += propose(prob, kept, proposed.copy(), np.ones(n_traj), 3.02) is not None
+        kept_absent += trial(prob, kept, proposed, none, np.ones(n_traj), 3.02) is not None
     assert kept_absent <= 3  # binomial(100, 0.0025): P(>= 4) < 1e-4
+
+
+def test_a_doubted_term_is_dropped_unless_the_data_determine_it():
+    """A recovered term no roller model has stays only when significant: absent from the data
+    it is dropped in nearly every draw (the one kept has |t| >= 3.02, P ~ 0.0025), and a
+    present one (t ~ 10) is kept, with the other terms refitted without it otherwise."""
+    from mqr_discover.sindy._refine import trial
+
+    rng = np.random.default_rng(7)
+    kept = np.ones(3, dtype=bool)
+    doubted = np.array([False, False, True])
+    none = np.zeros(3, dtype=bool)
+    n_traj, sigma = 60, 1.0
+    present = _linear_problem(rng, np.array([1.0, -0.5, 0.3]), n_traj, sigma)
+    assert trial(present, kept, none, doubted, np.ones(n_traj), 3.02) is None
+    dropped = 0
+    for _ in range(100):
+        prob = _linear_problem(rng, np.array([1.0, -0.5, 0.0]), n_traj, sigma)
+        found = trial(prob, kept, none, doubted, np.ones(n_traj), 3.02)
+        if found is not None:
+            p, support, t = found
+            assert support.tolist() == [True, True, False] and p[2] == 0.0
+            assert t[2] < 3.02  # its t when it was dropped
+            dropped += 1
+    assert dropped >= 97  # binomial(100, 0.9975): P(<= 96) < 1e-4
 
 
 @pytest.mark.slow
@@ -420,7 +447,7 @@ def test_the_small_terms_of_the_smaller_mobility_are_proposed_and_kept_at_one_fo
     coef = np.zeros_like(truth)
     coef[:, : fit.coefficients.shape[1]] = fit.coefficients
     assert support_scores(coef, truth)["support_f1"] == 1.0
-    added = fit.diagnostics["support_additions"]["added"]
+    added = fit.diagnostics["support_trial"]["added"]
     assert {(a["equation"], a["term"]) for a in added} == {
         ("vx", "mx mz By^2"),
         ("vx", "my mz Bx By"),
@@ -431,6 +458,31 @@ def test_the_small_terms_of_the_smaller_mobility_are_proposed_and_kept_at_one_fo
     off = SindySettings(refine_support=False)
     plain = fit_sindy(data, noise=0.1, seed=0, truth="none", settings=off)
     assert any("roller model" in w for w in plain.warnings)  # without proposals: warned
+
+
+@pytest.mark.slow
+def test_the_groups_no_roller_model_has_are_dropped_at_forty_unless_determined(tmp_path):
+    # mu_perp / mu_r = 40, 120 rollers, 10 % noise (data seed 1008): the thresholds keep two
+    # rotation-covariant groups of four terms no roller model has, which the data do not
+    # determine; on trial they go, and the true support is left
+    true = {"mu_r": 8e12, "mu_perp": 3.2e14, "mu_t": 1.5e13}
+    data = write_independent_dataset(tmp_path / "d", seed=1008, n_per_block=8, **true)
+
+    def f1(fit) -> float:  # type: ignore[no-untyped-def]
+        _names, truth = truth_matrix(true_equations(RollerParameters(**true)), fit.feature_names)
+        coef = np.zeros_like(truth)
+        coef[:, : fit.coefficients.shape[1]] = fit.coefficients
+        return float(support_scores(coef, truth)["support_f1"])
+
+    plain = fit_sindy(
+        data, noise=0.1, seed=8, truth="none", settings=SindySettings(refine_support=False)
+    )
+    assert f1(plain) < 0.95 and any("roller model" in w for w in plain.warnings)
+    fit = fit_sindy(data, noise=0.1, seed=8, truth="none")
+    assert f1(fit) == 1.0
+    tried = fit.diagnostics["support_trial"]
+    assert tried["dropped"] and all(d["t"] < tried["critical_t"] for d in tried["dropped"])
+    assert not any("roller model" in w for w in fit.warnings), fit.warnings
 
 
 def test_a_term_left_out_whose_sign_the_resamples_do_not_agree_on_is_warned_about(fitted):

@@ -1,4 +1,5 @@
-"""The roller model's terms against the support found, and the terms it needs tested on the data.
+"""The roller model's terms against the support found: the terms it needs, and the terms it never
+has, tested on the data.
 
 **Why a threshold alone cannot do it.** At extreme mobility ratios an equation holds terms of
 very different sizes: at μ_⊥/μ_r = 1/40, ``dvx/dt`` holds the μ_r terms at about 3 of its
@@ -8,19 +9,21 @@ no rescaling of the variables changes them; under noise the candidates that no m
 come out of the full regression at the same sizes, so that every threshold either keeps
 dozens of them or drops the small true terms, and the cross-validated error cannot tell
 (terms of size 0.02 are 4e-4 of the rates' variance, below its standard error over folds).
+At μ_⊥/μ_r = 40 the same happens the other way: the threshold the cross-validation picks keeps
+groups of candidates no model holds that the data do not determine.
 
-**What is done instead.** The mobilities estimated from the support found predict every
-coefficient of the roller model (``model_terms``); the terms it needs that the fit left
-out are then *proposed*, not imposed: they are added to the support and kept only where the
-data determine them — a Wald test of each added term, its standard error from the sandwich
-covariance over trajectories (which are independent, whatever the correlations within one),
-at level ``refine_alpha`` split over the terms proposed (Bonferroni); the least significant
-proposed term is dropped and the fit repeated until every proposed term left passes. The
-same test runs on every cross-validation fold and bootstrap resample, on its own
-trajectories, so that the inclusion probabilities, the intervals and the claim check see the
-procedure as a whole. Terms that no roller model holds are never proposed; a dataset that
-follows another model gets no significant proposals, and the structural warning still says
-so.
+**What is done instead.** The mobilities estimated from the rates predict every coefficient
+of the roller model (``model_terms``). Two kinds of term are then put *on trial*: those it
+needs that the fit left out (*proposed*: added to the support), and the recovered ones that no
+roller model has (*doubted*). Each stays only where the data determine it — a Wald test of
+each term on trial, its standard error from the sandwich covariance over trajectories (which
+are independent, whatever the correlations within one), at level ``refine_alpha`` split over
+the terms on trial (Bonferroni); the least significant term on trial is dropped and the fit
+repeated until every one left passes. The same test runs on every cross-validation fold and
+bootstrap resample, on its own trajectories, so that the inclusion probabilities, the
+intervals and the claim check see the procedure as a whole. Terms that no roller model holds
+are never proposed, and those the data determine are kept: a dataset that follows another
+model keeps its significant extra terms, and the structural warning says so.
 """
 
 from __future__ import annotations
@@ -145,78 +148,94 @@ def _wald_fit(
     return p, se
 
 
-def propose(
+def trial(
     prob: Problem,
     kept: BoolArray,
     proposed: BoolArray,
+    doubted: BoolArray,
     weights: FloatArray,
     critical: float,
 ) -> tuple[FloatArray, BoolArray, FloatArray] | None:
-    """Add the ``proposed`` terms to the support ``kept`` of one group (both over the group's
-    flattened (equation, monomial) terms) and drop the least significant proposed term until
-    every one left has ``|t| >= critical``.
+    """Put terms of one group on trial (all masks over the group's flattened (equation,
+    monomial) terms): add the ``proposed`` terms to the support ``kept``, then drop the least
+    significant term on trial (proposed, or ``doubted`` among ``kept``) until every one left
+    has ``|t| >= critical``.
 
     Returns
     -------
-    (p, added, t) or None
-        The scaled parameters on the final support, the proposed terms it keeps, and every
-        term's t; None when no proposed term is kept (the fit stands as it was).
+    (p, support, t) or None
+        The scaled parameters on the final support, that support and every term's t (of a
+        term dropped, its t when it was dropped); None when the support comes out as ``kept``
+        (the fit stands as it was).
     """
     rows = prob.rows if prob.rows is not None else np.eye(len(prob.cross[0]))
     live = np.any(rows != 0, axis=1)
-    test = proposed & live & ~kept
-    while test.any():
-        p, se = _wald_fit(prob, rows, kept | test, weights)
+    support = kept | (proposed & live)
+    on_trial = (proposed & live & ~kept) | (doubted & kept)
+    at_drop = np.full(len(rows), np.nan)
+    while True:
+        p, se = _wald_fit(prob, rows, support, weights)
         t = np.abs(rows @ p) / np.where(se > 0, se, np.inf)
-        worst = int(np.argmin(np.where(test, t, np.inf)))
-        if t[worst] >= critical:
-            return p, test, t
-        test[worst] = False
-    return None
+        worst = int(np.argmin(np.where(on_trial, t, np.inf)))
+        if not on_trial.any() or t[worst] >= critical:
+            break
+        at_drop[worst] = t[worst]
+        support[worst] = on_trial[worst] = False
+    if np.array_equal(support, kept):
+        return None
+    return p, support, np.where(np.isnan(at_drop), t, at_drop)
 
 
 def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQRSindy:
-    """The model with the terms the roller model needs at ``estimate`` added where the data
-    determine them (module docstring); ``model`` itself when none is proposed or kept.
+    """The model after the trial of its terms (module docstring): the terms the roller model
+    needs at ``estimate`` added, and the recovered terms no roller model has dropped, except
+    where the data determine them; ``model`` itself when nothing is on trial.
 
-    The fits without each cross-validation fold and on each bootstrap resample are refined
-    the same way, on their own trajectories, with the same proposals; the inclusion
-    probabilities follow from the refined resamples. ``diagnostics_["support_additions"]``
-    lists the terms added to the full-data fit with their t and size.
+    The fits without each cross-validation fold and on each bootstrap resample are tried the
+    same way, on their own trajectories, with the same proposals and the same level; the
+    inclusion probabilities follow from the tried resamples. ``diagnostics_["support_trial"]``
+    lists the terms added to and dropped from the full-data fit, with their t and size.
     """
     from scipy.stats import norm
 
     terms = model_terms(model, estimate, st)
-    n_proposed = int(terms.missing.sum())
-    if n_proposed == 0:
+    never = ~np.any(structure(model) != 0, axis=2)  # (5, F): no roller model has these
+    n_proposed, n_doubted = int(terms.missing.sum()), int(terms.outside.sum())
+    if n_proposed + n_doubted == 0:
         return model
-    critical = float(norm.ppf(1 - st.refine_alpha / (2 * n_proposed)))
+    critical = float(norm.ppf(1 - st.refine_alpha / (2 * (n_proposed + n_doubted))))
     stats = model.statistics_
     identity = st.library != "symmetric"
     problems = [Problem.of(g, stats, identity=identity) for g in model.groups_]
     n_traj = len(stats.counts)
+    n_feat = model.coef_.shape[1]
 
     def refit(coef: FloatArray, weights: FloatArray) -> tuple[FloatArray, list[dict[str, Any]]]:
         out = coef.copy()
-        added: list[dict[str, Any]] = []
+        changes: list[dict[str, Any]] = []
         for prob in problems:
             eqs = list(prob.group.equations)
-            proposed = terms.missing[eqs].ravel()
-            if not proposed.any():
+            kept = coef[eqs].ravel() != 0
+            proposed, doubted = terms.missing[eqs].ravel(), never[eqs].ravel() & kept
+            if not (proposed.any() or doubted.any()):
                 continue
-            found = propose(prob, coef[eqs].ravel() != 0, proposed.copy(), weights, critical)
+            found = trial(prob, kept, proposed, doubted, weights, critical)
             if found is None:
                 continue
-            p, new, t = found
+            p, support, t = found
             out[eqs] = prob.coefficients(p)
-            n_feat = coef.shape[1]
-            for i in np.flatnonzero(new):
-                added.append({"equation": STATE[eqs[i // n_feat]], "index": i % n_feat, "t": t[i]})
-        return out, added
+            for i in np.flatnonzero(support != kept):
+                changes.append(
+                    {
+                        "equation": STATE[eqs[i // n_feat]],
+                        "index": i % n_feat,
+                        "added": bool(support[i]),
+                        "t": t[i],
+                    }
+                )
+        return out, changes
 
-    coef, added = refit(model.coef_, np.ones(n_traj))
-    if not added:
-        return model
+    coef, changes = refit(model.coef_, np.ones(n_traj))
     refined = copy.copy(model)
     refined.coef_ = coef
     folds = np.zeros_like(model.fold_coef_)
@@ -236,23 +255,34 @@ def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQ
     if st.optimizer == "ensemble":
         keep = refined.inclusion_probability_ >= st.ensemble_inclusion
         refined.coef_ = np.where(keep, np.median(boot, axis=0), 0.0)
-    sizes = term_sizes(model, refined.coef_)
+    before = term_sizes(model, model.coef_)
+    after = term_sizes(model, refined.coef_)
     refined.diagnostics_ = dict(model.diagnostics_)
-    refined.diagnostics_["support_additions"] = {
-        "rule": (
-            "terms the roller model needs at the mobilities estimated from the support found, "
-            f"kept where a Wald test by trajectory gives |t| >= {critical:.3g} (level "
-            f"{st.refine_alpha:g} over {n_proposed} proposed terms)"
-        ),
-        "n_proposed": n_proposed,
-        "added": [
+
+    def listed(added: bool) -> list[dict[str, Any]]:
+        sizes = after if added else before
+        return [
             {
-                "equation": a["equation"],
-                "term": model.feature_names_[a["index"]],
-                "t": float(a["t"]),
-                "size": float(sizes[STATE.index(a["equation"]), a["index"]]),
+                "equation": c["equation"],
+                "term": model.feature_names_[c["index"]],
+                "t": float(c["t"]),
+                "size": float(sizes[STATE.index(c["equation"]), c["index"]]),
             }
-            for a in added
-        ],
+            for c in changes
+            if c["added"] == added
+        ]
+
+    refined.diagnostics_["support_trial"] = {
+        "rule": (
+            "terms the roller model needs at the estimated mobilities (proposed) and recovered "
+            "terms no roller model has (doubted), kept where a Wald test by trajectory gives "
+            f"|t| >= {critical:.3g} (level {st.refine_alpha:g} over "
+            f"{n_proposed + n_doubted} terms on trial)"
+        ),
+        "critical_t": critical,
+        "n_proposed": n_proposed,
+        "n_doubted": n_doubted,
+        "added": listed(True),
+        "dropped": listed(False),
     }
     return refined

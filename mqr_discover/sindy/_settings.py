@@ -113,11 +113,12 @@ class SindySettings:
         resamples refit from every candidate and keep a few more terms than the path), in
         (0, 1).
     refine_support : bool
-        Propose the terms the roller model needs at the mobilities estimated from the support
-        found and keep those the data determine (a Wald test by trajectory:
+        Put on trial the terms the roller model needs at the estimated mobilities that the
+        thresholds left out, and the recovered terms no roller model has: each is kept only
+        where the data determine it (a Wald test by trajectory:
         ``mqr_discover.sindy._refine``); False: the support is the thresholds' alone.
     refine_alpha : float
-        Level of that test, split over the terms proposed.
+        Level of that test, split over the terms on trial.
     check_alpha : float
         Level of the one-sided test of a claimed truth (docs/sindy.md, "Checking a claim").
     check_margin : float
