@@ -18,6 +18,7 @@ from mqr_discover.law import (
     law_positions,
     term_vectors,
 )
+from mqr_discover.law._fit import Solution
 from mqr_discover.tracks import InferSettings, TracksSettings, analyze_tracks
 from reference_model import (
     PAM2_PER_AM2,
@@ -164,6 +165,7 @@ def test_planted_alignment_is_recovered(planted_dir: Path) -> None:
     align = result.terms["alignment"]
     assert align.coefficient == pytest.approx(0.02, rel=0.1)
     assert align.low is not None and align.high is not None and align.low < align.high
+    assert align.loo_p is not None and align.loo_p < 1e-6  # carried by every particle
 
 
 def test_a_particle_improbable_under_its_noise_is_left_out(tmp_path: Path) -> None:
@@ -184,6 +186,41 @@ def test_a_particle_improbable_under_its_noise_is_left_out(tmp_path: Path) -> No
     assert informs.pop(int(table["particle"].iloc[0])) is False
     assert all(informs.values())
     assert result.selected == ("rolling", "spin")
+
+
+def _solution(chi2_each: list[float], dof: int = 3000) -> Solution:
+    each = np.array(chi2_each)
+    return Solution(
+        ("spin",),
+        np.zeros(3),
+        np.zeros((len(each), 5)),
+        (0,),
+        each,
+        float(np.nansum(each)),
+        dof + 10,
+        dof,
+        np.eye(1),
+        0,
+    )
+
+
+def test_a_term_one_particle_alone_calls_for_fails_with_it_left_out() -> None:
+    """Δχ² = 30 on 1 degree of freedom (p = 4e-8): carried by one particle, the test with it
+    left out has nothing left (p = 1); shared by three, it keeps Δχ² = 20 (p = 7.7e-6)."""
+    from scipy.stats import chi2
+
+    from mqr_discover.law._select import loo_test, lr_test
+
+    big = _solution([100.0, 100.0, 100.0, np.nan])
+    alone = _solution([100.0, 100.0, 130.0, np.nan])
+    assert lr_test(alone, big)[1] == pytest.approx(chi2.sf(30.0, 1))
+    assert loo_test(alone, big) == (1.0, 2)
+    shared = _solution([110.0, 110.0, 110.0, np.nan])
+    p, _ = loo_test(shared, big)
+    assert p == pytest.approx(chi2.sf(20.0, 1))
+    # the largest share goes, whatever the others' signs: Δχ² 30 - 20
+    mixed = _solution([95.0, 115.0, 120.0, np.nan])
+    assert loo_test(mixed, big) == (pytest.approx(chi2.sf(10.0, 1)), 2)
 
 
 def test_cli_writes_the_law(null_dir: Path, tmp_path: Path) -> None:

@@ -43,6 +43,8 @@ class TermEstimate:
     z : float or None — coefficient over its standard error
     lr_p : float or None — p-value of the likelihood ratio of the law with and without it
         (None for rolling, always in the law)
+    loo_p : float or None — the largest such p-value with one particle left out (its share
+        of the χ² difference removed): a term one particle alone calls for has it large
     """
 
     name: str
@@ -52,6 +54,7 @@ class TermEstimate:
     high: float | None
     z: float | None
     lr_p: float | None
+    loo_p: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -59,6 +62,7 @@ class TermEstimate:
             "interval": [self.low, self.high],
             "z": self.z,
             "lr_p": self.lr_p,
+            "loo_p": self.loo_p,
             "selected": self.selected,
             "formula": FORMULAS[self.name],
             "unit": UNITS[self.name],

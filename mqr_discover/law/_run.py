@@ -30,7 +30,7 @@ from ._fit import (
 )
 from ._refit import refit
 from ._result import MomentLawResult, TermEstimate
-from ._select import Selector, canonical, finite, lr_test, term_index, z_value
+from ._select import Selector, canonical, finite, loo_test, lr_test, term_index, z_value
 from ._settings import MomentLawSettings
 from ._terms import TERMS
 
@@ -422,11 +422,13 @@ def _result(
             sol = final
             other = selector.fit(law - {t}, final) if t in settings.candidates else None
             p = lr_test(other, final)[1] if other is not None else None
+            loo = loo_test(other, final)[0] if other is not None else None
             if other is not None:
                 chi2_table[f"-{t}"] = _chi(other)
         elif t in settings.candidates:
             sol = selector.fit(law | {t}, final)
             p = lr_test(final, sol)[1]
+            loo = loo_test(final, sol)[0]
             chi2_table[f"+{t}"] = _chi(sol)
         else:
             terms[t] = TermEstimate(t, False, 0.0, None, None, None, None)
@@ -434,7 +436,7 @@ def _result(
         se = sol.standard_error(j)
         value = float(sol.q[j])
         terms[t] = TermEstimate(
-            t, t in law, value, value - Z95 * se, value + Z95 * se, finite(z_value(sol, t)), p
+            t, t in law, value, value - Z95 * se, value + Z95 * se, finite(z_value(sol, t)), p, loo
         )
     ratios = {
         "mu_perp/mu_r": _ratio(

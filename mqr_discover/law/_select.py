@@ -12,6 +12,15 @@ From the paper's law (rolling and spin):
 2. **Backward.** Each candidate in the law is removed on its own (the others re-fitted); the least
    significant leaves if its p-value is above α/m; the step repeats until none does.
 
+**Called for by the recording, not by one particle.** Each test is also made with each particle
+left out in turn — Δχ² less that particle's own share, χ²_i(smaller) − χ²_i(larger) — and a term
+enters (or stays) only if it passes with every one left out (``loo_p``, the largest of those
+p-values, below the level). A particle in a wrong basin of its own hidden state, or with a track
+that no candidate law describes, can otherwise make a term significant alone: measured, one of
+twelve particles gave Δχ² 10.3 of a false z-spin's 8.6. Without refitting the shared
+coefficients the share removed is the most the particle can take, so the rule errs towards
+leaving a term out; a term of the law is carried by every particle and passes.
+
 A term absent from the truth thus enters (or stays) with probability at most about α per fit,
 the candidates taken together (each test's χ²₁ reference is asymptotic: a large-sample claim).
 """
@@ -63,6 +72,8 @@ class Test:
     z : float — the term's coefficient over its standard error in the larger law
     threshold : float — the level the test was held to
     accepted : bool — the term entered (forward) or stayed (backward)
+    loo_p : float — the largest p-value with one particle left out (module docstring)
+    carried_by : int — the particle whose leaving out gives it (index in ``particles``)
     """
 
     step: str
@@ -74,12 +85,23 @@ class Test:
     z: float
     threshold: float
     accepted: bool
+    loo_p: float
+    carried_by: int
 
 
 def lr_test(small: Solution, big: Solution) -> tuple[float, float]:
     """Δχ² and its p-value (χ²₁ after the larger law's noise scale)."""
     delta = small.chi2 - big.chi2
     return delta, float(chi2_dist.sf(max(delta, 0.0) / big.scale, 1))
+
+
+def loo_test(small: Solution, big: Solution) -> tuple[float, int]:
+    """The largest p-value of the test with one particle left out (its share of Δχ² removed),
+    and that particle's index."""
+    share = np.nan_to_num(small.chi2_each - big.chi2_each, nan=-np.inf)
+    i = int(np.argmax(share))
+    delta = small.chi2 - big.chi2 - max(float(share[i]), 0.0)
+    return float(chi2_dist.sf(max(delta, 0.0) / big.scale, 1)), i
 
 
 def z_value(sol: Solution, term: str) -> float:
@@ -213,9 +235,9 @@ class Selector:
             for t in remaining:
                 big = self.fit(law | {t}, current, fresh=fresh)
                 delta, p = lr_test(current, big)
-                trials.append((p, t, delta, big.scale, z_value(big, t)))
-            p, t, delta, scale, z = min(trials)
-            ok = p < level and abs(z) > norm.isf(level / 2.0)
+                trials.append((p, t, delta, big.scale, z_value(big, t), *loo_test(current, big)))
+            p, t, delta, scale, z, loo_p, _ = min(trials)
+            ok = p < level and loo_p < level and abs(z) > norm.isf(level / 2.0)
             fresh = False
             if (
                 ok
@@ -224,9 +246,11 @@ class Selector:
             ):
                 fresh, refits = True, refits + 1
                 continue  # the step again, from the better fit of the current law
-            for pi, ti, di, si, zi in trials:
+            for pi, ti, di, si, zi, li, ci in trials:
                 self.tests.append(
-                    Test("forward", ti, canonical(law), di, si, pi, zi, level, ok and ti == t)
+                    Test(
+                        "forward", ti, canonical(law), di, si, pi, zi, level, ok and ti == t, li, ci
+                    )
                 )
             if not ok:
                 break
@@ -238,15 +262,31 @@ class Selector:
             inside = [t for t in settings.order if t in law]
             if not inside:
                 break
-            trials = []
+            leaving: list[tuple[float, float, str, float, float, float, float, int]] = []
             for t in inside:
                 small = self.fit(law - {t}, current)
                 delta, p = lr_test(small, current)
-                trials.append((p, t, delta, current.scale, z_value(current, t)))
-            p, t, delta, scale, z = max(trials)
-            stays = p < level and abs(z) > norm.isf(level / 2.0)
+                loo_p, carrier = loo_test(small, current)
+                # the least supported term: by the larger of its two p-values
+                leaving.append(
+                    (max(p, loo_p), p, t, delta, current.scale, z_value(current, t), loo_p, carrier)
+                )
+            _, p, t, delta, scale, z, loo_p, carrier = max(leaving)
+            stays = p < level and loo_p < level and abs(z) > norm.isf(level / 2.0)
             self.tests.append(
-                Test("backward", t, canonical(law - {t}), delta, scale, p, z, level, stays)
+                Test(
+                    "backward",
+                    t,
+                    canonical(law - {t}),
+                    delta,
+                    scale,
+                    p,
+                    z,
+                    level,
+                    stays,
+                    loo_p,
+                    carrier,
+                )
             )
             if stays:
                 break
