@@ -14,6 +14,7 @@ the means and counts; the last lines, the rates the issue asks for.
 .venv/bin/python bench/sindy_stress.py --ratios 40 --noise 0.1,0.3 --seeds 20 --per-block 1
 .venv/bin/python bench/sindy_stress.py --csv /tmp/stress.csv             # every fit, raw
 .venv/bin/python bench/sindy_stress.py --report /tmp/stress.csv          # the tables again
+.venv/bin/python bench/sindy_stress.py --data /tmp/stress-data ...       # keep the datasets
 
 The coverage study of the mobility intervals (each mobility's 95 % interval should hold the
 truth in >= 90 % of the seeds at every noise level), without plain pysindy:
@@ -132,15 +133,18 @@ def one_fit(
 
     truth_terms = true_equations(params)
     data = workdir / f"r{ratio.replace('/', '_')}-s{seed}-n{per_block}-d{duration:g}-dt{interval:g}"
-    if not data.exists():
+    if not data.exists():  # written whole, then renamed: a stopped run leaves no half dataset
+        partial = data.with_name(data.name + ".partial")
+        shutil.rmtree(partial, ignore_errors=True)
         write_independent_dataset(
-            data,
+            partial,
             seed=1000 + seed,
             n_per_block=per_block,
             duration_s=duration,
             interval_s=interval,
             **true,
         )
+        partial.rename(data)
     start = time.perf_counter()
     fit = fit_sindy(data, noise=noise, seed=seed, truth="none")
     wall = time.perf_counter() - start
@@ -191,6 +195,12 @@ def main() -> None:
     ap.add_argument("--no-plain", action="store_true", help="Skip plain pysindy.")
     ap.add_argument("--csv", type=Path, help="Write every fit's row here.")
     ap.add_argument(
+        "--data",
+        type=Path,
+        help="Keep the independent datasets here and reuse those already written (default: a "
+        "temporary directory, removed at the end).",
+    )
+    ap.add_argument(
         "--report", type=Path, nargs="+", help="Only print the tables of --csv files (joined)."
     )
     args = ap.parse_args()
@@ -204,7 +214,8 @@ def main() -> None:
         "manifests state no mobilities",
         flush=True,
     )
-    workdir = Path(tempfile.mkdtemp(prefix="sindy-stress-"))
+    workdir = args.data or Path(tempfile.mkdtemp(prefix="sindy-stress-"))
+    workdir.mkdir(parents=True, exist_ok=True)
     cells = [
         (interval, ratio, noise, seed)
         for interval in (float(v) for v in args.intervals.split(","))
@@ -237,7 +248,8 @@ def main() -> None:
                 flush=True,
             )
     finally:
-        shutil.rmtree(workdir, ignore_errors=True)
+        if args.data is None:
+            shutil.rmtree(workdir, ignore_errors=True)
     report(pd.DataFrame(rows))
 
 
