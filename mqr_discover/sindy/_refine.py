@@ -60,6 +60,8 @@ class ModelTerms:
     missing : ndarray of bool, shape (5, F)
         Terms it needs left out: predicted above a quarter of the smallest threshold, of one
         sign at the mobilities of 97.5 % of the bootstrap resamples.
+    needed : ndarray of bool, shape (5, F)
+        Every term it needs by that rule, kept or not (``missing`` is those left out).
     undetermined : ndarray of bool, shape (5, F)
         Terms left out predicted as large, whose sign the resamples' mobilities do not agree
         on (a term that vanishes near equal mobilities): the data cannot say whether the
@@ -72,6 +74,7 @@ class ModelTerms:
 
     outside: BoolArray
     missing: BoolArray
+    needed: BoolArray
     undetermined: BoolArray
     predicted: FloatArray | None
     size: FloatArray
@@ -91,7 +94,7 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
     basis = structure(model)  # (5, F, 5): zero rows are terms the model never has
     kept = model.coef_ != 0
     outside = kept & ~np.any(basis != 0, axis=2)
-    missing = np.zeros_like(kept)
+    needed = np.zeros_like(kept)
     undetermined = np.zeros_like(kept)
     mu = [estimate.value[k] for k in MOBILITIES]
     predicted = None
@@ -110,10 +113,12 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
                 )
                 agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
             same = agree >= 0.975 * len(estimate.resamples)
-        large = ~kept & (predicted >= 0.25 * min(st.thresholds))
-        missing = large & same
-        undetermined = large & ~same
-    return ModelTerms(outside, missing, undetermined, predicted, term_sizes(model, model.coef_))
+        large = predicted >= 0.25 * min(st.thresholds)
+        needed = large & same
+        undetermined = large & ~same & ~kept
+    return ModelTerms(
+        outside, needed & ~kept, needed, undetermined, predicted, term_sizes(model, model.coef_)
+    )
 
 
 def _wald_fit(
@@ -189,34 +194,40 @@ def trial(
 def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQRSindy:
     """The model after the trial of its terms (module docstring): the terms the roller model
     needs at ``estimate`` added, and the recovered terms no roller model has dropped, except
-    where the data determine them; ``model`` itself when nothing is on trial.
+    where the data determine them.
 
     The fits without each cross-validation fold and on each bootstrap resample are tried the
-    same way, on their own trajectories, with the same proposals and the same level; the
-    inclusion probabilities follow from the tried resamples. ``diagnostics_["support_trial"]``
-    lists the terms added to and dropped from the full-data fit, with their t and size.
+    same way, on their own trajectories and supports: each proposes the terms needed at
+    ``estimate`` that it left out and doubts the terms no roller model has that it kept, at
+    ``refine_alpha`` split over its own terms on trial. The inclusion probabilities follow
+    from the tried resamples. ``diagnostics_["support_trial"]`` lists the terms added to and
+    dropped from the full-data fit, with their t and size.
     """
     from scipy.stats import norm
 
     terms = model_terms(model, estimate, st)
     never = ~np.any(structure(model) != 0, axis=2)  # (5, F): no roller model has these
-    n_proposed, n_doubted = int(terms.missing.sum()), int(terms.outside.sum())
-    if n_proposed + n_doubted == 0:
-        return model
-    critical = float(norm.ppf(1 - st.refine_alpha / (2 * (n_proposed + n_doubted))))
     stats = model.statistics_
     identity = st.library != "symmetric"
     problems = [Problem.of(g, stats, identity=identity) for g in model.groups_]
     n_traj = len(stats.counts)
     n_feat = model.coef_.shape[1]
 
+    def on_trial(coef: FloatArray) -> tuple[BoolArray, BoolArray, float]:
+        """The terms ``coef`` proposes and doubts (5, F), and the critical |t| over them."""
+        kept = coef != 0
+        proposed, doubted = terms.needed & ~kept, never & kept
+        n = int(proposed.sum() + doubted.sum())
+        return proposed, doubted, float(norm.ppf(1 - st.refine_alpha / (2 * max(n, 1))))
+
     def refit(coef: FloatArray, weights: FloatArray) -> tuple[FloatArray, list[dict[str, Any]]]:
         out = coef.copy()
         changes: list[dict[str, Any]] = []
+        proposed_all, doubted_all, critical = on_trial(coef)
         for prob in problems:
             eqs = list(prob.group.equations)
             kept = coef[eqs].ravel() != 0
-            proposed, doubted = terms.missing[eqs].ravel(), never[eqs].ravel() & kept
+            proposed, doubted = proposed_all[eqs].ravel(), doubted_all[eqs].ravel()
             if not (proposed.any() or doubted.any()):
                 continue
             found = trial(prob, kept, proposed, doubted, weights, critical)
@@ -255,6 +266,8 @@ def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQ
     if st.optimizer == "ensemble":
         keep = refined.inclusion_probability_ >= st.ensemble_inclusion
         refined.coef_ = np.where(keep, np.median(boot, axis=0), 0.0)
+    proposed, doubted, critical = on_trial(model.coef_)
+    n_proposed, n_doubted = int(proposed.sum()), int(doubted.sum())
     before = term_sizes(model, model.coef_)
     after = term_sizes(model, refined.coef_)
     refined.diagnostics_ = dict(model.diagnostics_)

@@ -98,11 +98,8 @@ def _fit_and_score(
     zn = add_noise(data.z, noise, np.random.default_rng(noise_seed))
     model = MQRSindy(settings, random_state=cv_seed).fit(zn, data.t, data_noise(data, noise))
     estimate = estimate_mobilities(model, data.radius_m, rtol=settings.interval_rtol)
-    if settings.refine_support:
-        refined = refine_support(model, estimate, settings)
-        if refined is not model:
-            model = refined
-            estimate = estimate_mobilities(model, data.radius_m, rtol=settings.interval_rtol)
+    if settings.refine_support:  # the estimate, fitted to the rates, stands: not the support's
+        model = refine_support(model, estimate, settings)
     n_feat = len(model.feature_names_)
     mine = data_rollouts(model, data, np.random.default_rng(roll_seed))
     metrics: dict[str, Any] = {
