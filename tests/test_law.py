@@ -221,6 +221,13 @@ def test_a_term_one_particle_alone_calls_for_fails_with_it_left_out() -> None:
     # the largest share goes, whatever the others' signs: Δχ² 30 - 20
     mixed = _solution([95.0, 115.0, 120.0, np.nan])
     assert loo_test(mixed, big) == (pytest.approx(chi2.sf(10.0, 1)), 2)
+    # a particle the smaller law does not explain is spared: the next largest share goes
+    spared = np.array([False, False, True, False])
+    assert loo_test(mixed, big, spared) == (pytest.approx(chi2.sf(15.0, 1)), 1)
+    assert loo_test(alone, big, np.array([True, True, True, False])) == (
+        pytest.approx(chi2.sf(30.0, 1)),
+        -1,
+    )
 
 
 def test_cli_writes_the_law(null_dir: Path, tmp_path: Path) -> None:

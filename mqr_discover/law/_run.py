@@ -7,6 +7,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,7 @@ from ._fit import (
 )
 from ._refit import refit
 from ._result import MomentLawResult, TermEstimate
-from ._select import Selector, canonical, finite, loo_test, lr_test, term_index, z_value
+from ._select import Selector, canonical, finite, lr_test, term_index, z_value
 from ._settings import MomentLawSettings
 from ._terms import TERMS
 
@@ -142,7 +143,15 @@ def fit_moment_law(
         say(f"paper's law, every particle: chi2/dof {sol.chi2_per_dof:.4g}")
         # the same particles as the last selection: its fits stay (only a better one replaces)
         kept = selector.fits if selector is not None and same else {}
-        selector = Selector(ev, settings, clock, say, windows, kept)
+        selector = Selector(
+            ev,
+            settings,
+            clock,
+            say,
+            windows,
+            kept,
+            unexplained=partial(_unexplained, ev=ev, use=use.copy(), p=settings.outlier_p),
+        )
         selected = selector.run(sol)
         final = selector.fits[selected]
         bad, _ = _misfit(final, ev, use, settings.outlier_p)
@@ -384,6 +393,11 @@ def _misfit(sol: Solution, ev: Evaluator, use: np.ndarray, p: float) -> tuple[np
         return use & ~(sol.chi2_each / scale <= limit), scale
 
 
+def _unexplained(sol: Solution, *, ev: Evaluator, use: np.ndarray, p: float) -> np.ndarray:
+    """The particles :func:`_misfit` finds improbable under ``sol``."""
+    return _misfit(sol, ev, use, p)[0]
+
+
 def _per_dof(sol: Solution, ev: Evaluator) -> np.ndarray:
     return sol.chi2_each / _dof(ev)
 
@@ -422,13 +436,13 @@ def _result(
             sol = final
             other = selector.fit(law - {t}, final) if t in settings.candidates else None
             p = lr_test(other, final)[1] if other is not None else None
-            loo = loo_test(other, final)[0] if other is not None else None
+            loo = selector.loo(other, final)[0] if other is not None else None
             if other is not None:
                 chi2_table[f"-{t}"] = _chi(other)
         elif t in settings.candidates:
             sol = selector.fit(law | {t}, final)
             p = lr_test(final, sol)[1]
-            loo = loo_test(final, sol)[0]
+            loo = selector.loo(final, sol)[0]
             chi2_table[f"+{t}"] = _chi(sol)
         else:
             terms[t] = TermEstimate(t, False, 0.0, None, None, None, None)

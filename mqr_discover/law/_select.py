@@ -17,9 +17,14 @@ left out in turn — Δχ² less that particle's own share, χ²_i(smaller) − 
 enters (or stays) only if it passes with every one left out (``loo_p``, the largest of those
 p-values, below the level). A particle in a wrong basin of its own hidden state, or with a track
 that no candidate law describes, can otherwise make a term significant alone: measured, one of
-twelve particles gave Δχ² 10.3 of a false z-spin's 8.6. Without refitting the shared
-coefficients the share removed is the most the particle can take, so the rule errs towards
-leaving a term out; a term of the law is carried by every particle and passes.
+twelve particles gave Δχ² 10.3 of a false z-spin's 8.6, at χ²/dof 1.106 under the smaller law.
+Only particles the smaller law explains within their noise are left out so (not improbable by
+the misfit rule of :func:`~mqr_discover.law.fit_moment_law`): one it cannot explain is
+refitted from random starts, or left out and the selection repeated, after the selection — and
+from a start that no particle fits well, a true term is first carried by the worst-fitted
+particles. Without refitting the shared coefficients the share removed is the most the particle
+can take, so the rule errs towards leaving a term out; a term of the law is carried by every
+particle and passes.
 
 A term absent from the truth thus enters (or stays) with probability at most about α per fit,
 the candidates taken together (each test's χ²₁ reference is asymptotic: a large-sample claim).
@@ -32,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2 as chi2_dist
 from scipy.stats import norm
 
@@ -73,7 +79,8 @@ class Test:
     threshold : float — the level the test was held to
     accepted : bool — the term entered (forward) or stayed (backward)
     loo_p : float — the largest p-value with one particle left out (module docstring)
-    carried_by : int — the particle whose leaving out gives it (index in ``particles``)
+    carried_by : int — the particle whose leaving out gives it (index in ``particles``; -1:
+        none could be left out)
     """
 
     step: str
@@ -95,10 +102,17 @@ def lr_test(small: Solution, big: Solution) -> tuple[float, float]:
     return delta, float(chi2_dist.sf(max(delta, 0.0) / big.scale, 1))
 
 
-def loo_test(small: Solution, big: Solution) -> tuple[float, int]:
+def loo_test(
+    small: Solution, big: Solution, unexplained: NDArray[np.bool_] | None = None
+) -> tuple[float, int]:
     """The largest p-value of the test with one particle left out (its share of Δχ² removed),
-    and that particle's index."""
+    and that particle's index (-1: none left out); particles ``unexplained`` (P,) by the
+    smaller law are not left out (module docstring)."""
     share = np.nan_to_num(small.chi2_each - big.chi2_each, nan=-np.inf)
+    if unexplained is not None:
+        share[unexplained] = -np.inf
+    if not np.any(np.isfinite(share)):
+        return lr_test(small, big)[1], -1
     i = int(np.argmax(share))
     delta = small.chi2 - big.chi2 - max(float(share[i]), 0.0)
     return float(chi2_dist.sf(max(delta, 0.0) / big.scale, 1)), i
@@ -123,6 +137,14 @@ class Selector:
     fits: dict[tuple[str, ...], Solution] = field(default_factory=dict)
     tests: list[Test] = field(default_factory=list)
     stopped: bool = False
+    #: The particles a law does not explain within their noise (P,), from its solution.
+    unexplained: Callable[[Solution], NDArray[np.bool_]] | None = None
+
+    def loo(self, small: Solution, big: Solution) -> tuple[float, int]:
+        """:func:`loo_test` of ``small`` against ``big``, sparing the particles ``small``
+        does not explain."""
+        spare = self.unexplained(small) if self.unexplained is not None else None
+        return loo_test(small, big, spare)
 
     def fit(
         self, law: set[str] | tuple[str, ...], start: Solution, *, fresh: bool = False
@@ -235,7 +257,7 @@ class Selector:
             for t in remaining:
                 big = self.fit(law | {t}, current, fresh=fresh)
                 delta, p = lr_test(current, big)
-                trials.append((p, t, delta, big.scale, z_value(big, t), *loo_test(current, big)))
+                trials.append((p, t, delta, big.scale, z_value(big, t), *self.loo(current, big)))
             p, t, delta, scale, z, loo_p, _ = min(trials)
             ok = p < level and loo_p < level and abs(z) > norm.isf(level / 2.0)
             fresh = False
@@ -266,7 +288,7 @@ class Selector:
             for t in inside:
                 small = self.fit(law - {t}, current)
                 delta, p = lr_test(small, current)
-                loo_p, carrier = loo_test(small, current)
+                loo_p, carrier = self.loo(small, current)
                 # the least supported term: by the larger of its two p-values
                 leaving.append(
                     (max(p, loo_p), p, t, delta, current.scale, z_value(current, t), loo_p, carrier)
