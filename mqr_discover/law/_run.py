@@ -143,18 +143,11 @@ def fit_moment_law(
         say(f"paper's law, every particle: chi2/dof {sol.chi2_per_dof:.4g}")
         # the same particles as the last selection: its fits stay (only a better one replaces)
         kept = selector.fits if selector is not None and same else {}
-        selector = Selector(
-            ev,
-            settings,
-            clock,
-            say,
-            windows,
-            kept,
-            unexplained=partial(_unexplained, ev=ev, use=use.copy(), p=settings.outlier_p),
-        )
+        unexplained = partial(_unexplained, ev=ev, use=use.copy(), p=settings.outlier_p)
+        selector = Selector(ev, settings, clock, say, windows, kept, unexplained=unexplained)
         selected = selector.run(sol)
         final = selector.fits[selected]
-        bad, _ = _misfit(final, ev, use, settings.outlier_p)
+        bad = unexplained(final)
         retry = bad | improbable  # those left out are offered again under the new law
         if (
             attempt == MAX_ATTEMPTS - 1

@@ -55,6 +55,8 @@ class ModelTerms:
 
     Attributes
     ----------
+    never : ndarray of bool, shape (5, F)
+        Terms no roller model has, at any mobilities.
     outside : ndarray of bool, shape (5, F)
         Recovered terms that the roller model never has.
     missing : ndarray of bool, shape (5, F)
@@ -72,6 +74,7 @@ class ModelTerms:
         The recovered terms' sizes.
     """
 
+    never: BoolArray
     outside: BoolArray
     missing: BoolArray
     needed: BoolArray
@@ -91,9 +94,8 @@ def term_sizes(model: MQRSindy, coef: FloatArray) -> FloatArray:
 
 def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> ModelTerms:
     """The recovered terms the roller model does not have, and those it needs left out."""
-    basis = structure(model)  # (5, F, 5): zero rows are terms the model never has
+    never = ~np.any(structure(model) != 0, axis=2)  # zero rows of the (5, F, 5) structure
     kept = model.coef_ != 0
-    outside = kept & ~np.any(basis != 0, axis=2)
     needed = np.zeros_like(kept)
     undetermined = np.zeros_like(kept)
     mu = [estimate.value[k] for k in MOBILITIES]
@@ -117,7 +119,13 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
         needed = large & same
         undetermined = large & ~same & ~kept
     return ModelTerms(
-        outside, needed & ~kept, needed, undetermined, predicted, term_sizes(model, model.coef_)
+        never,
+        kept & never,
+        needed & ~kept,
+        needed,
+        undetermined,
+        predicted,
+        term_sizes(model, model.coef_),
     )
 
 
@@ -206,7 +214,6 @@ def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQ
     from scipy.stats import norm
 
     terms = model_terms(model, estimate, st)
-    never = ~np.any(structure(model) != 0, axis=2)  # (5, F): no roller model has these
     stats = model.statistics_
     identity = st.library != "symmetric"
     problems = [Problem.of(g, stats, identity=identity) for g in model.groups_]
@@ -216,7 +223,7 @@ def refine_support(model: MQRSindy, estimate: Estimate, st: SindySettings) -> MQ
     def on_trial(coef: FloatArray) -> tuple[BoolArray, BoolArray, float]:
         """The terms ``coef`` proposes and doubts (5, F), and the critical |t| over them."""
         kept = coef != 0
-        proposed, doubted = terms.needed & ~kept, never & kept
+        proposed, doubted = terms.needed & ~kept, terms.never & kept
         n = int(proposed.sum() + doubted.sum())
         return proposed, doubted, float(norm.ppf(1 - st.refine_alpha / (2 * max(n, 1))))
 
