@@ -47,6 +47,8 @@ Q = {
 }
 SERIAL = SweepSettings(serial=True, figure=False)
 N_Q = 4  # the points of Q
+#: An address where no scheduler listens (the discard port).
+SILENT = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
 
 
 def toml(grid: dict, path: Path) -> Path:
@@ -86,6 +88,23 @@ def clean(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
+def silent_scheduler(monkeypatch) -> SweepSettings:
+    """Settings whose scheduler never answers, as Dask's Client reports it, without the network.
+
+    A real Client starts an event-loop thread that a loaded machine may not schedule within
+    distributed's own 10 s; the tests of what the store keeps should not depend on that.
+    ``test_a_new_sweep_whose_scheduler_does_not_answer_leaves_nothing`` uses the real one.
+    """
+    import distributed
+
+    def no_answer(address, timeout=None, **_):
+        raise OSError(f"Timed out trying to connect to {address} after {timeout}")
+
+    monkeypatch.setattr(distributed, "Client", no_answer)
+    return SILENT
+
+
+@pytest.fixture
 def finished(tmp_path, clean) -> Path:
     """A finished sweep of Q that a test may damage (a copy of ``clean``)."""
     out = tmp_path / "S"
@@ -116,11 +135,12 @@ def interrupt_after(monkeypatch, n: int) -> None:
 # 1. --force replaces only on success, and only what this tool wrote ----------------------
 
 
-def test_force_with_a_scheduler_that_does_not_answer_keeps_the_finished_sweep(finished):
+def test_force_with_a_scheduler_that_does_not_answer_keeps_the_finished_sweep(
+    finished, silent_scheduler
+):
     before = snapshot(finished.parent)
-    settings = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
     with pytest.raises(InputError, match="cannot connect to the Dask scheduler"):
-        run_sweep(grid_from_mapping({**Q, "seed": 6}), finished, settings, force=True)
+        run_sweep(grid_from_mapping({**Q, "seed": 6}), finished, silent_scheduler, force=True)
     assert snapshot(finished.parent) == before  # no staging left beside it either
 
 
@@ -567,9 +587,8 @@ def test_a_failed_new_sweep_leaves_nothing(changes, expected, tmp_path, capsys):
 
 
 def test_a_new_sweep_whose_scheduler_does_not_answer_leaves_nothing(tmp_path):
-    settings = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
     with pytest.raises(InputError, match="cannot connect"):
-        run_sweep(grid_from_mapping(Q), tmp_path / "S", settings)
+        run_sweep(grid_from_mapping(Q), tmp_path / "S", SILENT)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -620,25 +639,25 @@ def test_a_failed_resume_keeps_the_earlier_points_as_they_were(tmp_path, monkeyp
     same_as_clean(out, clean)
 
 
-def test_a_resume_whose_scheduler_does_not_answer_keeps_what_it_had(tmp_path, monkeypatch):
+def test_a_resume_whose_scheduler_does_not_answer_keeps_what_it_had(
+    tmp_path, monkeypatch, silent_scheduler
+):
     out = tmp_path / "S"
     interrupt_after(monkeypatch, 1)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(grid_from_mapping(Q), out, SERIAL)
     before = {k: v[0] for k, v in snapshot(out).items()}
-    settings = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
     with pytest.raises(InputError, match="cannot connect"):
-        run_sweep(grid_from_mapping(Q), out, settings)
+        run_sweep(grid_from_mapping(Q), out, silent_scheduler)
     assert {k: v[0] for k, v in snapshot(out).items()} == before
 
 
-def test_a_failed_repair_leaves_the_sweep_byte_for_byte(finished):
+def test_a_failed_repair_leaves_the_sweep_byte_for_byte(finished, silent_scheduler):
     """A finished sweep with a damaged partition, resumed on a scheduler that does not answer."""
     flip_byte(finished / "points" / "point-000001.parquet", 500)
     before = {p: p.read_bytes() for p in finished.rglob("*") if p.is_file()}
-    settings = SweepSettings(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
     with pytest.warns(PartitionWarning), pytest.raises(InputError, match="cannot connect"):
-        run_sweep(grid_from_mapping(Q), finished, settings)
+        run_sweep(grid_from_mapping(Q), finished, silent_scheduler)
     assert {p: p.read_bytes() for p in finished.rglob("*") if p.is_file()} == before
 
 
