@@ -98,5 +98,7 @@ def few_resamples(monkeypatch: pytest.MonkeyPatch) -> None:
     import mqr_discover.cli._sindy as command
     from mqr_discover.sindy._settings import SindySettings
 
-    few = functools.partial(SindySettings, n_bootstrap=FEW_RESAMPLES)
+    few = functools.partial(
+        SindySettings, n_bootstrap=FEW_RESAMPLES, n_bootstrap_estimate=FEW_RESAMPLES
+    )
     monkeypatch.setattr(command, "SindySettings", few)

@@ -21,7 +21,9 @@ from mqr_discover.sindy._settings import SindySettings
 @pytest.mark.filterwarnings("error")  # the strong fit on clean data warns about nothing
 def test_moment_and_velocity_equations_are_recovered_from_small_noise_free_data(small_trajectories):
     z, t = small_trajectories
-    st = SindySettings(formulation="strong", n_bootstrap=FEW_RESAMPLES)
+    st = SindySettings(
+        formulation="strong", n_bootstrap=FEW_RESAMPLES, n_bootstrap_estimate=FEW_RESAMPLES
+    )
     model = MQRSindy(st, random_state=0).fit(z, t)
     truth = truth_rows(model)
     assert model.differentiation_ == "finite_difference"
@@ -49,6 +51,7 @@ def test_noisy_data_switch_to_smoothing_and_still_find_the_moment_equations(smal
         cv_folds=3,
         formulation="strong",
         n_bootstrap=FEW_RESAMPLES,
+        n_bootstrap_estimate=FEW_RESAMPLES,
     )
     model = MQRSindy(quick, random_state=0).fit(noisy, t)
     assert model.differentiation_ == "savgol"

@@ -24,7 +24,7 @@ from reference_model import InputError, RollerParameters
 
 UNEQUAL = {"mu_r": 3e13, "mu_perp": 8e13, "mu_t": 4e13}
 #: The fits here are about the inputs, the claim and the warnings, not about the bootstrap.
-FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
+FEW = SindySettings(n_bootstrap=FEW_RESAMPLES, n_bootstrap_estimate=FEW_RESAMPLES)
 
 
 #: What a minimal manifest leaves out (docs/file-format.md): the design and the summaries.

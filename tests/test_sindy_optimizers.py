@@ -22,7 +22,9 @@ def _rel(model: MQRSindy, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> float:
 @pytest.mark.filterwarnings("error")  # pysindy's expected AxesWarning is filtered by the fit
 def test_weak_form_recovers_every_equation_from_noise_free_data(small_trajectories):
     z, t = small_trajectories
-    st = SindySettings(formulation="weak", n_bootstrap=FEW_RESAMPLES)
+    st = SindySettings(
+        formulation="weak", n_bootstrap=FEW_RESAMPLES, n_bootstrap_estimate=FEW_RESAMPLES
+    )
     model = MQRSindy(st, random_state=0).fit(z, t)
     assert model.differentiation_ == "weak"
     truth = truth_rows(model)

@@ -37,7 +37,7 @@ from mqr_discover.sindy._truth import true_equations
 from reference_model import RollerParameters
 
 UNEQUAL = {"mu_r": 3e13, "mu_perp": 8e13, "mu_t": 4e13}
-FEW = SindySettings(n_bootstrap=FEW_RESAMPLES)
+FEW = SindySettings(n_bootstrap=FEW_RESAMPLES, n_bootstrap_estimate=FEW_RESAMPLES)
 
 
 # -- the noise correction ------------------------------------------------------------------
@@ -196,6 +196,45 @@ def test_coefficients_that_hold_no_finite_mobility_give_nan_not_an_exit(fitted):
     recovered = fit_mobilities(predicted_cross(model.coef_, gram, stats.col_scale), *args)
     assert np.allclose(recovered, list(UNEQUAL.values()), rtol=1e-4)
     assert np.allclose(fit_mobilities(stats.cross.sum(0), *args), recovered, rtol=1e-4)
+
+
+def test_a_resample_of_the_mobilities_is_the_fit_to_its_summed_statistics(fitted):
+    """The intervals' resamples sum each trajectory's projected normal equations; a second
+    route sums the full statistics with the same weights and fits them (``fit_mobilities``).
+    More resamples than the support's begin with the support's, and are drawn the same way
+    again."""
+    from mqr_discover.sindy._estimate import _projected, _resampled, _solve
+
+    model = fitted.model
+    stats = model.statistics_
+    basis, radius = structure(model), fitted.estimated.radius_m
+    proj = _projected(stats, basis)
+    weights = np.random.default_rng(7).integers(0, 3, size=(3, model.n_trajectories_))
+    for w in weights.astype(np.float64):
+        summed = fit_mobilities(
+            np.einsum("k,kfe->fe", w, stats.cross),
+            np.einsum("k,kfg->fg", w, stats.gram),
+            w @ stats.squares,
+            basis,
+            stats.col_scale,
+            radius,
+        )
+        assert np.allclose(_solve(*_resampled(w, proj, stats.squares), radius), summed, rtol=1e-8)
+    many = copy_with_settings(fitted.model, n_bootstrap_estimate=40)
+    est = estimate_mobilities(many, radius)
+    assert est.n_bootstrap == 40 and len(est.resamples) == 40
+    assert np.array_equal(estimate_mobilities(many, radius).resamples, est.resamples)
+    assert np.array_equal(est.resamples[:FEW_RESAMPLES], fitted.estimated.resamples)
+
+
+def copy_with_settings(model, **changes):
+    """A copy of a fitted model whose settings differ by ``changes``."""
+    import copy
+    import dataclasses
+
+    out = copy.copy(model)
+    out.settings = dataclasses.replace(model.settings, **changes)
+    return out
 
 
 def test_the_mobilities_do_not_read_a_small_term_left_out_as_a_zero(fitted):

@@ -9,8 +9,9 @@ candidate in the metric of their Gram matrix. So the estimate does not depend on
 support: a small true term left out (μ_⊥ − μ_r near equal mobilities) is not read as a
 measured zero. With noise in the states (weak form), the statistics are corrected for the
 bias it puts into the candidate terms (errors in variables: :mod:`._noise`). Intervals: the
-same fit on each bootstrap resample of the trajectories (percentiles); the noise being
-independent between trajectories, its spread is in theirs once its bias is removed.
+same fit on each of ``n_bootstrap_estimate`` bootstrap resamples of the trajectories
+(percentiles; the support's resamples and more, each a sum of per-trajectory statistics); the
+noise being independent between trajectories, its spread is in theirs once its bias is removed.
 
 **Check.** Each claimed mobility is compared with its estimate: outside the estimated 95 %
 interval (noise included, widened by ``check_rtol`` for the quadrature's own error), the claim
@@ -35,7 +36,7 @@ from reference_model import DEFAULT_MOBILITY, RollerParameters
 
 from ._library import STATE
 from ._model import MQRSindy
-from ._regression import Statistics
+from ._regression import Statistics, resample_weights
 from ._settings import SindySettings
 from ._truth import STRUCTURE, scaled_constants, structure_matrix
 
@@ -88,9 +89,33 @@ def fit_mobilities(
     ndarray, shape (3,)
         NaN for a mobility that diverged (reached :data:`MOBILITY_BOUNDS`) or a failed fit.
     """
+    m, v = _normal_equations(cross, gram, squares, basis, scale)
+    return _solve(m, v, radius_m)
+
+
+def _projected(stats: Statistics, basis: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each trajectory's share of :func:`_normal_equations` before the division by the rates'
+    squares: ``S_eᵀ G_k S_e`` (K, 5, 5, 5) and ``S_eᵀ c_ke`` (K, 5, 5), over the equations e.
+    A resample's normal equations are then weighted sums of these (no F × F sum per resample)."""
+    s = basis * stats.col_scale[None, :, None]  # (5 equations, F, 5 constants)
+    gram = np.matmul(stats.gram[:, None], s[None])  # (K, 5, F, 5)
+    return np.matmul(s.transpose(0, 2, 1)[None], gram), np.einsum("efa,kfe->kea", s, stats.cross)
+
+
+def _resampled(
+    weights: FloatArray, proj: tuple[FloatArray, FloatArray], squares: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``M``, ``v`` of :func:`_normal_equations` for trajectories drawn ``weights`` (K,) times."""
+    q = weights @ squares
+    m = np.einsum("k,keab->eab", weights, proj[0])
+    v = np.einsum("k,kea->ea", weights, proj[1])
+    return np.einsum("eab,e->ab", m, 1 / q), np.einsum("ea,e->a", v, 1 / q)
+
+
+def _solve(m: FloatArray, v: FloatArray, radius_m: float) -> FloatArray:
+    """The mobilities of the normal equations ``M``, ``v`` (:func:`fit_mobilities`)."""
     from scipy.optimize import least_squares
 
-    m, v = _normal_equations(cross, gram, squares, basis, scale)
     w, u = np.linalg.eigh(0.5 * (m + m.T))
     w = np.clip(w, w.max() * 1e-14, None)
     root = (u * np.sqrt(w)) @ u.T
@@ -209,14 +234,19 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
     value = fit_mobilities(
         stats.cross.sum(0), stats.gram.sum(0), squares, basis, stats.col_scale, radius_m
     )
-    boots = []
-    for w in model.bootstrap_weights_:
-        cross = np.einsum("k,kfe->fe", w, stats.cross)
-        gram = np.einsum("k,kfg->fg", w, stats.gram)
-        boots.append(
-            fit_mobilities(cross, gram, w @ stats.squares, basis, stats.col_scale, radius_m)
-        )
-    b = np.array(boots)
+    st = model.settings or SindySettings()
+    more = resample_weights(
+        model.n_trajectories_,
+        st.n_bootstrap_estimate - len(model.bootstrap_weights_),
+        np.random.default_rng(model.estimate_seed_),
+    )
+    proj = _projected(stats, basis)
+    b = np.array(
+        [
+            _solve(*_resampled(w, proj, stats.squares), radius_m)
+            for w in (*model.bootstrap_weights_, *more)
+        ]
+    )
     finite = np.all(np.isfinite(b), axis=1)
     n_boot = int(finite.sum())
     if n_boot < len(b):
@@ -245,6 +275,14 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
         warnings=notes,
         resamples=b[finite],
     )
+
+
+def resampled_coefficients(model: MQRSindy, estimate: Estimate) -> FloatArray:
+    """The roller model over the model's monomials at each resample's mobilities, shape
+    (n_bootstrap, 5, F) (:func:`claimed_coefficients` of each; empty without resamples)."""
+    mu = estimate.resamples if estimate.resamples is not None else np.zeros((0, 3))
+    kappa = np.array([_constants(np.log(m), estimate.radius_m) for m in mu]).reshape(-1, 5)
+    return np.einsum("efc,bc->bef", structure(model), kappa)
 
 
 def claimed_coefficients(model: MQRSindy, params: RollerParameters) -> FloatArray:

@@ -155,6 +155,8 @@ class MQRSindy:
     bootstrap_coef_ : ndarray, shape (n_bootstrap, 5, n_features)
     bootstrap_weights_ : ndarray, shape (n_bootstrap, n_trajectories)
         How often each trajectory was drawn in each resample.
+    estimate_seed_ : numpy.random.SeedSequence
+        Seeds the further resamples of the mobilities' intervals (``n_bootstrap_estimate``).
     fold_coef_ : ndarray, shape (n_folds, 5, n_features)
         Fits without each cross-validation fold, at the selected thresholds.
     folds_ : list of ndarray of int
@@ -262,7 +264,10 @@ class MQRSindy:
             self.differentiation_, rows_x, rows_y = strong_rows(z, t, st, self.noise_estimate_)
             thetas = [np.asarray(th).view(np.ndarray) for th in library.transform(rows_x)]
         stats = raw = Statistics.of(thetas, rows_y, keep_cols)
-        cv_seed, boot_seed = np.random.SeedSequence(_entropy(self.random_state)).spawn(2)
+        # spawn(3) keeps the first two children of spawn(2): fits made before are unchanged
+        cv_seed, boot_seed, self.estimate_seed_ = np.random.SeedSequence(
+            _entropy(self.random_state)
+        ).spawn(3)
         sigma = (
             measurable_noise(z, t, self.noise_estimate_ * self.state_scale_)
             if noise_std is None

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from reference_model import RollerParameters
 
-from ._estimate import Estimate, claimed_coefficients, structure
+from ._estimate import Estimate, claimed_coefficients, resampled_coefficients, structure
 from ._library import STATE
 from ._model import MQRSindy
 from ._regression import Problem, constraint_basis, psd
@@ -107,14 +107,10 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
         # needed: above a quarter of the smallest threshold, and of one sign at the mobilities
         # of nearly every resample (a term that vanishes at equal mobilities is not needed)
         same = np.ones_like(kept)
-        if estimate.resamples is not None and len(estimate.resamples) >= 2:
-            agree = np.zeros(coef.shape)
-            for mu_b in estimate.resamples:
-                p_b = RollerParameters(
-                    radius_m=estimate.radius_m, mu_r=mu_b[0], mu_perp=mu_b[1], mu_t=mu_b[2]
-                )
-                agree += np.sign(claimed_coefficients(model, p_b)) == np.sign(coef)
-            same = agree >= 0.975 * len(estimate.resamples)
+        resampled = resampled_coefficients(model, estimate)
+        if len(resampled) >= 2:
+            agree = np.sum(np.sign(resampled) == np.sign(coef), axis=0)
+            same = agree >= 0.975 * len(resampled)
         large = predicted >= 0.25 * min(st.thresholds)
         needed = large & same
         undetermined = large & ~same & ~kept

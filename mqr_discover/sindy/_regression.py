@@ -474,6 +474,15 @@ def folds_by_trajectory(n: int, n_folds: int, rng: np.random.Generator) -> list[
     return list(np.array_split(rng.permutation(n), min(n_folds, n)))
 
 
+def resample_weights(k: int, n: int, rng: np.random.Generator) -> FloatArray:
+    """How often each of ``k`` trajectories is drawn in each of ``n`` resamples with
+    replacement, shape (n, k)."""
+    out = np.zeros((n, k))
+    for row in out:
+        row[:] = np.bincount(rng.integers(0, k, size=k), minlength=k)
+    return out
+
+
 def bootstrap_fits(
     problems: Sequence[Problem],
     lams: FloatArray,
@@ -493,9 +502,7 @@ def bootstrap_fits(
     """
     k = len(problems[0].counts)
     n_feat = problems[0].group.maps.shape[1]
-    weights = np.stack(
-        [np.bincount(rng.integers(0, k, size=k), minlength=k) for _ in range(st.n_bootstrap)]
-    ).astype(np.float64)
+    weights = resample_weights(k, st.n_bootstrap, rng)
     fits = np.zeros((st.n_bootstrap, len(STATE), n_feat))
     for b, w in enumerate(weights):
         for prob, c in zip(problems, chosen, strict=True):

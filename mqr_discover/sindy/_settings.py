@@ -77,8 +77,13 @@ class SindySettings:
         Relaxation ``nu`` of SR3 (on the problem normalised to a unit-diagonal Gram matrix).
     n_bootstrap : int
         Resamples of the trajectories (with replacement) refitted at the selected thresholds:
-        each term's inclusion probability, the intervals of the estimated mobilities, and the
-        ``ensemble`` optimizer.
+        each term's inclusion probability, the support's stability, and the ``ensemble``
+        optimizer.
+    n_bootstrap_estimate : int
+        Resamples of the trajectories for the mobilities' 95 % percentile intervals, the
+        ``n_bootstrap`` of the support among them: the mobilities are refitted to each
+        resample's summed statistics, with no sparse regression, so that many are cheap
+        (from 100, each 2.5 % tail rests on two or three resamples).
     ensemble_inclusion : float
         Inclusion probability a term needs to be kept by ``ensemble``, in (0, 1].
     weak_subdomains : int
@@ -149,6 +154,7 @@ class SindySettings:
     formulation: Formulation = "weak"
     sr3_nu: float = 1.0
     n_bootstrap: int = 100
+    n_bootstrap_estimate: int = 1000
     ensemble_inclusion: float = 0.5
     weak_subdomains: int = 100
     weak_half_width_samples: int = 10
@@ -198,6 +204,10 @@ class SindySettings:
         need(self.formulation in FORMULATIONS, f"unknown formulation {self.formulation!r}")
         need(self.sr3_nu > 0, "sr3_nu must be > 0")
         need(self.n_bootstrap >= 2, "n_bootstrap must be >= 2")
+        need(
+            self.n_bootstrap_estimate >= self.n_bootstrap,
+            "n_bootstrap_estimate must be >= n_bootstrap (the support's resamples are among them)",
+        )
         need(0 < self.ensemble_inclusion <= 1, "ensemble_inclusion must be in (0, 1]")
         need(
             self.weak_subdomains >= 1 and self.weak_p >= 1,
