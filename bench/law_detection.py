@@ -189,6 +189,7 @@ def _one(args, truth, freqs, size, noise, fps, seed, root):  # type: ignore[no-u
         "false": bool(set(res.selected) - want),
         "ratio_error": {k: res.ratios[k]["value"] / v - 1 for k, v in ratios.items()},
         "ratio_covers": {k: _covers(res.ratios[k]["interval"], v) for k, v in ratios.items()},
+        "ratio_interval": {k: res.ratios[k]["interval"] for k in ratios},
         "alignment": res.terms["alignment"].coefficient,
         "alignment_interval": [res.terms["alignment"].low, res.terms["alignment"].high],
         "chi2_per_dof": res.chi2_per_dof["selected"]["chi2_per_dof"],

@@ -407,14 +407,14 @@ def _linear_problem(rng: np.random.Generator, beta: np.ndarray, n_traj: int, sig
 
 
 def test_the_wald_standard_errors_match_the_spread_of_the_estimates_over_replicates():
-    from mqr_discover.sindy._refine import _wald_fit
+    from mqr_discover.sindy._refine import _Trial
 
     rng = np.random.default_rng(5)
     beta, n_rep, n_traj = np.array([1.0, -0.5, 0.2]), 300, 40
     estimates, ses = [], []
     for _ in range(n_rep):
         prob = _linear_problem(rng, beta, n_traj, sigma=0.7)
-        p, se = _wald_fit(prob, np.eye(3), np.ones(3, dtype=bool), np.ones(n_traj))
+        p, se = _Trial(prob, np.eye(3), np.ones(n_traj), np.eye(3)).fit()
         estimates.append(p)
         ses.append(se)
     spread = np.std(estimates, axis=0, ddof=1)
@@ -422,6 +422,32 @@ def test_the_wald_standard_errors_match_the_spread_of_the_estimates_over_replica
     # the mean sandwich estimate over 40 trajectories is a few per cent low at most
     assert np.allclose(np.mean(ses, axis=0), spread, rtol=0.15), (np.mean(ses, axis=0), spread)
     assert np.allclose(np.mean(estimates, axis=0), beta, atol=4 * spread.max() / np.sqrt(n_rep))
+
+
+def test_terms_dropped_one_by_one_give_the_fit_made_afresh_on_what_is_left():
+    """The trial drops terms in the coordinates projected once; a second route builds the
+    constraint basis of the final support from scratch (an SVD of every row held at zero)."""
+    from mqr_discover.sindy._refine import _Trial
+    from mqr_discover.sindy._regression import constraint_basis
+
+    rng = np.random.default_rng(11)
+    n_par, n_traj = 12, 30
+    beta = rng.standard_normal(n_par) * (rng.random(n_par) < 0.5)
+    prob = _linear_problem(rng, beta, n_traj, sigma=0.5)
+    rows = rng.standard_normal((20, n_par)) * (rng.random((20, n_par)) < 0.3)
+    rows[3] = rows[1] + rows[2]  # dependent on two others: dropping it holds nothing more
+    weights = rng.multinomial(n_traj, np.full(n_traj, 1 / n_traj)).astype(np.float64)
+    fits = _Trial(prob, rows, weights, np.eye(n_par))
+    for term in (1, 2, 3, 7, 12):
+        fits.drop(term)
+    p, se = fits.fit()
+    held = rows[[1, 2, 3, 7, 12]]
+    fresh = _Trial(prob, rows, weights, constraint_basis(held, n_par))
+    assert fits.reduced.shape[1] == fresh.basis.shape[1] == n_par - np.linalg.matrix_rank(held)
+    p_fresh, se_fresh = fresh.fit()
+    assert np.allclose(p, p_fresh, rtol=1e-9, atol=1e-12)
+    assert np.allclose(se, se_fresh, rtol=1e-8, atol=1e-12)
+    assert np.allclose(held @ p, 0.0, atol=1e-12)
 
 
 def test_a_proposed_term_is_kept_when_the_data_determine_it_and_dropped_when_absent():

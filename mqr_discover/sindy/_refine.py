@@ -125,36 +125,59 @@ def model_terms(model: MQRSindy, estimate: Estimate, st: SindySettings) -> Model
     )
 
 
-def _wald_fit(
-    prob: Problem, rows: FloatArray, support: BoolArray, weights: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Least squares of ``prob`` on ``support`` (terms ``rows @ p``, the others held at 0) over
-    the trajectories weighted by ``weights`` (K,), and each term's standard error from the
-    sandwich covariance over trajectories (small-sample factor n / (n - d)).
+class _Trial:
+    """One group's regression over the trajectories drawn ``weights`` (K,) times, in the
+    coordinates of an orthonormal basis ``basis`` (P, d₀) of the parameters the terms on trial
+    may take: each trajectory's Gram matrix and products with the rates are projected once, so
+    that each term dropped costs O(K d₀²), not O(K P²) (at 50 ms sampling a trial drops about a
+    hundred terms, on each of a hundred resamples).
 
-    Returns
-    -------
-    p : ndarray, shape (P,)
-        Scaled parameters.
-    se : ndarray, shape (n_terms,)
-        Standard errors of ``rows @ p``.
+    The current support's parameters are ``basis @ reduced``, ``reduced`` (d₀, d) orthonormal.
     """
-    live = np.any(rows != 0, axis=1)
-    gram = psd(np.einsum("k,kpq->pq", weights, prob.gram))
-    b = weights @ prob.cross
-    basis = constraint_basis(rows[live & ~support], len(b))
-    if basis.shape[1] == 0:
-        return np.zeros(len(b)), np.zeros(len(rows))
-    h = basis.T @ gram @ basis
-    h_inv = np.linalg.pinv(h)
-    p = basis @ (h_inv @ (basis.T @ b))
-    scores = (np.einsum("kpq,q->kp", prob.gram, p) - prob.cross) @ basis  # (K, d)
-    meat = np.einsum("k,ki,kj->ij", weights, scores, scores)
-    n, d = int(np.count_nonzero(weights)), basis.shape[1]
-    cov = h_inv @ meat @ h_inv * (n / max(n - d, 1))
-    r = rows @ basis
-    se = np.sqrt(np.maximum(np.einsum("ti,ij,tj->t", r, cov, r), 0.0))
-    return p, se
+
+    def __init__(self, prob: Problem, rows: FloatArray, weights: FloatArray, basis: FloatArray):
+        used = np.flatnonzero(weights > 0)
+        self.n = len(used)
+        self.weights = weights[used]
+        self.basis = basis
+        self.rows = rows @ basis  # (terms, d₀)
+        # the noise-corrected sum made semi-definite before the projection, as the fits do
+        self.gram = basis.T @ psd(np.einsum("k,kpq->pq", weights, prob.gram)) @ basis
+        self.cross = (weights @ prob.cross) @ basis
+        self.grams = basis.T @ (prob.gram[used] @ basis)  # (k, d₀, d₀)
+        self.crosses = prob.cross[used] @ basis  # (k, d₀)
+        self.reduced = np.eye(basis.shape[1])
+
+    def fit(self) -> tuple[FloatArray, FloatArray]:
+        """Least squares on the current support, and each term's standard error from the
+        sandwich covariance over trajectories (small-sample factor n / (n - d)).
+
+        Returns
+        -------
+        p : ndarray, shape (P,)
+            Scaled parameters.
+        se : ndarray, shape (n_terms,)
+            Standard errors of ``rows @ p``.
+        """
+        m = self.reduced
+        d = m.shape[1]
+        if d == 0:
+            return np.zeros(len(self.basis)), np.zeros(len(self.rows))
+        h_inv = np.linalg.pinv(m.T @ self.gram @ m)
+        x = m @ (h_inv @ (m.T @ self.cross))  # (d₀,)
+        scores = (self.grams @ x - self.crosses) @ m  # (k, d)
+        meat = (scores * self.weights[:, None]).T @ scores
+        cov = h_inv @ meat @ h_inv * (self.n / max(self.n - d, 1))
+        r = self.rows @ m
+        se = np.sqrt(np.maximum(np.sum((r @ cov) * r, axis=1), 0.0))
+        return self.basis @ x, se
+
+    def drop(self, term: int) -> None:
+        """Hold ``rows[term] @ p`` at zero from now on (a dimension less, unless the term
+        already is: its row then lies in the span of those held)."""
+        row = self.rows[term] @ self.reduced
+        if float(np.linalg.norm(row)) > 1e-10 * float(np.linalg.norm(self.rows[term])):
+            self.reduced = self.reduced @ constraint_basis(row[None], len(row))
 
 
 def trial(
@@ -168,7 +191,7 @@ def trial(
     """Put terms of one group on trial (all masks over the group's flattened (equation,
     monomial) terms): add the ``proposed`` terms to the support ``kept``, then drop the least
     significant term on trial (proposed, or ``doubted`` among ``kept``) until every one left
-    has ``|t| >= critical``.
+    has ``|t| >= critical`` (a Wald test by trajectory: :class:`_Trial`).
 
     Returns
     -------
@@ -182,14 +205,16 @@ def trial(
     support = kept | (proposed & live)
     on_trial = (proposed & live & ~kept) | (doubted & kept)
     at_drop = np.full(len(rows), np.nan)
+    fits = _Trial(prob, rows, weights, constraint_basis(rows[live & ~support], len(rows[0])))
     while True:
-        p, se = _wald_fit(prob, rows, support, weights)
+        p, se = fits.fit()
         t = np.abs(rows @ p) / np.where(se > 0, se, np.inf)
         worst = int(np.argmin(np.where(on_trial, t, np.inf)))
         if not on_trial.any() or t[worst] >= critical:
             break
         at_drop[worst] = t[worst]
         support[worst] = on_trial[worst] = False
+        fits.drop(worst)
     if np.array_equal(support, kept):
         return None
     return p, support, np.where(np.isnan(at_drop), t, at_drop)
