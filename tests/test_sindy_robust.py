@@ -211,20 +211,57 @@ def test_a_resample_of_the_mobilities_is_the_fit_to_its_summed_statistics(fitted
     proj = _projected(stats, basis)
     weights = np.random.default_rng(7).integers(0, 3, size=(3, model.n_trajectories_))
     for w in weights.astype(np.float64):
-        summed = fit_mobilities(
-            np.einsum("k,kfe->fe", w, stats.cross),
-            np.einsum("k,kfg->fg", w, stats.gram),
-            w @ stats.squares,
-            basis,
-            stats.col_scale,
-            radius,
-        )
+        summed = weighted_mobilities(model, w, radius)
         assert np.allclose(_solve(*_resampled(w, proj, stats.squares), radius), summed, rtol=1e-8)
     many = copy_with_settings(fitted.model, n_bootstrap_estimate=40)
     est = estimate_mobilities(many, radius)
     assert est.n_bootstrap == 40 and len(est.resamples) == 40
     assert np.array_equal(estimate_mobilities(many, radius).resamples, est.resamples)
     assert np.array_equal(est.resamples[:FEW_RESAMPLES], fitted.estimated.resamples)
+
+
+def test_the_effective_trajectories_count_those_that_carry_the_estimate(fitted):
+    """Satterthwaite's (Σu²)²/Σu⁴ of the jackknife influences: against the jackknife made
+    by ``fit_mobilities`` on the weighted full statistics, and a planted trajectory whose
+    statistics are 1e4 times the others', which then carries each mobility alone."""
+    from mqr_discover.sindy._estimate import _projected, _stretched, effective_trajectories
+
+    model = fitted.model
+    stats = model.statistics_
+    basis, radius, k = structure(model), fitted.estimated.radius_m, model.n_trajectories_
+    proj = _projected(stats, basis)
+    nu = effective_trajectories(proj, stats.squares, radius)
+    jack = []
+    for i in range(k):
+        w = np.ones(k)
+        w[i] = 0.0
+        jack.append(weighted_mobilities(model, w, radius))
+    u = np.log(jack).mean(0) - np.log(jack)
+    assert np.allclose(nu, (u**2).sum(0) ** 2 / (u**4).sum(0), rtol=1e-5)
+    assert np.all((nu >= 1) & (nu <= k))
+    scale = np.ones(k)
+    scale[0] = 1e4
+    planted = (proj[0] * scale[:, None, None, None], proj[1] * scale[:, None, None])
+    assert np.all(effective_trajectories(planted, stats.squares * scale[:, None], radius) < 1.5)
+    value, lo, hi = np.ones(3), np.full(3, 0.9), np.full(3, 1.2)
+    same = _stretched(value, lo, hi, np.full(3, np.inf))
+    assert np.allclose(same, (lo, hi))
+    five = _stretched(value, lo, hi, np.full(3, 5.0))  # t_5 / z = 2.5706 / 1.9600
+    assert np.allclose(np.log(five[0]), np.log(0.9) * 2.5706 / 1.9600, rtol=1e-4)
+    assert np.allclose(np.log(five[1]), np.log(1.2) * 2.5706 / 1.9600, rtol=1e-4)
+
+
+def weighted_mobilities(model, weights, radius):
+    """``fit_mobilities`` of the full statistics summed with ``weights`` (K,) per trajectory."""
+    stats = model.statistics_
+    return fit_mobilities(
+        np.einsum("k,kfe->fe", weights, stats.cross),
+        np.einsum("k,kfg->fg", weights, stats.gram),
+        weights @ stats.squares,
+        structure(model),
+        stats.col_scale,
+        radius,
+    )
 
 
 def copy_with_settings(model, **changes):

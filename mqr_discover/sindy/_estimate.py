@@ -172,6 +172,9 @@ class Estimate:
         Parts of the estimate that diverged or could not be formed.
     resamples : ndarray, shape (n_bootstrap, 3), or None
         μ_r, μ_⊥, μ̃_t of each bootstrap resample that gave finite ones.
+    effective_trajectories : dict of str to float
+        The trajectories each mobility's spread rests on (:func:`effective_trajectories`); its
+        interval is stretched by Student's t at that many degrees of freedom.
     """
 
     value: dict[str, float]
@@ -181,6 +184,7 @@ class Estimate:
     noise_corrected: bool = False
     warnings: list[str] = field(default_factory=list)
     resamples: FloatArray | None = None
+    effective_trajectories: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         corrected = (
@@ -193,6 +197,7 @@ class Estimate:
                 "value": self.value[name],
                 "interval_95": list(self.interval[name]),
                 "unit": UNIT,
+                "effective_trajectories": self.effective_trajectories.get(name, math.inf),
             }
             for name in MOBILITY_NAMES
         }
@@ -200,7 +205,8 @@ class Estimate:
         out["method"] = (
             "the roller model's structure fitted by least squares to the data's rates (not "
             f"to the sparse support){corrected}; intervals: percentiles over "
-            f"{self.n_bootstrap} bootstrap resamples of the trajectories"
+            f"{self.n_bootstrap} bootstrap resamples of the trajectories, stretched about the "
+            "estimate (log scale) by Student's t at the effective number of trajectories"
         )
         out["noise_corrected"] = self.noise_corrected
         out["warnings"] = list(self.warnings)
@@ -212,6 +218,41 @@ def structure(model: MQRSindy) -> FloatArray:
     whole tensor library, reduced onto the kept monomials by the data's input relations."""
     full = structure_matrix(model.full_feature_names_)
     return np.einsum("kf,efc->ekc", model.reduction_, full)
+
+
+def effective_trajectories(
+    proj: tuple[FloatArray, FloatArray], squares: FloatArray, radius_m: float
+) -> FloatArray:
+    """How many trajectories each mobility's spread rests on, shape (3,): ``(Σ u²)² / Σ u⁴``
+    of the trajectories' jackknife influences ``u`` on ``log μ`` (Satterthwaite's effective
+    degrees of freedom of a variance that is a sum over independent trajectories). K for equal
+    influences; few where a few trajectories carry the estimate. Infinite where no trajectory
+    moves it (exact data)."""
+
+    def without(i: int) -> FloatArray:
+        w = np.ones(len(squares))
+        w[i] = 0.0
+        return _solve(*_resampled(w, proj, squares), radius_m)
+
+    jack = np.log(np.array([without(i) for i in range(len(squares))]))
+    u = np.nanmean(jack, axis=0) - jack
+    u = np.where(np.isfinite(u), u, 0.0)
+    fourth = np.sum(u**4, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(fourth > 0, np.sum(u**2, axis=0) ** 2 / fourth, np.inf)
+
+
+def _stretched(
+    value: FloatArray, lo: FloatArray, hi: FloatArray, nu: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Percentile bounds moved away from ``value`` (on log μ) by ``t_ν / z``, the 97.5 %
+    quantiles of Student's t with ν effective trajectories and of the normal: a spread that
+    rests on few trajectories is itself uncertain."""
+    from scipy.stats import norm, t
+
+    factor = np.where(np.isfinite(nu), t.ppf(0.975, np.maximum(nu, 1.0)) / norm.ppf(0.975), 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return value * (lo / value) ** factor, value * (hi / value) ** factor
 
 
 def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) -> Estimate:
@@ -260,8 +301,10 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
                 f"{name} diverged (no finite mobility fits the data's rates): "
                 "reported as null; the equations and the other mobilities stand"
             )
+    nu = effective_trajectories(proj, stats.squares, radius_m)
     if n_boot >= 2:
         lo, hi = np.percentile(b[finite], [2.5, 97.5], axis=0)
+        lo, hi = _stretched(value, lo, hi, nu)
         lo, hi = np.minimum(lo, value * (1 - rtol)), np.maximum(hi, value * (1 + rtol))
     else:
         lo = hi = np.full(3, np.nan)
@@ -273,6 +316,7 @@ def estimate_mobilities(model: MQRSindy, radius_m: float, *, rtol: float = 0.0) 
         n_bootstrap=n_boot,
         noise_corrected=bool(getattr(model, "noise_corrected_", False)),
         warnings=notes,
+        effective_trajectories=dict(zip(MOBILITY_NAMES, nu.tolist(), strict=True)),
         resamples=b[finite],
     )
 

@@ -112,13 +112,17 @@ def _mobility_lines(fit: Any) -> list[str]:
     corrected = ", noise-corrected" if est.noise_corrected else ""
     lines = [
         f"mobilities, the roller model fitted to the rates [1/(N m s)]{corrected}, 95 % bootstrap "
-        f"intervals ({est.n_bootstrap} resamples of the trajectories):"
+        f"intervals ({est.n_bootstrap} resamples of the trajectories, stretched by Student's t "
+        "at the effective number of trajectories, nu):"
     ]
     for name, label in (("mu_r", "mu_r   "), ("mu_perp", "mu_perp"), ("mu_t", "mu_t   ")):
         lo, hi = est.interval[name]
         value = est.value[name]
         shown = f"{value:.4g}" if np.isfinite(value) else "diverged"
         text = f"  {label} {shown}  [{lo:.4g}, {hi:.4g}]"
+        nu = est.effective_trajectories.get(name)
+        if nu is not None and np.isfinite(nu):
+            text += f"  nu {nu:.3g}"
         if claimed is not None:
             text += f"   claimed {claimed[name]:.4g}"
         lines.append(text)
