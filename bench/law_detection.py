@@ -22,6 +22,7 @@ run in pieces and ``--summarise`` prints the table of all of them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import tempfile
@@ -142,17 +143,20 @@ def main() -> None:
         mu_r=MU_R, mu_perp=MU_R * args.mu_perp_ratio, mu_t=MU_R * args.mu_t_ratio
     )
     freqs = tuple(float(f) for f in args.frequencies.split(","))
-    root = Path(args.out or tempfile.mkdtemp(prefix="law-detection-"))
     records = []
-    for size in (float(s) for s in args.sizes.split(",")):
-        for noise in (float(s) for s in args.noise_um.split(",")):
-            for fps in (float(s) for s in args.fps.split(",")):
-                for seed in range(args.first_seed, args.first_seed + args.seeds):
-                    records.append(_one(args, truth, freqs, size, noise, fps, seed, root))
-                    print(json.dumps(records[-1]), flush=True)
-                    if args.jsonl:
-                        with args.jsonl.open("a") as fh:
-                            fh.write(json.dumps(records[-1]) + "\n")
+    with contextlib.ExitStack() as stack:  # without --out, the tracks go when the run ends
+        root = Path(
+            args.out or stack.enter_context(tempfile.TemporaryDirectory(prefix="law-detection-"))
+        )
+        for size in (float(s) for s in args.sizes.split(",")):
+            for noise in (float(s) for s in args.noise_um.split(",")):
+                for fps in (float(s) for s in args.fps.split(",")):
+                    for seed in range(args.first_seed, args.first_seed + args.seeds):
+                        records.append(_one(args, truth, freqs, size, noise, fps, seed, root))
+                        print(json.dumps(records[-1]), flush=True)
+                        if args.jsonl:
+                            with args.jsonl.open("a") as fh:
+                                fh.write(json.dumps(records[-1]) + "\n")
     _table(records)
 
 
