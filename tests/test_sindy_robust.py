@@ -616,3 +616,29 @@ def test_a_term_left_out_whose_sign_the_resamples_do_not_agree_on_is_warned_abou
     tight = warning(0.001)
     assert tight is not None and "2 term(s) it needs at the estimated mobilities left out" in tight
     assert "may need" not in tight
+
+
+def test_a_candidate_whose_corrected_sum_of_squares_is_negative_scales_to_one_not_nan():
+    """The noise correction subtracts the noise's share from each candidate's sum of squares;
+    where the signal is below it the sum comes out negative, and its square root was NaN (a
+    LinAlgError exit at μ̃_t/μ_r = 1/40 and 10 % noise)."""
+    from mqr_discover.sindy._regression import Problem, Statistics
+    from mqr_discover.sindy._symmetry import Group
+
+    rng = np.random.default_rng(2)
+    n_traj, p = 6, 3
+    x = [rng.standard_normal((20, p)) for _ in range(n_traj)]
+    gram = np.stack([xi.T @ xi for xi in x])
+    gram[:, 2, 2] = -1.0  # over-corrected: no measurable signal left in candidate 2
+    stats = Statistics(
+        gram=gram,
+        cross=np.stack([np.tile(xi.T @ xi[:, 0], (5, 1)).T for xi in x]),
+        squares=np.ones((n_traj, 5)),
+        counts=np.full(n_traj, 20),
+        col_scale=np.ones(p),
+        full_gram=gram.sum(0),
+        full_scale=np.ones(p),
+    )
+    prob = Problem.of(Group((0,), np.eye(p)[None], ["a", "b", "c"]), stats, identity=True)
+    assert np.all(np.isfinite(prob.col_scale)) and prob.col_scale[2] == 1.0
+    assert np.all(np.isfinite(prob.gram))

@@ -232,7 +232,9 @@ class Problem:
         gram = np.stack(grams)
         counts = stats.counts * len(group.equations)
         n = counts.sum()
-        col = np.sqrt(np.diagonal(gram.sum(0)) / n)
+        # a noise-corrected sum of squares can come out negative where a candidate's signal is
+        # below the noise it is corrected for: that column carries nothing measurable
+        col = np.sqrt(np.maximum(np.diagonal(gram.sum(0)), 0.0) / n)
         col[col == 0] = 1.0
         ys = float(np.sqrt(np.sum(squares) / n)) or 1.0
         # The design is Θ P (non-identity) or the pre-scaled Θ / s (identity): the maps from
