@@ -642,3 +642,19 @@ def test_a_candidate_whose_corrected_sum_of_squares_is_negative_scales_to_one_no
     prob = Problem.of(Group((0,), np.eye(p)[None], ["a", "b", "c"]), stats, identity=True)
     assert np.all(np.isfinite(prob.col_scale)) and prob.col_scale[2] == 1.0
     assert np.all(np.isfinite(prob.gram))
+
+
+def test_parameters_the_noise_correction_leaves_unmeasured_are_warned_about(independent, fitted):
+    """Counted in the diagnostics (none on this data), and a warning when there are any."""
+    import copy
+
+    from mqr_discover.sindy._data import load_data
+    from mqr_discover.sindy._run import data_warnings
+
+    data = load_data(independent)
+    assert fitted.model.diagnostics_["n_unmeasured_parameters"] == 0
+    assert not any("not positive" in w for w in data_warnings(data, fitted.model, FEW))
+    model = copy.copy(fitted.model)
+    model.diagnostics_ = {**fitted.model.diagnostics_, "n_unmeasured_parameters": 3}
+    (line,) = [w for w in data_warnings(data, model, FEW) if "not positive" in w]
+    assert line.startswith("3 regression parameter(s)")

@@ -397,6 +397,14 @@ def data_warnings(data: SindyData, model: MQRSindy, st: SindySettings) -> list[s
             f"{st.max_condition_number:.3g}): noise in the rates can be amplified that much in "
             "the coefficients; add rollers, field magnitudes or frequencies"
         )
+    unmeasured = model.diagnostics_.get("n_unmeasured_parameters", 0)
+    if unmeasured:
+        out.append(
+            f"{unmeasured} regression parameter(s) have a noise-corrected sum of squares that is "
+            "not positive: their signal is below the noise the correction removes, so the data "
+            "do not measure them, and the support and the mobilities may be wrong (less noise, "
+            "more rollers or longer trajectories)"
+        )
     blocks = data.blocks
     few = {k: n for k, n in blocks.items() if n < st.min_per_block}
     if few:
