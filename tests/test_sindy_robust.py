@@ -653,8 +653,10 @@ def test_parameters_the_noise_correction_leaves_unmeasured_are_warned_about(inde
 
     data = load_data(independent)
     assert fitted.model.diagnostics_["n_unmeasured_parameters"] == 0
-    assert not any("not positive" in w for w in data_warnings(data, fitted.model, FEW))
+    assert not any(
+        "sum of squares that is negative" in w for w in data_warnings(data, fitted.model, FEW)
+    )
     model = copy.copy(fitted.model)
     model.diagnostics_ = {**fitted.model.diagnostics_, "n_unmeasured_parameters": 3}
-    (line,) = [w for w in data_warnings(data, model, FEW) if "not positive" in w]
+    (line,) = [w for w in data_warnings(data, model, FEW) if "sum of squares that is negative" in w]
     assert line.startswith("3 regression parameter(s)")

@@ -301,10 +301,10 @@ class MQRSindy:
             problems if raw is stats else [Problem.of(g, raw, identity=identity) for g in groups]
         )
         self._diagnose(raw, full_names, raw_problems)
-        # parameters whose noise-corrected sum of squares is not positive: their signal is
-        # below the noise the correction removes, so the data do not measure them
+        # parameters whose noise-corrected sum of squares is negative: their signal is below
+        # the noise the correction removes, so the data do not measure them
         self.diagnostics_["n_unmeasured_parameters"] = int(
-            sum(np.sum(np.diagonal(p.gram.sum(0)) <= 0) for p in problems)
+            sum(np.sum(np.diagonal(p.gram.sum(0)) < 0) for p in problems)
         )
         self.n_samples_ = stats.n_total
         lams = np.asarray(st.thresholds, dtype=np.float64)

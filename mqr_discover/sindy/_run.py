@@ -401,7 +401,7 @@ def data_warnings(data: SindyData, model: MQRSindy, st: SindySettings) -> list[s
     if unmeasured:
         out.append(
             f"{unmeasured} regression parameter(s) have a noise-corrected sum of squares that is "
-            "not positive: their signal is below the noise the correction removes, so the data "
+            "negative: their signal is below the noise the correction removes, so the data "
             "do not measure them, and the support and the mobilities may be wrong (less noise, "
             "more rollers or longer trajectories)"
         )
