@@ -14,42 +14,15 @@ from __future__ import annotations
 import argparse
 import glob
 
-import numpy as np
-
 import mqr_discover.law._run as law_run
 from mqr_discover.law import _fit, _terms, fit_moment_law
 
 
-def held_fit(ev, law, q0, thetas0, held: int, max_iter: int = 300) -> float:
-    """χ² of Levenberg–Marquardt as ``_fit.fit_law`` does it, with shared unknown ``held`` fixed."""
-    prob = ev.problem
-    free = tuple(j for j in prob.free(law) if j != held)
-    q, thetas = np.array(q0, dtype=float), np.array(thetas0, dtype=float)
-    idx = ev.order()
-    lo_s, hi_s, q_lim = _fit._bounds(prob, free)
-    lam, lin = 1e-3, ev.linearise(q, thetas, free)
-    current = float(sum(float(np.sum(r * r)) for r in lin.r))
-    for _ in range(max_iter):
-        step, dtheta = _fit.damped_step(lin, lam)
-        dq = np.zeros(len(q))
-        dq[list(free)] = step
-        trial_q = np.clip(q + dq, q_lim[0], q_lim[1])
-        trial_th = thetas.copy()
-        for n, i in enumerate(idx):
-            if dtheta[n] is not None:
-                trial_th[i] = np.clip(thetas[i] - dtheta[n], lo_s[i], hi_s[i])
-        trial = float(np.sum(ev.chi2(trial_q, trial_th)))
-        if np.isfinite(trial) and trial < current:
-            gain, q, thetas, current = current - trial, trial_q, trial_th, trial
-            lam = max(lam / 3.0, 1e-9)
-            lin = ev.linearise(q, thetas, free)
-            if gain < 1e-4:
-                break
-        else:
-            lam *= 4.0
-            if lam > 1e8:
-                break
-    return current
+def held_chi2(selector, final, q) -> float:
+    """χ² of the selected law refitted from ``final`` with μ_⊥/μ_r (shared unknown 1) held at
+    its value in ``q``."""
+    sol = _fit.fit_law(selector.ev, final.law, q, final.thetas, max_iter=300, hold=(1,))
+    return sol.chi2
 
 
 def main() -> None:
@@ -77,11 +50,11 @@ def main() -> None:
     print(
         f"mu_perp/mu_r {value:.5f}, Wald se {se:.5f}, z of the truth {(value - args.truth) / se:.2f}"
     )
-    base = held_fit(selector.ev, final.law, final.q, final.thetas, 1)
+    base = held_chi2(selector, final, final.q)
     for target in (args.truth, value + 1.96 * se, value - 1.96 * se):
         q = final.q.copy()
         q[1] = target * prob.mu_r
-        dchi2 = held_fit(selector.ev, final.law, q, final.thetas, 1) - base
+        dchi2 = held_chi2(selector, final, q) - base
         print(
             f"held at {target:.5f}: delta chi2 {dchi2:.3f} (over the noise scale {dchi2 / final.scale:.3f})"
         )

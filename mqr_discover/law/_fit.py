@@ -319,15 +319,18 @@ def fit_law(
     max_iter: int,
     deadline: Callable[[], bool] | None = None,
     shared: bool = True,
+    hold: tuple[int, ...] = (),
 ) -> Solution:
     """Levenberg–Marquardt on the law's free shared unknowns and the states of ``ev.use``
     (module docstring), from ``q0`` (coefficients not in the law set to 0) and ``thetas0``;
-    with ``shared=False`` the shared unknowns are held and only the states move."""
+    with ``shared=False`` the shared unknowns are held and only the states move, and the
+    shared unknowns in ``hold`` stay at their value in ``q0`` (a likelihood profile)."""
     prob = ev.problem
-    free = prob.free(law) if shared else ()
+    in_law = prob.free(law) if shared else ()
+    free = tuple(j for j in in_law if j not in hold)
     q = np.array(q0, dtype=np.float64)
     for j in range(1, N_COEF):
-        if shared and j not in free:
+        if shared and j not in in_law:
             q[j] = 0.0
     thetas = np.array(thetas0, dtype=np.float64)
     idx = ev.order()

@@ -10,8 +10,10 @@ support: a small true term left out (μ_⊥ − μ_r near equal mobilities) is n
 measured zero. With noise in the states (weak form), the statistics are corrected for the
 bias it puts into the candidate terms (errors in variables: :mod:`._noise`). Intervals: the
 same fit on each of ``n_bootstrap_estimate`` bootstrap resamples of the trajectories
-(percentiles; the support's resamples and more, each a sum of per-trajectory statistics); the
-noise being independent between trajectories, its spread is in theirs once its bias is removed.
+(percentiles; the support's resamples and more, each a sum of per-trajectory statistics),
+stretched by Student's t at the number of trajectories the spread rests on
+(:func:`effective_trajectories`); the noise being independent between trajectories, its
+spread is in theirs once its bias is removed.
 
 **Check.** Each claimed mobility is compared with its estimate: outside the estimated 95 %
 interval (noise included, widened by ``check_rtol`` for the quadrature's own error), the claim
@@ -160,8 +162,9 @@ class Estimate:
     value : dict of str to float
         μ_r, μ_⊥, μ̃_t (``mu_r mu_perp mu_t``); NaN where the estimate diverged.
     interval : dict of str to (float, float)
-        95 % percentile intervals over the bootstrap resamples, at least ``interval_rtol``
-        of the value on each side (NaN where none).
+        95 % percentile intervals over the bootstrap resamples, stretched about the value
+        (log scale) by t_ν / z at ν ``effective_trajectories``, at least ``interval_rtol`` of
+        the value on each side (NaN where none).
     radius_m : float
     n_bootstrap : int
         Bootstrap resamples of the trajectories that gave finite mobilities.

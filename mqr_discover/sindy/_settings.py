@@ -80,7 +80,8 @@ class SindySettings:
         each term's inclusion probability, the support's stability, and the ``ensemble``
         optimizer.
     n_bootstrap_estimate : int
-        Resamples of the trajectories for the mobilities' 95 % percentile intervals, the
+        Resamples of the trajectories for the mobilities' 95 % intervals (percentiles, then
+        stretched by Student's t at the effective number of trajectories), the
         ``n_bootstrap`` of the support among them: the mobilities are refitted to each
         resample's summed statistics, with no sparse regression, so that many are cheap
         (from 100, each 2.5 % tail rests on two or three resamples).
